@@ -1,0 +1,1 @@
+"""Subcommands of the ``granjax`` CLI (see :mod:`granjax.cli`). No JAX imports at module level."""

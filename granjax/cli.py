@@ -1,0 +1,57 @@
+"""The ``granjax`` command line.
+
+Each subcommand lives in its own module under :mod:`granjax._commands` and exposes
+``HELP`` (one line), ``add_arguments(parser)`` and ``run(args) -> int``. Those modules must
+not import JAX at module level: a subcommand may need to set ``XLA_FLAGS`` (e.g. the number
+of host devices) before JAX starts, so JAX is imported inside ``run``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# Subcommand name -> module. Order is the order shown in --help.
+_COMMANDS: dict[str, str] = {
+    "models": "granjax._commands.models",
+}
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    from granjax import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="granjax",
+        description=(
+            "Differentiable toolkit for the topology of dense granular flow "
+            "(Kuhn, critical state, maximum entropy)."
+        ),
+    )
+    parser.add_argument("--version", action="version", version=f"granjax {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, module_name in _COMMANDS.items():
+        module = importlib.import_module(module_name)
+        p = sub.add_parser(
+            name,
+            help=module.HELP,
+            description=getattr(module, "DESCRIPTION", module.HELP),
+            formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        )
+        module.add_arguments(p)
+        p.set_defaults(_run=module.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``granjax`` console script; returns the exit status."""
+    parser = _build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "_run", None) is None:
+        parser.print_help()
+        return 0
+    return int(args._run(args) or 0)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

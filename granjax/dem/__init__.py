@@ -1,0 +1,1 @@
+"""2D frictional-disk DEM on jax-md. Under construction."""

@@ -1,0 +1,1 @@
+"""Contact-network topology on host arrays (numpy). Under construction."""
