@@ -1,0 +1,43 @@
+import json
+
+import numpy as np
+import pytest
+
+from granjax import io
+
+
+def _tiny():
+    return dict(
+        box=np.diag([2.0, 2.0]),
+        positions=np.array([[0.5, 0.5], [1.4, 0.5]]),
+        radii=np.array([0.5, 0.45]),
+        contacts=np.array([[0, 1]]),
+        shifts=np.array([[0, 0]]),
+        normal_force=np.array([0.01]),
+        tangential_force=np.array([-0.002]),
+        meta={"strain": 0.0, "version": "test"},
+    )
+
+
+def test_write_snapshot_round_trip(tmp_path):
+    p = io.write_snapshot(tmp_path / "a" / "s.npz", **_tiny())
+    with np.load(p) as z:
+        assert set(z.files) == set(io.SNAPSHOT_KEYS)
+        assert z["contacts"].dtype == np.int64
+        assert json.loads(str(z["meta"]))["version"] == "test"
+        np.testing.assert_array_equal(z["positions"], _tiny()["positions"])
+    # no temporary files left behind
+    assert [f.name for f in (tmp_path / "a").iterdir()] == ["s.npz"]
+
+
+def test_write_snapshot_rejects_bad_shape(tmp_path):
+    bad = _tiny()
+    bad["normal_force"] = np.array([0.1, 0.2])
+    with pytest.raises(ValueError, match="normal_force"):
+        io.write_snapshot(tmp_path / "s.npz", **bad)
+    assert not any(tmp_path.iterdir())
+
+
+def test_atomic_json(tmp_path):
+    p = io.atomic_write_json(tmp_path / "x.json", {"a": 1})
+    assert json.loads(p.read_text()) == {"a": 1}
