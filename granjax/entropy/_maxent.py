@@ -1,0 +1,117 @@
+"""Model I: maximum topological entropy (Jaynes MaxEnt), paper Section 2 and Table 1."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from granjax.entropy._solver import (
+    Solution,
+    float_dtype,
+    is_concrete,
+    solve_exponential_family,
+)
+
+
+def mean_valence(mean_coordination):
+    """l̄ = 2 n̄ / (n̄ − 2), paper Eq. (CoordValence), for the load-bearing graph on a torus."""
+    return 2 * mean_coordination / (mean_coordination - 2)
+
+
+def _check_scalar(name: str, value) -> float:
+    v = float(value)
+    if not jnp.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return v
+
+
+def maxent_voids(
+    mean_coordination,
+    l_max: int = 14,
+    *,
+    throw: bool = True,
+    method: str = "newton",
+    initial=None,
+    max_iter: int = 100,
+    tol: float | None = None,
+) -> Solution:
+    """Model I for void valences: P_{l,ΔM} of maximum entropy (paper Eqs. Constraint2–PastlDeltaM).
+
+    Support l = 3 … l_max, ΔM = 1 … l − 1 (uniform prior); constraints
+
+    .. math:: \\langle l \\rangle = \\frac{2\\bar n}{\\bar n - 2}, \\qquad
+              \\langle \\Delta M \\rangle = \\frac{\\bar n}{\\bar n - 2}
+
+    Args:
+      mean_coordination: () float, n̄ of the load-bearing particles (contacts per particle).
+      l_max: static upper bound on the valence (paper: 14).
+      throw, method, initial, max_iter, tol: see :func:`solve_exponential_family`.
+
+    Returns:
+      :class:`Solution` with ``values`` = l = 3 … l_max.
+
+    Raises:
+      ValueError: (concrete input) n̄ not finite, n̄ ≤ 2, or l̄ = 2n̄/(n̄−2) outside (3, l_max),
+        i.e. n̄ outside (2 l_max/(l_max − 2), 6).
+    """
+    if not isinstance(l_max, int) or l_max < 4:
+        raise ValueError(f"l_max must be an integer >= 4, got {l_max!r}")
+    nbar = jnp.asarray(mean_coordination, float_dtype())
+    if is_concrete(nbar):
+        v = _check_scalar("mean_coordination", nbar)
+        lo = 2 * l_max / (l_max - 2)
+        if not v > 2:
+            raise ValueError(f"mean_coordination must be > 2 (got {v!r})")
+        if not (lo < v < 6):
+            raise ValueError(
+                f"mean_coordination = {v!r} gives mean valence {float(mean_valence(v))!r}, "
+                f"outside (3, l_max={l_max}); allowed mean_coordination range is "
+                f"({lo!r}, 6)"
+            )
+    lbar = mean_valence(nbar)
+    targets = jnp.stack([lbar, lbar / 2])
+    return solve_exponential_family(
+        jnp.ones(l_max - 2, nbar.dtype), targets, k_min=3, k_max=l_max, initial=initial,
+        method=method, max_iter=max_iter, tol=tol, throw=throw,
+    )
+
+
+def maxent_particles(
+    mean_coordination,
+    n_max: int = 7,
+    *,
+    throw: bool = True,
+    method: str = "newton",
+    initial=None,
+    max_iter: int = 100,
+    tol: float | None = None,
+) -> Solution:
+    """Model I for coordination numbers, via the dual (void) graph (paper Table 1).
+
+    Support n = 2 … n_max, ΔM = 1 … n − 1 (uniform prior); constraints
+    ⟨n⟩ = n̄ and ⟨ΔM⟩ = n̄ / 2.
+
+    Args:
+      mean_coordination: () float, n̄ of the load-bearing particles.
+      n_max: static upper bound on n (paper: 7).
+      throw, method, initial, max_iter, tol: see :func:`solve_exponential_family`.
+
+    Returns:
+      :class:`Solution` with ``values`` = n = 2 … n_max.
+
+    Raises:
+      ValueError: (concrete input) n̄ not finite or outside (2, n_max).
+    """
+    if not isinstance(n_max, int) or n_max < 3:
+        raise ValueError(f"n_max must be an integer >= 3, got {n_max!r}")
+    nbar = jnp.asarray(mean_coordination, float_dtype())
+    if is_concrete(nbar):
+        v = _check_scalar("mean_coordination", nbar)
+        if not (2 < v < n_max):
+            raise ValueError(
+                f"mean_coordination must lie in (2, n_max={n_max}), got {v!r}"
+            )
+    targets = jnp.stack([nbar, nbar / 2])
+    return solve_exponential_family(
+        jnp.ones(n_max - 1, nbar.dtype), targets, k_min=2, k_max=n_max, initial=initial,
+        method=method, max_iter=max_iter, tol=tol, throw=throw,
+    )

@@ -1,0 +1,415 @@
+"""One exponential-family solver for every entropy model of the paper.
+
+The support is the set of pairs (k, ΔM) with k = k_min … k_max and ΔM = 1 … k − 1
+(paper Table 1: k is the void valence l or the coordination number n). A prior weight
+``prior[k]`` multiplies every cell of column k, and the distribution is
+
+.. math:: P_{k,\\Delta M} = \\frac{w_k}{Z(\\lambda)} \\exp(-\\lambda_1 k - \\lambda_2 \\Delta M)
+
+(paper Eqs. PlDeltaM, Partition, PlDeltaMIII, PartitionIII), with the two multipliers
+fixed by the moment targets (⟨k⟩, ⟨ΔM⟩). The multipliers minimise the convex dual
+
+.. math:: f(\\lambda) = \\log Z(\\lambda) + \\lambda \\cdot t
+
+whose gradient is t − E_λ[(k, ΔM)] and whose Hessian is the covariance of (k, ΔM) under
+P_λ. It is evaluated with centred features, log Σ w exp(−λ·(x − t)), so that large
+multipliers do not overflow.
+
+Methods (static ``method`` argument), used by the stability map:
+
+- ``"newton"`` (default): Newton steps from JAX's gradient and Hessian with a
+  backtracking (Armijo) line search on f; a non-finite Newton step falls back to the
+  gradient direction.
+- ``"newton-undamped"``: full Newton steps, no line search, no safeguard.
+- ``"gradient"``: gradient descent on f with the fixed step 1/L, where L bounds the largest
+  eigenvalue of the covariance (Var k + Var ΔM ≤ ((k_max−k_min)² + (k_max−2)²)/4), so
+  every step decreases f; it converges linearly and is here to be mapped, not used.
+
+The iteration stops on the relative constraint residual
+``max|E[x] − t| / max|t| ≤ tol``: ``tol = 1e-12`` in float64 and ``1e-5`` in float32
+(float32 carries ~7 digits and the moments are sums of up to ~100 terms).
+
+Gradients of the result with respect to the targets and the prior are exact: the
+multipliers come out of :func:`jax.lax.custom_root`, whose derivative is the implicit
+function theorem applied to the moment equations E_λ[x] = t, not the unrolled iterations.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+from typing import NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+
+Array = jax.Array
+
+METHODS = ("newton", "newton-undamped", "gradient")
+_MAX_HALVINGS = 60  # backtracking: step 2**-60 is below any float64 resolution of f
+
+
+class Solution(NamedTuple):
+    """Solution of an exponential-family moment problem over (k, ΔM) pairs.
+
+    Fields (K = k_max − k_min + 1 columns, D = k_max − 1 values of ΔM):
+
+    - ``values``: (K,) float, k = k_min … k_max (valence l or coordination n).
+    - ``delta_m``: (D,) float, ΔM = 1 … k_max − 1.
+    - ``joint``: (K, D) float, P over the (k, ΔM) support; zero outside it
+      (ΔM > k − 1, or a column whose prior weight is zero).
+    - ``marginal``: (K,) float, P over k (paper Eqs. PastlDeltaM, PnIII).
+    - ``mean``: () float, ⟨k⟩.
+    - ``mean_delta_m``: () float, ⟨ΔM⟩.
+    - ``entropy``: () float, −Σ P ln P of the joint, in nats (paper Eq. Hl).
+    - ``divergence``: () float, Σ P ln(P / w̃), the directed distance from the normalised
+      cell prior w̃ (paper Eq. HIII); ln(#cells) − entropy for a uniform prior.
+    - ``multipliers``: (2,) float, (λ1, λ2).
+    - ``residual``: () float, max|E[(k, ΔM)] − t| / max|t| at the returned multipliers.
+    - ``iterations``: () int, iterations taken.
+    - ``converged``: () bool, residual ≤ tol with finite outputs.
+    - ``feasible``: () bool, targets strictly inside the convex hull of the support.
+    - ``max_value``: () float, the largest k with mass (n_max of the support).
+    """
+
+    values: Array
+    delta_m: Array
+    joint: Array
+    marginal: Array
+    mean: Array
+    mean_delta_m: Array
+    entropy: Array
+    divergence: Array
+    multipliers: Array
+    residual: Array
+    iterations: Array
+    converged: Array
+    feasible: Array
+    max_value: Array
+
+
+def default_tol(dtype) -> float:
+    """Residual tolerance for a dtype: 1e-12 for float64, 1e-5 for float32/lower."""
+    return 1e-12 if jnp.dtype(dtype) == jnp.float64 else 1e-5
+
+
+def float_dtype():
+    """The default floating dtype (float64 when ``jax_enable_x64`` is on)."""
+    return jnp.result_type(float)
+
+
+def _support(k_min: int, k_max: int, dtype):
+    """Column values k, ΔM values, and the flat list of support cells (static)."""
+    ks = jnp.arange(k_min, k_max + 1, dtype=dtype)
+    dms = jnp.arange(1, k_max, dtype=dtype)
+    col = np.concatenate([np.full(k - 1, k - k_min) for k in range(k_min, k_max + 1)])
+    row = np.concatenate([np.arange(k - 1) for k in range(k_min, k_max + 1)])
+    return ks, dms, (col, row)
+
+
+def _safe_log(w: Array) -> Array:
+    """log w with −inf where w == 0, and a zero (not NaN) derivative there."""
+    pos = w > 0
+    return jnp.where(pos, jnp.log(jnp.where(pos, w, 1)), -jnp.inf)
+
+
+def _logits(lam, log_w, targets, ks, dms, cells):
+    """Flat (C,) logits of the C support cells, −inf where the column has no prior mass."""
+    col, row = cells
+    lw = log_w[col]
+    a = lw - lam[0] * (ks[col] - targets[0]) - lam[1] * (dms[row] - targets[1])
+    return jnp.where(jnp.isfinite(lw), a, -jnp.inf)
+
+
+def _dual(lam, log_w, targets, ks, dms, cells):
+    """f(λ) = log Σ w exp(−λ·(x − t)) = log Z(λ) + λ·t."""
+    return jax.nn.logsumexp(_logits(lam, log_w, targets, ks, dms, cells))
+
+
+def _moments(lam, log_w, targets, ks, dms, cells):
+    col, row = cells
+    logits = _logits(lam, log_w, targets, ks, dms, cells)
+    p = jnp.exp(logits - jax.nn.logsumexp(logits))
+    return jnp.stack([jnp.sum(p * ks[col]), jnp.sum(p * dms[row])])
+
+
+def _relative_residual(moments, targets):
+    return jnp.max(jnp.abs(moments - targets)) / jnp.max(jnp.abs(targets))
+
+
+def feasibility(w: Array, targets: Array, k_min: int, k_max: int) -> Array:
+    """Whether ``targets`` lie strictly inside the convex hull of the weighted support.
+
+    The support's columns with w_k > 0 span k_lo … k_hi; every column has ΔM from 1 up to
+    k − 1, so the hull is {k_lo ≤ x ≤ k_hi, 1 ≤ y ≤ x − 1} and a finite solution exists
+    exactly for k_lo < t1 < k_hi and 1 < t2 < t1 − 1.
+
+    Args:
+      w: (K,) prior weights over k = k_min … k_max, ≥ 0.
+      targets: (2,) (⟨k⟩, ⟨ΔM⟩).
+
+    Returns:
+      () bool (traceable).
+    """
+    ks = jnp.arange(k_min, k_max + 1, dtype=targets.dtype)
+    has = w > 0
+    k_lo = jnp.min(jnp.where(has, ks, jnp.inf))
+    k_hi = jnp.max(jnp.where(has, ks, -jnp.inf))
+    t1, t2 = targets[0], targets[1]
+    finite = jnp.all(jnp.isfinite(targets)) & jnp.all(jnp.isfinite(w)) & jnp.all(w >= 0)
+    return finite & (t1 > k_lo) & (t1 < k_hi) & (t2 > 1) & (t2 < t1 - 1)
+
+
+def _newton_solve(
+    lam0, log_w, targets, ks, dms, cells, *, method: str, max_iter: int, tol: float
+):
+    """The iteration itself (no derivative rules here; see :func:`_solve_core`).
+
+    The state carries f(λ) and ∇f(λ) so that each Newton iteration costs one Hessian and
+    one value-and-gradient evaluation (plus one f per halving of the step).
+    """
+    dual = partial(_dual, log_w=log_w, targets=targets, ks=ks, dms=dms, cells=cells)
+    value_and_grad = jax.value_and_grad(dual)
+    hess = jax.hessian(dual)
+    dtype = lam0.dtype
+    eps = jnp.finfo(dtype).eps
+
+    span_k = ks[-1] - ks[0]
+    span_m = dms[-1] - dms[0]
+    lipschitz = (span_k**2 + span_m**2) / 4
+
+    def residual_of(g):
+        # ∇f = t − E[x], so the constraint residual is |∇f| relative to |t|.
+        return jnp.max(jnp.abs(g)) / jnp.max(jnp.abs(targets))
+
+    def cond(state):
+        lam, f, g, it, res, stalled = state
+        return (it < max_iter) & (res > tol) & ~stalled & jnp.all(jnp.isfinite(lam))
+
+    def body(state):
+        lam, f0, g, it, res, stalled = state
+        if method == "gradient":
+            lam_new = lam - g / lipschitz
+            stalled_new = jnp.asarray(False)
+        elif method == "newton-undamped":
+            lam_new = lam - jnp.linalg.solve(hess(lam), g)
+            stalled_new = jnp.asarray(False)
+        else:
+            h = hess(lam)
+            reg = 1e-14 * (1 + jnp.trace(h))
+            d = -jnp.linalg.solve(h + reg * jnp.eye(2, dtype=dtype), g)
+            d = jnp.where(jnp.all(jnp.isfinite(d)), d, -g)
+            slope = jnp.dot(g, d)
+            slack = 16 * eps * (1 + jnp.abs(f0))
+
+            def accept(alpha):
+                f_new = dual(lam + alpha * d)
+                return jnp.isfinite(f_new) & (f_new <= f0 + 1e-4 * alpha * slope + slack)
+
+            def ls_cond(ls):
+                _, n, ok = ls
+                return ~ok & (n < _MAX_HALVINGS)
+
+            def ls_body(ls):
+                alpha, n, _ = ls
+                return alpha * 0.5, n + 1, accept(alpha * 0.5)
+
+            one = jnp.asarray(1.0, dtype)
+            alpha, _, ok = lax.while_loop(ls_cond, ls_body, (one, jnp.asarray(0), accept(one)))
+            lam_new = jnp.where(ok, lam + alpha * d, lam)
+            stalled_new = ~ok
+        f_new, g_new = value_and_grad(lam_new)
+        return lam_new, f_new, g_new, it + 1, residual_of(g_new), stalled_new
+
+    f0, g0 = value_and_grad(lam0)
+    state = (lam0, f0, g0, jnp.asarray(0), residual_of(g0), jnp.asarray(False))
+    lam, _, _, it, res, _ = lax.while_loop(cond, body, state)
+    # custom_root's JVP rule wants float aux outputs: the count travels as a float.
+    return lam, (it.astype(dtype), res)
+
+
+@partial(jax.jit, static_argnames=("k_min", "k_max", "method", "max_iter", "tol"))
+def _solve_core(w, targets, initial, *, k_min, k_max, method, max_iter, tol):
+    """Jitted solve, compiled once per (support size, method, max_iter, tol, dtype)."""
+    dtype = targets.dtype
+    ks, dms, cells = _support(k_min, k_max, dtype)
+    w = w.astype(dtype)
+    feasible = feasibility(w, targets, k_min, k_max)
+    # An infeasible problem is not iterated (traced inputs cannot raise): solve a stand-in
+    # problem (uniform weights, central targets) so every output stays finite.
+    safe_w = jnp.where(feasible, w, jnp.ones_like(w))
+    center = jnp.asarray([(k_min + k_max) / 2, (k_min + k_max) / 4], dtype)
+    safe_t = jnp.where(feasible, targets, center)
+    log_w = _safe_log(safe_w)
+
+    def moment_eq(lam):
+        return _moments(lam, log_w, safe_t, ks, dms, cells) - safe_t
+
+    def solve(_f, lam0):
+        return _newton_solve(
+            lam0,
+            lax.stop_gradient(log_w),
+            lax.stop_gradient(safe_t),
+            ks,
+            dms,
+            cells,
+            method=method,
+            max_iter=max_iter,
+            tol=tol,
+        )
+
+    def tangent_solve(g, y):
+        return jnp.linalg.solve(jax.jacobian(g)(y), y)
+
+    lam0 = jnp.where(feasible, initial.astype(dtype), jnp.zeros(2, dtype))
+    lam, (iterations, _) = lax.custom_root(moment_eq, lam0, solve, tangent_solve, has_aux=True)
+
+    col, row = cells
+    logits = _logits(lam, log_w, safe_t, ks, dms, cells)
+    log_p = logits - jax.nn.logsumexp(logits)
+    on = jnp.isfinite(logits)
+    log_p0 = jnp.where(on, log_p, 0)
+    p = jnp.where(on, jnp.exp(log_p0), 0)
+    joint = jnp.zeros((ks.shape[0], dms.shape[0]), dtype).at[col, row].set(p)
+    marginal = jnp.zeros_like(ks).at[col].add(p)
+    mean = jnp.sum(p * ks[col])
+    mean_dm = jnp.sum(p * dms[row])
+    entropy = -jnp.sum(p * log_p0)
+    # Directed distance from the normalised cell prior w̃ over the same support.
+    log_cell = jnp.where(on, log_w[col], -jnp.inf)
+    log_cell = jnp.where(on, log_cell - jax.nn.logsumexp(log_cell), 0)
+    divergence = jnp.sum(p * (log_p0 - log_cell))
+    residual = _relative_residual(jnp.stack([mean, mean_dm]), safe_t)
+    finite = jnp.all(jnp.isfinite(p)) & jnp.all(jnp.isfinite(lam)) & jnp.isfinite(entropy)
+    converged = feasible & finite & (residual <= tol)
+    max_value = jnp.max(jnp.where(marginal > 0, ks, -jnp.inf))
+    return Solution(
+        values=ks,
+        delta_m=dms,
+        joint=joint,
+        marginal=marginal,
+        mean=mean,
+        mean_delta_m=mean_dm,
+        entropy=entropy,
+        divergence=divergence,
+        multipliers=lam,
+        residual=residual,
+        iterations=iterations.astype(jnp.int32),
+        converged=converged,
+        feasible=feasible,
+        max_value=max_value,
+    )
+
+
+def is_concrete(*xs) -> bool:
+    """True when none of the inputs is a JAX tracer (so host checks and raising are possible)."""
+    leaves = jax.tree_util.tree_leaves(xs)
+    return not any(isinstance(x, jax.core.Tracer) for x in leaves)
+
+
+def solve_exponential_family(
+    prior,
+    targets,
+    *,
+    k_min: int,
+    k_max: int,
+    initial=None,
+    method: str = "newton",
+    max_iter: int = 100,
+    tol: float | None = None,
+    throw: bool = True,
+) -> Solution:
+    """Solve the moment problem P ∝ prior(k) exp(−λ1 k − λ2 ΔM), (⟨k⟩, ⟨ΔM⟩) = targets.
+
+    Args:
+      prior: (K,) float ≥ 0, weight of every (k, ΔM) cell of column k = k_min … k_max
+        (K = k_max − k_min + 1). Zeros remove the column from the support.
+      targets: (2,) float, (⟨k⟩, ⟨ΔM⟩), dimensionless counts.
+      k_min, k_max: static support range (compiled once per pair).
+      initial: (2,) float, starting multipliers (default 0: the prior itself).
+      method: "newton" (damped, default), "newton-undamped" or "gradient".
+      max_iter: iteration bound.
+      tol: relative residual tolerance (default :func:`default_tol` of the dtype).
+      throw: raise if the solve fails. With concrete inputs the failure is a ``ValueError``
+        before any iteration (infeasible targets or prior) or a ``RuntimeError`` after it
+        (not converged), naming the targets; inside jit/vmap/grad a traced check
+        (``equinox.error_if``) raises at run time. With ``throw=False`` the result carries
+        ``converged=False`` and finite outputs.
+
+    Returns:
+      A :class:`Solution`.
+
+    Raises:
+      ValueError: concrete targets outside the support's hull, a non-finite value, or a
+        prior with no mass or negative entries.
+      RuntimeError: concrete inputs for which the iteration did not converge.
+    """
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if not (isinstance(k_min, int) and isinstance(k_max, int) and 2 <= k_min < k_max):
+        raise ValueError(f"support must satisfy 2 <= k_min < k_max, got {k_min}, {k_max}")
+    if max_iter < 1:
+        raise ValueError(f"max_iter must be >= 1, got {max_iter}")
+    dtype = float_dtype()
+    targets = jnp.asarray(targets, dtype)
+    prior = jnp.asarray(prior, dtype)
+    if prior.shape != (k_max - k_min + 1,):
+        raise ValueError(
+            f"prior must have shape ({k_max - k_min + 1},) for k = {k_min}..{k_max}, "
+            f"got {prior.shape}"
+        )
+    if targets.shape != (2,):
+        raise ValueError(f"targets must have shape (2,), got {targets.shape}")
+    initial = jnp.zeros(2, dtype) if initial is None else jnp.asarray(initial, dtype)
+    tol = default_tol(dtype) if tol is None else float(tol)
+    concrete = is_concrete(prior, targets, initial)
+    if concrete:
+        _check_concrete(np.asarray(prior), np.asarray(targets), k_min, k_max)
+    sol = _solve_core(
+        prior, targets, initial, k_min=k_min, k_max=k_max, method=method, max_iter=max_iter,
+        tol=tol,
+    )
+    if throw:
+        if concrete:
+            if not bool(sol.converged):
+                raise RuntimeError(
+                    f"exponential-family solve did not converge for targets "
+                    f"(<k>, <dM>) = ({float(targets[0])!r}, {float(targets[1])!r}) on "
+                    f"k = {k_min}..{k_max} with method={method!r}: residual "
+                    f"{float(sol.residual):.3e} > tol {tol:.1e} after "
+                    f"{int(sol.iterations)} iterations"
+                )
+        else:
+            sol = sol._replace(
+                multipliers=eqx.error_if(
+                    sol.multipliers,
+                    ~sol.converged,
+                    "granjax.entropy: exponential-family solve did not converge (targets "
+                    "outside the support, a prior without mass, or max_iter reached); "
+                    "call with throw=False to inspect `converged`/`residual`",
+                )
+            )
+    return sol
+
+
+def _check_concrete(prior: np.ndarray, targets: np.ndarray, k_min: int, k_max: int) -> None:
+    if not np.all(np.isfinite(prior)) or np.any(prior < 0):
+        raise ValueError(f"prior must be finite and >= 0, got {prior.tolist()}")
+    if not np.any(prior > 0):
+        raise ValueError("prior has no mass: every weight is zero")
+    if not np.all(np.isfinite(targets)):
+        raise ValueError(f"targets must be finite, got {targets.tolist()}")
+    ks = np.arange(k_min, k_max + 1)
+    k_lo, k_hi = ks[prior > 0].min(), ks[prior > 0].max()
+    t1, t2 = float(targets[0]), float(targets[1])
+    if not (k_lo < t1 < k_hi):
+        raise ValueError(
+            f"target <k> = {t1!r} is outside the open range ({k_lo}, {k_hi}) spanned by the "
+            f"support's columns with prior mass"
+        )
+    if not (1 < t2 < t1 - 1):
+        raise ValueError(
+            f"target <dM> = {t2!r} is outside the open range (1, <k> - 1) = (1, {t1 - 1!r})"
+        )
