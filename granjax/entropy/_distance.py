@@ -59,7 +59,7 @@ def distance(p_est, p_dem, values=None):
                 raise ValueError(f"{name} must be finite and >= 0, got {x.tolist()}")
         bad = np.nonzero((an > 0) & (bn == 0))[0]
         for i in bad:
-            label = values[i] if values is not None and i < len(values) else f"#{i}"
+            label = f"{values[i]:g}" if values is not None and i < len(values) else f"#{i}"
             warnings.warn(
                 f"distance: bin {label} has P_est = {an[i]:.3g} > 0 but P_dem = 0; "
                 "the distance is infinite",

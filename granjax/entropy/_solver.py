@@ -382,14 +382,13 @@ def solve_exponential_family(
                     f"{int(sol.iterations)} iterations"
                 )
         else:
-            sol = sol._replace(
-                multipliers=eqx.error_if(
-                    sol.multipliers,
-                    ~sol.converged,
-                    "granjax.entropy: exponential-family solve did not converge (targets "
-                    "outside the support, a prior without mass, or max_iter reached); "
-                    "call with throw=False to inspect `converged`/`residual`",
-                )
+            # Attached to every field, so the check survives whichever output is used.
+            sol = eqx.error_if(
+                sol,
+                ~sol.converged,
+                "granjax.entropy: exponential-family solve did not converge (targets "
+                "outside the support, a prior without mass, or max_iter reached); "
+                "call with throw=False to inspect `converged`/`residual`",
             )
     return sol
 
