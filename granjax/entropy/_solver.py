@@ -68,7 +68,8 @@ class Solution(NamedTuple):
       cell prior w̃ (paper Eq. HIII); ln(#cells) − entropy for a uniform prior.
     - ``multipliers``: (2,) float, (λ1, λ2).
     - ``residual``: () float, max|E[(k, ΔM)] − t| / max|t| at the returned multipliers.
-    - ``iterations``: () int, iterations taken.
+    - ``iterations``: () int, accepted iterations (Newton or gradient steps).
+    - ``evaluations``: () int, evaluations of (f, ∇f, ∇²f): steps plus line-search halvings.
     - ``converged``: () bool, residual ≤ tol with finite outputs.
     - ``feasible``: () bool, targets strictly inside the convex hull of the support.
     - ``max_value``: () float, the largest k with mass (n_max of the support).
@@ -85,6 +86,7 @@ class Solution(NamedTuple):
     multipliers: Array
     residual: Array
     iterations: Array
+    evaluations: Array
     converged: Array
     feasible: Array
     max_value: Array
@@ -162,72 +164,86 @@ def feasibility(w: Array, targets: Array, k_min: int, k_max: int) -> Array:
     return finite & (t1 > k_lo) & (t1 < k_hi) & (t2 > 1) & (t2 < t1 - 1)
 
 
+def _solve_2x2(h: Array, g: Array) -> Array:
+    """h⁻¹ g for a 2×2 h by Cramer's rule (batched LAPACK calls on tiny matrices are slow)."""
+    det = h[0, 0] * h[1, 1] - h[0, 1] * h[1, 0]
+    return jnp.stack([h[1, 1] * g[0] - h[0, 1] * g[1], h[0, 0] * g[1] - h[1, 0] * g[0]]) / det
+
+
 def _newton_solve(
     lam0, log_w, targets, ks, dms, cells, *, method: str, max_iter: int, tol: float
 ):
     """The iteration itself (no derivative rules here; see :func:`_solve_core`).
 
-    The state carries f(λ) and ∇f(λ) so that each Newton iteration costs one Hessian and
-    one value-and-gradient evaluation (plus one f per halving of the step).
+    One loop, one evaluation of f, ∇f and ∇²f per trip (XLA shares the exponential pass
+    between them). A trip tries λ + α d; if the damped method's Armijo test rejects it,
+    the next trip halves α along the same direction (backtracking spread over trips, so
+    the common full step costs no inner loop — a nested loop under vmap was measured to
+    cost as much as the Newton step itself). ``iterations`` counts accepted steps (bounded
+    by ``max_iter``), ``evaluations`` counts trips (steps plus halvings).
     """
     dual = partial(_dual, log_w=log_w, targets=targets, ks=ks, dms=dms, cells=cells)
-    value_and_grad = jax.value_and_grad(dual)
-    hess = jax.hessian(dual)
+    # Two unknowns: forward mode for both derivatives (measured 4x faster under vmap on
+    # CPU than jax.hessian's forward-over-reverse).
+    grad = jax.jacfwd(dual)
+    hess = jax.jacfwd(grad)
     dtype = lam0.dtype
     eps = jnp.finfo(dtype).eps
-
+    want_hess = method != "gradient"
     span_k = ks[-1] - ks[0]
     span_m = dms[-1] - dms[0]
     lipschitz = (span_k**2 + span_m**2) / 4
+    min_alpha = 0.5**_MAX_HALVINGS
+
+    def evaluate(lam):
+        h = hess(lam) if want_hess else jnp.zeros((2, 2), dtype)
+        return dual(lam), grad(lam), h
 
     def residual_of(g):
         # ∇f = t − E[x], so the constraint residual is |∇f| relative to |t|.
         return jnp.max(jnp.abs(g)) / jnp.max(jnp.abs(targets))
 
+    def direction(g, h):
+        if method == "gradient":
+            return -g / lipschitz
+        if method == "newton-undamped":
+            return -_solve_2x2(h, g)
+        reg = 1e-14 * (1 + jnp.trace(h))
+        d = -_solve_2x2(h + reg * jnp.eye(2, dtype=dtype), g)
+        return jnp.where(jnp.all(jnp.isfinite(d)), d, -g)
+
     def cond(state):
-        lam, f, g, it, res, stalled = state
-        return (it < max_iter) & (res > tol) & ~stalled & jnp.all(jnp.isfinite(lam))
+        lam, _, g, _, _, _, it, _, stalled = state
+        return (it < max_iter) & (residual_of(g) > tol) & ~stalled & jnp.all(jnp.isfinite(lam))
 
     def body(state):
-        lam, f0, g, it, res, stalled = state
-        if method == "gradient":
-            lam_new = lam - g / lipschitz
-            stalled_new = jnp.asarray(False)
-        elif method == "newton-undamped":
-            lam_new = lam - jnp.linalg.solve(hess(lam), g)
-            stalled_new = jnp.asarray(False)
-        else:
-            h = hess(lam)
-            reg = 1e-14 * (1 + jnp.trace(h))
-            d = -jnp.linalg.solve(h + reg * jnp.eye(2, dtype=dtype), g)
-            d = jnp.where(jnp.all(jnp.isfinite(d)), d, -g)
+        lam, f0, g, h, d, alpha, it, trips, _ = state
+        trial = lam + alpha * d
+        ft, gt, ht = evaluate(trial)
+        if method == "newton":
             slope = jnp.dot(g, d)
             slack = 16 * eps * (1 + jnp.abs(f0))
+            negligible = jnp.all(jnp.abs(alpha * d) <= 4 * eps * (1 + jnp.abs(lam)))
+            ok = (jnp.isfinite(ft) & (ft <= f0 + 1e-4 * alpha * slope + slack)) | negligible
+        else:
+            ok = jnp.asarray(True)
 
-            def accept(alpha):
-                f_new = dual(lam + alpha * d)
-                return jnp.isfinite(f_new) & (f_new <= f0 + 1e-4 * alpha * slope + slack)
+        def pick(new, old):
+            return jnp.where(ok, new, old)
 
-            def ls_cond(ls):
-                _, n, ok = ls
-                return ~ok & (n < _MAX_HALVINGS)
+        lam_n, f_n, g_n, h_n = pick(trial, lam), pick(ft, f0), pick(gt, g), pick(ht, h)
+        d_n = jnp.where(ok, direction(gt, ht), d)
+        alpha_n = jnp.where(ok, jnp.ones_like(alpha), alpha * 0.5)
+        stalled = ~ok & (alpha_n < min_alpha)
+        return lam_n, f_n, g_n, h_n, d_n, alpha_n, it + ok, trips + 1, stalled
 
-            def ls_body(ls):
-                alpha, n, _ = ls
-                return alpha * 0.5, n + 1, accept(alpha * 0.5)
-
-            one = jnp.asarray(1.0, dtype)
-            alpha, _, ok = lax.while_loop(ls_cond, ls_body, (one, jnp.asarray(0), accept(one)))
-            lam_new = jnp.where(ok, lam + alpha * d, lam)
-            stalled_new = ~ok
-        f_new, g_new = value_and_grad(lam_new)
-        return lam_new, f_new, g_new, it + 1, residual_of(g_new), stalled_new
-
-    f0, g0 = value_and_grad(lam0)
-    state = (lam0, f0, g0, jnp.asarray(0), residual_of(g0), jnp.asarray(False))
-    lam, _, _, it, res, _ = lax.while_loop(cond, body, state)
-    # custom_root's JVP rule wants float aux outputs: the count travels as a float.
-    return lam, (it.astype(dtype), res)
+    f0, g0, h0 = evaluate(lam0)
+    zero = jnp.asarray(0)
+    state = (lam0, f0, g0, h0, direction(g0, h0), jnp.asarray(1.0, dtype), zero, zero,
+             jnp.asarray(False))
+    lam, _, g, _, _, _, it, trips, _ = lax.while_loop(cond, body, state)
+    # custom_root's JVP rule wants float aux outputs: the counts travel as floats.
+    return lam, (it.astype(dtype), trips.astype(dtype))
 
 
 @partial(jax.jit, static_argnames=("k_min", "k_max", "method", "max_iter", "tol"))
@@ -261,10 +277,12 @@ def _solve_core(w, targets, initial, *, k_min, k_max, method, max_iter, tol):
         )
 
     def tangent_solve(g, y):
-        return jnp.linalg.solve(jax.jacobian(g)(y), y)
+        return _solve_2x2(jax.jacobian(g)(y), y)
 
     lam0 = jnp.where(feasible, initial.astype(dtype), jnp.zeros(2, dtype))
-    lam, (iterations, _) = lax.custom_root(moment_eq, lam0, solve, tangent_solve, has_aux=True)
+    lam, (iterations, evaluations) = lax.custom_root(
+        moment_eq, lam0, solve, tangent_solve, has_aux=True
+    )
 
     col, row = cells
     logits = _logits(lam, log_w, safe_t, ks, dms, cells)
@@ -297,6 +315,7 @@ def _solve_core(w, targets, initial, *, k_min, k_max, method, max_iter, tol):
         multipliers=lam,
         residual=residual,
         iterations=iterations.astype(jnp.int32),
+        evaluations=evaluations.astype(jnp.int32),
         converged=converged,
         feasible=feasible,
         max_value=max_value,
