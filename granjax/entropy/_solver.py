@@ -18,8 +18,8 @@ multipliers do not overflow.
 Methods (static ``method`` argument), used by the stability map:
 
 - ``"newton"`` (default): Newton steps from JAX's gradient and Hessian with a
-  backtracking (Armijo) line search on f; a non-finite Newton step falls back to the
-  gradient direction.
+  backtracking (Armijo) line search on f; where the Newton step is not a descent direction
+  (an indefinite rounded Hessian far from the solution) or not finite, the step is −∇f.
 - ``"newton-undamped"``: full Newton steps, no line search, no safeguard.
 - ``"gradient"``: gradient descent on f with the fixed step 1/L, where L bounds the largest
   eigenvalue of the covariance (Var k + Var ΔM ≤ ((k_max−k_min)² + (k_max−2)²)/4), so
@@ -210,11 +210,17 @@ def _newton_solve(
             return -_solve_2x2(h, g)
         reg = 1e-14 * (1 + jnp.trace(h))
         d = -_solve_2x2(h + reg * jnp.eye(2, dtype=dtype), g)
-        return jnp.where(jnp.all(jnp.isfinite(d)), d, -g)
+        # Far from the solution the mass sits on one corner cell, the covariance is ~0 and
+        # its rounding can make it indefinite: then the Newton direction is not a descent
+        # direction and the steepest-descent direction −∇f is taken instead.
+        descent = jnp.all(jnp.isfinite(d)) & (jnp.dot(g, d) < 0)
+        return jnp.where(descent, d, -g)
 
     def cond(state):
         lam, _, g, _, _, _, it, _, stalled = state
-        return (it < max_iter) & (residual_of(g) > tol) & ~stalled & jnp.all(jnp.isfinite(lam))
+        # stop at tol/2: the moments recomputed from the returned P must still meet tol
+        going = (residual_of(g) > tol / 2) & ~stalled & jnp.all(jnp.isfinite(lam))
+        return (it < max_iter) & going
 
     def body(state):
         lam, f0, g, h, d, alpha, it, trips, _ = state
