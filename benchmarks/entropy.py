@@ -83,12 +83,16 @@ def bench_solves(n_problems, n_scipy, repeats, l_max=14):
     idx = np.linspace(0, n_problems - 1, n_scipy).astype(int)
     rows = {}
     for jac in (False, True):
+
         def loop(jac=jac):
             return [solve(ns[i], jac) for i in idx]
 
         t_sp, _ = _median_time(loop, max(1, repeats // 2))
         results = loop()
-        err = max(np.abs(m - np.asarray(sols.marginal[i])).max() for i, (_, m) in zip(idx, results))
+        err = max(
+            np.abs(m - np.asarray(sols.marginal[i])).max()
+            for i, (_, m) in zip(idx, results, strict=True)
+        )
         ok = all(o.success for o, _ in results)
         per_sp = t_sp / len(idx)
         rows["scipy_jac" if jac else "scipy"] = {
@@ -127,9 +131,8 @@ def bench_model2(max_sizes, repeats, n_cap=8, bins=2048):
             jax.block_until_ready(out.marginal)
             first = time.perf_counter() - t0
             t, _ = _median_time(
-                lambda method=method: jax.block_until_ready(
-                    entropy.packing_prior(d, f, 0.5, n_cap=n_cap, method=method,
-                                          bins=bins).marginal
+                lambda method=method, d=d, f=f: jax.block_until_ready(
+                    entropy.packing_prior(d, f, 0.5, n_cap=n_cap, method=method, bins=bins).marginal
                 ),
                 repeats,
             )
@@ -154,21 +157,31 @@ def main():
     solves = bench_solves(10_000, n_scipy, repeats)
     model2 = bench_model2(4 if args.quick else 6, 3 if args.quick else 5)
     out = {
-        "machine": {"cpus": jax.local_device_count(), "platform": platform.processor() or
-                    platform.machine(), "jax": jax.__version__},
+        "machine": {
+            "cpus": jax.local_device_count(),
+            "platform": platform.processor() or platform.machine(),
+            "jax": jax.__version__,
+        },
         "solves": solves,
         "model2": model2,
     }
-    print(f"10^4 vmapped Model I solves: {solves['jax_us_per_solve']:.2f} us/solve "
-          f"(compile {solves['jax_compile_s']:.2f} s, max {solves['jax_max_iterations']} iterations)")
+    print(
+        f"10^4 vmapped Model I solves: {solves['jax_us_per_solve']:.2f} us/solve "
+        f"(compile {solves['jax_compile_s']:.2f} s, "
+        f"max {solves['jax_max_iterations']} iterations)"
+    )
     for key in ("scipy", "scipy_jac"):
         r = solves[key]
-        print(f"  {key:10s} {r['us_per_solve']:9.1f} us/solve  ratio {r['ratio']:7.1f}x  "
-              f"max |dP| {r['max_abs_diff_marginal']:.1e}")
+        print(
+            f"  {key:10s} {r['us_per_solve']:9.1f} us/solve  ratio {r['ratio']:7.1f}x  "
+            f"max |dP| {r['max_abs_diff_marginal']:.1e}"
+        )
     print("Model II exact vs transfer (n_cap 8):")
     for r in model2:
-        print(f"  r={r['sizes']}: exact {r['exact_s'] * 1e3:8.2f} ms ({r['sets_exact']} sets)  "
-              f"transfer {r['transfer_s'] * 1e3:8.2f} ms  max |dP_n| {r['max_abs_error']:.2e}")
+        print(
+            f"  r={r['sizes']}: exact {r['exact_s'] * 1e3:8.2f} ms ({r['sets_exact']} sets)  "
+            f"transfer {r['transfer_s'] * 1e3:8.2f} ms  max |dP_n| {r['max_abs_error']:.2e}"
+        )
     if args.json:
         print(json.dumps(out))
 

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 from pathlib import Path
 
 import jax
@@ -50,14 +49,16 @@ def sweep(problem: str, bound: int, method: str, cfg: Config, max_iter: int | No
         lo, hi = 2 * bound / (bound - 2), 6.0
 
         def solve(n, lam0):
-            return entropy.maxent_voids(n, l_max=bound, method=method, initial=lam0,
-                                        max_iter=max_iter, throw=False)
+            return entropy.maxent_voids(
+                n, l_max=bound, method=method, initial=lam0, max_iter=max_iter, throw=False
+            )
     else:
         lo, hi = 2.0, float(bound)
 
         def solve(n, lam0):
-            return entropy.maxent_particles(n, n_max=bound, method=method, initial=lam0,
-                                            max_iter=max_iter, throw=False)
+            return entropy.maxent_particles(
+                n, n_max=bound, method=method, initial=lam0, max_iter=max_iter, throw=False
+            )
 
     span = hi - lo
     ns = np.linspace(lo + 1e-4 * span, hi - 1e-4 * span, cfg.points)
@@ -68,8 +69,11 @@ def sweep(problem: str, bound: int, method: str, cfg: Config, max_iter: int | No
     its = np.asarray(sol.iterations)
     finite = np.isfinite(np.asarray(sol.multipliers)).all(axis=-1)
     res = np.asarray(sol.residual)
-    kinds = np.where(conv, "converged", np.where(~finite, "non-finite",
-                     np.where(its >= max_iter, "max_iter", "stalled")))
+    kinds = np.where(
+        conv,
+        "converged",
+        np.where(~finite, "non-finite", np.where(its >= max_iter, "max_iter", "stalled")),
+    )
     return ns, lam0, conv, its, res, kinds
 
 
@@ -78,8 +82,7 @@ def summarise(conv, its, kinds):
         "default_start": {
             "converged_fraction": float(conv[:, 0].mean()),
             "iterations_max": int(its[conv[:, 0], 0].max()) if conv[:, 0].any() else None,
-            "iterations_median": float(np.median(its[conv[:, 0], 0])) if conv[:, 0].any()
-            else None,
+            "iterations_median": float(np.median(its[conv[:, 0], 0])) if conv[:, 0].any() else None,
         },
         "far_starts": {
             "converged_fraction": float(conv[:, 1:].mean()),
@@ -107,17 +110,31 @@ def main(argv=None):
         for method, max_iter in runs:
             ns, lam0, conv, its, res, kinds = sweep(problem, bound, method, cfg, max_iter)
             s = summarise(conv, its, kinds)
-            s.update(problem=problem, bound=bound, method=method, max_iter=max_iter,
-                     n_range=[float(ns[0]), float(ns[-1])])
+            s.update(
+                problem=problem,
+                bound=bound,
+                method=method,
+                max_iter=max_iter,
+                n_range=[float(ns[0]), float(ns[-1])],
+            )
             if max_iter != cfg.max_iter:
                 method = f"{method} (max_iter {max_iter})"
             doc["cases"].append(s)
-            panels.append((f"{problem} {'l' if problem == 'voids' else 'n'}_max={bound}",
-                           method, ns, conv, its))
-            print(f"{problem:9s} bound={bound:2d} {method:28s} default start: "
-                  f"{100 * s['default_start']['converged_fraction']:5.1f}% converged "
-                  f"(max {s['default_start']['iterations_max']} it); far starts: "
-                  f"{100 * s['far_starts']['converged_fraction']:5.1f}%; failures {s['failures']}")
+            panels.append(
+                (
+                    f"{problem} {'l' if problem == 'voids' else 'n'}_max={bound}",
+                    method,
+                    ns,
+                    conv,
+                    its,
+                )
+            )
+            print(
+                f"{problem:9s} bound={bound:2d} {method:28s} default start: "
+                f"{100 * s['default_start']['converged_fraction']:5.1f}% converged "
+                f"(max {s['default_start']['iterations_max']} it); far starts: "
+                f"{100 * s['far_starts']['converged_fraction']:5.1f}%; failures {s['failures']}"
+            )
     io.atomic_write_json(out / "stability.json", doc)
     fig = plotting.plot_stability_map(panels, max_iter=max(cfg.max_iter, cfg.gradient_max_iter))
     out.mkdir(parents=True, exist_ok=True)

@@ -76,12 +76,15 @@ def atomic_write_json(path: str | os.PathLike, obj: Any, indent: int | None = 2)
     return atomic_write_text(path, json.dumps(obj, indent=indent) + "\n")
 
 
-def atomic_savez(path: str | os.PathLike, arrays: Mapping[str, Any], compress: bool = False) -> Path:
-    """Save a mapping of arrays as ``.npz`` atomically. Returns the path (``.npz`` kept as given)."""
+def atomic_savez(
+    path: str | os.PathLike, arrays: Mapping[str, Any], compress: bool = False
+) -> Path:
+    """Save a mapping of arrays as ``.npz`` atomically. Returns the path (kept as given)."""
     path, tmp = _atomic_target(path, ".npz")
     try:
         with open(tmp, "wb") as f:
-            (np.savez_compressed if compress else np.savez)(f, **{k: np.asarray(v) for k, v in arrays.items()})
+            save = np.savez_compressed if compress else np.savez
+            save(f, **{k: np.asarray(v) for k, v in arrays.items()})
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)

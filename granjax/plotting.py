@@ -37,18 +37,29 @@ def plot_stability_map(panels: Sequence[tuple], max_iter: int):
     plt = _plt()
     problems = list(dict.fromkeys(p[0] for p in panels))
     methods = list(dict.fromkeys(p[1] for p in panels))
-    fig, axes = plt.subplots(len(problems), len(methods), figsize=(4 * len(methods),
-                             2.2 * len(problems)), squeeze=False, constrained_layout=True)
+    fig, axes = plt.subplots(
+        len(problems),
+        len(methods),
+        figsize=(4 * len(methods), 2.2 * len(problems)),
+        squeeze=False,
+        constrained_layout=True,
+    )
     cmap = plt.get_cmap("viridis").copy()
     cmap.set_bad("0.75")
     im = None
     for label, method, ns, conv, its in panels:
         ax = axes[problems.index(label), methods.index(method)]
         data = np.where(conv, its, np.nan).T.astype(float)
-        im = ax.imshow(np.log10(np.maximum(data, 1)), aspect="auto", origin="lower", cmap=cmap,
-                       vmin=0, vmax=np.log10(max_iter),
-                       extent=(ns[0], ns[-1], -0.5, data.shape[0] - 0.5),
-                       interpolation="nearest")
+        im = ax.imshow(
+            np.log10(np.maximum(data, 1)),
+            aspect="auto",
+            origin="lower",
+            cmap=cmap,
+            vmin=0,
+            vmax=np.log10(max_iter),
+            extent=(ns[0], ns[-1], -0.5, data.shape[0] - 0.5),
+            interpolation="nearest",
+        )
         ax.set_title(f"{label}: {method}", fontsize=9)
         ax.set_xlabel("mean coordination n̄")
         ax.set_ylabel("start (0 = default)")

@@ -103,15 +103,14 @@ def test_packing_prior_bad_input(kwargs, match):
 )
 def test_transfer_operator_against_exact(diameters, fractions):
     exact = entropy.packing_prior(diameters, fractions, 0.5, n_cap=10, method="exact")
-    approx = entropy.packing_prior(diameters, fractions, 0.5, n_cap=10, method="transfer",
-                                   bins=4096)
+    approx = entropy.packing_prior(
+        diameters, fractions, 0.5, n_cap=10, method="transfer", bins=4096
+    )
     # Linear mass splitting keeps mass and mean of Σθ exactly; the ReLU kink at 2π sees a
     # smear of one grid step h = 2π/4096, an error O(h²)·density ≲ 1e-5 in P_n.
-    np.testing.assert_allclose(np.asarray(approx.marginal), np.asarray(exact.marginal),
-                               atol=2e-5)
+    np.testing.assert_allclose(np.asarray(approx.marginal), np.asarray(exact.marginal), atol=2e-5)
     # halving h shrinks the error: the method converges
-    coarse = entropy.packing_prior(diameters, fractions, 0.5, n_cap=10, method="transfer",
-                                   bins=512)
+    coarse = entropy.packing_prior(diameters, fractions, 0.5, n_cap=10, method="transfer", bins=512)
     err_fine = np.abs(np.asarray(approx.marginal - exact.marginal)).max()
     err_coarse = np.abs(np.asarray(coarse.marginal - exact.marginal)).max()
     assert err_fine < err_coarse

@@ -235,14 +235,13 @@ def test_gradient_is_not_unrolled():
         ),
         (lambda: entropy.minxent_particles(3.0, np.ones(6), reading="x"), "reading must be"),
         (
-            lambda: entropy.solve_exponential_family(
-                np.ones(5), [3.5, 2.6], k_min=2, k_max=6
-            ),
+            lambda: entropy.solve_exponential_family(np.ones(5), [3.5, 2.6], k_min=2, k_max=6),
             r"target <dM> = 2.6 is outside",
         ),
         (
-            lambda: entropy.solve_exponential_family(np.ones(5), [3.5, 1.5], k_min=2, k_max=6,
-                                                     method="bisection"),
+            lambda: entropy.solve_exponential_family(
+                np.ones(5), [3.5, 1.5], k_min=2, k_max=6, method="bisection"
+            ),
             "method must be one of",
         ),
     ],
@@ -296,8 +295,9 @@ def test_damped_newton_from_far_starts():
     for start in ([10.0, 10.0], [-10.0, 5.0], [0.0, -30.0]):
         s = entropy.maxent_voids(3.23, initial=jnp.array(start))
         assert bool(s.converged)
-        assert float(s.entropy) == pytest.approx(float(entropy.maxent_voids(3.23).entropy),
-                                                  rel=1e-12)
+        assert float(s.entropy) == pytest.approx(
+            float(entropy.maxent_voids(3.23).entropy), rel=1e-12
+        )
 
 
 def test_float32_meets_its_stated_tolerance():
@@ -308,8 +308,9 @@ def test_float32_meets_its_stated_tolerance():
         assert float(s.residual) <= entropy.default_tol(jnp.float32)
     ref = entropy.maxent_voids(3.23)
     # float32 carries ~7 digits; the distributions agree to the stated 1e-5 tolerance.
-    np.testing.assert_allclose(np.asarray(s.marginal), np.asarray(ref.marginal), rtol=1e-4,
-                               atol=1e-6)
+    np.testing.assert_allclose(
+        np.asarray(s.marginal), np.asarray(ref.marginal), rtol=1e-4, atol=1e-6
+    )
 
 
 def test_uniform_prior_divergence_is_log_cells_minus_entropy():

@@ -42,8 +42,9 @@ def test_cli_help_lists_subcommands(capsys):
 
 def test_import_granjax_does_not_start_jax():
     code = "import sys, granjax, granjax.cli; print('jax' in sys.modules)"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True, cwd=ROOT)
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT
+    )
     assert out.stdout.strip() == "False"
 
 
@@ -53,8 +54,12 @@ def test_models_json_keys(capsys):
     assert set(doc) == {"model1_voids", "model1_particles", "model2", "model3"}
     assert set(doc["model3"]) == {"cell", "spread"}
     keys = {"values", "probabilities", "mean", "entropy", "multipliers", "converged"}
-    for entry in (doc["model1_voids"], doc["model1_particles"], doc["model2"],
-                  *doc["model3"].values()):
+    for entry in (
+        doc["model1_voids"],
+        doc["model1_particles"],
+        doc["model2"],
+        *doc["model3"].values(),
+    ):
         assert set(entry) == keys
         assert entry["converged"] is True
         assert len(entry["values"]) == len(entry["probabilities"])

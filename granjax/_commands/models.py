@@ -15,18 +15,35 @@ DESCRIPTION = (
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--mean-coordination", type=float, default=3.23,
-                   help="mean coordination n̄ of load-bearing particles")
-    p.add_argument("--diameters", type=float, nargs="+", default=[1.0, 1.5],
-                   help="particle diameters (length units; only ratios matter)")
-    p.add_argument("--fractions", type=float, nargs="+", default=[0.6923, 0.3077],
-                   help="number fractions of the diameters (renormalised if they sum to "
-                        "within 1e-3 of 1)")
+    p.add_argument(
+        "--mean-coordination",
+        type=float,
+        default=3.23,
+        help="mean coordination n̄ of load-bearing particles",
+    )
+    p.add_argument(
+        "--diameters",
+        type=float,
+        nargs="+",
+        default=[1.0, 1.5],
+        help="particle diameters (length units; only ratios matter)",
+    )
+    p.add_argument(
+        "--fractions",
+        type=float,
+        nargs="+",
+        default=[0.6923, 0.3077],
+        help="number fractions of the diameters (renormalised if they sum to within 1e-3 of 1)",
+    )
     p.add_argument("--friction", type=float, default=0.5, help="friction coefficient μ")
     p.add_argument("--l-max", type=int, default=14, help="largest void valence (Model I)")
     p.add_argument("--n-max", type=int, default=7, help="largest coordination (Model I)")
-    p.add_argument("--n-cap", type=int, default=12,
-                   help="static cap on n for Models II/III (must exceed Model II's n_max)")
+    p.add_argument(
+        "--n-cap",
+        type=int,
+        default=12,
+        help="static cap on n for Models II/III (must exceed Model II's n_max)",
+    )
     p.add_argument("--json", action="store_true", help="print JSON instead of tables")
 
 
@@ -93,8 +110,10 @@ def _table(name: str, e: dict, key: str) -> str:
         lines.append(f"  {v:>4}  {p:.6f}")
     mult = "—" if e["multipliers"] is None else ", ".join(f"{x:+.6g}" for x in e["multipliers"])
     ent = "—" if e["entropy"] is None else f"{e['entropy']:.6f}"
-    lines.append(f"  mean {e['mean']:.6f}   entropy {ent}   multipliers ({mult})   "
-                 f"converged {e['converged']}")
+    lines.append(
+        f"  mean {e['mean']:.6f}   entropy {ent}   multipliers ({mult})   "
+        f"converged {e['converged']}"
+    )
     return "\n".join(lines)
 
 
@@ -109,8 +128,10 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(doc, indent=2))
         return 0
-    print(f"Scene: n̄ = {args.mean_coordination}, diameters {args.diameters}, fractions "
-          f"{args.fractions}, μ = {args.friction}\n")
+    print(
+        f"Scene: n̄ = {args.mean_coordination}, diameters {args.diameters}, fractions "
+        f"{args.fractions}, μ = {args.friction}\n"
+    )
     print(_table("Model I, voids (MaxEnt; entropy of the (l, ΔM) joint)", doc["model1_voids"], "l"))
     print()
     print(_table("Model I, particles (MaxEnt, dual graph)", doc["model1_particles"], "n"))

@@ -70,8 +70,15 @@ def maxent_voids(
     lbar = mean_valence(nbar)
     targets = jnp.stack([lbar, lbar / 2])
     return solve_exponential_family(
-        jnp.ones(l_max - 2, nbar.dtype), targets, k_min=3, k_max=l_max, initial=initial,
-        method=method, max_iter=max_iter, tol=tol, throw=throw,
+        jnp.ones(l_max - 2, nbar.dtype),
+        targets,
+        k_min=3,
+        k_max=l_max,
+        initial=initial,
+        method=method,
+        max_iter=max_iter,
+        tol=tol,
+        throw=throw,
     )
 
 
@@ -107,11 +114,16 @@ def maxent_particles(
     if is_concrete(nbar):
         v = _check_scalar("mean_coordination", nbar)
         if not (2 < v < n_max):
-            raise ValueError(
-                f"mean_coordination must lie in (2, n_max={n_max}), got {v!r}"
-            )
+            raise ValueError(f"mean_coordination must lie in (2, n_max={n_max}), got {v!r}")
     targets = jnp.stack([nbar, nbar / 2])
     return solve_exponential_family(
-        jnp.ones(n_max - 1, nbar.dtype), targets, k_min=2, k_max=n_max, initial=initial,
-        method=method, max_iter=max_iter, tol=tol, throw=throw,
+        jnp.ones(n_max - 1, nbar.dtype),
+        targets,
+        k_min=2,
+        k_max=n_max,
+        initial=initial,
+        method=method,
+        max_iter=max_iter,
+        tol=tol,
+        throw=throw,
     )

@@ -79,6 +79,13 @@ def minxent_particles(
     ns = jnp.arange(2, n_cap + 1, dtype=dtype)
     weights = q if reading == "cell" else q / (ns - 1)
     return solve_exponential_family(
-        weights, jnp.stack([nbar, nbar / 2]), k_min=2, k_max=n_cap, initial=initial,
-        method=method, max_iter=max_iter, tol=tol, throw=throw,
+        weights,
+        jnp.stack([nbar, nbar / 2]),
+        k_min=2,
+        k_max=n_cap,
+        initial=initial,
+        method=method,
+        max_iter=max_iter,
+        tol=tol,
+        throw=throw,
     )

@@ -122,7 +122,8 @@ def _q_exact_n(theta0: Array, fractions: Array, n: int) -> Array:
     def body(carry, c):
         return carry + chunk_sum(c * _CHUNK + offsets), None
 
-    out, _ = jax.lax.scan(body, jnp.zeros((), theta0.dtype), jnp.arange(n_chunks, dtype=powers.dtype))
+    chunks = jnp.arange(n_chunks, dtype=powers.dtype)
+    out, _ = jax.lax.scan(body, jnp.zeros((), theta0.dtype), chunks)
     return out
 
 

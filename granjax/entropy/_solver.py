@@ -170,9 +170,7 @@ def _solve_2x2(h: Array, g: Array) -> Array:
     return jnp.stack([h[1, 1] * g[0] - h[0, 1] * g[1], h[0, 0] * g[1] - h[1, 0] * g[0]]) / det
 
 
-def _newton_solve(
-    lam0, log_w, targets, ks, dms, cells, *, method: str, max_iter: int, tol: float
-):
+def _newton_solve(lam0, log_w, targets, ks, dms, cells, *, method: str, max_iter: int, tol: float):
     """The iteration itself (no derivative rules here; see :func:`_solve_core`).
 
     One loop, one evaluation of f, ∇f and ∇²f per trip (XLA shares the exponential pass
@@ -245,8 +243,17 @@ def _newton_solve(
 
     f0, g0, h0 = evaluate(lam0)
     zero = jnp.asarray(0)
-    state = (lam0, f0, g0, h0, direction(g0, h0), jnp.asarray(1.0, dtype), zero, zero,
-             jnp.asarray(False))
+    state = (
+        lam0,
+        f0,
+        g0,
+        h0,
+        direction(g0, h0),
+        jnp.asarray(1.0, dtype),
+        zero,
+        zero,
+        jnp.asarray(False),
+    )
     lam, _, g, _, _, _, it, trips, _ = lax.while_loop(cond, body, state)
     # custom_root's JVP rule wants float aux outputs: the counts travel as floats.
     return lam, (it.astype(dtype), trips.astype(dtype))
@@ -393,7 +400,13 @@ def solve_exponential_family(
     if concrete:
         _check_concrete(np.asarray(prior), np.asarray(targets), k_min, k_max)
     sol = _solve_core(
-        prior, targets, initial, k_min=k_min, k_max=k_max, method=method, max_iter=max_iter,
+        prior,
+        targets,
+        initial,
+        k_min=k_min,
+        k_max=k_max,
+        method=method,
+        max_iter=max_iter,
         tol=tol,
     )
     if throw:
