@@ -1,1 +1,37 @@
-"""Contact-network topology on host arrays (numpy). Under construction."""
+"""Contact-network topology on host arrays (numpy): the paper's Section 2 machinery.
+
+Snapshot -> load-bearing graph -> faces on the torus -> valence / coordination statistics,
+and the (l, ΔM) journal of the spiral construction with its decoder, on the particle graph
+and on its dual, the void graph.
+"""
+
+from granjax.topology._faces import Faces as Faces
+from granjax.topology._faces import dual_faces as dual_faces
+from granjax.topology._faces import faces as faces
+from granjax.topology._graph import ContactGraph as ContactGraph
+from granjax.topology._graph import load_bearing_graph as load_bearing_graph
+from granjax.topology._snapshot import REQUIRED_KEYS as REQUIRED_KEYS
+from granjax.topology._snapshot import Snapshot as Snapshot
+from granjax.topology._snapshot import read_snapshot as read_snapshot
+from granjax.topology._journal import BEHIND as BEHIND
+from granjax.topology._journal import FACE_ORDER as FACE_ORDER
+from granjax.topology._journal import NOT_REAL as NOT_REAL
+from granjax.topology._journal import PERIMETER_ORDER as PERIMETER_ORDER
+from granjax.topology._journal import REAL as REAL
+from granjax.topology._journal import Journal as Journal
+from granjax.topology._journal import JournalError as JournalError
+from granjax.topology._journal import Patch as Patch
+from granjax.topology._journal import decode_journal as decode_journal
+from granjax.topology._journal import default_seed as default_seed
+from granjax.topology._journal import encode_patch as encode_patch
+from granjax.topology._journal import journal as journal
+from granjax.topology._journal import patch_faces as patch_faces
+from granjax.topology._journal import random_seeds as random_seeds
+from granjax.topology._statistics import GraphStatistics as GraphStatistics
+from granjax.topology._statistics import JournalStatistics as JournalStatistics
+from granjax.topology._statistics import SeedStudy as SeedStudy
+from granjax.topology._statistics import dual_journal as dual_journal
+from granjax.topology._statistics import graph_statistics as graph_statistics
+from granjax.topology._statistics import journal_statistics as journal_statistics
+from granjax.topology._statistics import pool_statistics as pool_statistics
+from granjax.topology._statistics import seed_study as seed_study

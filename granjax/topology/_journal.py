@@ -1,0 +1,526 @@
+"""The (l, ΔM) journal of the paper's spiral construction (Section 2, Fig. 2) and its decoder.
+
+Terminology (paper Section 2): the *patch* is the set of faces added so far; its *perimeter*
+runs counter-clockwise (patch on the left); the *terminus* is the perimeter node from which
+the next face is tried. The patch lives on the periodic graph lifted to the plane: a lifted
+node is (particle, cell offset), generated as needed, so a journal can run for as many faces
+as asked (one cell's worth, L faces, by default).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from granjax.topology._faces import Faces
+
+REAL = 0
+"""``Journal.reason`` of a real face."""
+BEHIND = 1
+"""Pseudo-face: condition 1 failed (an edge of the candidate lies behind the terminus)."""
+FACE_ORDER = 2
+"""Pseudo-face: condition 2 failed (the candidate's nodes, clockwise from the terminus, are not
+existing nodes followed by new nodes; Fig. 2b)."""
+PERIMETER_ORDER = 3
+"""Pseudo-face: condition 3 failed (the perimeter nodes, counter-clockwise from the terminus,
+are not nodes of the candidate followed by other nodes; Fig. 2c)."""
+NOT_REAL = 4
+"""Pseudo-face: the candidate is not a face that can be added (it wraps the torus, is the
+outer face of a finite patch, or is already in the patch)."""
+
+_CELL = 1 << 20  # cell offsets (ox, oy) are coded as ox * _CELL + oy; |oy| stays far below this
+
+
+class JournalError(RuntimeError):
+    """The spiral construction made no progress in a full lap of pseudo-faces."""
+
+
+@dataclass(frozen=True)
+class Journal:
+    """One journal {s_i} = {(l_i, ΔM_i)} (paper Section 2, Fig. 2a).
+
+    Entry 0 is the seed face, (l, l). Every further entry is a real face (l, ΔM), added with ΔM
+    new edges and ΔM - 1 new nodes (ΔM = 1 .. l - 1), or a pseudo-face (2, 1) that moves the
+    terminus one perimeter edge forward; ``pseudo`` tells them apart (the paper: "a list must
+    be maintained"), ``reason`` says which condition made it a pseudo-face.
+
+    Attributes:
+      entries: (K, 2) int, (l, ΔM) per entry in order; pseudo-faces are (2, 1).
+      pseudo: (K,) bool.
+      reason: (K,) int8, ``REAL`` (0) or the first failed condition ``BEHIND`` (1),
+        ``FACE_ORDER`` (2), ``PERIMETER_ORDER`` (3), or ``NOT_REAL`` (4).
+      faces: (K,) int, the face of the map added by each real entry, -1 for pseudo-faces.
+      cells: (K, 2) int, the cell of the lifted copy of that face (0 for pseudo-faces).
+      seed_face: index of the seed face in the map.
+      seed_vertex: the seed vertex (a node of the map), the first terminus.
+      perimeter: perimeter length (edges) when the journal ended.
+    """
+
+    entries: np.ndarray
+    pseudo: np.ndarray
+    reason: np.ndarray
+    faces: np.ndarray
+    cells: np.ndarray
+    seed_face: int
+    seed_vertex: int
+    perimeter: int
+
+    @property
+    def num_real(self) -> int:
+        """Real faces, seed included (the journal length L of the paper)."""
+        return int((~self.pseudo).sum())
+
+    @property
+    def num_edges(self) -> int:
+        """M of the patch: Σ ΔM over real faces, seed included (paper Eq. MDeltaN)."""
+        return int(self.entries[~self.pseudo, 1].sum())
+
+    @property
+    def num_nodes(self) -> int:
+        """N of the patch: 1 + Σ (ΔM - 1) over real faces, seed included (Eq. MDeltaN)."""
+        return int(1 + (self.entries[~self.pseudo, 1] - 1).sum())
+
+
+def default_seed(faces: Faces) -> tuple[int, int]:
+    """The default seed: (face, vertex).
+
+    The real face whose centroid is nearest the cell centre (minimum-image distance), and its
+    vertex first counter-clockwise from the +x direction seen from that centroid (the vertex
+    with the smallest polar angle in [0, 2π)).
+
+    Raises:
+      ValueError: if the map has no real face.
+    """
+    real = np.flatnonzero(faces.real)
+    if real.size == 0:
+        raise ValueError("default_seed: the map has no real (non-wrapping) face")
+    box = faces.box
+    d = faces.centroid[real] - box @ np.array([0.5, 0.5])
+    frac = d @ np.linalg.inv(box).T
+    frac -= np.round(frac)
+    f = int(real[np.argmin(np.linalg.norm(frac @ box.T, axis=1))])
+    return f, _first_ccw_vertex(faces, f)
+
+
+def _first_ccw_vertex(faces: Faces, f: int) -> int:
+    walk = faces.face_walk(f)
+    vertex = faces.node_positions[faces.origin[walk]] + faces.offset[walk] @ faces.box.T
+    rel = vertex - faces.centroid[f]
+    angle = np.mod(np.arctan2(rel[:, 1], rel[:, 0]), 2 * np.pi)
+    return int(faces.origin[walk[int(np.argmin(angle))]])
+
+
+def random_seeds(faces: Faces, count: int, rng_seed: int = 0) -> list[tuple[int, int]]:
+    """``count`` further seeds (face, vertex) from a fixed random generator.
+
+    Faces are drawn uniformly among the real faces (without replacement while there are enough
+    of them), and a vertex uniformly among each face's vertices, from
+    ``numpy.random.default_rng(rng_seed)``, so the same call gives the same seeds.
+    """
+    if count < 0:
+        raise ValueError(f"count: {count}, expected >= 0")
+    rng = np.random.default_rng(rng_seed)
+    real = np.flatnonzero(faces.real)
+    if real.size == 0:
+        raise ValueError("random_seeds: the map has no real (non-wrapping) face")
+    chosen = rng.choice(real, size=count, replace=count > real.size)
+    seeds = []
+    for f in chosen.tolist():
+        walk = faces.face_walk(f)
+        seeds.append((f, int(faces.origin[walk[rng.integers(walk.size)]])))
+    return seeds
+
+
+def journal(
+    faces: Faces, seed: tuple[int, int] | None = None, num_faces: int | None = None
+) -> Journal:
+    """The spiral construction of paper Section 2 on the periodic map lifted to the plane.
+
+    From the seed face (entry (l, l)) and the seed vertex (the first terminus t), repeatedly:
+    the candidate is the face outside the perimeter edge in front of t (t -> t+1), which also
+    holds the edge just clockwise of t+1 -> t around t. It is added, as (l, ΔM), when the
+    paper's three conditions hold, checked as stated:
+
+    1. no edge of the candidate that is already in the patch lies behind t: its existing edges
+       are exactly the run of perimeter edges in front of t, t -> t+1 -> ... -> t+k;
+    2. its nodes, from t clockwise around it (t, t+1, ...), are existing (perimeter) nodes
+       followed by new nodes;
+    3. the perimeter nodes, from t counter-clockwise, are nodes of the candidate followed by
+       nodes not in it.
+
+    Then ΔM = l - k new edges and ΔM - 1 new nodes replace the run t..t+k on the perimeter.
+    Otherwise the entry is a pseudo-face (2, 1) and t moves one perimeter edge forward. A full
+    lap of pseudo-faces (as many in a row as the perimeter has edges) raises
+    :class:`JournalError`: it cannot happen on a map whose faces are disks, so it signals a
+    defect, and it is never a hang.
+
+    On a graph with parallel edges (the void graph has them: two voids separated by a chain
+    of two-contact particles share several dual edges) the node lists of conditions 2 and 3
+    cannot see a two-sided face stranded between two parallel edges; condition 2 is therefore
+    read with its edges: the existing nodes of the candidate, clockwise from t, must be the
+    k + 1 nodes t .. t+k of the shared run. On a simple graph (the particle graph lifted to the
+    plane) this adds nothing to the paper's conditions, since the only edge joining two
+    consecutive perimeter nodes is the perimeter edge.
+
+    Where the terminus goes after a face is added (our reading, DESIGN.md): the node just
+    before the run's end t+k on the new perimeter (the last new node), or t itself when
+    ΔM = 1. The paper says only that face i starts from "the terminal vertex of the previous
+    face" and spirals counter-clockwise. Taking that vertex to be t+k, the end of the shared
+    run, would make the next face in the spiral (the one across the new edge that ends at
+    t+k) hold an edge behind its terminus, so it would fail condition 1 every time and the
+    spiral would need a pseudo-face after nearly every face; the last new node is the reading
+    under which the construction spirals as in Fig. 2a (several faces from one node when
+    ΔM = 1, some nodes the start of none).
+
+    Args:
+      faces: the map (:func:`~granjax.topology.faces`, :func:`~granjax.topology.dual_faces`,
+        or a decoded patch's :func:`patch_faces`).
+      seed: (face, vertex) with the vertex on the face; default :func:`default_seed`.
+      num_faces: real faces to add, seed included (default: the map's real face count L, one
+        cell's worth; on the lifted periodic map it may be larger).
+
+    Returns:
+      The :class:`Journal`.
+
+    Raises:
+      ValueError: if the seed is not a real face or the vertex is not on it.
+      JournalError: on a full lap of pseudo-faces.
+    """
+    if seed is None:
+        seed = default_seed(faces)
+    seed_face, seed_vertex = int(seed[0]), int(seed[1])
+    if not (0 <= seed_face < faces.num_faces) or not faces.real[seed_face]:
+        raise ValueError(f"seed: face {seed_face} is not a real face of the map")
+    if num_faces is None:
+        num_faces = int(faces.real.sum())
+    if num_faces < 1:
+        raise ValueError(f"num_faces: {num_faces}, expected >= 1")
+
+    nh = faces.origin.shape[0]
+    nn = max(faces.num_nodes, 1)
+    nf = faces.num_faces
+    org = faces.origin.tolist()
+    tw = faces.twin.tolist()
+    fc = faces.face.tolist()
+    real = faces.real.tolist()
+    dcode = (faces.shift[:, 0] * _CELL + faces.shift[:, 1]).tolist()
+    ocode = (faces.offset[:, 0] * _CELL + faces.offset[:, 1]).tolist()
+    walks = [w.tolist() for w in np.split(faces.face_halfedges, faces.face_ptr[1:-1])]
+    place = [0] * nh  # position of each half-edge in its face walk
+    for w in walks:
+        for k, h in enumerate(w):
+            place[h] = k
+
+    def twin_key(key: int) -> int:
+        c, h = divmod(key, nh)
+        return (c + dcode[h]) * nh + tw[h]
+
+    def node_key(key: int) -> int:
+        c, h = divmod(key, nh)
+        return c * nn + org[h]
+
+    # the seed: face copy in cell 0; its walk is the first perimeter
+    walk0 = walks[seed_face]
+    keys = [ocode[h] * nh + h for h in walk0]
+    try:
+        start = [org[h] for h in walk0].index(seed_vertex)
+    except ValueError:
+        raise ValueError(f"seed: vertex {seed_vertex} is not on face {seed_face}") from None
+    succ = {keys[k]: keys[(k + 1) % len(keys)] for k in range(len(keys))}
+    pred = {b: a for a, b in succ.items()}
+    count: dict[int, int] = {}
+    for key in keys:
+        nk = node_key(key)
+        count[nk] = count.get(nk, 0) + 1
+    in_patch = {seed_face}  # face keys: cell code * nf + face
+    front = keys[start]
+    perimeter = len(keys)
+
+    entries = [(len(walk0), len(walk0))]
+    reasons = [REAL]
+    added = [seed_face]
+    cells = [0]
+    n_real = 1
+    lap = 0
+    while n_real < num_faces:
+        tk = twin_key(front)
+        c, h = divmod(tk, nh)
+        f = fc[h]
+        cf = c - ocode[h]
+        fkey = cf * nf + f
+        reason = REAL
+        if not real[f] or fkey in in_patch:
+            reason = NOT_REAL
+        else:
+            w = walks[f]
+            i = place[h]
+            e = [(cf + ocode[x]) * nh + x for x in w[i:] + w[:i]]  # e[0] = t+1 -> t
+            ntw = [twin_key(x) for x in e]
+            existing = [x in succ for x in ntw]
+            # condition 1: the existing edges are the run in front of t
+            run = 0
+            q = front
+            eset = set(ntw)
+            while q in eset and run < perimeter:
+                run += 1
+                q = succ[q]
+            if sum(existing) != run:
+                reason = BEHIND
+            else:
+                nodes = [node_key(x) for x in e]
+                # condition 2: clockwise from t: t, t+1 (tail of e[0]), tails of e[l-1] .. e[2]
+                order = [nodes[1], nodes[0]] + nodes[:1:-1]
+                seen_new = False
+                old_nodes = 0
+                for nk in order:
+                    if nk in count:
+                        if seen_new:
+                            reason = FACE_ORDER
+                            break
+                        old_nodes += 1
+                    else:
+                        seen_new = True
+                if old_nodes != run + 1:  # parallel edges: see the docstring
+                    reason = FACE_ORDER
+                if reason == REAL:
+                    # condition 3: counter-clockwise from t, nodes of F then nodes not in F
+                    mine = {nk for nk in nodes if nk in count}
+                    prefix = 0
+                    q = front
+                    while prefix < perimeter and node_key(q) in mine:
+                        prefix += 1
+                        q = succ[q]
+                    if prefix != sum(count[nk] for nk in mine):
+                        reason = PERIMETER_ORDER
+        if reason != REAL:
+            entries.append((2, 1))
+            reasons.append(reason)
+            added.append(-1)
+            cells.append(0)
+            front = succ[front]
+            lap += 1
+            if lap >= perimeter:
+                raise JournalError(
+                    f"journal: a full lap of {lap} pseudo-faces without progress (perimeter of "
+                    f"{perimeter} edges, after {n_real} real faces)"
+                )
+            continue
+        lap = 0
+        valence = len(e)
+        new = valence - run
+        if new < 1 or run >= perimeter:
+            raise JournalError(
+                f"journal: face {f} would close a hole of the patch (no new edge) after "
+                f"{n_real} real faces"
+            )
+        old = []
+        q = front
+        for _ in range(run):
+            old.append(q)
+            q = succ[q]
+        before, after = pred[front], q
+        for key in old:
+            del succ[key], pred[key]
+            nk = node_key(key)
+            if count[nk] == 1:
+                del count[nk]
+            else:
+                count[nk] -= 1
+        path = e[1 : new + 1]
+        chain = [before, *path, after]
+        for a, b in zip(chain[:-1], chain[1:], strict=True):
+            succ[a] = b
+            pred[b] = a
+        for key in path:
+            nk = node_key(key)
+            count[nk] = count.get(nk, 0) + 1
+        in_patch.add(fkey)
+        perimeter += new - run
+        front = path[-1]
+        entries.append((valence, new))
+        reasons.append(REAL)
+        added.append(f)
+        cells.append(cf)
+        n_real += 1
+
+    cell = np.asarray(cells, dtype=np.int64)
+    ox = np.floor_divide(cell + _CELL // 2, _CELL)
+    reason_arr = np.asarray(reasons, dtype=np.int8)
+    return Journal(
+        entries=np.asarray(entries, dtype=np.int64).reshape(-1, 2),
+        pseudo=reason_arr != REAL,
+        reason=reason_arr,
+        faces=np.asarray(added, dtype=np.int64),
+        cells=np.stack([ox, cell - ox * _CELL], axis=1),
+        seed_face=seed_face,
+        seed_vertex=seed_vertex,
+        perimeter=perimeter,
+    )
+
+
+@dataclass(frozen=True)
+class Patch:
+    """A combinatorial patch (topological disk) rebuilt from a journal by :func:`decode_journal`.
+
+    Half-edges come in pairs (``2e``, ``2e + 1``) per edge. Face 0 is the seed, with the seed
+    vertex as node 0; faces are numbered in journal order.
+
+    Attributes:
+      num_nodes: nodes of the patch.
+      tail: (2E,) int, tail node of each half-edge.
+      face: (2E,) int, face on the left of each half-edge; -1 outside the patch.
+      face_ptr: (F + 1,) int and face_halfedges: (Σ l,) int, each face's half-edges in
+        counter-clockwise order, starting at the half-edge whose tail was the terminus.
+      perimeter: (P,) int, the perimeter half-edges in counter-clockwise order.
+    """
+
+    num_nodes: int
+    tail: np.ndarray
+    face: np.ndarray
+    face_ptr: np.ndarray
+    face_halfedges: np.ndarray
+    perimeter: np.ndarray
+
+    @property
+    def num_faces(self) -> int:
+        return int(self.face_ptr.shape[0] - 1)
+
+    @property
+    def num_edges(self) -> int:
+        return int(self.tail.shape[0] // 2)
+
+    @property
+    def valence(self) -> np.ndarray:
+        return np.diff(self.face_ptr)
+
+
+def decode_journal(entries: np.ndarray | Sequence, pseudo: np.ndarray | Sequence) -> Patch:
+    """Rebuilds the combinatorial patch from a journal (the paper's uniqueness claim).
+
+    Args:
+      entries: (K, 2) int, (l, ΔM) per entry; entry 0 the seed (l, l).
+      pseudo: (K,) bool, pseudo-face flags (entry 0 must be a real face).
+
+    Returns:
+      The :class:`Patch`; ``patch_faces(patch)`` and :func:`journal` with seed (0, 0) give the
+      same journal back.
+
+    Raises:
+      ValueError: on a malformed journal: a bad seed, ΔM outside 1 .. l - 1, a face sharing
+        more edges than the perimeter has, or a full lap of pseudo-faces without progress.
+    """
+    entries = np.asarray(entries, dtype=np.int64).reshape(-1, 2)
+    pseudo = np.asarray(pseudo, dtype=bool).reshape(-1)
+    if entries.shape[0] != pseudo.shape[0] or entries.shape[0] == 0:
+        raise ValueError("decode_journal: entries and pseudo must be non-empty and of one length")
+    l0, m0 = entries[0].tolist()
+    if pseudo[0] or l0 != m0 or l0 < 2:
+        raise ValueError(f"decode_journal: entry 0 must be a real seed (l, l), l >= 2, got {(l0, m0)}")
+    tail: list[int] = []
+    face: list[int] = []
+
+    def new_edge(u: int, v: int) -> int:
+        tail.extend((u, v))
+        face.extend((-1, -1))
+        return len(tail) - 2  # half-edge u -> v; its twin is the returned id + 1
+
+    walks = [[new_edge(k, (k + 1) % l0) for k in range(l0)]]
+    for h in walks[0]:
+        face[h] = 0
+    num_nodes = l0
+    perimeter = list(walks[0])
+    ti = 0
+    lap = 0
+    for step, ((valence, dm), ps) in enumerate(zip(entries[1:].tolist(), pseudo[1:].tolist(), strict=True), 1):
+        size = len(perimeter)
+        if ps:
+            ti = (ti + 1) % size
+            lap += 1
+            if lap >= size:
+                raise ValueError(
+                    f"decode_journal: a full lap of {lap} pseudo-faces without progress at entry "
+                    f"{step} (perimeter of {size} edges)"
+                )
+            continue
+        lap = 0
+        run = valence - dm
+        if not (1 <= dm <= valence - 1) or run >= size:
+            raise ValueError(
+                f"decode_journal: entry {step} = {(valence, dm)} needs 1 <= ΔM <= l - 1 and "
+                f"l - ΔM < {size} (the perimeter)"
+            )
+        idx = [(ti + k) % size for k in range(run)]
+        shared = [perimeter[k] for k in idx]
+        t = tail[shared[0]]
+        end = tail[shared[-1] ^ 1]  # head of the last shared half-edge
+        nodes = [t] + list(range(num_nodes, num_nodes + dm - 1)) + [end]
+        num_nodes += dm - 1
+        path = [new_edge(a, b) for a, b in zip(nodes[:-1], nodes[1:], strict=True)]
+        fid = len(walks)
+        walk = path + [h ^ 1 for h in reversed(shared)]
+        for h in walk:
+            face[h] = fid
+        walks.append(walk)
+        # replace the run by the new path on the perimeter
+        if ti + run <= size:
+            perimeter[ti : ti + run] = path
+            ti = ti + dm - 1
+        else:
+            wrap = ti + run - size
+            perimeter = perimeter[wrap:ti] + path
+            ti = len(perimeter) - 1
+    ptr = np.concatenate([[0], np.cumsum([len(w) for w in walks])])
+    return Patch(
+        num_nodes=num_nodes,
+        tail=np.asarray(tail, dtype=np.int64),
+        face=np.asarray(face, dtype=np.int64),
+        face_ptr=ptr.astype(np.int64),
+        face_halfedges=np.asarray([h for w in walks for h in w], dtype=np.int64),
+        perimeter=np.asarray(perimeter, dtype=np.int64),
+    )
+
+
+def patch_faces(patch: Patch) -> Faces:
+    """The patch as a planar map: its faces plus the outer face (last, not real).
+
+    Shifts and offsets are zero (one copy), node positions and centroids are zero (the map is
+    combinatorial); ``journal(patch_faces(p), seed=(0, 0))`` re-encodes it.
+    """
+    count = patch.tail.shape[0]
+    twin = np.arange(count) ^ 1
+    nxt = np.empty(count, dtype=np.int64)
+    walks = np.split(patch.face_halfedges, patch.face_ptr[1:-1])
+    outer = (patch.perimeter[::-1] ^ 1).astype(np.int64)
+    for w in [*walks, outer]:
+        nxt[w] = np.roll(w, -1)
+    face = patch.face.copy()
+    face[outer] = patch.num_faces
+    rotation = np.empty(count, dtype=np.int64)
+    rotation[nxt] = twin  # next = rotation^-1 o twin
+    halfedges = np.concatenate([patch.face_halfedges, outer])
+    ptr = np.concatenate([patch.face_ptr, [halfedges.shape[0]]])
+    zeros2 = np.zeros((count, 2), dtype=np.int64)
+    num_faces = patch.num_faces + 1
+    return Faces(
+        box=np.eye(2),
+        node_positions=np.zeros((patch.num_nodes, 2)),
+        origin=patch.tail.copy(),
+        twin=twin,
+        next=nxt,
+        rotation=rotation,
+        face=face,
+        shift=zeros2,
+        offset=zeros2.copy(),
+        face_ptr=ptr.astype(np.int64),
+        face_halfedges=halfedges,
+        shift_sum=np.zeros((num_faces, 2), dtype=np.int64),
+        centroid=np.zeros((num_faces, 2)),
+        real=np.arange(num_faces) < patch.num_faces,
+    )
+
+
+def encode_patch(patch: Patch) -> Journal:
+    """The journal of a decoded patch from its seed (face 0, node 0), for all its faces."""
+    return journal(patch_faces(patch), seed=(0, 0), num_faces=patch.num_faces)

@@ -1,0 +1,207 @@
+"""Reading and validating snapshots (the format of ``shared/DESIGN.md``, see :mod:`granjax.io`)."""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+REQUIRED_KEYS: tuple[str, ...] = (
+    "box",
+    "positions",
+    "radii",
+    "contacts",
+    "shifts",
+    "normal_force",
+)
+"""Keys a snapshot must hold; ``tangential_force`` (default zeros) and ``meta`` may be absent."""
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """One validated snapshot on the host.
+
+    Attributes:
+      box: (2, 2) float, cell matrix H (columns are the cell vectors), length units; det H > 0.
+      positions: (N, 2) float, Cartesian centres.
+      radii: (N,) float, > 0.
+      contacts: (M, 2) int, pairs i < j (pairs given as i > j are swapped on reading and their
+        shift negated; the normal and tangential force keep their values, see ``read_snapshot``).
+      shifts: (M, 2) int, image offsets: branch i->j = positions[j] + H @ shift - positions[i].
+      normal_force: (M,) float, >= 0, force units.
+      tangential_force: (M,) float, signed along t = (-n_y, n_x).
+      meta: the decoded JSON metadata (empty when absent).
+      source: where the snapshot came from (a path, or ``"<mapping>"``).
+    """
+
+    box: np.ndarray
+    positions: np.ndarray
+    radii: np.ndarray
+    contacts: np.ndarray
+    shifts: np.ndarray
+    normal_force: np.ndarray
+    tangential_force: np.ndarray
+    meta: dict = field(default_factory=dict)
+    source: str = "<mapping>"
+
+    @property
+    def num_particles(self) -> int:
+        return int(self.positions.shape[0])
+
+    @property
+    def num_contacts(self) -> int:
+        return int(self.contacts.shape[0])
+
+    @property
+    def branch(self) -> np.ndarray:
+        """(M, 2) float, branch vectors i->j, length units."""
+        i, j = self.contacts.T
+        return self.positions[j] + self.shifts @ self.box.T - self.positions[i]
+
+
+def _array(name: str, value: Any, ndim: int, kind: str, shape: tuple) -> np.ndarray:
+    """Converts one entry and checks its dimension, dtype kind and shape (freud-style)."""
+    a = np.asarray(value)
+    if kind == "i":
+        if a.size and a.dtype.kind not in "iu":
+            raise ValueError(f"{name}: dtype {a.dtype}, expected an integer array")
+        a = a.astype(np.int64)
+    else:
+        if a.dtype.kind not in "iuf":
+            raise ValueError(f"{name}: dtype {a.dtype}, expected a real array")
+        a = a.astype(np.float64)
+    if a.size == 0 and a.ndim != ndim:
+        a = a.reshape((0,) + tuple(shape[1:]))
+    if a.ndim != ndim or any(s is not None and s != t for s, t in zip(shape, a.shape, strict=False)):
+        dims = ["?" if s is None else str(s) for s in shape]
+        want = "(" + ", ".join(dims) + ("," if len(dims) == 1 else "") + ")"
+        raise ValueError(f"{name}: shape {a.shape}, expected {want}")
+    if kind == "f" and not np.all(np.isfinite(a)):
+        raise ValueError(f"{name}: non-finite value at index {np.argwhere(~np.isfinite(a))[0].tolist()}")
+    return a
+
+
+def read_snapshot(source: str | os.PathLike | Mapping[str, Any], *, name: str | None = None) -> Snapshot:
+    """Reads one snapshot from an ``.npz`` path or an in-memory mapping of the same keys.
+
+    Every defect raises a ``ValueError`` whose message starts with the source name and names the
+    key and the offending entry: ``missing key 'contacts'``, ``contacts: index 7 out of range
+    [0, 5) at contact 3``, ``contacts: i == j (particle 2 touches itself) at contact 1``,
+    ``shifts: shape (3, 3), expected (3, 2)``, ``normal_force: negative value -0.1 at contact 2``,
+    as well as wrong shapes or dtypes of the other keys, non-finite values, a cell with
+    det H <= 0, non-positive radii, zero-length branch vectors and duplicate contacts.
+
+    Args:
+      source: path to a ``.npz`` file, or a mapping with the keys of :data:`REQUIRED_KEYS` (plus
+        optionally ``tangential_force`` and ``meta``).
+      name: label used in error messages and stored as ``source`` (default: the path).
+
+    Returns:
+      The validated :class:`Snapshot` (float64 / int64 arrays). Contacts given as i > j are
+      swapped to i < j with the shift negated; n and t both flip with the swap and the force on
+      the other particle is the reaction, so the normal and tangential components are unchanged.
+
+    Raises:
+      ValueError: on any defect, before anything is returned.
+    """
+    if isinstance(source, Mapping):
+        label = name or "<mapping>"
+        data = dict(source)
+    else:
+        label = name or str(source)
+        path = Path(source)
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                data = {k: z[k] for k in z.files}
+        except (OSError, ValueError) as exc:
+            raise ValueError(f"{label}: cannot read as .npz ({exc})") from exc
+    try:
+        return _validate(data, label)
+    except ValueError as exc:
+        raise ValueError(f"{label}: {exc}") from None
+
+
+def _validate(data: dict[str, Any], label: str) -> Snapshot:
+    for key in REQUIRED_KEYS:
+        if key not in data:
+            raise ValueError(f"missing key {key!r}")
+    box = _array("box", data["box"], 2, "f", (2, 2))
+    if np.linalg.det(box) <= 0:
+        raise ValueError(f"box: det H = {np.linalg.det(box):.6g}, expected > 0 (right-handed cell)")
+    positions = _array("positions", data["positions"], 2, "f", (None, 2))
+    n = positions.shape[0]
+    radii = _array("radii", data["radii"], 1, "f", (n,))
+    if np.any(radii <= 0):
+        k = int(np.argmax(radii <= 0))
+        raise ValueError(f"radii: non-positive value {radii[k]:.6g} at particle {k}")
+    contacts = _array("contacts", data["contacts"], 2, "i", (None, 2))
+    m = contacts.shape[0]
+    shifts = _array("shifts", data["shifts"], 2, "i", (m, 2))
+    normal = _array("normal_force", data["normal_force"], 1, "f", (m,))
+    tangential = _array(
+        "tangential_force", data.get("tangential_force", np.zeros(m)), 1, "f", (m,)
+    )
+    bad = (contacts < 0) | (contacts >= n)
+    if np.any(bad):
+        k = int(np.argmax(bad.any(axis=1)))
+        idx = int(contacts[k][bad[k]][0])
+        raise ValueError(f"contacts: index {idx} out of range [0, {n}) at contact {k}")
+    same = contacts[:, 0] == contacts[:, 1]
+    if np.any(same):
+        k = int(np.argmax(same))
+        raise ValueError(
+            f"contacts: i == j (particle {contacts[k, 0]} touches itself) at contact {k}"
+        )
+    if np.any(normal < 0):
+        k = int(np.argmax(normal < 0))
+        raise ValueError(f"normal_force: negative value {normal[k]:.6g} at contact {k}")
+    swap = contacts[:, 0] > contacts[:, 1]
+    contacts = np.where(swap[:, None], contacts[:, ::-1], contacts)
+    shifts = np.where(swap[:, None], -shifts, shifts)
+    if m:
+        key = np.concatenate([contacts, shifts], axis=1)
+        uniq, first, counts = np.unique(key, axis=0, return_index=True, return_counts=True)
+        if np.any(counts > 1):
+            row = uniq[np.argmax(counts > 1)]
+            dup = np.flatnonzero(np.all(key == row, axis=1))
+            raise ValueError(
+                f"contacts: duplicate contact {row[:2].tolist()} with shift {row[2:].tolist()} "
+                f"at contacts {dup.tolist()}"
+            )
+    snap_meta: dict = {}
+    if "meta" in data:
+        raw = data["meta"]
+        raw = raw.item() if isinstance(raw, np.ndarray) else raw
+        if isinstance(raw, bytes):
+            raw = raw.decode()
+        if isinstance(raw, Mapping):
+            snap_meta = dict(raw)
+        else:
+            try:
+                snap_meta = json.loads(str(raw)) if str(raw) else {}
+            except json.JSONDecodeError as exc:
+                raise ValueError(f"meta: not valid JSON ({exc})") from None
+            if not isinstance(snap_meta, dict):
+                raise ValueError("meta: expected a JSON object")
+    snap = Snapshot(
+        box=box,
+        positions=positions,
+        radii=radii,
+        contacts=contacts,
+        shifts=shifts,
+        normal_force=normal,
+        tangential_force=tangential,
+        meta=snap_meta,
+        source=label,
+    )
+    if m:
+        length = np.linalg.norm(snap.branch, axis=1)
+        if np.any(length == 0):
+            k = int(np.argmax(length == 0))
+            raise ValueError(f"contacts: zero-length branch vector at contact {k}")
+    return snap
