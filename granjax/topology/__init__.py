@@ -16,6 +16,7 @@ from granjax.topology._snapshot import read_snapshot as read_snapshot
 from granjax.topology._journal import BEHIND as BEHIND
 from granjax.topology._journal import FACE_ORDER as FACE_ORDER
 from granjax.topology._journal import NOT_REAL as NOT_REAL
+from granjax.topology._journal import PARALLEL as PARALLEL
 from granjax.topology._journal import PERIMETER_ORDER as PERIMETER_ORDER
 from granjax.topology._journal import REAL as REAL
 from granjax.topology._journal import Journal as Journal

@@ -200,8 +200,8 @@ def faces(graph: ContactGraph) -> Faces:
       The :class:`Faces` of the graph; nodes are the graph's compact node indices.
 
     Raises:
-      ValueError: if the graph is cellular but N - M + L != 0 (the straight-line embedding is
-        not planar on the torus: branch vectors cross).
+      ValueError: if no face wraps but N - M + L != 0 (a graph that does not span the cell,
+        or a straight-line embedding that is not planar: branch vectors cross).
     """
     m = graph.num_edges
     n = graph.num_nodes
@@ -220,8 +220,8 @@ def faces(graph: ContactGraph) -> Faces:
     if result.cellular and n and n - m + result.num_faces != 0:
         raise ValueError(
             f"faces: N - M + L = {n} - {m} + {result.num_faces} = {n - m + result.num_faces} "
-            "for a graph with no wrapping face (expected 0 on the torus): the straight-line "
-            "embedding is not planar (crossing branch vectors?)"
+            "for a graph with no wrapping face (expected 0 on the torus): the graph does not "
+            "span the cell, or branch vectors cross"
         )
     return result
 

@@ -30,6 +30,11 @@ NOT_REAL = 4
 """Pseudo-face: the candidate is not a face that can be added (it wraps the torus, is the
 outer face of a finite patch, or is already in the patch)."""
 
+PARALLEL = 5
+"""Pseudo-face: conditions 1-3 hold on the nodes, but the candidate's existing nodes are more
+than the k + 1 nodes of its shared run (only on graphs with parallel edges, e.g. the void
+graph: a two-sided face would be stranded between two parallel edges)."""
+
 _CELL = 1 << 20  # cell offsets (ox, oy) are coded as ox * _CELL + oy; |oy| stays far below this
 
 
@@ -50,7 +55,7 @@ class Journal:
       entries: (K, 2) int, (l, ΔM) per entry in order; pseudo-faces are (2, 1).
       pseudo: (K,) bool.
       reason: (K,) int8, ``REAL`` (0) or the first failed condition ``BEHIND`` (1),
-        ``FACE_ORDER`` (2), ``PERIMETER_ORDER`` (3), or ``NOT_REAL`` (4).
+        ``FACE_ORDER`` (2), ``PERIMETER_ORDER`` (3), ``NOT_REAL`` (4) or ``PARALLEL`` (5).
       faces: (K,) int, the face of the map added by each real entry, -1 for pseudo-faces.
       cells: (K, 2) int, the cell of the lifted copy of that face (0 for pseudo-faces).
       seed_face: index of the seed face in the map.
@@ -158,11 +163,18 @@ def journal(
 
     On a graph with parallel edges (the void graph has them: two voids separated by a chain
     of two-contact particles share several dual edges) the node lists of conditions 2 and 3
-    cannot see a two-sided face stranded between two parallel edges; condition 2 is therefore
-    read with its edges: the existing nodes of the candidate, clockwise from t, must be the
-    k + 1 nodes t .. t+k of the shared run. On a simple graph (the particle graph lifted to the
-    plane) this adds nothing to the paper's conditions, since the only edge joining two
-    consecutive perimeter nodes is the perimeter edge.
+    cannot see a two-sided face stranded between two parallel edges; after conditions 1-3 we
+    also require the existing nodes of the candidate to be exactly the k + 1 nodes t .. t+k of
+    the shared run (``reason = PARALLEL`` otherwise). On a simple graph (the particle graph
+    lifted to the plane) this adds nothing to the paper's conditions, since the only edge
+    joining two consecutive perimeter nodes is the perimeter edge.
+
+    The construction assumes faces bounded by simple cycles (a 2-connected graph). A graph
+    with a cut vertex or a bridge (a pendant block) has faces whose walk visits a node twice;
+    the journal is still defined (a face that surrounds the whole patch shares the whole
+    perimeter), but ΔM then counts each side of a bridge and ΔM - 1 counts a cut vertex once
+    per visit, so :func:`decode_journal` rebuilds the patch cut open at those nodes. The
+    journal itself still round-trips.
 
     Where the terminus goes after a face is added (our reading, DESIGN.md): the node just
     before the run's end t+k on the new perimeter (the last new node), or t itself when
@@ -282,8 +294,6 @@ def journal(
                         old_nodes += 1
                     else:
                         seen_new = True
-                if old_nodes != run + 1:  # parallel edges: see the docstring
-                    reason = FACE_ORDER
                 if reason == REAL:
                     # condition 3: counter-clockwise from t, nodes of F then nodes not in F
                     mine = {nk for nk in nodes if nk in count}
@@ -294,6 +304,8 @@ def journal(
                         q = succ[q]
                     if prefix != sum(count[nk] for nk in mine):
                         reason = PERIMETER_ORDER
+                    elif old_nodes != run + 1:  # parallel edges: see the docstring
+                        reason = PARALLEL
         if reason != REAL:
             entries.append((2, 1))
             reasons.append(reason)
@@ -310,7 +322,7 @@ def journal(
         lap = 0
         valence = len(e)
         new = valence - run
-        if new < 1 or run >= perimeter:
+        if new < 1:
             raise JournalError(
                 f"journal: face {f} would close a hole of the patch (no new edge) after "
                 f"{n_real} real faces"
@@ -329,7 +341,8 @@ def journal(
             else:
                 count[nk] -= 1
         path = e[1 : new + 1]
-        chain = [before, *path, after]
+        # the run is the whole perimeter when the face surrounds the patch (a pendant block)
+        chain = [*path, path[0]] if run == perimeter else [before, *path, after]
         for a, b in zip(chain[:-1], chain[1:], strict=True):
             succ[a] = b
             pred[b] = a
@@ -446,10 +459,10 @@ def decode_journal(entries: np.ndarray | Sequence, pseudo: np.ndarray | Sequence
             continue
         lap = 0
         run = valence - dm
-        if not (1 <= dm <= valence - 1) or run >= size:
+        if not (1 <= dm <= valence - 1) or run > size:
             raise ValueError(
                 f"decode_journal: entry {step} = {(valence, dm)} needs 1 <= ΔM <= l - 1 and "
-                f"l - ΔM < {size} (the perimeter)"
+                f"l - ΔM <= {size} (the perimeter)"
             )
         idx = [(ti + k) % size for k in range(run)]
         shared = [perimeter[k] for k in idx]
@@ -464,7 +477,10 @@ def decode_journal(entries: np.ndarray | Sequence, pseudo: np.ndarray | Sequence
             face[h] = fid
         walks.append(walk)
         # replace the run by the new path on the perimeter
-        if ti + run <= size:
+        if run == size:
+            perimeter = path
+            ti = len(path) - 1
+        elif ti + run <= size:
             perimeter[ti : ti + run] = path
             ti = ti + dm - 1
         else:
