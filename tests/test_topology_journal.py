@@ -184,7 +184,8 @@ def test_round_trip_random_packings(seed, n, laps, which):
         else:  # cut vertices / bridges: the decoded patch is the lifted one cut open there
             assert lifted[0] <= j.num_nodes and lifted[1] <= j.num_edges
         assert j.num_real == laps * faces.num_faces
-        assert not np.any(j.reason == topology.PARALLEL)  # the particle graph is simple
+        if simple:  # the lifted particle graph has no parallel edges
+            assert not np.any(j.reason == topology.PARALLEL)
     dual = topology.dual_faces(faces)
     jd = topology.dual_journal(faces, num_faces=laps * graph.num_nodes)
     assert_same(round_trip(jd), jd)

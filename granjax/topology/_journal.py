@@ -32,8 +32,9 @@ outer face of a finite patch, or is already in the patch)."""
 
 PARALLEL = 5
 """Pseudo-face: conditions 1-3 hold on the nodes, but the candidate's existing nodes are more
-than the k + 1 nodes of its shared run (only on graphs with parallel edges, e.g. the void
-graph: a two-sided face would be stranded between two parallel edges)."""
+than the k + 1 nodes of its shared run: on graphs with parallel edges (the void graph) a
+two-sided face would be stranded between two parallel edges; also when the candidate's walk
+visits a node twice (a cut vertex)."""
 
 _CELL = 1 << 20  # cell offsets (ox, oy) are coded as ox * _CELL + oy; |oy| stays far below this
 
