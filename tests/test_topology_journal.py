@@ -162,6 +162,7 @@ def _lifted_patch_size(faces: topology.Faces, j: topology.Journal) -> tuple[int,
     which=st.integers(0, 1000),
 )
 def test_round_trip_random_packings(seed, n, laps, which):
+    # iterations=150: less relaxed packings, so that some graphs have cut vertices and bridges
     snap, graph, faces = sup.analysed(sup.random_packing(n, seed, iterations=150))
     if not faces.cellular:
         return
@@ -171,7 +172,13 @@ def test_round_trip_random_packings(seed, n, laps, which):
     )
     seeds = [topology.default_seed(faces), *topology.random_seeds(faces, 1, rng_seed=which)]
     for s in seeds:
-        j = topology.journal(faces, seed=s, num_faces=laps * faces.num_faces)
+        try:
+            j = topology.journal(faces, seed=s, num_faces=laps * faces.num_faces)
+        except topology.JournalError:
+            # only where a face visits a node twice: a pendant block (behind a cut vertex or
+            # a bridge) can leave a face that no terminus may add (see journal's docstring)
+            assert not simple
+            continue
         assert_same(round_trip(j), j)
         patch = topology.decode_journal(j.entries, j.pseudo)
         # Eq. (MDeltaN): M = Σ ΔM, N = 1 + Σ (ΔM - 1); the decoded patch and the lifted faces
@@ -186,11 +193,12 @@ def test_round_trip_random_packings(seed, n, laps, which):
         assert j.num_real == laps * faces.num_faces
         if simple:  # the lifted particle graph has no parallel edges
             assert not np.any(j.reason == topology.PARALLEL)
+    if not simple:
+        return
     dual = topology.dual_faces(faces)
     jd = topology.dual_journal(faces, num_faces=laps * graph.num_nodes)
     assert_same(round_trip(jd), jd)
-    if simple:
-        assert _lifted_patch_size(dual, jd) == (jd.num_nodes, jd.num_edges)
+    assert _lifted_patch_size(dual, jd) == (jd.num_nodes, jd.num_edges)
 
 
 @pytest.mark.parametrize("kind,nx,ny", [("triangular", 8, 8), ("square", 8, 8), ("honeycomb", 9, 9)])

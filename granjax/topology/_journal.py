@@ -159,8 +159,8 @@ def journal(
     Then ΔM = l - k new edges and ΔM - 1 new nodes replace the run t..t+k on the perimeter.
     Otherwise the entry is a pseudo-face (2, 1) and t moves one perimeter edge forward. A full
     lap of pseudo-faces (as many in a row as the perimeter has edges) raises
-    :class:`JournalError`: it cannot happen on a map whose faces are disks, so it signals a
-    defect, and it is never a hang.
+    :class:`JournalError`, never a hang: on a map whose faces are bounded by simple cycles some
+    face on the perimeter always meets the conditions, so it signals a defect of the graph.
 
     On a graph with parallel edges (the void graph has them: two voids separated by a chain
     of two-contact particles share several dual edges) the node lists of conditions 2 and 3
@@ -174,8 +174,10 @@ def journal(
     with a cut vertex or a bridge (a pendant block) has faces whose walk visits a node twice;
     the journal is still defined (a face that surrounds the whole patch shares the whole
     perimeter), but ΔM then counts each side of a bridge and ΔM - 1 counts a cut vertex once
-    per visit, so :func:`decode_journal` rebuilds the patch cut open at those nodes. The
-    journal itself still round-trips.
+    per visit, so :func:`decode_journal` rebuilds the patch cut open at those nodes (the
+    journal itself still round-trips), and a face wrapped around a pendant block may be
+    addable from no terminus, which ends in :class:`JournalError`. Load-bearing networks in
+    static equilibrium have no pendant blocks (a block held at one node cannot carry load).
 
     Where the terminus goes after a face is added (our reading, DESIGN.md): the node just
     before the run's end t+k on the new perimeter (the last new node), or t itself when
@@ -214,51 +216,57 @@ def journal(
     nh = faces.origin.shape[0]
     nn = max(faces.num_nodes, 1)
     nf = faces.num_faces
-    org = faces.origin.tolist()
-    tw = faces.twin.tolist()
     fc = faces.face.tolist()
     real = faces.real.tolist()
-    dcode = (faces.shift[:, 0] * _CELL + faces.shift[:, 1]).tolist()
-    ocode = (faces.offset[:, 0] * _CELL + faces.offset[:, 1]).tolist()
-    walks = [w.tolist() for w in np.split(faces.face_halfedges, faces.face_ptr[1:-1])]
-    place = [0] * nh  # position of each half-edge in its face walk
-    for w in walks:
-        for k, h in enumerate(w):
-            place[h] = k
+    ocode = faces.offset[:, 0] * _CELL + faces.offset[:, 1]
+    dcode = faces.shift[:, 0] * _CELL + faces.shift[:, 1]
+    hid = np.arange(nh)
+    # Lifted keys: half-edge h of the face copy in cell code cf is cf * nh + wb[h]; its twin
+    # is cf * nh + wa[h]; its tail node is cf * nn + wn[h]. Per face, in walk order.
+    ptr = faces.face_ptr.tolist()
+    order = faces.face_halfedges
+    wb = (ocode * nh + hid)[order].tolist()
+    wa = ((ocode + dcode) * nh + faces.twin)[order].tolist()
+    wn = (ocode * nn + faces.origin)[order].tolist()
+    place = np.empty(nh, dtype=np.int64)
+    place[order] = hid - np.repeat(faces.face_ptr[:-1], np.diff(faces.face_ptr))
+    place = place.tolist()
+    ocode = ocode.tolist()
+    tdelta = (dcode * nh + faces.twin - hid).tolist()  # twin key = key + tdelta[key % nh]
+    valence_of = np.diff(faces.face_ptr).tolist()
 
-    def twin_key(key: int) -> int:
-        c, h = divmod(key, nh)
-        return (c + dcode[h]) * nh + tw[h]
-
-    def node_key(key: int) -> int:
-        c, h = divmod(key, nh)
-        return c * nn + org[h]
+    def _face_key(key: int) -> int:
+        """Face copy on the other side of lifted half-edge ``key``."""
+        cc, hh = divmod(key + tdelta[key % nh], nh)
+        return (cc - ocode[hh]) * nf + fc[hh]
 
     # the seed: face copy in cell 0; its walk is the first perimeter
-    walk0 = walks[seed_face]
-    keys = [ocode[h] * nh + h for h in walk0]
-    try:
-        start = [org[h] for h in walk0].index(seed_vertex)
-    except ValueError:
-        raise ValueError(f"seed: vertex {seed_vertex} is not on face {seed_face}") from None
-    succ = {keys[k]: keys[(k + 1) % len(keys)] for k in range(len(keys))}
+    a0, b0 = ptr[seed_face], ptr[seed_face + 1]
+    keys = wb[a0:b0]
+    nodes0 = wn[a0:b0]
+    tails = faces.origin[order[a0:b0]].tolist()
+    if seed_vertex not in tails:
+        raise ValueError(f"seed: vertex {seed_vertex} is not on face {seed_face}")
+    start = tails.index(seed_vertex)
+    size0 = len(keys)
+    succ = {keys[k]: keys[(k + 1) % size0] for k in range(size0)}
     pred = {b: a for a, b in succ.items()}
+    pnode = dict(zip(keys, nodes0, strict=True))  # perimeter half-edge -> its tail node
     count: dict[int, int] = {}
-    for key in keys:
-        nk = node_key(key)
+    for nk in nodes0:
         count[nk] = count.get(nk, 0) + 1
     in_patch = {seed_face}  # face keys: cell code * nf + face
     front = keys[start]
-    perimeter = len(keys)
+    perimeter = size0
 
-    entries = [(len(walk0), len(walk0))]
+    entries = [(size0, size0)]
     reasons = [REAL]
     added = [seed_face]
     cells = [0]
     n_real = 1
     lap = 0
     while n_real < num_faces:
-        tk = twin_key(front)
+        tk = front + tdelta[front % nh]
         c, h = divmod(tk, nh)
         f = fc[h]
         cf = c - ocode[h]
@@ -266,12 +274,21 @@ def journal(
         reason = REAL
         if not real[f] or fkey in in_patch:
             reason = NOT_REAL
+        elif perimeter > valence_of[f] and _face_key(pred[front]) == fkey:
+            # fast path of condition 1: the candidate holds the edge just behind t, and it
+            # cannot hold the whole perimeter (the only way that edge is "in front")
+            reason = BEHIND
         else:
-            w = walks[f]
-            i = place[h]
-            e = [(cf + ocode[x]) * nh + x for x in w[i:] + w[:i]]  # e[0] = t+1 -> t
-            ntw = [twin_key(x) for x in e]
-            existing = [x in succ for x in ntw]
+            a, b = ptr[f], ptr[f + 1]
+            i = a + place[h]
+            bh = cf * nh
+            bn = cf * nn
+            e = [bh + x for x in wb[i:b]] + [bh + x for x in wb[a:i]]  # e[0] = t+1 -> t
+            ntw = [bh + x for x in wa[i:b]] + [bh + x for x in wa[a:i]]
+            existing = 0
+            for x in ntw:
+                if x in succ:
+                    existing += 1
             # condition 1: the existing edges are the run in front of t
             run = 0
             q = front
@@ -279,15 +296,14 @@ def journal(
             while q in eset and run < perimeter:
                 run += 1
                 q = succ[q]
-            if sum(existing) != run:
+            if existing != run:
                 reason = BEHIND
             else:
-                nodes = [node_key(x) for x in e]
+                nodes = [bn + x for x in wn[i:b]] + [bn + x for x in wn[a:i]]
                 # condition 2: clockwise from t: t, t+1 (tail of e[0]), tails of e[l-1] .. e[2]
-                order = [nodes[1], nodes[0]] + nodes[:1:-1]
                 seen_new = False
                 old_nodes = 0
-                for nk in order:
+                for nk in [nodes[1], nodes[0], *nodes[:1:-1]]:
                     if nk in count:
                         if seen_new:
                             reason = FACE_ORDER
@@ -300,7 +316,7 @@ def journal(
                     mine = {nk for nk in nodes if nk in count}
                     prefix = 0
                     q = front
-                    while prefix < perimeter and node_key(q) in mine:
+                    while prefix < perimeter and pnode[q] in mine:
                         prefix += 1
                         q = succ[q]
                     if prefix != sum(count[nk] for nk in mine):
@@ -328,27 +344,27 @@ def journal(
                 f"journal: face {f} would close a hole of the patch (no new edge) after "
                 f"{n_real} real faces"
             )
-        old = []
+        before = pred[front]
         q = front
         for _ in range(run):
-            old.append(q)
-            q = succ[q]
-        before, after = pred[front], q
-        for key in old:
-            del succ[key], pred[key]
-            nk = node_key(key)
+            nxt_q = succ.pop(q)
+            del pred[q]
+            nk = pnode.pop(q)
             if count[nk] == 1:
                 del count[nk]
             else:
                 count[nk] -= 1
+            q = nxt_q
+        after = q
         path = e[1 : new + 1]
         # the run is the whole perimeter when the face surrounds the patch (a pendant block)
         chain = [*path, path[0]] if run == perimeter else [before, *path, after]
-        for a, b in zip(chain[:-1], chain[1:], strict=True):
-            succ[a] = b
-            pred[b] = a
-        for key in path:
-            nk = node_key(key)
+        for x, y in zip(chain[:-1], chain[1:], strict=True):
+            succ[x] = y
+            pred[y] = x
+        for k in range(1, new + 1):
+            nk = nodes[k]
+            pnode[e[k]] = nk
             count[nk] = count.get(nk, 0) + 1
         in_patch.add(fkey)
         perimeter += new - run
