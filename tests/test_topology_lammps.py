@@ -1,0 +1,77 @@
+"""granjax.io.from_lammps on small LAMMPS dumps made once with the peer runner (tests/data)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from granjax import io, topology
+
+DATA = Path(__file__).parent / "data" / "lammps"
+
+
+def _load():
+    return io.from_lammps(DATA / "atoms.dump", DATA / "pairs.dump")
+
+
+def test_from_lammps_reads_every_timestep():
+    snaps = _load()
+    assert [s["meta"]["timestep"] for s in snaps] == [59000, 60000, 61000]
+    stress = np.loadtxt(DATA / "stress.txt")
+    for s, row in zip(snaps, stress, strict=True):
+        snap = topology.read_snapshot(s)  # passes every check of the format
+        assert snap.num_particles == 40
+        # box lengths as LAMMPS printed them (17 digits)
+        np.testing.assert_allclose(np.diag(snap.box), row[4:6], rtol=1e-15)
+        # contacts overlap (pair/local with cutoff radius) and forces are repulsive
+        gap = np.linalg.norm(snap.branch, axis=1) - snap.radii[snap.contacts].sum(axis=1)
+        assert np.all(gap < 0) and np.all(snap.normal_force >= 0)
+        graph = topology.load_bearing_graph(snap)
+        faces = topology.faces(graph)
+        assert faces.valence.sum() == 2 * graph.num_edges
+
+
+def test_from_lammps_at_rest_matches_lammps_forces_and_virial():
+    # step 59000: compacted and at rest (kinetic energy 8e-12 per disk), so the recomputed
+    # pair forces are the step's forces. Both files carry 17 significant digits; the sums
+    # below cancel to about 1e-10 of their terms, hence rtol 1e-8.
+    snap = topology.read_snapshot(_load()[0])
+    atoms = np.loadtxt(DATA / "atoms.dump", skiprows=9, max_rows=40)
+    n = snap.branch / np.linalg.norm(snap.branch, axis=1, keepdims=True)
+    t = np.stack([-n[:, 1], n[:, 0]], axis=1)
+    f = snap.normal_force[:, None] * n + snap.tangential_force[:, None] * t  # on j from i
+    total = np.zeros((40, 2))
+    np.add.at(total, snap.contacts[:, 1], f)
+    np.add.at(total, snap.contacts[:, 0], -f)
+    np.testing.assert_allclose(total, atoms[:, 4:6], atol=1e-8 * np.abs(f).max())
+    area = np.linalg.det(snap.box)
+    sigma = np.einsum("ca,cb->ab", snap.branch, f) / area  # sigma[a, b] = sum l_a f_b / A
+    pxx, pyy, pxy = np.loadtxt(DATA / "stress.txt")[0, 1:4]
+    np.testing.assert_allclose([sigma[0, 0], sigma[1, 1], sigma[0, 1]], [pxx, pyy, pxy], rtol=1e-8)
+    # the tangential sign matters at this tolerance: flipping it moves sigma_xy by more
+    flipped = snap.normal_force[:, None] * n - snap.tangential_force[:, None] * t
+    sxy = np.einsum("c,c->", snap.branch[:, 0], flipped[:, 1]) / area
+    assert abs(sxy - pxy) > 1e-8 * abs(pxy)
+
+
+def test_from_lammps_round_trip_through_npz(tmp_path):
+    snaps = _load()
+    path = io.write_snapshot(tmp_path / "s.npz", **snaps[-1])
+    snap = topology.read_snapshot(path)
+    assert snap.meta["timestep"] == 61000
+    np.testing.assert_array_equal(snap.contacts, snaps[-1]["contacts"])
+
+
+def test_from_lammps_errors(tmp_path):
+    bad = tmp_path / "atoms.dump"
+    bad.write_text((DATA / "atoms.dump").read_text().replace(" radius ", " rad "))
+    with pytest.raises(ValueError, match="radius"):
+        io.from_lammps(bad, DATA / "pairs.dump")
+    with pytest.raises(ValueError, match="TIMESTEP"):
+        io.from_lammps(DATA / "README.md", DATA / "pairs.dump")
+    lone = tmp_path / "pairs.dump"
+    lone.write_text((DATA / "pairs.dump").read_text().replace("59000", "1", 1).replace("60000", "2", 1).replace("61000", "3", 1))
+    with pytest.raises(ValueError, match="share no timestep"):
+        io.from_lammps(DATA / "atoms.dump", lone)
