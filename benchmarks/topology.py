@@ -90,8 +90,13 @@ def main(argv: list[str] | None = None) -> int:
     snaps = make_snapshots(args.graphs, args.seed)
     t_make = time.perf_counter() - t0
 
-    stages = {"read_snapshot": 0.0, "load_bearing_graph": 0.0, "faces": 0.0,
-              "graph_statistics": 0.0, "journal": 0.0}
+    stages = {
+        "read_snapshot": 0.0,
+        "load_bearing_graph": 0.0,
+        "faces": 0.0,
+        "graph_statistics": 0.0,
+        "journal": 0.0,
+    }
     stats, journals, pseudo = [], [], 0
     for d in snaps:
         t = time.perf_counter()
@@ -116,14 +121,20 @@ def main(argv: list[str] | None = None) -> int:
     stages["pooling"] = time.perf_counter() - t
     total = sum(stages.values())
 
-    print(f"graphs: {args.graphs} x {snaps[0]['positions'].shape[0]} disks "
-          f"(generated in {t_make:.1f} s, not timed)")
-    print(f"pooled: n̄ = {pooled.mean_coordination:.3f}, l̄ = {pooled.mean_valence:.3f}, "
-          f"rattlers {pooled.rattler_fraction:.1%}, {pooled.contacts / args.graphs:.0f} contacts "
-          f"and {pooled.voids / args.graphs:.0f} voids per graph, wrapping faces "
-          f"{pooled.wrapping_faces}")
-    print(f"journals: {len(journals)}, {js.total} real faces, {pseudo} pseudo-faces, "
-          f"H_l = {js.entropy:.3f}, <ΔM> = {js.mean_delta_m:.3f}")
+    print(
+        f"graphs: {args.graphs} x {snaps[0]['positions'].shape[0]} disks "
+        f"(generated in {t_make:.1f} s, not timed)"
+    )
+    print(
+        f"pooled: n̄ = {pooled.mean_coordination:.3f}, l̄ = {pooled.mean_valence:.3f}, "
+        f"rattlers {pooled.rattler_fraction:.1%}, {pooled.contacts / args.graphs:.0f} contacts "
+        f"and {pooled.voids / args.graphs:.0f} voids per graph, wrapping faces "
+        f"{pooled.wrapping_faces}"
+    )
+    print(
+        f"journals: {len(journals)}, {js.total} real faces, {pseudo} pseudo-faces, "
+        f"H_l = {js.entropy:.3f}, <ΔM> = {js.mean_delta_m:.3f}"
+    )
     print("| stage | total s | ms per graph |")
     print("|---|---|---|")
     for key, dt in stages.items():

@@ -155,7 +155,7 @@ def write_snapshot(
 # --- LAMMPS interop -------------------------------------------------------------------------
 
 
-def _lammps_blocks(path: str | os.PathLike, item: str) -> dict[int, tuple[np.ndarray, list, np.ndarray]]:
+def _lammps_blocks(path: str | os.PathLike, item: str) -> dict[int, tuple]:
     """Parses a LAMMPS text dump into {timestep: (box bounds rows, column names, data)}."""
     text = Path(path).read_text()
     out: dict[int, tuple[np.ndarray, list, np.ndarray]] = {}
@@ -163,7 +163,9 @@ def _lammps_blocks(path: str | os.PathLike, item: str) -> dict[int, tuple[np.nda
         lines = block.strip().splitlines()
         step = int(lines[0].split()[0])
         head = next((k for k, ln in enumerate(lines) if ln.startswith(f"ITEM: {item}")), None)
-        bounds_at = next((k for k, ln in enumerate(lines) if ln.startswith("ITEM: BOX BOUNDS")), None)
+        bounds_at = next(
+            (k for k, ln in enumerate(lines) if ln.startswith("ITEM: BOX BOUNDS")), None
+        )
         if head is None or bounds_at is None:
             raise ValueError(f"{path}: timestep {step} has no 'ITEM: {item}' or 'ITEM: BOX BOUNDS'")
         bounds = np.array([[float(v) for v in lines[bounds_at + k].split()] for k in (1, 2)])
@@ -282,7 +284,9 @@ def from_lammps(
         scale = max(float(np.abs(f).max()) if f.size else 0.0, 1e-300)
         if np.any(fn < -1e-9 * scale):
             k = int(np.argmin(fn))
-            raise ValueError(f"{pairs}: timestep {step}: attractive normal force {fn[k]:.3g} at row {k}")
+            raise ValueError(
+                f"{pairs}: timestep {step}: attractive normal force {fn[k]:.3g} at row {k}"
+            )
         snapshots.append(
             {
                 "box": box,

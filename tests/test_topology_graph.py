@@ -94,9 +94,15 @@ def test_rattlers_dangling_chain_isolated_disk_and_island():
     base = _square()
     a = _node_near(base, [2.1, 2.1])
     pa = base["positions"][a]
-    extra = [pa + [0.5, 0.3], pa + [0.5, 0.7], pa + [0.2, 0.6],  # dangling chain of three
-             pa + [0.5, -0.5],  # an isolated disk
-             pa + [-0.6, -0.6], pa + [-0.4, -0.6], pa + [-0.5, -0.45]]  # island triangle
+    extra = [
+        pa + [0.5, 0.3],
+        pa + [0.5, 0.7],
+        pa + [0.2, 0.6],  # dangling chain of three
+        pa + [0.5, -0.5],  # an isolated disk
+        pa + [-0.6, -0.6],
+        pa + [-0.4, -0.6],
+        pa + [-0.5, -0.45],
+    ]  # island triangle
     contacts = [(a, -1), (-1, -2), (-2, -3), (-5, -6), (-6, -7), (-5, -7)]
     snap, graph, faces = sup.analysed(_with_extra(base, extra, contacts))
     n0 = base["positions"].shape[0]
@@ -142,7 +148,9 @@ def test_wrapping_ring_is_reported_not_asserted():
     box = np.diag([float(n), 5.0])
     pos = np.stack([np.arange(n) + 0.5, np.full(n, 2.5)], 1)
     contacts, shifts = sup.pair_contacts(box, pos, 1.1)
-    snap, graph, faces = sup.analysed(sup.snapshot_dict(box, pos, np.full(n, 0.5), contacts, shifts))
+    snap, graph, faces = sup.analysed(
+        sup.snapshot_dict(box, pos, np.full(n, 0.5), contacts, shifts)
+    )
     assert graph.num_nodes == n and faces.num_faces == 2
     assert faces.wrapping_faces == 2 and not faces.cellular and faces.voids == 0
     np.testing.assert_array_equal(np.abs(faces.shift_sum), [[1, 0], [1, 0]])
@@ -190,7 +198,9 @@ def test_components_against_scipy():
 
 
 def test_pooled_means_are_ratios_of_sums():
-    parts = [topology.graph_statistics(*sup.analysed(sup.random_packing(40, s))[1:]) for s in range(3)]
+    parts = [
+        topology.graph_statistics(*sup.analysed(sup.random_packing(40, s))[1:]) for s in range(3)
+    ]
     pooled = topology.pool_statistics(parts)
     m = sum(p.contacts for p in parts)
     assert pooled.mean_coordination == 2 * m / sum(p.load_bearing for p in parts)
@@ -211,13 +221,31 @@ def _good():
     [
         (lambda d: d.pop("contacts"), "missing key 'contacts'"),
         (lambda d: d.pop("box"), "missing key 'box'"),
-        (lambda d: d["contacts"].__setitem__((1, 1), 9), r"contacts: index 9 out of range \[0, 9\) at contact 1"),
+        (
+            lambda d: d["contacts"].__setitem__((1, 1), 9),
+            r"contacts: index 9 out of range \[0, 9\) at contact 1",
+        ),
         (lambda d: d["contacts"].__setitem__((2, 0), -1), r"contacts: index -1 out of range"),
-        (lambda d: d.__setitem__("shifts", np.zeros((d["contacts"].shape[0], 3), int)), r"shifts: shape \(18, 3\), expected \(18, 2\)"),
-        (lambda d: d.__setitem__("shifts", np.zeros((4, 2), int)), r"shifts: shape \(4, 2\), expected \(18, 2\)"),
-        (lambda d: d["normal_force"].__setitem__(2, -0.5), "normal_force: negative value -0.5 at contact 2"),
-        (lambda d: d["contacts"].__setitem__(3, [4, 4]), r"contacts: i == j \(particle 4 touches itself\) at contact 3"),
-        (lambda d: d.__setitem__("contacts", d["contacts"].astype(float)), "contacts: dtype float64, expected an integer"),
+        (
+            lambda d: d.__setitem__("shifts", np.zeros((d["contacts"].shape[0], 3), int)),
+            r"shifts: shape \(18, 3\), expected \(18, 2\)",
+        ),
+        (
+            lambda d: d.__setitem__("shifts", np.zeros((4, 2), int)),
+            r"shifts: shape \(4, 2\), expected \(18, 2\)",
+        ),
+        (
+            lambda d: d["normal_force"].__setitem__(2, -0.5),
+            "normal_force: negative value -0.5 at contact 2",
+        ),
+        (
+            lambda d: d["contacts"].__setitem__(3, [4, 4]),
+            r"contacts: i == j \(particle 4 touches itself\) at contact 3",
+        ),
+        (
+            lambda d: d.__setitem__("contacts", d["contacts"].astype(float)),
+            "contacts: dtype float64, expected an integer",
+        ),
         (lambda d: d.__setitem__("box", np.eye(3)), r"box: shape \(3, 3\), expected \(2, 2\)"),
         (lambda d: d.__setitem__("box", np.diag([3.0, -3.0])), "det H"),
         (lambda d: d["positions"].__setitem__((0, 0), np.nan), "positions: non-finite"),
@@ -239,8 +267,13 @@ def test_duplicate_contact_rejected_and_reversed_pair_normalised():
     d = _good()
     c = d["contacts"].copy()
     s = d["shifts"].copy()
-    dup = {**d, "contacts": np.concatenate([c, c[:1]]), "shifts": np.concatenate([s, s[:1]]),
-           "normal_force": np.ones(len(c) + 1), "tangential_force": np.zeros(len(c) + 1)}
+    dup = {
+        **d,
+        "contacts": np.concatenate([c, c[:1]]),
+        "shifts": np.concatenate([s, s[:1]]),
+        "normal_force": np.ones(len(c) + 1),
+        "tangential_force": np.zeros(len(c) + 1),
+    }
     with pytest.raises(ValueError, match="duplicate contact"):
         topology.read_snapshot(dup)
     rev = {**d, "contacts": c[:, ::-1].copy(), "shifts": -s}

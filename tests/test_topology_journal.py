@@ -80,17 +80,38 @@ def test_fig2b_condition_2_strands_a_triangle():
     # from P0: existing, existing, new, existing, new, new (T-T-F-T-...), which would strand the
     # triangle T = P1 n1 P2. Expected: pseudo-face (condition 2), then the triangle from P1,
     # then F is behind the new terminus n1 (condition 1), then the face G over the top.
-    pts = {"P0": (0, 0), "P1": (1, 0), "P2": (1, 1), "P3": (0, 1), "n1": (2, 0.5),
-           "n2": (1, 3), "n3": (-1, -0.5)}
-    edges = [("P0", "P1"), ("P1", "P2"), ("P2", "P3"), ("P3", "P0"), ("P1", "n1"),
-             ("n1", "P2"), ("P2", "n2"), ("n2", "n3"), ("n3", "P0")]
+    pts = {
+        "P0": (0, 0),
+        "P1": (1, 0),
+        "P2": (1, 1),
+        "P3": (0, 1),
+        "n1": (2, 0.5),
+        "n2": (1, 3),
+        "n3": (-1, -0.5),
+    }
+    edges = [
+        ("P0", "P1"),
+        ("P1", "P2"),
+        ("P2", "P3"),
+        ("P3", "P0"),
+        ("P1", "n1"),
+        ("n1", "P2"),
+        ("P2", "n2"),
+        ("n2", "n3"),
+        ("n3", "P0"),
+    ]
     m = planar_map(pts, edges)
     names = list(pts)
     seed = (face_with(m, {0, 1, 2, 3}), names.index("P0"))
     j = topology.journal(m, seed=seed, num_faces=3)
     assert [tuple(e) for e in j.entries.tolist()] == [(4, 4), (2, 1), (3, 2), (2, 1), (5, 3)]
-    assert j.reason.tolist() == [topology.REAL, topology.FACE_ORDER, topology.REAL,
-                                 topology.BEHIND, topology.REAL]
+    assert j.reason.tolist() == [
+        topology.REAL,
+        topology.FACE_ORDER,
+        topology.REAL,
+        topology.BEHIND,
+        topology.REAL,
+    ]
     assert j.faces[2] == face_with(m, {1, 2, 4})
     assert_same(round_trip(j), j)
 
@@ -101,16 +122,37 @@ def test_fig2c_condition_3_strands_a_quadrilateral():
     # The pseudo-face moves to Q1, from which the quadrilateral Q1 Q2 Q3 Q4 is added (ΔM = 1,
     # the terminus stays at Q1); F then lies behind Q1 (condition 1); G = Q4 Q5 Q0 m1 follows.
     # (The hexagon has a notch Q2 Q3 on its right, so that the chord Q1-Q4 is straight.)
-    pts = {"Q0": (0, 0), "Q1": (2, 0), "Q2": (1, 1), "Q3": (1, 2), "Q4": (2, 3),
-           "Q5": (0, 3), "m1": (-1, 4)}
-    edges = [("Q0", "Q1"), ("Q1", "Q2"), ("Q2", "Q3"), ("Q3", "Q4"), ("Q4", "Q5"),
-             ("Q5", "Q0"), ("Q1", "Q4"), ("Q4", "m1"), ("m1", "Q0")]
+    pts = {
+        "Q0": (0, 0),
+        "Q1": (2, 0),
+        "Q2": (1, 1),
+        "Q3": (1, 2),
+        "Q4": (2, 3),
+        "Q5": (0, 3),
+        "m1": (-1, 4),
+    }
+    edges = [
+        ("Q0", "Q1"),
+        ("Q1", "Q2"),
+        ("Q2", "Q3"),
+        ("Q3", "Q4"),
+        ("Q4", "Q5"),
+        ("Q5", "Q0"),
+        ("Q1", "Q4"),
+        ("Q4", "m1"),
+        ("m1", "Q0"),
+    ]
     m = planar_map(pts, edges)
     seed = (face_with(m, set(range(6))), 0)
     j = topology.journal(m, seed=seed, num_faces=3)
     assert [tuple(e) for e in j.entries.tolist()] == [(6, 6), (2, 1), (4, 1), (2, 1), (4, 2)]
-    assert j.reason.tolist() == [topology.REAL, topology.PERIMETER_ORDER, topology.REAL,
-                                 topology.BEHIND, topology.REAL]
+    assert j.reason.tolist() == [
+        topology.REAL,
+        topology.PERIMETER_ORDER,
+        topology.REAL,
+        topology.BEHIND,
+        topology.REAL,
+    ]
     assert j.faces[2] == face_with(m, {1, 2, 3, 4})
     assert_same(round_trip(j), j)
 
@@ -201,7 +243,9 @@ def test_round_trip_random_packings(seed, n, laps, which):
     assert _lifted_patch_size(dual, jd) == (jd.num_nodes, jd.num_edges)
 
 
-@pytest.mark.parametrize("kind,nx,ny", [("triangular", 8, 8), ("square", 8, 8), ("honeycomb", 9, 9)])
+@pytest.mark.parametrize(
+    "kind,nx,ny", [("triangular", 8, 8), ("square", 8, 8), ("honeycomb", 9, 9)]
+)
 def test_lattice_journals_have_no_pseudo_faces(kind, nx, ny):
     snap, graph, faces = sup.analysed(sup.lattice(kind, nx, ny))
     j = topology.journal(faces)
@@ -266,7 +310,9 @@ def test_journal_statistics_and_entropy():
     np.testing.assert_array_equal(pooled.counts, 2 * stats.counts)
     # a lattice journal has one species: H = 0 would need one (l, ΔM) pair; the triangular
     # spiral has ΔM in {1, 2}, so 0 < H <= ln 2
-    tri = topology.journal_statistics(topology.journal(sup.analysed(sup.lattice("triangular", 8, 8))[2]))
+    tri = topology.journal_statistics(
+        topology.journal(sup.analysed(sup.lattice("triangular", 8, 8))[2])
+    )
     assert 0 < tri.entropy <= np.log(2) + 1e-12
 
 

@@ -72,6 +72,12 @@ def test_from_lammps_errors(tmp_path):
     with pytest.raises(ValueError, match="TIMESTEP"):
         io.from_lammps(DATA / "README.md", DATA / "pairs.dump")
     lone = tmp_path / "pairs.dump"
-    lone.write_text((DATA / "pairs.dump").read_text().replace("59000", "1", 1).replace("60000", "2", 1).replace("61000", "3", 1))
+    lone.write_text(
+        (DATA / "pairs.dump")
+        .read_text()
+        .replace("59000", "1", 1)
+        .replace("60000", "2", 1)
+        .replace("61000", "3", 1)
+    )
     with pytest.raises(ValueError, match="share no timestep"):
         io.from_lammps(DATA / "atoms.dump", lone)

@@ -10,9 +10,6 @@ from granjax.topology._faces import dual_faces as dual_faces
 from granjax.topology._faces import faces as faces
 from granjax.topology._graph import ContactGraph as ContactGraph
 from granjax.topology._graph import load_bearing_graph as load_bearing_graph
-from granjax.topology._snapshot import REQUIRED_KEYS as REQUIRED_KEYS
-from granjax.topology._snapshot import Snapshot as Snapshot
-from granjax.topology._snapshot import read_snapshot as read_snapshot
 from granjax.topology._journal import BEHIND as BEHIND
 from granjax.topology._journal import FACE_ORDER as FACE_ORDER
 from granjax.topology._journal import NOT_REAL as NOT_REAL
@@ -28,6 +25,9 @@ from granjax.topology._journal import encode_patch as encode_patch
 from granjax.topology._journal import journal as journal
 from granjax.topology._journal import patch_faces as patch_faces
 from granjax.topology._journal import random_seeds as random_seeds
+from granjax.topology._snapshot import REQUIRED_KEYS as REQUIRED_KEYS
+from granjax.topology._snapshot import Snapshot as Snapshot
+from granjax.topology._snapshot import read_snapshot as read_snapshot
 from granjax.topology._statistics import GraphStatistics as GraphStatistics
 from granjax.topology._statistics import JournalStatistics as JournalStatistics
 from granjax.topology._statistics import SeedStudy as SeedStudy

@@ -447,7 +447,9 @@ def decode_journal(entries: np.ndarray | Sequence, pseudo: np.ndarray | Sequence
         raise ValueError("decode_journal: entries and pseudo must be non-empty and of one length")
     l0, m0 = entries[0].tolist()
     if pseudo[0] or l0 != m0 or l0 < 2:
-        raise ValueError(f"decode_journal: entry 0 must be a real seed (l, l), l >= 2, got {(l0, m0)}")
+        raise ValueError(
+            f"decode_journal: entry 0 must be a real seed (l, l), l >= 2, got {(l0, m0)}"
+        )
     tail: list[int] = []
     face: list[int] = []
 
@@ -463,7 +465,9 @@ def decode_journal(entries: np.ndarray | Sequence, pseudo: np.ndarray | Sequence
     perimeter = list(walks[0])
     ti = 0
     lap = 0
-    for step, ((valence, dm), ps) in enumerate(zip(entries[1:].tolist(), pseudo[1:].tolist(), strict=True), 1):
+    for step, ((valence, dm), ps) in enumerate(
+        zip(entries[1:].tolist(), pseudo[1:].tolist(), strict=True), 1
+    ):
         size = len(perimeter)
         if ps:
             ti = (ti + 1) % size

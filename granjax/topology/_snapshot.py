@@ -77,16 +77,22 @@ def _array(name: str, value: Any, ndim: int, kind: str, shape: tuple) -> np.ndar
         a = a.astype(np.float64)
     if a.size == 0 and a.ndim != ndim:
         a = a.reshape((0,) + tuple(shape[1:]))
-    if a.ndim != ndim or any(s is not None and s != t for s, t in zip(shape, a.shape, strict=False)):
+    if a.ndim != ndim or any(
+        s is not None and s != t for s, t in zip(shape, a.shape, strict=False)
+    ):
         dims = ["?" if s is None else str(s) for s in shape]
         want = "(" + ", ".join(dims) + ("," if len(dims) == 1 else "") + ")"
         raise ValueError(f"{name}: shape {a.shape}, expected {want}")
     if kind == "f" and not np.all(np.isfinite(a)):
-        raise ValueError(f"{name}: non-finite value at index {np.argwhere(~np.isfinite(a))[0].tolist()}")
+        raise ValueError(
+            f"{name}: non-finite value at index {np.argwhere(~np.isfinite(a))[0].tolist()}"
+        )
     return a
 
 
-def read_snapshot(source: str | os.PathLike | Mapping[str, Any], *, name: str | None = None) -> Snapshot:
+def read_snapshot(
+    source: str | os.PathLike | Mapping[str, Any], *, name: str | None = None
+) -> Snapshot:
     """Reads one snapshot from an ``.npz`` path or an in-memory mapping of the same keys.
 
     Every defect raises a ``ValueError`` whose message starts with the source name and names the
@@ -143,9 +149,7 @@ def _validate(data: dict[str, Any], label: str) -> Snapshot:
     m = contacts.shape[0]
     shifts = _array("shifts", data["shifts"], 2, "i", (m, 2))
     normal = _array("normal_force", data["normal_force"], 1, "f", (m,))
-    tangential = _array(
-        "tangential_force", data.get("tangential_force", np.zeros(m)), 1, "f", (m,)
-    )
+    tangential = _array("tangential_force", data.get("tangential_force", np.zeros(m)), 1, "f", (m,))
     bad = (contacts < 0) | (contacts >= n)
     if np.any(bad):
         k = int(np.argmax(bad.any(axis=1)))

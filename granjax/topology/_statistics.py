@@ -184,7 +184,9 @@ class JournalStatistics:
         return {f"{l},{m}": float(p[l, m]) for l, m in zip(*np.nonzero(self.counts), strict=True)}
 
 
-def journal_statistics(journals: Sequence[Journal] | Journal, min_valence: int = 3) -> JournalStatistics:
+def journal_statistics(
+    journals: Sequence[Journal] | Journal, min_valence: int = 3
+) -> JournalStatistics:
     """P_{l,ΔM} pooled over journals (real faces only, seed excluded).
 
     Args:
