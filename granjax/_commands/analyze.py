@@ -1,0 +1,166 @@
+"""``granjax analyze``: contact-network topology of snapshots -> ``analysis.json`` + figures."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+HELP = "topology of snapshots: load-bearing graph, voids, valences, journals -> analysis.json"
+DESCRIPTION = (
+    "Analyse snapshots (.npz, the DESIGN.md format): load-bearing graph, rattlers, voids on "
+    "the torus, coordination and valence histograms, and the (l, ΔM) journal of each graph; "
+    "pooled statistics over all of them. Writes OUT/analysis.json, OUT/graph_000.png, ... "
+    "(the first --figures snapshots) and OUT/histograms.png. Every snapshot is read and "
+    "checked before anything is written; a defective one stops the command (exit status 2)."
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "inputs", nargs="+", metavar="DIR_OR_FILES", help="snapshot files or folders"
+    )
+    parser.add_argument("--out", default="analysis", help="output folder")
+    parser.add_argument(
+        "--seeds", type=int, default=0, help="further journal seeds for the seed study (0: none)"
+    )
+    parser.add_argument(
+        "--force-tol", type=float, default=0.0, help="normal-force threshold (snapshot units)"
+    )
+    parser.add_argument("--figures", type=int, default=1, help="particle-graph figures to draw")
+
+
+def _snapshot_paths(inputs: list[str]) -> list[Path]:
+    paths: list[Path] = []
+    for item in inputs:
+        p = Path(item)
+        if p.is_dir():
+            paths.extend(sorted(q for q in p.rglob("*.npz") if q.is_file()))
+        elif p.exists():
+            paths.append(p)
+        else:
+            raise ValueError(f"{item}: no such file or folder")
+    if not paths:
+        raise ValueError(f"no .npz snapshot found in {' '.join(inputs)}")
+    return paths
+
+
+def _num(x: float) -> float | None:
+    """JSON has no NaN: undefined means null."""
+    return None if x is None or (isinstance(x, float) and math.isnan(x)) else float(x)
+
+
+def _histogram(probabilities, counts) -> dict[str, float]:
+    return {str(k): float(probabilities[k]) for k in range(len(counts)) if counts[k] > 0}
+
+
+def _statistics_json(s) -> dict[str, Any]:
+    return {
+        "particles": s.particles,
+        "load_bearing": s.load_bearing,
+        "rattler_fraction": _num(s.rattler_fraction),
+        "contacts": s.contacts,
+        "voids": s.voids,
+        "wrapping_faces": s.wrapping_faces,
+        "mean_coordination": _num(s.mean_coordination),
+        "mean_valence": _num(s.mean_valence),
+        "coordination_histogram": _histogram(s.coordination_probabilities, s.coordination_counts),
+        "valence_histogram": _histogram(s.valence_probabilities, s.valence_counts),
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    from granjax import io as gio
+    from granjax import topology
+
+    def fail(message: str) -> int:
+        print(f"granjax analyze: {message}", file=sys.stderr)
+        return 2
+
+    if args.seeds < 0:
+        return fail(f"--seeds {args.seeds}: expected >= 0")
+    if args.figures < 0:
+        return fail(f"--figures {args.figures}: expected >= 0")
+    if not math.isfinite(args.force_tol) or args.force_tol < 0:
+        return fail(f"--force-tol {args.force_tol}: expected a finite value >= 0")
+    try:
+        paths = _snapshot_paths(args.inputs)
+        snapshots = [topology.read_snapshot(p) for p in paths]  # all checked before any work
+    except ValueError as exc:
+        return fail(str(exc))
+
+    graphs_json, per_graph, journals = [], [], []
+    results = []
+    for snap in snapshots:
+        graph = topology.load_bearing_graph(snap, force_tol=args.force_tol)
+        try:
+            faces = topology.faces(graph)
+        except ValueError as exc:
+            return fail(f"{snap.source}: {exc}")
+        stats = topology.graph_statistics(graph, faces)
+        entry: dict[str, Any] = {"source": snap.source, **_statistics_json(stats)}
+        journal = None
+        if faces.cellular and faces.num_faces:
+            try:
+                journal = topology.journal(faces)
+            except topology.JournalError as exc:
+                print(f"granjax analyze: warning: {snap.source}: {exc}", file=sys.stderr)
+        if journal is not None:
+            journals.append(journal)
+            entry["journal"] = {
+                "entries": journal.entries.tolist(),
+                "pseudo": journal.pseudo.tolist(),
+                "entropy": _num(topology.journal_statistics(journal).entropy),
+            }
+        else:  # a non-cellular graph (or a failed journal) has no journal
+            entry["journal"] = {"entries": [], "pseudo": [], "entropy": None}
+        graphs_json.append(entry)
+        per_graph.append(stats)
+        results.append((snap, graph, faces))
+
+    pooled = topology.pool_statistics(per_graph)
+    jstats = topology.journal_statistics(journals)
+    pooled_json = {
+        **_statistics_json(pooled),
+        "journal_histogram": jstats.as_dict(),
+        "journal_entropy": _num(jstats.entropy),
+    }
+    if args.seeds:
+        first = next(((s, f) for s, _, f in results if f.cellular and f.num_faces), None)
+        if first is None:
+            return fail("--seeds: no cellular graph to run the seed study on")
+        snap, faces = first
+        try:
+            study = topology.seed_study(faces, args.seeds, rng_seed=0)
+        except topology.JournalError as exc:
+            return fail(f"{snap.source}: seed study: {exc}")
+        std = study.probability_std
+        mean = study.probabilities.mean(axis=0)
+        cells = zip(*mean.nonzero(), strict=True)
+        pooled_json["seed_study"] = {
+            "source": snap.source,
+            "seeds": study.seeds.tolist(),
+            "entropy": [_num(h) for h in study.entropy.tolist()],
+            "entropy_mean": _num(study.entropy_mean),
+            "entropy_std": _num(study.entropy_std),
+            "histogram_mean": {f"{l},{m}": float(mean[l, m]) for l, m in cells},
+            "histogram_std": {
+                f"{l},{m}": float(std[l, m]) for l, m in zip(*mean.nonzero(), strict=True)
+            },
+        }
+
+    out = Path(args.out)
+    from granjax import plotting
+
+    for k, (snap, graph, faces) in enumerate(results[: args.figures]):
+        plotting.plot_particle_graph(snap, graph, faces, path=out / f"graph_{k:03d}.png")
+    plotting.plot_histograms(pooled, jstats, path=out / "histograms.png")
+    gio.atomic_write_json(out / "analysis.json", {"graphs": graphs_json, "pooled": pooled_json})
+    print(
+        f"granjax analyze: {len(snapshots)} snapshot(s), n̄ = {pooled.mean_coordination:.4f}, "
+        f"l̄ = {pooled.mean_valence:.4f}, rattlers {pooled.rattler_fraction:.1%} -> "
+        f"{out / 'analysis.json'}"
+    )
+    return 0

@@ -1,0 +1,177 @@
+"""Figures (matplotlib, headless: ``matplotlib.figure.Figure``, no pyplot state).
+
+Core modules never import this one; it draws what :mod:`granjax.topology` computes.
+"""
+
+from __future__ import annotations
+
+import io as _io
+import os
+
+import numpy as np
+from matplotlib.collections import EllipseCollection, LineCollection, PolyCollection
+from matplotlib.figure import Figure
+from matplotlib.patches import Polygon
+
+from granjax import io as gio
+from granjax import topology
+
+SMALL_VOIDS = (3, 4)
+"""Valences drawn orange (paper Fig. 1: "clusters of small voids")."""
+LARGE_VOIDS = 6
+"""Valences from this one up are drawn green ("large voids")."""
+
+
+def save_png(fig: Figure, path: str | os.PathLike, dpi: int = 150) -> None:
+    """Writes ``fig`` as a PNG atomically (temporary file, then rename)."""
+    buf = _io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
+    gio.atomic_write_bytes(path, buf.getvalue())
+
+
+def plot_particle_graph(
+    snapshot: topology.Snapshot,
+    graph: topology.ContactGraph | None = None,
+    faces: topology.Faces | None = None,
+    *,
+    path: str | os.PathLike | None = None,
+    tiles: int = 1,
+    force_tol: float = 0.0,
+    title: str | None = None,
+    size: float = 6.0,
+) -> Figure:
+    """The particle graph in the style of paper Fig. 1.
+
+    Disks faint, load-bearing contacts as lines between centres, rattlers (and islands) red,
+    voids of valence 3 and 4 orange and of valence >= 6 green. Periodic images are drawn and
+    clipped to the cell, so contacts and voids that cross the boundary are whole.
+
+    Args:
+      snapshot: the :class:`~granjax.topology.Snapshot`.
+      graph: its load-bearing graph (default: computed with ``force_tol``).
+      faces: its faces (default: computed).
+      path: if given, the figure is also written there as a PNG (atomically).
+      tiles: periodic tiling, ``tiles x tiles`` cells (1: the cell alone).
+      force_tol: normal-force threshold when ``graph`` is computed here.
+      title: axes title (default: the snapshot's source).
+      size: figure width in inches.
+
+    Returns:
+      The matplotlib ``Figure``.
+    """
+    if tiles < 1:
+        raise ValueError(f"tiles: {tiles}, expected >= 1")
+    if graph is None:
+        graph = topology.load_bearing_graph(snapshot, force_tol=force_tol)
+    if faces is None:
+        faces = topology.faces(graph)
+    box = snapshot.box
+    corners = np.array([[0, 0], [tiles, 0], [tiles, tiles], [0, tiles]]) @ box.T
+    span = corners.max(axis=0) - corners.min(axis=0)
+    fig = Figure(figsize=(size, size * span[1] / span[0]))
+    ax = fig.add_subplot(1, 1, 1)
+    clip = Polygon(corners, closed=True, facecolor="none", edgecolor="0.4", lw=0.8)
+    ax.add_patch(clip)
+    shifts = [np.array([a, b]) @ box.T for a in range(-1, tiles + 1) for b in range(-1, tiles + 1)]
+
+    # voids: unwrapped polygons of the non-wrapping faces (reference copies)
+    walk_pos = faces.node_positions[faces.origin] + faces.offset @ box.T
+    polys, colors = [], []
+    for f in np.flatnonzero(~faces.wrapping):
+        l = int(faces.valence[f])
+        if l in SMALL_VOIDS:
+            color = (1.0, 0.55, 0.0, 0.55)
+        elif l >= LARGE_VOIDS:
+            color = (0.1, 0.6, 0.2, 0.45)
+        else:
+            continue
+        poly = walk_pos[faces.face_walk(f)]
+        for s in shifts:
+            polys.append(poly + s)
+            colors.append(color)
+    if polys:
+        pc = PolyCollection(polys, facecolors=colors, edgecolors="none", zorder=1)
+        ax.add_collection(pc)
+        pc.set_clip_path(clip)
+
+    # disks: faint, rattlers and islands red
+    lb = graph.load_bearing
+    face = np.where(lb[:, None], [[0.6, 0.6, 0.6, 0.18]], [[0.85, 0.1, 0.1, 0.7]])
+    offsets = np.concatenate([snapshot.positions + s for s in shifts])
+    diam = np.tile(2 * snapshot.radii, len(shifts))
+    ec = EllipseCollection(
+        diam,
+        diam,
+        np.zeros_like(diam),
+        units="x",
+        offsets=offsets,
+        offset_transform=ax.transData,
+        facecolors=np.tile(face, (len(shifts), 1)),
+        edgecolors=(0.3, 0.3, 0.3, 0.35),
+        linewidths=0.3,
+        zorder=2,
+    )
+    ax.add_collection(ec)
+    ec.set_clip_path(clip)
+
+    # load-bearing contacts
+    start = graph.positions[graph.edges[:, 0]]
+    segs = np.stack([start, start + graph.branch], axis=1)
+    lines = np.concatenate([segs + s for s in shifts]) if len(segs) else np.zeros((0, 2, 2))
+    lc = LineCollection(lines, colors="k", linewidths=0.7, zorder=3)
+    ax.add_collection(lc)
+    lc.set_clip_path(clip)
+
+    pad = 0.02 * span.max()
+    ax.set_xlim(corners[:, 0].min() - pad, corners[:, 0].max() + pad)
+    ax.set_ylim(corners[:, 1].min() - pad, corners[:, 1].max() + pad)
+    ax.set_aspect("equal")
+    ax.set_axis_off()
+    ax.set_title(title if title is not None else snapshot.source, fontsize=8)
+    if path is not None:
+        save_png(fig, path)
+    return fig
+
+
+def plot_histograms(
+    stats: topology.GraphStatistics,
+    journal_stats: topology.JournalStatistics | None = None,
+    *,
+    path: str | os.PathLike | None = None,
+) -> Figure:
+    """Pooled coordination and valence histograms (P_n, P_l), and P_{l,ΔM} if given.
+
+    Args:
+      stats: pooled :class:`~granjax.topology.GraphStatistics`.
+      journal_stats: pooled :class:`~granjax.topology.JournalStatistics` (optional panel).
+      path: if given, the figure is also written there as a PNG (atomically).
+
+    Returns:
+      The matplotlib ``Figure``.
+    """
+    panels = 3 if journal_stats is not None and journal_stats.total else 2
+    fig = Figure(figsize=(4.0 * panels, 3.2))
+    ax = fig.add_subplot(1, panels, 1)
+    pn = stats.coordination_probabilities
+    ax.bar(np.arange(pn.size), pn, color="0.35")
+    ax.set_xlabel("coordination n")
+    ax.set_ylabel("P_n")
+    ax.set_title(f"n̄ = {stats.mean_coordination:.3f}", fontsize=9)
+    ax = fig.add_subplot(1, panels, 2)
+    pl = stats.valence_probabilities
+    ax.bar(np.arange(pl.size), pl, color="tab:green")
+    ax.set_xlabel("valence l")
+    ax.set_ylabel("P_l")
+    ax.set_title(f"l̄ = {stats.mean_valence:.3f}", fontsize=9)
+    if panels == 3:
+        ax = fig.add_subplot(1, panels, 3)
+        p = journal_stats.probabilities
+        im = ax.imshow(np.where(p > 0, p, np.nan).T, origin="lower", cmap="viridis")
+        fig.colorbar(im, ax=ax, label="P_{l,ΔM}")
+        ax.set_xlabel("l")
+        ax.set_ylabel("ΔM")
+        ax.set_title(f"H_l = {journal_stats.entropy:.3f}", fontsize=9)
+    fig.tight_layout()
+    if path is not None:
+        save_png(fig, path)
+    return fig

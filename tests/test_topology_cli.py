@@ -1,0 +1,154 @@
+"""``granjax analyze``: the analysis.json contract, figures, and defective inputs."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import test_topology_support as sup
+
+from granjax import cli, io, topology
+
+GRAPH_KEYS = {
+    "source",
+    "particles",
+    "load_bearing",
+    "rattler_fraction",
+    "contacts",
+    "voids",
+    "wrapping_faces",
+    "mean_coordination",
+    "mean_valence",
+    "coordination_histogram",
+    "valence_histogram",
+    "journal",
+}
+POOLED_KEYS = (GRAPH_KEYS - {"source", "journal"}) | {"journal_histogram", "journal_entropy"}
+
+
+@pytest.fixture
+def main(monkeypatch):
+    """cli.main with only the analyze subcommand registered (the others live elsewhere)."""
+    monkeypatch.setattr(cli, "_COMMANDS", {"analyze": "granjax._commands.analyze"})
+    return cli.main
+
+
+def _write(folder, name, mapping):
+    return io.write_snapshot(folder / name, **{**mapping, "meta": {"test": name}})
+
+
+def _ring():
+    n = 8
+    box = np.diag([float(n), 5.0])
+    pos = np.stack([np.arange(n) + 0.5, np.full(n, 2.5)], 1)
+    contacts, shifts = sup.pair_contacts(box, pos, 1.1)
+    return sup.snapshot_dict(box, pos, np.full(n, 0.5), contacts, shifts)
+
+
+def test_analyze_writes_the_contract(tmp_path, main, capsys):
+    data = tmp_path / "snaps"
+    for k in range(3):
+        _write(data, f"p{k}.npz", sup.random_packing(40, k))
+    _write(data / "sub", "ring.npz", _ring())  # folders are searched recursively
+    out = tmp_path / "out"
+    rc = main(["analyze", str(data), "--out", str(out), "--seeds", "2", "--figures", "2"])
+    assert rc == 0
+    result = json.loads((out / "analysis.json").read_text())
+    assert set(result) == {"graphs", "pooled"}
+    assert len(result["graphs"]) == 4
+    for g in result["graphs"]:
+        assert set(g) == GRAPH_KEYS
+        assert set(g["journal"]) == {"entries", "pseudo", "entropy"}
+    assert set(result["pooled"]) == POOLED_KEYS | {"seed_study"}
+    for png in ("graph_000.png", "graph_001.png", "histograms.png"):
+        assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not (out / "graph_002.png").exists()
+
+    # every number is what the public API gives for that snapshot
+    stats = []
+    for g in result["graphs"]:
+        snap = topology.read_snapshot(g["source"])
+        graph = topology.load_bearing_graph(snap)
+        faces = topology.faces(graph)
+        s = topology.graph_statistics(graph, faces)
+        stats.append(s)
+        assert g["load_bearing"] == graph.num_nodes and g["contacts"] == graph.num_edges
+        assert g["voids"] == faces.voids and g["wrapping_faces"] == faces.wrapping_faces
+        assert g["rattler_fraction"] == pytest.approx(graph.rattler_fraction, rel=1e-15)
+        assert sum(g["coordination_histogram"].values()) == pytest.approx(1.0, rel=1e-12)
+        assert {int(k) for k in g["coordination_histogram"]} == set(graph.coordination.tolist())
+        if faces.cellular:
+            j = topology.journal(faces)
+            assert g["journal"]["entries"] == j.entries.tolist()
+            assert g["journal"]["pseudo"] == j.pseudo.tolist()
+            nbar = g["mean_coordination"]
+            assert g["mean_valence"] == pytest.approx(2 * nbar / (nbar - 2), rel=1e-12)
+        else:  # the ring: reported, no journal, no voids
+            assert g["wrapping_faces"] == 2 and g["voids"] == 0
+            assert g["journal"] == {"entries": [], "pseudo": [], "entropy": None}
+            assert g["mean_valence"] is None and g["valence_histogram"] == {}
+    pooled = result["pooled"]
+    m = sum(s.contacts for s in stats)
+    assert pooled["mean_coordination"] == pytest.approx(2 * m / sum(s.load_bearing for s in stats))
+    cellular = [s for s in stats if s.wrapping_faces == 0]
+    m_cell = sum(s.contacts for s in cellular)
+    assert pooled["voids"] == sum(s.voids for s in cellular)
+    assert pooled["mean_valence"] == pytest.approx(2 * m_cell / pooled["voids"], rel=1e-12)
+    assert sum(pooled["journal_histogram"].values()) == pytest.approx(1.0, rel=1e-12)
+    assert all(
+        1 <= int(k.split(",")[1]) < int(k.split(",")[0]) for k in pooled["journal_histogram"]
+    )
+    study = pooled["seed_study"]
+    assert len(study["seeds"]) == len(study["entropy"]) == 3
+    assert str(out / "analysis.json") in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "edit,message",
+    [
+        (lambda d: d.pop("shifts"), "missing key 'shifts'"),
+        (lambda d: d["normal_force"].__setitem__(0, -1.0), "normal_force: negative value"),
+        (lambda d: d["contacts"].__setitem__((0, 1), 99), "index 99 out of range"),
+    ],
+)
+def test_analyze_defective_snapshot_writes_nothing(tmp_path, main, capsys, edit, message):
+    data = tmp_path / "snaps"
+    _write(data, "a.npz", sup.random_packing(30, 0))
+    bad = {
+        k: (v.copy() if isinstance(v, np.ndarray) else v)
+        for k, v in sup.lattice("square", 3, 3).items()
+    }
+    edit(bad)
+    data.mkdir(exist_ok=True)
+    np.savez(data / "b.npz", **bad)
+    out = tmp_path / "out"
+    rc = main(["analyze", str(data / "a.npz"), str(data / "b.npz"), "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc != 0
+    assert str(data / "b.npz") in err and message in err
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_analyze_argument_errors(tmp_path, main, capsys):
+    assert main(["analyze", str(tmp_path / "nothing-here")]) == 2
+    assert "no such file" in capsys.readouterr().err
+    (tmp_path / "empty").mkdir()
+    assert main(["analyze", str(tmp_path / "empty")]) == 2
+    assert "no .npz snapshot" in capsys.readouterr().err
+    _write(tmp_path, "a.npz", sup.random_packing(30, 1))
+    assert main(["analyze", str(tmp_path / "a.npz"), "--seeds", "-1"]) == 2
+    assert main(["analyze", str(tmp_path / "a.npz"), "--force-tol", "-1"]) == 2
+
+
+def test_plot_particle_graph_tiling(tmp_path):
+    from granjax import plotting
+
+    snap = topology.read_snapshot(sup.random_packing(30, 2))
+    fig = plotting.plot_particle_graph(snap, path=tmp_path / "g.png", tiles=2)
+    assert (tmp_path / "g.png").read_bytes()[:4] == b"\x89PNG"
+    ax = fig.axes[0]
+    lo, hi = ax.get_xlim()
+    assert hi - lo == pytest.approx(2 * snap.box[0, 0], rel=0.1)
+    with pytest.raises(ValueError, match="tiles"):
+        plotting.plot_particle_graph(snap, tiles=0)
