@@ -296,3 +296,20 @@ def test_read_snapshot_from_npz(tmp_path):
         topology.read_snapshot(bad)
     with pytest.raises(ValueError, match="cannot read"):
         topology.read_snapshot(tmp_path / "missing.npz")
+
+
+def test_cluster_that_does_not_span_is_not_cellular():
+    # a closed ring of six disks in a large cell: the hexagon inside is a void, the rest of
+    # the torus is one face with zero shift sum walked clockwise (not a disk): reported
+    box = np.diag([20.0, 20.0])
+    ang = np.arange(6) * np.pi / 3
+    pos = 10 + np.stack([np.cos(ang), np.sin(ang)], 1)
+    contacts, shifts = sup.pair_contacts(box, pos, 1.05)
+    snap, graph, faces = sup.analysed(
+        sup.snapshot_dict(box, pos, np.full(6, 0.5), contacts, shifts)
+    )
+    assert graph.num_nodes == 6 and faces.num_faces == 2
+    assert faces.wrapping_faces == 1 and faces.voids == 1 and not faces.cellular
+    np.testing.assert_array_equal(faces.shift_sum, 0)
+    assert faces.valence[~faces.wrapping].tolist() == [6]
+    assert faces.real.tolist() == (~faces.wrapping).tolist()

@@ -196,7 +196,7 @@ def _lifted_patch_size(faces: topology.Faces, j: topology.Journal) -> tuple[int,
     return len(nodes), len(edges)
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     seed=st.integers(0, 10_000),
     n=st.integers(16, 48),
@@ -274,7 +274,8 @@ def test_mean_delta_m_long_journal_lattice():
     mean_dm, target, edge_term, j = _delta_m_check(faces, graph, laps=30)
     assert target == 1.5
     assert mean_dm == pytest.approx(target + edge_term, abs=2e-3)  # seed left out: O(1/L)
-    assert edge_term < 0.02 and not j.pseudo.any()
+    # a compact (hexagonal) patch of L triangles has P ~ sqrt(6 L) edges: P/(2L) ~ 1.22/sqrt(L)
+    assert edge_term < 1.5 / np.sqrt(j.num_real) and not j.pseudo.any()
 
 
 @pytest.mark.parametrize("seed", [0, 1])
@@ -344,3 +345,32 @@ def test_default_seed_rule():
     rel -= faces.centroid[f]
     ang = np.mod(np.arctan2(rel[:, 1], rel[:, 0]), 2 * np.pi)
     assert v == faces.origin[walk][np.argmin(ang)]
+
+
+@pytest.mark.parametrize("source", ["honeycomb", "random"])
+def test_dual_journal_long(source):
+    # Table 1: on the void graph <n> = n̄ and <ΔM> = n̄/2, up to the same perimeter term
+    # P/(2L) as for voids (2 Σ ΔM = Σ n + P exactly) and the sampling of particles in the patch.
+    if source == "honeycomb":
+        snap, graph, faces = sup.analysed(sup.lattice("honeycomb", 9, 9))
+    else:
+        snap, graph, faces = sup.analysed(sup.random_packing(50, 6))
+    laps = 20
+    jd = topology.dual_journal(faces, num_faces=laps * graph.num_nodes)
+    real = jd.entries[~jd.pseudo]
+    assert 2 * real[:, 1].sum() == real[:, 0].sum() + jd.perimeter
+    stats = topology.journal_statistics(jd, min_valence=2)
+    nbar = graph.mean_coordination
+    edge_term = jd.perimeter / (2 * (len(real) - 1))
+    if source == "honeycomb":  # every particle n = 3, a compact spiral, no pseudo-face
+        assert not jd.pseudo.any() and stats.mean_valence == 3.0
+        assert stats.mean_delta_m == pytest.approx(nbar / 2 + edge_term, abs=2e-3)
+        # a compact (hexagonal) patch of L triangles has P ~ sqrt(6 L) edges: P/(2L) ~ 1.22/sqrt(L)
+        assert edge_term < 1.5 / np.sqrt(len(real))
+    else:  # same tolerance reasoning as test_mean_delta_m_long_journal_random_packing
+        assert abs(stats.mean_delta_m - edge_term - nbar / 2) < 0.05
+        assert stats.mean_valence == pytest.approx(nbar, abs=0.1)
+    # two-contact particles are real faces (2, 1), told from pseudo-faces by the flags
+    assert set(map(tuple, jd.entries[jd.pseudo].tolist())) <= {(2, 1)}
+    if np.any(graph.coordination == 2):
+        assert np.any((real[:, 0] == 2) & (real[:, 1] == 1))

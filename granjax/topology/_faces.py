@@ -41,6 +41,8 @@ class Faces:
       centroid: (L, 2) float, mean of the walk's vertex positions in the reference copy.
       real: (L,) bool, faces the journal may add (non-wrapping; for a patch built by
         :func:`~granjax.topology.decode_journal` the outer face is not real).
+      outside: (L,) bool or None, faces with zero shift sum but a clockwise walk (negative
+        area): the outside of a graph that does not span the cell; counted in ``wrapping``.
     """
 
     box: np.ndarray
@@ -57,6 +59,7 @@ class Faces:
     shift_sum: np.ndarray
     centroid: np.ndarray
     real: np.ndarray
+    outside: np.ndarray | None = None
 
     @property
     def num_nodes(self) -> int:
@@ -78,8 +81,11 @@ class Faces:
 
     @property
     def wrapping(self) -> np.ndarray:
-        """(L,) bool, faces whose image shifts do not sum to zero (they wrap the torus)."""
-        return np.any(self.shift_sum != 0, axis=1)
+        """(L,) bool, faces that are not disks: their image shifts do not sum to zero (they
+        wrap the torus), or (``outside``) the clockwise walk around a graph that does not
+        span the cell."""
+        wraps = np.any(self.shift_sum != 0, axis=1)
+        return wraps if self.outside is None else wraps | self.outside
 
     @property
     def wrapping_faces(self) -> int:
@@ -186,9 +192,10 @@ def faces(graph: ContactGraph) -> Faces:
     the branch vector (the rotation system of the straight-line embedding), and the face
     cycles follow ``next(h)`` (see :class:`Faces`). The valence of a face is the number of
     edges on its boundary walk, so ``valence.sum() == 2 M`` always. A face whose shifts do not
-    sum to zero wraps the torus (the embedding is not cellular); it is reported by
-    ``wrapping`` and ``real`` is False for it. For a cellular graph Euler's relation on the
-    torus is checked,
+    sum to zero wraps the torus (the embedding is not cellular); so does, in effect, the
+    outside of a graph that spans neither direction (zero shift sum, walked clockwise). Such
+    faces are reported by ``wrapping`` and ``real`` is False for them. For a cellular graph
+    Euler's relation on the torus is checked,
 
     .. math:: N - M + L = 0, \\qquad \\bar l = 2M/L = 2\\bar n/(\\bar n - 2)
        \\quad\\text{(paper Eq. CoordValence)}.
@@ -217,6 +224,15 @@ def faces(graph: ContactGraph) -> Faces:
     inverse[rotation] = np.arange(2 * m)
     nxt = inverse[twin]
     result = _assemble(graph.box, graph.positions, origin, twin, nxt, rotation, shift)
+    # A face walked with zero shift sum is a disk iff it is walked counter-clockwise (positive
+    # area); the outside of a cluster that does not span the cell is walked clockwise.
+    tail = graph.positions[origin] + result.offset @ graph.box.T
+    head = graph.positions[origin[twin]] + (result.offset + shift) @ graph.box.T
+    cross = tail[:, 0] * head[:, 1] - tail[:, 1] * head[:, 0]
+    area = 0.5 * np.bincount(result.face, cross, minlength=result.num_faces)
+    outside = (area <= 0) & ~np.any(result.shift_sum != 0, axis=1)
+    if outside.any():
+        result = Faces(**{**result.__dict__, "real": result.real & ~outside, "outside": outside})
     if result.cellular and n and n - m + result.num_faces != 0:
         raise ValueError(
             f"faces: N - M + L = {n} - {m} + {result.num_faces} = {n - m + result.num_faces} "
