@@ -97,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
         "graph_statistics": 0.0,
         "journal": 0.0,
     }
-    stats, journals, pseudo = [], [], 0
+    stats, journals, pseudo, rim = [], [], 0, []
     for d in snaps:
         t = time.perf_counter()
         snap = topology.read_snapshot(d)
@@ -112,6 +112,7 @@ def main(argv: list[str] | None = None) -> int:
             j = topology.journal(faces)
             journals.append(j)
             pseudo += int(j.pseudo.sum())
+            rim.append(j.perimeter / j.num_real)
         t5 = time.perf_counter()
         for key, dt in zip(stages, (t1 - t, t2 - t1, t3 - t2, t4 - t3, t5 - t4), strict=True):
             stages[key] += dt
@@ -133,7 +134,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(
         f"journals: {len(journals)}, {js.total} real faces, {pseudo} pseudo-faces, "
-        f"H_l = {js.entropy:.3f}, <ΔM> = {js.mean_delta_m:.3f}"
+        f"H_l = {js.entropy:.3f}, <ΔM> = {js.mean_delta_m:.3f} "
+        f"(n̄/(n̄-2) = {pooled.mean_coordination / (pooled.mean_coordination - 2):.3f}), "
+        f"final perimeter / L = {np.mean(rim):.2f}"
     )
     print("| stage | total s | ms per graph |")
     print("|---|---|---|")

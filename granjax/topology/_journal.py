@@ -162,6 +162,11 @@ def journal(
     :class:`JournalError`, never a hang: on a map whose faces are bounded by simple cycles some
     face on the perimeter always meets the conditions, so it signals a defect of the graph.
 
+    DESIGN.md sums conditions 1-3 up as "shares one contiguous run of perimeter edges that
+    starts at t". The paper's conditions 2 and 3 say more: the candidate may not touch the
+    perimeter anywhere else either, not even at a single node without a shared edge (that
+    would strand the faces between); we apply the paper's conditions as stated.
+
     On a graph with parallel edges (the void graph has them: two voids separated by a chain
     of two-contact particles share several dual edges) the node lists of conditions 2 and 3
     cannot see a two-sided face stranded between two parallel edges; after conditions 1-3 we
