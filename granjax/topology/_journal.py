@@ -188,11 +188,14 @@ def journal(
     before the run's end t+k on the new perimeter (the last new node), or t itself when
     ΔM = 1. The paper says only that face i starts from "the terminal vertex of the previous
     face" and spirals counter-clockwise. Taking that vertex to be t+k, the end of the shared
-    run, would make the next face in the spiral (the one across the new edge that ends at
-    t+k) hold an edge behind its terminus, so it would fail condition 1 every time and the
-    spiral would need a pseudo-face after nearly every face; the last new node is the reading
-    under which the construction spirals as in Fig. 2a (several faces from one node when
-    ΔM = 1, some nodes the start of none).
+    run, the next candidate (across t+k -> t+k+1) either holds the new edge into t+k, which
+    lies behind t+k (condition 1 fails), or skips the faces between that edge and t+k's other
+    edges, leaving a notch: on the benchmark graphs it makes 3.5 pseudo-faces per real face
+    against 2.4 with our reading, and it needs pseudo-faces even on the triangular and square
+    lattices, where ours needs none. The last new node is the reading under which the face
+    after each face is its neighbour across the newest edge, as in a spiral, and which fits
+    Fig. 2a's remarks (several faces from one node when ΔM = 1, some nodes the start of
+    none).
 
     Args:
       faces: the map (:func:`~granjax.topology.faces`, :func:`~granjax.topology.dual_faces`,
