@@ -277,6 +277,11 @@ def from_lammps(
         f = np.where(swap[:, None], force_on_1, -force_on_1)  # force on j from i
         d = pos[j] - pos[i]
         shift = -np.round(d @ inv.T).astype(np.int64)
+        # minimum image: the rounded fractional shift, or one of its neighbours in a tilted cell
+        trial = np.array([(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1)])
+        cand = shift[:, None, :] + trial[None, :, :]
+        length = np.linalg.norm(d[:, None, :] + cand @ box.T, axis=2)
+        shift = cand[np.arange(len(d)), np.argmin(length, axis=1)] if len(d) else shift
         branch = d + shift @ box.T
         n = branch / np.linalg.norm(branch, axis=1, keepdims=True)
         t = np.stack([-n[:, 1], n[:, 0]], axis=1)

@@ -152,3 +152,38 @@ def test_plot_particle_graph_tiling(tmp_path):
     assert hi - lo == pytest.approx(2 * snap.box[0, 0], rel=0.1)
     with pytest.raises(ValueError, match="tiles"):
         plotting.plot_particle_graph(snap, tiles=0)
+
+
+def test_analyze_reports_a_failed_journal(tmp_path, main, monkeypatch, capsys):
+    data = tmp_path / "snaps"
+    _write(data, "a.npz", sup.random_packing(30, 0))
+    _write(data, "b.npz", sup.random_packing(30, 1))
+    real_journal = topology.journal
+    calls = []
+
+    def flaky(faces, *args, **kwargs):
+        calls.append(1)
+        if len(calls) == 1:
+            raise topology.JournalError("journal: a full lap of 5 pseudo-faces (test)")
+        return real_journal(faces, *args, **kwargs)
+
+    monkeypatch.setattr(topology, "journal", flaky)
+    out = tmp_path / "out"
+    assert main(["analyze", str(data), "--out", str(out), "--figures", "0"]) == 0
+    assert "warning" in capsys.readouterr().err
+    result = json.loads((out / "analysis.json").read_text())
+    assert result["graphs"][0]["journal"] == {"entries": [], "pseudo": [], "entropy": None}
+    assert result["graphs"][1]["journal"]["entries"]
+    assert not (out / "graph_000.png").exists() and (out / "histograms.png").exists()
+
+
+def test_core_modules_import_neither_matplotlib_nor_jax():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, granjax.topology, granjax.io, granjax._commands.analyze; "
+        "bad = [m for m in ('matplotlib', 'jax') if m in sys.modules]; "
+        "assert not bad, bad"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)

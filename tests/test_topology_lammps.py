@@ -81,3 +81,56 @@ def test_from_lammps_errors(tmp_path):
     )
     with pytest.raises(ValueError, match="share no timestep"):
         io.from_lammps(DATA / "atoms.dump", lone)
+
+
+def test_from_lammps_tilted_box_and_diameter_column(tmp_path):
+    # a square lattice (spacing 1, disks of diameter 1.01) in a cell sheared by xy = 2
+    # (an integer number of lattice spacings, so the lattice stays periodic); every bond
+    # carries a repulsive normal force 1e-3 along the branch and no shear force
+    nx, ny, xy = 4, 3, 2.0
+    ids, xs = [], []
+    for a in range(nx):
+        for b in range(ny):
+            ids.append(len(ids) + 1)
+            xs.append((a + 0.3, b + 0.4))
+    xs = np.array(xs)
+    box = np.array([[nx, xy], [0.0, ny]])
+    frac = xs @ np.linalg.inv(box).T
+    xs = (frac - np.floor(frac)) @ box.T
+    lo = np.array([-1.0, -0.5])
+    head = "ITEM: TIMESTEP\n7\nITEM: NUMBER OF ATOMS\n{n}\nITEM: BOX BOUNDS xy xz yz pp pp pp\n"
+    bounds = (
+        f"{lo[0] + min(0, xy)} {lo[0] + nx + max(0, xy)} {xy}\n{lo[1]} {lo[1] + ny} 0\n-0.5 0.5 0\n"
+    )
+    rows = "\n".join(f"{i} 1.01 {x + lo[0]} {y + lo[1]}" for i, (x, y) in zip(ids, xs, strict=True))
+    atoms = tmp_path / "atoms.dump"
+    atoms.write_text(
+        head.format(n=len(ids)) + bounds + "ITEM: ATOMS id diameter x y\n" + rows + "\n"
+    )
+    pairs = []
+    for i in range(len(ids)):
+        for j in range(len(ids)):
+            images = [xs[j] - xs[i] + box @ (a, b) for a in (-1, 0, 1) for b in (-1, 0, 1)]
+            d = min(images, key=np.linalg.norm)
+            if i < j and np.linalg.norm(d) < 1.005:
+                f1 = -1e-3 * d / np.linalg.norm(d)  # on atom 1 (i), pushed away from j
+                pairs.append(f"{ids[i]} {ids[j]} {f1[0]} {f1[1]} 0 0 0 0 0")
+    local = tmp_path / "pairs.dump"
+    local.write_text(
+        "ITEM: TIMESTEP\n7\nITEM: NUMBER OF ENTRIES\n"
+        + f"{len(pairs)}\nITEM: BOX BOUNDS xy xz yz pp pp pp\n"
+        + bounds
+        + "ITEM: ENTRIES c_1[1] c_1[2] c_2[1] c_2[2] c_2[3] c_2[4] c_2[5] c_2[6] c_2[7]\n"
+        + "\n".join(pairs)
+        + "\n"
+    )
+    (snap,) = io.from_lammps(atoms, local)
+    snap = topology.read_snapshot(snap)
+    np.testing.assert_allclose(snap.box, box, atol=1e-12)
+    assert snap.num_contacts == 2 * nx * ny  # the four bonds of each site, counted once
+    np.testing.assert_allclose(np.linalg.norm(snap.branch, axis=1), 1.0, atol=1e-9)
+    np.testing.assert_allclose(snap.normal_force, 1e-3, rtol=1e-9)
+    np.testing.assert_allclose(snap.tangential_force, 0.0, atol=1e-15)
+    np.testing.assert_allclose(snap.radii, 0.505)
+    faces = topology.faces(topology.load_bearing_graph(snap))
+    assert faces.cellular and np.all(faces.valence == 4)
