@@ -15,6 +15,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
@@ -86,48 +87,51 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
 
+    load0 = f"{os.getloadavg()[0]:.2f}"
     t0 = time.perf_counter()
     snaps = make_snapshots(args.graphs, args.seed)
     t_make = time.perf_counter() - t0
 
-    stages = {
-        "read_snapshot": 0.0,
-        "load_bearing_graph": 0.0,
-        "faces": 0.0,
-        "graph_statistics": 0.0,
-        "journal": 0.0,
-    }
+    names = ["read_snapshot", "load_bearing_graph", "faces", "graph_statistics", "journal"]
+    wall = dict.fromkeys(names, 0.0)
+    cpu = dict.fromkeys(names, 0.0)
     stats, journals, pseudo, rim = [], [], 0, []
+
+    def clock():
+        return time.perf_counter(), time.process_time()
+
     for d in snaps:
-        t = time.perf_counter()
+        marks = [clock()]
         snap = topology.read_snapshot(d)
-        t1 = time.perf_counter()
+        marks.append(clock())
         graph = topology.load_bearing_graph(snap)
-        t2 = time.perf_counter()
+        marks.append(clock())
         faces = topology.faces(graph)
-        t3 = time.perf_counter()
+        marks.append(clock())
         stats.append(topology.graph_statistics(graph, faces))
-        t4 = time.perf_counter()
+        marks.append(clock())
         if faces.cellular:
             j = topology.journal(faces)
             journals.append(j)
             pseudo += int(j.pseudo.sum())
             rim.append(j.perimeter / j.num_real)
-        t5 = time.perf_counter()
-        for key, dt in zip(stages, (t1 - t, t2 - t1, t3 - t2, t4 - t3, t5 - t4), strict=True):
-            stages[key] += dt
-    t = time.perf_counter()
+        marks.append(clock())
+        for key, (w0, c0), (w1, c1) in zip(names, marks[:-1], marks[1:], strict=True):
+            wall[key] += w1 - w0
+            cpu[key] += c1 - c0
+    w0, c0 = clock()
     pooled = topology.pool_statistics(stats)
     js = topology.journal_statistics(journals)
-    stages["pooling"] = time.perf_counter() - t
-    total = sum(stages.values())
+    w1, c1 = clock()
+    wall["pooling"], cpu["pooling"] = w1 - w0, c1 - c0
 
+    nbar = pooled.mean_coordination
     print(
         f"graphs: {args.graphs} x {snaps[0]['positions'].shape[0]} disks "
         f"(generated in {t_make:.1f} s, not timed)"
     )
     print(
-        f"pooled: n̄ = {pooled.mean_coordination:.3f}, l̄ = {pooled.mean_valence:.3f}, "
+        f"pooled: n̄ = {nbar:.3f}, l̄ = {pooled.mean_valence:.3f}, "
         f"rattlers {pooled.rattler_fraction:.1%}, {pooled.contacts / args.graphs:.0f} contacts "
         f"and {pooled.voids / args.graphs:.0f} voids per graph, wrapping faces "
         f"{pooled.wrapping_faces}"
@@ -135,14 +139,15 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"journals: {len(journals)}, {js.total} real faces, {pseudo} pseudo-faces, "
         f"H_l = {js.entropy:.3f}, <ΔM> = {js.mean_delta_m:.3f} "
-        f"(n̄/(n̄-2) = {pooled.mean_coordination / (pooled.mean_coordination - 2):.3f}), "
-        f"final perimeter / L = {np.mean(rim):.2f}"
+        f"(n̄/(n̄-2) = {nbar / (nbar - 2):.3f}), final perimeter / L = {np.mean(rim):.2f}"
     )
-    print("| stage | total s | ms per graph |")
-    print("|---|---|---|")
-    for key, dt in stages.items():
-        print(f"| {key} | {dt:.2f} | {1e3 * dt / args.graphs:.2f} |")
-    print(f"| **total** | **{total:.2f}** | {1e3 * total / args.graphs:.2f} |")
+    print(f"load average before/after: {load0} / {os.getloadavg()[0]:.2f}")
+    print("| stage | wall s | CPU s | wall ms per graph |")
+    print("|---|---|---|---|")
+    for key in wall:
+        print(f"| {key} | {wall[key]:.2f} | {cpu[key]:.2f} | {1e3 * wall[key] / args.graphs:.2f} |")
+    total_w, total_c = sum(wall.values()), sum(cpu.values())
+    print(f"| **total** | **{total_w:.2f}** | {total_c:.2f} | {1e3 * total_w / args.graphs:.2f} |")
     return 0
 
 

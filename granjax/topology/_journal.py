@@ -243,11 +243,6 @@ def journal(
     tdelta = (dcode * nh + faces.twin - hid).tolist()  # twin key = key + tdelta[key % nh]
     valence_of = np.diff(faces.face_ptr).tolist()
 
-    def _face_key(key: int) -> int:
-        """Face copy on the other side of lifted half-edge ``key``."""
-        cc, hh = divmod(key + tdelta[key % nh], nh)
-        return (cc - ocode[hh]) * nf + fc[hh]
-
     # the seed: face copy in cell 0; its walk is the first perimeter
     a0, b0 = ptr[seed_face], ptr[seed_face + 1]
     keys = wb[a0:b0]
@@ -267,10 +262,10 @@ def journal(
     front = keys[start]
     perimeter = size0
 
-    entries = [(size0, size0)]
-    reasons = [REAL]
-    added = [seed_face]
-    cells = [0]
+    log = [(REAL, size0, size0, seed_face, 0)]  # (reason, l, ΔM, face, cell code)
+    pseudo_rows = {
+        r: (r, 2, 1, -1, 0) for r in (BEHIND, FACE_ORDER, PERIMETER_ORDER, NOT_REAL, PARALLEL)
+    }
     n_real = 1
     lap = 0
     while n_real < num_faces:
@@ -279,10 +274,12 @@ def journal(
         f = fc[h]
         cf = c - ocode[h]
         fkey = cf * nf + f
+        pb = pred[front]
+        cb, hb = divmod(pb + tdelta[pb % nh], nh)  # across the perimeter edge behind t
         reason = REAL
         if not real[f] or fkey in in_patch:
             reason = NOT_REAL
-        elif perimeter > valence_of[f] and _face_key(pred[front]) == fkey:
+        elif perimeter > valence_of[f] and (cb - ocode[hb]) * nf + fc[hb] == fkey:
             # fast path of condition 1: the candidate holds the edge just behind t, and it
             # cannot hold the whole perimeter (the only way that edge is "in front")
             reason = BEHIND
@@ -332,10 +329,7 @@ def journal(
                     elif old_nodes != run + 1:  # parallel edges: see the docstring
                         reason = PARALLEL
         if reason != REAL:
-            entries.append((2, 1))
-            reasons.append(reason)
-            added.append(-1)
-            cells.append(0)
+            log.append(pseudo_rows[reason])
             front = succ[front]
             lap += 1
             if lap >= perimeter:
@@ -377,20 +371,18 @@ def journal(
         in_patch.add(fkey)
         perimeter += new - run
         front = path[-1]
-        entries.append((valence, new))
-        reasons.append(REAL)
-        added.append(f)
-        cells.append(cf)
+        log.append((REAL, valence, new, f, cf))
         n_real += 1
 
-    cell = np.asarray(cells, dtype=np.int64)
+    table = np.asarray(log, dtype=np.int64).reshape(-1, 5)
+    cell = table[:, 4]
     ox = np.floor_divide(cell + _CELL // 2, _CELL)
-    reason_arr = np.asarray(reasons, dtype=np.int8)
+    reason_arr = table[:, 0].astype(np.int8)
     return Journal(
-        entries=np.asarray(entries, dtype=np.int64).reshape(-1, 2),
+        entries=table[:, 1:3].copy(),
         pseudo=reason_arr != REAL,
         reason=reason_arr,
-        faces=np.asarray(added, dtype=np.int64),
+        faces=table[:, 3].copy(),
         cells=np.stack([ox, cell - ox * _CELL], axis=1),
         seed_face=seed_face,
         seed_vertex=seed_vertex,
