@@ -100,7 +100,7 @@ def test_analyze_writes_the_contract(tmp_path, main, capsys):
         1 <= int(k.split(",")[1]) < int(k.split(",")[0]) for k in pooled["journal_histogram"]
     )
     study = pooled["seed_study"]
-    assert len(study["seeds"]) == len(study["entropy"]) == 3
+    assert len(study["seeds"]) == len(study["entropy"]) == len(study["failed"]) == 3
     assert str(out / "analysis.json") in capsys.readouterr().out
 
 

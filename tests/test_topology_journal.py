@@ -328,6 +328,9 @@ def test_seed_study_is_reproducible():
         assert faces.real[f] and v in faces.origin[faces.face_walk(f)]
         assert h == topology.journal_statistics(topology.journal(faces, seed=(f, v))).entropy
     assert a.entropy_std >= 0 and a.probability_std.shape == a.probabilities.shape[1:]
+    assert not a.failed.any()  # a well-relaxed packing: every seed's journal completes
+    np.testing.assert_allclose(a.probability_mean.sum(), 1.0, rtol=1e-12)
+    np.testing.assert_allclose(a.entropy_std, np.std(a.entropy, ddof=1), rtol=1e-12)
     c = topology.seed_study(faces, 5, rng_seed=8)
     assert not np.array_equal(a.seeds[1:], c.seeds[1:])
 

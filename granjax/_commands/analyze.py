@@ -24,7 +24,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--out", default="analysis", help="output folder")
     parser.add_argument(
-        "--seeds", type=int, default=0, help="further journal seeds for the seed study (0: none)"
+        "--seeds",
+        type=int,
+        default=0,
+        help="further journal seeds (fixed RNG) for the seed study on the first cellular snapshot",
     )
     parser.add_argument(
         "--force-tol", type=float, default=0.0, help="normal-force threshold (snapshot units)"
@@ -72,6 +75,8 @@ def _statistics_json(s) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from granjax import io as gio
     from granjax import topology
 
@@ -132,23 +137,24 @@ def run(args: argparse.Namespace) -> int:
         if first is None:
             return fail("--seeds: no cellular graph to run the seed study on")
         snap, faces = first
-        try:
-            study = topology.seed_study(faces, args.seeds, rng_seed=0)
-        except topology.JournalError as exc:
-            return fail(f"{snap.source}: seed study: {exc}")
-        std = study.probability_std
-        mean = study.probabilities.mean(axis=0)
-        cells = zip(*mean.nonzero(), strict=True)
+        study = topology.seed_study(faces, args.seeds, rng_seed=0)
+        if study.failed.any():
+            print(
+                f"granjax analyze: warning: {snap.source}: seed study: {int(study.failed.sum())}"
+                " journal(s) made no progress in a full lap of pseudo-faces",
+                file=sys.stderr,
+            )
+        mean, std = study.probability_mean, study.probability_std
+        cells = list(zip(*np.nonzero(mean), strict=True))
         pooled_json["seed_study"] = {
             "source": snap.source,
             "seeds": study.seeds.tolist(),
+            "failed": study.failed.tolist(),
             "entropy": [_num(h) for h in study.entropy.tolist()],
             "entropy_mean": _num(study.entropy_mean),
             "entropy_std": _num(study.entropy_std),
             "histogram_mean": {f"{l},{m}": float(mean[l, m]) for l, m in cells},
-            "histogram_std": {
-                f"{l},{m}": float(std[l, m]) for l, m in zip(*mean.nonzero(), strict=True)
-            },
+            "histogram_std": {f"{l},{m}": float(std[l, m]) for l, m in cells},
         }
 
     out = Path(args.out)

@@ -7,9 +7,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from granjax.topology._faces import Faces
+from granjax.topology._faces import Faces, dual_faces
 from granjax.topology._graph import ContactGraph
-from granjax.topology._journal import Journal, journal, random_seeds
+from granjax.topology._journal import Journal, JournalError, default_seed, journal, random_seeds
 
 
 def _counts(values: np.ndarray, size: int | None = None) -> np.ndarray:
@@ -214,30 +214,44 @@ class SeedStudy:
 
     Attributes:
       seeds: (K, 2) int, (face, vertex) per seed; row 0 is the default seed.
-      entropy: (K,) float, H_l of each journal.
-      probabilities: (K, l_max + 1, l_max + 1) float, P_{l,ΔM} of each journal.
-      mean_delta_m: (K,) float, ⟨ΔM⟩ of each journal.
+      entropy: (K,) float, H_l of each journal (NaN where it failed).
+      probabilities: (K, l_max + 1, l_max + 1) float, P_{l,ΔM} of each journal (NaN where
+        it failed).
+      mean_delta_m: (K,) float, ⟨ΔM⟩ of each journal (NaN where it failed).
+      failed: (K,) bool, seeds whose journal raised :class:`~granjax.topology.JournalError`
+        (a full lap of pseudo-faces, possible on graphs with pendant blocks); the spreads
+        below are over the other seeds.
     """
 
     seeds: np.ndarray
     entropy: np.ndarray
     probabilities: np.ndarray
     mean_delta_m: np.ndarray
+    failed: np.ndarray
 
     @property
     def entropy_mean(self) -> float:
-        return float(self.entropy.mean())
+        ok = self.entropy[~self.failed]
+        return float(ok.mean()) if ok.size else float("nan")
 
     @property
     def entropy_std(self) -> float:
-        return float(self.entropy.std(ddof=1)) if self.entropy.size > 1 else 0.0
+        ok = self.entropy[~self.failed]
+        return float(ok.std(ddof=1)) if ok.size > 1 else 0.0
+
+    @property
+    def probability_mean(self) -> np.ndarray:
+        """(l_max + 1, l_max + 1) float, mean of each P_{l,ΔM} over the seeds."""
+        ok = self.probabilities[~self.failed]
+        return ok.mean(axis=0) if ok.shape[0] else np.zeros(self.probabilities.shape[1:])
 
     @property
     def probability_std(self) -> np.ndarray:
         """(l_max + 1, l_max + 1) float, spread of each P_{l,ΔM} over the seeds."""
-        if self.probabilities.shape[0] < 2:
+        ok = self.probabilities[~self.failed]
+        if ok.shape[0] < 2:
             return np.zeros(self.probabilities.shape[1:])
-        return self.probabilities.std(axis=0, ddof=1)
+        return ok.std(axis=0, ddof=1)
 
 
 def seed_study(
@@ -259,20 +273,27 @@ def seed_study(
     Returns:
       The :class:`SeedStudy` (num_seeds + 1 journals).
     """
-    from granjax.topology._journal import default_seed
-
     seeds = [default or default_seed(faces), *random_seeds(faces, num_seeds, rng_seed)]
-    stats = [journal_statistics(journal(faces, seed=s), min_valence) for s in seeds]
-    size = max(s.counts.shape[0] for s in stats)
-    probs = np.zeros((len(stats), size, size))
+    stats: list[JournalStatistics | None] = []
+    for s in seeds:
+        try:
+            stats.append(journal_statistics(journal(faces, seed=s), min_valence))
+        except JournalError:
+            stats.append(None)
+    size = max([s.counts.shape[0] for s in stats if s is not None], default=min_valence + 1)
+    probs = np.full((len(stats), size, size), np.nan)
     for k, s in enumerate(stats):
-        n = s.counts.shape[0]
-        probs[k, :n, :n] = s.probabilities
+        if s is not None:
+            n = s.counts.shape[0]
+            probs[k] = 0.0
+            probs[k, :n, :n] = s.probabilities
+    nan = float("nan")
     return SeedStudy(
         seeds=np.asarray(seeds, dtype=np.int64).reshape(-1, 2),
-        entropy=np.array([s.entropy for s in stats]),
+        entropy=np.array([nan if s is None else s.entropy for s in stats]),
         probabilities=probs,
-        mean_delta_m=np.array([s.mean_delta_m for s in stats]),
+        mean_delta_m=np.array([nan if s is None else s.mean_delta_m for s in stats]),
+        failed=np.array([s is None for s in stats]),
     )
 
 
@@ -292,6 +313,4 @@ def dual_journal(
         particle nearest the cell centre and its void first counter-clockwise from +x.
       num_faces: real dual faces (particles) to add; default N.
     """
-    from granjax.topology._faces import dual_faces
-
     return journal(dual_faces(faces), seed=seed, num_faces=num_faces)
