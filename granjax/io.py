@@ -18,6 +18,8 @@ key                 shape       meaning
 Everything written here goes to a temporary file in the destination folder first and is
 then renamed over the target (``os.replace``), so a run stopped at any moment never leaves
 a half-written file behind.
+
+:func:`from_lammps` converts LAMMPS dumps (disks + pair forces) into snapshots.
 """
 
 from __future__ import annotations

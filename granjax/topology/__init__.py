@@ -2,7 +2,20 @@
 
 Snapshot -> load-bearing graph -> faces on the torus -> valence / coordination statistics,
 and the (l, ΔM) journal of the spiral construction with its decoder, on the particle graph
-and on its dual, the void graph.
+and on its dual, the void graph. Every result is a frozen dataclass of numpy arrays::
+
+    from granjax import topology
+
+    snap = topology.read_snapshot("run/s000.npz")        # ValueError on any defect
+    graph = topology.load_bearing_graph(snap)             # rattlers, islands, n per particle
+    faces = topology.faces(graph)                         # voids, valence l, wrapping faces
+    stats = topology.graph_statistics(graph, faces)       # histograms; pool_statistics(...)
+    j = topology.journal(faces)                           # (l, ΔM) entries + pseudo flags
+    patch = topology.decode_journal(j.entries, j.pseudo)  # encode_patch(patch) == j
+    h = topology.journal_statistics(j).entropy            # H_l, paper Eq. (Hl)
+    jd = topology.dual_journal(faces)                     # (n, ΔM), paper Table 1
+
+No JAX and no matplotlib here (figures: :mod:`granjax.plotting`; CLI: ``granjax analyze``).
 """
 
 from granjax.topology._faces import Faces as Faces
