@@ -133,6 +133,13 @@ def plot_particle_graph(
     return fig
 
 
+def _upper(p: np.ndarray, mass: float = 0.999) -> int:
+    """Smallest value below which ``mass`` of the probability lies (the plotted range)."""
+    if p.size == 0 or p.sum() == 0:
+        return 1
+    return int(np.searchsorted(np.cumsum(p), mass * p.sum()) + 1)
+
+
 def plot_histograms(
     stats: topology.GraphStatistics,
     journal_stats: topology.JournalStatistics | None = None,
@@ -147,7 +154,7 @@ def plot_histograms(
       path: if given, the figure is also written there as a PNG (atomically).
 
     Returns:
-      The matplotlib ``Figure``.
+      The matplotlib ``Figure`` (valence axes cut where 99.9 % of the voids are counted).
     """
     panels = 3 if journal_stats is not None and journal_stats.total else 2
     fig = Figure(figsize=(4.0 * panels, 3.2))
@@ -159,7 +166,9 @@ def plot_histograms(
     ax.set_title(f"n̄ = {stats.mean_coordination:.3f}", fontsize=9)
     ax = fig.add_subplot(1, panels, 2)
     pl = stats.valence_probabilities
+    top = _upper(pl)
     ax.bar(np.arange(pl.size), pl, color="tab:green")
+    ax.set_xlim(-0.5, top + 0.5)
     ax.set_xlabel("valence l")
     ax.set_ylabel("P_l")
     ax.set_title(f"l̄ = {stats.mean_valence:.3f}", fontsize=9)
@@ -167,6 +176,8 @@ def plot_histograms(
         ax = fig.add_subplot(1, panels, 3)
         p = journal_stats.probabilities
         im = ax.imshow(np.where(p > 0, p, np.nan).T, origin="lower", cmap="viridis")
+        ax.set_xlim(-0.5, top + 0.5)
+        ax.set_ylim(-0.5, top - 0.5)
         fig.colorbar(im, ax=ax, label="P_{l,ΔM}")
         ax.set_xlabel("l")
         ax.set_ylabel("ΔM")
