@@ -313,3 +313,14 @@ def test_cluster_that_does_not_span_is_not_cellular():
     np.testing.assert_array_equal(faces.shift_sum, 0)
     assert faces.valence[~faces.wrapping].tolist() == [6]
     assert faces.real.tolist() == (~faces.wrapping).tolist()
+
+
+def test_no_contacts_at_all():
+    rng = np.random.default_rng(0)
+    none = np.zeros((0, 2), int)
+    d = sup.snapshot_dict(np.eye(2) * 5, rng.uniform(0, 5, (4, 2)), np.full(4, 0.3), none, none)
+    snap, graph, faces = sup.analysed(d)
+    assert graph.num_nodes == graph.num_edges == faces.num_faces == 0
+    assert graph.rattler_fraction == 1.0 and graph.rattlers.all()
+    stats = topology.graph_statistics(graph, faces)
+    assert stats.load_bearing == 0 and np.isnan(stats.mean_coordination)

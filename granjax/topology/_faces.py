@@ -127,6 +127,9 @@ def _cycles(perm: np.ndarray, shift: np.ndarray):
     at the cycle's smallest element, exclusive prefix sums of ``shift`` along each cycle).
     """
     count = perm.shape[0]
+    if count == 0:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, np.zeros(1, dtype=np.int64), empty, np.zeros((0, 2), dtype=np.int64)
     steps = max(1, int(np.ceil(np.log2(max(count, 2)))) + 1)
     label = np.arange(count)
     p = perm.copy()
