@@ -1,20 +1,102 @@
-"""Figures (matplotlib, headless: ``matplotlib.figure.Figure``, no pyplot state).
+"""Figures (matplotlib). Core modules never import this; it imports them only for types.
 
-Core modules never import this one; it draws what :mod:`granjax.topology` computes.
+Topology figures (:func:`plot_particle_graph`, paper Fig. 1 style, and :func:`plot_histograms`)
+draw on a headless ``matplotlib.figure.Figure`` (no pyplot state) and save PNGs atomically.
 """
 
 from __future__ import annotations
 
 import io as _io
 import os
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
-from matplotlib.collections import EllipseCollection, LineCollection, PolyCollection
-from matplotlib.figure import Figure
-from matplotlib.patches import Polygon
 
-from granjax import io as gio
-from granjax import topology
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from granjax import topology
+
+
+def _plt():
+    import matplotlib
+
+    if matplotlib.get_backend().lower() not in ("agg",) and not _has_display():
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _has_display() -> bool:
+    import os
+
+    return bool(os.environ.get("DISPLAY")) or "ipykernel" in __import__("sys").modules
+
+
+def plot_stability_map(panels: Sequence[tuple], max_iter: int):
+    """Convergence of each solver method over (n̄, start).
+
+    Args:
+      panels: sequence of (problem label, method, ns (P,), converged (P, S) bool,
+        iterations (P, S) int); one row of panels per problem, one column per method.
+      max_iter: the largest iteration bound used (top of the log colour scale).
+
+    Returns:
+      The matplotlib Figure: colour = iterations to converge, grey = failed.
+    """
+    plt = _plt()
+    problems = list(dict.fromkeys(p[0] for p in panels))
+    methods = list(dict.fromkeys(p[1] for p in panels))
+    fig, axes = plt.subplots(len(problems), len(methods), figsize=(4 * len(methods),
+                             2.2 * len(problems)), squeeze=False, constrained_layout=True)
+    cmap = plt.get_cmap("viridis").copy()
+    cmap.set_bad("0.75")
+    im = None
+    for label, method, ns, conv, its in panels:
+        ax = axes[problems.index(label), methods.index(method)]
+        data = np.where(conv, its, np.nan).T.astype(float)
+        im = ax.imshow(np.log10(np.maximum(data, 1)), aspect="auto", origin="lower", cmap=cmap,
+                       vmin=0, vmax=np.log10(max_iter),
+                       extent=(ns[0], ns[-1], -0.5, data.shape[0] - 0.5),
+                       interpolation="nearest")
+        ax.set_title(f"{label}: {method}", fontsize=9)
+        ax.set_xlabel("mean coordination n̄")
+        ax.set_ylabel("start (0 = default)")
+    if im is not None:
+        fig.colorbar(im, ax=axes, label="log10 iterations (grey: not converged)")
+    return fig
+
+
+def plot_distributions(curves: Sequence[tuple], xlabel: str, title: str = "", measured=None):
+    """Bar/line chart of probability distributions over an integer variable.
+
+    Args:
+      curves: sequence of (label, values (K,), probabilities (K,)).
+      xlabel: axis label (e.g. "coordination number n").
+      title: figure title.
+      measured: optional (label, values, probabilities) drawn as bars (e.g. DEM).
+
+    Returns:
+      The matplotlib Figure.
+    """
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5, 3.5), constrained_layout=True)
+    if measured is not None:
+        lab, v, p = measured
+        ax.bar(np.asarray(v), np.asarray(p), color="0.8", label=lab)
+    for lab, v, p in curves:
+        ax.plot(np.asarray(v), np.asarray(p), marker="o", label=lab)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("probability")
+    if title:
+        ax.set_title(title)
+    ax.legend()
+    return fig
+
+
+# --- topology figures ---------------------------------------------------------------------
 
 SMALL_VOIDS = (3, 4)
 """Valences drawn orange (paper Fig. 1: "clusters of small voids")."""
@@ -22,8 +104,10 @@ LARGE_VOIDS = 6
 """Valences from this one up are drawn green ("large voids")."""
 
 
-def save_png(fig: Figure, path: str | os.PathLike, dpi: int = 150) -> None:
+def save_png(fig, path: str | os.PathLike, dpi: int = 150) -> None:
     """Writes ``fig`` as a PNG atomically (temporary file, then rename)."""
+    from granjax import io as gio
+
     buf = _io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
     gio.atomic_write_bytes(path, buf.getvalue())
@@ -40,7 +124,7 @@ def plot_particle_graph(
     title: str | None = None,
     size: float = 6.0,
 ) -> Figure:
-    """The particle graph in the style of paper Fig. 1.
+    """The particle graph in the style of paper Fig. 1 (a headless ``Figure``, no pyplot).
 
     Disks faint, load-bearing contacts as lines between centres, rattlers (and islands) red,
     voids of valence 3 and 4 orange and of valence >= 6 green. Periodic images are drawn and
@@ -59,6 +143,12 @@ def plot_particle_graph(
     Returns:
       The matplotlib ``Figure``.
     """
+    from matplotlib.collections import EllipseCollection, LineCollection, PolyCollection
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Polygon
+
+    from granjax import topology
+
     if tiles < 1:
         raise ValueError(f"tiles: {tiles}, expected >= 1")
     if graph is None:
@@ -156,6 +246,8 @@ def plot_histograms(
     Returns:
       The matplotlib ``Figure`` (valence axes cut where 99.9 % of the voids are counted).
     """
+    from matplotlib.figure import Figure
+
     panels = 3 if journal_stats is not None and journal_stats.total else 2
     fig = Figure(figsize=(4.0 * panels, 3.2))
     ax = fig.add_subplot(1, panels, 1)
