@@ -373,6 +373,12 @@ def test_dual_journal_long(source):
     else:  # same tolerance reasoning as test_mean_delta_m_long_journal_random_packing
         assert abs(stats.mean_delta_m - edge_term - nbar / 2) < 0.05
         assert stats.mean_valence == pytest.approx(nbar, abs=0.1)
+        # the void graph has parallel edges: the edge-aware reading of condition 2 is used,
+        # and with it the lifted patch is exactly the one the journal describes (Eq. MDeltaN)
+        assert np.any(jd.reason == topology.PARALLEL)
+        dual = topology.dual_faces(faces)
+        assert _lifted_patch_size(dual, jd) == (jd.num_nodes, jd.num_edges)
+        assert_same(round_trip(jd), jd)
     # two-contact particles are real faces (2, 1), told from pseudo-faces by the flags
     assert set(map(tuple, jd.entries[jd.pseudo].tolist())) <= {(2, 1)}
     if np.any(graph.coordination == 2):
