@@ -9,7 +9,7 @@ journal (default seed, L real faces).
 
 Usage::
 
-    PYTHONPATH=. python benchmarks/topology.py [--graphs 840] [--seed 0]
+    PYTHONPATH=. python benchmarks/topology.py [--graphs 840] [--seed 0] [--journal-figure P]
 """
 
 from __future__ import annotations
@@ -85,6 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--graphs", type=int, default=840)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--journal-figure", help="write the first graph's journal patch as this PNG")
     args = ap.parse_args(argv)
 
     load0 = f"{os.getloadavg()[0]:.2f}"
@@ -148,6 +149,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"| {key} | {wall[key]:.2f} | {cpu[key]:.2f} | {1e3 * wall[key] / args.graphs:.2f} |")
     total_w, total_c = sum(wall.values()), sum(cpu.values())
     print(f"| **total** | **{total_w:.2f}** | {total_c:.2f} | {1e3 * total_w / args.graphs:.2f} |")
+    if args.journal_figure and journals:
+        from granjax import plotting
+
+        first = topology.faces(topology.load_bearing_graph(topology.read_snapshot(snaps[0])))
+        plotting.plot_journal(first, journals[0], path=args.journal_figure)
     return 0
 
 

@@ -278,3 +278,60 @@ def plot_histograms(
     if path is not None:
         save_png(fig, path)
     return fig
+
+
+def plot_journal(
+    faces: topology.Faces,
+    journal: topology.Journal,
+    *,
+    path: str | os.PathLike | None = None,
+    size: float = 6.0,
+) -> Figure:
+    """The patch a journal built, in the lifted plane, faces coloured by their order.
+
+    Shows how the spiral of paper Fig. 2a grows from the seed (dark) outward (light), with
+    the seed vertex marked; notches left by pseudo-faces show up as late (light) faces deep
+    inside the patch.
+
+    Args:
+      faces: the map the journal ran on (a particle graph's or void graph's
+        :class:`~granjax.topology.Faces`, with node positions).
+      journal: its :class:`~granjax.topology.Journal`.
+      path: if given, the figure is also written there as a PNG (atomically).
+      size: figure width in inches.
+
+    Returns:
+      The matplotlib ``Figure``.
+    """
+    from matplotlib.collections import PolyCollection
+    from matplotlib.figure import Figure
+
+    box = faces.box
+    walk_pos = faces.node_positions[faces.origin] + faces.offset @ box.T
+    real = ~journal.pseudo
+    polys = [
+        walk_pos[faces.face_walk(f)] + box @ c
+        for f, c in zip(journal.faces[real].tolist(), journal.cells[real], strict=True)
+    ]
+    fig = Figure(figsize=(size, size))
+    ax = fig.add_subplot(1, 1, 1)
+    pc = PolyCollection(
+        polys, array=np.arange(len(polys)), cmap="viridis", edgecolors="k", linewidths=0.3
+    )
+    ax.add_collection(pc)
+    fig.colorbar(pc, ax=ax, label="order of addition (real faces)", shrink=0.8)
+    seed = faces.node_positions[journal.seed_vertex]
+    seed_walk = faces.face_walk(journal.seed_face)
+    at = faces.origin[seed_walk] == journal.seed_vertex
+    seed = seed + faces.offset[seed_walk][at][0] @ box.T
+    ax.plot(*seed, "r*", ms=10)
+    ax.autoscale()
+    ax.set_aspect("equal")
+    ax.set_title(
+        f"{journal.num_real} real faces, {int(journal.pseudo.sum())} pseudo-faces, "
+        f"perimeter {journal.perimeter}",
+        fontsize=9,
+    )
+    if path is not None:
+        save_png(fig, path)
+    return fig

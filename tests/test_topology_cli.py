@@ -187,3 +187,13 @@ def test_core_modules_import_neither_matplotlib_nor_jax():
         "assert not bad, bad"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_plot_journal(tmp_path):
+    from granjax import plotting
+
+    snap, graph, faces = sup.analysed(sup.random_packing(40, 3))
+    j = topology.journal(faces)
+    fig = plotting.plot_journal(faces, j, path=tmp_path / "j.png")
+    assert (tmp_path / "j.png").read_bytes()[:4] == b"\x89PNG"
+    assert len(fig.axes[0].collections[0].get_paths()) == j.num_real
