@@ -216,7 +216,10 @@ def from_lammps(
         normal_force = f . n   (>= 0; tiny negative round-off is clamped to 0)
         tangential_force = f . t
 
-    so that sigma = (1/A) sum l f matches LAMMPS's virial (Pxy = (1/A) sum l_x f_y).
+    so that sigma = (1/A) sum l f matches LAMMPS's virial (Pxy = (1/A) sum l_x f_y). Note that
+    ``pair/local`` recomputes the pair forces when the dump is written (damping from the
+    end-of-step velocities, positions after any box remap), so in a moving packing they differ
+    from the forces LAMMPS integrated by the damping terms; at rest they agree (tests/data).
 
     Args:
       atoms: path of the per-atom dump.
