@@ -1,1 +1,51 @@
-"""Contact-network topology on host arrays (numpy). Under construction."""
+"""Contact-network topology on host arrays (numpy): the paper's Section 2 machinery.
+
+Snapshot -> load-bearing graph -> faces on the torus -> valence / coordination statistics,
+and the (l, ΔM) journal of the spiral construction with its decoder, on the particle graph
+and on its dual, the void graph. Every result is a frozen dataclass of numpy arrays::
+
+    from granjax import topology
+
+    snap = topology.read_snapshot("run/s000.npz")        # ValueError on any defect
+    graph = topology.load_bearing_graph(snap)             # rattlers, islands, n per particle
+    faces = topology.faces(graph)                         # voids, valence l, wrapping faces
+    stats = topology.graph_statistics(graph, faces)       # histograms; pool_statistics(...)
+    j = topology.journal(faces)                           # (l, ΔM) entries + pseudo flags
+    patch = topology.decode_journal(j.entries, j.pseudo)  # encode_patch(patch) == j
+    h = topology.journal_statistics(j).entropy            # H_l, paper Eq. (Hl)
+    jd = topology.dual_journal(faces)                     # (n, ΔM), paper Table 1
+
+No JAX and no matplotlib here (figures: :mod:`granjax.plotting`; CLI: ``granjax analyze``).
+"""
+
+from granjax.topology._faces import Faces as Faces
+from granjax.topology._faces import dual_faces as dual_faces
+from granjax.topology._faces import faces as faces
+from granjax.topology._graph import ContactGraph as ContactGraph
+from granjax.topology._graph import load_bearing_graph as load_bearing_graph
+from granjax.topology._journal import BEHIND as BEHIND
+from granjax.topology._journal import FACE_ORDER as FACE_ORDER
+from granjax.topology._journal import NOT_REAL as NOT_REAL
+from granjax.topology._journal import PARALLEL as PARALLEL
+from granjax.topology._journal import PERIMETER_ORDER as PERIMETER_ORDER
+from granjax.topology._journal import REAL as REAL
+from granjax.topology._journal import Journal as Journal
+from granjax.topology._journal import JournalError as JournalError
+from granjax.topology._journal import Patch as Patch
+from granjax.topology._journal import decode_journal as decode_journal
+from granjax.topology._journal import default_seed as default_seed
+from granjax.topology._journal import encode_patch as encode_patch
+from granjax.topology._journal import journal as journal
+from granjax.topology._journal import patch_faces as patch_faces
+from granjax.topology._journal import random_seeds as random_seeds
+from granjax.topology._snapshot import REQUIRED_KEYS as REQUIRED_KEYS
+from granjax.topology._snapshot import Snapshot as Snapshot
+from granjax.topology._snapshot import read_snapshot as read_snapshot
+from granjax.topology._statistics import GraphStatistics as GraphStatistics
+from granjax.topology._statistics import JournalStatistics as JournalStatistics
+from granjax.topology._statistics import SeedStudy as SeedStudy
+from granjax.topology._statistics import dual_journal as dual_journal
+from granjax.topology._statistics import graph_statistics as graph_statistics
+from granjax.topology._statistics import journal_statistics as journal_statistics
+from granjax.topology._statistics import pool_statistics as pool_statistics
+from granjax.topology._statistics import seed_study as seed_study
