@@ -28,13 +28,20 @@ import numpy as np  # noqa: E402
 from granjax import entropy  # noqa: E402
 
 
-def _median_time(fn, repeats):
+def _median_time(fn, repeats, clock=time.perf_counter):
     times = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        times.append(time.perf_counter() - t0)
+        times.append(clock() - t0)
     return statistics.median(times), times
+
+
+def _load():
+    try:
+        return float(open("/proc/loadavg").read().split()[0])
+    except OSError:
+        return None
 
 
 def _scipy_solver(l_max):
@@ -75,8 +82,17 @@ def bench_solves(n_problems, n_scipy, repeats, l_max=14):
     t0 = time.perf_counter()
     sols = jax.block_until_ready(f(jnp.asarray(ns)))
     compile_s = time.perf_counter() - t0
-    t_jax, _ = _median_time(lambda: jax.block_until_ready(f(jnp.asarray(ns))), repeats)
+
+    def run_jax():
+        return jax.block_until_ready(f(jnp.asarray(ns)))
+
+    # Wall time, and process CPU time (all threads): the second is robust to other jobs
+    # sharing the two cores, the first is what a user waits.
+    load_before = _load()
+    t_jax, _ = _median_time(run_jax, repeats)
+    cpu_jax, _ = _median_time(run_jax, repeats, clock=time.process_time)
     per_jax = t_jax / n_problems
+    per_jax_cpu = cpu_jax / n_problems
     assert bool(jnp.all(sols.converged))
 
     solve = _scipy_solver(l_max)
@@ -88,6 +104,7 @@ def bench_solves(n_problems, n_scipy, repeats, l_max=14):
             return [solve(ns[i], jac) for i in idx]
 
         t_sp, _ = _median_time(loop, max(1, repeats // 2))
+        cpu_sp, _ = _median_time(loop, max(1, repeats // 2), clock=time.process_time)
         results = loop()
         err = max(
             np.abs(m - np.asarray(sols.marginal[i])).max()
@@ -97,7 +114,9 @@ def bench_solves(n_problems, n_scipy, repeats, l_max=14):
         per_sp = t_sp / len(idx)
         rows["scipy_jac" if jac else "scipy"] = {
             "us_per_solve": per_sp * 1e6,
+            "cpu_us_per_solve": cpu_sp / len(idx) * 1e6,
             "ratio": per_sp / per_jax,
+            "cpu_ratio": cpu_sp / len(idx) / per_jax_cpu,
             "max_abs_diff_marginal": float(err),
             "all_success": bool(ok),
         }
@@ -105,6 +124,8 @@ def bench_solves(n_problems, n_scipy, repeats, l_max=14):
         "problems": n_problems,
         "l_max": l_max,
         "jax_us_per_solve": per_jax * 1e6,
+        "jax_cpu_us_per_solve": per_jax_cpu * 1e6,
+        "load_average": [load_before, _load()],
         "jax_compile_s": compile_s,
         "jax_max_iterations": int(sols.iterations.max()),
         "scipy_problems": int(n_scipy),
@@ -170,10 +191,14 @@ def main():
         f"(compile {solves['jax_compile_s']:.2f} s, "
         f"max {solves['jax_max_iterations']} iterations)"
     )
+    print(
+        f"  (CPU time {solves['jax_cpu_us_per_solve']:.2f} us/solve; load {solves['load_average']})"
+    )
     for key in ("scipy", "scipy_jac"):
         r = solves[key]
         print(
             f"  {key:10s} {r['us_per_solve']:9.1f} us/solve  ratio {r['ratio']:7.1f}x  "
+            f"(CPU {r['cpu_us_per_solve']:.1f} us, ratio {r['cpu_ratio']:.1f}x)  "
             f"max |dP| {r['max_abs_diff_marginal']:.1e}"
         )
     print("Model II exact vs transfer (n_cap 8):")

@@ -317,3 +317,25 @@ def test_uniform_prior_divergence_is_log_cells_minus_entropy():
     s = entropy.maxent_voids(3.5)
     n_cells = sum(l - 1 for l in range(3, 15))
     assert float(s.divergence) == pytest.approx(math.log(n_cells) - float(s.entropy), rel=1e-12)
+
+
+@pytest.mark.parametrize("k_min, k_max", [(2, 7), (3, 14), (3, 20)])
+def test_column_sums_equal_the_cell_sum(k_min, k_max):
+    """The Newton loop's column-by-column dual is the same function as the per-cell one,
+    with the same first and second derivatives — also at λ2 = 0 (a branch point of its
+    stable evaluation) and far out, where a naive prefix sum would underflow."""
+    ks, dms, cells = _solver._support(k_min, k_max, jnp.float64)
+    rng = np.random.default_rng(k_max)
+    log_w = jnp.asarray(np.log(rng.uniform(0.1, 1.0, k_max - k_min + 1)))
+    t = jnp.asarray([(k_min + k_max) / 2, (k_min + k_max) / 4])
+    lams = [(0.3, 0.0), (-1.0, 0.0), (2.0, -3.0), (-10.0, 5.0), (192658.3, -232.1), (5.0, 300.0)]
+    for lam in map(jnp.asarray, lams):
+        args = (log_w, t, ks, dms, cells)
+        a, b = _solver._dual(lam, *args), _solver._dual_by_columns(lam, *args)
+        # both are a logsumexp of O(|λ|·k) terms: agreement to a few ulps of |f|
+        assert float(b) == pytest.approx(float(a), rel=1e-14, abs=1e-14)
+        for deriv in (jax.jacfwd, lambda f: jax.jacfwd(jax.jacfwd(f))):
+            da = deriv(_solver._dual)(lam, *args)
+            db = deriv(_solver._dual_by_columns)(lam, *args)
+            # moments of k ≤ 20: sums of ≤ 210 terms of size ≤ 400, ~1e-13 absolute
+            np.testing.assert_allclose(db, da, rtol=1e-12, atol=1e-12)

@@ -111,6 +111,22 @@ def _support(k_min: int, k_max: int, dtype):
     return ks, dms, (col, row)
 
 
+def _expand_columns(x: Array, col: np.ndarray) -> Array:
+    """(K,) per-column values -> (C,) per-cell values, by static broadcasts (no gather:
+    gathers of batched arrays are slow on CPU). ``col`` is the static column of each cell."""
+    sizes = np.bincount(col)
+    return jnp.concatenate([jnp.broadcast_to(x[i], (int(n),)) for i, n in enumerate(sizes)])
+
+
+def _to_grid(p: Array, col: np.ndarray, d: int) -> Array:
+    """(C,) flat cells -> (K, D) grid, zero where ΔM > k − 1, by static slices and pads."""
+    rows, start = [], 0
+    for n in (int(n) for n in np.bincount(col)):
+        rows.append(jnp.pad(p[start : start + n], (0, d - n)))
+        start += n
+    return jnp.stack(rows)
+
+
 def _safe_log(w: Array) -> Array:
     """log w with −inf where w == 0, and a zero (not NaN) derivative there."""
     pos = w > 0
@@ -120,7 +136,7 @@ def _safe_log(w: Array) -> Array:
 def _logits(lam, log_w, targets, ks, dms, cells):
     """Flat (C,) logits of the C support cells, −inf where the column has no prior mass."""
     col, row = cells
-    lw = log_w[col]
+    lw = _expand_columns(log_w, col)
     a = lw - lam[0] * (ks[col] - targets[0]) - lam[1] * (dms[row] - targets[1])
     return jnp.where(jnp.isfinite(lw), a, -jnp.inf)
 
@@ -128,6 +144,32 @@ def _logits(lam, log_w, targets, ks, dms, cells):
 def _dual(lam, log_w, targets, ks, dms, cells):
     """f(λ) = log Σ w exp(−λ·(x − t)) = log Z(λ) + λ·t."""
     return jax.nn.logsumexp(_logits(lam, log_w, targets, ks, dms, cells))
+
+
+def _dual_by_columns(lam, log_w, targets, ks, dms, cells):
+    """The same f(λ), summed column by column: fewer exponentials for the Newton loop.
+
+    The prior depends on k only, so Σ_cells = Σ_k w_k e^{−λ1 (k − t1)} S_k with
+    S_k = Σ_{ΔM=1}^{k−1} e^{b(ΔM)}, b(ΔM) = −λ2 (ΔM − t2). The exponent is linear in ΔM, so
+    factor out its largest term: for λ2 ≥ 0 that is ΔM = 1, for λ2 < 0 it is ΔM = k − 1,
+    and what is left is G_{k−1}(|λ2|) with G_n(x) = Σ_{j<n} e^{−x j}, a prefix sum of terms
+    ≤ 1 that starts at 1 (no overflow, no underflow to log 0). Each branch is the same
+    analytic function of λ2, so the ``where`` keeps exact derivatives at λ2 = 0.
+    Costs D exponentials and K logarithms instead of one exponential per cell.
+    """
+    col = cells[0]
+    sizes = [int(n) for n in np.bincount(col)]  # k − 1 cells in column k
+    lam2 = lam[1]
+    pos = lam2 >= 0
+    x = jnp.where(pos, lam2, -lam2)
+    j = jnp.arange(dms.shape[0], dtype=dms.dtype)
+    log_g = jnp.log(jnp.cumsum(jnp.exp(-x * j)))
+    log_g = jnp.stack([log_g[n - 1] for n in sizes])
+    b_first = -lam2 * (1 - targets[1])
+    b_last = -lam2 * (jnp.asarray(sizes, dms.dtype) - targets[1])
+    log_s = jnp.where(pos, b_first, b_last) + log_g
+    a = log_w - lam[0] * (ks - targets[0]) + log_s
+    return jax.nn.logsumexp(a)
 
 
 def _moments(lam, log_w, targets, ks, dms, cells):
@@ -180,7 +222,7 @@ def _newton_solve(lam0, log_w, targets, ks, dms, cells, *, method: str, max_iter
     cost as much as the Newton step itself). ``iterations`` counts accepted steps (bounded
     by ``max_iter``), ``evaluations`` counts trips (steps plus halvings).
     """
-    dual = partial(_dual, log_w=log_w, targets=targets, ks=ks, dms=dms, cells=cells)
+    dual = partial(_dual_by_columns, log_w=log_w, targets=targets, ks=ks, dms=dms, cells=cells)
     # Two unknowns: forward mode for both derivatives (measured 4x faster under vmap on
     # CPU than jax.hessian's forward-over-reverse).
     grad = jax.jacfwd(dual)
@@ -303,13 +345,13 @@ def _solve_core(w, targets, initial, *, k_min, k_max, method, max_iter, tol):
     on = jnp.isfinite(logits)
     log_p0 = jnp.where(on, log_p, 0)
     p = jnp.where(on, jnp.exp(log_p0), 0)
-    joint = jnp.zeros((ks.shape[0], dms.shape[0]), dtype).at[col, row].set(p)
-    marginal = jnp.zeros_like(ks).at[col].add(p)
+    joint = _to_grid(p, col, dms.shape[0])
+    marginal = joint.sum(axis=1)
     mean = jnp.sum(p * ks[col])
     mean_dm = jnp.sum(p * dms[row])
     entropy = -jnp.sum(p * log_p0)
     # Directed distance from the normalised cell prior w̃ over the same support.
-    log_cell = jnp.where(on, log_w[col], -jnp.inf)
+    log_cell = jnp.where(on, _expand_columns(log_w, col), -jnp.inf)
     log_cell = jnp.where(on, log_cell - jax.nn.logsumexp(log_cell), 0)
     divergence = jnp.sum(p * (log_p0 - log_cell))
     residual = _relative_residual(jnp.stack([mean, mean_dm]), safe_t)
