@@ -165,7 +165,12 @@ def journal(
     DESIGN.md sums conditions 1-3 up as "shares one contiguous run of perimeter edges that
     starts at t". The paper's conditions 2 and 3 say more: the candidate may not touch the
     perimeter anywhere else either, not even at a single node without a shared edge (that
-    would strand the faces between); we apply the paper's conditions as stated.
+    would strand the faces between); we apply the paper's conditions as stated. The two
+    readings differ only if "shares" leaves nodes out, and then they are not both readings of
+    the paper: a face touching the perimeter at a further node would add fewer than ΔM - 1
+    new nodes (against Eq. MDeltaN) and enclose a hole. Conditions 2 and 3 reject few
+    candidates (7 % of the pseudo-faces on the benchmark graphs, 11 % on 400-disk random
+    packings), so the rough rim described below does not come from them.
 
     On a graph with parallel edges (the void graph has them: two voids separated by a chain
     of two-contact particles share several dual edges) the node lists of conditions 2 and 3
@@ -184,18 +189,46 @@ def journal(
     addable from no terminus, which ends in :class:`JournalError`. Load-bearing networks in
     static equilibrium have no pendant blocks (a block held at one node cannot carry load).
 
-    Where the terminus goes after a face is added (our reading, DESIGN.md): the node just
-    before the run's end t+k on the new perimeter (the last new node), or t itself when
+    Where the terminus goes after a face is added (our reading, DESIGN.md, kept after checking
+    the alternatives): the node just before the run's end t+k on the new perimeter (the last
+    new node, the first new one met clockwise around the face from t), or t itself when
     ΔM = 1. The paper says only that face i starts from "the terminal vertex of the previous
-    face" and spirals counter-clockwise. Taking that vertex to be t+k, the end of the shared
-    run, the next candidate (across t+k -> t+k+1) either holds the new edge into t+k, which
-    lies behind t+k (condition 1 fails), or skips the faces between that edge and t+k's other
-    edges, leaving a notch: on the benchmark graphs it makes 3.5 pseudo-faces per real face
-    against 2.4 with our reading, and it needs pseudo-faces even on the triangular and square
-    lattices, where ours needs none. The last new node is the reading under which the face
-    after each face is its neighbour across the newest edge, as in a spiral, and which fits
-    Fig. 2a's remarks (several faces from one node when ΔM = 1, some nodes the start of
-    none).
+    face" and spirals counter-clockwise; the candidate face at a terminus and conditions 1-3
+    leave no other freedom. ``experiments/journal_readings.py`` compares the candidates for
+    that vertex: t+k, the end of the shared run (the next candidate, across t+k -> t+k+1,
+    skips the faces between the new edge into t+k and t+k's other edges, leaving a notch);
+    the last node of the face listed clockwise from t (the new node next to t, or t+k when
+    ΔM = 1); t itself; and the last new node with t+k when ΔM = 1. Ours is the only one with no
+    pseudo-face on the triangular, square and honeycomb lattices (t+k needs 1.1 per real face
+    on the honeycomb, the last listed node and t grow the patch as a strip, P = 2 L on the
+    square lattice), and it gives the smallest perimeter and fewest pseudo-faces on the
+    random graphs (benchmark graphs: 2.4 pseudo-faces per real face and P = 1.33 L against
+    3.6 and 1.47 L with t+k). It is the reading under which the face after each face is its
+    neighbour across the newest edge, as in a spiral, and it fits Fig. 2a's remarks (several
+    faces from one node when ΔM = 1, some nodes the start of none).
+
+    The rough rim on disordered graphs is inherent in the paper's rules, not in this reading.
+    On lattices the patch stays round (P ~ sqrt(L)); on random packings it grows notched and
+    dendritic (on 400-disk random packings, n̄ = 3.26: P / sqrt(L) = 15.6 after L faces and
+    19.3 after 4 L; on the benchmark graphs 25.5 and 43.8), so <ΔM> = l̄/2 + P/(2L) stays
+    above the paper's n̄/(n̄ - 2) (Eq. avgMi neglects P). Three quarters of the pseudo-faces
+    are at a saturated terminus, a node with no edge left outside the patch: its last face
+    holds the perimeter edge behind it (condition 1) and so can only be added from a terminus
+    behind it, a lap later. That is the paper's own example (face 9 at node 3, skipped by
+    pseudo-face 4), and no rule a decoder could follow avoids it: a face begins at a vertex
+    of the previous face and pseudo-faces only move forward, so the terminus never steps
+    back, and whether a perimeter node is saturated cannot be seen from the patch. Our
+    account of the growth (from the plots of ``granjax.plotting.plot_journal``, not proven):
+    a notch fills from its bottom, and the faces across it start on its near wall, which the
+    spiral passes before the bottom is filled, so each waits a further lap and notches deepen.
+    (Diagnostic, not a journal: letting the terminus step back one node at a saturated node
+    keeps P / sqrt(L) at 11.6 from L to 4 L on those random packings.) The paper counts
+    "the total number of faces, L, in the load-bearing graph" as the journal's length, which
+    suggests its journals covered each face of the periodic graph once, where Σ ΔM = M and
+    Eq. avgMi holds whatever the rim; the rules as stated stall there (a full lap of
+    pseudo-faces once the patch meets its own periodic image, at 84-89 % of L even on
+    lattices) and the paper does not say how it finished, so we follow issue 4 and DESIGN.md:
+    L faces on the lifted plane. Compare measured P_{l,ΔM} with Model I with the rim in mind.
 
     Args:
       faces: the map (:func:`~granjax.topology.faces`, :func:`~granjax.topology.dual_faces`,
