@@ -195,6 +195,18 @@ def seed_spread(mod, f, count=50, torus=False):
     return p5.std(0) / p5.mean(0), h.std() / h.mean()
 
 
+def model_one_entropy(mean_valence: float, l_max: int = 14) -> float:
+    """H_l of Model I at this l̄: P_{l,ΔM} ∝ exp(-λ l) on l = 3..l_max, ΔM = 1..l-1."""
+    ls = np.arange(3, l_max + 1)
+    lo, hi = -5.0, 10.0
+    for _ in range(200):  # bisection on λ: the mean valence decreases with λ
+        lam = 0.5 * (lo + hi)
+        w = (ls - 1) * np.exp(-lam * (ls - 3))
+        lo, hi = (lam, hi) if (ls * w).sum() / w.sum() > mean_valence else (lo, lam)
+    p = w / w.sum()
+    return float(-(p * np.log(p / (ls - 1))).sum())
+
+
 def main() -> int:
     mod = _variant_module()
     sets = graph_sets()
@@ -219,6 +231,7 @@ def main() -> int:
             f"seed spread ({label}, random packing 0, 50 seeds): "
             f"P_5,ΔM std/mean {np.round(p5, 2)}, H_l {h:.2%}"
         )
+    print(f"Model I H_l at the paper's l̄ = 5.24: {model_one_entropy(5.24):.3f}")
     print("saturated: share of the pseudo-faces at a saturated terminus; cond 2/3: share from them")
     print(
         "| graphs | n̄ | l̄ | variant | faces | pseudo/real | P/L | P/√L | ⟨ΔM⟩ | n̄/(n̄-2) | H_l "
@@ -228,6 +241,10 @@ def main() -> int:
     for name, fs in sets.items():
         nb = np.mean([f.origin.shape[0] / f.num_nodes for f in fs])
         lb = np.mean([f.origin.shape[0] / f.real.sum() for f in fs])
+        print(
+            f"| {name} | {nb:.2f} | {lb:.2f} | Model I at this l̄ | | | | | | | "
+            f"{model_one_entropy(lb):.3f} | | |"
+        )
         runs = [(r, False, False) for r in READINGS] + [
             ("backup", True, False),
             ("torus", False, True),
