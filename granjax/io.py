@@ -24,6 +24,7 @@ a half-written file behind.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import tempfile
@@ -45,27 +46,36 @@ SNAPSHOT_KEYS: tuple[str, ...] = (
 )
 
 
-def _atomic_target(path: str | os.PathLike, suffix: str):
+@contextlib.contextmanager
+def _atomic_open(path: str | os.PathLike, suffix: str):
+    """Open a temporary file beside ``path``; on success rename it over ``path``.
+
+    The file gets the mode a plain ``open`` would give (0666 less the umask), not
+    ``mkstemp``'s 0600. On any error the temporary file is removed and ``path`` is untouched.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
-    os.close(fd)
-    return path, Path(tmp)
-
-
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically (temporary file + rename). Returns the path."""
-    path, tmp = _atomic_target(path, ".tmp")
+    fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
+    tmp = Path(tmp_name)
     try:
-        with open(tmp, "wb") as f:
-            f.write(data)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.fchmod(fd, 0o666 & ~umask)
+        with os.fdopen(fd, "wb") as f:
+            yield f
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
     finally:
         if tmp.exists():
             tmp.unlink()
-    return path
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically (temporary file + rename). Returns the path."""
+    with _atomic_open(path, ".tmp") as f:
+        f.write(data)
+    return Path(path)
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
@@ -82,18 +92,10 @@ def atomic_savez(
     path: str | os.PathLike, arrays: Mapping[str, Any], compress: bool = False
 ) -> Path:
     """Save a mapping of arrays as ``.npz`` atomically. Returns the path (kept as given)."""
-    path, tmp = _atomic_target(path, ".npz")
-    try:
-        with open(tmp, "wb") as f:
-            save = np.savez_compressed if compress else np.savez
-            save(f, **{k: np.asarray(v) for k, v in arrays.items()})
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return path
+    save = np.savez_compressed if compress else np.savez
+    with _atomic_open(path, ".npz") as f:
+        save(f, **{k: np.asarray(v) for k, v in arrays.items()})
+    return Path(path)
 
 
 def write_snapshot(

@@ -41,3 +41,31 @@ def test_write_snapshot_rejects_bad_shape(tmp_path):
 def test_atomic_json(tmp_path):
     p = io.atomic_write_json(tmp_path / "x.json", {"a": 1})
     assert json.loads(p.read_text()) == {"a": 1}
+
+
+def test_atomic_files_get_the_umask_mode(tmp_path):
+    import os
+
+    old = os.umask(0o022)
+    try:
+        p = io.atomic_write_text(tmp_path / "m.txt", "x")
+        q = io.atomic_savez(tmp_path / "m.npz", {"a": np.zeros(2)})
+    finally:
+        os.umask(old)
+    assert p.stat().st_mode & 0o777 == 0o644
+    assert q.stat().st_mode & 0o777 == 0o644
+
+
+def test_failed_write_leaves_the_old_file(tmp_path):
+    target = tmp_path / "keep.npz"
+    io.atomic_savez(target, {"a": np.arange(3)})
+
+    class Boom:
+        def __array__(self, *a, **k):
+            raise RuntimeError("boom")
+
+    with pytest.raises(RuntimeError, match="boom"):
+        io.atomic_savez(target, {"a": Boom()})
+    with np.load(target) as z:
+        np.testing.assert_array_equal(z["a"], np.arange(3))
+    assert sorted(f.name for f in tmp_path.iterdir()) == ["keep.npz"]

@@ -11,14 +11,10 @@ from typing import Any
 
 import numpy as np
 
-REQUIRED_KEYS: tuple[str, ...] = (
-    "box",
-    "positions",
-    "radii",
-    "contacts",
-    "shifts",
-    "normal_force",
-)
+from granjax.io import SNAPSHOT_KEYS
+
+OPTIONAL_KEYS: tuple[str, ...] = ("tangential_force", "meta")
+REQUIRED_KEYS: tuple[str, ...] = tuple(k for k in SNAPSHOT_KEYS if k not in OPTIONAL_KEYS)
 """Keys a snapshot must hold; ``tangential_force`` (default zeros) and ``meta`` may be absent."""
 
 
