@@ -261,3 +261,97 @@ def test_distance_is_differentiable():
     b = jnp.array([0.2, 0.5, 0.3])
     g = jax.grad(lambda a: entropy.distance(a, b))(jnp.array([0.3, 0.3, 0.4]))
     np.testing.assert_allclose(g, np.log(np.array([0.3, 0.3, 0.4]) / b) + 1, rtol=1e-13)
+
+
+# ---------------------------------------------------------------- Model II with pre-knowledge
+
+
+def brute_force_deficit_stats(diameters, fractions, mu, n_cap, eta):
+    """Per inner size: (Σ w e^{−ηδ}, Σ w δ e^{−ηδ}) and Q_n, by plain loops (w = α Π P)."""
+    r = [d / 2 for d in diameters]
+
+    def theta(i0, a, b):
+        ra, rb, c = r[i0] + r[a], r[i0] + r[b], r[a] + r[b]
+        return math.acos((ra * ra + rb * rb - c * c) / (2 * ra * rb))
+
+    q = np.zeros(n_cap - 1)
+    means = []
+    for i0, p0 in enumerate(fractions):
+        t0 = t1 = 0.0
+        for n in range(2, n_cap + 1):
+            for s in itertools.product(range(len(r)), repeat=n):
+                w = 1.0
+                for k in s:
+                    w *= fractions[k]
+                if n == 2:
+                    delta = 2 * math.pi - 2 * theta(i0, s[0], s[1])
+                    w *= 4 * math.atan(mu)
+                else:
+                    delta = 2 * math.pi - sum(theta(i0, s[j], s[(j + 1) % n]) for j in range(n))
+                    if delta <= 1e-12:
+                        continue
+                    w *= delta
+                w *= math.exp(-eta[i0] * delta)
+                t0 += w
+                t1 += w * delta
+                q[n - 2] += p0 * w
+        means.append(t1 / t0)
+    return np.array(means), q
+
+
+def test_model2_mean_deficit_against_brute_force():
+    out = entropy.packing_prior(PAPER_D, PAPER_F, 0.5, n_cap=8)
+    means, q = brute_force_deficit_stats(PAPER_D, PAPER_F, 0.5, 8, [0.0, 0.0])
+    np.testing.assert_allclose(out.mean_deficit, means, rtol=1e-12)
+    np.testing.assert_allclose(out.q, q, rtol=1e-12)
+
+
+def test_pre_knowledge_meets_the_deficits_and_matches_brute_force():
+    target = np.radians([162.0, 172.0])  # the paper's measured critical-state deficits
+    out = entropy.packing_prior(PAPER_D, PAPER_F, 0.5, n_cap=8, mean_deficit=target)
+    # a 1-D Newton solve to 1e-13 relative; the returned mean is recomputed from the sums
+    np.testing.assert_allclose(out.mean_deficit, target, rtol=1e-12)
+    means, q = brute_force_deficit_stats(PAPER_D, PAPER_F, 0.5, 8, np.asarray(out.tilt))
+    np.testing.assert_allclose(means, target, rtol=1e-12)
+    np.testing.assert_allclose(out.marginal, q / q.sum(), rtol=1e-11, atol=1e-15)
+
+
+def test_pre_knowledge_equal_to_the_models_own_deficits_changes_nothing():
+    plain = entropy.packing_prior(PAPER_D, PAPER_F, 0.5)
+    same = entropy.packing_prior(PAPER_D, PAPER_F, 0.5, mean_deficit=plain.mean_deficit)
+    np.testing.assert_allclose(same.tilt, 0.0, atol=1e-10)
+    np.testing.assert_allclose(same.marginal, plain.marginal, rtol=1e-10, atol=1e-15)
+
+
+def test_pre_knowledge_gradients_against_finite_differences():
+    target = np.radians([162.0, 172.0])
+    h = 1e-6
+
+    def mean_n(mu, deficits):
+        return entropy.packing_prior(PAPER_D, PAPER_F, mu, mean_deficit=deficits).mean
+
+    g_mu = float(jax.grad(mean_n, argnums=0)(0.5, jnp.asarray(target)))
+    fd_mu = (float(mean_n(0.5 + h, target)) - float(mean_n(0.5 - h, target))) / (2 * h)
+    # implicit derivative through the tilt solve vs central differences of two solves
+    # (each to 1e-13): agreement to ~1e-6 relative
+    assert g_mu == pytest.approx(fd_mu, rel=1e-5, abs=1e-8)
+    g_d = np.asarray(jax.grad(mean_n, argnums=1)(0.5, jnp.asarray(target)))
+    for i in range(2):
+        e = np.zeros(2)
+        e[i] = h
+        fd = (float(mean_n(0.5, target + e)) - float(mean_n(0.5, target - e))) / (2 * h)
+        assert g_d[i] == pytest.approx(fd, rel=1e-5, abs=1e-8)
+
+
+@pytest.mark.parametrize(
+    "kwargs, err, match",
+    [
+        (dict(mean_deficit=[2.8]), ValueError, "one value per diameter"),
+        (dict(mean_deficit=[2.8, 7.0]), ValueError, r"\(0, 2π\)"),
+        (dict(mean_deficit=[2.8, 3.0], method="transfer"), ValueError, "needs method='exact'"),
+        (dict(mean_deficit=[2.8, 6.2]), ValueError, "must stay below the largest deficit"),
+    ],
+)
+def test_pre_knowledge_bad_input(kwargs, err, match):
+    with pytest.raises(err, match=match):
+        entropy.packing_prior(PAPER_D, PAPER_F, 0.5, **kwargs)
