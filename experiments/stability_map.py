@@ -137,8 +137,7 @@ def main(argv=None):
             )
     io.atomic_write_json(out / "stability.json", doc)
     fig = plotting.plot_stability_map(panels, max_iter=max(cfg.max_iter, cfg.gradient_max_iter))
-    out.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out / "stability_map.png", dpi=120)
+    plotting.save_png(fig, out / "stability_map.png", dpi=120)
     print(f"wrote {out}/stability.json and stability_map.png")
 
 
