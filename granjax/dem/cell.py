@@ -1,0 +1,80 @@
+"""The deformable periodic cell H = diag(Lx, Ly): stress, porosity and the stress servos.
+
+Stress from the contacts (DESIGN.md), compression positive, force per length:
+
+.. math::  \\sigma = \\frac{1}{A} \\sum_c f_c \\otimes \\ell_c, \\quad A = L_x L_y, \\quad
+           p = (\\sigma_{11} + \\sigma_{22}) / 2, \\quad q = (\\sigma_{11} - \\sigma_{22}) / 2
+
+Cell controls (one assembly; ``stress`` is the one of the previous step):
+
+- ``fixed``: H constant (tests).
+- ``isotropic``: both sides follow :math:`dL/L = \\mathrm{clip}(g_c\\,(dt/t_c)(p/p_0 - 1),
+  \\pm r_{max})` per step (the LAMMPS peer's ``fix deform/pressure ... pressure/mean``).
+- ``biaxial``: :math:`L_x = L_{x0} (1 - n\\,\\Delta\\varepsilon)` exactly at step n (engineering
+  strain, no drift), and :math:`L_y` follows the isochoric feed-forward
+  :math:`L_{x,n} / L_{x,n+1}` times the proportional servo
+  :math:`1 + \\mathrm{clip}(g_s (dt/t_c)(p/p_0 - 1), \\pm r_{max})` (the peer's ``y
+  pressure/mean`` with its feed-forward target).
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+CELL_CONTROLS = ("fixed", "isotropic", "biaxial")
+
+
+def mean_stress(stress: jnp.ndarray) -> jnp.ndarray:
+    """p = (s11 + s22) / 2 of a (..., 2, 2) stress."""
+    return 0.5 * (stress[..., 0, 0] + stress[..., 1, 1])
+
+
+def stress_ratio(stress: jnp.ndarray) -> jnp.ndarray:
+    """q / p = (s11 - s22) / (s11 + s22); zero where p = 0 (no contacts)."""
+    s = stress[..., 0, 0] + stress[..., 1, 1]
+    safe = jnp.where(s != 0, s, jnp.ones_like(s))
+    return jnp.where(s != 0, (stress[..., 0, 0] - stress[..., 1, 1]) / safe, jnp.zeros_like(s))
+
+
+def porosity(box: jnp.ndarray, radius: jnp.ndarray) -> jnp.ndarray:
+    """1 - (sum of disk areas) / (Lx Ly); box (2,), radius (N,)."""
+    return 1 - jnp.pi * jnp.sum(radius * radius) / (box[0] * box[1])
+
+
+def contact_stress(particle_moment: jnp.ndarray, box: jnp.ndarray) -> jnp.ndarray:
+    """Stress (2, 2) from per-particle halves of sum f (x) l, shape (N, 2, 2).
+
+    Summing per particle (a fixed shape N) rather than per pair keeps the reduction order
+    independent of the neighbor list's capacity and build time.
+    """
+    return jnp.sum(particle_moment, axis=0) / (box[0] * box[1])
+
+
+def next_box(control: str, box, box0, step, stress, pressure_target, gain, max_rate,
+             increment, dt, time_unit):
+    """The side lengths (2,) at step ``step + 1``.
+
+    Args:
+      control: one of :data:`CELL_CONTROLS` (static).
+      box: (2,) now; box0: (2,) at the start of the stage (biaxial reference).
+      step: int, steps done in this stage.
+      stress: (2, 2) stress at this step.
+      pressure_target: p0, force per length.
+      gain: servo gain per t_c per unit relative stress error.
+      max_rate: cap on the servo's |dL/L| per step.
+      increment: engineering strain per step (biaxial).
+      dt, time_unit: the time step and t_c.
+    """
+    if control == "fixed":
+        return box
+    error = mean_stress(stress) / pressure_target - 1
+    rate = jnp.clip(gain * (dt / time_unit) * error, -max_rate, max_rate)
+    if control == "isotropic":
+        return box * (1 + rate)
+    if control == "biaxial":
+        one = jnp.ones((), box.dtype)
+        lx_now = box0[0] * (one - step * increment)
+        lx_next = box0[0] * (one - (step + 1) * increment)
+        ly_next = box[1] * (lx_now / lx_next) * (1 + rate)
+        return jnp.stack([lx_next, ly_next])
+    raise ValueError(f"cell control {control!r} is not one of {CELL_CONTROLS}")

@@ -1,0 +1,180 @@
+"""Isotropic compaction: random sparse mixtures servoed to the target mean stress.
+
+Each assembly starts as a random sparse mixture (random sequential addition, no overlaps,
+area fraction ``Scene.initial_packing_fraction``) in a square periodic cell; both sides then
+follow the isotropic stress servo (:mod:`granjax.dem.cell`) with the compaction friction
+(0 by default, for density) until |p / p0 - 1| < ``pressure_tolerance`` and the kinetic
+energy per disk < ``kinetic_tolerance`` kn d^2 (the LAMMPS peer's stopping test). Each
+assembly stops (is frozen) at its own step, so a batch gives the same packings as its
+assemblies compacted one by one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+
+import jax.numpy as jnp
+import numpy as np
+
+from granjax.dem import cell, driver
+from granjax.dem.integrator import DEMState
+from granjax.dem.scene import Scene
+
+
+@dataclasses.dataclass(frozen=True)
+class Assemblies:
+    """A batch of assemblies on the host side of the API.
+
+    Attributes:
+      scene: the scene.
+      seeds: (B,) the random seeds of the mixtures.
+      state: batched :class:`granjax.dem.integrator.DEMState` (leading assembly axis).
+      friction, normal_stiffness, stiffness_ratio: (B,) shear-stage mu, kn, kt/kn.
+      compaction_steps: (B,) steps each assembly took to compact (-1 if unknown).
+    """
+
+    scene: Scene
+    seeds: tuple[int, ...]
+    state: DEMState
+    friction: np.ndarray
+    normal_stiffness: np.ndarray
+    stiffness_ratio: np.ndarray
+    compaction_steps: np.ndarray
+
+    @property
+    def size(self) -> int:
+        return len(self.seeds)
+
+    def summary(self) -> list[dict]:
+        """Per assembly: p / p0, packing fraction, contacts per disk, mean overlap / mean radius."""
+        st = self.state
+        radius = self.scene.radii()
+        out = []
+        for a in range(self.size):
+            stress = np.asarray(st.stress[a])
+            box = np.asarray(st.box[a])
+            fn = np.asarray(st.normal_force[a])
+            kn = float(self.normal_stiffness[a])
+            p0 = self.scene.pressure * kn
+            touching = fn > 0
+            out.append({
+                "assembly": a,
+                "seed": int(self.seeds[a]),
+                "pressure_over_target": float(0.5 * np.trace(stress) / p0),
+                "packing_fraction": float(np.pi * np.sum(radius**2) / np.prod(box)),
+                "contacts_per_disk": float(2 * touching.sum() / radius.size),
+                "mean_overlap_over_mean_radius": float(
+                    fn[touching].mean() / kn / radius.mean()) if touching.any() else 0.0,
+                "steps": int(self.compaction_steps[a]),
+            })
+        return out
+
+
+def random_mixture(scene: Scene, seed: int, max_tries: int = 100_000):
+    """A random sparse mixture: fractional positions (N, 2) and the square cell side.
+
+    Random sequential addition, large disks first, no overlaps (periodic).
+
+    Raises:
+      ValueError: if a disk cannot be placed in ``max_tries`` attempts.
+    """
+    radius = scene.radii()
+    area = np.pi * np.sum(radius**2)
+    side = float(np.sqrt(area / scene.initial_packing_fraction))
+    rng = np.random.default_rng(seed)
+    order = np.argsort(-radius, kind="stable")
+    placed = np.zeros((radius.size, 2))
+    done = []
+    for k in order:
+        for _ in range(max_tries):
+            x = rng.random(2) * side
+            if done:
+                d = placed[done] - x
+                d -= side * np.round(d / side)
+                gap = np.sqrt(np.sum(d * d, axis=1)) - radius[done] - radius[k]
+                if np.any(gap <= 0):
+                    continue
+            placed[k] = x
+            done.append(k)
+            break
+        else:
+            raise ValueError(f"random_mixture: could not place disk {k} (seed {seed})")
+    return placed / side, side
+
+
+def compact(scene: Scene, seeds: Sequence[int], *, friction=None, normal_stiffness=None,
+            stiffness_ratio=None, progress: bool = True, chunk_length: int = 256) -> Assemblies:
+    """Compact random sparse mixtures isotropically to the target mean stress.
+
+    Args:
+      scene: the scene (sizes, stiffness, p, compaction settings).
+      seeds: one seed per assembly.
+      friction, normal_stiffness, stiffness_ratio: optional per-assembly (B,) values of the
+        shear stage's mu, kn and kt/kn (default: the scene's). Compaction uses kn and kt/kn
+        of each assembly and the scene's compaction friction.
+      progress: show a tqdm bar.
+      chunk_length: steps per compiled chunk.
+
+    Returns:
+      :class:`Assemblies` (batched state at p = p0, at rest).
+
+    Raises:
+      DEMError: on a loud failure, or if an assembly does not converge within
+        ``scene.compaction_max_steps``.
+    """
+    seeds = tuple(int(s) for s in seeds)
+    b = len(seeds)
+    if b < 1:
+        raise ValueError("compact: seeds must hold at least one seed")
+    mu = driver._per_assembly("friction", friction, scene.friction, b)
+    kn = driver._per_assembly("normal_stiffness", normal_stiffness, scene.normal_stiffness, b)
+    ratio = driver._per_assembly("stiffness_ratio", stiffness_ratio, scene.stiffness_ratio, b)
+    if np.any(mu < 0):
+        raise ValueError(f"compact: friction must be >= 0, got {mu.tolist()}")
+    if np.any(kn <= 0) or np.any(ratio <= 0):
+        raise ValueError("compact: normal_stiffness and stiffness_ratio must be > 0")
+    params = driver.make_params(scene, friction=mu, normal_stiffness=kn, stiffness_ratio=ratio,
+                                stage="compaction")
+    mixtures = [random_mixture(scene, s) for s in seeds]
+    position = np.stack([m[0] for m in mixtures])
+    box = np.stack([[m[1], m[1]] for m in mixtures])
+    eng = driver.engine_for(scene, "isotropic", compaction=True, chunk_length=chunk_length)
+    state = driver.init_batch(eng, position, np.zeros_like(position),
+                              np.zeros(position.shape[:2]), box, params)
+    bar = _bar(progress, total=None, desc="compaction")
+    steps = 0
+    try:
+        while not bool(np.all(np.asarray(state.done))):
+            if steps >= scene.compaction_max_steps:
+                a = int(np.nonzero(~np.asarray(state.done))[0][0])
+                p = float(cell.mean_stress(state.stress[a]) / params.pressure_target[a])
+                ke = float(state.kinetic[a]) / scene.n_disks
+                raise driver.DEMError(
+                    f"compaction: assembly {a}, step {steps}: not converged after "
+                    f"{scene.compaction_max_steps} steps (p / p0 = {p:.6g}, kinetic energy "
+                    f"per disk = {ke:.3g})", assembly=a, step=steps, quantity="pressure",
+                    value=p)
+            n = min(eng.chunk_length, scene.compaction_max_steps - steps)
+            state = driver.advance(eng, state, params, n, stage="compaction")
+            steps += n
+            if bar is not None:
+                p = np.asarray(cell.mean_stress(state.stress) / params.pressure_target)
+                bar.update(n)
+                bar.set_postfix(done=int(np.sum(np.asarray(state.done))),
+                                p_err=f"{np.max(np.abs(p - 1)):.2e}")
+    finally:
+        if bar is not None:
+            bar.close()
+    compaction_steps = np.asarray(state.step).copy()
+    state = state.set(box0=state.box, step=jnp.zeros_like(state.step),
+                      done=jnp.zeros_like(state.done))
+    return Assemblies(scene, seeds, state, mu, kn, ratio, compaction_steps)
+
+
+def _bar(progress: bool, total, desc: str):
+    if not progress:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc=desc, unit="step", leave=False)

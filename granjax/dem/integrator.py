@@ -1,0 +1,321 @@
+"""Velocity Verlet for translation and rotation in a deforming periodic cell, batched.
+
+State of one assembly (:class:`DEMState`); a batch is the same pytree with a leading assembly
+axis. The kernels below act on one assembly and are lifted with ``jax.vmap``; only the
+neighbor-list rebuild is decided per assembly but run under one batch-level ``lax.cond``
+(so that a vmapped step does not rebuild every list every step).
+
+One step, for each assembly (positions fractional s, peculiar velocities v = H ds/dt):
+
+1. half kick: :math:`v \\leftarrow v + \\tfrac{dt}{2} F / m`,
+   :math:`\\omega \\leftarrow \\omega + \\tfrac{dt}{2} \\tau / I`, :math:`I = m r^2 / 2`;
+2. the cell: :math:`L_{n+1}` from the cell control (:mod:`granjax.dem.cell`),
+   :math:`\\dot L = (L_{n+1} - L_n) / dt`;
+3. drift: :math:`s \\leftarrow s + v\\,dt / L_{n+1}` (the affine part of the motion is the
+   cell's: fractional coordinates are carried with the cell, as LAMMPS's ``remap x``);
+4. rebuild the neighbor list where needed (:func:`granjax.dem.neighbors.needs_rebuild`);
+5. contact forces at the new positions with the half-step velocities
+   (:mod:`granjax.dem.contact`), the tangential springs advanced by :math:`v_t\\,dt`;
+6. half kick with the new forces; stress, overlap and finiteness checks.
+
+An assembly with an error, or a finished compaction (``done``), is frozen: its step is a
+no-op, so the state at the failure stays available for the report.
+
+Damping: contact (dashpot) damping only, normal ratio 0.37 and tangential half of it by
+default, as the LAMMPS peer (Scene docs). Quasi-static flow is set by the inertial number
+I = (increment / dt) d_mean sqrt(rho / p), reported in the history; with the default dt
+(0.1 t_c) and the paper's increment I = 9e-4. No global (non-contact) damping: it would
+drag the peculiar velocities of rattlers and bias the flow.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jax import lax
+from jax_md import dataclasses, partition, space
+
+from granjax.dem import cell, neighbors
+from granjax.dem.contact import ContactLaw, pair_force
+
+# Error bits of DEMState.error.
+NONFINITE = 1
+OVERLAP = 2
+NEIGHBOR_OVERFLOW = 4
+CELL_TOO_SMALL = 8
+
+ERROR_NAMES = {
+    NONFINITE: "non-finite state",
+    OVERLAP: "overlap beyond the limit",
+    NEIGHBOR_OVERFLOW: "neighbor-list overflow",
+    CELL_TOO_SMALL: "cell side below twice the neighbor-list radius (minimum image invalid)",
+}
+
+
+class Params(NamedTuple):
+    """Per-assembly constants (a leading assembly axis in a batch).
+
+    Attributes:
+      law: :class:`ContactLaw` (mu, kn, kt, damping ratios).
+      dt: time step; time_unit: t_c = sqrt(m_min / kn).
+      increment: engineering strain per step (biaxial).
+      pressure_target: p0, force per length.
+      gain, max_rate: servo gain (per t_c per unit relative error) and cap (per step).
+      radius, mass, inertia: (N,) per disk.
+      overlap_limit: the largest allowed overlap / smaller radius.
+      pressure_tolerance, kinetic_tolerance: compaction stopping test (kinetic energy per
+        disk in kn d_small^2).
+      length_unit: d_small (for the kinetic tolerance).
+    """
+
+    law: ContactLaw
+    dt: jnp.ndarray
+    time_unit: jnp.ndarray
+    increment: jnp.ndarray
+    pressure_target: jnp.ndarray
+    gain: jnp.ndarray
+    max_rate: jnp.ndarray
+    radius: jnp.ndarray
+    mass: jnp.ndarray
+    inertia: jnp.ndarray
+    overlap_limit: jnp.ndarray
+    pressure_tolerance: jnp.ndarray
+    kinetic_tolerance: jnp.ndarray
+    length_unit: jnp.ndarray
+
+
+@dataclasses.dataclass
+class DEMState:
+    """State of one assembly (arrays; a batch adds a leading axis).
+
+    Attributes:
+      position: (N, 2) fractional coordinates in [0, 1).
+      velocity: (N, 2) peculiar (non-affine) velocity, Cartesian, length per time.
+      spin: (N,) angular velocity. force: (N, 2), torque: (N,) at this step.
+      box: (2,) Lx, Ly. box_rate: (2,) dL/dt over the last step. box0: (2,) at stage start.
+      reference_box: (2,) box at the last neighbor-list build.
+      neighbors: jax-md OrderedSparse list, pairs sorted by (i, j).
+      history: (C,) tangential springs xi, aligned with ``neighbors.idx``.
+      normal_force, tangential_force: (C,) fn, ft of this step (zero off contact).
+      stress: (2, 2) contact stress. kinetic: kinetic energy (translation + rotation).
+      max_overlap: largest overlap / smaller radius. contacts: number of pairs with fn > 0.
+      step: steps done in this stage. rebuilds: neighbor-list builds so far.
+      done: compaction finished (frozen). error: error bits. error_step: step of the first.
+    """
+
+    position: jnp.ndarray
+    velocity: jnp.ndarray
+    spin: jnp.ndarray
+    force: jnp.ndarray
+    torque: jnp.ndarray
+    box: jnp.ndarray
+    box_rate: jnp.ndarray
+    box0: jnp.ndarray
+    reference_box: jnp.ndarray
+    neighbors: partition.NeighborList
+    history: jnp.ndarray
+    normal_force: jnp.ndarray
+    tangential_force: jnp.ndarray
+    stress: jnp.ndarray
+    kinetic: jnp.ndarray
+    max_overlap: jnp.ndarray
+    contacts: jnp.ndarray
+    step: jnp.ndarray
+    rebuilds: jnp.ndarray
+    done: jnp.ndarray
+    error: jnp.ndarray
+    error_step: jnp.ndarray
+
+
+class Simulator(NamedTuple):
+    """``init(position, velocity, spin, box, neighbors, params) -> DEMState`` (one assembly)
+    and ``step(state, params) -> state`` (a batch, leading assembly axis)."""
+
+    init: Callable
+    step: Callable
+
+
+class Geometry(NamedTuple):
+    """Contact geometry of every pair of one assembly: (C, 2) branch l, (C, 2) int shifts."""
+
+    branch: jnp.ndarray
+    shift: jnp.ndarray
+
+
+def pair_geometry(displacement_fn, position, box, idx) -> Geometry:
+    """Branch vectors l = x_j + H k - x_i (minimum image) and image shifts k for (2, C) pairs."""
+    i, j = idx[0], idx[1]
+    si = jnp.take(position, i, axis=0, mode="clip")
+    sj = jnp.take(position, j, axis=0, mode="clip")
+    h = neighbors.box_matrix(box)
+    disp = space.map_bond(lambda a, b: displacement_fn(a, b, box=h))
+    branch = disp(sj, si)
+    shift = jnp.round(branch / box - (sj - si)).astype(jnp.int32)
+    return Geometry(branch, shift)
+
+
+def _forces(displacement_fn, state: DEMState, params: Params, dt):
+    """Contact forces of one assembly at its (predicted) positions and half-step velocities;
+    the springs advance by v_t dt (dt = 0: evaluate without advancing)."""
+    n = state.position.shape[0]
+    idx = state.neighbors.idx
+    i, j = idx[0], idx[1]
+    valid = (i < n) & (j < n)
+    geom = pair_geometry(displacement_fn, state.position, state.box, idx)
+    take = lambda x, k: jnp.take(x, k, axis=0, mode="clip")  # noqa: E731
+    gradient = state.box_rate / state.box  # velocity gradient diag(dL/dt / L)
+    rate = take(state.velocity, j) - take(state.velocity, i) + geom.branch * gradient
+    law_fn = jax.vmap(pair_force, in_axes=(0, 0, 0, 0, 0, 0, 0, 0, 0, 0, None, None))
+    res = law_fn(
+        geom.branch, rate, take(state.spin, i), take(state.spin, j),
+        take(params.radius, i), take(params.radius, j),
+        take(params.mass, i), take(params.mass, j),
+        state.history, valid, params.law, dt,
+    )
+    # One scatter per quantity, pairs in canonical (i, j) order; padding goes to slot n.
+    ends = jnp.concatenate([j, i])
+    force = jax.ops.segment_sum(jnp.concatenate([res.force, -res.force]), ends, n + 1)[:n]
+    torque = jax.ops.segment_sum(
+        jnp.concatenate([res.torque_j, res.torque_i]), ends, n + 1)[:n]
+    half = 0.5 * res.force[:, :, None] * geom.branch[:, None, :]
+    moment = jax.ops.segment_sum(jnp.concatenate([half, half]), ends, n + 1)[:n]
+    stress = cell.contact_stress(moment, state.box)
+    small = jnp.minimum(take(params.radius, i), take(params.radius, j))
+    ratio = jnp.where(res.touching, res.overlap / small, jnp.zeros_like(small))
+    return res, force, torque, stress, jnp.max(ratio)
+
+
+def _finite(state: DEMState):
+    ok = jnp.ones((), bool)
+    for x in (state.position, state.velocity, state.spin, state.force, state.torque,
+              state.box, state.stress, state.history):
+        ok = ok & jnp.all(jnp.isfinite(x))
+    return ok
+
+
+def make_simulator(scene_cutoff: float, skin: float, control: str, *,
+                   force_rebuild: bool = False, compaction: bool = False,
+                   displacement_fn=None, neighbor_fns=None) -> Simulator:
+    """Build the (init, step) pair.
+
+    Args:
+      scene_cutoff: largest contact distance (sum of the two largest radii).
+      skin: neighbor-list skin; the list radius is ``scene_cutoff + skin``.
+      control: cell control, one of :data:`granjax.dem.cell.CELL_CONTROLS`.
+      force_rebuild: rebuild every list every step (tests).
+      compaction: stop (freeze) each assembly when |p/p0 - 1| and the kinetic energy per
+        disk fall below the tolerances of its params.
+      displacement_fn, neighbor_fns: jax-md objects (made here if not given; pass the ones
+        the lists were allocated with).
+
+    Returns:
+      :class:`Simulator`.
+    """
+    if control not in cell.CELL_CONTROLS:
+        raise ValueError(f"control={control!r} is not one of {cell.CELL_CONTROLS}")
+    if displacement_fn is None:
+        displacement_fn, _ = neighbors.make_space()
+    list_radius = scene_cutoff + skin
+    if neighbor_fns is None:
+        neighbor_fns = neighbors.make_neighbor_fns(displacement_fn, list_radius)
+
+    def init(position, velocity, spin, box, nbrs, params: Params) -> DEMState:
+        dtype = position.dtype
+        c = nbrs.idx.shape[-1]
+        zero = jnp.zeros((), dtype)
+        state = DEMState(
+            position=neighbors.wrap(position), velocity=velocity, spin=spin,
+            force=jnp.zeros_like(position), torque=jnp.zeros_like(spin),
+            box=box, box_rate=jnp.zeros_like(box), box0=box, reference_box=box,
+            neighbors=nbrs, history=jnp.zeros((c,), dtype),
+            normal_force=jnp.zeros((c,), dtype), tangential_force=jnp.zeros((c,), dtype),
+            stress=jnp.zeros((2, 2), dtype), kinetic=zero, max_overlap=zero,
+            contacts=jnp.zeros((), jnp.int32), step=jnp.zeros((), jnp.int32),
+            rebuilds=jnp.zeros((), jnp.int32), done=jnp.zeros((), bool),
+            error=jnp.zeros((), jnp.int32), error_step=jnp.full((), -1, jnp.int32),
+        )
+        return _correct(state, params, advance=False)
+
+    def _predict(state: DEMState, params: Params):
+        dt = params.dt
+        velocity = state.velocity + 0.5 * dt * state.force / params.mass[:, None]
+        spin = state.spin + 0.5 * dt * state.torque / params.inertia
+        box = cell.next_box(control, state.box, state.box0, state.step, state.stress,
+                            params.pressure_target, params.gain, params.max_rate,
+                            params.increment, dt, params.time_unit)
+        position = neighbors.wrap(state.position + velocity * dt / box)
+        new = state.set(position=position, velocity=velocity, spin=spin, box=box,
+                        box_rate=(box - state.box) / dt)
+        need = force_rebuild | neighbors.needs_rebuild(
+            position, box, state.neighbors.reference_position, state.reference_box,
+            scene_cutoff, skin)
+        return new, need
+
+    def _rebuild(state: DEMState) -> DEMState:
+        n = state.position.shape[0]
+        nbrs = neighbors.rebuild(neighbor_fns, state.neighbors, state.position, state.box, n)
+        history = neighbors.carry_history(state.neighbors.idx, state.history, nbrs.idx, n)
+        return state.set(neighbors=nbrs, history=history, reference_box=state.box,
+                         rebuilds=state.rebuilds + 1)
+
+    def _correct(state: DEMState, params: Params, advance: bool = True) -> DEMState:
+        dt = params.dt
+        res, force, torque, stress, max_overlap = _forces(
+            displacement_fn, state, params, dt if advance else jnp.zeros_like(dt))
+        if advance:
+            velocity = state.velocity + 0.5 * dt * force / params.mass[:, None]
+            spin = state.spin + 0.5 * dt * torque / params.inertia
+            step = state.step + 1
+        else:
+            velocity, spin, step = state.velocity, state.spin, state.step
+        kinetic = 0.5 * jnp.sum(params.mass[:, None] * velocity**2) + 0.5 * jnp.sum(
+            params.inertia * spin**2)
+        new = state.set(
+            velocity=velocity, spin=spin, force=force, torque=torque, history=res.history,
+            normal_force=res.normal_force, tangential_force=res.tangential_force,
+            stress=stress, kinetic=kinetic, max_overlap=max_overlap,
+            contacts=jnp.sum(res.normal_force > 0).astype(jnp.int32), step=step)
+        err = jnp.where(_finite(new), 0, NONFINITE)
+        err = err | jnp.where(max_overlap > params.overlap_limit, OVERLAP, 0)
+        code = new.neighbors.error.code.astype(jnp.int32) & neighbors.OVERFLOW_BITS
+        err = err | jnp.where(code != 0, NEIGHBOR_OVERFLOW, 0)
+        err = err | jnp.where(jnp.min(new.box) < 2 * list_radius, CELL_TOO_SMALL, 0)
+        err = err.astype(jnp.int32)
+        first = (state.error == 0) & (err != 0)
+        new = new.set(error=state.error | err,
+                      error_step=jnp.where(first, step, state.error_step))
+        if compaction:
+            p = cell.mean_stress(stress)
+            n = state.position.shape[0]
+            ke_unit = params.law.normal_stiffness * params.length_unit**2
+            converged = (jnp.abs(p / params.pressure_target - 1) < params.pressure_tolerance) & (
+                kinetic / n < params.kinetic_tolerance * ke_unit)
+            new = new.set(done=state.done | (converged & advance))
+        return new
+
+    def step(state: DEMState, params: Params) -> DEMState:
+        active = (state.error == 0) & ~state.done
+        pred, need = jax.vmap(_predict)(state, params)
+        need = need & active
+        pred = lax.cond(
+            jnp.any(need),
+            lambda s: _tree_where_batch(need, jax.vmap(_rebuild)(s), s),
+            lambda s: s,
+            pred,
+        )
+        new = jax.vmap(_correct)(pred, params)
+        return _tree_where_batch(active, new, state)
+
+    return Simulator(init, step)
+
+
+def _tree_where_batch(pred, new, old):
+    """Select per assembly (pred (B,)) between two batched pytrees."""
+
+    def sel(a, b):
+        p = pred.reshape(pred.shape + (1,) * (a.ndim - 1))
+        return jnp.where(p, a, b)
+
+    return jax.tree_util.tree_map(sel, new, old)

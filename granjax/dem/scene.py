@@ -1,0 +1,181 @@
+"""The scene: a frozen configuration whose defaults are the paper's (Kuhn, "Simulation methods").
+
+Units: lengths in small-disk diameters, stiffness in ``normal_stiffness`` (kn), mass from the
+areal density. 2D stress is force per length, so ``pressure`` is given as p / kn
+(dimensionless); time is measured in :math:`t_c = \\sqrt{m_{min} / k_n}`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import numpy as np
+
+#: The strictest plausible explicit-integration bound, as a multiple of t_c = sqrt(m_min / k):
+#: the rotational mode of a small disk with six contacts (rotational stiffness 6 k r^2,
+#: inertia m r^2 / 2) has omega^2 = 12 k / m, and velocity Verlet needs dt < 2 / omega.
+STABILITY_LIMIT: float = 2.0 / math.sqrt(12.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class Scene:
+    """A DEM scene: disks, contact law, stress level, protocol. Defaults = the paper.
+
+    Attributes:
+      n_small: number of small disks (468 in the paper).
+      n_large: number of large disks (208).
+      d_small: small diameter (1.0, the length unit).
+      d_large: large diameter (1.5).
+      friction: Coulomb coefficient mu during shearing (0.5).
+      normal_stiffness: kn, force per length (1.0; the stress unit).
+      stiffness_ratio: kt / kn (1.0).
+      density: mass per area of the disks (1.0).
+      pressure: target mean stress p / kn (2e-4), held in compaction and in shearing.
+      increment: compressive engineering strain -d eps11 per step (1e-6).
+      strain: final strain of the biaxial stage (0.25).
+      snapshot_strains: strains at which snapshots are written (0 = the compacted state).
+      dt_ratio: time step in t_c = sqrt(m_min / kn). Default 0.1: twice the LAMMPS peer's
+        0.05, still 5.8 times below :data:`STABILITY_LIMIT`; at the paper's increment it gives
+        the inertial number I = 9e-4 < 1e-3 (DESIGN.md asks for I below 1e-3).
+      damping_ratio: normal contact damping ratio zeta_n (c_n = 2 zeta_n sqrt(m_eff kn)).
+        Default 0.37: the LAMMPS peer's gamma_n = 1 gives 0.31 (small-small), 0.37 (mixed),
+        0.47 (large-large).
+      tangential_damping: tangential damping ratio as a fraction of zeta_n (0.5 = the peer's
+        gamma_t = gamma_n / 2).
+      compaction_friction: mu during isotropic compaction (0: the peer's frictionless stage).
+      initial_packing_fraction: area fraction of the random sparse mixture (0.45, the peer's).
+      compaction_gain: isotropic servo gain: dL/L per t_c per unit relative stress error.
+        2e-4 * 2 / t_c... the peer's kc = 2 /(time pressure) at p = 2e-4 kn is 3.5e-4 per t_c.
+      compaction_max_rate: cap on |dL/L| per step during compaction (2e-5, the peer's).
+      servo_gain: shear-stage servo on Ly (the peer's ks = 10 gives 1.8e-3 per t_c).
+      servo_max_rate: cap on the servo's |dLy/Ly| per step beyond the isochoric feed-forward.
+      pressure_tolerance: compaction stops when |p / p_target - 1| < this ...
+      kinetic_tolerance: ... and kinetic energy per disk < this (in kn d_small^2).
+      compaction_max_steps: compaction fails loudly past this many steps.
+      skin: neighbor-list skin (0.2 d_small, the peer's).
+      overlap_limit: the run stops if an overlap exceeds this fraction of the smaller radius.
+      dtype: "float64" (default) or "float32".
+    """
+
+    n_small: int = 468
+    n_large: int = 208
+    d_small: float = 1.0
+    d_large: float = 1.5
+    friction: float = 0.5
+    normal_stiffness: float = 1.0
+    stiffness_ratio: float = 1.0
+    density: float = 1.0
+    pressure: float = 2e-4
+    increment: float = 1e-6
+    strain: float = 0.25
+    snapshot_strains: tuple[float, ...] = (0.16, 0.18, 0.20, 0.225, 0.25)
+    dt_ratio: float = 0.1
+    damping_ratio: float = 0.37
+    tangential_damping: float = 0.5
+    compaction_friction: float = 0.0
+    initial_packing_fraction: float = 0.45
+    compaction_gain: float = 3.5e-4
+    compaction_max_rate: float = 2e-5
+    servo_gain: float = 1.8e-3
+    servo_max_rate: float = 1e-4
+    pressure_tolerance: float = 1e-3
+    kinetic_tolerance: float = 1e-11
+    compaction_max_steps: int = 2_000_000
+    skin: float = 0.2
+    overlap_limit: float = 0.05
+    dtype: str = "float64"
+
+    def __post_init__(self):
+        object.__setattr__(self, "snapshot_strains", tuple(float(s) for s in self.snapshot_strains))
+        _check(self.n_small >= 0 and self.n_large >= 0, "n_small/n_large", (self.n_small, self.n_large), ">= 0")
+        _check(self.n_disks >= 2, "disks", self.n_disks, ">= 2")
+        _check(0 < self.d_small <= self.d_large, "d_small/d_large", (self.d_small, self.d_large),
+               "0 < d_small <= d_large")
+        _check(self.friction >= 0, "friction", self.friction, ">= 0")
+        _check(self.compaction_friction >= 0, "compaction_friction", self.compaction_friction, ">= 0")
+        _check(self.normal_stiffness > 0, "normal_stiffness", self.normal_stiffness, "> 0")
+        _check(self.stiffness_ratio > 0, "stiffness_ratio", self.stiffness_ratio, "> 0")
+        _check(self.density > 0, "density", self.density, "> 0")
+        _check(0 < self.pressure < 0.05, "pressure", self.pressure, "0 < p/kn < 0.05")
+        _check(self.increment > 0, "increment", self.increment, "> 0")
+        _check(0 < self.strain < 0.9, "strain", self.strain, "0 < strain < 0.9")
+        for s in self.snapshot_strains:
+            _check(0 <= s <= self.strain + 1e-12, "snapshot_strains", s, f"0 <= s <= strain ({self.strain})")
+        _check(self.dt_ratio > 0, "dt_ratio", self.dt_ratio, "> 0")
+        _check(self.damping_ratio >= 0, "damping_ratio", self.damping_ratio, ">= 0")
+        _check(self.tangential_damping >= 0, "tangential_damping", self.tangential_damping, ">= 0")
+        _check(0.05 <= self.initial_packing_fraction <= 0.52, "initial_packing_fraction",
+               self.initial_packing_fraction, "0.05 .. 0.52 (random sequential addition jams near 0.55)")
+        _check(self.skin > 0, "skin", self.skin, "> 0")
+        _check(0 < self.overlap_limit < 1, "overlap_limit", self.overlap_limit, "0 < x < 1")
+        _check(self.dtype in ("float64", "float32"), "dtype", self.dtype, "float64 or float32")
+
+    # -- derived quantities -------------------------------------------------------------------
+    @property
+    def n_disks(self) -> int:
+        return self.n_small + self.n_large
+
+    def with_disks(self, n: int) -> Scene:
+        """The same scene with ``n`` disks, the small:large number fractions kept (468:208)."""
+        _check(int(n) >= 2, "disks", n, ">= 2")
+        total = self.n_small + self.n_large
+        n_small = int(round(n * self.n_small / total)) if total else int(n)
+        n_small = min(max(n_small, 0), int(n))
+        return dataclasses.replace(self, n_small=n_small, n_large=int(n) - n_small)
+
+    def radii(self) -> np.ndarray:
+        """(N,) float64 radii: the small disks first, then the large."""
+        return np.concatenate([np.full(self.n_small, 0.5 * self.d_small),
+                               np.full(self.n_large, 0.5 * self.d_large)])
+
+    @property
+    def cutoff(self) -> float:
+        """Largest contact distance (sum of the two largest radii)."""
+        return self.d_large if self.n_large >= 2 else (
+            0.5 * (self.d_small + self.d_large) if self.n_large == 1 else self.d_small)
+
+    @property
+    def min_mass(self) -> float:
+        d = self.d_small if self.n_small else self.d_large
+        return self.density * math.pi * d * d / 4.0
+
+    def time_unit(self, normal_stiffness: float | None = None) -> float:
+        """t_c = sqrt(m_min / kn)."""
+        kn = self.normal_stiffness if normal_stiffness is None else normal_stiffness
+        return math.sqrt(self.min_mass / kn)
+
+    def dt(self, normal_stiffness: float | None = None) -> float:
+        """Time step dt = dt_ratio * t_c."""
+        return self.dt_ratio * self.time_unit(normal_stiffness)
+
+    @property
+    def mean_diameter(self) -> float:
+        """Number-mean diameter (1.154 for the paper's mixture)."""
+        return (self.n_small * self.d_small + self.n_large * self.d_large) / self.n_disks
+
+    def inertial_number(self, normal_stiffness: float | None = None) -> float:
+        """I = (increment / dt) * d_mean * sqrt(rho / p), the definition of DESIGN.md."""
+        kn = self.normal_stiffness if normal_stiffness is None else normal_stiffness
+        p = self.pressure * kn
+        return self.increment / self.dt(kn) * self.mean_diameter * math.sqrt(self.density / p)
+
+    def stability_limit(self, stiffness_ratio: float | None = None) -> float:
+        """Largest safe dt_ratio: :data:`STABILITY_LIMIT` / sqrt(max(1, kt/kn))."""
+        ratio = self.stiffness_ratio if stiffness_ratio is None else stiffness_ratio
+        return STABILITY_LIMIT / math.sqrt(max(1.0, ratio))
+
+    def to_json(self) -> str:
+        return json.dumps(dataclasses.asdict(self), sort_keys=True)
+
+    @classmethod
+    def from_json(cls, text: str) -> Scene:
+        d = json.loads(text)
+        d["snapshot_strains"] = tuple(d["snapshot_strains"])
+        return cls(**d)
+
+
+def _check(ok: bool, name: str, value, allowed: str) -> None:
+    if not ok:
+        raise ValueError(f"Scene: {name} = {value!r} is out of range (allowed: {allowed})")
