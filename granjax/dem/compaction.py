@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Sequence
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -45,6 +46,21 @@ class Assemblies:
     @property
     def size(self) -> int:
         return len(self.seeds)
+
+    def select(self, assemblies: Sequence[int]) -> Assemblies:
+        """The sub-batch of the given assembly indices (in that order)."""
+        idx = np.asarray(list(assemblies), dtype=np.int64)
+        state = jax.tree_util.tree_map(lambda x: x[idx], self.state)
+        return Assemblies(self.scene, tuple(self.seeds[k] for k in idx), state,
+                          self.friction[idx], self.normal_stiffness[idx],
+                          self.stiffness_ratio[idx], self.compaction_steps[idx])
+
+    def with_friction(self, friction) -> Assemblies:
+        """The same packings with new shear-stage friction coefficients (a friction sweep)."""
+        mu = driver._per_assembly("friction", friction, self.scene.friction, self.size)
+        if np.any(mu < 0):
+            raise ValueError(f"friction must be >= 0, got {mu.tolist()}")
+        return dataclasses.replace(self, friction=mu)
 
     def summary(self) -> list[dict]:
         """Per assembly: p / p0, packing fraction, contacts per disk, mean overlap / mean radius."""
