@@ -9,7 +9,8 @@ Cell controls (one assembly; ``stress`` is the one of the previous step):
 
 - ``fixed``: H constant (tests).
 - ``isotropic``: both sides follow :math:`dL/L = \\mathrm{clip}(g_c\\,(dt/t_c)(p/p_0 - 1),
-  \\pm r_{max})` per step (the LAMMPS peer's ``fix deform/pressure ... pressure/mean``).
+  \\pm r_{max})` per step, filtered (see :func:`next_box`) (the LAMMPS peer's ``fix
+  deform/pressure ... pressure/mean``).
 - ``biaxial``: :math:`L_x = L_{x0} (1 - n\\,\\Delta\\varepsilon)` exactly at step n (engineering
   strain, no drift), and :math:`L_y` follows the isochoric feed-forward
   :math:`L_{x,n} / L_{x,n+1}` times the proportional servo
@@ -50,31 +51,42 @@ def contact_stress(particle_moment: jnp.ndarray, box: jnp.ndarray) -> jnp.ndarra
     return jnp.sum(particle_moment, axis=0) / (box[0] * box[1])
 
 
-def next_box(control: str, box, box0, step, stress, pressure_target, gain, max_rate,
-             increment, dt, time_unit):
-    """The side lengths (2,) at step ``step + 1``.
+def next_box(control: str, box, box0, step, stress, servo_rate, pressure_target, gain,
+             max_rate, smoothing, increment, dt, time_unit):
+    """The side lengths (2,) at step ``step + 1`` and the new servo state.
+
+    The servo's relative rate per step is a first-order filter of the proportional demand,
+    ``r <- r + a (clip(g (dt/t_c)(p/p0 - 1), +-r_max) - r)`` with ``a = smoothing``: the
+    contact dashpots respond to the cell's rate within one step, and an unfiltered servo
+    then flips its rate every step (a period-2 instability, seen at a 40-disk scale).
 
     Args:
       control: one of :data:`CELL_CONTROLS` (static).
       box: (2,) now; box0: (2,) at the start of the stage (biaxial reference).
       step: int, steps done in this stage.
       stress: (2, 2) stress at this step.
+      servo_rate: (2,) the servo state: relative rate per step of each side.
       pressure_target: p0, force per length.
       gain: servo gain per t_c per unit relative stress error.
       max_rate: cap on the servo's |dL/L| per step.
+      smoothing: filter weight a in (0, 1] (dt / servo time constant).
       increment: engineering strain per step (biaxial).
       dt, time_unit: the time step and t_c.
+
+    Returns:
+      (box (2,), servo_rate (2,)).
     """
     if control == "fixed":
-        return box
+        return box, servo_rate
     error = mean_stress(stress) / pressure_target - 1
-    rate = jnp.clip(gain * (dt / time_unit) * error, -max_rate, max_rate)
+    demand = jnp.clip(gain * (dt / time_unit) * error, -max_rate, max_rate)
+    rate = servo_rate + smoothing * (demand - servo_rate)
     if control == "isotropic":
-        return box * (1 + rate)
+        return box * (1 + rate), rate
     if control == "biaxial":
         one = jnp.ones((), box.dtype)
         lx_now = box0[0] * (one - step * increment)
         lx_next = box0[0] * (one - (step + 1) * increment)
-        ly_next = box[1] * (lx_now / lx_next) * (1 + rate)
-        return jnp.stack([lx_next, ly_next])
+        ly_next = box[1] * (lx_now / lx_next) * (1 + rate[1])
+        return jnp.stack([lx_next, ly_next]), rate.at[0].set(0)
     raise ValueError(f"cell control {control!r} is not one of {CELL_CONTROLS}")

@@ -158,7 +158,9 @@ def make_params(scene: Scene, *, friction, normal_stiffness, stiffness_ratio,
     return Params(
         law=law, dt=arr(scene.dt_ratio * t_c), time_unit=arr(t_c),
         increment=arr(scene.increment), pressure_target=arr(scene.pressure * kn),
-        gain=arr(gain), max_rate=arr(rate), radius=per_disk(radius), mass=per_disk(mass),
+        gain=arr(gain), max_rate=arr(rate),
+        smoothing=arr(min(1.0, scene.dt_ratio / scene.servo_time)),
+        radius=per_disk(radius), mass=per_disk(mass),
         inertia=per_disk(0.5 * mass * radius**2), overlap_limit=arr(scene.overlap_limit),
         pressure_tolerance=arr(scene.pressure_tolerance),
         kinetic_tolerance=arr(scene.kinetic_tolerance), length_unit=arr(scene.d_small))

@@ -63,6 +63,7 @@ class Params(NamedTuple):
       increment: engineering strain per step (biaxial).
       pressure_target: p0, force per length.
       gain, max_rate: servo gain (per t_c per unit relative error) and cap (per step).
+      smoothing: servo filter weight per step, dt / (servo time constant).
       radius, mass, inertia: (N,) per disk.
       overlap_limit: the largest allowed overlap / smaller radius.
       pressure_tolerance, kinetic_tolerance: compaction stopping test (kinetic energy per
@@ -77,6 +78,7 @@ class Params(NamedTuple):
     pressure_target: jnp.ndarray
     gain: jnp.ndarray
     max_rate: jnp.ndarray
+    smoothing: jnp.ndarray
     radius: jnp.ndarray
     mass: jnp.ndarray
     inertia: jnp.ndarray
@@ -95,6 +97,7 @@ class DEMState:
       velocity: (N, 2) peculiar (non-affine) velocity, Cartesian, length per time.
       spin: (N,) angular velocity. force: (N, 2), torque: (N,) at this step.
       box: (2,) Lx, Ly. box_rate: (2,) dL/dt over the last step. box0: (2,) at stage start.
+      servo_rate: (2,) the servo state (filtered relative rate per step of each side).
       reference_box: (2,) box at the last neighbor-list build.
       neighbors: jax-md OrderedSparse list, pairs sorted by (i, j).
       history: (C,) tangential springs xi, aligned with ``neighbors.idx``.
@@ -113,6 +116,7 @@ class DEMState:
     box: jnp.ndarray
     box_rate: jnp.ndarray
     box0: jnp.ndarray
+    servo_rate: jnp.ndarray
     reference_box: jnp.ndarray
     neighbors: partition.NeighborList
     history: jnp.ndarray
@@ -228,7 +232,8 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
         state = DEMState(
             position=neighbors.wrap(position), velocity=velocity, spin=spin,
             force=jnp.zeros_like(position), torque=jnp.zeros_like(spin),
-            box=box, box_rate=jnp.zeros_like(box), box0=box, reference_box=box,
+            box=box, box_rate=jnp.zeros_like(box), box0=box, servo_rate=jnp.zeros_like(box),
+            reference_box=box,
             neighbors=nbrs, history=jnp.zeros((c,), dtype),
             normal_force=jnp.zeros((c,), dtype), tangential_force=jnp.zeros((c,), dtype),
             stress=jnp.zeros((2, 2), dtype), kinetic=zero, max_overlap=zero,
@@ -242,12 +247,13 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
         dt = params.dt
         velocity = state.velocity + 0.5 * dt * state.force / params.mass[:, None]
         spin = state.spin + 0.5 * dt * state.torque / params.inertia
-        box = cell.next_box(control, state.box, state.box0, state.step, state.stress,
-                            params.pressure_target, params.gain, params.max_rate,
-                            params.increment, dt, params.time_unit)
+        box, servo_rate = cell.next_box(
+            control, state.box, state.box0, state.step, state.stress, state.servo_rate,
+            params.pressure_target, params.gain, params.max_rate, params.smoothing,
+            params.increment, dt, params.time_unit)
         position = neighbors.wrap(state.position + velocity * dt / box)
         new = state.set(position=position, velocity=velocity, spin=spin, box=box,
-                        box_rate=(box - state.box) / dt)
+                        box_rate=(box - state.box) / dt, servo_rate=servo_rate)
         need = force_rebuild | neighbors.needs_rebuild(
             position, box, state.neighbors.reference_position, state.reference_box,
             scene_cutoff, skin)

@@ -46,11 +46,12 @@ class Scene:
         gamma_t = gamma_n / 2).
       compaction_friction: mu during isotropic compaction (0: the peer's frictionless stage).
       initial_packing_fraction: area fraction of the random sparse mixture (0.45, the peer's).
-      compaction_gain: isotropic servo gain: dL/L per t_c per unit relative stress error.
-        2e-4 * 2 / t_c... the peer's kc = 2 /(time pressure) at p = 2e-4 kn is 3.5e-4 per t_c.
+      compaction_gain: isotropic servo gain, dL/L per t_c per unit relative stress error
+        (the peer's kc = 2 /(time pressure) at p = 2e-4 kn is 3.5e-4 per t_c).
       compaction_max_rate: cap on |dL/L| per step during compaction (2e-5, the peer's).
       servo_gain: shear-stage servo on Ly (the peer's ks = 10 gives 1.8e-3 per t_c).
       servo_max_rate: cap on the servo's |dLy/Ly| per step beyond the isochoric feed-forward.
+      servo_time: time constant of the servos' first-order filter, in t_c (1.0).
       pressure_tolerance: compaction stops when |p / p_target - 1| < this ...
       kinetic_tolerance: ... and kinetic energy per disk < this (in kn d_small^2).
       compaction_max_steps: compaction fails loudly past this many steps.
@@ -80,6 +81,7 @@ class Scene:
     compaction_max_rate: float = 2e-5
     servo_gain: float = 1.8e-3
     servo_max_rate: float = 1e-4
+    servo_time: float = 1.0
     pressure_tolerance: float = 1e-3
     kinetic_tolerance: float = 1e-11
     compaction_max_steps: int = 2_000_000
@@ -109,6 +111,7 @@ class Scene:
         _check(0.05 <= self.initial_packing_fraction <= 0.52, "initial_packing_fraction",
                self.initial_packing_fraction, "0.05 .. 0.52 (random sequential addition jams near 0.55)")
         _check(self.skin > 0, "skin", self.skin, "> 0")
+        _check(self.servo_time > 0, "servo_time", self.servo_time, "> 0")
         _check(0 < self.overlap_limit < 1, "overlap_limit", self.overlap_limit, "0 < x < 1")
         _check(self.dtype in ("float64", "float32"), "dtype", self.dtype, "float64 or float32")
 
