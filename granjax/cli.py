@@ -15,6 +15,7 @@ import sys
 # Subcommand name -> module. Order is the order shown in --help.
 _COMMANDS: dict[str, str] = {
     "models": "granjax._commands.models",
+    "shear": "granjax._commands.shear",
 }
 
 

@@ -14,21 +14,25 @@ servos), :mod:`~granjax.dem.neighbors` (jax-md space and lists), :mod:`~granjax.
 (protocol and host loop), :mod:`~granjax.dem.driver` (batch driver, checkpoints).
 """
 
-from granjax.dem.biaxial import HISTORY_COLUMNS as HISTORY_COLUMNS
-from granjax.dem.biaxial import ShearResult as ShearResult
-from granjax.dem.biaxial import read_history as read_history
-from granjax.dem.biaxial import shear as shear
-from granjax.dem.compaction import Assemblies as Assemblies
-from granjax.dem.compaction import compact as compact
-from granjax.dem.compaction import random_mixture as random_mixture
-from granjax.dem.contact import ContactLaw as ContactLaw
-from granjax.dem.contact import pair_force as pair_force
-from granjax.dem.driver import DEMError as DEMError
-from granjax.dem.integrator import DEMState as DEMState
-from granjax.dem.integrator import Params as Params
-from granjax.dem.scene import Scene as Scene
+import importlib
 
-__all__ = [
-    "HISTORY_COLUMNS", "Assemblies", "ContactLaw", "DEMError", "DEMState", "Params", "Scene",
-    "ShearResult", "compact", "pair_force", "random_mixture", "read_history", "shear",
-]
+# Public name -> module. Imported on first use, so that ``granjax.dem.Scene`` (and the CLI's
+# argument checks) work without starting JAX.
+_EXPORTS = {
+    "HISTORY_COLUMNS": "biaxial", "ShearResult": "biaxial", "read_history": "biaxial",
+    "shear": "biaxial", "Assemblies": "compaction", "compact": "compaction",
+    "random_mixture": "compaction", "ContactLaw": "contact", "pair_force": "contact",
+    "DEMError": "driver", "DEMState": "integrator", "Params": "integrator", "Scene": "scene",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(f"granjax.dem.{_EXPORTS[name]}"), name)
+    raise AttributeError(f"module 'granjax.dem' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_EXPORTS))

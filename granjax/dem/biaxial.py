@@ -241,6 +241,7 @@ def shear(scene: Scene, state: Assemblies | None, *, strain: float | None = None
 
     if not resume:
         history = events_at(0, st, history)
+        checkpoint(st, history)
     bar = _bar(progress, total=final_step, desc="shear")
     if bar is not None:
         bar.update(step)

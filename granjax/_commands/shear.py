@@ -1,0 +1,161 @@
+"""``granjax shear``: compact a batch of random mixtures and shear it biaxially at constant p.
+
+Writes ``DIR/snapshots/*.npz`` (one per assembly and snapshot strain, the snapshot format of
+DESIGN.md), ``DIR/history.csv``, ``DIR/checkpoint.npz``, ``DIR/compaction.json`` and
+``DIR/run.json``. Arguments are checked before JAX starts; JAX is imported inside ``run``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+HELP = "compact random mixtures and shear them biaxially at constant mean stress (DEM)"
+DESCRIPTION = (
+    "Compact --assemblies random sparse mixtures of --disks disks (the paper's 468:208 "
+    "small:large fractions) isotropically to p = 2e-4 kn, then compress the cell width by "
+    "--increment of strain per step up to --strain while a servo on the height holds p. "
+    "Snapshots at --snapshots strains (0 = the compacted state) go to DIR/snapshots, one row "
+    "per assembly per 1e-3 of strain to DIR/history.csv, checkpoints to DIR/checkpoint.npz "
+    "(--resume continues from it, bit-identically). Units: small diameter 1, kn 1, density 1."
+)
+
+PAPER_SNAPSHOTS = (0.16, 0.18, 0.20, 0.225, 0.25)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--assemblies", type=int, default=8, help="assemblies in the batch")
+    parser.add_argument("--friction", type=float, nargs="+", default=[0.5], metavar="MU",
+                        help="friction coefficient(s), cycled over the assemblies")
+    parser.add_argument("--disks", type=int, default=676,
+                        help="disks per assembly (small:large = 468:208 kept)")
+    parser.add_argument("--increment", type=float, default=1e-6,
+                        help="compressive engineering strain per step")
+    parser.add_argument("--strain", type=float, default=0.25, help="final strain")
+    parser.add_argument("--snapshots", type=float, nargs="*", default=None, metavar="STRAIN",
+                        help=f"snapshot strains (default: {' '.join(map(str, PAPER_SNAPSHOTS))}; "
+                        "on --resume: those of the first run)")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of assembly 0 (assembly k uses seed + k)")
+    parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    parser.add_argument("--dt-ratio", type=float, default=0.1, metavar="R",
+                        help="time step dt = R sqrt(m_min / kn) (LAMMPS peer: 0.05; 0.1 gives "
+                        "I = 9e-4 at increment 1e-6)")
+    parser.add_argument("--damping", type=float, default=0.37, metavar="Z",
+                        help="normal contact damping ratio (tangential: Z/2); the LAMMPS peer's "
+                        "gamma_n = 1 is 0.31-0.47 depending on the pair")
+    parser.add_argument("--dtype", choices=("float64", "float32"), default="float64",
+                        help="floating-point type of the simulation")
+    parser.add_argument("--resume", action="store_true",
+                        help="continue the run in DIR from its checkpoint up to --strain")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def _fail(name: str, message: str) -> int:
+    print(f"granjax shear: error: {name}: {message}", file=sys.stderr)
+    return 2
+
+
+def _validate(args) -> int:
+    """Exit status 2 with a message naming the argument; 0 if all is well (no JAX here)."""
+    from granjax.dem.scene import STABILITY_LIMIT
+
+    if args.assemblies < 1:
+        return _fail("--assemblies", f"{args.assemblies} must be >= 1")
+    if any(mu < 0 for mu in args.friction):
+        return _fail("--friction", f"{args.friction} must all be >= 0")
+    if args.disks < 2:
+        return _fail("--disks", f"{args.disks} must be >= 2")
+    if not args.increment > 0:
+        return _fail("--increment", f"{args.increment} must be > 0")
+    if not 0 < args.strain < 0.9:
+        return _fail("--strain", f"{args.strain} must be in (0, 0.9)")
+    if args.increment > args.strain:
+        return _fail("--increment", f"{args.increment} is larger than --strain {args.strain}")
+    for s in args.snapshots or ():
+        if s < 0 or s > args.strain + 1e-12:
+            return _fail("--snapshots", f"strain {s} is outside [0, --strain = {args.strain}]")
+    if not args.dt_ratio > 0:
+        return _fail("--dt-ratio", f"{args.dt_ratio} must be > 0")
+    if args.dt_ratio > STABILITY_LIMIT:
+        return _fail("--dt-ratio", f"{args.dt_ratio} is above the stability limit "
+                     f"{STABILITY_LIMIT:.4f}")
+    if args.damping < 0:
+        return _fail("--damping", f"{args.damping} must be >= 0")
+    if args.resume and not (args.out / "checkpoint.npz").exists():
+        return _fail("--resume", f"no checkpoint in {args.out}")
+    return 0
+
+
+def run(args) -> int:
+    status = _validate(args)
+    if status:
+        return status
+    import dataclasses
+
+    import numpy as np
+
+    from granjax.dem.scene import Scene
+
+    if args.resume:
+        with np.load(args.out / "checkpoint.npz") as z:
+            info = json.loads(str(z["info"]))
+        saved = Scene.from_json(info["scene"])
+        snaps = saved.snapshot_strains if args.snapshots is None else tuple(args.snapshots)
+        snaps = tuple(s for s in snaps if s <= args.strain + 1e-12)
+        scene = dataclasses.replace(saved, strain=args.strain, snapshot_strains=snaps)
+    else:
+        snaps = PAPER_SNAPSHOTS if args.snapshots is None else tuple(args.snapshots)
+        try:
+            scene = Scene(friction=args.friction[0], increment=args.increment,
+                          strain=args.strain, snapshot_strains=snaps, dt_ratio=args.dt_ratio,
+                          damping_ratio=args.damping, dtype=args.dtype).with_disks(args.disks)
+        except ValueError as e:
+            return _fail("arguments", str(e))
+
+    import jax
+
+    if scene.dtype == "float64":
+        jax.config.update("jax_enable_x64", True)
+    from granjax import io
+    from granjax.dem import HISTORY_COLUMNS, DEMError, compact, shear
+
+    try:
+        if args.resume:
+            result = shear(scene, None, out=args.out, resume=True, progress=not args.quiet)
+        else:
+            seeds = [args.seed + k for k in range(args.assemblies)]
+            mus = [args.friction[k % len(args.friction)] for k in range(args.assemblies)]
+            packed = compact(scene, seeds, friction=mus, progress=not args.quiet)
+            io.atomic_write_json(args.out / "compaction.json", packed.summary())
+            result = shear(scene, packed, out=args.out, progress=not args.quiet)
+    except DEMError as e:
+        print(f"granjax shear: failed: {e}", file=sys.stderr)
+        return 1
+    hist = result.history
+    p0 = scene.pressure * scene.normal_stiffness
+    report = {
+        "scene": json.loads(scene.to_json()),
+        "inertial_number": result.inertial_number.tolist(),
+        "servo_error_mean": float(np.mean(hist[:, 4] / p0 - 1)),
+        "servo_error_max": float(np.max(np.abs(hist[:, 4] / p0 - 1))),
+        "final": [row.tolist() for row in hist[-result.assemblies.size:]],
+        "history_columns": list(HISTORY_COLUMNS),
+    }
+    io.atomic_write_json(args.out / "run.json", report)
+    if not args.quiet:
+        print(f"granjax shear: {result.assemblies.size} assemblies to strain {scene.strain}, "
+              f"I = {result.inertial_number[0]:.3g}, servo error mean "
+              f"{report['servo_error_mean']:+.2%} (max {report['servo_error_max']:.2%}); "
+              f"wrote {args.out}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the subcommand alone (tests; the ``granjax`` dispatcher is the usual entry)."""
+    parser = argparse.ArgumentParser(prog="granjax shear", description=DESCRIPTION,
+                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    add_arguments(parser)
+    return run(parser.parse_args(argv))
