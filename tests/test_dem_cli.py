@@ -40,7 +40,8 @@ def test_bad_arguments_fail_before_jax_starts(tmp_path):
         "print(json.dumps([out, 'jax' in sys.modules]))\n"
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          cwd=ROOT, env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin", "HOME": str(tmp_path)})
+                          cwd=ROOT, env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin",
+                                         "HOME": str(tmp_path)})
     assert proc.returncode == 0, proc.stderr
     statuses, jax_loaded = json.loads(proc.stdout.strip().splitlines()[-1])
     assert statuses == [2] * len(BAD)

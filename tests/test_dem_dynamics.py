@@ -185,3 +185,18 @@ def test_affine_velocity_of_the_image():
     t = np.array([-n[1], n[0]])
     expected = float(dt[0]) * np.dot(np.asarray(rate[0]) / box[0] * branch, t)
     assert float(res[0].history[k]) == pytest.approx(expected, rel=1e-12)
+
+
+def test_float32_state_keeps_its_dtype():
+    """Constants follow the input dtype: a float32 scene stays float32 through steps and
+    rebuilds (no silent promotion to float64 under x64)."""
+    scene = Scene(increment=1e-4, initial_packing_fraction=0.5, dtype="float32").with_disks(40)
+    pos, side = random_mixture(scene, 3)
+    vel = np.random.default_rng(0).normal(scale=0.01, size=(1, 40, 2))
+    eng, state, params = _system(scene, pos[None], np.array([[side, side]]), vel,
+                                 control="biaxial", force_rebuild=True)
+    state = driver.advance(eng, state, params, 64, stage="test")
+    kinds = {leaf.dtype for leaf in jax.tree_util.tree_leaves(state)
+             if jnp.issubdtype(leaf.dtype, jnp.floating)}
+    assert kinds == {jnp.dtype(jnp.float32)}
+    assert int(state.rebuilds[0]) >= 64 and not int(state.error[0])

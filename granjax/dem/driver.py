@@ -167,13 +167,16 @@ def make_params(scene: Scene, *, friction, normal_stiffness, stiffness_ratio,
 
 
 def init_batch(eng: Engine, position, velocity, spin, box, params: Params, growth: float = 1.0):
-    """A batched :class:`DEMState` from host arrays (B, N, 2) fractional positions etc."""
+    """A batched :class:`DEMState` from host arrays (B, N, 2) fractional positions etc.
+
+    Every floating array takes the dtype of ``params`` (the scene's)."""
+    dtype = params.dt.dtype
+    position = jnp.asarray(position, dtype)
+    box = jnp.asarray(box, dtype)
     nbrs, _ = neighbors.allocate_batch(eng.neighbor_fns, position, box, eng.list_radius,
                                        growth=growth)
-    dtype = params.dt.dtype
     return jax.jit(jax.vmap(eng.simulator.init))(
-        jnp.asarray(position, dtype), jnp.asarray(velocity, dtype), jnp.asarray(spin, dtype),
-        jnp.asarray(box, dtype), nbrs, params)
+        position, jnp.asarray(velocity, dtype), jnp.asarray(spin, dtype), box, nbrs, params)
 
 
 def reallocate(eng: Engine, state: DEMState, growth: float, spec=None) -> DEMState:

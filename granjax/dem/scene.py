@@ -90,13 +90,16 @@ class Scene:
     dtype: str = "float64"
 
     def __post_init__(self):
-        object.__setattr__(self, "snapshot_strains", tuple(float(s) for s in self.snapshot_strains))
-        _check(self.n_small >= 0 and self.n_large >= 0, "n_small/n_large", (self.n_small, self.n_large), ">= 0")
+        snaps = tuple(float(s) for s in self.snapshot_strains)
+        object.__setattr__(self, "snapshot_strains", snaps)
+        _check(self.n_small >= 0 and self.n_large >= 0, "n_small/n_large",
+               (self.n_small, self.n_large), ">= 0")
         _check(self.n_disks >= 2, "disks", self.n_disks, ">= 2")
         _check(0 < self.d_small <= self.d_large, "d_small/d_large", (self.d_small, self.d_large),
                "0 < d_small <= d_large")
         _check(self.friction >= 0, "friction", self.friction, ">= 0")
-        _check(self.compaction_friction >= 0, "compaction_friction", self.compaction_friction, ">= 0")
+        _check(self.compaction_friction >= 0, "compaction_friction", self.compaction_friction,
+               ">= 0")
         _check(self.normal_stiffness > 0, "normal_stiffness", self.normal_stiffness, "> 0")
         _check(self.stiffness_ratio > 0, "stiffness_ratio", self.stiffness_ratio, "> 0")
         _check(self.density > 0, "density", self.density, "> 0")
@@ -104,12 +107,14 @@ class Scene:
         _check(self.increment > 0, "increment", self.increment, "> 0")
         _check(0 < self.strain < 0.9, "strain", self.strain, "0 < strain < 0.9")
         for s in self.snapshot_strains:
-            _check(0 <= s <= self.strain + 1e-12, "snapshot_strains", s, f"0 <= s <= strain ({self.strain})")
+            _check(0 <= s <= self.strain + 1e-12, "snapshot_strains", s,
+                   f"0 <= s <= strain ({self.strain})")
         _check(self.dt_ratio > 0, "dt_ratio", self.dt_ratio, "> 0")
         _check(self.damping_ratio >= 0, "damping_ratio", self.damping_ratio, ">= 0")
         _check(self.tangential_damping >= 0, "tangential_damping", self.tangential_damping, ">= 0")
         _check(0.05 <= self.initial_packing_fraction <= 0.52, "initial_packing_fraction",
-               self.initial_packing_fraction, "0.05 .. 0.52 (random sequential addition jams near 0.55)")
+               self.initial_packing_fraction,
+               "0.05 .. 0.52 (random sequential addition jams near 0.55)")
         _check(self.skin > 0, "skin", self.skin, "> 0")
         _check(self.servo_time > 0, "servo_time", self.servo_time, "> 0")
         _check(0 < self.overlap_limit < 1, "overlap_limit", self.overlap_limit, "0 < x < 1")
