@@ -1,0 +1,229 @@
+"""DEM throughput: granjax (batch sizes, dtypes, neighbor format) beside LAMMPS, same scene.
+
+Usage::
+
+    python benchmarks/dem.py --quick --json              # a few minutes
+    python benchmarks/dem.py --lmp /path/to/venv/bin/lmp  # with the LAMMPS peer
+
+What is measured (both sides the shear stage only, the same packing, increment and steps):
+
+- granjax: one packing compacted to p = 2e-4 kn (frictionless, the scene's servo) is
+  replicated over the batch; ``granjax.dem`` advances it with the library's own batch driver
+  (the path ``granjax shear`` uses) for ``--steps`` steps of biaxial compression at
+  ``--increment``. Compilation is timed separately (first chunk) and excluded.
+  particle-steps/s = batch x disks x steps / wall seconds.
+- LAMMPS (when ``--lmp`` is given): the same packing is written as a data file and run
+  through ``gran/hooke/history`` with the peer's settings (``../shared/peers/lammps``:
+  kt = kn, gamma_n = 1, gamma_t = 0.5, ``limit_damping``, ``fix deform/pressure`` with the
+  x strain rate and the y servo) for the same steps; particle-steps/s = disks x steps /
+  LAMMPS "Loop time". Serial (1 rank) and ``mpirun -np 2``. Contact history starts empty
+  (a data file stores none), which changes the first steps only.
+
+The last line of ``--json`` output is one JSON object: {"granjax": [...], "lammps": [...],
+"ratio_batch8_float64", "ratio_batch8_float32"} (granjax's best at batch >= 8 in that dtype
+over LAMMPS's best; null without LAMMPS). The machine is shared: run it on an idle machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+PEER = ROOT.parent / "shared" / "peers" / "lammps"
+
+
+def _parse(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--quick", action="store_true", help="batches 1 8, 1000 steps")
+    p.add_argument("--json", action="store_true", help="print one JSON line at the end")
+    p.add_argument("--disks", type=int, default=676)
+    p.add_argument("--batches", type=int, nargs="+", default=None)
+    p.add_argument("--dtypes", nargs="+", default=["float64", "float32"])
+    p.add_argument("--steps", type=int, default=None)
+    p.add_argument("--increment", type=float, default=1e-6)
+    p.add_argument("--dt-ratio", type=float, default=0.05,
+                   help="dt in sqrt(m_min/kn); 0.05 = the LAMMPS peer's")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--lmp", type=str, default=None, help="LAMMPS binary (peer's wheel)")
+    p.add_argument("--mpirun", type=str, default=None, help="mpirun for the 2-rank run")
+    return p.parse_args(argv)
+
+
+def _packing(scene, seed):
+    from granjax.dem import compact
+
+    t0 = time.perf_counter()
+    packed = compact(scene, [seed], progress=False)
+    return packed, time.perf_counter() - t0
+
+
+def _replicate(packed, batch: int, dtype: str):
+    import jax
+    import jax.numpy as jnp
+
+    def rep(x):
+        x = jnp.repeat(x, batch, axis=0)
+        if jnp.issubdtype(x.dtype, jnp.floating):
+            x = x.astype(dtype)
+        return x
+
+    return jax.tree_util.tree_map(rep, packed.state)
+
+
+def bench_granjax(scene, packed, batch: int, dtype: str, steps: int) -> dict:
+    import dataclasses
+
+    import jax
+
+    from granjax.dem import driver
+
+    sc = dataclasses.replace(scene, dtype=dtype)
+    params = driver.make_params(sc, friction=np.full(batch, sc.friction),
+                                normal_stiffness=np.ones(batch),
+                                stiffness_ratio=np.ones(batch), stage="shear")
+    eng = driver.engine_for(sc, "biaxial")
+    state = _replicate(packed, batch, dtype)
+    state = state.set(box0=state.box)
+    rebuilds0 = np.asarray(state.rebuilds).copy()
+    t0 = time.perf_counter()
+    state = driver.advance(eng, state, params, eng.chunk_length, stage="bench")
+    jax.block_until_ready(state.position)
+    compile_s = time.perf_counter() - t0
+    done, t0 = 0, time.perf_counter()
+    while done < steps:
+        n = min(eng.chunk_length, steps - done)
+        state = driver.advance(eng, state, params, n, stage="bench")
+        done += n
+    jax.block_until_ready(state.position)
+    wall = time.perf_counter() - t0
+    return {"batch": batch, "dtype": dtype, "neighbor_format": "OrderedSparse",
+            "particle_steps_per_s": batch * scene.n_disks * steps / wall,
+            "wall_s": wall, "first_chunk_s_with_compile": compile_s, "steps": steps,
+            "rebuilds_per_assembly": float(np.mean(np.asarray(state.rebuilds) - rebuilds0)),
+            "timed_after_steps": eng.chunk_length}
+
+
+def _lammps_data(path: Path, scene, packed) -> None:
+    st = packed.state
+    box = np.asarray(st.box[0], np.float64)
+    x = np.asarray(st.position[0], np.float64) * box
+    r = scene.radii()
+    lines = ["granjax packing", "", f"{scene.n_disks} atoms", "2 atom types", "",
+             f"0 {box[0]!r} xlo xhi", f"0 {box[1]!r} ylo yhi", "-0.5 0.5 zlo zhi", "",
+             "Atoms # sphere", ""]
+    for k in range(scene.n_disks):
+        t = 1 if r[k] == 0.5 * scene.d_small else 2
+        lines.append(f"{k + 1} {t} {2 * r[k]!r} 1.0 {x[k, 0]!r} {x[k, 1]!r} 0.0")
+    path.write_text("\n".join(lines) + "\n")
+
+
+_INPUT = """units lj
+dimension 2
+atom_style sphere
+boundary p p p
+comm_modify vel yes
+read_data {data}
+variable dtfac index {dtfac}
+include {common}
+pair_style gran/hooke/history ${{kn}} ${{kt}} ${{gn}} ${{gt}} ${{mu}} 1 limit_damping
+pair_coeff * *
+fix nve all nve/sphere disc
+fix e2d all enforce2d
+variable rx equal {increment}/${{dt}}
+variable pt equal ${{p0}}-${{rx}}/10.0
+fix biax all deform/pressure 1 x trate -${{rx}} y pressure/mean ${{pt}} 10.0 remap x
+fix_modify biax press pvir
+thermo {steps}
+run {steps}
+"""
+
+
+def bench_lammps(args, scene, packed, steps: int) -> list[dict]:
+    if not args.lmp:
+        return []
+    out = []
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        _lammps_data(tmp / "init.data", scene, packed)
+        (tmp / "bench.in").write_text(_INPUT.format(
+            data=tmp / "init.data", common=PEER / "common.in", dtfac=args.dt_ratio,
+            increment=args.increment, steps=steps))
+        env = dict(os.environ, OMP_NUM_THREADS="1")
+        lib = Path(args.lmp).resolve().parent.parent / "lib"
+        env["LD_LIBRARY_PATH"] = f"{lib}:{env.get('LD_LIBRARY_PATH', '')}"
+        modes = [("serial", 1, [args.lmp])]
+        mpirun = args.mpirun or shutil.which("mpirun", path=str(Path(args.lmp).parent))
+        if mpirun:
+            modes.append(("mpi2", 2, [mpirun, "-np", "2", args.lmp]))
+        for mode, ranks, cmd in modes:
+            log = tmp / f"{mode}.log"
+            subprocess.run(cmd + ["-in", str(tmp / "bench.in"), "-log", str(log),
+                                  "-screen", "none"], check=True, env=env, cwd=tmp)
+            m = re.search(r"Loop time of ([0-9.eE+-]+)", log.read_text())
+            loop = float(m.group(1))
+            out.append({"mode": mode, "ranks": ranks, "wall_s": loop,
+                        "particle_steps_per_s": scene.n_disks * steps / loop})
+    return out
+
+
+def main(argv=None) -> int:
+    args = _parse(argv)
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    from granjax.dem import Scene
+
+    batches = args.batches or ([1, 8] if args.quick else [1, 8, 32, 64])
+    steps = args.steps or (1000 if args.quick else 10000)
+    scene = Scene(increment=args.increment, dt_ratio=args.dt_ratio).with_disks(args.disks)
+    if args.quick:  # a faster (looser) compaction to the same p
+        import dataclasses
+
+        scene = dataclasses.replace(scene, compaction_gain=3e-4, compaction_max_rate=1e-4,
+                                    pressure_tolerance=1e-2, kinetic_tolerance=1e-9)
+    packed, compaction_s = _packing(scene, args.seed)
+    rows = []
+    for dtype in args.dtypes:
+        for b in batches:
+            row = bench_granjax(scene, packed, b, dtype, steps)
+            rows.append(row)
+            print(f"granjax batch {b:3d} {dtype}: {row['particle_steps_per_s']:.3e} "
+                  f"particle-steps/s (first chunk incl. compile "
+                  f"{row['first_chunk_s_with_compile']:.1f} s)", file=sys.stderr)
+    lammps = bench_lammps(args, scene, packed, steps)
+    best_lammps = max((r["particle_steps_per_s"] for r in lammps), default=None)
+
+    def ratio(dtype):
+        best = [r["particle_steps_per_s"] for r in rows if r["dtype"] == dtype and r["batch"] >= 8]
+        if not best or best_lammps is None:
+            return None
+        return max(best) / best_lammps
+
+    result = {"granjax": rows, "lammps": lammps,
+              "ratio_batch8_float64": ratio("float64"), "ratio_batch8_float32": ratio("float32"),
+              "disks": scene.n_disks, "steps": steps, "increment": args.increment,
+              "dt_ratio": args.dt_ratio, "compaction_s": compaction_s,
+              "device": str(jax.devices()[0]), "lammps_note": None if args.lmp else
+              "no --lmp given: LAMMPS not measured"}
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(json.dumps(result, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
