@@ -93,7 +93,7 @@ def snapshot(scene: Scene, asm: Assemblies, params, state: DEMState, a: int, see
         "stress": stress.tolist(), "pressure_target": scene.pressure * kn,
         "dt": float(np.asarray(params.dt[a])), "inertial_number": float(inertial_number),
         "increment": scene.increment, "damping_ratio": scene.damping_ratio,
-        "porosity": float(1 - np.pi * np.sum(radius**2) / np.prod(box)),
+        "porosity": float(np.asarray(state.porosity[a])),
         "mean_overlap_over_mean_radius": float(fn.mean() / kn / radius.mean()) if fn.size else 0.0,
         "dtype": scene.dtype, "n_disks": n, "version": __version__,
     }
@@ -111,8 +111,6 @@ def snapshot(scene: Scene, asm: Assemblies, params, state: DEMState, a: int, see
 
 def _history_rows(scene: Scene, state: DEMState, params, inertial: np.ndarray) -> np.ndarray:
     stress = np.asarray(state.stress, np.float64)
-    box = np.asarray(state.box, np.float64)
-    radius = np.asarray(params.radius, np.float64)
     b = stress.shape[0]
     rows = np.empty((b, len(HISTORY_COLUMNS)))
     rows[:, 0] = np.arange(b)
@@ -121,7 +119,7 @@ def _history_rows(scene: Scene, state: DEMState, params, inertial: np.ndarray) -
     rows[:, 3] = stress[:, 1, 1]
     rows[:, 4] = np.asarray(cell.mean_stress(stress))
     rows[:, 5] = np.asarray(cell.stress_ratio(stress))
-    rows[:, 6] = 1 - np.pi * np.sum(radius**2, axis=1) / np.prod(box, axis=1)
+    rows[:, 6] = np.asarray(state.porosity, np.float64)
     rows[:, 7] = 2 * np.asarray(state.contacts) / scene.n_disks
     rows[:, 8] = inertial
     return rows

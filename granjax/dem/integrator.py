@@ -102,7 +102,8 @@ class DEMState:
       neighbors: jax-md OrderedSparse list, pairs sorted by (i, j).
       history: (C,) tangential springs xi, aligned with ``neighbors.idx``.
       normal_force, tangential_force: (C,) fn, ft of this step (zero off contact).
-      stress: (2, 2) contact stress. kinetic: kinetic energy (translation + rotation).
+      stress: (2, 2) contact stress. porosity: 1 - disk area / cell area.
+      kinetic: kinetic energy (translation + rotation).
       max_overlap: largest overlap / smaller radius. contacts: number of pairs with fn > 0.
       step: steps done in this stage. rebuilds: neighbor-list builds so far.
       done: compaction finished (frozen). error: error bits. error_step: step of the first.
@@ -123,6 +124,7 @@ class DEMState:
     normal_force: jnp.ndarray
     tangential_force: jnp.ndarray
     stress: jnp.ndarray
+    porosity: jnp.ndarray
     kinetic: jnp.ndarray
     max_overlap: jnp.ndarray
     contacts: jnp.ndarray
@@ -236,7 +238,7 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
             reference_box=box,
             neighbors=nbrs, history=jnp.zeros((c,), dtype),
             normal_force=jnp.zeros((c,), dtype), tangential_force=jnp.zeros((c,), dtype),
-            stress=jnp.zeros((2, 2), dtype), kinetic=zero, max_overlap=zero,
+            stress=jnp.zeros((2, 2), dtype), porosity=zero, kinetic=zero, max_overlap=zero,
             contacts=jnp.zeros((), jnp.int32), step=jnp.zeros((), jnp.int32),
             rebuilds=jnp.zeros((), jnp.int32), done=jnp.zeros((), bool),
             error=jnp.zeros((), jnp.int32), error_step=jnp.full((), -1, jnp.int32),
@@ -281,7 +283,8 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
         new = state.set(
             velocity=velocity, spin=spin, force=force, torque=torque, history=res.history,
             normal_force=res.normal_force, tangential_force=res.tangential_force,
-            stress=stress, kinetic=kinetic, max_overlap=max_overlap,
+            stress=stress, porosity=cell.porosity(state.box, params.radius), kinetic=kinetic,
+            max_overlap=max_overlap,
             contacts=jnp.sum(res.normal_force > 0).astype(jnp.int32), step=step)
         err = jnp.where(_finite(new), 0, NONFINITE)
         err = err | jnp.where(max_overlap > params.overlap_limit, OVERLAP, 0)
