@@ -312,3 +312,23 @@ def test_stress_helpers():
     assert float(cell.mean_stress(s)) == 2.0
     assert float(cell.stress_ratio(s)) == 0.5
     assert float(cell.stress_ratio(jnp.zeros((2, 2)))) == 0.0
+
+
+def test_cell_shrinking_past_its_cells_is_reallocated_mid_run():
+    """A real run: 100 disks (a cell list of 6 x 6 cells) sheared to 12 % strain. The cells
+    were sized for a 10 % smaller cell; past that the host reallocates (CELL_SIZE_TOO_SMALL)
+    and the run goes on with complete lists (no error, every overlap in the snapshot)."""
+    scene = dataclasses.replace(SCENE, increment=1e-4, strain=0.12,
+                                snapshot_strains=(0.12,)).with_disks(100)
+    one = compact(scene, [3], progress=False)
+    before = neighbors.spec_of(jax.tree_util.tree_map(lambda x: x[0], one.state.neighbors))
+    res = shear(scene, one, progress=False)
+    after = neighbors.spec_of(jax.tree_util.tree_map(lambda x: x[0],
+                                                     res.assemblies.state.neighbors))
+    assert before.cell_size > 0 and after.cell_size > before.cell_size
+    snap = res.snapshots[(0, 0.12)]
+    x, r, h = snap["positions"], snap["radii"], np.diag(snap["box"])
+    d = x[None] - x[:, None]
+    d -= np.round(d / h) * h
+    overl = np.linalg.norm(d, axis=-1) < r[None] + r[:, None]
+    assert np.triu(overl, 1).sum() == len(snap["contacts"]) > 20

@@ -42,7 +42,8 @@ class ShearResult(NamedTuple):
     Attributes:
       assemblies: the final :class:`Assemblies` (state at the end of the run).
       history: (R, 9) float array, columns :data:`HISTORY_COLUMNS`.
-      snapshots: {(assembly, strain): snapshot dict} of the snapshots taken in this call.
+      snapshots: {(assembly, requested strain): snapshot dict} of the snapshots taken in
+        this call.
       inertial_number: (B,) I per assembly.
     """
 
@@ -179,7 +180,8 @@ def shear(scene: Scene, state: Assemblies | None, *, strain: float | None = None
                             chunk_length=chunk_length)
     inc = scene.increment
     final_step = int(round(strain / inc))
-    snap_steps = sorted({int(round(s / inc)) for s in snaps})
+    snap_strain = {int(round(s / inc)): s for s in snaps}  # step -> requested strain
+    snap_steps = sorted(snap_strain)
     record_every = max(1, int(round(record_strain / inc)))
 
     if resume:
@@ -231,9 +233,10 @@ def shear(scene: Scene, state: Assemblies | None, *, strain: float | None = None
         if k in snap_steps:
             for a in range(asm.size):
                 snap = snapshot(scene, asm, params, state_now, a, asm.seeds[a], inertial[a])
-                taken[(a, k * inc)] = snap
+                taken[(a, snap_strain[k])] = snap
                 if out is not None:
-                    io.write_snapshot(out / "snapshots" / snapshot_name(a, k * inc), **snap)
+                    io.write_snapshot(out / "snapshots" / snapshot_name(a, snap_strain[k]),
+                                      **snap)
             checkpoint(state_now, hist)
         return hist
 

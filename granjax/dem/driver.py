@@ -179,10 +179,13 @@ def init_batch(eng: Engine, position, velocity, spin, box, params: Params, growt
         position, jnp.asarray(velocity, dtype), jnp.asarray(spin, dtype), box, nbrs, params)
 
 
-def reallocate(eng: Engine, state: DEMState, growth: float, spec=None) -> DEMState:
-    """New neighbor lists (capacities x ``growth``) with the per-pair arrays carried over."""
+def reallocate(eng: Engine, state: DEMState, growth: float, spec=None,
+               margin: float = 0.1) -> DEMState:
+    """New neighbor lists (capacities x ``growth``, cells sized for a cell side smaller by
+    ``margin``) with the per-pair arrays carried over."""
     nbrs, _ = neighbors.allocate_batch(eng.neighbor_fns, state.position, state.box,
-                                       eng.list_radius, growth=growth, spec=spec)
+                                       eng.list_radius, growth=growth, margin=margin,
+                                       spec=spec)
     n = state.position.shape[1]
     carry = jax.jit(jax.vmap(lambda oi, ov, ni: neighbors.carry_history(oi, ov, ni, n)))
     old = state.neighbors.idx
@@ -246,8 +249,11 @@ def advance(eng: Engine, state: DEMState, params: Params, n_steps: int, *, stage
         other = (err & ~integrator.NEIGHBOR_OVERFLOW) != 0
         if other.any():
             raise_errors(new.set(error=jnp.asarray(err & ~integrator.NEIGHBOR_OVERFLOW)), stage)
-        growth *= growth_factor
-        state = reallocate(eng, state, growth)
+        code = np.bitwise_or.reduce(neighbors.overflow_code(new.neighbors))
+        if code & 3:  # list or cell-list capacity: grow; CELL_SIZE_TOO_SMALL alone: resize
+            growth *= growth_factor
+        # a cell that shrinks past the margin within one chunk: leave more room next time
+        state = reallocate(eng, state, growth, margin=min(0.5, 0.1 * (attempt + 1)))
     a = int(np.nonzero(overflow)[0][0])
     step = int(np.asarray(new.error_step)[a])
     code = int(neighbors.overflow_code(new.neighbors)[a])
