@@ -173,11 +173,9 @@ def test_affine_velocity_of_the_image():
     state = state.set(box_rate=rate)
     dt = params.dt
     st1 = state
-    res = integrator._forces(neighbors.make_space()[0],
-                             jax.tree_util.tree_map(lambda x: x[0], st1),
+    res = integrator._forces(jax.tree_util.tree_map(lambda x: x[0], st1),
                              jax.tree_util.tree_map(lambda x: x[0], params), dt[0])
-    geom = integrator.pair_geometry(neighbors.make_space()[0], st1.position[0], st1.box[0],
-                                    st1.neighbors.idx[0])
+    geom = integrator.pair_geometry(st1.position[0], st1.box[0], st1.neighbors.idx[0])
     k = int(np.nonzero(np.asarray(res[0].touching))[0][0])
     branch = np.asarray(geom.branch[k])
     assert np.asarray(geom.shift[k]).tolist() == [-1, 0]

@@ -332,3 +332,50 @@ def test_cell_shrinking_past_its_cells_is_reallocated_mid_run():
     d -= np.round(d / h) * h
     overl = np.linalg.norm(d, axis=-1) < r[None] + r[:, None]
     assert np.triu(overl, 1).sum() == len(snap["contacts"]) > 20
+
+
+def test_a_failure_leaves_what_was_written_valid(packed, tmp_path):
+    """An increment far too large for the scene: the overlap bound trips mid-run; the error
+    names assembly, step and quantity, and the files written before (snapshot at 0, history,
+    checkpoint) are complete, with no temporary files left."""
+    scene = dataclasses.replace(SCENE, increment=2e-3, strain=0.5, snapshot_strains=(0.0,))
+    with pytest.raises(DEMError, match=r"shear: assembly \d, step \d+: overlap") as e:
+        shear(scene, packed, out=tmp_path, progress=False)
+    assert e.value.quantity == "overlap" and e.value.step > 0
+    for a in range(3):
+        with np.load(tmp_path / "snapshots" / biaxial.snapshot_name(a, 0.0)) as z:
+            assert set(z.files) == set(io.SNAPSHOT_KEYS)
+    with np.load(tmp_path / "checkpoint.npz") as z:
+        assert "state.position" in z.files
+    assert read_history(tmp_path / "history.csv").shape[1] == len(HISTORY_COLUMNS)
+    leftovers = [p.name for p in tmp_path.rglob(".*")]
+    assert leftovers == []
+
+
+def test_short_horizon_gradients_match_finite_differences(packed):
+    """d(s11 - s22)/d(mu) and d(s11)/d(kn) through 3 steps of shearing, against central
+    differences (h = 1e-4, converged to 1e-9 relative between h = 1e-3 and 1e-6): the contact
+    geometry uses jax-md's raw transforms, whose derivatives are exact (see pair_geometry)."""
+    scene = dataclasses.replace(SCENE, increment=1e-4)
+    params = driver.make_params(scene, friction=packed.friction,
+                                normal_stiffness=packed.normal_stiffness,
+                                stiffness_ratio=packed.stiffness_ratio, stage="shear")
+    eng = driver.engine_for(scene, "biaxial")
+
+    def deviator(mu, kn):
+        law = params.law._replace(friction=jnp.full((3,), mu),
+                                  normal_stiffness=jnp.full((3,), kn))
+        state = packed.state
+        for _ in range(3):
+            state = eng.simulator.step(state, params._replace(law=law))
+        return state.stress[0, 0, 0] - state.stress[0, 1, 1], state.stress[0, 0, 0]
+
+    f = jax.jit(deviator)
+    d_mu = jax.jit(jax.grad(lambda mu: deviator(mu, 1.0)[0]))(0.5)
+    d_kn = jax.jit(jax.grad(lambda kn: deviator(0.5, kn)[1]))(1.0)
+    h = 1e-4
+    fd_mu = (f(0.5 + h, 1.0)[0] - f(0.5 - h, 1.0)[0]) / (2 * h)
+    fd_kn = (f(0.5, 1.0 + h)[1] - f(0.5, 1.0 - h)[1]) / (2 * h)
+    assert abs(float(d_mu)) > 0
+    np.testing.assert_allclose(float(d_mu), float(fd_mu), rtol=1e-6)
+    np.testing.assert_allclose(float(d_kn), float(fd_kn), rtol=1e-6)

@@ -26,7 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from granjax import __version__, io
-from granjax.dem import cell, driver, neighbors
+from granjax.dem import cell, driver
 from granjax.dem.compaction import Assemblies, _bar
 from granjax.dem.integrator import DEMState, pair_geometry
 from granjax.dem.scene import Scene
@@ -63,8 +63,7 @@ def _inertial_numbers(scene: Scene, kn: np.ndarray) -> np.ndarray:
 
 @jax.jit
 def _geometry_batch(position, box, idx):
-    disp, _ = neighbors.make_space()
-    return jax.vmap(lambda s, L, i: pair_geometry(disp, s, L, i))(position, box, idx)
+    return jax.vmap(pair_geometry)(position, box, idx)
 
 
 def snapshot(scene: Scene, asm: Assemblies, params, state: DEMState, a: int, seed: int,

@@ -150,26 +150,38 @@ class Geometry(NamedTuple):
     shift: jnp.ndarray
 
 
-def pair_geometry(displacement_fn, position, box, idx) -> Geometry:
-    """Branch vectors l = x_j + H k - x_i (minimum image) and image shifts k for (2, C) pairs."""
+def pair_geometry(position, box, idx) -> Geometry:
+    """Branch vectors l = x_j + H k - x_i (minimum image) and image shifts k for (2, C) pairs.
+
+    Built from jax-md's raw primitives (``pairwise_displacement``, ``periodic_displacement``,
+    ``raw_transform``) rather than periodic_general's ``displacement_fn``: the latter's
+    ``transform`` has a custom JVP that treats fractional tangents as Cartesian (meant for
+    ``shift_fn(R, force)``), which makes gradients through fractional positions wrong
+    (measured here: 0.4 % error in d(stress)/d(mu) over 3 steps). For the diagonal cell the
+    minimum image is the same.
+    """
     i, j = idx[0], idx[1]
     si = jnp.take(position, i, axis=0, mode="clip")
     sj = jnp.take(position, j, axis=0, mode="clip")
     h = neighbors.box_matrix(box)
-    disp = space.map_bond(lambda a, b: displacement_fn(a, b, box=h))
-    branch = disp(sj, si)
-    shift = jnp.round(branch / box - (sj - si)).astype(jnp.int32)
+
+    def one(a, b):
+        return space.periodic_displacement(1.0, space.pairwise_displacement(a, b))
+
+    wrapped = jax.vmap(one)(sj, si)
+    branch = jax.vmap(lambda d: space.raw_transform(h, d))(wrapped)
+    shift = jnp.round(wrapped - (sj - si)).astype(jnp.int32)
     return Geometry(branch, shift)
 
 
-def _forces(displacement_fn, state: DEMState, params: Params, dt):
+def _forces(state: DEMState, params: Params, dt):
     """Contact forces of one assembly at its (predicted) positions and half-step velocities;
     the springs advance by v_t dt (dt = 0: evaluate without advancing)."""
     n = state.position.shape[0]
     idx = state.neighbors.idx
     i, j = idx[0], idx[1]
     valid = (i < n) & (j < n)
-    geom = pair_geometry(displacement_fn, state.position, state.box, idx)
+    geom = pair_geometry(state.position, state.box, idx)
     take = lambda x, k: jnp.take(x, k, axis=0, mode="clip")  # noqa: E731
     gradient = state.box_rate / state.box  # velocity gradient diag(dL/dt / L)
     rate = take(state.velocity, j) - take(state.velocity, i) + geom.branch * gradient
@@ -213,8 +225,8 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
       force_rebuild: rebuild every list every step (tests).
       compaction: stop (freeze) each assembly when |p/p0 - 1| and the kinetic energy per
         disk fall below the tolerances of its params.
-      displacement_fn, neighbor_fns: jax-md objects (made here if not given; pass the ones
-        the lists were allocated with).
+      displacement_fn, neighbor_fns: jax-md objects of the neighbor lists (made here if not
+        given; pass the ones the lists were allocated with).
 
     Returns:
       :class:`Simulator`.
@@ -271,7 +283,7 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
     def _correct(state: DEMState, params: Params, advance: bool = True) -> DEMState:
         dt = params.dt
         res, force, torque, stress, max_overlap = _forces(
-            displacement_fn, state, params, dt if advance else jnp.zeros_like(dt))
+            state, params, dt if advance else jnp.zeros_like(dt))
         if advance:
             velocity = state.velocity + 0.5 * dt * force / params.mass[:, None]
             spin = state.spin + 0.5 * dt * torque / params.inertia
