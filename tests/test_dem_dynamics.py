@@ -182,7 +182,12 @@ def test_affine_velocity_of_the_image():
     n = branch / np.linalg.norm(branch)
     t = np.array([-n[1], n[0]])
     expected = float(dt[0]) * np.dot(np.asarray(rate[0]) / box[0] * branch, t)
+    assert abs(expected) > 1e-6
     assert float(res[0].history[k]) == pytest.approx(expected, rel=1e-12)
+    # without the affine velocity (the LAMMPS peer's remap x) the spring does not move
+    lammps_like = jax.tree_util.tree_map(lambda x: x[0], params)._replace(affine=0.0)
+    res = integrator._forces(jax.tree_util.tree_map(lambda x: x[0], st1), lammps_like, dt[0])
+    assert float(res[0].history[k]) == 0.0
 
 
 def test_float32_state_keeps_its_dtype():

@@ -207,6 +207,9 @@ def shear(scene: Scene, state: Assemblies | None, *, strain: float | None = None
         history = np.zeros((0, len(HISTORY_COLUMNS)))
     inertial = _inertial_numbers(scene, asm.normal_stiffness)
     step = int(np.asarray(st.step)[0])
+    if final_step < step:
+        raise ValueError(f"shear: strain = {strain} is below the checkpoint's strain "
+                         f"{step * inc}")
     taken: dict = {}
     info = {
         "scene": scene.to_json(), "seeds": list(asm.seeds),

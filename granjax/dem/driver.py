@@ -162,6 +162,7 @@ def make_params(scene: Scene, *, friction, normal_stiffness, stiffness_ratio,
         smoothing=arr(min(1.0, scene.dt_ratio / scene.servo_time)),
         radius=per_disk(radius), mass=per_disk(mass),
         inertia=per_disk(0.5 * mass * radius**2), overlap_limit=arr(scene.overlap_limit),
+        affine=arr(1.0 if scene.affine_contact_velocity else 0.0),
         pressure_tolerance=arr(scene.pressure_tolerance),
         kinetic_tolerance=arr(scene.kinetic_tolerance), length_unit=arr(scene.d_small))
 

@@ -66,6 +66,8 @@ class Params(NamedTuple):
       smoothing: servo filter weight per step, dt / (servo time constant).
       radius, mass, inertia: (N,) per disk.
       overlap_limit: the largest allowed overlap / smaller radius.
+      affine: 1 to include the cell's affine velocity in the contacts' relative velocity,
+        0 to leave it out (as LAMMPS with ``fix deform ... remap x``).
       pressure_tolerance, kinetic_tolerance: compaction stopping test (kinetic energy per
         disk in kn d_small^2).
       length_unit: d_small (for the kinetic tolerance).
@@ -83,6 +85,7 @@ class Params(NamedTuple):
     mass: jnp.ndarray
     inertia: jnp.ndarray
     overlap_limit: jnp.ndarray
+    affine: jnp.ndarray
     pressure_tolerance: jnp.ndarray
     kinetic_tolerance: jnp.ndarray
     length_unit: jnp.ndarray
@@ -183,7 +186,8 @@ def _forces(state: DEMState, params: Params, dt):
     valid = (i < n) & (j < n)
     geom = pair_geometry(state.position, state.box, idx)
     take = lambda x, k: jnp.take(x, k, axis=0, mode="clip")  # noqa: E731
-    gradient = state.box_rate / state.box  # velocity gradient diag(dL/dt / L)
+    # velocity gradient diag(dL/dt / L); affine = 0 drops it (the LAMMPS peer's contacts)
+    gradient = params.affine * state.box_rate / state.box
     rate = take(state.velocity, j) - take(state.velocity, i) + geom.branch * gradient
     law_fn = jax.vmap(pair_force, in_axes=(0, 0, 0, 0, 0, 0, 0, 0, 0, 0, None, None))
     res = law_fn(

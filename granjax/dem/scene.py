@@ -57,6 +57,11 @@ class Scene:
       compaction_max_steps: compaction fails loudly past this many steps.
       skin: neighbor-list skin (0.2 d_small, the peer's).
       overlap_limit: the run stops if an overlap exceeds this fraction of the smaller radius.
+      affine_contact_velocity: the contacts' relative velocity includes the cell's affine
+        velocity (True, the exact rate of the branch vector: for a contact across the
+        boundary this is the image's affine velocity dH/dt k). False reproduces LAMMPS's
+        ``fix deform ... remap x``, whose dashpots and springs see peculiar velocities only
+        (for cross-checks with the peer).
       dtype: "float64" (default) or "float32".
     """
 
@@ -87,6 +92,7 @@ class Scene:
     compaction_max_steps: int = 2_000_000
     skin: float = 0.2
     overlap_limit: float = 0.05
+    affine_contact_velocity: bool = True
     dtype: str = "float64"
 
     def __post_init__(self):
