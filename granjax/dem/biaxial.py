@@ -9,8 +9,13 @@ Files written under ``out`` (all atomically):
 - ``history.csv``: one row per assembly per recorded step, columns :data:`HISTORY_COLUMNS`;
 - ``checkpoint.npz``: everything the next step depends on (positions, velocities, spins,
   forces, cell, servo state, tangential history and the neighbor list it is aligned with),
-  written at every snapshot, every ``checkpoint_seconds`` and when the run ends. A run resumed
-  from it writes snapshots bit-identical to those of an uninterrupted run.
+  written at the start, at every snapshot, every ``checkpoint_seconds`` and when the run
+  ends. A run resumed from it writes snapshots bit-identical to those of an uninterrupted run
+  (the neighbor lists are kept in canonical (i, j) order, so neither the rebuild cadence nor a
+  reallocation changes a bit of the dynamics; tested).
+
+History rows are written every ``record_strain`` (1e-3) of strain; the inertial number is the
+definition of DESIGN.md, I = (increment / dt) d_mean sqrt(rho / p), constant over a run.
 """
 
 from __future__ import annotations
