@@ -1,1 +1,38 @@
-"""2D frictional-disk DEM on jax-md. Under construction."""
+"""2D frictional-disk DEM on jax-md: Cundall-Strack contacts with tangential history, a
+stress-controlled deformable periodic cell, many assemblies per compiled call.
+
+Public API (shared by the CLI and the notebooks):
+
+- :class:`Scene` -- the frozen configuration, defaults = the paper's scene;
+- :func:`compact` -- random sparse mixtures compacted isotropically to p (a batch);
+- :func:`shear` -- biaxial compression at constant p, snapshots, history, checkpoints;
+- :class:`DEMError` -- a loud failure naming the assembly, the step and the quantity.
+
+Modules: :mod:`~granjax.dem.contact` (contact law), :mod:`~granjax.dem.cell` (cell, stress,
+servos), :mod:`~granjax.dem.neighbors` (jax-md space and lists), :mod:`~granjax.dem.integrator`
+(velocity Verlet with rotation), :mod:`~granjax.dem.compaction`, :mod:`~granjax.dem.biaxial`
+(protocol and host loop), :mod:`~granjax.dem.driver` (batch driver, checkpoints).
+"""
+
+import importlib
+
+# Public name -> module. Imported on first use, so that ``granjax.dem.Scene`` (and the CLI's
+# argument checks) work without starting JAX.
+_EXPORTS = {
+    "HISTORY_COLUMNS": "biaxial", "ShearResult": "biaxial", "read_history": "biaxial",
+    "shear": "biaxial", "Assemblies": "compaction", "compact": "compaction",
+    "random_mixture": "compaction", "ContactLaw": "contact", "pair_force": "contact",
+    "DEMError": "driver", "DEMState": "integrator", "Params": "integrator", "Scene": "scene",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(f"granjax.dem.{_EXPORTS[name]}"), name)
+    raise AttributeError(f"module 'granjax.dem' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_EXPORTS))
