@@ -91,7 +91,7 @@ def test_maxent_is_maximal(case):
     """No perturbation that keeps normalisation and both moments raises the entropy."""
     nbar, seed = case
     s = entropy.maxent_voids(nbar)
-    col, row = _solver._support(3, 14, jnp.float64)[2]
+    col, row = _solver._support(3, 14, jnp.float64)[2][:2]
     p = np.asarray(s.joint)[col, row]
     k = np.asarray(s.values)[col]
     dm = np.asarray(s.delta_m)[row]

@@ -103,12 +103,17 @@ def float_dtype():
 
 
 def _support(k_min: int, k_max: int, dtype):
-    """Column values k, ΔM values, and the flat list of support cells (static)."""
+    """Column values k, ΔM values, and the flat list of support cells (static).
+
+    Returns ks (K,), dms (D,) and cells = (col, row, k_cell, dm_cell): numpy arrays giving
+    each of the C cells' column index, ΔM index, k and ΔM (numpy, so that they enter the
+    compiled code as constants rather than as gathers).
+    """
     ks = jnp.arange(k_min, k_max + 1, dtype=dtype)
     dms = jnp.arange(1, k_max, dtype=dtype)
     col = np.concatenate([np.full(k - 1, k - k_min) for k in range(k_min, k_max + 1)])
     row = np.concatenate([np.arange(k - 1) for k in range(k_min, k_max + 1)])
-    return ks, dms, (col, row)
+    return ks, dms, (col, row, (col + k_min).astype(float), (row + 1).astype(float))
 
 
 def _expand_columns(x: Array, col: np.ndarray) -> Array:
@@ -135,9 +140,11 @@ def _safe_log(w: Array) -> Array:
 
 def _logits(lam, log_w, targets, ks, dms, cells):
     """Flat (C,) logits of the C support cells, −inf where the column has no prior mass."""
-    col, row = cells
+    col, _, k_cell, dm_cell = cells
     lw = _expand_columns(log_w, col)
-    a = lw - lam[0] * (ks[col] - targets[0]) - lam[1] * (dms[row] - targets[1])
+    k_cell = jnp.asarray(k_cell, ks.dtype)
+    dm_cell = jnp.asarray(dm_cell, ks.dtype)
+    a = lw - lam[0] * (k_cell - targets[0]) - lam[1] * (dm_cell - targets[1])
     return jnp.where(jnp.isfinite(lw), a, -jnp.inf)
 
 
@@ -173,10 +180,10 @@ def _dual_by_columns(lam, log_w, targets, ks, dms, cells):
 
 
 def _moments(lam, log_w, targets, ks, dms, cells):
-    col, row = cells
+    _, _, k_cell, dm_cell = cells
     logits = _logits(lam, log_w, targets, ks, dms, cells)
     p = jnp.exp(logits - jax.nn.logsumexp(logits))
-    return jnp.stack([jnp.sum(p * ks[col]), jnp.sum(p * dms[row])])
+    return jnp.stack([jnp.sum(p * k_cell), jnp.sum(p * dm_cell)])
 
 
 def _relative_residual(moments, targets):
@@ -339,7 +346,7 @@ def _solve_core(w, targets, initial, *, k_min, k_max, method, max_iter, tol):
         moment_eq, lam0, solve, tangent_solve, has_aux=True
     )
 
-    col, row = cells
+    col, _, k_cell, dm_cell = cells
     logits = _logits(lam, log_w, safe_t, ks, dms, cells)
     log_p = logits - jax.nn.logsumexp(logits)
     on = jnp.isfinite(logits)
@@ -347,8 +354,8 @@ def _solve_core(w, targets, initial, *, k_min, k_max, method, max_iter, tol):
     p = jnp.where(on, jnp.exp(log_p0), 0)
     joint = _to_grid(p, col, dms.shape[0])
     marginal = joint.sum(axis=1)
-    mean = jnp.sum(p * ks[col])
-    mean_dm = jnp.sum(p * dms[row])
+    mean = jnp.sum(p * jnp.asarray(k_cell, dtype))
+    mean_dm = jnp.sum(p * jnp.asarray(dm_cell, dtype))
     entropy = -jnp.sum(p * log_p0)
     # Directed distance from the normalised cell prior w̃ over the same support.
     log_cell = jnp.where(on, _expand_columns(log_w, col), -jnp.inf)
