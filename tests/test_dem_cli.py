@@ -48,7 +48,7 @@ def test_bad_arguments_fail_before_jax_starts(tmp_path):
     assert not jax_loaded
     lines = [ln for ln in proc.stderr.splitlines() if ln.startswith("granjax shear: error")]
     assert len(lines) == len(BAD)
-    for line, (_, name) in zip(lines, BAD):
+    for line, (_, name) in zip(lines, BAD, strict=True):
         assert f"error: {name}:" in line
     assert not (tmp_path / "x").exists()
 

@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from granjax.dem import DEMError, Scene, driver, integrator, neighbors, random_mixture
+from granjax.dem import DEMError, Scene, driver, integrator, random_mixture
 
 pytestmark = pytest.mark.filterwarnings("ignore::FutureWarning")  # jax-md, all-pairs path
 

@@ -9,8 +9,18 @@ import numpy as np
 import pytest
 
 from granjax import io
-from granjax.dem import (HISTORY_COLUMNS, DEMError, Scene, biaxial, cell, compact, driver,
-                         neighbors, read_history, shear)
+from granjax.dem import (
+    HISTORY_COLUMNS,
+    DEMError,
+    Scene,
+    biaxial,
+    cell,
+    compact,
+    driver,
+    neighbors,
+    read_history,
+    shear,
+)
 
 pytestmark = pytest.mark.filterwarnings("ignore::FutureWarning")  # jax-md, all-pairs path
 
@@ -169,7 +179,7 @@ def _contacts(state, a):
     xi = np.asarray(state.history[a])
     on = fn > 0
     return {(int(i), int(j)): (p, q, s) for i, j, p, q, s in
-            zip(idx[0][on], idx[1][on], fn[on], ft[on], xi[on])}
+            zip(idx[0][on], idx[1][on], fn[on], ft[on], xi[on], strict=True)}
 
 
 @pytest.fixture(scope="module")
@@ -248,7 +258,8 @@ def test_cell_size_too_small_is_reallocated():
     i, j = np.nonzero(np.triu(dist < eng.list_radius, 1))
     idx = np.asarray(fixed.idx[0])
     v = idx[0] < 200
-    assert set(zip(i.tolist(), j.tolist())) == set(zip(idx[0][v].tolist(), idx[1][v].tolist()))
+    pairs = set(zip(idx[0][v].tolist(), idx[1][v].tolist(), strict=True))
+    assert set(zip(i.tolist(), j.tolist(), strict=True)) == pairs
 
 
 def test_unfixable_overflow_is_loud(packed):

@@ -30,7 +30,8 @@ drag the peculiar velocities of rattlers and bias the flow.
 
 from __future__ import annotations
 
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
