@@ -355,3 +355,42 @@ def test_pre_knowledge_gradients_against_finite_differences():
 def test_pre_knowledge_bad_input(kwargs, err, match):
     with pytest.raises(err, match=match):
         entropy.packing_prior(PAPER_D, PAPER_F, 0.5, **kwargs)
+
+
+# ---------------------------------------------------------------- calibration (optax)
+
+
+@pytest.mark.parametrize("model", ["model2", "model3"])
+def test_fit_friction_recovers_a_known_friction(model):
+    """A histogram made by the model at μ = 0.3 is fitted back from μ = 0.7."""
+    kw = dict(n_cap=8)
+    prior = entropy.packing_prior(PAPER_D, PAPER_F, 0.3, **kw)
+    if model == "model2":
+        target = np.asarray(prior.marginal)
+    else:
+        target = np.asarray(entropy.minxent_particles(3.23, prior).marginal)
+    fit = entropy.fit_friction(
+        target,
+        PAPER_D,
+        PAPER_F,
+        model=model,
+        mean_coordination=3.23,
+        start=0.7,
+        steps=250,
+        learning_rate=0.05,
+        **kw,
+    )
+    # the distance is quadratic near its zero, so μ is recovered to ~sqrt(final loss)
+    assert fit.loss < 1e-8
+    assert fit.friction == pytest.approx(0.3, rel=1e-3)
+    assert fit.history[0] > 100 * fit.history[-1]
+    assert fit.history.shape == (251,) and fit.friction_history.shape == (251,)
+
+
+def test_fit_friction_rejects_unfittable_histograms():
+    with pytest.raises(ValueError, match="zero at n = \\[6, 7\\]"):
+        entropy.fit_friction([0.2, 0.4, 0.3, 0.1], PAPER_D, PAPER_F, n_cap=8)
+    with pytest.raises(ValueError, match="needs mean_coordination"):
+        entropy.fit_friction([0.5, 0.5], PAPER_D, PAPER_F, model="model3")
+    with pytest.raises(ValueError, match="probability distribution"):
+        entropy.fit_friction([0.5, 0.6], PAPER_D, PAPER_F)

@@ -4,10 +4,13 @@
 - Model II (packing prior, Section 3): :func:`packing_prior`.
 - Model III (MinXEnt, Section 4): :func:`minxent_particles`.
 - Table 2's distance: :func:`distance`.
+- Calibration (beyond the paper): :func:`fit_friction` fits an effective friction by optax.
 
 All are jit/vmap/grad compatible; gradients through the solves are implicit (exact).
 """
 
+from granjax.entropy._calibrate import FrictionFit as FrictionFit
+from granjax.entropy._calibrate import fit_friction as fit_friction
 from granjax.entropy._distance import distance as distance
 from granjax.entropy._maxent import maxent_particles as maxent_particles
 from granjax.entropy._maxent import maxent_voids as maxent_voids
@@ -23,6 +26,7 @@ from granjax.entropy._solver import default_tol as default_tol
 from granjax.entropy._solver import solve_exponential_family as solve_exponential_family
 
 __all__ = [
+    "FrictionFit",
     "METHODS",
     "READINGS",
     "PackingPrior",
@@ -30,6 +34,7 @@ __all__ = [
     "contact_angles",
     "default_tol",
     "distance",
+    "fit_friction",
     "maxent_particles",
     "maxent_voids",
     "mean_valence",
