@@ -37,7 +37,7 @@ class Config:
     mean_coordination: float = 3.23
     size_ratio: float = 1.5
     small_fraction: float = 2.25 / 3.25
-    reading: str = "spread"
+    reading: str = "cell"
     fd_step: float = 1e-6
     out: str = "results"
 

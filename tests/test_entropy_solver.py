@@ -58,7 +58,9 @@ def test_paper_model1_entropy():
     [
         lambda n: entropy.maxent_voids(n),
         lambda n: entropy.maxent_particles(n),
-        lambda n: entropy.minxent_particles(n, np.array([0.2, 0.35, 0.25, 0.12, 0.06, 0.02])),
+        lambda n: entropy.minxent_particles(
+            n, np.array([0.2, 0.35, 0.25, 0.12, 0.06, 0.02]), reading="spread"
+        ),
         lambda n: entropy.minxent_particles(
             n, np.array([0.2, 0.35, 0.25, 0.12, 0.06, 0.02]), reading="cell"
         ),

@@ -43,7 +43,7 @@ def fit_friction(
     *,
     model: str = "model2",
     mean_coordination: float | None = None,
-    reading: str = "spread",
+    reading: str = "cell",
     start: float = 0.5,
     steps: int = 300,
     learning_rate: float = 0.05,

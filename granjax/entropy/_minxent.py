@@ -14,7 +14,7 @@ READINGS = ("cell", "spread")
 def minxent_particles(
     mean_coordination,
     prior,
-    reading: str = "spread",
+    reading: str = "cell",
     *,
     throw: bool = True,
     method: str = "newton",
@@ -34,8 +34,10 @@ def minxent_particles(
       q_n / (n − 1). A prior whose mean is already n̄ is returned unchanged (the text's
       claim that P^III then coincides with P^II).
 
-    The default reading is the one the DEM data favour; until the reproduction measures
-    it, ``"spread"`` (the reading consistent with the paper's text). See the report.
+    The default is the reading the DEM data favour: ``"cell"``. On 8 assemblies × 5
+    critical-state snapshots of the paper's scene (I ≈ 9e-4, n̄ = 3.12), Table 2's distance
+    from the DEM's P_n is 0.018 for "cell" (the paper reports 0.019 for Model III) against
+    0.046 for "spread" (``experiments/table2.py``, BENCHMARKS.md).
 
     Args:
       mean_coordination: () float, n̄ of the load-bearing particles.
