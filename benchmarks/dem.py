@@ -118,15 +118,16 @@ def bench_granjax(scene, packed, batch: int, dtype: str, steps: int) -> dict:
 
 def _lammps_data(path: Path, scene, packed) -> None:
     st = packed.state
-    box = np.asarray(st.box[0], np.float64)
-    x = np.asarray(st.position[0], np.float64) * box
-    r = scene.radii()
+    # Python floats: with numpy 2, repr() of a numpy scalar is "np.float64(…)", not a number
+    box = np.asarray(st.box[0], np.float64).tolist()
+    x = (np.asarray(st.position[0], np.float64) * np.asarray(box)).tolist()
+    r = np.asarray(scene.radii(), np.float64).tolist()
     lines = ["granjax packing", "", f"{scene.n_disks} atoms", "2 atom types", "",
              f"0 {box[0]!r} xlo xhi", f"0 {box[1]!r} ylo yhi", "-0.5 0.5 zlo zhi", "",
              "Atoms # sphere", ""]
     for k in range(scene.n_disks):
         t = 1 if r[k] == 0.5 * scene.d_small else 2
-        lines.append(f"{k + 1} {t} {2 * r[k]!r} 1.0 {x[k, 0]!r} {x[k, 1]!r} 0.0")
+        lines.append(f"{k + 1} {t} {2 * r[k]!r} 1.0 {x[k][0]!r} {x[k][1]!r} 0.0")
     path.write_text("\n".join(lines) + "\n")
 
 
