@@ -1,0 +1,63 @@
+"""The scales of a study (``granjax reproduce --scale``): how many assemblies, which strain
+increment, which inertial numbers for the quasi-static (I -> 0) extrapolation.
+
+The scene itself (disks, sizes, friction, stress, contact law) is always the paper's
+(:class:`granjax.dem.Scene` defaults); a scale only sets how finely and how often it is run.
+The quick scale is chosen from the speed-accuracy study (``experiments/speed_accuracy.py``):
+see its table for what it costs in accuracy.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+
+@dataclasses.dataclass(frozen=True)
+class Scale:
+    """One scale of the reproduction.
+
+    Attributes:
+      name: "quick" or "paper".
+      assemblies: assemblies of the main run (the paper: 168).
+      increment: strain per step of the main run (the paper: 1e-6).
+      dt_ratio: time step in t_c = sqrt(m_min / kn).
+      dtype: "float64" or "float32".
+      strain: final strain; snapshots: snapshot strains (0 = the compacted state).
+      friction_sweep: friction coefficients of the sweep (one batch, one mu per assembly).
+      sweep_assemblies: assemblies per friction coefficient.
+      limit_increments: increments of the inertial-number series (>= 4, spanning >= a decade
+        of I; the main run's increment is one of them and is not rerun).
+      limit_assemblies: assemblies per extra run of the series.
+      journal_seeds: seeds of the journal's seed study (the paper: 50).
+    """
+
+    name: str
+    assemblies: int
+    increment: float
+    dt_ratio: float = 0.1
+    dtype: str = "float64"
+    strain: float = 0.25
+    snapshots: tuple[float, ...] = (0.0, 0.16, 0.18, 0.20, 0.225, 0.25)
+    friction_sweep: tuple[float, ...] = (0.1, 0.3, 0.5, 0.7, 0.9)
+    sweep_assemblies: int = 2
+    limit_increments: tuple[float, ...] = ()
+    limit_assemblies: int = 4
+    journal_seeds: int = 50
+
+    def __post_init__(self):
+        if self.assemblies < 1:
+            raise ValueError(f"Scale: assemblies = {self.assemblies} must be >= 1")
+        if not self.increment > 0:
+            raise ValueError(f"Scale: increment = {self.increment} must be > 0")
+        if self.limit_increments and len(self.limit_increments) < 4:
+            raise ValueError("Scale: limit_increments needs >= 4 increments (or none)")
+
+
+SCALES: dict[str, Scale] = {
+    "quick": Scale(
+        name="quick", assemblies=8, increment=1e-5, sweep_assemblies=2,
+        limit_increments=(1e-5, 2e-5, 4e-5, 1e-4), limit_assemblies=4),
+    "paper": Scale(
+        name="paper", assemblies=168, increment=1e-6, sweep_assemblies=8,
+        limit_increments=(1e-6, 2.2e-6, 4.6e-6, 1e-5), limit_assemblies=16),
+}
