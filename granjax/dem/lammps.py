@@ -1,0 +1,401 @@
+"""LAMMPS interop for the DEM engine: a LAMMPS packing as a granjax batch, and the peer's law.
+
+The LAMMPS peer (``shared/peers/lammps``) runs the same scene with ``pair_style
+gran/hooke/history`` in units ``lj``, ``dimension 2``, ``atom_style sphere``, ``fix nve/sphere
+disc`` (disk inertia m r^2 / 2, as granjax) and ``set type * density/disc`` (m = rho pi r^2, as
+granjax). Three things differ in how the two codes are parameterised; this module converts:
+
+- **Particle order.** LAMMPS ids are interleaved by type; granjax keeps the small disks first,
+  then the large (:meth:`granjax.dem.Scene.radii`). :func:`read_state` sorts the disks by
+  diameter (stable in the id) and returns the ids, so per-disk arrays can be mapped back.
+- **Coordinates.** LAMMPS stores Cartesian x in [lo, hi); granjax stores fractional
+  s = (x - lo) / L in the diagonal cell (L = hi - lo) and peculiar velocities (``fix deform
+  ... remap x`` also leaves the velocities peculiar).
+- **Damping.** gran/hooke/history damps with ``m_eff gamma_n v_n`` (one gamma_n for every
+  pair); granjax with ``2 zeta_n sqrt(m_eff kn) v_n`` (one damping ratio for every pair,
+  :mod:`granjax.dem.contact`). One gamma cannot reproduce one ratio for the three species
+  pairs, so :func:`matched_damping` gives the gamma of each type pair,
+  gamma_n = 2 zeta_n sqrt(kn / m_eff), gamma_t = 2 zeta_t sqrt(kt / m_eff), for a ``pair_style
+  hybrid`` with one gran/hooke/history per type pair (``tests/data/lammps_xcheck/xcheck.in``).
+
+Tangential history: a LAMMPS data file or dump does not carry the springs (only a binary
+restart does), so :func:`assemblies_from_lammps` starts every contact with zero spring, and
+LAMMPS read from a data file does the same. For the peer's frictionless compaction that is
+also the physical state: with mu = 0 the stored spring is rescaled every step to
+-c_t v_t / kt, a few 1e-7 of the overlap at the end of compaction (kinetic energy 1e-11 per
+disk), not a loaded spring.
+
+What LAMMPS's ``compute pair/local`` reports (:func:`pair_local_forces`): it does not return the
+forces of the step. It calls the pair style's ``single()`` at output time, after the fixes'
+``end_of_step`` -- so with the positions already remapped into the next step's box by ``fix
+deform`` and with the end-of-step velocities -- and with the stored spring vector as it is
+(no increment, no projection), capped at mu |fn|. :func:`pair_local_forces` evaluates the same
+quantities on a granjax state, so that the two codes can be compared contact by contact.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import gzip
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from granjax import io
+from granjax.dem.scene import Scene
+
+
+@contextlib.contextmanager
+def _plain(path):
+    """The path of a plain-text copy of ``path`` (decompressed to a temporary file if it ends
+    in ``.gz``), for :func:`granjax.io._lammps_blocks`."""
+    path = Path(path)
+    if path.suffix != ".gz":
+        yield path
+        return
+    fd, name = tempfile.mkstemp(suffix=".dump")
+    try:
+        with os.fdopen(fd, "wb") as f, gzip.open(path, "rb") as g:
+            f.write(g.read())
+        yield Path(name)
+    finally:
+        os.unlink(name)
+
+
+def dump_blocks(path, item: str = "ATOMS") -> dict:
+    """{timestep: (box bounds, column names, data)} of a LAMMPS text dump (``.gz`` too)."""
+    with _plain(path) as plain:
+        blocks = io._lammps_blocks(plain, item)
+    return blocks
+
+
+class LammpsState(NamedTuple):
+    """One timestep of a LAMMPS dump in granjax's particle order (small disks first).
+
+    Attributes:
+      ids: (N,) int, the LAMMPS atom id of each granjax disk.
+      radius: (N,) float, disk radii.
+      box: (2,) float, side lengths Lx, Ly (hi - lo).
+      position: (N, 2) float, fractional coordinates in [0, 1).
+      velocity: (N, 2) float, Cartesian (peculiar) velocities (zero if not dumped).
+      spin: (N,) float, angular velocity omega_z (zero if not dumped).
+      force: (N, 2) float, the per-atom force fx, fy (NaN if not dumped).
+      torque: (N,) float, tq_z (NaN if not dumped).
+      timestep: the LAMMPS timestep.
+    """
+
+    ids: np.ndarray
+    radius: np.ndarray
+    box: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+    spin: np.ndarray
+    force: np.ndarray
+    torque: np.ndarray
+    timestep: int
+
+
+def read_states(path, ids: np.ndarray | None = None) -> list[LammpsState]:
+    """Every timestep of a LAMMPS ``dump custom`` of a 2D orthogonal periodic box.
+
+    Columns used: ``id``, ``diameter`` or ``radius`` (or neither, if ``ids`` gives the order and
+    radii come from elsewhere), ``x y`` (or scaled ``xs ys``), optionally ``vx vy``, ``omegaz``,
+    ``fx fy``, ``tqz``.
+
+    Args:
+      path: the dump file (text, or gzipped text ending in ``.gz``).
+      ids: (N,) the id order to use (e.g. from an earlier :func:`read_state`); by default the
+        disks are sorted by radius, stable in the id (granjax's order: small disks first).
+
+    Returns:
+      One :class:`LammpsState` per timestep, in timestep order.
+
+    Raises:
+      ValueError: a missing column, a tilted box, or ids that do not match.
+    """
+    out = []
+    for step, (bounds, columns, data) in sorted(dump_blocks(path, "ATOMS").items()):
+        col = {name: k for k, name in enumerate(columns)}
+        if bounds.shape[1] > 2 and np.any(bounds[:, 2] != 0):
+            raise ValueError(f"{path}: timestep {step}: tilted box (granjax's cell is diagonal)")
+        if "id" not in col:
+            raise ValueError(f"{path}: timestep {step}: no column 'id' in {columns}")
+        lo, hi = bounds[:2, 0], bounds[:2, 1]
+        box = hi - lo
+        atom_id = data[:, col["id"]].astype(np.int64)
+        if "radius" in col:
+            radius = data[:, col["radius"]]
+        elif "diameter" in col:
+            radius = 0.5 * data[:, col["diameter"]]
+        else:
+            radius = None
+        if ids is None:
+            if radius is None:
+                raise ValueError(f"{path}: timestep {step}: no 'radius' or 'diameter' column "
+                                 "(give ids)")
+            order = np.lexsort((atom_id, radius))
+        else:
+            where = {int(a): k for k, a in enumerate(atom_id)}
+            missing = [int(a) for a in ids if int(a) not in where]
+            if missing or len(ids) != atom_id.size:
+                raise ValueError(f"{path}: timestep {step}: ids do not match the dump's "
+                                 f"({len(ids)} given, {atom_id.size} dumped)")
+            order = np.array([where[int(a)] for a in ids])
+        rows = data[order]
+
+        def take(names, fill, rows=rows, col=col):
+            if all(n in col for n in names):
+                return rows[:, [col[n] for n in names]]
+            return np.full((rows.shape[0], len(names)), fill)
+
+        if "x" in col and "y" in col:
+            frac = (rows[:, [col["x"], col["y"]]] - lo) / box
+        elif "xs" in col and "ys" in col:
+            frac = rows[:, [col["xs"], col["ys"]]]
+        else:
+            raise ValueError(f"{path}: timestep {step}: no columns 'x y' (or 'xs ys')")
+        frac = frac - np.floor(frac)
+        out.append(LammpsState(
+            ids=atom_id[order], radius=None if radius is None else radius[order], box=box,
+            position=frac, velocity=take(("vx", "vy"), 0.0), spin=take(("omegaz",), 0.0)[:, 0],
+            force=take(("fx", "fy"), np.nan), torque=take(("tqz",), np.nan)[:, 0],
+            timestep=int(step)))
+    return out
+
+
+def read_state(path, timestep: int | None = None) -> LammpsState:
+    """One timestep (default: the first) of a dump; see :func:`read_states`."""
+    states = read_states(path)
+    if timestep is None:
+        return states[0]
+    for s in states:
+        if s.timestep == timestep:
+            return s
+    raise ValueError(f"{path}: no timestep {timestep} (has {[s.timestep for s in states]})")
+
+
+def scene_for(state: LammpsState, base: Scene | None = None) -> Scene:
+    """``base`` (default: the paper's Scene) with the disk counts and diameters of ``state``.
+
+    Raises:
+      ValueError: if the dump holds more than two diameters.
+    """
+    import dataclasses
+
+    base = Scene() if base is None else base
+    sizes = np.unique(2 * state.radius)
+    if sizes.size > 2:
+        raise ValueError(f"scene_for: {sizes.size} disk sizes, granjax's scene has two")
+    d_small, d_large = float(sizes[0]), float(sizes[-1])
+    n_small = int(np.sum(2 * state.radius == d_small))
+    if sizes.size == 1:
+        return dataclasses.replace(base, n_small=n_small, n_large=0, d_small=d_small,
+                                   d_large=max(d_small, base.d_large))
+    return dataclasses.replace(base, n_small=n_small, n_large=state.radius.size - n_small,
+                               d_small=d_small, d_large=d_large)
+
+
+def matched_damping(scene: Scene) -> dict[tuple[int, int], tuple[float, float]]:
+    """gran/hooke/history's (gamma_n, gamma_t) per type pair that reproduce granjax's damping.
+
+    .. math::  \\gamma_n = 2 \\zeta_n \\sqrt{k_n / m_{eff}}, \\quad
+               \\gamma_t = 2 \\zeta_t \\sqrt{k_t / m_{eff}}, \\quad \\zeta_t = \\zeta_n\\,
+               \\mathrm{tangential\\_damping}
+
+    Returns:
+      {(1, 1): (gn, gt), (1, 2): ..., (2, 2): ...}, type 1 = small, type 2 = large disks.
+    """
+    kn = scene.normal_stiffness
+    kt = kn * scene.stiffness_ratio
+    zn = scene.damping_ratio
+    zt = scene.damping_ratio * scene.tangential_damping
+    mass = {1: scene.density * math.pi * (0.5 * scene.d_small) ** 2,
+            2: scene.density * math.pi * (0.5 * scene.d_large) ** 2}
+    out = {}
+    for a, b in ((1, 1), (1, 2), (2, 2)):
+        m_eff = mass[a] * mass[b] / (mass[a] + mass[b])
+        out[(a, b)] = (2 * zn * math.sqrt(kn / m_eff), 2 * zt * math.sqrt(kt / m_eff))
+    return out
+
+
+def assemblies_from_lammps(scene: Scene, state: LammpsState, *, seed: int = -1,
+                           friction=None, control: str = "biaxial", force_box=None):
+    """A one-assembly batch (:class:`granjax.dem.Assemblies`) at a LAMMPS state.
+
+    Positions, velocities and spins are taken as they are; the tangential springs start at
+    zero (see the module docstring); forces are evaluated once at the given positions (as
+    LAMMPS's setup), with the shear-stage law of ``scene``.
+
+    Args:
+      scene: the scene; its disk counts and diameters must match ``state`` (see
+        :func:`scene_for`).
+      state: from :func:`read_state`.
+      seed: recorded as the assembly's seed.
+      friction: the shear-stage mu (default ``scene.friction``).
+      control: cell control of the engine used to allocate the state (the state itself does
+        not depend on it).
+      force_box: (2,) side lengths at which the initial forces are evaluated (default: the
+        state's box). LAMMPS computes the forces that the first half kick uses in its run
+        setup, i.e. in the box as it is then (after a ``change_box``, say), while the cell of
+        the granjax state stays ``state.box``.
+
+    Returns:
+      :class:`granjax.dem.Assemblies` of one assembly.
+
+    Raises:
+      ValueError: if the scene does not match the state.
+    """
+    from granjax.dem import driver
+    from granjax.dem.compaction import Assemblies
+
+    radius = scene.radii()
+    if radius.shape != state.radius.shape or not np.array_equal(radius, state.radius):
+        raise ValueError("assemblies_from_lammps: the scene's disks (counts, diameters) differ "
+                         "from the dump's; use scene_for(state, scene)")
+    mu = driver._per_assembly("friction", friction, scene.friction, 1)
+    kn = np.array([scene.normal_stiffness])
+    ratio = np.array([scene.stiffness_ratio])
+    params = driver.make_params(scene, friction=mu, normal_stiffness=kn, stiffness_ratio=ratio,
+                                stage="shear")
+    eng = driver.engine_for(scene, control)
+    box = np.asarray(state.box, np.float64)
+    at = box if force_box is None else np.asarray(force_box, np.float64)
+    st = driver.init_batch(eng, state.position[None], state.velocity[None], state.spin[None],
+                           at[None], params)
+    if force_box is not None:
+        cell = st.box.at[:].set(box[None].astype(st.box.dtype))
+        st = st.set(box=cell, box0=cell)
+    return Assemblies(scene, (int(seed),), st, mu, kn, ratio, np.array([-1]))
+
+
+class PairLocal(NamedTuple):
+    """Per-contact forces as LAMMPS's ``compute pair/local`` reports them (see
+    :func:`pair_local_forces`), for pairs (i, j) in granjax's order, i < j.
+
+    Attributes:
+      pairs: (M, 2) int, granjax indices i < j.
+      normal: (M, 2) float, the normal force on j from i (Cartesian, damping included).
+      shear: (M, 2) float, the tangential (shear) force on j from i (Cartesian).
+    """
+
+    pairs: np.ndarray
+    normal: np.ndarray
+    shear: np.ndarray
+
+
+def read_pair_local(path, ids: np.ndarray, timestep: int) -> PairLocal:
+    """A ``dump local`` of ``patom1 patom2 fx fy p1 p2`` (``compute pair/local fx fy fz p1 p2
+    ...``: normal and shear force on atom 1) as forces on j from i in granjax's indices.
+
+    Args:
+      path: the dump; ids: (N,) LAMMPS id of each granjax disk; timestep: which block.
+    """
+    blocks = dump_blocks(path, "ENTRIES")
+    if timestep not in blocks:
+        raise ValueError(f"{path}: no timestep {timestep}")
+    data = blocks[timestep][2]
+    index = np.full(int(ids.max()) + 1, -1)
+    index[ids] = np.arange(ids.size)
+    a, b = index[data[:, 0].astype(np.int64)], index[data[:, 1].astype(np.int64)]
+    if np.any(a < 0) or np.any(b < 0):
+        raise ValueError(f"{path}: timestep {timestep}: unknown atom id")
+    swap = a > b
+    sign = np.where(swap, 1.0, -1.0)[:, None]  # on atom 1 -> on j from i
+    pairs = np.stack([np.minimum(a, b), np.maximum(a, b)], axis=1)
+    order = np.lexsort((pairs[:, 1], pairs[:, 0]))
+    return PairLocal(pairs[order], (sign * data[:, 2:4])[order], (sign * data[:, 4:6])[order])
+
+
+def pair_local_forces(position, box_force, box_output, velocity, spin, radius, mass, pairs,
+                      history, *, normal_stiffness: float, tangential_stiffness: float,
+                      friction: float, damping: dict) -> PairLocal:
+    """What ``compute pair/local`` (gran/hooke/history ``single()``) reports, from a granjax state.
+
+    LAMMPS evaluates at output time, with the positions of the step remapped into the next
+    box (fractional coordinates kept, ``box_output``), the end-of-step velocities, and the
+    spring vector stored by the step: granjax's scalar spring xi along the step's tangent
+    t = (-n_y, n_x) (``box_force``) as the vector xi t. Then
+
+    .. math::  f_n = \\max(0, k_n \\delta - m_{eff} \\gamma_n v_n)\\, n, \\quad
+               f_s = -(k_t \\xi t + m_{eff} \\gamma_t v_{t}), \\quad
+               f_s \\leftarrow f_s\\, \\min(1, \\mu |f_n| / |f_s|)
+
+    with v_t the tangential relative velocity at the contact (rotation included) along the
+    output geometry; forces on j from i.
+
+    Args:
+      position: (N, 2) fractional; box_force, box_output: (2,) side lengths at the step's force
+        evaluation and at output; velocity: (N, 2); spin: (N,); radius, mass: (N,).
+      pairs: (M, 2) int, i < j (granjax's neighbor pairs, e.g. all with non-zero spring or
+        overlap); history: (M,) the springs xi of these pairs.
+      normal_stiffness, tangential_stiffness, friction: kn, kt, mu.
+      damping: {(type_i, type_j): (gamma_n, gamma_t)} with type 1 for the smallest radius
+        (:func:`matched_damping`).
+
+    Returns:
+      :class:`PairLocal` of the pairs that overlap at output.
+    """
+    i, j = pairs[:, 0], pairs[:, 1]
+
+    def branch(box):
+        d = position[j] - position[i]
+        d = d - np.round(d)
+        return d * box
+
+    n_old = branch(box_force)
+    n_old = n_old / np.linalg.norm(n_old, axis=1, keepdims=True)
+    t_old = np.stack([-n_old[:, 1], n_old[:, 0]], axis=1)
+    ell = branch(box_output)
+    dist = np.linalg.norm(ell, axis=1)
+    keep = dist < radius[i] + radius[j]
+    i, j, ell, dist = i[keep], j[keep], ell[keep], dist[keep]
+    spring = history[keep, None] * t_old[keep]
+    n = ell / dist[:, None]
+    small = radius.min()
+    kind = np.where(radius == small, 1, 2)
+    gn = np.empty(i.size)
+    gt = np.empty(i.size)
+    for (a, b), (g_n, g_t) in damping.items():
+        sel = ((kind[i] == a) & (kind[j] == b)) | ((kind[i] == b) & (kind[j] == a))
+        gn[sel], gt[sel] = g_n, g_t
+    m_eff = mass[i] * mass[j] / (mass[i] + mass[j])
+    rel = velocity[j] - velocity[i]
+    v_n = np.einsum("ca,ca->c", rel, n)
+    rot = radius[i] * spin[i] + radius[j] * spin[j]
+    t = np.stack([-n[:, 1], n[:, 0]], axis=1)
+    v_t = rel - v_n[:, None] * n - rot[:, None] * t
+    fn = np.maximum(normal_stiffness * (radius[i] + radius[j] - dist) - m_eff * gn * v_n, 0.0)
+    fs = -(tangential_stiffness * spring + (m_eff * gt)[:, None] * v_t)
+    mag = np.linalg.norm(fs, axis=1)
+    cap = friction * fn
+    scale = np.where(mag > cap, cap / np.where(mag > 0, mag, 1.0), 1.0)
+    scale = np.where((mag > cap) & (history[keep] == 0), 0.0, scale)
+    return PairLocal(np.stack([i, j], axis=1), fn[:, None] * n, fs * scale[:, None])
+
+
+def write_data_file(path, state: LammpsState, *, density: float = 1.0,
+                    title: str = "granjax") -> Path:
+    """A LAMMPS data file (atom_style sphere, with Velocities) of ``state``, box origin at 0.
+
+    Every number is written with 17 significant digits, so LAMMPS reads the very doubles that
+    granjax holds (x = s L with s, L as given).
+    """
+    r = repr
+    lines = [f"# {title}", "", f"{state.ids.size} atoms", "2 atom types", "",
+             f"0.0 {r(float(state.box[0]))} xlo xhi", f"0.0 {r(float(state.box[1]))} ylo yhi",
+             "-0.5 0.5 zlo zhi", "", "Atoms # sphere", ""]
+    small = state.radius.min()
+    x = state.position * state.box
+    for k in range(state.ids.size):
+        kind = 1 if state.radius[k] == small else 2
+        lines.append(f"{state.ids[k]} {kind} {r(float(2 * state.radius[k]))} {r(density)} "
+                     f"{r(float(x[k, 0]))} {r(float(x[k, 1]))} 0.0")
+    lines += ["", "Velocities", ""]
+    for k in range(state.ids.size):
+        lines.append(f"{state.ids[k]} {r(float(state.velocity[k, 0]))} "
+                     f"{r(float(state.velocity[k, 1]))} 0.0 0.0 0.0 {r(float(state.spin[k]))}")
+    return io.atomic_write_text(path, "\n".join(lines) + "\n")
