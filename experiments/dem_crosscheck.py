@@ -153,6 +153,8 @@ def run_lammps_crosscheck(venv: Path, work: Path, start: glmp.LammpsState, param
 
 # -- granjax ------------------------------------------------------------------------------------
 
+_LISTS: dict = {}
+
 
 def run_granjax(scene: Scene, start: glmp.LammpsState, params: dict, steps: int, record: int,
                 keep_steps=(), perturb: str | None = None):
@@ -174,7 +176,9 @@ def run_granjax(scene: Scene, start: glmp.LammpsState, params: dict, steps: int,
         pos = start.position + offset
         start = start._replace(position=pos - np.floor(pos))
     asm = glmp.assemblies_from_lammps(scene, start, friction=scene.friction,
-                                      force_box=(params["lx1"], params["ly1"]))
+                                      force_box=(params["lx1"], params["ly1"]),
+                                      neighbors=_LISTS.get("start"))
+    _LISTS.setdefault("start", asm.state.neighbors)  # one allocation: one compiled chunk
     prm = driver.make_params(scene, friction=asm.friction, normal_stiffness=asm.normal_stiffness,
                              stiffness_ratio=asm.stiffness_ratio, stage="shear")
     eng = driver.engine_for(scene, "biaxial", chunk_length=record)

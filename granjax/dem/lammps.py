@@ -36,6 +36,7 @@ quantities on a granjax state, so that the two codes can be compared contact by 
 from __future__ import annotations
 
 import contextlib
+import functools
 import gzip
 import math
 import os
@@ -223,7 +224,8 @@ def matched_damping(scene: Scene) -> dict[tuple[int, int], tuple[float, float]]:
 
 
 def assemblies_from_lammps(scene: Scene, state: LammpsState, *, seed: int = -1,
-                           friction=None, control: str = "biaxial", force_box=None):
+                           friction=None, control: str = "biaxial", force_box=None,
+                           neighbors=None):
     """A one-assembly batch (:class:`granjax.dem.Assemblies`) at a LAMMPS state.
 
     Positions, velocities and spins are taken as they are; the tangential springs start at
@@ -242,6 +244,9 @@ def assemblies_from_lammps(scene: Scene, state: LammpsState, *, seed: int = -1,
         state's box). LAMMPS computes the forces that the first half kick uses in its run
         setup, i.e. in the box as it is then (after a ``change_box``, say), while the cell of
         the granjax state stays ``state.box``.
+      neighbors: a stacked neighbor list already allocated for these positions (e.g. the
+        ``state.neighbors`` of an earlier call with the same ``state``): each jax-md allocation
+        carries new static functions, so reusing one avoids compiling the chunk again.
 
     Returns:
       :class:`granjax.dem.Assemblies` of one assembly.
@@ -249,6 +254,8 @@ def assemblies_from_lammps(scene: Scene, state: LammpsState, *, seed: int = -1,
     Raises:
       ValueError: if the scene does not match the state.
     """
+    import jax.numpy as jnp
+
     from granjax.dem import driver
     from granjax.dem.compaction import Assemblies
 
@@ -262,14 +269,27 @@ def assemblies_from_lammps(scene: Scene, state: LammpsState, *, seed: int = -1,
     params = driver.make_params(scene, friction=mu, normal_stiffness=kn, stiffness_ratio=ratio,
                                 stage="shear")
     eng = driver.engine_for(scene, control)
-    box = np.asarray(state.box, np.float64)
-    at = box if force_box is None else np.asarray(force_box, np.float64)
-    st = driver.init_batch(eng, state.position[None], state.velocity[None], state.spin[None],
-                           at[None], params)
-    if force_box is not None:
-        cell = st.box.at[:].set(box[None].astype(st.box.dtype))
-        st = st.set(box=cell, box0=cell)
+    dtype = params.dt.dtype
+    if neighbors is None:
+        # allocated in the state's box: the list's static shape then does not depend on
+        # force_box (jax-md's list is static metadata of the compiled chunk)
+        neighbors = driver.init_batch(eng, state.position[None], state.velocity[None],
+                                      state.spin[None], state.box[None], params).neighbors
+    at = state.box if force_box is None else force_box
+    st = _batched_init(eng)(
+        jnp.asarray(state.position[None], dtype), jnp.asarray(state.velocity[None], dtype),
+        jnp.asarray(state.spin[None], dtype), jnp.asarray(np.asarray(at)[None], dtype),
+        neighbors, params)
+    cell = jnp.asarray(np.asarray(state.box, np.float64)[None], dtype)
+    st = st.set(box=cell, box0=cell, reference_box=cell)
     return Assemblies(scene, (int(seed),), st, mu, kn, ratio, np.array([-1]))
+
+
+@functools.lru_cache(maxsize=8)
+def _batched_init(eng):
+    import jax
+
+    return jax.jit(jax.vmap(eng.simulator.init))
 
 
 class PairLocal(NamedTuple):

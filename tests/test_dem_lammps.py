@@ -1,0 +1,207 @@
+"""granjax against LAMMPS from one LAMMPS-compacted state (issue 3, cross-check).
+
+The files in tests/data/lammps_xcheck were made by ``experiments/dem_crosscheck.py`` (see its
+README): the peer's frictionless compaction of the paper's scene (676 disks, seed 1, p = 2e-4
+kn), put at rest, then sheared by LAMMPS (gran/hooke/history with granjax's damping ratio per
+type pair, limit_damping, fix nve/sphere disc, dt = 0.05 t_c) in an isochoric biaxial cell that
+granjax's "biaxial" control with servo gain 0 reproduces step for step. Here granjax starts
+from the same state and the two are compared: the stress every 100 steps and, at the last step,
+every disk (position, force, torque) and every contact between owned atoms (what LAMMPS's
+``compute pair/local`` reports, evaluated on granjax's state).
+
+Tolerances come from round-off growth, measured by the script on the same runs (max over the
+steps, in units of p0 for the stress and of the mean normal force <fn> for forces):
+
+============================  ==========  ===========  ===================================
+case (2000 steps)             granjax-    granjax vs   granjax vs granjax with the cell's
+                              LAMMPS      LAMMPS       origin moved by L/4 (same physics,
+                                          1 vs 2 ranks every step's drift rounds differently)
+============================  ==========  ===========  ===================================
+mu 0, inc 1e-5: stress        6.2e-11     5.2e-12      1.7e-11
+mu 0, inc 1e-5: contact fn    2.3e-8      --           7.9e-9
+mu 0.5, inc 1e-6: stress      1.9e-10     1.4e-11      5.8e-11
+mu 0.5, inc 1e-6: contacts    1.9e-8      --           8.2e-9
+============================  ==========  ===========  ===================================
+
+The packing is chaotic: a difference in the last bit grows by about 1e4 over these 2000 steps
+whichever code or summation order makes it, so the two codes cannot agree better than the
+round-off references above, and do agree within a few times of them. The bounds below are ten
+times the measured granjax-LAMMPS maximum: above any re-rounding of granjax (another CPU,
+another XLA) over this horizon, and still 1e4 or more below the physical scales (the stress
+changes by about p0 over the run; contact forces by about <fn>).
+
+At mu 0.5 and the larger increment 1e-5 the two codes do not agree to round-off: the
+difference grows to 1e-7 p0 by step 2000 while the round-off references stay at 1e-10. That is
+a real difference of the tangential springs: LAMMPS's gran/hooke/history projects the stored
+spring vector onto the new tangent plane every step (its length shrinks by cos(dtheta)),
+granjax keeps the spring as a signed length along the tangent, so it turns with the contact
+(``granjax.dem.contact``). The difference is of second order in the contact's rotation per step,
+dtheta ~ increment, so it is 1e2-1e3 smaller at the paper's increment 1e-6 (the case above);
+the script shows its signature (LAMMPS's springs come out shorter on 60-70 % of the sticking
+contacts, granjax against itself on 50 %). :func:`test_spring_rotation_difference` pins it.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from granjax.dem import Scene, driver
+from granjax.dem import lammps as glmp
+
+DATA = Path(__file__).parent / "data" / "lammps_xcheck"
+CHUNK = 100  # steps per compiled chunk; the stress is compared every CHUNK steps
+
+
+@pytest.fixture(scope="module")
+def start():
+    return glmp.read_state(DATA / "start.dump.gz")
+
+
+def _case(name):
+    info = json.loads((DATA / name / "run.json").read_text())
+    return info["lammps_vars"]
+
+
+def _scene(start, v):
+    base = Scene(dt_ratio=0.05, increment=v["inc"], servo_gain=0.0, friction=v["mu"],
+                 affine_contact_velocity=False)
+    return glmp.scene_for(start, base)
+
+
+_LISTS = {}  # one neighbor-list allocation for the three runs: one compiled chunk
+
+
+def _run(start, v, steps):
+    """granjax from the start state: (steps, stress (R, 2, 2)), final host state, params."""
+    scene = _scene(start, v)
+    assert scene.dt() == v["dt"]  # the very double LAMMPS used
+    asm = glmp.assemblies_from_lammps(scene, start, force_box=(v["lx1"], v["ly1"]),
+                                      neighbors=_LISTS.get("start"))
+    _LISTS.setdefault("start", asm.state.neighbors)
+    prm = driver.make_params(scene, friction=asm.friction, normal_stiffness=asm.normal_stiffness,
+                             stiffness_ratio=asm.stiffness_ratio, stage="shear")
+    eng = driver.engine_for(scene, "biaxial", chunk_length=CHUNK)
+    st, rec = asm.state, []
+    for k in range(CHUNK, steps + 1, CHUNK):
+        st = driver.advance(eng, st, prm, CHUNK, stage="crosscheck")
+        rec.append((k, np.asarray(st.stress[0])))
+    final = {f: np.asarray(getattr(st, f)[0]) for f in
+             ("position", "velocity", "spin", "force", "torque", "box", "history",
+              "normal_force")}
+    final["pairs"] = np.asarray(st.neighbors.idx[0]).T
+    return scene, rec, final, prm
+
+
+def _stress_error(rec, name, p0):
+    rows = {int(r[0]): r[1:] for r in np.loadtxt(DATA / name / "stress.txt.gz", ndmin=2)}
+    err = []
+    for k, s in rec:
+        pxx, pyy, pxy = rows[k][:3]  # LAMMPS Pxy = sum l_x f_y / A = granjax's stress[1, 0]
+        err.append(max(abs(s[0, 0] - pxx), abs(s[1, 1] - pyy), abs(s[1, 0] - pxy)) / p0)
+    return np.array(err)
+
+
+def _compare_last_step(start, scene, v, final, prm, name, steps):
+    lmp = glmp.read_states(DATA / name / "atoms.dump.gz", ids=start.ids)[0]
+    assert lmp.timestep == steps
+    fn = final["normal_force"]
+    mean_fn = fn[fn > 0].mean()
+    ds = final["position"] - lmp.position
+    ds -= np.round(ds)
+    # contacts as LAMMPS's pair/local reports them: output after fix deform's remap (next box)
+    lx = v["lx0"] * (1.0 - (steps + 1) * v["inc"])
+    out_box = np.array([lx, v["ly0"] * v["lx0"] / lx])
+    n = scene.n_disks
+    pairs = final["pairs"]
+    valid = (pairs[:, 0] < n) & (pairs[:, 1] < n)
+    mine = glmp.pair_local_forces(
+        final["position"], final["box"], out_box, final["velocity"], final["spin"],
+        np.asarray(prm.radius[0]), np.asarray(prm.mass[0]), pairs[valid],
+        final["history"][valid], normal_stiffness=v["kn"], tangential_stiffness=v["kt"],
+        friction=v["mu"], damping=glmp.matched_damping(scene))
+    theirs = glmp.read_pair_local(DATA / name / "pairs.dump.gz", start.ids, steps)
+    # pair/local mixes two boxes for pairs with a periodic image (ghost atoms are not remapped
+    # until the next step): compare pairs whose direct vector in LAMMPS's positions is the
+    # minimum image, i.e. between owned atoms (about 90 % of the contacts)
+    x = glmp.dump_blocks(DATA / name / "atoms.dump.gz")[steps]
+    col = {c: k for k, c in enumerate(x[1])}
+    where = {int(a): k for k, a in enumerate(x[2][:, col["id"]].astype(int))}
+    xy = x[2][[where[int(a)] for a in start.ids]][:, [col["x"], col["y"]]]
+    lbox = x[0][:2, 1] - x[0][:2, 0]
+
+    def inside(pl):
+        d = np.abs(xy[pl.pairs[:, 1]] - xy[pl.pairs[:, 0]])
+        keep = np.all(d < 0.5 * lbox, axis=1)
+        return {tuple(p): (a, b) for p, a, b in zip(pl.pairs[keep].tolist(), pl.normal[keep],
+                                                   pl.shear[keep], strict=True)}
+
+    a, b = inside(mine), inside(theirs)
+    assert a.keys() == b.keys() and len(a) > 900  # the same contacts
+    dn = max(np.abs(a[p][0] - b[p][0]).max() for p in a) / mean_fn
+    dsh = max(np.abs(a[p][1] - b[p][1]).max() for p in a) / mean_fn
+    return {
+        "position": np.abs(ds * final["box"]).max(),
+        "force": np.abs(final["force"] - lmp.force).max() / mean_fn,
+        "torque": np.abs(final["torque"] - lmp.torque).max() / (0.5 * mean_fn),
+        "contact_normal": dn, "contact_shear": dsh,
+    }
+
+
+def test_read_state_maps_lammps_to_granjax(start):
+    assert start.ids.size == 676 and np.unique(start.ids).size == 676
+    # granjax's order: the 468 small disks (by id), then the 208 large
+    assert np.all(start.radius[:468] == 0.5) and np.all(start.radius[468:] == 0.75)
+    assert np.all(np.diff(start.ids[:468]) > 0) and np.all(np.diff(start.ids[468:]) > 0)
+    assert np.all((start.position >= 0) & (start.position < 1))
+    assert np.all(start.velocity == 0) and np.all(start.spin == 0)  # put at rest
+    scene = glmp.scene_for(start)
+    assert (scene.n_small, scene.n_large, scene.d_small, scene.d_large) == (468, 208, 1.0, 1.5)
+    # one damping ratio for every pair = one gamma per type pair: m_eff gamma = 2 zeta sqrt(m kn)
+    for (i, j), (gn, gt) in glmp.matched_damping(scene).items():
+        m = {1: np.pi / 4, 2: 9 * np.pi / 16}
+        m_eff = m[i] * m[j] / (m[i] + m[j])
+        np.testing.assert_allclose(m_eff * gn, 2 * 0.37 * np.sqrt(m_eff), rtol=1e-15)
+        np.testing.assert_allclose(gt, 0.5 * gn, rtol=1e-15)
+    with pytest.raises(ValueError, match="scene_for"):
+        glmp.assemblies_from_lammps(Scene(n_small=10, n_large=10), start)
+
+
+def test_frictionless_shear_agrees_with_lammps_to_round_off(start):
+    name, steps = "mu0_inc1e-05", 2000
+    v = _case(name)
+    scene, rec, final, prm = _run(start, v, steps)
+    err = _stress_error(rec, name, scene.pressure)
+    assert err.max() < 1e-9, err  # measured 6.2e-11 (round-off references 5e-12 .. 2e-11)
+    d = _compare_last_step(start, scene, v, final, prm, name, steps)
+    assert d["position"] < 1e-9  # in d_small; measured 2.9e-11
+    assert d["force"] < 1e-7 and d["contact_normal"] < 1e-7, d  # measured 9.5e-9, 8.9e-9
+    assert d["contact_shear"] == 0 and d["torque"] == 0  # mu = 0: no tangential force at all
+
+
+def test_frictional_shear_agrees_with_lammps_to_round_off(start):
+    name, steps = "mu0.5_inc1e-06", 2000
+    v = _case(name)
+    scene, rec, final, prm = _run(start, v, steps)
+    err = _stress_error(rec, name, scene.pressure)
+    assert err.max() < 2e-9, err  # measured 1.9e-10 (round-off references 1.4e-11 .. 5.8e-11)
+    d = _compare_last_step(start, scene, v, final, prm, name, steps)
+    assert d["position"] < 1e-8  # measured 1.4e-10
+    for key in ("force", "torque", "contact_normal", "contact_shear"):
+        assert d[key] < 2e-7, d  # measured 8.6e-9, 6.7e-9, 1.6e-8, 9.1e-9
+    assert np.any(final["history"] != 0)  # the springs were loaded
+
+
+def test_spring_rotation_difference(start):
+    """mu 0.5 at increment 1e-5: identical to round-off over the first steps, then LAMMPS's
+    spring projection (second order in the rotation per step) shows. Measured: 1.7e-12 p0 at
+    step 10 (round-off), 3.8e-10 at 100, 7.8e-9 at 500 (round-off references below 2e-12):
+    the bound at 500 steps is this model difference, not round-off."""
+    name = "mu0.5_inc1e-05"
+    v = _case(name)
+    scene, rec, _, _ = _run(start, v, 500)
+    err = _stress_error(rec, name, scene.pressure)
+    assert err.max() < 1e-7, err
