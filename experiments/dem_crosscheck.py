@@ -29,12 +29,24 @@ Steps:
    stress every ``--record`` steps, per-atom and per-contact dumps at the horizon, run
    parameters) into ``tests/data/lammps_xcheck/``.
 
-Run (about a minute on two cores):
+The start is put at rest (velocities and spins zero) and both codes start with zero springs: see
+``granjax.dem.lammps`` for why (LAMMPS's setup pass treats a zero spring differently) and for the
+one difference of the laws that shows above round-off (LAMMPS projects the spring onto the new
+tangent plane every step, granjax turns it), and BENCHMARKS.md for the numbers.
 
-    PYTHONPATH=. python experiments/dem_crosscheck.py --lammps /work/lammps-venv --mpi \\
-        --work /tmp/dem_crosscheck --out results/dem_crosscheck --write-data
+Run (about 1.5 minutes per case on two loaded cores; the three cases of the test data):
 
-``--compare-only`` skips LAMMPS and compares granjax with the files in ``--data``.
+    S=experiments/dem_crosscheck.py
+    A="--lammps /work/lammps-venv --mpi --work /tmp/dem_crosscheck --out results/dem_crosscheck"
+    PYTHONPATH=. python $S $A --write-data --friction 0   --increment 1e-5
+    PYTHONPATH=. python $S $A --write-data --friction 0.5 --increment 1e-6 --reuse
+    PYTHONPATH=. python $S $A --write-data --friction 0.5 --increment 1e-5 --reuse --stress-only
+
+Prints the stress difference against step beside the round-off references (LAMMPS 1 vs 2
+ranks, granjax vs granjax with positions moved by 1 ulp, and with the cell's origin moved by a
+quarter cell), the per-disk and per-contact differences at every ``--dump-every`` steps, and on
+friction the sign test of the spring lengths; writes ``OUT/<case>/summary.json``.
+``--compare-only`` skips LAMMPS and compares granjax with the shipped files of ``--data``.
 """
 
 from __future__ import annotations

@@ -25,6 +25,17 @@ also the physical state: with mu = 0 the stored spring is rescaled every step to
 -c_t v_t / kt, a few 1e-7 of the overlap at the end of compaction (kinetic energy 1e-11 per
 disk), not a loaded spring.
 
+Two differences of the laws remain (measured in ``experiments/dem_crosscheck.py``, BENCHMARKS.md
+"DEM cross-check with LAMMPS from one state"):
+
+- gran/hooke/history keeps the spring as a vector and projects it onto the new tangent plane
+  every step (its length shrinks by cos dtheta, dtheta the contact's rotation in the step);
+  granjax's signed spring along t turns with the contact. Second order in dtheta per step:
+  1e-7 p0 after 2,000 steps at a strain increment of 1e-5, round-off level at 1e-6.
+- LAMMPS's run setup evaluates forces without advancing the springs; a contact with a zero
+  spring whose tangential damping force alone exceeds mu fn gets a zero tangential force there,
+  where granjax caps it (and stores the spring of the cap). Start a cross-check at rest.
+
 What LAMMPS's ``compute pair/local`` reports (:func:`pair_local_forces`): it does not return the
 forces of the step. It calls the pair style's ``single()`` at output time, after the fixes'
 ``end_of_step`` -- so with the positions already remapped into the next step's box by ``fix
