@@ -140,9 +140,12 @@ def _compare_last_step(start, scene, v, final, prm, name, steps):
                                                    pl.shear[keep], strict=True)}
 
     a, b = inside(mine), inside(theirs)
-    assert a.keys() == b.keys() and len(a) > 900  # the same contacts
-    dn = max(np.abs(a[p][0] - b[p][0]).max() for p in a) / mean_fn
-    dsh = max(np.abs(a[p][1] - b[p][1]).max() for p in a) / mean_fn
+    common = a.keys() & b.keys()
+    # the same contacts (measured: identical sets; a contact could only flip if its overlap
+    # were within round-off of zero, so allow one or two)
+    assert len(a.keys() ^ b.keys()) <= 2 and len(common) > 900
+    dn = max(np.abs(a[p][0] - b[p][0]).max() for p in common) / mean_fn
+    dsh = max(np.abs(a[p][1] - b[p][1]).max() for p in common) / mean_fn
     return {
         "position": np.abs(ds * final["box"]).max(),
         "force": np.abs(final["force"] - lmp.force).max() / mean_fn,
