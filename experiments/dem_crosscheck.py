@@ -280,8 +280,9 @@ def granjax_pair_local(scene: Scene, state: dict, params: dict, prm, k: int) -> 
         damping=glmp.matched_damping(scene))
 
 
-def interior_pairs(atoms_dump: Path, ids: np.ndarray, step: int) -> set:
-    """Pairs (granjax indices) that LAMMPS computes between two owned atoms at output time.
+def interior_pairs(atoms_dump: Path, ids: np.ndarray, step: int):
+    """LAMMPS's positions (N, 2) in granjax's order and box (2,) at ``step``, to select the pairs
+    that LAMMPS computes between two owned atoms at output time.
 
     ``compute pair/local`` runs after ``fix deform`` has remapped the owned atoms into the new
     box, but the periodic images (ghost atoms) keep the positions of the step's force

@@ -20,10 +20,11 @@ granjax). Three things differ in how the two codes are parameterised; this modul
 
 Tangential history: a LAMMPS data file or dump does not carry the springs (only a binary
 restart does), so :func:`assemblies_from_lammps` starts every contact with zero spring, and
-LAMMPS read from a data file does the same. For the peer's frictionless compaction that is
-also the physical state: with mu = 0 the stored spring is rescaled every step to
--c_t v_t / kt, a few 1e-7 of the overlap at the end of compaction (kinetic energy 1e-11 per
-disk), not a loaded spring.
+LAMMPS read from a data file does the same. After the peer's frictionless compaction that is
+the right state once the disks are at rest: with mu = 0 the stored spring is rescaled every
+step to -c_t v_t / kt, the image of the tangential dashpot (about 1e-6 for the velocities of
+1e-5 left at the end of compaction, 1 % of the overlap), not a loaded spring, and it vanishes
+with the velocities (the cross-check sets them to zero).
 
 Two differences of the laws remain (measured in ``experiments/dem_crosscheck.py``, BENCHMARKS.md
 "DEM cross-check with LAMMPS from one state"):
@@ -47,6 +48,7 @@ quantities on a granjax state, so that the two codes can be compared contact by 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import functools
 import gzip
 import math
@@ -196,8 +198,6 @@ def scene_for(state: LammpsState, base: Scene | None = None) -> Scene:
     Raises:
       ValueError: if the dump holds more than two diameters.
     """
-    import dataclasses
-
     base = Scene() if base is None else base
     sizes = np.unique(2 * state.radius)
     if sizes.size > 2:
