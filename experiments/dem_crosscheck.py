@@ -336,6 +336,73 @@ def contact_differences(a: glmp.PairLocal, b: glmp.PairLocal, scale: float,
             if seen.any() else None}
 
 
+def projection_prediction(scene: Scene, start: glmp.LammpsState, params: dict, steps: int,
+                          lmp_dir: Path) -> dict:
+    """Predicts LAMMPS's spring deficit from granjax's own trajectory and compares it with the
+    observed difference of the spring forces at ``steps`` (a LAMMPS dump step).
+
+    granjax is run step by step; for every contact that sticks throughout, the deficit of a
+    spring that is projected onto the new tangent (LAMMPS) rather than turned with the contact
+    (granjax) follows D_k = D_{k-1} cos(dtheta_k) + xi_{k-1} (1 - cos(dtheta_k)), dtheta_k the
+    turn of the branch vector in step k (no feedback of the deficit on the motion). Returns the
+    number of contacts, the correlation of -kt D with |fs_LAMMPS| - |fs_granjax|, their medians
+    and the fraction of contacts where LAMMPS's is shorter."""
+    asm = glmp.assemblies_from_lammps(scene, start, force_box=(params["lx1"], params["ly1"]))
+    prm = driver.make_params(scene, friction=asm.friction, normal_stiffness=asm.normal_stiffness,
+                             stiffness_ratio=asm.stiffness_ratio, stage="shear")
+    eng = driver.engine_for(scene, "biaxial", chunk_length=1)
+    st, n = asm.state, scene.n_disks
+    deficit, normal, spring, sticking = {}, {}, {}, {}
+    for _ in range(steps):
+        st = driver.advance(eng, st, prm, 1, stage="crosscheck")
+        idx = np.asarray(st.neighbors.idx[0]).T
+        xi, ft = np.asarray(st.history[0]), np.asarray(st.tangential_force[0])
+        fn, pos, box = np.asarray(st.normal_force[0]), np.asarray(st.position[0]), \
+            np.asarray(st.box[0])
+        valid = (idx[:, 0] < n) & (idx[:, 1] < n) & (xi != 0)
+        d = pos[idx[valid, 1]] - pos[idx[valid, 0]]
+        ell = (d - np.round(d)) * box
+        unit = ell / np.linalg.norm(ell, axis=1, keepdims=True)
+        now = set()
+        for p, u, x, f, q in zip(map(tuple, idx[valid].tolist()), unit, xi[valid], ft[valid],
+                                 fn[valid], strict=True):
+            now.add(p)
+            slip = abs(f) >= scene.friction * q * (1 - 1e-12)
+            if p in normal and sticking.get(p) and not slip:
+                c = float(np.dot(u, normal[p]))
+                deficit[p] = deficit[p] * c + spring[p] * (1 - c)
+            else:
+                deficit[p] = 0.0
+            sticking[p] = (p in normal and sticking.get(p, False) or p not in normal) and not slip
+            normal[p], spring[p] = u, x
+        for p in set(normal) - now:  # opened: history reset in both codes
+            for table in (normal, spring, sticking, deficit):
+                table.pop(p, None)
+    state = {f: np.asarray(getattr(st, f)[0]) for f in
+             ("position", "velocity", "spin", "box", "history")}
+    state["pairs"] = np.asarray(st.neighbors.idx[0]).T
+    mine = granjax_pair_local(scene, state, params, prm, steps)
+    theirs = glmp.read_pair_local(lmp_dir / "pairs.dump", start.ids, steps)
+    x, box = interior_pairs(lmp_dir / "atoms.dump", start.ids, steps)
+    ka = {tuple(p): k for k, p in enumerate(mine.pairs.tolist())}
+    kb = {tuple(p): k for k, p in enumerate(theirs.pairs.tolist())}
+    obs, pred = [], []
+    for p, k in ka.items():
+        if p not in kb or not sticking.get(p) or deficit.get(p, 0.0) == 0.0:
+            continue
+        if not np.all(np.abs(x[p[1]] - x[p[0]]) < 0.5 * box):
+            continue
+        mg, ml = np.linalg.norm(mine.shear[k]), np.linalg.norm(theirs.shear[kb[p]])
+        if mg < scene.friction * np.linalg.norm(mine.normal[k]) * (1 - 1e-9):
+            obs.append(ml - mg)
+            pred.append(-params["kt"] * abs(deficit[p]))
+    obs, pred = np.array(obs), np.array(pred)
+    return {"step": steps, "contacts": int(obs.size),
+            "correlation": float(np.corrcoef(obs, pred)[0, 1]),
+            "median_observed": float(np.median(obs)), "median_predicted": float(np.median(pred)),
+            "lammps_shorter_fraction": float(np.mean(obs < 0))}
+
+
 def fmt(x: float) -> str:
     return f"{x:.2e}"
 
@@ -358,6 +425,9 @@ def main(argv=None) -> int:
                     help="keep --work's compacted.restart if it was made with --seed")
     ap.add_argument("--write-data", action="store_true",
                     help="write the test's files into --data")
+    ap.add_argument("--predict-projection", type=int, default=0, metavar="STEPS",
+                    help="also predict LAMMPS's spring deficit from granjax's trajectory up to "
+                         "this dump step and compare it with the observed one")
     ap.add_argument("--stress-only", action="store_true",
                     help="with --write-data: the stress file only (no dumps)")
     ap.add_argument("--compare-only", action="store_true",
@@ -477,11 +547,19 @@ def main(argv=None) -> int:
                   f"{u['sticking_b_shorter_fraction'] or float('nan'):.2f} "
                   f"{u['sticking_median_relative_b_minus_a'] or float('nan'):+.2e}")
 
+    projection = None
+    if a.predict_projection and not a.compare_only and scene.friction > 0:
+        projection = projection_prediction(scene, start, params, a.predict_projection, lmp_dir)
+        print(f"spring projection, step {projection['step']}: {projection['contacts']} sticking "
+              f"contacts, correlation of predicted and observed deficit "
+              f"{projection['correlation']:.2f}, medians {projection['median_predicted']:.2e} "
+              f"(predicted) {projection['median_observed']:.2e} (observed), LAMMPS shorter on "
+              f"{100 * projection['lammps_shorter_fraction']:.0f} %")
     summary = {
         "scene": json.loads(scene.to_json()), "steps": a.steps, "increment": a.increment,
         "inertial_number": scene.inertial_number(), "mean_normal_force": mean_fn,
         "box_relative_difference": box_err, "stress_vs_step": table, "dumps": per_step,
-        "lammps_vars": params, "granjax_wall_s": wall,
+        "lammps_vars": params, "granjax_wall_s": wall, "spring_projection": projection,
     }
     if not a.compare_only:
         io.atomic_write_json(a.out / case / "summary.json", summary)
