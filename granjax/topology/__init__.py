@@ -14,10 +14,13 @@ and on its dual, the void graph. Every result is a frozen dataclass of numpy arr
     patch = topology.decode_journal(j.entries, j.pseudo)  # encode_patch(patch) == j
     h = topology.journal_statistics(j).entropy            # H_l, paper Eq. (Hl)
     jd = topology.dual_journal(faces)                     # (n, ΔM), paper Table 1
+    d = topology.deficit_angles(snap, graph)              # 2π − Σθ per particle
 
 No JAX and no matplotlib here (figures: :mod:`granjax.plotting`; CLI: ``granjax analyze``).
 """
 
+from granjax.topology._deficit import Deficits as Deficits
+from granjax.topology._deficit import deficit_angles as deficit_angles
 from granjax.topology._faces import Faces as Faces
 from granjax.topology._faces import dual_faces as dual_faces
 from granjax.topology._faces import faces as faces
