@@ -134,6 +134,7 @@ def plot_particle_graph(
     force_tol: float = 0.0,
     title: str | None = None,
     size: float = 6.0,
+    zoom: float = 1.0,
 ) -> Figure:
     """The particle graph in the style of paper Fig. 1 (a headless ``Figure``, no pyplot).
 
@@ -150,6 +151,7 @@ def plot_particle_graph(
       force_tol: normal-force threshold when ``graph`` is computed here.
       title: axes title (default: the snapshot's source).
       size: figure width in inches.
+      zoom: >= 1; draws the central 1/zoom of the cell (paper Fig. 1c, "detail").
 
     Returns:
       The matplotlib ``Figure``.
@@ -162,6 +164,8 @@ def plot_particle_graph(
 
     if tiles < 1:
         raise ValueError(f"tiles: {tiles}, expected >= 1")
+    if not zoom >= 1:
+        raise ValueError(f"zoom: {zoom}, expected >= 1")
     if graph is None:
         graph = topology.load_bearing_graph(snapshot, force_tol=force_tol)
     if faces is None:
@@ -226,6 +230,11 @@ def plot_particle_graph(
     pad = 0.02 * span.max()
     ax.set_xlim(corners[:, 0].min() - pad, corners[:, 0].max() + pad)
     ax.set_ylim(corners[:, 1].min() - pad, corners[:, 1].max() + pad)
+    if zoom > 1:
+        centre = corners.mean(axis=0)
+        half = 0.5 * span / zoom
+        ax.set_xlim(centre[0] - half[0], centre[0] + half[0])
+        ax.set_ylim(centre[1] - half[1], centre[1] + half[1])
     ax.set_aspect("equal")
     ax.set_axis_off()
     ax.set_title(title if title is not None else snapshot.source, fontsize=8)
@@ -345,4 +354,191 @@ def plot_journal(
     )
     if path is not None:
         save_png(fig, path)
+    return fig
+
+
+# --- figures of the reproduction (granjax reproduce, experiments/fig*.py) ---------------------
+
+
+def _figure(ncols: int = 1, width: float = 4.6, height: float = 3.4):
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width * ncols, height), constrained_layout=True)
+    return fig, [fig.add_subplot(1, ncols, k + 1) for k in range(ncols)]
+
+
+def plot_stress_porosity(strain, q_over_p, porosity, *, peak_strain=None, critical_strain=None,
+                         window=(0.16, 0.25), snapshots=(), label: str = ""):
+    """Paper Fig. 3: q/p and porosity against strain, assembly mean with ±1 std and ±1 s.e.
+
+    Args:
+      strain: (S,) engineering strain −ε11.
+      q_over_p, porosity: (B, S) per assembly.
+      peak_strain, critical_strain: marked as vertical lines (NaN/None: not drawn).
+      window: the critical-state window, shaded.
+      snapshots: snapshot strains, marked on the top axis.
+      label: text for the title (e.g. the inertial number).
+
+    Returns:
+      The matplotlib Figure.
+    """
+    strain = np.asarray(strain, dtype=float)
+    fig, axes = _figure(2)
+    for ax, y, name in ((axes[0], q_over_p, "q/p"), (axes[1], porosity, "porosity")):
+        y = np.atleast_2d(np.asarray(y, dtype=float))
+        m = y.mean(0)
+        sd = y.std(0, ddof=1) if y.shape[0] > 1 else np.zeros_like(m)
+        se = sd / np.sqrt(y.shape[0])
+        ax.fill_between(100 * strain, m - sd, m + sd, color="tab:blue", alpha=0.15, lw=0,
+                        label="±1 std")
+        ax.fill_between(100 * strain, m - se, m + se, color="tab:blue", alpha=0.35, lw=0,
+                        label="±1 s.e.")
+        ax.plot(100 * strain, m, color="tab:blue", lw=1, label=f"mean of {y.shape[0]}")
+        ax.axvspan(100 * window[0], 100 * window[1], color="0.9", zorder=0)
+        for s, style, lab in ((peak_strain, "--", "peak"), (critical_strain, ":", "critical")):
+            if s is not None and np.isfinite(s):
+                ax.axvline(100 * s, color="k", ls=style, lw=1, label=f"{lab} {100 * s:.1f} %")
+        for s in snapshots:
+            ax.plot([100 * s], [1.0], marker="v", color="0.4", ms=4, clip_on=False,
+                    transform=ax.get_xaxis_transform())
+        ax.set_xlabel("strain −ε11 (%)")
+        ax.set_ylabel(name)
+    axes[0].legend(fontsize=7)
+    fig.suptitle(f"Stress and porosity (paper Fig. 3){' — ' + label if label else ''}",
+                 fontsize=9)
+    return fig
+
+
+def plot_journal_probabilities(valences, measured, model, seeds=None, *, measured_entropy=None,
+                               model_entropy=None, label: str = ""):
+    """Paper Fig. 4: P_{l,ΔM} of the journals for some valences l against Model I.
+
+    Args:
+      valences: the l shown (paper: 5 and 7).
+      measured: (L, L) pooled journal P_{l,ΔM} (rows l, columns ΔM).
+      model: (L', L') Model I P_{l,ΔM} on the same indexing (rows l, columns ΔM).
+      seeds: optional (K, L'', L'') P_{l,ΔM} of one graph from K seeds (box plots).
+      measured_entropy, model_entropy: H_l printed in the title.
+      label: extra title text.
+
+    Returns:
+      The matplotlib Figure.
+    """
+    fig, axes = _figure(len(valences))
+    for ax, l in zip(axes, valences, strict=True):
+        dm = np.arange(1, l)
+
+        def cells(p, dm=dm, l=l):
+            p = np.asarray(p, dtype=float)
+            return np.array([p[l, m] if l < p.shape[0] and m < p.shape[1] else 0.0 for m in dm])
+
+        ax.bar(dm, cells(measured), color="0.75", label="DEM journals (pooled)")
+        ax.plot(dm, cells(model), "o-", color="tab:red", label="Model I")
+        if seeds is not None and len(seeds):
+            data = [np.asarray(seeds)[:, l, m] if l < seeds.shape[1] else np.zeros(len(seeds))
+                    for m in dm]
+            ax.boxplot(data, positions=dm, widths=0.35, manage_ticks=False,
+                       flierprops={"markersize": 2})
+        ax.set_xlabel("ΔM")
+        ax.set_ylabel(f"P(l = {l}, ΔM)")
+        ax.set_title(f"l = {l}", fontsize=9)
+    axes[0].legend(fontsize=7)
+    txt = ""
+    if measured_entropy is not None and model_entropy is not None:
+        txt = f": H_l measured {measured_entropy:.3f}, Model I {model_entropy:.3f}"
+    fig.suptitle(f"Journal probabilities (paper Fig. 4){txt}{' — ' + label if label else ''}",
+                 fontsize=9)
+    return fig
+
+
+def plot_distribution_panels(panels: Sequence[dict], title: str = ""):
+    """Several model-against-DEM panels (paper Figs. 5, 8, 10).
+
+    Args:
+      panels: each a dict with ``xlabel``, ``title``, ``measured`` = (label, values,
+        probabilities) drawn as bars, and ``curves`` = [(label, values, probabilities), ...].
+      title: figure title.
+
+    Returns:
+      The matplotlib Figure.
+    """
+    fig, axes = _figure(len(panels))
+    for ax, p in zip(axes, panels, strict=True):
+        lab, v, q = p["measured"]
+        ax.bar(np.asarray(v), np.asarray(q), color="0.75", label=lab)
+        for lab, v, q in p["curves"]:
+            ax.plot(np.asarray(v), np.asarray(q), "o-", ms=4, label=lab)
+        ax.set_xlabel(p["xlabel"])
+        ax.set_ylabel("probability")
+        ax.set_title(p.get("title", ""), fontsize=9)
+        ax.legend(fontsize=7)
+    if title:
+        fig.suptitle(title, fontsize=9)
+    return fig
+
+
+def plot_friction_sweep(friction, dem, dem_sem, model_friction, model, *, label: str = ""):
+    """Paper Fig. 9: load-bearing n̄ against μ, DEM (mean ± s.e.) beside Model II's curve."""
+    fig, (ax,) = _figure(1)
+    ax.errorbar(friction, dem, yerr=dem_sem, fmt="o", color="k", capsize=3, label="DEM")
+    ax.plot(model_friction, model, "-", color="tab:red", label="Model II")
+    ax.set_xlabel("friction coefficient μ")
+    ax.set_ylabel("mean coordination n̄ (load-bearing)")
+    ax.set_title(f"n̄ against μ (paper Fig. 9){' — ' + label if label else ''}", fontsize=9)
+    ax.legend(fontsize=7)
+    return fig
+
+
+def plot_limit_fits(fits: Sequence[tuple], paper: Sequence[float | None] = ()):
+    """The quasi-static extrapolations x(I) = x0 + a I^b, one panel per statistic.
+
+    Args:
+      fits: (label, LimitFit or None, inertial (K,), mean (K,), sem (K,)) per statistic.
+      paper: the paper's value per statistic (dashed line; None: none).
+
+    Returns:
+      The matplotlib Figure.
+    """
+    fig, axes = _figure(len(fits))
+    paper = list(paper) + [None] * (len(fits) - len(paper))
+    for ax, (lab, fit, inertial, mean, sem), ref in zip(axes, fits, paper, strict=True):
+        ax.errorbar(inertial, mean, yerr=sem, fmt="o", color="k", capsize=3, label="DEM runs")
+        if fit is not None:
+            grid = np.geomspace(min(inertial) / 30, max(inertial), 100)
+            ax.plot(grid, fit(grid), "-", color="tab:blue",
+                    label=f"x0 + a I^b: x0 = {fit.x0:.3f} ± {fit.x0_sem:.3f}")
+            ax.axhline(fit.x0, color="tab:blue", lw=0.6, ls=":")
+        if ref is not None:
+            ax.axhline(ref, color="tab:red", ls="--", lw=1, label=f"paper {ref}")
+        ax.set_xscale("log")
+        ax.set_xlabel("inertial number I")
+        ax.set_ylabel(lab)
+        ax.legend(fontsize=7)
+    fig.suptitle("Quasi-static limit I → 0", fontsize=9)
+    return fig
+
+
+def plot_deficits(groups: Sequence[tuple], paper: Sequence[float] = (162.0, 172.0)):
+    """Histograms of the deficit angles (degrees) per particle size with the paper's means.
+
+    Args:
+      groups: (label, deficits (K,) degrees) per size.
+      paper: the paper's mean per size (degrees).
+    """
+    fig, (ax,) = _figure(1)
+    colors = ("tab:orange", "tab:green", "tab:blue")
+    for k, (lab, d) in enumerate(groups):
+        d = np.asarray(d, dtype=float)
+        d = d[np.isfinite(d)]
+        c = colors[k % len(colors)]
+        ax.hist(d, bins=40, histtype="step", density=True, color=c,
+                label=f"{lab}: mean {d.mean():.1f}°" if d.size else lab)
+        if d.size:
+            ax.axvline(d.mean(), color=c, lw=1)
+        if k < len(paper):
+            ax.axvline(paper[k], color=c, ls="--", lw=1, label=f"paper {paper[k]:.0f}°")
+    ax.set_xlabel("deficit angle 2π − Σθ (degrees)")
+    ax.set_ylabel("density")
+    ax.set_title("Deficit angles at the critical state", fontsize=9)
+    ax.legend(fontsize=7)
     return fig

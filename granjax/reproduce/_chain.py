@@ -1,0 +1,369 @@
+"""The DEM side of ``granjax reproduce``: a plan of runs, its cost, and the resumable stages.
+
+Stages (each writes under ``DIR`` and is skipped by ``resume=True`` once finished):
+
+1. ``compaction``: the packings (seeds 0 … P − 1) are compacted in chunks of at most
+   ``chunk`` assemblies; right after each chunk, every shear run (or run part) that uses its
+   packings is initialised on disk (``DIR/runs/<run>/part_NNN/checkpoint.npz`` at strain 0,
+   written by :func:`granjax.dem.shear` with ``stop_after_steps=0``), so the packings are
+   never held only in memory. Marker: ``DIR/compaction/chunk_NNN.json`` (the packings'
+   summary).
+2. one stage per run part: :func:`granjax.dem.shear` with ``resume=True`` to the final
+   strain (an interrupted part continues from its last checkpoint). Marker:
+   ``part_NNN/done.json``; a part that fails loudly (:class:`granjax.dem.DEMError`) leaves
+   ``part_NNN/failed.json`` and the chain goes on (the main run's failure stops it).
+3. ``merge``: the parts of a run are joined into ``DIR/runs/<run>/history.csv`` and
+   ``DIR/runs/<run>/snapshots/`` (hard links), the layout of one :func:`granjax.dem.shear`
+   folder, with assemblies renumbered in plan order.
+
+Runs: ``main`` (the scale's assemblies at its increment, μ = 0.5; or an existing shear folder
+given as ``main_run``), ``sweep`` (the friction sweep: ONE batch, ``sweep_assemblies``
+packings repeated once per μ of ``Scale.friction_sweep``, via ``Assemblies.select`` and
+``Assemblies.with_friction``), and ``limit_<increment>`` (the inertial-number series:
+``limit_assemblies`` packings at each increment of ``Scale.limit_increments`` other than the
+main run's). The sweep and the series reuse the first packings of the main run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+
+from granjax.scales import Scale
+
+#: Compaction steps of one batch, for the cost estimate: the slowest assembly sets it
+#: (8 x 676 disks: 76k-162k per assembly, mean 104k, the batch 162k; BENCHMARKS.md).
+COMPACTION_STEPS = 130_000
+#: Particle-steps per second assumed by the estimate (batch 8 on this project's 2-core machine,
+#: BENCHMARKS.md "DEM throughput"); override with ``rate=``.
+RATE = 3.0e6
+#: The paper's critical-state window (snapshots in it are analysed).
+WINDOW = (0.16, 0.25)
+DISKS = 676
+
+
+@dataclasses.dataclass(frozen=True)
+class RunSpec:
+    """One shear run of the plan.
+
+    Attributes:
+      name: folder name under ``DIR/runs`` ("main", "sweep", "limit_2e-05").
+      packings: (B,) indices of the compacted packings (seeds), in assembly order.
+      friction: (B,) shear-stage μ of each assembly.
+      increment: strain per step.
+      snapshots: snapshot strains.
+      external: an existing shear folder used as this run (nothing is simulated).
+    """
+
+    name: str
+    packings: tuple[int, ...]
+    friction: tuple[float, ...]
+    increment: float
+    snapshots: tuple[float, ...]
+    external: str | None = None
+
+    @property
+    def assemblies(self) -> int:
+        return len(self.packings)
+
+
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    """The runs of one reproduction and what they cost.
+
+    Attributes:
+      scale: the :class:`~granjax.scales.Scale`.
+      disks: disks per assembly (the paper: 676).
+      packings: packings compacted (seeds 0 … packings − 1).
+      runs: the :class:`RunSpec` list; ``runs[0]`` is the main run.
+      chunk: largest batch of one compaction or shear call.
+    """
+
+    scale: Scale
+    disks: int
+    packings: int
+    runs: tuple[RunSpec, ...]
+    chunk: int
+
+    @property
+    def main(self) -> RunSpec:
+        return self.runs[0]
+
+    def scene(self, increment: float | None = None, snapshots=None):
+        """The paper's :class:`granjax.dem.Scene` at this plan's settings."""
+        from granjax.dem.scene import Scene
+
+        inc = self.scale.increment if increment is None else increment
+        snaps = self.scale.snapshots if snapshots is None else tuple(snapshots)
+        return Scene(increment=inc, strain=self.scale.strain, snapshot_strains=snaps,
+                     dt_ratio=self.scale.dt_ratio, dtype=self.scale.dtype).with_disks(
+            self.disks)
+
+    def parts(self, run: RunSpec) -> list[tuple[int, ...]]:
+        """Positions (into ``run.packings``) of each part of a run (<= ``chunk`` each)."""
+        idx = list(range(run.assemblies))
+        return [tuple(idx[k:k + self.chunk]) for k in range(0, len(idx), self.chunk)]
+
+    def cost(self) -> dict:
+        """Particle-steps per stage (compaction: :data:`COMPACTION_STEPS` per batch chunk)."""
+        n_chunks = -(-self.packings // self.chunk) if self.packings else 0
+        out = {"compaction": float(n_chunks * COMPACTION_STEPS * min(self.chunk, self.packings)
+                                   * self.disks)}
+        for r in self.runs:
+            if r.external is None:
+                out[r.name] = float(r.assemblies * self.disks * round(
+                    self.scale.strain / r.increment))
+        return out
+
+    def estimate(self, rate: float = RATE) -> str:
+        """A printable cost estimate (particle-steps and wall time at ``rate``)."""
+        cost = self.cost()
+        total = sum(cost.values())
+        lines = [f"granjax reproduce --scale {self.scale.name}: {self.disks} disks, "
+                 f"{self.packings} packings to compact, runs:"]
+        for r in self.runs:
+            i = self.scene(r.increment).inertial_number()
+            what = f"existing run {r.external}" if r.external else (
+                f"{cost[r.name]:.2e} particle-steps")
+            lines.append(f"  {r.name:14s} {r.assemblies:4d} assemblies, increment "
+                         f"{r.increment:g} (I = {i:.2g}), μ {sorted(set(r.friction))}: {what}")
+        lines.append(f"  compaction     {cost['compaction']:.2e} particle-steps (about "
+                     f"{COMPACTION_STEPS} steps per batch)")
+        lines.append(f"  total {total:.2e} particle-steps: about {total / rate / 60:.0f} min at "
+                     f"{rate:.1e} particle-steps/s (plus compilation and analysis)")
+        return "\n".join(lines)
+
+
+def plan(scale: Scale, *, main_run: str | os.PathLike | None = None, disks: int = DISKS,
+         chunk: int | None = None) -> Plan:
+    """The runs of a reproduction at ``scale``.
+
+    Args:
+      scale: :data:`granjax.scales.SCALES` entry.
+      main_run: an existing :func:`granjax.dem.shear` folder (history.csv, snapshots/,
+        checkpoint.npz) to use as the main run; its increment joins the inertial-number
+        series and is not rerun.
+      disks: disks per assembly (the paper's 676).
+      chunk: largest batch per compaction/shear call (default: the main run's assemblies,
+        at most 32).
+
+    Raises:
+      ValueError: bad arguments (naming the parameter and the allowed range).
+    """
+    if disks < 16:
+        raise ValueError(f"plan: disks = {disks} must be >= 16")
+    external = None
+    main_inc = scale.increment
+    main_b = scale.assemblies
+    if main_run is not None:
+        main_run = Path(main_run)
+        for need in ("history.csv", "snapshots"):
+            if not (main_run / need).exists():
+                raise ValueError(f"plan: main_run = {main_run} has no {need} (not a granjax "
+                                 "shear folder)")
+        info = read_run_info(main_run)
+        main_inc, main_b, disks = info["increment"], info["assemblies"], info["disks"]
+        external = str(main_run)
+    chunk = min(32, main_b if external is None else 32) if chunk is None else int(chunk)
+    if chunk < 1:
+        raise ValueError(f"plan: chunk = {chunk} must be >= 1")
+    for name in ("sweep_assemblies", "limit_assemblies"):
+        if getattr(scale, name) > chunk:
+            raise ValueError(f"plan: scale.{name} = {getattr(scale, name)} must be <= chunk "
+                             f"({chunk})")
+    window = tuple(s for s in scale.snapshots if WINDOW[0] - 1e-9 <= s <= WINDOW[1] + 1e-9)
+    runs = [RunSpec("main", tuple(range(main_b)), (0.5,) * main_b, main_inc, scale.snapshots,
+                    external)]
+    sb = scale.sweep_assemblies
+    mus = tuple(float(m) for m in scale.friction_sweep)
+    runs.append(RunSpec("sweep", tuple(k for _ in mus for k in range(sb)),
+                        tuple(m for m in mus for _ in range(sb)), scale.increment, window))
+    for inc in scale.limit_increments:
+        if np.isclose(inc, main_inc, rtol=1e-9):
+            continue
+        lb = scale.limit_assemblies
+        runs.append(RunSpec(f"limit_{inc:g}", tuple(range(lb)), (0.5,) * lb, float(inc),
+                            window))
+    used = [r.packings for r in runs if r.external is None]
+    packings = max((max(p) + 1 for p in used), default=0)
+    return Plan(scale, int(disks), packings, tuple(runs), chunk)
+
+
+def read_run_info(run: str | os.PathLike) -> dict:
+    """Assemblies, disks, increment, friction per assembly, dt and I of a shear folder."""
+    from granjax.analysis import read_curves
+    from granjax.dem.scene import Scene
+
+    run = Path(run)
+    scene = None
+    friction = None
+    if (run / "run.json").exists():
+        scene = Scene.from_json(json.dumps(json.loads((run / "run.json").read_text())["scene"]))
+    if (run / "checkpoint.npz").exists():
+        with np.load(run / "checkpoint.npz") as z:
+            info = json.loads(str(z["info"]))
+        scene = Scene.from_json(info["scene"])
+        friction = [float(m) for m in info["friction"]]
+    cur = read_curves(run / "history.csv")
+    if scene is None:
+        raise ValueError(f"{run}: neither run.json nor checkpoint.npz (cannot read the scene)")
+    b = int(cur.assemblies.size)
+    return {"assemblies": b, "disks": scene.n_disks, "increment": scene.increment,
+            "friction": friction or [scene.friction] * b, "dt": scene.dt(),
+            "inertial_number": float(np.mean(cur.inertial_number)), "scene": scene}
+
+
+# --- stages ------------------------------------------------------------------------------------
+
+def _part_dir(out: Path, run: RunSpec, k: int) -> Path:
+    return out / "runs" / run.name / f"part_{k:03d}"
+
+
+def _write_json(path: Path, doc) -> None:
+    from granjax import io
+
+    io.atomic_write_json(path, doc)
+
+
+def run_folder(out: str | os.PathLike, run: RunSpec) -> Path:
+    """The (merged) shear folder of ``run``."""
+    return Path(run.external) if run.external else Path(out) / "runs" / run.name
+
+
+def stage_compaction(p: Plan, out: Path, *, progress: bool, log) -> None:
+    """Stage 1 (see the module docstring)."""
+    from granjax.dem import compact, shear
+
+    for c0 in range(0, p.packings, p.chunk):
+        c1 = min(p.packings, c0 + p.chunk)
+        marker = out / "compaction" / f"chunk_{c0 // p.chunk:03d}.json"
+        if marker.exists():
+            continue
+        t0 = time.monotonic()
+        scene = p.scene()
+        packed = compact(scene, list(range(c0, c1)), progress=progress)
+        for run in p.runs:
+            if run.external:
+                continue
+            for k, part in enumerate(p.parts(run)):
+                pk = [run.packings[j] for j in part]
+                if not all(c0 <= q < c1 for q in pk):
+                    if any(c0 <= q < c1 for q in pk):
+                        raise ValueError(f"plan: run {run.name} part {k} spans two compaction "
+                                         "chunks")
+                    continue
+                folder = _part_dir(out, run, k)
+                if (folder / "checkpoint.npz").exists():
+                    continue
+                if folder.exists():
+                    shutil.rmtree(folder)
+                asm = packed.select([q - c0 for q in pk]).with_friction(
+                    [run.friction[j] for j in part])
+                shear(p.scene(run.increment, run.snapshots), asm, out=folder,
+                      stop_after_steps=0, progress=False)
+        summary = packed.summary()
+        for s in summary:
+            s["assembly"] += c0
+        _write_json(marker, {"wall_seconds": time.monotonic() - t0, "packings": summary})
+        log(f"compaction: packings {c0}-{c1 - 1} in {time.monotonic() - t0:.0f} s "
+            f"({max(s['steps'] for s in summary)} steps)")
+
+
+def stage_shear(p: Plan, out: Path, *, progress: bool, log) -> None:
+    """Stage 2: every unfinished run part to the final strain (resumes its checkpoint)."""
+    from granjax.dem import DEMError, shear
+
+    for run in p.runs:
+        if run.external:
+            continue
+        for k, _ in enumerate(p.parts(run)):
+            folder = _part_dir(out, run, k)
+            if (folder / "done.json").exists() or (folder / "failed.json").exists():
+                continue
+            t0 = time.monotonic()
+            try:
+                shear(p.scene(run.increment, run.snapshots), None, out=folder, resume=True,
+                      progress=progress)
+            except DEMError as e:
+                _write_json(folder / "failed.json", {"error": str(e), "assembly": e.assembly,
+                                                     "step": e.step})
+                log(f"shear {run.name} part {k}: FAILED: {e}")
+                if run.name == "main":
+                    raise
+                continue
+            wall = time.monotonic() - t0
+            _write_json(folder / "done.json", {"wall_seconds": wall})
+            log(f"shear {run.name} part {k}: {wall:.0f} s")
+
+
+def stage_merge(p: Plan, out: Path, log) -> None:
+    """Stage 3: join the parts of each run into one shear-folder layout."""
+    from granjax.analysis import SNAPSHOT_NAME
+    from granjax.dem.biaxial import HISTORY_COLUMNS, read_history
+
+    for run in p.runs:
+        if run.external:
+            continue
+        dest = out / "runs" / run.name
+        if (dest / "merged.json").exists():
+            continue
+        parts = [_part_dir(out, run, k) for k, _ in enumerate(p.parts(run))]
+        if any((q / "failed.json").exists() for q in parts):
+            _write_json(dest / "merged.json", {"failed": True})
+            continue
+        rows, offset = [], 0
+        snaps = dest / "snapshots"
+        if snaps.exists():
+            shutil.rmtree(snaps)
+        snaps.mkdir(parents=True)
+        for q, part in zip(parts, p.parts(run), strict=True):
+            h = read_history(q / "history.csv")
+            h[:, 0] += offset
+            rows.append(h)
+            for f in sorted((q / "snapshots").glob("*.npz")):
+                m = SNAPSHOT_NAME.search(f.name)
+                target = snaps / f"a{int(m.group(1)) + offset:03d}_strain{m.group(2)}.npz"
+                try:
+                    os.link(f, target)
+                except OSError:
+                    shutil.copy2(f, target)
+            offset += len(part)
+        hist = np.concatenate(rows)
+        np.savetxt(dest / "history.csv", hist, delimiter=",", header=",".join(HISTORY_COLUMNS),
+                   comments="", fmt="%.17g")
+        scene = p.scene(run.increment, run.snapshots)
+        _write_json(dest / "merged.json", {
+            "parts": len(parts), "assemblies": run.assemblies, "packings": list(run.packings),
+            "friction": list(run.friction), "increment": run.increment,
+            "inertial_number": scene.inertial_number(), "dt": scene.dt(),
+            "scene": json.loads(scene.to_json())})
+        log(f"merged {run.name}: {len(parts)} part(s), {run.assemblies} assemblies")
+
+
+def run_failed(out: str | os.PathLike, run: RunSpec) -> str | None:
+    """The failure message of a run (None if it finished)."""
+    if run.external:
+        return None
+    root = Path(out) / "runs" / run.name
+    for f in sorted(root.glob("part_*/failed.json")):
+        return json.loads(f.read_text())["error"]
+    return None
+
+
+def simulate(p: Plan, out: str | os.PathLike, *, progress: bool = True, log=print) -> dict:
+    """Stages 1-3; returns wall seconds per stage (0 where skipped as finished)."""
+    out = Path(out)
+    times = {}
+    for name, fn in (("compaction", lambda: stage_compaction(p, out, progress=progress, log=log)),
+                     ("shear", lambda: stage_shear(p, out, progress=progress, log=log)),
+                     ("merge", lambda: stage_merge(p, out, log))):
+        t0 = time.monotonic()
+        fn()
+        times[name] = time.monotonic() - t0
+    return times

@@ -1,0 +1,569 @@
+"""The analysis side of ``granjax reproduce``: every figure and table of the paper from run
+folders, as library functions (``experiments/fig*.py`` are thin CLIs over them).
+
+Each ``figure*`` function takes an analysed run (:func:`analyse_run`), writes its PNG, CSV and
+JSON into ``out`` and returns a dict of the numbers it drew (plain floats, JSON-ready).
+Models are solved in float64 (the caller enables ``jax_enable_x64``).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import os
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from granjax import analysis, io, plotting, topology
+
+#: The paper's numbers (Kuhn; Section/figure in the comment).
+PAPER = {
+    "mean_coordination": 3.23,          # Sec. 2.3, load-bearing
+    "mean_valence": 5.24,
+    "rattler_fraction": 0.11,           # "about 11 %"
+    "peak_strain": 0.02,
+    "critical_strain": (0.16, 0.18),
+    "journal_entropy": 3.191,           # Fig. 4 text
+    "model1_entropy": 3.306,            # at n̄ = 3.23
+    "entropy_gap": 0.115,
+    "journal_entropy_seed_spread": 0.005,  # "less than 0.5 %"
+    "model2_mean_coordination": 3.40,
+    "deficit_small_deg": 162.0,
+    "deficit_large_deg": 172.0,
+    "distances": {"model1": 0.268, "model2": 0.077, "model3": 0.019},
+}
+#: The paper's mixture: diameters and number fractions (468 : 208).
+DIAMETERS = (1.0, 1.5)
+FRACTIONS = (468 / 676, 208 / 676)
+L_MAX, N_MAX = 14, 7
+WINDOW = analysis.WINDOW
+
+
+# --- one run, analysed once --------------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class AnalysedRun:
+    """A shear folder with its critical-state topology.
+
+    Attributes:
+      path: the folder.
+      stats: :class:`granjax.analysis.RunStatistics`.
+      journals: per assembly, the journals (default seed) of its window snapshots.
+      deficits: per assembly, the :class:`~granjax.topology.Deficits` of its window snapshots.
+      friction: (B,) μ per assembly (from the checkpoint/merge record; NaN if unknown).
+      inertial_number: mean I of the run.
+      journal_failures: journals that raised :class:`~granjax.topology.JournalError`.
+    """
+
+    path: Path
+    stats: analysis.RunStatistics
+    journals: tuple[tuple, ...]
+    deficits: tuple[tuple, ...]
+    friction: np.ndarray
+    inertial_number: float
+    journal_failures: int
+
+    @property
+    def assemblies(self) -> int:
+        return int(self.stats.assemblies.size)
+
+
+def _friction_of(run: Path, b: int) -> np.ndarray:
+    for name in ("merged.json",):
+        if (run / name).exists():
+            doc = json.loads((run / name).read_text())
+            if "friction" in doc:
+                return np.asarray(doc["friction"], dtype=float)
+    if (run / "checkpoint.npz").exists():
+        with np.load(run / "checkpoint.npz") as z:
+            return np.asarray(json.loads(str(z["info"]))["friction"], dtype=float)
+    return np.full(b, np.nan)
+
+
+def analyse_run(run: str | os.PathLike, *, journals: bool = True,
+                window: tuple[float, float] = WINDOW) -> AnalysedRun:
+    """Statistics, journals and deficit angles of the window snapshots of one shear folder.
+
+    Raises:
+      ValueError: not a shear folder, or a defective snapshot.
+    """
+    run = Path(run)
+    stats = analysis.run_statistics(run, window=window)
+    row = {int(a): k for k, a in enumerate(stats.assemblies)}
+    js: list[list] = [[] for _ in row]
+    ds: list[list] = [[] for _ in row]
+    failures = 0
+    for a, _s, path in analysis.snapshot_files(run, window):
+        if a not in row:
+            continue
+        snap = topology.read_snapshot(path)
+        graph = topology.load_bearing_graph(snap)
+        ds[row[a]].append(topology.deficit_angles(snap, graph))
+        if journals:
+            try:
+                js[row[a]].append(topology.journal(topology.faces(graph)))
+            except topology.JournalError:
+                failures += 1
+    b = stats.assemblies.size
+    return AnalysedRun(run, stats, tuple(tuple(j) for j in js), tuple(tuple(d) for d in ds),
+                       _friction_of(run, b), float(np.mean(stats.inertial_number)), failures)
+
+
+def _groups(b: int, max_groups: int = 20) -> list[np.ndarray]:
+    """Jackknife groups of assemblies (delete-a-group for large B)."""
+    return [g for g in np.array_split(np.arange(b), min(b, max_groups)) if g.size]
+
+
+def jackknife(statistic, b: int, max_groups: int = 20) -> float:
+    """Delete-a-group jackknife standard error of ``statistic(keep (B,) bool)``."""
+    groups = _groups(b, max_groups)
+    g = len(groups)
+    if g < 3:
+        return float("nan")
+    vals = []
+    for grp in groups:
+        keep = np.ones(b, dtype=bool)
+        keep[grp] = False
+        vals.append(statistic(keep))
+    v = np.asarray(vals, dtype=float)
+    v = v[np.isfinite(v)]
+    if v.size < 2:
+        return float("nan")
+    return float(np.sqrt((v.size - 1) / v.size * np.sum((v - v.mean()) ** 2)))
+
+
+def journal_entropy(r: AnalysedRun, keep=None) -> float:
+    """H_l of the journals pooled over the kept assemblies (paper Eq. Hl)."""
+    keep = np.ones(r.assemblies, bool) if keep is None else keep
+    js = [j for k, jj in enumerate(r.journals) if keep[k] for j in jj]
+    return topology.journal_statistics(js).entropy if js else float("nan")
+
+
+def journal_entropy_per_assembly(r: AnalysedRun) -> np.ndarray:
+    """(B,) H_l of each assembly's journals pooled over its snapshots."""
+    return np.array([topology.journal_statistics(list(j)).entropy if j else np.nan
+                     for j in r.journals])
+
+
+def pooled_coordination(r: AnalysedRun, keep=None) -> tuple[np.ndarray, float]:
+    """(P_n for n = 0 … n_max, n̄) pooled over the kept assemblies' window snapshots."""
+    keep = np.ones(r.assemblies, bool) if keep is None else keep
+    c = r.stats.coordination_counts[keep].sum(0).astype(float)
+    p = c / c.sum()
+    return p, float(np.sum(np.arange(p.size) * p))
+
+
+def pooled_valence(r: AnalysedRun) -> np.ndarray:
+    """P_l for l = 0 … l_max pooled over the window snapshots."""
+    c = r.stats.valence_counts.sum(0).astype(float)
+    return c / c.sum()
+
+
+def mean_valence_per_assembly(r: AnalysedRun) -> np.ndarray:
+    c = r.stats.valence_counts.astype(float)
+    tot = c.sum(1)
+    return np.where(tot > 0, (c * np.arange(c.shape[1])).sum(1) / np.maximum(tot, 1), np.nan)
+
+
+def deficits_per_assembly(r: AnalysedRun) -> tuple[np.ndarray, np.ndarray]:
+    """((B,), (B,)) mean deficit (degrees) of the small and of the large particles."""
+    small, large = [], []
+    for ds in r.deficits:
+        if not ds:
+            small.append(np.nan)
+            large.append(np.nan)
+            continue
+        rad = np.concatenate([d.radius for d in ds])
+        dfc = np.degrees(np.concatenate([d.deficit for d in ds]))
+        cut = 0.5 * (rad.min() + rad.max())
+        small.append(np.nanmean(dfc[rad <= cut]) if np.any(rad <= cut) else np.nan)
+        large.append(np.nanmean(dfc[rad > cut]) if np.any(rad > cut) else np.nan)
+    return np.array(small), np.array(large)
+
+
+class _Measured:
+    """A measured distribution with ``values`` and ``marginal`` (for entropy.distance)."""
+
+    def __init__(self, probabilities):
+        self.marginal = np.asarray(probabilities, dtype=float)
+        self.values = np.arange(self.marginal.size)
+
+
+def _label(r: AnalysedRun) -> str:
+    return f"{r.assemblies} assemblies, I = {r.inertial_number:.2g}"
+
+
+def _write_csv(path: Path, header, rows) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".csv.tmp")
+    with open(tmp, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(header)
+        for row in rows:
+            w.writerow([f"{x:.10g}" if isinstance(x, float) else x for x in row])
+    os.replace(tmp, path)
+
+
+def _json(path: Path, doc) -> None:
+    io.atomic_write_json(path, _clean(doc))
+
+
+def _clean(x):
+    """NaN/inf -> None, numpy -> Python (JSON has no NaN)."""
+    if isinstance(x, dict):
+        return {k: _clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_clean(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _clean(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        return float(x) if math.isfinite(float(x)) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    if hasattr(x, "__array__") and not isinstance(x, (str, bytes)):
+        return _clean(np.asarray(x))  # jax arrays
+    return x
+
+
+# --- figures -----------------------------------------------------------------------------------
+
+def figure1(run: str | os.PathLike, out: str | os.PathLike, *, assembly: int = 0) -> dict:
+    """Paper Fig. 1: particle graphs, (a) the strain-0 snapshot, (b) the last window snapshot,
+    (c) a detail of (b); rattlers red, small voids (l = 3, 4) orange, large (l >= 6) green."""
+    run, out = Path(run), Path(out)
+    files = {}
+    for a, s, path in analysis.snapshot_files(run, (0.0, 1.0)):
+        if a == assembly:
+            files[s] = path
+    if not files:
+        raise ValueError(f"figure1: no snapshot of assembly {assembly} in {run}/snapshots")
+    first, last = min(files), max(files)
+    doc = {"assembly": assembly, "initial_strain": first, "steady_strain": last}
+    for name, s, zoom in (("fig1a_initial", first, 1.0), ("fig1b_steady", last, 1.0),
+                          ("fig1c_detail", last, 3.0)):
+        snap = topology.read_snapshot(files[s])
+        graph = topology.load_bearing_graph(snap)
+        fig = plotting.plot_particle_graph(
+            snap, graph, zoom=zoom, size=5.0,
+            title=f"({name[4]}) strain {100 * s:.1f} %: n̄ = {graph.mean_coordination:.3f}, "
+                  f"rattlers {100 * graph.rattler_fraction:.1f} %")
+        plotting.save_png(fig, out / f"{name}.png", dpi=110)
+        doc[name] = {"mean_coordination": graph.mean_coordination,
+                     "rattler_fraction": graph.rattler_fraction}
+    _json(out / "fig1.json", doc)
+    return doc
+
+
+def figure3(r: AnalysedRun, out: str | os.PathLike) -> dict:
+    """Paper Fig. 3: q/p and porosity against strain, peak and critical strains marked."""
+    out = Path(out)
+    st = r.stats
+    cur = st.curves
+    fig = plotting.plot_stress_porosity(
+        cur.strain, cur.q_over_p, cur.porosity, peak_strain=st.peak_strain,
+        critical_strain=st.critical_strain, window=WINDOW, snapshots=st.snapshot_strains,
+        label=_label(r))
+    plotting.save_png(fig, out / "fig3_stress_porosity.png", dpi=110)
+    b = cur.q_over_p.shape[0]
+    sem = (lambda y: y.std(0, ddof=1) / np.sqrt(b)) if b > 1 else (lambda y: y * np.nan)
+    rows = zip(cur.strain.tolist(), cur.q_over_p.mean(0).tolist(), sem(cur.q_over_p).tolist(),
+               cur.porosity.mean(0).tolist(), sem(cur.porosity).tolist(), strict=True)
+    _write_csv(out / "fig3_stress_porosity.csv",
+               ["strain", "q_over_p_mean", "q_over_p_sem", "porosity_mean", "porosity_sem"],
+               rows)
+    q, qs = analysis.mean_sem(st.q_over_p)
+    p, ps = analysis.mean_sem(st.porosity)
+    doc = {"peak_strain": st.peak_strain, "peak_strain_sem": st.peak_strain_sem,
+           "critical_strain": st.critical_strain, "critical_strain_sem": st.critical_strain_sem,
+           "q_over_p_critical": q, "q_over_p_critical_sem": qs, "porosity_critical": p,
+           "porosity_critical_sem": ps, "inertial_number": r.inertial_number,
+           "assemblies": r.assemblies}
+    _json(out / "fig3.json", doc)
+    return doc
+
+
+def figure4(r: AnalysedRun, out: str | os.PathLike, *, seeds: int = 50,
+            valences=(5, 7)) -> dict:
+    """Paper Fig. 4: P_{l,ΔM} for l = 5, 7 of the pooled journals against Model I at the run's
+    n̄, with box plots of ``seeds`` journals of one graph; H_l measured and predicted."""
+    from granjax import entropy
+
+    out = Path(out)
+    js = [j for jj in r.journals for j in jj]
+    if not js:
+        raise ValueError(f"figure4: no journal in the window of {r.path}")
+    pooled = topology.journal_statistics(js)
+    _, nbar = pooled_coordination(r)
+    m1 = entropy.maxent_voids(nbar, l_max=L_MAX)
+    model = np.zeros((L_MAX + 1, L_MAX + 1))
+    joint = np.asarray(m1.joint)
+    model[3:, 1:1 + joint.shape[1]] = joint
+    # the seed study on one graph: the middle window snapshot of the first assembly
+    files = [f for f in analysis.snapshot_files(r.path) if f[0] == int(r.stats.assemblies[0])]
+    a, s, path = files[len(files) // 2]
+    graph = topology.load_bearing_graph(topology.read_snapshot(path))
+    study = topology.seed_study(topology.faces(graph), max(seeds - 1, 1))
+    ok = study.probabilities[~study.failed]
+    fig = plotting.plot_journal_probabilities(
+        valences, pooled.probabilities, model, ok, measured_entropy=pooled.entropy,
+        model_entropy=float(m1.entropy), label=_label(r))
+    plotting.save_png(fig, out / "fig4_journal.png", dpi=110)
+    b = r.assemblies
+    per_l = {}
+    for l in valences:
+        rows = []
+        for dm in range(1, l):
+            meas = pooled.probabilities[l, dm] if l < pooled.counts.shape[0] else 0.0
+            sp = ok[:, l, dm] if l < ok.shape[1] else np.zeros(len(ok))
+            rows.append([l, dm, float(meas), float(model[l, dm]), float(sp.mean()),
+                         float(sp.std(ddof=1)) if sp.size > 1 else float("nan")])
+        per_l[str(l)] = rows
+    _write_csv(out / "fig4_journal.csv", ["l", "delta_m", "dem_pooled", "model1", "seed_mean",
+                                          "seed_std"], [x for v in per_l.values() for x in v])
+    p5 = ok[:, 5, 1:5] if ok.shape[1] > 5 else np.zeros((len(ok), 4))
+    rel = p5.std(0, ddof=1) / np.where(p5.mean(0) > 0, p5.mean(0), np.nan)
+    doc = {
+        "journal_entropy": pooled.entropy,
+        "journal_entropy_sem": jackknife(lambda k: journal_entropy(r, k), b),
+        "journal_entropy_per_assembly": journal_entropy_per_assembly(r),
+        "model1_entropy": float(m1.entropy), "mean_coordination_pooled": nbar,
+        "journals": len(js), "journal_failures": r.journal_failures,
+        "seed_study": {"snapshot": str(path.name), "seeds": int(study.entropy.size),
+                       "failed": int(study.failed.sum()), "entropy_mean": study.entropy_mean,
+                       "entropy_std": study.entropy_std,
+                       "relative_spread": study.entropy_std / study.entropy_mean,
+                       "l5_relative_std_of_probabilities": rel},
+        "inertial_number": r.inertial_number,
+    }
+    _json(out / "fig4.json", doc)
+    return doc
+
+
+def figure5(r: AnalysedRun, out: str | os.PathLike) -> dict:
+    """Paper Fig. 5: Model I against the DEM, (a) P_l and (b) P_n."""
+    from granjax import entropy
+
+    out = Path(out)
+    pn, nbar = pooled_coordination(r)
+    pl = pooled_valence(r)
+    voids = entropy.maxent_voids(nbar, l_max=L_MAX)
+    parts = entropy.maxent_particles(nbar, n_max=N_MAX)
+    lv, nv = np.arange(3, L_MAX + 1), np.arange(2, N_MAX + 1)
+    pl_dem = np.array([pl[v] if v < pl.size else 0.0 for v in lv])
+    pn_dem = np.array([pn[v] if v < pn.size else 0.0 for v in nv])
+    fig = plotting.plot_distribution_panels([
+        {"xlabel": "void valence l", "title": "(a) P_l", "measured": ("DEM", lv, pl_dem),
+         "curves": [("Model I", lv, np.asarray(voids.marginal))]},
+        {"xlabel": "coordination n", "title": "(b) P_n", "measured": ("DEM", nv, pn_dem),
+         "curves": [("Model I", nv, np.asarray(parts.marginal))]},
+    ], title=f"Model I against the DEM (paper Fig. 5) — {_label(r)}, n̄ = {nbar:.3f}")
+    plotting.save_png(fig, out / "fig5_model1.png", dpi=110)
+    rows = [["l", int(v), float(a), float(b)] for v, a, b in zip(lv, pl_dem, voids.marginal,
+                                                                  strict=True)]
+    rows += [["n", int(v), float(a), float(b)] for v, a, b in zip(nv, pn_dem, parts.marginal,
+                                                                   strict=True)]
+    _write_csv(out / "fig5_model1.csv", ["variable", "value", "dem", "model1"], rows)
+    doc = {"mean_coordination_pooled": nbar, "mean_valence_pooled": float(
+        np.sum(np.arange(pl.size) * pl)), "P_l": {"values": lv, "dem": pl_dem,
+                                                  "model1": voids.marginal},
+           "P_n": {"values": nv, "dem": pn_dem, "model1": parts.marginal}}
+    _json(out / "fig5.json", doc)
+    return doc
+
+
+def models_at(nbar: float, friction: float = 0.5) -> dict:
+    """Models I, II, III (both readings) for the paper's mixture at n̄ and μ."""
+    from granjax import entropy
+
+    prior = entropy.packing_prior(DIAMETERS, FRACTIONS, friction)
+    return {"model1": entropy.maxent_particles(nbar, n_max=N_MAX), "model2": prior,
+            "model3_cell": entropy.minxent_particles(nbar, prior, reading="cell"),
+            "model3_spread": entropy.minxent_particles(nbar, prior, reading="spread")}
+
+
+def table2(r: AnalysedRun, out: str | os.PathLike) -> dict:
+    """Table 2: distances Σ P ln(P / P_DEM) of Models I, II, III (both readings) from the DEM's
+    P_n, with jackknife standard errors over assemblies; the default reading of Model III is
+    the one closer to the DEM."""
+    from granjax import entropy
+
+    out = Path(out)
+
+    def distances(keep=None):
+        pn, nbar = pooled_coordination(r, keep)
+        dem = _Measured(pn)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return {k: float(entropy.distance(m, dem)) for k, m in models_at(nbar).items()}
+
+    d = distances()
+    names = list(d)
+    sem = {k: jackknife(lambda keep, k=k: distances(keep)[k], r.assemblies) for k in names}
+    reading = "cell" if d["model3_cell"] <= d["model3_spread"] else "spread"
+    doc = {"distances": {"model1": d["model1"], "model2": d["model2"],
+                         "model3": d[f"model3_{reading}"]},
+           "distances_sem": {"model1": sem["model1"], "model2": sem["model2"],
+                             "model3": sem[f"model3_{reading}"]},
+           "all": d, "all_sem": sem, "model3_reading": reading,
+           "paper": PAPER["distances"], "inertial_number": r.inertial_number}
+    _write_csv(out / "table2.csv", ["estimate", "distance", "sem", "paper"],
+               [[k, d[k], sem[k], PAPER["distances"].get(k.split("_")[0], "")] for k in names])
+    _json(out / "table2.json", doc)
+    return doc
+
+
+def _model_panel(r: AnalysedRun, names, title):
+    pn, nbar = pooled_coordination(r)
+    models = models_at(nbar)
+    nv = np.arange(2, N_MAX + 1)
+    pn_dem = np.array([pn[v] if v < pn.size else 0.0 for v in nv])
+    curves = []
+    for n in names:
+        m = models[n]
+        v = np.asarray(m.values)
+        p = np.asarray(m.marginal)
+        sel = v <= N_MAX
+        curves.append((n.replace("model", "Model ").replace("_", ", "), v[sel], p[sel]))
+    panel = {"xlabel": "coordination n", "title": title, "measured": ("DEM", nv, pn_dem),
+             "curves": curves}
+    return panel, models, nbar, nv, pn_dem
+
+
+def figure8(r: AnalysedRun, out: str | os.PathLike) -> dict:
+    """Paper Fig. 8: Model II (μ = 0.5) against the DEM's P_n."""
+    out = Path(out)
+    panel, models, nbar, nv, pn_dem = _model_panel(r, ["model2"], "P_n, μ = 0.5")
+    fig = plotting.plot_distribution_panels(
+        [panel], title=f"Model II against the DEM (paper Fig. 8) — {_label(r)}")
+    plotting.save_png(fig, out / "fig8_model2.png", dpi=110)
+    m2 = models["model2"]
+    doc = {"model2_mean_coordination": float(m2.mean), "dem_mean_coordination": nbar,
+           "values": nv, "dem": pn_dem, "model2": np.asarray(m2.marginal)[: nv.size],
+           "model2_mean_deficit_deg": np.degrees(np.asarray(m2.mean_deficit))}
+    _json(out / "fig8.json", doc)
+    return doc
+
+
+def figure9(sweep: AnalysedRun, out: str | os.PathLike) -> dict:
+    """Paper Fig. 9: n̄ against μ, DEM (one batch, one μ per assembly) beside Model II."""
+    from granjax import entropy
+
+    out = Path(out)
+    mu = sweep.friction
+    nb = sweep.stats.mean_coordination
+    levels = np.unique(mu[np.isfinite(mu)])
+    dem, dem_sem = [], []
+    for m in levels:
+        a, s = analysis.mean_sem(nb[mu == m])
+        dem.append(a)
+        dem_sem.append(s)
+    model = [float(entropy.packing_prior(DIAMETERS, FRACTIONS, float(m)).mean) for m in levels]
+    grid = np.linspace(0.05, 1.0, 20)
+    curve = [float(entropy.packing_prior(DIAMETERS, FRACTIONS, float(m)).mean) for m in grid]
+    fig = plotting.plot_friction_sweep(levels, dem, dem_sem, grid, curve, label=_label(sweep))
+    plotting.save_png(fig, out / "fig9_friction.png", dpi=110)
+    _write_csv(out / "friction_sweep.csv", ["friction", "dem", "dem_sem", "model2"],
+               zip(levels.tolist(), dem, dem_sem, model, strict=True))
+    slope = np.polyfit(levels, dem, 1)[0] if levels.size > 1 else float("nan")
+    mslope = np.polyfit(levels, model, 1)[0] if levels.size > 1 else float("nan")
+    doc = {"friction": levels, "dem": dem, "dem_sem": dem_sem, "model2": model,
+           "dem_slope": slope, "model2_slope": mslope,
+           "dem_falls": bool(np.all(np.diff(dem) < 0)) if levels.size > 1 else None,
+           "inertial_number": sweep.inertial_number,
+           "assemblies_per_friction": int(round(sweep.assemblies / max(levels.size, 1)))}
+    _json(out / "fig9.json", doc)
+    return doc
+
+
+def figure10(r: AnalysedRun, out: str | os.PathLike) -> dict:
+    """Paper Fig. 10: Model III against the DEM's P_n, both readings of Eq. (HIII)."""
+    out = Path(out)
+    panel, models, nbar, nv, pn_dem = _model_panel(
+        r, ["model3_cell", "model3_spread", "model2"], "P_n")
+    fig = plotting.plot_distribution_panels(
+        [panel], title=f"Model III against the DEM (paper Fig. 10) — {_label(r)}")
+    plotting.save_png(fig, out / "fig10_model3.png", dpi=110)
+    doc = {"dem_mean_coordination": nbar, "values": nv, "dem": pn_dem,
+           "model3_cell": np.asarray(models["model3_cell"].marginal)[: nv.size],
+           "model3_spread": np.asarray(models["model3_spread"].marginal)[: nv.size]}
+    _json(out / "fig10.json", doc)
+    return doc
+
+
+def deficit_figure(r: AnalysedRun, out: str | os.PathLike) -> dict:
+    """The deficit angles 2π − Σθ at the critical state by particle size (paper: 162°, 172°)."""
+    out = Path(out)
+    small, large = deficits_per_assembly(r)
+    rad = np.concatenate([d.radius for ds in r.deficits for d in ds])
+    dfc = np.degrees(np.concatenate([d.deficit for ds in r.deficits for d in ds]))
+    cut = 0.5 * (rad.min() + rad.max())
+    n_all = np.concatenate([d.coordination for ds in r.deficits for d in ds])
+    fig = plotting.plot_deficits([("small", dfc[rad <= cut]), ("large", dfc[rad > cut])],
+                                 paper=(PAPER["deficit_small_deg"], PAPER["deficit_large_deg"]))
+    plotting.save_png(fig, out / "deficit_angles.png", dpi=110)
+    by_n = {}
+    for n in np.unique(n_all):
+        for name, sel in (("small", rad <= cut), ("large", rad > cut)):
+            m = sel & (n_all == n)
+            if m.any():
+                by_n.setdefault(str(int(n)), {})[name] = float(np.nanmean(dfc[m]))
+    ms, ss = analysis.mean_sem(small)
+    ml, sl = analysis.mean_sem(large)
+    three = n_all >= 3
+    doc = {"deficit_small_deg": ms, "deficit_small_deg_sem": ss, "deficit_large_deg": ml,
+           "deficit_large_deg_sem": sl, "by_coordination": by_n,
+           "small_n_ge_3": float(np.nanmean(dfc[(rad <= cut) & three])),
+           "large_n_ge_3": float(np.nanmean(dfc[(rad > cut) & three])),
+           "particles": int(dfc.size), "inertial_number": r.inertial_number}
+    _write_csv(out / "deficit_angles.csv", ["assembly", "small_deg", "large_deg"],
+               [[k, float(a), float(b)] for k, (a, b) in enumerate(zip(small, large,
+                                                                         strict=True))])
+    _json(out / "deficit_angles.json", doc)
+    return doc
+
+
+def limit_figure(runs: list[AnalysedRun], out: str | os.PathLike, *,
+                 bootstrap: int = 1000) -> dict:
+    """The quasi-static limit: n̄, rattler fraction and H_l per run against I, fitted by
+    x(I) = x0 + a I^b (least squares, bootstrap over assemblies); needs >= 4 runs."""
+    out = Path(out)
+    runs = sorted(runs, key=lambda r: r.inertial_number)
+    inertial = np.array([r.inertial_number for r in runs])
+    series = {
+        "mean_coordination": [r.stats.mean_coordination for r in runs],
+        "rattler_fraction": [r.stats.rattler_fraction for r in runs],
+        "journal_entropy": [journal_entropy_per_assembly(r) for r in runs],
+    }
+    doc = {"inertial_number": inertial, "assemblies": [r.assemblies for r in runs],
+           "runs": [str(r.path) for r in runs],
+           "span_decades": float(np.log10(inertial.max() / inertial.min())) if runs else 0.0}
+    panels = []
+    rows = []
+    for name, values in series.items():
+        ms = [analysis.mean_sem(v) for v in values]
+        fit, err = None, None
+        try:
+            fit = analysis.quasistatic_limit(inertial, values, bootstrap=bootstrap)
+        except ValueError as e:
+            err = str(e)
+        doc[name] = {"mean": [m for m, _ in ms], "sem": [s for _, s in ms],
+                     "fit": fit.to_dict() if fit else None, "error": err}
+        panels.append((name.replace("_", " "), fit, inertial, [m for m, _ in ms],
+                       [s for _, s in ms]))
+        for k, r in enumerate(runs):
+            rows.append([name, r.inertial_number, r.assemblies, ms[k][0], ms[k][1]])
+    if runs:
+        fig = plotting.plot_limit_fits(panels, paper=(PAPER["mean_coordination"],
+                                                      PAPER["rattler_fraction"],
+                                                      PAPER["journal_entropy"]))
+        plotting.save_png(fig, out / "quasistatic_limit.png", dpi=110)
+    _write_csv(out / "quasistatic_limit.csv", ["statistic", "inertial_number", "assemblies",
+                                               "mean", "sem"], rows)
+    _json(out / "quasistatic_limit.json", doc)
+    return doc
