@@ -17,6 +17,7 @@ _COMMANDS: dict[str, str] = {
     "models": "granjax._commands.models",
     "shear": "granjax._commands.shear",
     "analyze": "granjax._commands.analyze",
+    "reproduce": "granjax._commands.reproduce",
 }
 
 

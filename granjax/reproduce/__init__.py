@@ -1,0 +1,200 @@
+"""``granjax reproduce``: the paper end to end — compaction, the main shear run, the friction
+sweep, the inertial-number series, every figure and Table 2, ``summary.json`` and
+``report.md``.
+
+::
+
+    from granjax.reproduce import plan, reproduce
+    from granjax.scales import SCALES
+
+    print(plan(SCALES["quick"]).estimate())          # particle-steps and wall time
+    summary = reproduce("quick", "results/reproduce-quick")          # resume=True continues
+    reproduce("quick", "results/reproduce", main_run="/work/runs/paper8")  # an existing run
+
+The DEM stages are in :mod:`granjax.reproduce._chain`, the figures in
+:mod:`granjax.reproduce._results` (``experiments/fig*.py`` are thin CLIs over them), the
+summary and report in :mod:`granjax.reproduce._report`. JAX is imported when a stage needs it;
+the caller enables float64 (``jax_enable_x64``) for the models and the float64 DEM.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+
+from granjax.reproduce._chain import COMPACTION_STEPS as COMPACTION_STEPS
+from granjax.reproduce._chain import RATE as RATE
+from granjax.reproduce._chain import Plan as Plan
+from granjax.reproduce._chain import RunSpec as RunSpec
+from granjax.reproduce._chain import plan as plan
+from granjax.reproduce._chain import read_run_info as read_run_info
+from granjax.reproduce._chain import run_failed as run_failed
+from granjax.reproduce._chain import run_folder as run_folder
+from granjax.reproduce._chain import simulate as simulate
+from granjax.reproduce._report import SEM_KEYS as SEM_KEYS
+from granjax.reproduce._report import SUMMARY_KEYS as SUMMARY_KEYS
+from granjax.reproduce._report import build_summary as build_summary
+from granjax.reproduce._report import write_report as write_report
+from granjax.reproduce._results import PAPER as PAPER
+from granjax.reproduce._results import AnalysedRun as AnalysedRun
+from granjax.reproduce._results import analyse_run as analyse_run
+from granjax.reproduce._results import deficit_figure as deficit_figure
+from granjax.reproduce._results import figure1 as figure1
+from granjax.reproduce._results import figure3 as figure3
+from granjax.reproduce._results import figure4 as figure4
+from granjax.reproduce._results import figure5 as figure5
+from granjax.reproduce._results import figure8 as figure8
+from granjax.reproduce._results import figure9 as figure9
+from granjax.reproduce._results import figure10 as figure10
+from granjax.reproduce._results import limit_figure as limit_figure
+from granjax.reproduce._results import table2 as table2
+
+#: Known measurements of this project on the paper's scene (BENCHMARKS.md, DEM validation):
+#: (code, I, n̄, rattler fraction).
+KNOWN_INERTIAL_SERIES = (
+    ("granjax", 9.2e-4, 3.116, 0.165), ("LAMMPS", 1.15e-3, 3.123, 0.160),
+    ("LAMMPS", 5.75e-4, 3.168, 0.149), ("LAMMPS", 2.88e-4, 3.188, 0.141),
+)
+
+
+def _default_out(scale: str) -> str:
+    return "results/reproduce-quick" if scale == "quick" else f"results/reproduce-{scale}"
+
+
+def reproduce(scale: str = "quick", out: str | os.PathLike | None = None, *,
+              resume: bool = False, main_run: str | os.PathLike | None = None,
+              progress: bool = True, rate: float = RATE, chunk: int | None = None,
+              sections_root: str | os.PathLike = "results", log=print) -> dict:
+    """Runs the whole chain at ``scale`` into ``out`` and returns summary.json's dict.
+
+    Args:
+      scale: a key of :data:`granjax.scales.SCALES` ("quick", "paper"), or a
+        :class:`~granjax.scales.Scale`.
+      out: output folder (default ``results/reproduce-<scale>``).
+      resume: continue a previous call into ``out``: finished stages are skipped, unfinished
+        shear runs resume from their checkpoints; the analysis is redone (minutes at most).
+      main_run: an existing :func:`granjax.dem.shear` folder used as the main run (e.g. the
+        paper-increment run); the sweep and the I series are still run at ``scale``.
+      progress: tqdm bars.
+      rate: particle-steps per second assumed by the printed estimate.
+      chunk: largest batch of one compaction/shear call (paper scale: chunks of 32).
+      sections_root: folder whose ``speed_accuracy``, ``sensitivity``, ``stability``
+        subfolders may hold a ``section.md`` to include.
+      log: where progress lines go (``print``).
+
+    Returns:
+      The summary (the keys of :data:`SUMMARY_KEYS` and their ``_sem``).
+
+    Raises:
+      ValueError: an unknown scale, a bad ``main_run``, ``out`` holding another
+        reproduction without ``resume``, or ``resume`` with nothing to resume.
+    """
+    from granjax.scales import SCALES, Scale
+
+    if isinstance(scale, Scale):
+        sc = scale
+    elif scale in SCALES:
+        sc = SCALES[scale]
+    else:
+        raise ValueError(f"reproduce: scale = {scale!r} is not one of {sorted(SCALES)}")
+    out = Path(_default_out(sc.name) if out is None else out)
+    p = plan(sc, main_run=main_run, chunk=chunk)
+    record = {"scale": sc.name, "main_run": None if main_run is None else str(
+        Path(main_run).resolve()), "disks": p.disks}
+    plan_file = out / "plan.json"
+    if plan_file.exists() and not resume:
+        raise ValueError(f"reproduce: {out} already holds a reproduction (plan.json); pass "
+                         "resume=True (--resume) to continue it, or choose another out")
+    if resume:
+        if not plan_file.exists():
+            raise ValueError(f"reproduce: resume=True but {plan_file} does not exist (nothing "
+                             "to resume; run without --resume first)")
+        old = json.loads(plan_file.read_text())
+        if {k: old.get(k) for k in record} != record:
+            raise ValueError(f"reproduce: {out} was started with {old}, not {record}")
+    from granjax import io
+
+    out.mkdir(parents=True, exist_ok=True)
+    io.atomic_write_json(plan_file, dict(record, runs=[
+        {"name": r.name, "assemblies": r.assemblies, "increment": r.increment,
+         "friction": sorted(set(r.friction)), "external": r.external} for r in p.runs],
+        cost_particle_steps=p.cost()))
+    log(p.estimate(rate))
+    t0 = time.monotonic()
+    times = simulate(p, out, progress=progress, log=log)
+    t1 = time.monotonic()
+    summary = analyse(p, out, progress=progress, log=log, sections_root=sections_root,
+                      session_seconds={"simulate": t1 - t0, **times}, t_start=t0)
+    return summary
+
+
+def _wall(out: Path, session: float) -> tuple[float, str]:
+    """Total wall seconds over every call into ``out`` (this one included)."""
+    from granjax import io
+
+    f = out / "wall.json"
+    calls = json.loads(f.read_text())["calls"] if f.exists() else []
+    calls.append(session)
+    io.atomic_write_json(f, {"calls": calls})
+    note = f"{len(calls)} call(s): " + ", ".join(f"{c:.0f} s" for c in calls)
+    return float(sum(calls)), note
+
+
+def analyse(p: Plan, out: str | os.PathLike, *, progress: bool = True, log=print,
+            sections_root="results", session_seconds: dict | None = None,
+            t_start: float | None = None) -> dict:
+    """The analysis stage: figures into ``out/figures``, summary.json and report.md."""
+    from granjax import io
+    from granjax.reproduce import _notes
+    from granjax.reproduce._results import _clean, mean_valence_per_assembly
+
+    out = Path(out)
+    figs = out / "figures"
+    t0 = time.monotonic() if t_start is None else t_start
+    main = analyse_run(run_folder(out, p.main))
+    log(f"analysed main run: {main.assemblies} assemblies, I = {main.inertial_number:.3g}")
+    r: dict = {"main": main, "scale_name": p.scale.name, "plan": p}
+    from granjax.analysis import mean_sem
+
+    r["mean_valence"] = mean_sem(mean_valence_per_assembly(main))
+    r["fig1"] = figure1(main.path, figs)
+    r["fig3"] = figure3(main, figs)
+    r["fig4"] = figure4(main, figs, seeds=p.scale.journal_seeds)
+    r["fig5"] = figure5(main, figs)
+    r["fig8"] = figure8(main, figs)
+    r["fig10"] = figure10(main, figs)
+    r["table2"] = table2(main, figs)
+    r["deficits"] = deficit_figure(main, figs)
+    sweep = next((x for x in p.runs if x.name == "sweep"), None)
+    r["sweep_failed"] = run_failed(out, sweep) if sweep else None
+    if sweep is not None and r["sweep_failed"] is None:
+        r["fig9"] = figure9(analyse_run(run_folder(out, sweep)), figs)
+    series, failed = [main], {}
+    for spec in p.runs:
+        if not spec.name.startswith("limit_"):
+            continue
+        err = run_failed(out, spec)
+        if err:
+            failed[spec.name] = err
+            continue
+        series.append(analyse_run(run_folder(out, spec)))
+    r["limit_failed"] = failed
+    r["limit"] = limit_figure(series, figs) if len(series) > 1 else None
+    info = read_run_info(main.path)
+    r["scale"] = {"assemblies": main.assemblies, "disks": info["disks"],
+                  "increment": info["increment"], "strain": float(max(
+                      main.stats.curves.strain)), "dt": info["dt"],
+                  "inertial_number": main.inertial_number}
+    session = time.monotonic() - t0
+    r["wall_seconds"], r["wall_note"] = _wall(out, session)
+    r["session_seconds"] = dict(session_seconds or {}, total=session)
+    summary = build_summary(r)
+    _notes.add_notes(r, summary, KNOWN_INERTIAL_SERIES)
+    io.atomic_write_json(out / "summary.json", summary)
+    io.atomic_write_json(out / "analysis.json", _clean({
+        k: v for k, v in r.items() if k not in ("main", "plan")}))
+    write_report(out / "report.md", summary, r, sections_root=sections_root)
+    log(f"wrote {out}/report.md and summary.json ({r['wall_seconds']:.0f} s in all)")
+    return summary

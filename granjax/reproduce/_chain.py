@@ -182,8 +182,9 @@ def plan(scale: Scale, *, main_run: str | os.PathLike | None = None, disks: int 
                     external)]
     sb = scale.sweep_assemblies
     mus = tuple(float(m) for m in scale.friction_sweep)
-    runs.append(RunSpec("sweep", tuple(k for _ in mus for k in range(sb)),
-                        tuple(m for m in mus for _ in range(sb)), scale.increment, window))
+    if mus:
+        runs.append(RunSpec("sweep", tuple(k for _ in mus for k in range(sb)),
+                            tuple(m for m in mus for _ in range(sb)), scale.increment, window))
     for inc in scale.limit_increments:
         if np.isclose(inc, main_inc, rtol=1e-9):
             continue

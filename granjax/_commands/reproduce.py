@@ -1,0 +1,96 @@
+"""``granjax reproduce``: the paper end to end -> DIR/report.md + DIR/summary.json."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+HELP = "reproduce the paper end to end: DEM runs, every figure, Table 2 -> report.md"
+DESCRIPTION = (
+    "Runs the whole chain of the paper at a scale: compaction, the main biaxial run, the "
+    "friction sweep (one batch, one μ per assembly), the inertial-number series for the "
+    "quasi-static limit, then every figure, Table 2, the deficit angles, DIR/summary.json and "
+    "DIR/report.md (the paper's numbers beside ours). Prints the cost estimate first. "
+    "--scale quick (default) finishes in about a quarter of an hour on two CPU cores; "
+    "--scale paper is the paper's 168 assemblies at increment 1e-6 (hours; resumable chunks). "
+    "--resume continues an interrupted call into the same DIR."
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from granjax.scales import SCALES
+
+    parser.add_argument("--scale", default="quick", choices=sorted(SCALES),
+                        help="quick: 8 assemblies at increment 1e-5; paper: 168 at 1e-6")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="output folder (default results/reproduce-<scale>)")
+    parser.add_argument("--resume", action="store_true",
+                        help="continue a previous call into --out (finished stages skipped)")
+    parser.add_argument("--main-run", type=Path, default=None,
+                        help="an existing `granjax shear` folder to use as the main run")
+    parser.add_argument("--chunk", type=int, default=None,
+                        help="largest batch per compaction/shear call (default: <= 32)")
+    parser.add_argument("--rate", type=float, default=None,
+                        help="particle-steps per second assumed by the cost estimate")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars or messages")
+
+
+def _fail(name: str, message: str) -> int:
+    print(f"granjax reproduce: {name}: {message}", file=sys.stderr)
+    return 2
+
+
+def _validate(args) -> int:
+    if args.main_run is not None:
+        if not args.main_run.is_dir():
+            return _fail("--main-run", f"{args.main_run} is not a folder")
+        for need in ("history.csv", "snapshots"):
+            if not (args.main_run / need).exists():
+                return _fail("--main-run", f"{args.main_run} has no {need} (not a granjax "
+                             "shear folder)")
+    if args.chunk is not None and args.chunk < 1:
+        return _fail("--chunk", f"{args.chunk} must be >= 1")
+    if args.rate is not None and not args.rate > 0:
+        return _fail("--rate", f"{args.rate} must be > 0")
+    out = args.out if args.out is not None else Path(
+        "results/reproduce-quick" if args.scale == "quick" else f"results/reproduce-{args.scale}")
+    if args.resume and not (out / "plan.json").exists():
+        return _fail("--resume", f"{out} holds no reproduction to resume (no plan.json)")
+    if not args.resume and (out / "plan.json").exists():
+        return _fail("--out", f"{out} already holds a reproduction; pass --resume to continue "
+                     "it or choose another --out")
+    args.out = out
+    return 0
+
+
+def run(args) -> int:
+    status = _validate(args)
+    if status:
+        return status
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    from granjax.dem import DEMError
+    from granjax.reproduce import RATE, reproduce
+
+    log = (lambda *a, **k: None) if args.quiet else print
+    try:
+        reproduce(args.scale, args.out, resume=args.resume, main_run=args.main_run,
+                  progress=not args.quiet, rate=args.rate or RATE, chunk=args.chunk, log=log)
+    except ValueError as e:
+        return _fail("arguments", str(e))
+    except DEMError as e:
+        print(f"granjax reproduce: the main run failed: {e}", file=sys.stderr)
+        return 1
+    if not args.quiet:
+        print(f"granjax reproduce: open {args.out}/report.md")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the subcommand alone (tests; the ``granjax`` dispatcher is the usual entry)."""
+    parser = argparse.ArgumentParser(prog="granjax reproduce", description=DESCRIPTION,
+                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    add_arguments(parser)
+    return run(parser.parse_args(argv))
