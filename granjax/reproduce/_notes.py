@@ -9,6 +9,7 @@ from granjax.scales import SCALES
 
 
 def _f(x, d=3):
+    """A number, or "—" for None (NaN/inf were cleaned to None)."""
     return "—" if x is None else f"{x:.{d}f}"
 
 
@@ -52,7 +53,7 @@ def add_notes(r: dict, s: dict, known) -> None:
         "0.115 in the paper (the journals are more ordered than Model I in both).")
     d = s["distances"]
     diffs.append(
-        f"- **Table 2**: {d['model1']:.3f} / {d['model2']:.3f} / {d['model3']:.4f} against "
+        f"- **Table 2**: {_f(d['model1'])} / {_f(d['model2'])} / {_f(d['model3'], 4)} against "
         "0.268 / 0.077 / 0.019. Model II does not use the DEM's n̄ (its own n̄ is "
         f"{s['model2_mean_coordination']:.2f}), so its distance grows as the DEM's n̄ falls "
         "below the paper's; Models I and III are solved at the measured n̄. "

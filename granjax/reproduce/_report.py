@@ -169,11 +169,12 @@ def write_report(path: str | os.PathLike, s: dict, r: dict, *, sections_root="re
     for k, name in (("model1", "Model I"), ("model2", "Model II"), ("model3", "Model III")):
         note = It
         if k == "model3":
-            note += f"; reading `{s['model3_reading']}` (closer to the DEM; other reading " \
-                    f"{r['table2']['all']['model3_' + ('spread' if s['model3_reading'] == 'cell' else 'cell')]:.4f})"  # noqa: E501
+            other = "spread" if s["model3_reading"] == "cell" else "cell"
+            note += (f"; reading `{s['model3_reading']}` (closer to the DEM; `{other}`: "
+                     f"{_pm(r['table2']['all']['model3_' + other], None, 4)})")
         rows.append((f"Table 2: distance of {name}", f"{PAPER['distances'][k]}",
                      _pm(s["distances"][k], s["distances_sem"][k], 4), note))
-    d = s["distances"]
+    d = {k: (math.inf if v is None else v) for k, v in s["distances"].items()}
     order = d["model1"] > d["model2"] > d["model3"]
     rows.append(("Table 2 order", "I > II > III", "I > II > III" if order else
                  " > ".join(sorted(d, key=d.get, reverse=True)), "reproduced" if order else

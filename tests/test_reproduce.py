@@ -1,0 +1,134 @@
+"""``granjax reproduce`` (issue 6): the plan and its cost, the CLI's argument errors, and
+summary.json / report.md on a tiny hand-made run (no DEM: snapshots from the topology test
+packings, a synthetic history)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from test_topology_support import random_packing
+
+from granjax import io
+from granjax._commands import reproduce as cmd
+from granjax.dem.biaxial import HISTORY_COLUMNS
+from granjax.dem.scene import Scene
+from granjax.reproduce import SEM_KEYS, SUMMARY_KEYS, plan, reproduce
+from granjax.scales import SCALES, Scale
+
+
+def test_paper_plan_cost_chunks_and_reuse():
+    p = plan(SCALES["paper"])
+    main, sweep = p.runs[0], p.runs[1]
+    assert (main.assemblies, main.increment) == (168, 1e-6)
+    assert [len(x) for x in p.parts(main)] == [32] * 5 + [8]
+    # one batch for the sweep, the packings of the main run reused, one μ per assembly
+    assert sweep.assemblies == 5 * SCALES["paper"].sweep_assemblies
+    assert sorted(set(sweep.friction)) == [0.1, 0.3, 0.5, 0.7, 0.9]
+    assert max(sweep.packings) < SCALES["paper"].sweep_assemblies
+    limits = [r for r in p.runs if r.name.startswith("limit_")]
+    assert [r.increment for r in limits] == [2.2e-6, 4.6e-6, 1e-5]  # the main's 1e-6 not rerun
+    cost = p.cost()
+    assert cost["main"] == pytest.approx(168 * 676 * 250_000)
+    # compaction of 168 packings in chunks of 32 at the estimate's steps per batch
+    assert cost["compaction"] == pytest.approx(6 * 130_000 * 32 * 676)
+    text = p.estimate(rate=3e6)
+    assert "particle-steps" in text and "min at 3.0e+06" in text
+
+
+def test_plan_rejects_bad_arguments():
+    with pytest.raises(ValueError, match="disks"):
+        plan(SCALES["quick"], disks=4)
+    with pytest.raises(ValueError, match="chunk"):
+        plan(SCALES["quick"], chunk=0)
+    with pytest.raises(ValueError, match="sweep_assemblies"):
+        plan(SCALES["paper"], chunk=4)
+    with pytest.raises(ValueError, match="main_run"):
+        plan(SCALES["quick"], main_run="/nonexistent/run")
+    with pytest.raises(ValueError, match="scale"):
+        reproduce("huge", "/tmp/unused")
+
+
+def _cli(argv, capsys):
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    cmd.add_arguments(parser)
+    status = cmd.run(parser.parse_args(argv))
+    return status, capsys.readouterr().err
+
+
+def test_cli_argument_errors(tmp_path, capsys):
+    with pytest.raises(SystemExit) as e:
+        cmd.main(["--scale", "huge"])
+    assert e.value.code == 2
+    status, err = _cli(["--main-run", str(tmp_path / "nope")], capsys)
+    assert status == 2 and "--main-run" in err
+    (tmp_path / "empty").mkdir()
+    status, err = _cli(["--main-run", str(tmp_path / "empty")], capsys)
+    assert status == 2 and "history.csv" in err
+    status, err = _cli(["--out", str(tmp_path / "fresh"), "--resume"], capsys)
+    assert status == 2 and "--resume" in err
+    status, err = _cli(["--chunk", "0", "--out", str(tmp_path / "x")], capsys)
+    assert status == 2 and "--chunk" in err
+    (tmp_path / "used").mkdir()
+    (tmp_path / "used" / "plan.json").write_text("{}")
+    status, err = _cli(["--out", str(tmp_path / "used")], capsys)
+    assert status == 2 and "--resume" in err
+
+
+def _fake_run(folder, assemblies=3, disks=80):
+    """A shear-folder layout: history.csv (synthetic q/p and porosity), run.json, snapshots."""
+    scene = Scene().with_disks(disks)
+    strain = np.round(np.arange(0, 0.2501, 0.005), 6)
+    rows = []
+    rng = np.random.default_rng(0)
+    for a in range(assemblies):
+        qp = 0.28 + 0.12 * np.exp(-strain / 0.03) * (strain > 0) + 0.01 * rng.standard_normal(
+            strain.size)
+        por = 0.188 - 0.03 * np.exp(-strain / 0.04) + 0.0003 * rng.standard_normal(strain.size)
+        for s, q, ph in zip(strain, qp, por, strict=True):
+            rows.append([a, s, 2.4e-4, 1.6e-4, 2e-4, q, ph, 3.5, scene.inertial_number()])
+    folder.mkdir(parents=True)
+    np.savetxt(folder / "history.csv", np.array(rows), delimiter=",",
+               header=",".join(HISTORY_COLUMNS), comments="")
+    io.atomic_write_json(folder / "run.json", {"scene": json.loads(scene.to_json())})
+    for a in range(assemblies):
+        for k, s in enumerate((0.0, 0.16, 0.2, 0.25)):
+            snap = random_packing(n=disks, seed=10 * a + k)
+            snap["meta"] = {"strain": s, "friction": 0.5}
+            io.write_snapshot(folder / "snapshots" / f"a{a:03d}_strain{s:.5f}.npz", **snap)
+
+
+@pytest.mark.slow
+def test_summary_keys_and_report_on_a_tiny_run(tmp_path):
+    run = tmp_path / "run"
+    _fake_run(run)
+    tiny = Scale(name="tiny", assemblies=3, increment=1e-6, friction_sweep=(),
+                 limit_increments=(), journal_seeds=4)
+    out = tmp_path / "out"
+    s = reproduce(tiny, out, main_run=run, progress=False, log=lambda *a: None,
+                  sections_root=tmp_path / "none")
+    doc = json.loads((out / "summary.json").read_text())
+    assert doc == json.loads(json.dumps(s))
+    for key in SUMMARY_KEYS:
+        assert key in doc, key
+    for key in SEM_KEYS:
+        assert key + "_sem" in doc, key
+    assert set(doc["distances"]) == {"model1", "model2", "model3"}
+    assert set(doc["scale"]) == {"assemblies", "disks", "increment", "strain", "dt",
+                                 "inertial_number"}
+    assert doc["scale"]["assemblies"] == 3 and doc["scale"]["disks"] == 80
+    assert doc["model3_reading"] in ("cell", "spread")
+    assert 2 < doc["mean_coordination"] < 6 and doc["mean_coordination_sem"] > 0
+    assert doc["mean_coordination_limit"] is None  # no I series in this plan
+    report = (out / "report.md").read_text()
+    for fig in ("fig1a_initial", "fig3_stress_porosity", "fig4_journal", "fig5_model1",
+                "fig8_model2", "fig10_model3", "deficit_angles"):
+        assert f"figures/{fig}.png" in report
+        assert (out / "figures" / f"{fig}.png").stat().st_size > 1000
+    assert "| quantity | paper | granjax | note |" in report
+    # a second call into the same folder needs resume=True
+    with pytest.raises(ValueError, match="resume"):
+        reproduce(tiny, out, main_run=run, progress=False, log=lambda *a: None)
