@@ -48,6 +48,7 @@ from granjax.reproduce._results import figure5 as figure5
 from granjax.reproduce._results import figure8 as figure8
 from granjax.reproduce._results import figure9 as figure9
 from granjax.reproduce._results import figure10 as figure10
+from granjax.reproduce._results import json_ready as json_ready
 from granjax.reproduce._results import limit_figure as limit_figure
 from granjax.reproduce._results import table2 as table2
 
@@ -148,7 +149,7 @@ def analyse(p: Plan, out: str | os.PathLike, *, progress: bool = True, log=print
     """The analysis stage: figures into ``out/figures``, summary.json and report.md."""
     from granjax import io
     from granjax.reproduce import _notes
-    from granjax.reproduce._results import _clean, mean_valence_per_assembly
+    from granjax.reproduce._results import json_ready, mean_valence_per_assembly
 
     out = Path(out)
     figs = out / "figures"
@@ -193,7 +194,7 @@ def analyse(p: Plan, out: str | os.PathLike, *, progress: bool = True, log=print
     summary = build_summary(r)
     _notes.add_notes(r, summary, KNOWN_INERTIAL_SERIES)
     io.atomic_write_json(out / "summary.json", summary)
-    io.atomic_write_json(out / "analysis.json", _clean({
+    io.atomic_write_json(out / "analysis.json", json_ready({
         k: v for k, v in r.items() if k not in ("main", "plan")}))
     write_report(out / "report.md", summary, r, sections_root=sections_root)
     log(f"wrote {out}/report.md and summary.json ({r['wall_seconds']:.0f} s in all)")

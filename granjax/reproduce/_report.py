@@ -6,7 +6,7 @@ import math
 import os
 from pathlib import Path
 
-from granjax.reproduce._results import PAPER, _clean
+from granjax.reproduce._results import PAPER, json_ready
 
 #: The keys of summary.json (issue 6), besides the ``_sem`` companions.
 SUMMARY_KEYS = (
@@ -68,7 +68,7 @@ def build_summary(r: dict) -> dict:
         s[key], s[key + "_sem"] = d[key], d[key + "_sem"]
     s["wall_seconds"] = r["wall_seconds"]
     s["version"] = __version__
-    return _clean(s)
+    return json_ready(s)
 
 
 def _pm(m, s, digits=3, pct=False) -> str:

@@ -209,17 +209,17 @@ def _write_csv(path: Path, header, rows) -> None:
 
 
 def _json(path: Path, doc) -> None:
-    io.atomic_write_json(path, _clean(doc))
+    io.atomic_write_json(path, json_ready(doc))
 
 
-def _clean(x):
-    """NaN/inf -> None, numpy -> Python (JSON has no NaN)."""
+def json_ready(x):
+    """NaN/inf -> None, numpy and jax arrays -> Python lists and floats (JSON has no NaN)."""
     if isinstance(x, dict):
-        return {k: _clean(v) for k, v in x.items()}
+        return {k: json_ready(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [_clean(v) for v in x]
+        return [json_ready(v) for v in x]
     if isinstance(x, np.ndarray):
-        return _clean(x.tolist())
+        return json_ready(x.tolist())
     if isinstance(x, (np.floating, float)):
         return float(x) if math.isfinite(float(x)) else None
     if isinstance(x, np.integer):
@@ -227,7 +227,7 @@ def _clean(x):
     if isinstance(x, np.bool_):
         return bool(x)
     if hasattr(x, "__array__") and not isinstance(x, (str, bytes)):
-        return _clean(np.asarray(x))  # jax arrays
+        return json_ready(np.asarray(x))  # jax arrays
     return x
 
 
@@ -567,3 +567,5 @@ def limit_figure(runs: list[AnalysedRun], out: str | os.PathLike, *,
                                                "mean", "sem"], rows)
     _json(out / "quasistatic_limit.json", doc)
     return doc
+
+
