@@ -5,6 +5,7 @@ packings, a synthetic history)."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -101,10 +102,28 @@ def _fake_run(folder, assemblies=3, disks=80):
             io.write_snapshot(folder / "snapshots" / f"a{a:03d}_strain{s:.5f}.npz", **snap)
 
 
-@pytest.mark.slow
-def test_summary_keys_and_report_on_a_tiny_run(tmp_path):
-    run = tmp_path / "run"
+@pytest.fixture(scope="module")
+def fake_run(tmp_path_factory):
+    run = tmp_path_factory.mktemp("fake") / "run"
     _fake_run(run)
+    return run
+
+
+@pytest.mark.parametrize("script", ["fig3_stress_porosity", "deficit_angles"])
+def test_experiment_scripts_write_results(script, fake_run, tmp_path):
+    import runpy
+
+    mod = runpy.run_path(str(Path(__file__).parents[1] / "experiments" / f"{script}.py"))
+    mod["main"](["--run", str(fake_run), "--out", str(tmp_path)])
+    doc = json.loads(next((tmp_path / script).glob("*.json")).read_text())
+    assert next((tmp_path / script).glob("*.png")).stat().st_size > 1000
+    key = "critical_strain" if script.startswith("fig3") else "deficit_small_deg"
+    assert key in doc
+
+
+@pytest.mark.slow
+def test_summary_keys_and_report_on_a_tiny_run(fake_run, tmp_path):
+    run = fake_run
     tiny = Scale(name="tiny", assemblies=3, increment=1e-6, friction_sweep=(),
                  limit_increments=(), journal_seeds=4)
     out = tmp_path / "out"
