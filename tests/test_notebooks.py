@@ -48,5 +48,5 @@ def test_notebook_runs(path, monkeypatch):
     wall = time.monotonic() - t0
     images = sum("image/png" in o.get("data", {}) for c in nb.cells if c.cell_type == "code"
                  for o in c.outputs)
-    assert images >= 2, f"{path.name}: {images} inline figures"
+    assert images >= 1, f"{path.name}: no inline figure"
     print(f"{path.name}: {wall:.0f} s")

@@ -15,7 +15,7 @@ from granjax import io
 from granjax._commands import reproduce as cmd
 from granjax.dem.biaxial import HISTORY_COLUMNS
 from granjax.dem.scene import Scene
-from granjax.reproduce import SEM_KEYS, SUMMARY_KEYS, plan, reproduce
+from granjax.reproduce import COMPACTION_STEPS, SEM_KEYS, SUMMARY_KEYS, plan, reproduce
 from granjax.scales import SCALES, Scale
 
 
@@ -26,6 +26,7 @@ def test_paper_plan_cost_chunks_and_reuse():
     assert [len(x) for x in p.parts(main)] == [32] * 5 + [8]
     # one batch for the sweep, the packings of the main run reused, one μ per assembly
     assert sweep.assemblies == 5 * SCALES["paper"].sweep_assemblies
+    assert len(p.parts(sweep)) == 1
     assert sorted(set(sweep.friction)) == [0.1, 0.3, 0.5, 0.7, 0.9]
     assert max(sweep.packings) < SCALES["paper"].sweep_assemblies
     limits = [r for r in p.runs if r.name.startswith("limit_")]
@@ -33,7 +34,7 @@ def test_paper_plan_cost_chunks_and_reuse():
     cost = p.cost()
     assert cost["main"] == pytest.approx(168 * 676 * 250_000)
     # compaction of 168 packings in chunks of 32 at the estimate's steps per batch
-    assert cost["compaction"] == pytest.approx(6 * 130_000 * 32 * 676)
+    assert cost["compaction"] == pytest.approx(6 * COMPACTION_STEPS * 32 * 676)
     text = p.estimate(rate=3e6)
     assert "particle-steps" in text and "min at 3.0e+06" in text
 
@@ -43,8 +44,8 @@ def test_plan_rejects_bad_arguments():
         plan(SCALES["quick"], disks=4)
     with pytest.raises(ValueError, match="chunk"):
         plan(SCALES["quick"], chunk=0)
-    with pytest.raises(ValueError, match="sweep_assemblies"):
-        plan(SCALES["paper"], chunk=4)
+    with pytest.raises(ValueError, match="one batch"):
+        plan(SCALES["paper"], chunk=16)  # the sweep (5 x 8) must be one batch
     with pytest.raises(ValueError, match="main_run"):
         plan(SCALES["quick"], main_run="/nonexistent/run")
     with pytest.raises(ValueError, match="scale"):

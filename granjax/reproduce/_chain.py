@@ -38,8 +38,9 @@ import numpy as np
 from granjax.scales import Scale
 
 #: Compaction steps of one batch, for the cost estimate: the slowest assembly sets it
-#: (8 x 676 disks: 76k-162k per assembly, mean 104k, the batch 162k; BENCHMARKS.md).
-COMPACTION_STEPS = 130_000
+#: (8 x 676 disks, seeds 0-7: 76k-162k per assembly, mean 104k, the batch 161,893 steps, in
+#: BENCHMARKS.md's run and again in the quick reproduction; larger batches wait longer).
+COMPACTION_STEPS = 165_000
 #: Particle-steps per second assumed by the estimate (batch 8 on this project's 2-core machine,
 #: BENCHMARKS.md "DEM throughput"); override with ``rate=``.
 RATE = 3.0e6
@@ -150,8 +151,8 @@ def plan(scale: Scale, *, main_run: str | os.PathLike | None = None, disks: int 
         checkpoint.npz) to use as the main run; its increment joins the inertial-number
         series and is not rerun.
       disks: disks per assembly (the paper's 676).
-      chunk: largest batch per compaction/shear call (default: the main run's assemblies,
-        at most 32).
+      chunk: largest batch per compaction/shear call (default 32; the friction sweep must fit
+        one call: it is ONE batch).
 
     Raises:
       ValueError: bad arguments (naming the parameter and the allowed range).
@@ -170,13 +171,17 @@ def plan(scale: Scale, *, main_run: str | os.PathLike | None = None, disks: int 
         info = read_run_info(main_run)
         main_inc, main_b, disks = info["increment"], info["assemblies"], info["disks"]
         external = str(main_run)
-    chunk = min(32, main_b if external is None else 32) if chunk is None else int(chunk)
+    chunk = 32 if chunk is None else int(chunk)
     if chunk < 1:
         raise ValueError(f"plan: chunk = {chunk} must be >= 1")
-    for name in ("sweep_assemblies", "limit_assemblies"):
-        if getattr(scale, name) > chunk:
-            raise ValueError(f"plan: scale.{name} = {getattr(scale, name)} must be <= chunk "
-                             f"({chunk})")
+    if scale.limit_assemblies > chunk:
+        raise ValueError(f"plan: scale.limit_assemblies = {scale.limit_assemblies} must be <= "
+                         f"chunk ({chunk})")
+    sweep_size = scale.sweep_assemblies * len(scale.friction_sweep)
+    if sweep_size > chunk:
+        raise ValueError(f"plan: the friction sweep has {sweep_size} assemblies "
+                         f"(sweep_assemblies x friction_sweep), more than chunk = {chunk}: it "
+                         "must be one batch")
     window = tuple(s for s in scale.snapshots if WINDOW[0] - 1e-9 <= s <= WINDOW[1] + 1e-9)
     runs = [RunSpec("main", tuple(range(main_b)), (0.5,) * main_b, main_inc, scale.snapshots,
                     external)]
