@@ -54,9 +54,12 @@ class Scale:
 
 
 SCALES: dict[str, Scale] = {
+    # quick: the I series reaches down to the paper's increment (I = 9.2e-4, the decade below
+    # the main run's 9.2e-3) with 2 assemblies per extra run; a series at increments above the
+    # main's (I 1e-2 .. 1e-1: 30-94 % rattlers, measured) extrapolated to I -> 0 meaninglessly.
     "quick": Scale(
         name="quick", assemblies=8, increment=1e-5, sweep_assemblies=2,
-        limit_increments=(1e-5, 2e-5, 4e-5, 1e-4), limit_assemblies=4),
+        limit_increments=(1e-6, 2.5e-6, 5e-6, 1e-5), limit_assemblies=2),
     "paper": Scale(
         name="paper", assemblies=168, increment=1e-6, sweep_assemblies=8,
         limit_increments=(1e-6, 2.2e-6, 4.6e-6, 1e-5), limit_assemblies=16),

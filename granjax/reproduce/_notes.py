@@ -102,13 +102,27 @@ def add_notes(r: dict, s: dict, known) -> None:
     if sc["increment"] > 1.5e-6:
         fac = sc["increment"] / 1e-6
         notes.append(
-            f"What the quick scale costs in accuracy: its increment is {fac:.0f}× the paper's, "
-            f"so I is {fac:.0f}× higher, and the critical-state topology moves with I (see "
-            "the differences above and the I series below): the main-run n̄ and rattler "
-            "fraction are NOT the paper-increment values. granjax at the paper's increment "
-            "(8 assemblies, I = 9.2e-4) gave n̄ 3.116 ± 0.005 and 16.5 ± 0.2 % rattlers. With "
-            f"{sc['assemblies']} assemblies instead of 168 the standard errors are about "
-            f"{(168 / sc['assemblies']) ** 0.5:.1f}× the paper scale's.")
+            f"What the {p.scale.name} scale costs in accuracy: its main increment is {fac:.0f}× "
+            f"the paper's, so I is {fac:.0f}× higher, and the critical-state topology moves "
+            "with I: the main-run n̄, rattler fraction and H_l are NOT paper-increment values "
+            "(granjax at the paper's increment, 8 assemblies, I = 9.2e-4: n̄ 3.116 ± 0.005, "
+            f"16.5 ± 0.2 % rattlers). With {sc['assemblies']} assemblies instead of 168 the "
+            f"standard errors are about {(168 / sc['assemblies']) ** 0.5:.1f}× the paper "
+            "scale's.")
+        lo = None
+        if lim and len(lim["inertial_number"]):
+            k = int(min(range(len(lim["inertial_number"])),
+                        key=lambda j: lim["inertial_number"][j]))
+            lo = (lim["inertial_number"][k], lim["assemblies"][k],
+                  lim["mean_coordination"]["mean"][k], lim["rattler_fraction"]["mean"][k],
+                  lim["journal_entropy"]["mean"][k])
+        if lo and lo[0] < 0.5 * inertial:
+            notes.append(
+                f"Its own I series measures the cost: at I = {lo[0]:.2g} ({lo[1]} assemblies) "
+                f"n̄ = {lo[2]:.3f}, rattlers {100 * lo[3]:.1f} %, H_l = {lo[4]:.3f}, against "
+                f"the main run's {nb:.3f}, {100 * s['rattler_fraction']:.1f} % and "
+                f"{s['journal_entropy']:.3f} at I = {inertial:.2g}.")
+        notes.append("")
     if ext and p.scale.limit_increments:
         notes.append(
             f"Missing relative to the paper scale: the main run has {sc['assemblies']} "
@@ -145,6 +159,12 @@ def add_notes(r: dict, s: dict, known) -> None:
                           f"{data} |")
             else:
                 ln.append(f"| {name} | — ({e.get('error')}) | | | | {data} |")
+        for name in ("mean_coordination", "rattler_fraction", "journal_entropy"):
+            fitd = (lim.get(name) or {}).get("fit")
+            if fitd and (fitd["b"] < 0.1 + 1e-3 or fitd["b"] > 3.0 - 1e-3):
+                ln += ["", f"The fit of {name} put b at the edge of its range "
+                       f"({fitd['b']:.2f}): the data do not constrain the power law, and its x0 "
+                       "is not a measurement."]
         if lim["inertial_number"] and min(lim["inertial_number"]) > 5e-4:
             lo = min(lim["inertial_number"])
             ln += ["", f"Caution: the smallest I of the series is {lo:.2g}; the extrapolation"
