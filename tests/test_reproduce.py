@@ -26,7 +26,7 @@ def test_paper_plan_cost_chunks_and_reuse():
     assert [len(x) for x in p.parts(main)] == [32] * 5 + [8]
     # one batch for the sweep, the packings of the main run reused, one μ per assembly
     assert sweep.assemblies == 5 * SCALES["paper"].sweep_assemblies
-    assert len(p.parts(sweep)) == 1
+    assert len(p.parts(sweep)) == 1  # 40 assemblies, one batch although chunk = 32
     assert sorted(set(sweep.friction)) == [0.1, 0.3, 0.5, 0.7, 0.9]
     assert max(sweep.packings) < SCALES["paper"].sweep_assemblies
     limits = [r for r in p.runs if r.name.startswith("limit_")]
@@ -44,8 +44,8 @@ def test_plan_rejects_bad_arguments():
         plan(SCALES["quick"], disks=4)
     with pytest.raises(ValueError, match="chunk"):
         plan(SCALES["quick"], chunk=0)
-    with pytest.raises(ValueError, match="one batch"):
-        plan(SCALES["paper"], chunk=16)  # the sweep (5 x 8) must be one batch
+    with pytest.raises(ValueError, match="limit_assemblies"):
+        plan(SCALES["paper"], chunk=4)
     with pytest.raises(ValueError, match="main_run"):
         plan(SCALES["quick"], main_run="/nonexistent/run")
     with pytest.raises(ValueError, match="scale"):

@@ -107,8 +107,11 @@ class Plan:
             self.disks)
 
     def parts(self, run: RunSpec) -> list[tuple[int, ...]]:
-        """Positions (into ``run.packings``) of each part of a run (<= ``chunk`` each)."""
+        """Positions (into ``run.packings``) of each part of a run (<= ``chunk`` each; the
+        friction sweep is always one part: ONE batch, one μ per assembly)."""
         idx = list(range(run.assemblies))
+        if run.name == "sweep":
+            return [tuple(idx)]
         return [tuple(idx[k:k + self.chunk]) for k in range(0, len(idx), self.chunk)]
 
     def cost(self) -> dict:
@@ -177,11 +180,9 @@ def plan(scale: Scale, *, main_run: str | os.PathLike | None = None, disks: int 
     if scale.limit_assemblies > chunk:
         raise ValueError(f"plan: scale.limit_assemblies = {scale.limit_assemblies} must be <= "
                          f"chunk ({chunk})")
-    sweep_size = scale.sweep_assemblies * len(scale.friction_sweep)
-    if sweep_size > chunk:
-        raise ValueError(f"plan: the friction sweep has {sweep_size} assemblies "
-                         f"(sweep_assemblies x friction_sweep), more than chunk = {chunk}: it "
-                         "must be one batch")
+    if scale.sweep_assemblies > chunk:
+        raise ValueError(f"plan: scale.sweep_assemblies = {scale.sweep_assemblies} must be <= "
+                         f"chunk ({chunk})")
     window = tuple(s for s in scale.snapshots if WINDOW[0] - 1e-9 <= s <= WINDOW[1] + 1e-9)
     runs = [RunSpec("main", tuple(range(main_b)), (0.5,) * main_b, main_inc, scale.snapshots,
                     external)]
