@@ -151,7 +151,8 @@ def plot_particle_graph(
       force_tol: normal-force threshold when ``graph`` is computed here.
       title: axes title (default: the snapshot's source).
       size: figure width in inches.
-      zoom: >= 1; draws the central 1/zoom of the cell (paper Fig. 1c, "detail").
+      zoom: >= 1; draws a square window of side (shorter cell side) / zoom at the centre of
+        the cell (paper Fig. 1c, "detail").
 
     Returns:
       The matplotlib ``Figure``.
@@ -232,9 +233,9 @@ def plot_particle_graph(
     ax.set_ylim(corners[:, 1].min() - pad, corners[:, 1].max() + pad)
     if zoom > 1:
         centre = corners.mean(axis=0)
-        half = 0.5 * span / zoom
-        ax.set_xlim(centre[0] - half[0], centre[0] + half[0])
-        ax.set_ylim(centre[1] - half[1], centre[1] + half[1])
+        half = 0.5 * span.min() / zoom  # a square window
+        ax.set_xlim(centre[0] - half, centre[0] + half)
+        ax.set_ylim(centre[1] - half, centre[1] + half)
     ax.set_aspect("equal")
     ax.set_axis_off()
     ax.set_title(title if title is not None else snapshot.source, fontsize=8)
