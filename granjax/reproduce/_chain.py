@@ -210,16 +210,22 @@ def read_run_info(run: str | os.PathLike) -> dict:
     run = Path(run)
     scene = None
     friction = None
-    if (run / "run.json").exists():
+    if (run / "merged.json").exists():  # a run joined by stage_merge
+        doc = json.loads((run / "merged.json").read_text())
+        if "scene" in doc:
+            scene = Scene.from_json(json.dumps(doc["scene"]))
+            friction = [float(m) for m in doc["friction"]]
+    if scene is None and (run / "run.json").exists():
         scene = Scene.from_json(json.dumps(json.loads((run / "run.json").read_text())["scene"]))
-    if (run / "checkpoint.npz").exists():
+    if scene is None and (run / "checkpoint.npz").exists():
         with np.load(run / "checkpoint.npz") as z:
             info = json.loads(str(z["info"]))
         scene = Scene.from_json(info["scene"])
         friction = [float(m) for m in info["friction"]]
     cur = read_curves(run / "history.csv")
     if scene is None:
-        raise ValueError(f"{run}: neither run.json nor checkpoint.npz (cannot read the scene)")
+        raise ValueError(f"{run}: no merged.json, run.json or checkpoint.npz (cannot read the "
+                         "scene)")
     b = int(cur.assemblies.size)
     return {"assemblies": b, "disks": scene.n_disks, "increment": scene.increment,
             "friction": friction or [scene.friction] * b, "dt": scene.dt(),
