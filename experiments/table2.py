@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import warnings
 from pathlib import Path
 
 import jax
@@ -29,7 +28,13 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 from granjax import entropy, io, plotting, reproduce  # noqa: E402
-from granjax.reproduce._results import DIAMETERS, FRACTIONS, models_at, pooled_coordination  # noqa: E402, E501
+from granjax.reproduce._results import (  # noqa: E402
+    DIAMETERS,
+    FRACTIONS,
+    _distance,
+    models_at,
+    pooled_coordination,
+)
 
 PAPER = reproduce.PAPER["distances"]
 
@@ -47,12 +52,9 @@ def run(cfg: Config) -> dict:
     out = Path(cfg.out) / "table2"
     doc = reproduce.table2(r, out)
     pn, nbar = pooled_coordination(r)
-    dem = reproduce._results._Measured(pn)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        pre = entropy.packing_prior(DIAMETERS, FRACTIONS, cfg.friction,
-                                    mean_deficit=np.radians([162.0, 172.0]))
-        doc["model2_pre_knowledge"] = float(entropy.distance(pre, dem))
+    pre = entropy.packing_prior(DIAMETERS, FRACTIONS, cfg.friction,
+                                mean_deficit=np.radians([162.0, 172.0]))
+    doc["model2_pre_knowledge"], doc["model2_pre_knowledge_excluded_mass"] = _distance(pre, pn)
     p_dem = pn[2:2 + 11]
     fits = {}
     for model in ("model2", "model3"):
@@ -63,8 +65,7 @@ def run(cfg: Config) -> dict:
                        "converged": fit.converged}
     doc.update(config=dataclasses.asdict(cfg), mean_coordination=nbar,
                rattler_fraction=float(np.nanmean(r.stats.rattler_fraction)),
-               snapshots=len(r.stats.snapshot_strains) * r.assemblies, fitted_friction=fits,
-               warnings=[str(w.message) for w in caught])
+               snapshots=len(r.stats.snapshot_strains) * r.assemblies, fitted_friction=fits)
     io.atomic_write_json(out / "table2.json", reproduce.json_ready(doc))
     models = models_at(nbar, cfg.friction)
     models["model2_pre_knowledge"] = pre

@@ -131,16 +131,14 @@ def reproduce(scale: str = "quick", out: str | os.PathLike | None = None, *,
     return summary
 
 
-def _wall(out: Path, session: float) -> tuple[float, str]:
-    """Total wall seconds over every call into ``out`` (this one included)."""
-    from granjax import io
-
+def _wall(out: Path, session: float) -> tuple[float, str, list]:
+    """Total wall seconds over every call into ``out`` (this one included), its note, and the
+    list of calls to record in ``out/wall.json`` once the report is written."""
     f = out / "wall.json"
     calls = json.loads(f.read_text())["calls"] if f.exists() else []
     calls.append(session)
-    io.atomic_write_json(f, {"calls": calls})
     note = f"{len(calls)} call(s): " + ", ".join(f"{c:.0f} s" for c in calls)
-    return float(sum(calls)), note
+    return float(sum(calls)), note, calls
 
 
 def analyse(p: Plan, out: str | os.PathLike, *, progress: bool = True, log=print,
@@ -189,7 +187,7 @@ def analyse(p: Plan, out: str | os.PathLike, *, progress: bool = True, log=print
                       main.stats.curves.strain)), "dt": info["dt"],
                   "inertial_number": main.inertial_number}
     session = time.monotonic() - t0
-    r["wall_seconds"], r["wall_note"] = _wall(out, session)
+    r["wall_seconds"], r["wall_note"], calls = _wall(out, session)
     r["session_seconds"] = dict(session_seconds or {}, total=session)
     summary = build_summary(r)
     _notes.add_notes(r, summary, KNOWN_INERTIAL_SERIES)
@@ -197,5 +195,6 @@ def analyse(p: Plan, out: str | os.PathLike, *, progress: bool = True, log=print
     io.atomic_write_json(out / "analysis.json", json_ready({
         k: v for k, v in r.items() if k not in ("main", "plan")}))
     write_report(out / "report.md", summary, r, sections_root=sections_root)
+    io.atomic_write_json(out / "wall.json", {"calls": calls})
     log(f"wrote {out}/report.md and summary.json ({r['wall_seconds']:.0f} s in all)")
     return summary

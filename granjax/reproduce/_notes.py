@@ -77,9 +77,10 @@ def add_notes(r: dict, s: dict, known) -> None:
     if f9:
         diffs.append(
             f"- **n̄(μ)**: the DEM's n̄ falls with μ at {f9['dem_slope']:.3f} per unit μ "
-            f"(monotonic: {f9['dem_falls']}), Model II's at {f9['model2_slope']:.3f}; the "
-            f"sweep runs at I = {f9['inertial_number']:.2g}, so its n̄ are below the main "
-            "run's wherever that I is higher.")
+            f"(monotonic: {f9['dem_falls']}), Model II's at {f9['model2_slope']:.3f}. The "
+            f"sweep runs at I = {f9['inertial_number']:.2g} and its n̄ carry that I (Model II "
+            "has no I): the DEM's values sit below the quasi-static ones by about as much as "
+            "the main run's n̄ does at the same I.")
     elif r.get("sweep_failed"):
         diffs.append(f"- **n̄(μ)**: the friction sweep failed: {r['sweep_failed']}")
     r["differences"] = diffs

@@ -172,6 +172,10 @@ def write_report(path: str | os.PathLike, s: dict, r: dict, *, sections_root="re
             other = "spread" if s["model3_reading"] == "cell" else "cell"
             note += (f"; reading `{s['model3_reading']}` (closer to the DEM; `{other}`: "
                      f"{_pm(r['table2']['all']['model3_' + other], None, 4)})")
+        ex = r["table2"]["excluded_mass"][k]
+        if ex > 0:
+            note += (f"; the DEM has no particle where the model puts {100 * ex:.2f} % of its "
+                     "mass (left out of the sum, which is otherwise infinite)")
         rows.append((f"Table 2: distance of {name}", f"{PAPER['distances'][k]}",
                      _pm(s["distances"][k], s["distances_sem"][k], 4), note))
     d = {k: (math.inf if v is None else v) for k, v in s["distances"].items()}

@@ -13,7 +13,6 @@ import dataclasses
 import json
 import math
 import os
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -387,33 +386,48 @@ def models_at(nbar: float, friction: float = 0.5) -> dict:
             "model3_spread": entropy.minxent_particles(nbar, prior, reading="spread")}
 
 
+def _distance(model, pn: np.ndarray) -> tuple[float, float]:
+    """(Σ P ln(P / P_DEM), model mass where P_DEM = 0).
+
+    Eq. (distance2) is infinite when the model puts mass where the DEM has none (a small
+    sample may have no n = 7 particle); the sum is then taken over the bins the DEM populates
+    and the model mass left out is returned beside it (0 when nothing is left out)."""
+    v = np.asarray(model.values).astype(int)
+    p = np.asarray(model.marginal, dtype=float)
+    q = np.array([pn[k] if 0 <= k < pn.size else 0.0 for k in v])
+    on = q > 0
+    out = float(p[~on].sum())
+    m = on & (p > 0)
+    return float(np.sum(p[m] * np.log(p[m] / q[m]))), out
+
+
 def table2(r: AnalysedRun, out: str | os.PathLike) -> dict:
     """Table 2: distances Σ P ln(P / P_DEM) of Models I, II, III (both readings) from the DEM's
     P_n, with jackknife standard errors over assemblies; the default reading of Model III is
-    the one closer to the DEM."""
-    from granjax import entropy
-
+    the one closer to the DEM. Where the DEM has no particle of some n that a model predicts,
+    the sum runs over the populated bins and ``excluded_mass`` says how much model mass that
+    leaves out (see :func:`_distance`)."""
     out = Path(out)
 
     def distances(keep=None):
         pn, nbar = pooled_coordination(r, keep)
-        dem = _Measured(pn)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            return {k: float(entropy.distance(m, dem)) for k, m in models_at(nbar).items()}
+        return {k: _distance(m, pn) for k, m in models_at(nbar).items()}
 
-    d = distances()
+    full = distances()
+    d = {k: v[0] for k, v in full.items()}
+    excluded = {k: v[1] for k, v in full.items()}
     names = list(d)
-    sem = {k: jackknife(lambda keep, k=k: distances(keep)[k], r.assemblies) for k in names}
+    sem = {k: jackknife(lambda keep, k=k: distances(keep)[k][0], r.assemblies) for k in names}
     reading = "cell" if d["model3_cell"] <= d["model3_spread"] else "spread"
-    doc = {"distances": {"model1": d["model1"], "model2": d["model2"],
-                         "model3": d[f"model3_{reading}"]},
-           "distances_sem": {"model1": sem["model1"], "model2": sem["model2"],
-                             "model3": sem[f"model3_{reading}"]},
-           "all": d, "all_sem": sem, "model3_reading": reading,
+    pick = {"model1": "model1", "model2": "model2", "model3": f"model3_{reading}"}
+    doc = {"distances": {k: d[v] for k, v in pick.items()},
+           "distances_sem": {k: sem[v] for k, v in pick.items()},
+           "excluded_mass": {k: excluded[v] for k, v in pick.items()},
+           "all": d, "all_sem": sem, "all_excluded_mass": excluded, "model3_reading": reading,
            "paper": PAPER["distances"], "inertial_number": r.inertial_number}
-    _write_csv(out / "table2.csv", ["estimate", "distance", "sem", "paper"],
-               [[k, d[k], sem[k], PAPER["distances"].get(k.split("_")[0], "")] for k in names])
+    _write_csv(out / "table2.csv", ["estimate", "distance", "sem", "excluded_mass", "paper"],
+               [[k, d[k], sem[k], excluded[k], PAPER["distances"].get(k.split("_")[0], "")]
+                for k in names])
     _json(out / "table2.json", doc)
     return doc
 
@@ -540,7 +554,7 @@ def limit_figure(runs: list[AnalysedRun], out: str | os.PathLike, *,
         "rattler_fraction": [r.stats.rattler_fraction for r in runs],
         "journal_entropy": [journal_entropy_per_assembly(r) for r in runs],
     }
-    doc = {"inertial_number": inertial, "assemblies": [r.assemblies for r in runs],
+    doc = {"inertial_number": inertial.tolist(), "assemblies": [r.assemblies for r in runs],
            "runs": [str(r.path) for r in runs],
            "span_decades": float(np.log10(inertial.max() / inertial.min())) if runs else 0.0}
     panels = []
