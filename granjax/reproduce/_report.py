@@ -98,7 +98,10 @@ def write_report(path: str | os.PathLike, s: dict, r: dict, *, sections_root="re
     I = sc["inertial_number"]  # noqa: E741
     It = f"I = {I:.2g}"
     lim = r.get("limit") or {}
-    lines = [f"# granjax reproduce — {r['scale_name']} scale", ""]
+    title = f"{r['scale_name']} scale"
+    if r["plan"].main.external:
+        title += f", main run `{r['plan'].main.external}`"
+    lines = [f"# granjax reproduce — {title}", ""]
     lines += [
         f"Kuhn, *Dense granular flow at the critical state: maximum entropy and topological "
         f"disorder*, reproduced by granjax {s['version']}. Main run: {sc['assemblies']} "
@@ -212,6 +215,8 @@ def write_report(path: str | os.PathLike, s: dict, r: dict, *, sections_root="re
     lines += r["limit_notes"]
     if lim.get("inertial_number") is not None and len(lim["inertial_number"]):
         lines += ["", f"![limit]({fig}/quasistatic_limit.png)"]
+    if (out / "notes.md").exists():  # the builder's own notes on this folder
+        lines += ["", "## Notes on this build", "", (out / "notes.md").read_text().strip(), ""]
     root = Path(sections_root)
     for folder, heading in SECTIONS:
         sec = root / folder / "section.md"
