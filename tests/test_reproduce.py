@@ -152,3 +152,38 @@ def test_summary_keys_and_report_on_a_tiny_run(fake_run, tmp_path):
     # a second call into the same folder needs resume=True
     with pytest.raises(ValueError, match="resume"):
         reproduce(tiny, out, main_run=run, progress=False, log=lambda *a: None)
+
+
+def test_read_run_info_of_a_merged_run(fake_run, tmp_path):
+    import shutil
+
+    from granjax.reproduce import read_run_info
+
+    run = tmp_path / "merged"
+    shutil.copytree(fake_run, run)
+    (run / "run.json").unlink()
+    scene = Scene(increment=2e-6).with_disks(80)
+    io.atomic_write_json(run / "merged.json", {
+        "friction": [0.1, 0.5, 0.9], "scene": json.loads(scene.to_json())})
+    info = read_run_info(run)
+    assert info["increment"] == 2e-6 and info["disks"] == 80 and info["assemblies"] == 3
+    assert info["friction"] == [0.1, 0.5, 0.9]
+    (run / "merged.json").unlink()
+    with pytest.raises(ValueError, match="cannot read the scene"):
+        read_run_info(run)
+
+
+def test_table2_distance_over_the_bins_the_dem_populates():
+    from types import SimpleNamespace
+
+    from granjax.reproduce._results import _distance
+
+    model = SimpleNamespace(values=np.arange(2, 8), marginal=np.array(
+        [0.1, 0.4, 0.3, 0.1, 0.06, 0.04]))
+    pn = np.array([0, 0, 0.2, 0.4, 0.3, 0.1, 0.0, 0.0])  # n = 0..7, no n = 6 or 7
+    d, out = _distance(model, pn)
+    p, q = model.marginal[:4], pn[2:6]
+    assert d == pytest.approx(float(np.sum(p * np.log(p / q))))
+    assert out == pytest.approx(0.10)
+    full = np.array([0, 0, 0.1, 0.4, 0.3, 0.1, 0.06, 0.04])
+    assert _distance(model, full) == (pytest.approx(0.0), 0.0)
