@@ -252,7 +252,7 @@ def figure1(run: str | os.PathLike, out: str | os.PathLike, *, assembly: int = 0
             snap, graph, zoom=zoom, size=5.0 if zoom == 1 else 4.0,
             title=f"({name[4]}) strain {100 * s:.1f} %: n̄ = {graph.mean_coordination:.3f}, "
                   f"rattlers {100 * graph.rattler_fraction:.1f} %")
-        plotting.save_png(fig, out / f"{name}.png", dpi=110)
+        plotting.save_png(fig, out / f"{name}.png", dpi=110 if zoom > 1 else 80)
         doc[name] = {"mean_coordination": graph.mean_coordination,
                      "rattler_fraction": graph.rattler_fraction}
     _json(out / "fig1.json", doc)
