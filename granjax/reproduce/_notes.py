@@ -160,6 +160,21 @@ def add_notes(r: dict, s: dict, known) -> None:
                           f"{data} |")
             else:
                 ln.append(f"| {name} | — ({e.get('error')}) | | | | {data} |")
+        paper_of = {"mean_coordination": 3.23, "rattler_fraction": 0.11,
+                    "journal_entropy": 3.191}
+        cross = []
+        for name, ref in paper_of.items():
+            fitd = (lim.get(name) or {}).get("fit")
+            if not fitd or fitd["a"] == 0:
+                continue
+            ratio = (ref - fitd["x0"]) / fitd["a"]
+            if ratio > 0:
+                cross.append(f"{name} reaches the paper's {ref} at I ≈ "
+                             f"{ratio ** (1 / fitd['b']):.2g}")
+        if cross:
+            ln += ["", "Read the other way, the fitted curves reach the paper's values at a "
+                   "finite inertial number: " + "; ".join(cross) + " — where the paper's "
+                   "(unstated) I would lie if our scene and its differ only in I."]
         for name in ("mean_coordination", "rattler_fraction", "journal_entropy"):
             fitd = (lim.get(name) or {}).get("fit")
             if fitd and (fitd["b"] < 0.1 + 1e-3 or fitd["b"] > 3.0 - 1e-3):
