@@ -40,12 +40,13 @@ def from_snapshots(scene, paths: Sequence, *, friction=None, check: float | str 
         must be the snapshots' radii).
       paths: snapshot files, one per assembly (the batch order).
       friction: shear-stage μ per assembly (default: each snapshot's ``meta.friction``).
-      check: largest allowed |p_rebuilt / p_snapshot - 1| (None: no check; "auto": 1e-4
-        in float64, 1e-2 in float32). The stress is rebuilt from positions alone, so it
-        differs from the snapshot's by the dropped damping forces (velocities below the
-        kinetic tolerance: ~2e-5 on the paper's scene) and the dtype's rounding (float32
-        fractional positions of a 28-diameter cell round at ~2e-6 d, ~1 % of the overlaps
-        at p = 2e-4 kn: ~2e-4 in p).
+      check: largest allowed |p_rebuilt / p_snapshot - 1| (None: no check; "auto": the
+        compaction's own ``scene.pressure_tolerance`` in float64, 1e-2 in float32). The
+        stress is rebuilt from positions alone, so it differs from the snapshot's by the
+        dropped damping forces (velocities below the kinetic tolerance: up to 5e-5 in p on
+        the paper's scene, 5e-4 at 40 disks) and the dtype's rounding (float32 fractional
+        positions of a 28-diameter cell round at ~2e-6 d, ~1 % of the overlaps at
+        p = 2e-4 kn: ~2e-4 in p).
 
     Returns:
       :class:`granjax.dem.Assemblies`, ``compaction_steps`` -1 (unknown).
@@ -67,7 +68,9 @@ def from_snapshots(scene, paths: Sequence, *, friction=None, check: float | str 
         with np.load(path, allow_pickle=False) as z:
             box = np.asarray(z["box"], np.float64)
             meta = json.loads(str(z["meta"]))
-            if not np.allclose(np.asarray(z["radii"]), radius, rtol=0, atol=1e-12):
+            radii = np.asarray(z["radii"])
+            if radii.shape != radius.shape or not np.allclose(radii, radius, rtol=0,
+                                                              atol=1e-12):
                 raise ValueError(f"from_snapshots: {path}: radii differ from the scene's")
             if float(meta.get("strain", 0.0)) != 0.0:
                 raise ValueError(f"from_snapshots: {path} is at strain {meta['strain']}, not 0")
@@ -89,7 +92,7 @@ def from_snapshots(scene, paths: Sequence, *, friction=None, check: float | str 
     state = driver.init_batch(eng, position, np.zeros_like(position),
                               np.zeros(position.shape[:2]), np.stack(boxes), params)
     if check == "auto":
-        check = 1e-4 if scene.dtype == "float64" else 1e-2
+        check = scene.pressure_tolerance if scene.dtype == "float64" else 1e-2
     if check is not None:
         p = np.asarray(cell.mean_stress(state.stress), np.float64)
         p_ref = np.array([0.5 * np.trace(np.asarray(m["stress"])) for m in metas])
