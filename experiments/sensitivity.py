@@ -1,0 +1,270 @@
+"""The sensitivity study: exact derivatives through the models, forward-mode derivatives
+through the DEM against finite differences, and an optax calibration; one summary file.
+
+1. Model gradients: the implicit derivatives of ``experiments/sensitivity_models.py``
+   (d n̄_II/dμ, d P_n^II/d(size ratio), d P_n^III/dμ, d P_n^III/dn̄, and with pre-knowledge)
+   against central differences of two solves, float64.
+2. DEM gradients (:mod:`granjax.sensitivity`): ``jax.jvp`` of q/p, q/p0 and the solid
+   fraction with respect to μ over horizons of 10 … 10,000 shear steps of the paper's scene
+   (the reference run's packings, increment 1e-6, dt 0.1 t_c, float64), checked against
+   central differences of two runs at μ ± h, from the compacted state (strain 0) and from
+   the critical state (the reference's final checkpoint, strain 25 %); a scan of h at the
+   shorter horizons shows the round-off / truncation trade-off behind the chosen h.
+3. Calibration (:func:`granjax.entropy.fit_friction`): the effective friction μ_eff for which
+   Model II's P_n is closest (Table 2's distance) to the reference run's critical-state P_n,
+   with optax's adam.
+
+Writes ``results/sensitivity/``: ``summary.json`` (the issue's keys: ``model_gradients``,
+``dem_gradients``, ``meaningful_horizon_steps``, ``calibration``; more detail beside them),
+``dem_gradients.png``, ``fd_step.png``, ``calibration.png``, ``section.md``.
+
+Run:  python experiments/sensitivity.py [--assemblies 4] [--max-horizon 10000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import sys
+import time
+from pathlib import Path
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import numpy as np  # noqa: E402
+
+from granjax import analysis, entropy, io, packings, plotting, sensitivity  # noqa: E402
+from granjax.dem import Scene, driver  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).parent))
+import sensitivity_models  # noqa: E402
+
+REFERENCE = "/work/runs/paper8"
+LABELS = {"q_over_p": "q/p", "q": "q/p0", "solid_fraction": "solid fraction"}
+
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+    reference: str = REFERENCE
+    assemblies: int = 4
+    horizons: tuple[int, ...] = (10, 30, 100, 300, 1000, 3000, 10000)
+    critical_max_horizon: int = 3000
+    step: float = 1e-6
+    scan_steps: tuple[float, ...] = (1e-4, 1e-5, 1e-7, 1e-8)
+    scan_max_horizon: int = 1000
+    tolerance: float = 0.01
+    calibration_steps: int = 300
+    out: str = "results"
+
+
+def model_gradients() -> list[dict]:
+    doc = sensitivity_models.run(sensitivity_models.Config())
+    rows = []
+    for r in doc["derivatives"]:
+        ad = np.asarray(r["exact"], float)
+        fd = np.asarray(r["finite_difference"], float)
+        rows.append({
+            "name": r["quantity"], "autodiff": ad.tolist(), "finite_difference": fd.tolist(),
+            "rel_error": float(np.max(np.abs(ad - fd)) / np.max(np.abs(fd))),
+        })
+    return rows
+
+
+def dem_start(cfg: Config, start: str):
+    """(engine, state, params) of the shear stage from the compacted or critical state."""
+    scene = Scene()
+    eng = driver.engine_for(scene, "biaxial")
+    if start == "compacted":
+        files = [p for _, p in packings.strain_zero_files(cfg.reference)][: cfg.assemblies]
+        asm = packings.from_snapshots(scene, files)
+        params = driver.make_params(scene, friction=asm.friction,
+                                    normal_stiffness=asm.normal_stiffness,
+                                    stiffness_ratio=asm.stiffness_ratio, stage="shear")
+        return eng, asm.state.set(box0=asm.state.box), params
+    state, params, info, _ = driver.read_checkpoint(Path(cfg.reference, "checkpoint.npz"), eng)
+    take = lambda t: jax.tree_util.tree_map(lambda x: x[: cfg.assemblies], t)  # noqa: E731
+    return eng, take(state), take(params)
+
+
+def dem_gradients(cfg: Config) -> dict:
+    out = {}
+    for start, hmax in (("compacted", max(cfg.horizons)), ("critical", cfg.critical_max_horizon)):
+        eng, state, params = dem_start(cfg, start)
+        hs = [h for h in cfg.horizons if h <= hmax]
+        t0 = time.perf_counter()
+        tan = sensitivity.run(eng, state, params, hs, tangent=True)
+        t_tan = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        comp = sensitivity.compare(eng, state, params, hs, cfg.step, tangent_run=tan)
+        t_fd = time.perf_counter() - t0
+        scan = {}
+        if start == "compacted":
+            short = [h for h in hs if h <= cfg.scan_max_horizon]
+            part = sensitivity.Trajectory(
+                np.asarray(short), {q: v[: len(short)] for q, v in tan.values.items()},
+                {q: v[: len(short)] for q, v in tan.tangents.items()})
+            for h in cfg.scan_steps:
+                c = sensitivity.compare(eng, state, params, short, h, tangent_run=part)
+                scan[h] = c
+            scan[cfg.step] = sensitivity.Comparison(
+                comp.horizons[: len(short)], {q: v[: len(short)] for q, v in comp.autodiff.items()},
+                {q: v[: len(short)] for q, v in comp.finite_difference.items()},
+                {q: v[: len(short)] for q, v in comp.rel_error.items()}, cfg.step,
+                {q: v[: len(short)] for q, v in comp.values.items()})
+        out[start] = {"comparison": comp, "scan": scan, "seconds_tangent": t_tan,
+                      "seconds_fd": t_fd,
+                      "strain0": float(np.asarray(state.step)[0]) * 1e-6}
+        print(f"DEM {start}: jvp {t_tan:.0f} s, two FD runs {t_fd:.0f} s", flush=True)
+        for q in sensitivity.QUANTITIES:
+            print(f"  {q:15s} rel error {np.array2string(comp.rel_error[q], precision=1)}")
+    return out
+
+
+def calibration(cfg: Config) -> dict:
+    stats = analysis.run_statistics(cfg.reference)
+    p = stats.coordination_distribution()
+    p_dem = p[2:]
+    fr = np.array([468, 208]) / 676
+    fit = entropy.fit_friction(p_dem, np.array([1.0, 1.5]), fr, model="model2", start=0.5,
+                               steps=cfg.calibration_steps)
+    prior = entropy.packing_prior(np.array([1.0, 1.5]), fr, fit.friction)
+    plain = entropy.packing_prior(np.array([1.0, 1.5]), fr, 0.5)
+    return {
+        "fit": fit, "p_dem": p_dem, "nbar_dem": float(np.sum(np.arange(p.size) * p)),
+        "nbar_fit": float(prior.mean), "nbar_mu05": float(plain.mean),
+        "inertial_number": float(stats.inertial_number[0]),
+    }
+
+
+def _plots(cfg: Config, dem: dict, cal: dict, out: Path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), constrained_layout=True, sharey=True)
+    for ax, start in zip(axes, ("compacted", "critical"), strict=True):
+        c = dem[start]["comparison"]
+        for q in sensitivity.QUANTITIES:
+            ax.loglog(c.horizons, np.maximum(c.rel_error[q], 1e-12), "o-", label=LABELS[q])
+        ax.axhline(cfg.tolerance, color="0.4", ls="--", lw=0.8)
+        ax.set_xlabel("horizon (shear steps, increment 1e-6)")
+        ax.set_title(f"from the {start} state (strain {dem[start]['strain0']:.2f})")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].set_ylabel(f"rel. error jvp vs central FD (h = {cfg.step:g})")
+    axes[0].legend()
+    plotting.save_png(fig, out / "dem_gradients.png")
+    plt.close(fig)
+
+    scan = dem["compacted"]["scan"]
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6), constrained_layout=True, sharey=True)
+    for ax, q in zip(axes, sensitivity.QUANTITIES, strict=True):
+        for h in sorted(scan):
+            c = scan[h]
+            ax.loglog(c.horizons, np.maximum(c.rel_error[q], 1e-12), "o-", label=f"h = {h:g}")
+        ax.set_title(LABELS[q])
+        ax.set_xlabel("horizon (steps)")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].set_ylabel("rel. error jvp vs FD")
+    axes[0].legend(fontsize=8)
+    plotting.save_png(fig, out / "fd_step.png")
+    plt.close(fig)
+
+    fit = cal["fit"]
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), constrained_layout=True)
+    axes[0].semilogy(fit.history, label="Table 2 distance")
+    ax2 = axes[0].twinx()
+    ax2.plot(fit.friction_history, color="C1", label="μ")
+    axes[0].set_xlabel("adam step")
+    axes[0].set_ylabel("distance (nats)")
+    ax2.set_ylabel("μ_eff", color="C1")
+    n = np.arange(2, 2 + cal["p_dem"].size)
+    axes[1].plot(n, cal["p_dem"], "ko", label=f"DEM (I = {cal['inertial_number']:.1e})")
+    k = min(fit.marginal.size, n.size + 2)
+    axes[1].plot(np.arange(2, 2 + k), fit.marginal[:k], "s-", label=f"Model II, μ_eff = "
+                 f"{fit.friction:.3f}")
+    plain = entropy.packing_prior(np.array([1.0, 1.5]), np.array([468, 208]) / 676, 0.5)
+    axes[1].plot(np.arange(2, 2 + k), np.asarray(plain.marginal)[:k], "^--",
+                 label="Model II, μ = 0.5")
+    axes[1].set_xlabel("coordination n")
+    axes[1].set_ylabel("P_n")
+    axes[1].legend()
+    plotting.save_png(fig, out / "calibration.png")
+    plt.close(fig)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--reference", default=REFERENCE)
+    ap.add_argument("--assemblies", type=int, default=Config.assemblies)
+    ap.add_argument("--max-horizon", type=int, default=max(Config.horizons))
+    ap.add_argument("--out", default=Config.out)
+    args = ap.parse_args(argv)
+    cfg = Config(reference=args.reference, assemblies=args.assemblies, out=args.out,
+                 horizons=tuple(h for h in Config.horizons if h <= args.max_horizon))
+    out = Path(cfg.out) / "sensitivity"
+    load0 = os.getloadavg()[0]
+    models = model_gradients()
+    for r in models:
+        print(f"model {r['name']:34s} rel error {r['rel_error']:.1e}")
+    cal = calibration(cfg)
+    fit = cal["fit"]
+    print(f"calibration: mu_eff = {fit.friction:.4f}, loss {fit.history[0]:.4g} -> {fit.loss:.4g}")
+    dem = dem_gradients(cfg)
+    rows = []
+    for start in ("compacted", "critical"):
+        c = dem[start]["comparison"]
+        for q in sensitivity.QUANTITIES:
+            for k, h in enumerate(c.horizons):
+                rows.append({
+                    "name": f"d {q} / d mu ({start} state)", "horizon_steps": int(h),
+                    "autodiff": c.autodiff[q][k].tolist(),
+                    "finite_difference": c.finite_difference[q][k].tolist(),
+                    "rel_error": float(c.rel_error[q][k]),
+                })
+    horizon = {s: sensitivity.meaningful_horizon(dem[s]["comparison"].horizons,
+                                                 dem[s]["comparison"].rel_error, cfg.tolerance)
+               for s in dem}
+    scan = {f"{h:g}": {q: v.tolist() for q, v in c.rel_error.items()}
+            for h, c in dem["compacted"]["scan"].items()}
+    doc = {
+        "model_gradients": models,
+        "dem_gradients": rows,
+        "meaningful_horizon_steps": horizon["compacted"],
+        "calibration": {
+            "parameter": "effective friction mu_eff of Model II (squirt limit), fitted to the "
+                         "reference run's critical-state P_n",
+            "value": fit.friction, "loss_initial": float(fit.history[0]),
+            "loss_final": float(fit.loss), "steps": int(fit.history.size - 1),
+        },
+        "details": {
+            "config": dataclasses.asdict(cfg),
+            "meaningful_horizon_tolerance": cfg.tolerance,
+            "meaningful_horizon_steps_by_start": horizon,
+            "fd_step_scan_compacted": {"horizons": dem["compacted"]["scan"][cfg.step]
+                                       .horizons.tolist(), "rel_error": scan},
+            "seconds": {s: {"tangent": dem[s]["seconds_tangent"], "fd": dem[s]["seconds_fd"]}
+                        for s in dem},
+            "load_average_start": load0, "load_average_end": os.getloadavg()[0],
+            "values": {s: {q: v.tolist() for q, v in dem[s]["comparison"].values.items()}
+                       for s in dem},
+            "calibration": {
+                "converged": bool(fit.converged), "p_dem": cal["p_dem"].tolist(),
+                "p_model": np.asarray(fit.marginal).tolist(), "nbar_dem": cal["nbar_dem"],
+                "nbar_model_at_fit": cal["nbar_fit"], "nbar_model_at_mu_0.5": cal["nbar_mu05"],
+                "inertial_number": cal["inertial_number"],
+                "loss_history": np.asarray(fit.history).tolist(),
+                "friction_history": np.asarray(fit.friction_history).tolist(),
+            },
+        },
+    }
+    io.atomic_write_json(out / "summary.json", doc)
+    _plots(cfg, dem, cal, out)
+    print(f"meaningful horizon: {horizon}; wrote {out}/summary.json and PNGs")
+
+
+if __name__ == "__main__":
+    main()

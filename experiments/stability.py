@@ -1,0 +1,368 @@
+"""Where methods fail: a stability map of the toolkit's methods, each failure as the toolkit
+detects and reports it.
+
+1. DEM time step (:mod:`granjax.dem`): ``make_params`` refuses a dt above
+   ``Scene.stability_limit`` (a :class:`DEMError` before any step); above that check
+   (bypassed with ``params._replace(dt=…)``) the script shears one of the paper's packings
+   for a few thousand steps at each dt / t_c and bisects for the step where the energy blows
+   up, recording the :class:`DEMError` the run raises there (overlap or non-finite state).
+2. Newton on the dual (:func:`granjax.entropy.maxent_voids`), damped and undamped, over
+   (n̄, l_max) and the distance of the start from the solution; the error raised by a failed
+   solve (``throw=True``) and by an infeasible target.
+3. Model II's scalable method (``packing_prior(method="transfer")``) against its resolution
+   (bins), vs exact enumeration, for the paper's mixture and for the exact-zero case (six
+   equal disks around a seventh).
+4. The journal (:mod:`granjax.topology`) on graphs with wrapping faces and in tiny cells:
+   what ``faces`` reports and what ``journal`` raises.
+
+Writes ``results/stability/``: ``summary.json`` (per method: the boundary found and the
+message the toolkit raised there), ``stability.png``, ``section.md``.
+
+Run:  python experiments/stability.py [--steps 3000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+from pathlib import Path
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+from granjax import entropy, io, packings, plotting, topology  # noqa: E402
+from granjax.dem import DEMError, Scene, driver  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).parent))
+import stability_map  # noqa: E402
+
+REFERENCE = "/work/runs/paper8"
+
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+    reference: str = REFERENCE
+    steps: int = 3000
+    dt_ratios: tuple[float, ...] = (0.2, 0.4, 0.5, 0.6, 0.7, 0.8, 1.0, 1.2, 1.4, 1.6)
+    bisections: int = 5
+    radii: tuple[float, ...] = (0.3, 1.0, 2.0, 3.0, 5.0, 10.0, 30.0)
+    bounds: tuple[int, ...] = (8, 14, 20)
+    bins: tuple[int, ...] = (16, 32, 64, 128, 256, 512, 1024, 2048, 4096, 8192)
+    transfer_tolerance: float = 1e-6
+    cells: tuple[int, ...] = (1, 2, 3, 4, 6)
+    out: str = "results"
+
+
+# -- 1. DEM time step ------------------------------------------------------------------------
+
+def _dt_run(eng, state, params, ratio: float, steps: int) -> dict:
+    t_c = params.time_unit
+    scene = Scene()
+    p = params._replace(dt=ratio * t_c,
+                        smoothing=jnp.minimum(1.0, ratio / scene.servo_time) * jnp.ones_like(t_c))
+    ke = []
+    done = 0
+    t0 = time.perf_counter()
+    try:
+        while done < steps:
+            n = min(eng.chunk_length, steps - done)
+            state = driver.advance(eng, state, p, n, stage="shear")
+            done += n
+            ke.append(float(np.max(np.asarray(state.kinetic))) / scene.n_disks)
+        err = None
+    except DEMError as e:
+        err = {"message": str(e), "quantity": e.quantity, "step": e.step,
+               "value": None if e.value is None else float(np.max(e.value))}
+    return {"dt_ratio": ratio, "kinetic_per_disk": ke, "error": err,
+            "steps": done, "seconds": time.perf_counter() - t0}
+
+
+def dem_time_step(cfg: Config) -> dict:
+    scene = Scene()
+    try:
+        driver.make_params(Scene(dt_ratio=0.6), friction=np.ones(1), normal_stiffness=np.ones(1),
+                           stiffness_ratio=np.ones(1), stage="shear")
+        check = None
+    except DEMError as e:
+        check = str(e)
+    files = [p for _, p in packings.strain_zero_files(cfg.reference)][:1]
+    asm = packings.from_snapshots(scene, files)
+    eng = driver.engine_for(scene, "biaxial")
+    params = driver.make_params(scene, friction=asm.friction,
+                                normal_stiffness=asm.normal_stiffness,
+                                stiffness_ratio=asm.stiffness_ratio, stage="shear")
+    state = asm.state.set(box0=asm.state.box)
+    runs = []
+    for r in cfg.dt_ratios:
+        runs.append(_dt_run(eng, state, params, r, cfg.steps))
+        e = runs[-1]["error"]
+        print(f"dt {r:.3f} t_c: {'blew up: ' + e['message'] if e else 'ok'}", flush=True)
+    ok = [x["dt_ratio"] for x in runs if x["error"] is None]
+    bad = [x["dt_ratio"] for x in runs if x["error"] is not None]
+    lo = max([r for r in ok if not bad or r < min(bad)], default=None)
+    hi = min(bad) if bad else None
+    if lo is not None and hi is not None:
+        for _ in range(cfg.bisections):
+            mid = 0.5 * (lo + hi)
+            x = _dt_run(eng, state, params, mid, cfg.steps)
+            runs.append(x)
+            print(f"dt {mid:.4f} t_c: {'blew up' if x['error'] else 'ok'}", flush=True)
+            if x["error"] is None:
+                lo = mid
+            else:
+                hi = mid
+    runs.sort(key=lambda x: x["dt_ratio"])
+    first = next((x for x in runs if x["dt_ratio"] == hi), None)
+    return {
+        "method": "DEM velocity Verlet, dt against the critical time step",
+        "boundary": {"dt_ratio_stable": lo, "dt_ratio_blows_up": hi,
+                     "steps": cfg.steps, "stability_limit_checked": scene.stability_limit()},
+        "error": first["error"]["message"] if first else None,
+        "check_error": check,
+        "runs": runs,
+    }
+
+
+# -- 2. Newton, damped and undamped ---------------------------------------------------------
+
+def newton(cfg: Config) -> dict:
+    cases = []
+    for bound in cfg.bounds:
+        for method in ("newton", "newton-undamped"):
+            row = {"l_max": bound, "method": method, "radius": [], "converged_fraction": [],
+                   "iterations_max": []}
+            c = stability_map.Config(points=60, radii=cfg.radii, directions=8)
+            ns, lam0, conv, its, res, kinds = stability_map.sweep("voids", bound, method, c)
+            for k, r in enumerate(cfg.radii):  # starts: the default, then 8 per radius
+                far = conv[:, 1 + 8 * k: 1 + 8 * (k + 1)]
+                far_its = its[:, 1 + 8 * k: 1 + 8 * (k + 1)]
+                row["radius"].append(r)
+                row["converged_fraction"].append(float(far.mean()))
+                row["iterations_max"].append(int(far_its[far].max()) if far.any() else None)
+            row["default_start_converged"] = float(conv[:, 0].mean())
+            fails = [r for r, f in zip(row["radius"], row["converged_fraction"], strict=True)
+                     if f < 1.0]
+            row["boundary_radius"] = min(fails) if fails else None
+            cases.append(row)
+            print(f"newton {method:16s} l_max={bound}: converged {row['converged_fraction']} "
+                  f"-> boundary |lambda0| = {row['boundary_radius']}", flush=True)
+    try:
+        entropy.maxent_voids(3.23, l_max=14, method="newton-undamped", initial=[30.0, 0.0])
+        raised = None
+    except RuntimeError as e:
+        raised = str(e)
+    try:
+        entropy.maxent_voids(2.5, l_max=8)
+        infeasible = None
+    except ValueError as e:
+        infeasible = str(e)
+    undamped = [c for c in cases if c["method"] == "newton-undamped"]
+    damped = [c for c in cases if c["method"] == "newton"]
+    return {
+        "method": "Newton on the convex dual (Model I voids), damped and undamped",
+        "boundary": {
+            "damped": "no failure found" if all(c["boundary_radius"] is None for c in damped)
+            else {c["l_max"]: c["boundary_radius"] for c in damped},
+            "undamped_smallest_failing_start_radius": {c["l_max"]: c["boundary_radius"]
+                                                       for c in undamped},
+        },
+        "error": raised,
+        "infeasible_target_error": infeasible,
+        "cases": cases,
+    }
+
+
+# -- 3. Model II transfer operator -----------------------------------------------------------
+
+def transfer(cfg: Config) -> dict:
+    mixtures = {
+        "paper mixture (1.0, 1.5)": (np.array([1.0, 1.5]), np.array([468, 208]) / 676),
+        "three sizes (1.0, 1.25, 1.5)": (np.array([1.0, 1.25, 1.5]), np.ones(3) / 3),
+        "equal disks (six around a seventh)": (np.array([1.0]), np.array([1.0])),
+    }
+    rows = []
+    for name, (d, f) in mixtures.items():
+        exact = np.asarray(entropy.packing_prior(d, f, 0.5, method="exact").marginal)
+        errs = []
+        for b in cfg.bins:
+            t = np.asarray(entropy.packing_prior(d, f, 0.5, method="transfer", bins=b).marginal)
+            errs.append(float(np.max(np.abs(t - exact))))
+        ok = [b for b, e in zip(cfg.bins, errs, strict=True) if e <= cfg.transfer_tolerance]
+        rows.append({"case": name, "bins": list(cfg.bins), "max_abs_error": errs,
+                     "bins_for_tolerance": min(ok) if ok else None})
+        print(f"transfer {name}: errors {np.array2string(np.asarray(errs), precision=1)}",
+              flush=True)
+    try:
+        entropy.packing_prior([1.0, 1.5], [0.5, 0.5], 0.5, method="transfer", bins=8)
+        too_coarse = None
+    except ValueError as e:
+        too_coarse = str(e)
+    try:
+        entropy.packing_prior([1.0, 1.5], [0.5, 0.5], 0.5, method="transfer",
+                              mean_deficit=[2.8, 3.0])
+        deficit = None
+    except ValueError as e:
+        deficit = str(e)
+    return {
+        "method": "Model II transfer operator over the summed angle, against exact enumeration",
+        "boundary": {r["case"]: r["bins_for_tolerance"] for r in rows},
+        "tolerance": cfg.transfer_tolerance,
+        "error": too_coarse,
+        "mean_deficit_error": deficit,
+        "cases": rows,
+    }
+
+
+# -- 4. The journal on wrapping faces and tiny cells ----------------------------------------
+
+def _lattice(kind: str, n: int):
+    """Square or triangular lattice of n x n unit disks (contacts: bonds over 3 x 3 images)."""
+    if kind == "square":
+        box = np.diag([float(n), float(n)])
+        pos = np.array([[i + 0.5, j + 0.5] for j in range(n) for i in range(n)])
+    else:
+        h = np.sqrt(3) / 2
+        box = np.diag([float(n), n * h])
+        pos = np.array([[i + 0.5 * (j % 2) + 0.25, (j + 0.5) * h] for j in range(n)
+                        for i in range(n)])
+    contacts, shifts = [], []
+    for sx in (-1, 0, 1):
+        for sy in (-1, 0, 1):
+            s = np.array([sx, sy])
+            d = pos[None, :, :] + box @ s - pos[:, None, :]
+            i, j = np.nonzero(np.linalg.norm(d, axis=-1) < 1.05)
+            keep = i < j
+            contacts.append(np.stack([i[keep], j[keep]], 1))
+            shifts.append(np.tile(s, (int(keep.sum()), 1)))
+    c, s = np.concatenate(contacts), np.concatenate(shifts)
+    m = c.shape[0]
+    return {"box": box, "positions": pos, "radii": np.full(len(pos), 0.5), "contacts": c,
+            "shifts": s, "normal_force": np.ones(m), "tangential_force": np.zeros(m),
+            "meta": "{}"}
+
+
+def _journal_case(label: str, snap: dict) -> dict:
+    out = {"case": label, "particles": int(len(snap["positions"])),
+           "contacts": int(len(snap["contacts"]))}
+    try:
+        s = topology.read_snapshot(snap)
+        g = topology.load_bearing_graph(s)
+        f = topology.faces(g)
+        out.update(nodes=int(g.num_nodes), faces=int(f.num_faces),
+                   wrapping_faces=int(f.wrapping_faces), cellular=bool(f.cellular))
+        j = topology.journal(f, num_faces=max(1, f.num_faces - f.wrapping_faces))
+        out.update(outcome="journal", entries=int(len(j.entries)),
+                   pseudo=int(np.sum(j.pseudo)))
+    except topology.JournalError as e:
+        out.update(outcome="JournalError", error=str(e))
+    except ValueError as e:
+        out.update(outcome="ValueError", error=str(e))
+    return out
+
+
+def journal(cfg: Config) -> dict:
+    rows = []
+    for kind in ("square", "triangular"):
+        for n in cfg.cells:
+            if kind == "triangular" and n % 2:
+                continue  # the triangular lattice needs an even number of rows
+            rows.append(_journal_case(f"{kind} {n}x{n}", _lattice(kind, n)))
+    # one row of touching disks around the torus: both faces wrap
+    n = 8
+    pos = np.stack([np.arange(n) + 0.5, np.full(n, 2.5)], 1)
+    i = np.arange(n)
+    ring = {"box": np.diag([float(n), 5.0]), "positions": pos, "radii": np.full(n, 0.5),
+            "contacts": np.stack([np.minimum(i, (i + 1) % n), np.maximum(i, (i + 1) % n)], 1),
+            "shifts": np.array([[0, 0]] * (n - 1) + [[-1, 0]]), "normal_force": np.ones(n),
+            "tangential_force": np.zeros(n), "meta": "{}"}
+    rows.append(_journal_case("ring of 8 around the torus (wrapping faces)", ring))
+    for r in rows:
+        print(f"journal {r['case']:45s} {r.get('outcome')}: {r.get('error', '')[:100]}",
+              flush=True)
+    good = [r["case"] for r in rows if r.get("outcome") == "journal"]
+    badr = [r for r in rows if r.get("outcome") != "journal"]
+    return {
+        "method": "journal (spiral construction) on the periodic graph lifted to the plane",
+        "boundary": {"works": good, "fails": [r["case"] for r in badr]},
+        "error": badr[0].get("error") if badr else None,
+        "errors": {r["case"]: r.get("error") for r in badr},
+        "cases": rows,
+    }
+
+
+def _plot(doc: dict, out: Path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(2, 2, figsize=(11, 8), constrained_layout=True)
+    d = doc["dem_time_step"]
+    for x in d["runs"]:
+        ke = max(x["kinetic_per_disk"]) if x["kinetic_per_disk"] else np.nan
+        mark = "rx" if x["error"] else "go"
+        ax[0, 0].semilogy([x["dt_ratio"]], [ke if np.isfinite(ke) and ke > 0 else 1e-16],
+                          mark)
+    ax[0, 0].axvline(d["boundary"]["stability_limit_checked"], color="0.4", ls="--",
+                     label="make_params limit 2/√12")
+    if d["boundary"]["dt_ratio_blows_up"]:
+        ax[0, 0].axvline(d["boundary"]["dt_ratio_blows_up"], color="r", ls=":",
+                         label="blow-up (DEMError)")
+    ax[0, 0].set_xlabel("dt / t_c")
+    ax[0, 0].set_ylabel("max kinetic energy per disk before the end or the error")
+    ax[0, 0].set_title(f"DEM time step ({d['boundary']['steps']} steps; x = DEMError)")
+    ax[0, 0].legend(fontsize=8)
+    for c in doc["newton"]["cases"]:
+        ax[0, 1].semilogx(c["radius"], c["converged_fraction"],
+                          "o-" if c["method"] == "newton" else "s--",
+                          label=f"{c['method']} l_max={c['l_max']}")
+    ax[0, 1].set_xlabel("|λ0| of the start")
+    ax[0, 1].set_ylabel("converged fraction over n̄")
+    ax[0, 1].set_title("Newton on the dual (voids)")
+    ax[0, 1].legend(fontsize=7)
+    for c in doc["model2_transfer"]["cases"]:
+        ax[1, 0].loglog(c["bins"], np.maximum(c["max_abs_error"], 1e-17), "o-", label=c["case"])
+    ax[1, 0].axhline(doc["model2_transfer"]["tolerance"], color="0.4", ls="--")
+    ax[1, 0].set_xlabel("bins over [0, 2π]")
+    ax[1, 0].set_ylabel("max |P_n transfer − P_n exact|")
+    ax[1, 0].set_title("Model II transfer operator")
+    ax[1, 0].legend(fontsize=8)
+    rows = doc["journal"]["cases"]
+    ax[1, 1].axis("off")
+    text = "\n".join(f"{r['case']}: {r.get('outcome')}" + (
+        f" ({r.get('entries')} faces)" if r.get("outcome") == "journal" else "") for r in rows)
+    ax[1, 1].text(0, 1, "journal on tiny cells / wrapping faces\n\n" + text, va="top",
+                  family="monospace", fontsize=8)
+    plotting.save_png(fig, out / "stability.png")
+    plt.close(fig)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--reference", default=REFERENCE)
+    ap.add_argument("--steps", type=int, default=Config.steps)
+    ap.add_argument("--out", default=Config.out)
+    ap.add_argument("--skip-dem", action="store_true", help="models and topology only")
+    args = ap.parse_args(argv)
+    cfg = Config(reference=args.reference, steps=args.steps, out=args.out)
+    out = Path(cfg.out) / "stability"
+    doc = {"journal": journal(cfg), "model2_transfer": transfer(cfg), "newton": newton(cfg)}
+    if not args.skip_dem:
+        doc["dem_time_step"] = dem_time_step(cfg)
+    doc = {k: doc[k] for k in ("dem_time_step", "newton", "model2_transfer", "journal")
+           if k in doc}
+    doc["config"] = dataclasses.asdict(cfg)
+    io.atomic_write_json(out / "summary.json", doc)
+    if "dem_time_step" in doc:
+        _plot(doc, out)
+    print(f"wrote {out}/summary.json")
+
+
+if __name__ == "__main__":
+    main()
