@@ -75,6 +75,8 @@ SETTINGS = {
         # finer increments
         Setting(4e-6), Setting(4e-6, dt_ratio=0.4), Setting(2e-6),
         Setting(2e-6, dt_ratio=0.2),
+        # below the reference's I at a quarter of its steps per strain (batch of 4)
+        Setting(2e-6, dt_ratio=0.4, assemblies=4),
     ]
 }
 #: The reference as a setting (not rerun).
@@ -147,8 +149,270 @@ def main(argv=None):
         main_analyze(args)
 
 
+def _paired(x: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
+    """Mean and standard error of the per-assembly differences x - ref (same seeds)."""
+    from granjax.analysis import mean_sem
+
+    return mean_sem(np.asarray(x, float) - np.asarray(ref, float)[: len(x)])
+
+
+def _kl(stats, ref_dist: np.ndarray) -> tuple[float, float]:
+    """KL(P_n of the setting || P_n of the reference) and its jackknife s.e. over the
+    setting's assemblies."""
+    from granjax.analysis import jackknife_sem, kl_divergence
+
+    b = stats.coordination_counts.shape[0]
+    kl = kl_divergence(stats.coordination_distribution(), ref_dist)
+    sem = jackknife_sem(lambda k: kl_divergence(stats.coordination_distribution(k), ref_dist), b)
+    return kl, sem
+
+
+def pareto_front(cost, error) -> np.ndarray:
+    """(K,) bool: not dominated (another point at most as costly and at most as wrong, and
+    better in one of the two). NaN errors are never on the front."""
+    cost, error = np.asarray(cost, float), np.abs(np.asarray(error, float))
+    out = np.zeros(cost.size, bool)
+    for k in range(cost.size):
+        if not np.isfinite(error[k]):
+            continue
+        dom = (cost <= cost[k]) & (error <= error[k]) & ((cost < cost[k]) | (error < error[k]))
+        out[k] = not np.any(dom & np.isfinite(error))
+    return out
+
+
+def table_rows(runs: Path, reference: str) -> tuple[list[dict], dict]:
+    """Rows of the table (reference first) and the statistics per setting."""
+    from granjax.analysis import mean_sem, run_statistics
+
+    ref = run_statistics(reference)
+    ref_dist = ref.coordination_distribution()
+    settings = [(REFERENCE_SETTING, Path(reference), {"wall_seconds": REFERENCE_WALL,
+                                                     "load_average_start": float("nan")})]
+    for name, s in SETTINGS.items():
+        t = runs / name / "timing.json"
+        if t.exists():
+            timing = json.loads(t.read_text())
+            settings.append((s, runs / name, timing))
+    rows, stats_by = [], {}
+    for s, folder, timing in settings:
+        if "error" in timing:
+            rows.append({"setting": s.name, "increment": s.increment, "dt_ratio": s.dt_ratio,
+                         "inertial_number": s.scene().inertial_number(), "dtype": s.dtype,
+                         "assemblies": s.assemblies, "wall_seconds": timing["wall_seconds"],
+                         "error": timing["error"]})
+            continue
+        st = ref if folder == Path(reference) else run_statistics(folder)
+        stats_by[s.name] = st
+        en, en_s = _paired(st.mean_coordination, ref.mean_coordination)
+        er, er_s = _paired(st.rattler_fraction, ref.rattler_fraction)
+        eq, eq_s = _paired(st.q_over_p, ref.q_over_p)
+        kl, kl_s = _kl(st, ref_dist)
+        if st is ref:  # zero by definition; its _sem columns carry the reference's own s.e.
+            en_s, er_s, eq_s = (mean_sem(x)[1] for x in (ref.mean_coordination,
+                                                         ref.rattler_fraction, ref.q_over_p))
+        rows.append({
+            "setting": s.name, "increment": s.increment, "dt_ratio": s.dt_ratio,
+            "inertial_number": float(st.inertial_number[0]), "dtype": s.dtype,
+            "assemblies": s.assemblies, "wall_seconds": float(timing["wall_seconds"]),
+            "error_nbar": en, "error_rattler": er, "error_q_over_p": eq, "kl_pn": kl,
+            "error_nbar_sem": en_s, "error_rattler_sem": er_s, "error_q_over_p_sem": eq_s,
+            "kl_pn_sem": kl_s, "nbar": mean_sem(st.mean_coordination)[0],
+            "rattler_fraction": mean_sem(st.rattler_fraction)[0],
+            "q_over_p": mean_sem(st.q_over_p)[0],
+            "load_average": 0.5 * (timing.get("load_average_start", np.nan)
+                                   + timing.get("load_average_end", np.nan)),
+        })
+    ok = [r for r in rows if "error" not in r]
+    front = pareto_front([r["wall_seconds"] for r in ok], [r["error_nbar"] for r in ok])
+    for r, f in zip(ok, front, strict=True):
+        r["pareto"] = bool(f)
+    return rows, stats_by
+
+
+def write_table(rows: list[dict], path: Path) -> None:
+    from granjax import io
+
+    lines = [",".join(COLUMNS)]
+    for r in rows:
+        if "error" in r:
+            continue
+        vals = []
+        for c in COLUMNS:
+            v = r.get(c, "")
+            vals.append(str(v).lower() if isinstance(v, bool) else (
+                repr(float(v)) if isinstance(v, float) else str(v)))
+        lines.append(",".join(vals))
+    io.atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+def limit_fits(rows: list[dict], stats_by: dict) -> dict:
+    """I -> 0 fits of n̄, the rattler fraction and q/p: the increment series at dt 0.1 t_c
+    (float64, 8 assemblies, the reference included), and every float64 setting of >= 4
+    assemblies with I <= 1e-2 (any dt: the study shows the statistics collapse on I)."""
+    from granjax.analysis import quasistatic_limit
+
+    out = {}
+    ok = [r for r in rows if "error" not in r and r["dtype"] == "float64"
+          and r["assemblies"] >= 4]
+    series = [r for r in ok if r["dt_ratio"] == 0.1 and r["assemblies"] == 8]
+    for label, sel in (("increment series (dt 0.1)", series),
+                       ("float64, I <= 1e-2", [r for r in ok if r["inertial_number"] <= 1e-2]),
+                       ):
+        if len(sel) < 4:
+            continue
+        inertial = [r["inertial_number"] for r in sel]
+        out[label] = {
+            "settings": [r["setting"] for r in sel],
+            "mean_coordination": quasistatic_limit(
+                inertial, [stats_by[r["setting"]].mean_coordination for r in sel]).to_dict(),
+            "rattler_fraction": quasistatic_limit(
+                inertial, [stats_by[r["setting"]].rattler_fraction for r in sel]).to_dict(),
+            "q_over_p": quasistatic_limit(
+                inertial, [stats_by[r["setting"]].q_over_p for r in sel]).to_dict(),
+        }
+    return out
+
+
+QUICK_NOTE = ("SCALES['quick'] (granjax.scales): 8 assemblies, increment 1e-5, dt 0.1 t_c, "
+              "float64")
+
+
+def _is_quick(r: dict) -> bool:
+    from granjax.scales import SCALES
+
+    q = SCALES["quick"]
+    return (r["increment"] == q.increment and r["dt_ratio"] == q.dt_ratio
+            and r["dtype"] == q.dtype and r["assemblies"] == q.assemblies)
+
+
+def plot_chart(rows: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from granjax import plotting
+
+    ok = [r for r in rows if "error" not in r]
+    ref_row = next(r for r in ok if r["setting"] == REFERENCE_SETTING.name)
+    ref_sem = {m: ref_row[m + "_sem"] for m in ("error_nbar", "error_rattler",
+                                                 "error_q_over_p", "kl_pn")}
+    metrics = [("error_nbar", "|error of n̄|"), ("error_rattler", "|error of rattler fraction|"),
+               ("error_q_over_p", "|error of q/p|"), ("kl_pn", "KL(P_n || P_n ref)")]
+    fig, axes = plt.subplots(2, 2, figsize=(12, 9), constrained_layout=True)
+    groups = {"increment (dt 0.1)": "o", "dt_ratio": "s", "float32": "D", "assemblies": "^",
+              "reference": "*"}
+
+    def group(r):
+        if r["setting"] == REFERENCE_SETTING.name:
+            return "reference"
+        if r["dtype"] == "float32":
+            return "float32"
+        if r["assemblies"] != 8:
+            return "assemblies"
+        if r["dt_ratio"] != 0.1:
+            return "dt_ratio"
+        return "increment (dt 0.1)"
+
+    for ax, (m, label) in zip(axes.ravel(), metrics, strict=True):
+        for g, marker in groups.items():
+            sel = [r for r in ok if group(r) == g]
+            if not sel:
+                continue
+            x = [r["wall_seconds"] for r in sel]
+            # the reference's own error is zero by definition: plot its standard error
+            # (the noise floor below which no error here is resolved)
+            y = [max(abs(r[m]) if g != "reference" else r[m + "_sem"], 1e-5) for r in sel]
+            e = [r[m + "_sem"] if g != "reference" else 0.0 for r in sel]
+            ax.errorbar(x, y, yerr=np.nan_to_num(np.asarray(e, float)), fmt=marker,
+                        label=g, ms=8 if g != "reference" else 14, capsize=2)
+            for r, xx, yy in zip(sel, x, y, strict=True):
+                ax.annotate(f"{r['increment']:.0e}/{r['dt_ratio']:g}"
+                            + ("" if r["assemblies"] == 8 else f"/b{r['assemblies']}"),
+                            (xx, yy), fontsize=6, xytext=(3, 3), textcoords="offset points")
+        front = sorted([r for r in ok if r["pareto"]], key=lambda r: r["wall_seconds"])
+        floor = ref_sem[m]
+        ax.plot([r["wall_seconds"] for r in front],
+                [max(abs(r[m]), floor) for r in front], "k-", lw=0.8, alpha=0.6,
+                label="Pareto front (n̄)")
+        ax.axhline(floor, color="0.5", ls=":", lw=1, label="reference s.e. (noise floor)")
+        quick = [r for r in ok if _is_quick(r)]
+        for r in quick:
+            ax.plot([r["wall_seconds"]], [max(abs(r[m]), 1e-5)], "o", ms=16, mfc="none",
+                    mec="r", mew=1.5, label="quick scale")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("wall seconds of the shear stage (8 x 676 unless marked; shared 2-core "
+                      "machine)", fontsize=8)
+        ax.set_ylabel(label)
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle("speed against accuracy (labels: increment / dt_ratio); errors against the "
+                 "reference, increment 1e-6, dt 0.1, float64, I = 9.2e-4", fontsize=10)
+    plotting.save_png(fig, path)
+    plt.close(fig)
+
+
+def plot_limit(fits: dict, rows: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from granjax import plotting
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), constrained_layout=True)
+    ok = [r for r in rows if "error" not in r and r["dtype"] == "float64"
+          and r["assemblies"] >= 4]
+    key = "increment series (dt 0.1)"
+    for ax, (m, label) in zip(axes, (("mean_coordination", "n̄"),
+                                     ("rattler_fraction", "rattler fraction"),
+                                     ("q_over_p", "q/p")), strict=True):
+        if key in fits:
+            f = fits[key][m]
+            inert = np.asarray(f["inertial_number"])
+            ax.errorbar(inert, f["mean"], yerr=f["sem"], fmt="o", label="dt 0.1 series")
+            grid = np.geomspace(1e-5, inert.max(), 100)
+            ax.plot(grid, f["x0"] + f["a"] * grid ** f["b"], "-",
+                    label=f"x0 + a I^b: x0 = {f['x0']:.3f} ± {f['x0_sem']:.3f}, b = {f['b']:.2f}")
+        other = [r for r in ok if r["dt_ratio"] != 0.1]
+        col = {"mean_coordination": "nbar", "rattler_fraction": "rattler_fraction",
+               "q_over_p": "q_over_p"}[m]
+        ax.plot([r["inertial_number"] for r in other], [r[col] for r in other], "s",
+                label="other dt (not fitted)")
+        ax.set_xscale("log")
+        ax.set_xlabel("inertial number I")
+        ax.set_ylabel(label)
+        ax.legend(fontsize=7)
+        ax.grid(True, which="both", alpha=0.3)
+    plotting.save_png(fig, path)
+    plt.close(fig)
+
+
 def main_analyze(args) -> None:
-    raise NotImplementedError
+    from granjax import io
+
+    out = Path(args.out) / "speed_accuracy"
+    rows, stats_by = table_rows(Path(args.runs), args.reference)
+    write_table(rows, out / "table.csv")
+    fits = limit_fits(rows, stats_by)
+    plot_chart(rows, out / "speed_accuracy.png")
+    plot_limit(fits, rows, out / "limit.png")
+    io.atomic_write_json(out / "summary.json", {"rows": rows, "limit": fits,
+                                                "reference": args.reference,
+                                                "reference_wall_seconds": REFERENCE_WALL})
+    for r in rows:
+        if "error" in r:
+            print(f"{r['setting']:28s} FAILED {r['error']}")
+            continue
+        print(f"{r['setting']:28s} I={r['inertial_number']:.2e} wall={r['wall_seconds']:7.1f}"
+              f" dn={r['error_nbar']:+.4f}±{r['error_nbar_sem']:.4f} "
+              f"dr={r['error_rattler']:+.4f} dq={r['error_q_over_p']:+.4f} kl={r['kl_pn']:.2e}"
+              f" pareto={r['pareto']}")
+    for k, f in fits.items():
+        print(k, {m: (round(f[m]["x0"], 4), round(f[m]["x0_sem"], 4), round(f[m]["b"], 2))
+                  for m in ("mean_coordination", "rattler_fraction", "q_over_p")})
+    print(f"wrote {out}/table.csv, speed_accuracy.png, limit.png, summary.json")
 
 
 if __name__ == "__main__":
