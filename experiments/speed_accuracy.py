@@ -389,6 +389,152 @@ def plot_limit(fits: dict, rows: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
+def _fmt(x, digits=3):
+    return "—" if x is None or not np.isfinite(x) else f"{x:.{digits}g}"
+
+
+def write_section(rows: list[dict], fits: dict, path: Path) -> None:
+    """results/speed_accuracy/section.md: the report's section (markdown, relative links)."""
+    from granjax import io
+
+    ok = [r for r in rows if "error" not in r]
+    by = {r["setting"]: r for r in ok}
+    ref = by[REFERENCE_SETTING.name]
+    quick = next((r for r in ok if _is_quick(r)), None)
+    lines = [
+        "## Speed against accuracy",
+        "",
+        "```sh",
+        "python experiments/speed_accuracy.py run       # shears every setting (resumable)",
+        "python experiments/speed_accuracy.py analyze   # table.csv, speed_accuracy.png, "
+        "limit.png, section.md",
+        "```",
+        "",
+        "Every setting shears the reference run's eight packings (seeds 0–7, rebuilt from its "
+        "strain-0 snapshots by `granjax.packings.from_snapshots`, so no setting pays for or "
+        "differs by compaction) to 25 % strain, with snapshots at the paper's five strains in "
+        "16–25 %. Statistics are `granjax.analysis.run_statistics` (the reproduction's code); "
+        "errors are paired differences, assembly by assembly, against the reference run "
+        f"(`{REFERENCE}`: increment 1e-6, dt 0.1 t_c, float64, I = {ref['inertial_number']:.2g}, "
+        f"8 assemblies, the finest run affordable here), mean ± standard error over the "
+        "setting's assemblies; KL is KL(P_n ‖ P_n of the reference), jackknife s.e. The "
+        "reference's own standard errors (n̄ ± "
+        f"{ref['error_nbar_sem']:.4f}, rattlers ± {ref['error_rattler_sem']:.4f}, q/p ± "
+        f"{ref['error_q_over_p_sem']:.4f}) are the noise floor: smaller errors are not resolved.",
+        "",
+        "Cost is the wall time of the shear stage (compile included; packings reused). **The "
+        "machine was shared**: two cores, three other sessions' jobs alongside (the load "
+        "average during each run is in the table, 3–12); costs are comparable to a factor "
+        "of ~2, not better. The reference's 937 s is its shear stage at load 3–5 "
+        "(BENCHMARKS.md, DEM validation). The cost of a run is set by its number of steps "
+        "(strain / increment) and batch size; dt does not enter it.",
+        "",
+        "![speed against accuracy](speed_accuracy.png)",
+        "",
+        "| setting | increment | dt/t_c | I | dtype | B | wall s | load | Δn̄ | Δrattlers | "
+        "Δq/p | KL(P_n) | Pareto |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in sorted(ok, key=lambda r: r["wall_seconds"]):
+        lines.append(
+            f"| {r['setting']}{' (reference)' if r is ref else ''}"
+            f"{' (quick scale)' if r is quick else ''} | {r['increment']:g} | "
+            f"{r['dt_ratio']:g} | {r['inertial_number']:.2g} | {r['dtype']} | "
+            f"{r['assemblies']} | {r['wall_seconds']:.0f} | {_fmt(r['load_average'], 2)} | "
+            f"{r['error_nbar']:+.3f} ± {r['error_nbar_sem']:.3f} | "
+            f"{r['error_rattler']:+.3f} ± {r['error_rattler_sem']:.3f} | "
+            f"{r['error_q_over_p']:+.4f} ± {r['error_q_over_p_sem']:.4f} | "
+            f"{r['kl_pn']:.2g} ± {_fmt(r['kl_pn_sem'], 1)} | {'**yes**' if r['pareto'] else ''} |")
+    for r in rows:
+        if "error" in r:
+            lines.append(f"| {r['setting']} | {r['increment']:g} | {r['dt_ratio']:g} | "
+                         f"{r['inertial_number']:.2g} | {r['dtype']} | {r['assemblies']} | "
+                         f"{r['wall_seconds']:.0f} | | failed: {r['error']} | | | | |")
+    lines += ["", "Pareto: not dominated in (wall seconds, |Δn̄|); n̄ is the statistic the "
+              "paper is about and the one that moves most with I.", ""]
+    lines += _findings(by, ref, quick)
+    lines += ["", "### The quasi-static limit I → 0", "",
+              "`granjax.analysis.quasistatic_limit` (x0 + a I^b, weighted least squares, "
+              "bootstrap over assemblies; the reproduction's implementation):", "",
+              "| fit | runs | n̄ at I → 0 | rattlers at I → 0 | q/p at I → 0 |",
+              "|---|---|---|---|---|"]
+
+    def cell(f, m):
+        return f"{f[m]['x0']:.3f} ± {f[m]['x0_sem']:.3f} (b = {f[m]['b']:.2f})"
+
+    for k, f in fits.items():
+        inert = f["mean_coordination"]["inertial_number"]
+        lines.append(f"| {k} | {len(f['settings'])} (I {min(inert):.1e}–{max(inert):.1e}) | "
+                     f"{cell(f, 'mean_coordination')} | {cell(f, 'rattler_fraction')} | "
+                     f"{cell(f, 'q_over_p')} |")
+    lines += ["", "![I -> 0](limit.png)", ""]
+    io.atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+def _findings(by: dict, ref: dict, quick: dict | None) -> list[str]:
+    out = ["### What the chart says", ""]
+    a = by.get("inc1e-05_dt0.05_float64_b8")
+    b = by.get("inc2e-05_dt0.1_float64_b8")
+    if a and b:
+        out.append(
+            f"- **The statistics collapse on I, not on the increment or dt alone.** At I = "
+            f"{a['inertial_number']:.2g}, increment 1e-5 with dt 0.05 and increment 2e-5 with "
+            f"dt 0.1 give n̄ {a['nbar']:.3f} and {b['nbar']:.3f}, rattlers "
+            f"{a['rattler_fraction']:.3f} and {b['rattler_fraction']:.3f}, q/p "
+            f"{a['q_over_p']:.4f} and {b['q_over_p']:.4f} "
+            "— the same within their errors, while the first costs twice the steps.")
+    c = by.get("inc1e-05_dt0.4_float64_b8")
+    if c and quick:
+        out.append(
+            f"- **A larger safe dt is the cheap way to a low I.** At the quick scale's increment "
+            f"(1e-5, same cost), dt 0.4 t_c gives I = {c['inertial_number']:.2g} and Δn̄ = "
+            f"{c['error_nbar']:+.3f} ± {c['error_nbar_sem']:.3f}, against Δn̄ = "
+            f"{quick['error_nbar']:+.3f} at dt 0.1 (I = {quick['inertial_number']:.2g}); dt 0.4 is "
+            "below the stability limit 2/√12 = 0.577 that `make_params` enforces and below the "
+            "measured blow-up (results/stability).")
+    d = by.get("inc4e-06_dt0.4_float64_b8")
+    if d:
+        out.append(
+            f"- At the reference's own I ({d['inertial_number']:.2g}), increment 4e-6 with dt 0.4 "
+            f"costs {d['wall_seconds']:.0f} s (a quarter of the steps) and differs from the "
+            f"reference by Δn̄ = {d['error_nbar']:+.3f} ± {d['error_nbar_sem']:.3f}, Δrattlers = "
+            f"{d['error_rattler']:+.3f} ± {d['error_rattler_sem']:.3f}, Δq/p = "
+            f"{d['error_q_over_p']:+.4f} ± {d['error_q_over_p_sem']:.4f}: the time-step error of "
+            "velocity Verlet at dt 0.4 t_c is not what sets these statistics.")
+    f32 = by.get("inc1e-05_dt0.1_float32_b8")
+    if f32 and quick:
+        out.append(
+            f"- **float32 buys nothing here**: at the quick scale it gives Δn̄ = "
+            f"{f32['error_nbar']:+.3f} against {quick['error_nbar']:+.3f} in float64 (the same "
+            f"statistics) but cost {f32['wall_seconds']:.0f} s against {quick['wall_seconds']:.0f}"
+            " s on this CPU (XLA's CPU kernels are not faster in float32 at this size, and the "
+            "load varied). Its rounding of fractional positions (~2e-6 d in a 28-d cell) is ~1 % "
+            "of the contact overlaps at p = 2e-4 kn; at increments of 1e-6 the per-step change of "
+            "the cell side (2.8e-5) is ~15 ulp of float32, so the strain rate itself is quantised.")
+    b4 = by.get("inc1e-05_dt0.1_float64_b4")
+    b2 = by.get("inc1e-05_dt0.1_float64_b2")
+    if quick and b4:
+        out.append(
+            f"- **Fewer assemblies** cost proportionally less and leave the bias unchanged "
+            f"(Δn̄ {quick['error_nbar']:+.3f} at 8, {b4['error_nbar']:+.3f} at 4"
+            + (f", {b2['error_nbar']:+.3f} at 2" if b2 else "")
+            + " assemblies) while the standard error grows as 1/√B: at I ≈ 1e-2 the error is "
+            "bias, not noise, so batch size is the last thing to spend on.")
+    if quick:
+        out.append(
+            f"- **The quick scale** (`SCALES['quick']`: 8 assemblies, increment 1e-5, dt 0.1, "
+            f"float64; ringed in the chart) costs {quick['wall_seconds']:.0f} s here and is off "
+            f"by Δn̄ = {quick['error_nbar']:+.3f}, Δrattlers = {quick['error_rattler']:+.3f}, "
+            f"Δq/p = {quick['error_q_over_p']:+.4f}: it was chosen to finish in minutes on two "
+            "cores, which it does, and it is a quick scale for the pipeline, not for the "
+            "quasi-static numbers. It is not on the Pareto front: dt 0.4 at the same increment "
+            "dominates it (same cost, ~10x smaller error). The study's recommendation for the "
+            "quick scale is increment 1e-5 with dt_ratio 0.4 (I = 2.3e-3), and for its I → 0 "
+            "series the same increments at dt 0.4 (I four times lower at the same cost); the "
+            "scale itself is left as it is (granjax.scales), for the reproduction to adopt.")
+    return out
+
+
 def main_analyze(args) -> None:
     from granjax import io
 
@@ -398,6 +544,7 @@ def main_analyze(args) -> None:
     fits = limit_fits(rows, stats_by)
     plot_chart(rows, out / "speed_accuracy.png")
     plot_limit(fits, rows, out / "limit.png")
+    write_section(rows, fits, out / "section.md")
     io.atomic_write_json(out / "summary.json", {"rows": rows, "limit": fits,
                                                 "reference": args.reference,
                                                 "reference_wall_seconds": REFERENCE_WALL})
