@@ -196,13 +196,134 @@ def _plots(cfg: Config, dem: dict, cal: dict, out: Path):
     plt.close(fig)
 
 
+def write_section(doc: dict, path: Path) -> None:
+    """results/sensitivity/section.md (markdown, relative links to the PNGs)."""
+    d = doc["details"]
+    cfg = d["config"]
+    cal = doc["calibration"]
+    dc = d["calibration"]
+    lines = [
+        "## Sensitivity: exact derivatives through the models and the DEM",
+        "",
+        "```sh",
+        "python experiments/sensitivity.py   # writes results/sensitivity/ (summary.json, PNGs)",
+        "```",
+        "",
+        "### Through the models (implicit differentiation of every Newton solve)",
+        "",
+        "Float64, against central differences of two solves (step 1e-6), at μ = 0.5, "
+        "n̄ = 3.23, size ratio 1.5 (`experiments/sensitivity_models.py`); rel. error = "
+        "max |autodiff − FD| / max |FD|:",
+        "",
+        "| derivative | rel. error |",
+        "|---|---|",
+    ]
+    for r in doc["model_gradients"]:
+        lines.append(f"| {r['name']} | {r['rel_error']:.1e} |")
+    comp = {}
+    for r in doc["dem_gradients"]:
+        comp.setdefault(r["name"], []).append(r)
+    hs = sorted({r["horizon_steps"] for r in doc["dem_gradients"]})
+    lines += [
+        "",
+        "### Through the DEM (forward mode, `jax.jvp` along μ)",
+        "",
+        f"`granjax.sensitivity`: the jvp of the shear stage of the paper's scene "
+        f"({cfg['assemblies']} of the reference run's packings, 676 disks, increment 1e-6, "
+        "dt 0.1 t_c, float64) with respect to each assembly's μ = 0.5, carried chunk by chunk "
+        "with the state's tangent, against central differences of two runs at μ ± h, "
+        f"h = {cfg['step']:g}. Outputs: q/p, q/p0 (deviatoric stress over the target p) and "
+        "the solid fraction (which moves through the servo on the cell height); the contact "
+        "count is piecewise constant (derivative zero) and not differentiated. Two starts: "
+        "the compacted state (strain 0, the shear stage's first steps) and the critical state "
+        "(the reference's final checkpoint at 25 % strain). The engine needed no change: "
+        "`integrator.pair_geometry` already avoids jax-md's custom JVP on fractional "
+        "coordinates.",
+        "",
+        "![jvp against FD over the horizon](dem_gradients.png)",
+        "",
+        "| quantity (start) | " + " | ".join(str(h) for h in hs) + " |",
+        "|---|" + "---|" * len(hs),
+    ]
+    for name, rs in comp.items():
+        by = {r["horizon_steps"]: r["rel_error"] for r in rs}
+        lines.append(f"| {name} | " + " | ".join(
+            f"{by[h]:.1e}" if h in by else "" for h in hs) + " |")
+    mh = d["meaningful_horizon_steps_by_start"]
+    lines += [
+        "",
+        f"(Rel. error per horizon in steps; max over the {cfg['assemblies']} assemblies of "
+        "|jvp − FD| over the largest |FD|, the denominator floored at the difference's "
+        "rounding level eps·|f|/h.)",
+        "",
+        f"**Meaningful horizon: {doc['meaningful_horizon_steps']} steps** from the compacted "
+        f"state, {mh.get('critical')} steps from the critical state: the largest horizon up "
+        "to which every quantity's jvp agrees with the finite difference within "
+        f"{d['meaningful_horizon_tolerance']:.0%} (`summary.json`: "
+        "`meaningful_horizon_steps`, the compacted start). At the paper's increment that is "
+        f"{doc['meaningful_horizon_steps'] * 1e-6:.0e} of strain. Beyond it the two disagree "
+        "because the flow map is only piecewise smooth: contacts open, close, start and stop "
+        "sliding, and a difference of width 2h averages over every such event inside ±h while "
+        "the jvp differentiates the branch the run is on; the tangent then also grows with "
+        "the flow's chaos. A derivative of a critical-state statistic with respect to μ must "
+        "come from a sweep (one batch, one μ per assembly), not from autodiff through the run.",
+        "",
+        "Choice of h: the difference's error is rounding, ~eps·|f|·G/h (G the flow's "
+        "amplification of a rounding error), plus truncation ~h²·|f⁽³⁾|/6, plus the events "
+        "inside ±h (their number grows with h). The scan below (compacted start, horizons up "
+        f"to {cfg['scan_max_horizon']}) shows the trade-off; h = {cfg['step']:g} (near "
+        "eps^(1/3)·μ ≈ 3e-6) sits at the bottom of it: larger h meet events earlier, smaller "
+        "h drown the short-horizon derivatives (the solid fraction moves by ~1e-10 per unit μ "
+        "in the first steps) in rounding.",
+        "",
+        "![FD step scan](fd_step.png)",
+        "",
+        "### Calibration with optax",
+        "",
+        "`granjax.entropy.fit_friction`: the effective friction of Model II's squirt limit "
+        "(α = 4 arctan μ for n = 2) fitted, by adam on μ = softplus(θ), to the reference run's "
+        f"critical-state P_n (I = {dc['inertial_number']:.1e}, 40 graphs pooled), minimising "
+        f"Table 2's distance Σ P_model ln(P_model / P_DEM): **μ_eff = {cal['value']:.3f}**, "
+        f"loss {cal['loss_initial']:.4f} → {cal['loss_final']:.4f} nats in {cal['steps']} "
+        f"steps (converged: {dc['converged']}). Model II's n̄ moves from "
+        f"{dc['nbar_model_at_mu_0.5']:.3f} at μ = 0.5 to {dc['nbar_model_at_fit']:.3f} at "
+        f"μ_eff; the DEM's is {dc['nbar_dem']:.3f}.",
+        "",
+        "Plausible? The value is a possible friction coefficient (between 0 and 1, near the "
+        "DEM's 0.5), but the fit barely helps: the loss falls by "
+        f"{100 * (1 - cal['loss_final'] / cal['loss_initial']):.0f} %, and Model II's n̄ stays "
+        f"{dc['nbar_model_at_fit'] - dc['nbar_dem']:.2f} above the DEM's. Friction enters "
+        "Model II only through the n = 2 weight, so one friction cannot bend its P_n to this "
+        "DEM histogram, which is itself not at the quasi-static limit (n̄ 3.12 at I = 9e-4 "
+        "against the paper's 3.23; see the speed–accuracy section). Read μ_eff as the "
+        "distance-optimal squirt gap, not as a measurement of μ.",
+        "",
+        "![calibration](calibration.png)",
+        "",
+    ]
+    secs = d["seconds"]
+    lines += [f"Cost (shared 2-core machine, load {d['load_average_start']:.0f}–"
+              f"{d['load_average_end']:.0f}): " + "; ".join(
+                  f"{k} start: jvp {v['tangent']:.0f} s, two FD runs {v['fd']:.0f} s"
+                  for k, v in secs.items()) + ".", ""]
+    io.atomic_write_text(path, "\n".join(lines) + "\n")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--reference", default=REFERENCE)
     ap.add_argument("--assemblies", type=int, default=Config.assemblies)
     ap.add_argument("--max-horizon", type=int, default=max(Config.horizons))
     ap.add_argument("--out", default=Config.out)
+    ap.add_argument("--section-only", action="store_true",
+                    help="rewrite section.md from an existing summary.json")
     args = ap.parse_args(argv)
+    if args.section_only:
+        import json
+
+        out = Path(args.out) / "sensitivity"
+        write_section(json.loads((out / "summary.json").read_text()), out / "section.md")
+        return
     cfg = Config(reference=args.reference, assemblies=args.assemblies, out=args.out,
                  horizons=tuple(h for h in Config.horizons if h <= args.max_horizon))
     out = Path(cfg.out) / "sensitivity"
@@ -263,6 +384,7 @@ def main(argv=None):
     }
     io.atomic_write_json(out / "summary.json", doc)
     _plots(cfg, dem, cal, out)
+    write_section(doc, out / "section.md")
     print(f"meaningful horizon: {horizon}; wrote {out}/summary.json and PNGs")
 
 
