@@ -343,13 +343,129 @@ def _plot(doc: dict, out: Path):
     plt.close(fig)
 
 
+def write_section(doc: dict, path: Path) -> None:
+    """results/stability/section.md (markdown, relative links)."""
+    lines = ["## Where methods fail (stability map)", "", "```sh",
+             "python experiments/stability.py   # writes results/stability/", "```", "",
+             "![stability map](stability.png)", ""]
+    d = doc.get("dem_time_step")
+    if d:
+        b = d["boundary"]
+        lines += [
+            "### DEM time step against the critical one",
+            "",
+            f"`make_params` refuses dt above `Scene.stability_limit()` = "
+            f"{b['stability_limit_checked']:.4f} t_c (2/√12: the rotational mode of a small "
+            "disk with six contacts, the strictest plausible bound), before any step:",
+            "",
+            f"> {d['check_error']}",
+            "",
+            f"Past that check (`params._replace(dt=…)`), one of the paper's packings (the "
+            f"reference's assembly 0, compacted, μ = 0.5, increment 1e-6) sheared for "
+            f"{b['steps']} steps at each dt / t_c, then bisected: **stable at dt = "
+            f"{_f(b['dt_ratio_stable'])} t_c, blows up at {_f(b['dt_ratio_blows_up'])} t_c** "
+            f"({b['dt_ratio_blows_up'] / b['stability_limit_checked']:.2f} × the enforced "
+            "limit). There the run stops with:" if b["dt_ratio_blows_up"] else
+            "no blow-up found in the range scanned.",
+            "",
+            f"> {d['error']}" if d["error"] else "",
+            "",
+            "| dt / t_c | outcome | max kinetic energy per disk | steps |",
+            "|---|---|---|---|",
+        ]
+        for x in d["runs"]:
+            ke = max(x["kinetic_per_disk"]) if x["kinetic_per_disk"] else float("nan")
+            out = (f"DEMError ({x['error']['quantity']}, step {x['error']['step']})"
+                   if x["error"] else "ok")
+            lines.append(f"| {x['dt_ratio']:.4f} | {out} | {ke:.2e} | {x['steps']} |")
+        lines += [
+            "",
+            "The measured boundary lies above the enforced limit, so the check is "
+            "conservative: the time steps used in the speed–accuracy study (0.05–0.4 t_c) are "
+            "all below both. Close to the boundary the growth is slow, so a short run can "
+            "pass a dt that a long one would not; the boundary is for this many steps.",
+            "",
+        ]
+    n = doc["newton"]
+    lines += ["### Newton on the dual, damped and undamped", "",
+              "Model I voids, n̄ over the whole feasible range (60 values), starts at "
+              "distance |λ0| from the origin in eight directions (`experiments/"
+              "stability_map.py` holds the full sweep over starts and methods):", "",
+              "| method | l_max | " + " | ".join(
+                  f"|λ0| = {r:g}" for r in n["cases"][0]["radius"]) + " |",
+              "|---|---|" + "---|" * len(n["cases"][0]["radius"])]
+    for c in n["cases"]:
+        lines.append(f"| {c['method']} | {c['l_max']} | " + " | ".join(
+            f"{100 * f:.0f} %" for f in c["converged_fraction"]) + " |")
+    lines += ["", f"Damped Newton: {n['boundary']['damped']}. Undamped Newton fails from "
+              "starts as near as |λ0| = " + ", ".join(
+                  f"{v} (l_max {k})" for k, v in
+                  n["boundary"]["undamped_smallest_failing_start_radius"].items())
+              + "; a failed solve with `throw=True` raises:", "", f"> {n['error']}", "",
+              "and a target outside the support fails before any iteration:", "",
+              f"> {n['infeasible_target_error']}", ""]
+    t = doc["model2_transfer"]
+    lines += ["### Model II: the transfer operator against its resolution", "",
+              "max |P_n(transfer) − P_n(exact)| at μ = 0.5:", "",
+              "| case | " + " | ".join(str(b) for b in t["cases"][0]["bins"]) + " | bins for "
+              f"{t['tolerance']:g} |",
+              "|---|" + "---|" * (len(t["cases"][0]["bins"]) + 1)]
+    for c in t["cases"]:
+        lines.append(f"| {c['case']} | " + " | ".join(f"{e:.1e}" for e in c["max_abs_error"])
+                     + f" | {c['bins_for_tolerance'] or 'not reached'} |")
+    lines += ["", "Second order in the grid step where every gap is either clearly positive "
+              "or clearly negative (three sizes); **first order** (error × bins constant) "
+              "wherever a neighbour set closes exactly (six equal disks around a seventh, "
+              "Σθ = 2π): the transfer operator smears that zero over one grid cell. The "
+              "paper's own mixture contains that set (six small disks around a small one), so "
+              "its error is first order: ~1e-5 at the default 2048 bins, not the 1e-7 of a "
+              "mixture without exact zeros; `method='auto'` keeps exact enumeration for it. "
+              "The toolkit cannot detect the smearing at run time (no error is raised); it "
+              "refuses a grid that is too coarse and pre-knowledge it cannot honour:", "",
+              f"> {t['error']}", "", f"> {t['mean_deficit_error']}", ""]
+    j = doc["journal"]
+    lines += ["### The journal on wrapping faces and tiny cells", "",
+              "| graph | particles | contacts | faces (wrapping) | outcome |",
+              "|---|---|---|---|---|"]
+    for c in j["cases"]:
+        out = c.get("outcome")
+        if out == "journal":
+            out = f"journal of {c['entries']} faces ({c['pseudo']} pseudo)"
+        else:
+            out = f"{out}: {c.get('error', '')}"
+        lines.append(f"| {c['case']} | {c['particles']} | {c['contacts']} | "
+                     f"{c.get('faces', '—')} ({c.get('wrapping_faces', '—')}) | {out} |")
+    lines += ["", "Tiny cells down to 2 × 2 work: a pair that touches through two images is "
+              "two contacts with different shifts, and the lifted graph is a proper tiling. "
+              "A 1 × 1 cell (a disk touching only its own images) has no contact i < j in the "
+              "snapshot format, hence no edges and no real face; a ring that wraps the torus "
+              "has only wrapping faces. Both are reported by `faces` (`wrapping_faces`, "
+              "`cellular`) and refused by `journal` and `dual_faces` with the messages above; "
+              "none hangs.", ""]
+    io.atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+def _f(x):
+    return "—" if x is None else f"{x:.4f}"
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--reference", default=REFERENCE)
     ap.add_argument("--steps", type=int, default=Config.steps)
     ap.add_argument("--out", default=Config.out)
     ap.add_argument("--skip-dem", action="store_true", help="models and topology only")
+    ap.add_argument("--section-only", action="store_true",
+                    help="rewrite section.md (and the figure) from an existing summary.json")
     args = ap.parse_args(argv)
+    if args.section_only:
+        import json
+
+        out = Path(args.out) / "stability"
+        doc = json.loads((out / "summary.json").read_text())
+        _plot(doc, out)
+        write_section(doc, out / "section.md")
+        return
     cfg = Config(reference=args.reference, steps=args.steps, out=args.out)
     out = Path(cfg.out) / "stability"
     doc = {"journal": journal(cfg), "model2_transfer": transfer(cfg), "newton": newton(cfg)}
@@ -361,6 +477,7 @@ def main(argv=None):
     io.atomic_write_json(out / "summary.json", doc)
     if "dem_time_step" in doc:
         _plot(doc, out)
+    write_section(doc, out / "section.md")
     print(f"wrote {out}/summary.json")
 
 
