@@ -196,6 +196,15 @@ def _plots(cfg: Config, dem: dict, cal: dict, out: Path):
     plt.close(fig)
 
 
+def _scan(d: dict, h: float, horizon: int) -> str:
+    sc = d["fd_step_scan_compacted"]
+    k = sc["horizons"].index(horizon) if horizon in sc["horizons"] else None
+    row = sc["rel_error"].get(f"{h:g}")
+    if k is None or row is None:
+        return "not scanned"
+    return "rel. error " + ", ".join(f"{LABELS[q]} {row[q][k]:.0e}" for q in row)
+
+
 def write_section(doc: dict, path: Path) -> None:
     """results/sensitivity/section.md (markdown, relative links to the PNGs)."""
     d = doc["details"]
@@ -270,11 +279,20 @@ def write_section(doc: dict, path: Path) -> None:
         "",
         "Choice of h: the difference's error is rounding, ~eps·|f|·G/h (G the flow's "
         "amplification of a rounding error), plus truncation ~h²·|f⁽³⁾|/6, plus the events "
-        "inside ±h (their number grows with h). The scan below (compacted start, horizons up "
-        f"to {cfg['scan_max_horizon']}) shows the trade-off; h = {cfg['step']:g} (near "
-        "eps^(1/3)·μ ≈ 3e-6) sits at the bottom of it: larger h meet events earlier, smaller "
-        "h drown the short-horizon derivatives (the solid fraction moves by ~1e-10 per unit μ "
-        "in the first steps) in rounding.",
+        "inside ±h (their number grows with h and with the horizon). The scan below "
+        f"(compacted start, horizons up to {cfg['scan_max_horizon']}) shows both ends: at 10 "
+        "steps every h from 1e-4 down agrees and the smallest h are rounding-limited (the "
+        "solid fraction moves by ~1e-10 per unit μ in the first steps); by 300 steps only "
+        "h ≤ 1e-6 agrees; at 1000 steps only h = 1e-8 does "
+        f"({_scan(d, 1e-8, 1000)}). h = {cfg['step']:g} (near eps^(1/3)·μ ≈ 3e-6) is the "
+        "largest step that works to 300 steps, and the reported horizon is for it.",
+        "",
+        "So the jvp itself stays the exact derivative of the branch the run is on for at "
+        "least 1000 steps; what shrinks with the horizon is the range of μ over which that "
+        "derivative predicts the response: ~1e-4 at 100 steps, ~1e-6 at 300, ~1e-8 at 1000. "
+        "By 10,000 steps the tangent itself has grown ~1e15-fold past the finite difference "
+        "(the flow's instability compounded over the events). The meaningful horizon is "
+        "therefore stated with its h: 300 steps for perturbations of 1e-6 in μ.",
         "",
         "![FD step scan](fd_step.png)",
         "",
