@@ -370,20 +370,32 @@ def write_section(doc: dict, path: Path) -> None:
             "",
             f"> {d['error']}" if d["error"] else "",
             "",
-            "| dt / t_c | outcome | max kinetic energy per disk | steps |",
+            "| dt / t_c | outcome | max kinetic energy per disk (every 256 steps) | steps run |",
             "|---|---|---|---|",
         ]
         for x in d["runs"]:
-            ke = max(x["kinetic_per_disk"]) if x["kinetic_per_disk"] else float("nan")
+            ke = f"{max(x['kinetic_per_disk']):.2e}" if x["kinetic_per_disk"] else "—"
             out = (f"DEMError ({x['error']['quantity']}, step {x['error']['step']})"
                    if x["error"] else "ok")
-            lines.append(f"| {x['dt_ratio']:.4f} | {out} | {ke:.2e} | {x['steps']} |")
+            steps = x["error"]["step"] if x["error"] else x["steps"]
+            lines.append(f"| {x['dt_ratio']:.4f} | {out} | {ke} | {steps} |")
+        safe = [x for x in d["runs"] if not x["error"] and x["kinetic_per_disk"]]
+        lo = min(safe, key=lambda x: x["dt_ratio"])
+        hi = max(safe, key=lambda x: x["dt_ratio"])
+        ratio = (b["dt_ratio_blows_up"] / b["stability_limit_checked"]
+                 if b["dt_ratio_blows_up"] else float("nan"))
         lines += [
             "",
-            "The measured boundary lies above the enforced limit, so the check is "
-            "conservative: the time steps used in the speed–accuracy study (0.05–0.4 t_c) are "
-            "all below both. Close to the boundary the growth is slow, so a short run can "
-            "pass a dt that a long one would not; the boundary is for this many steps.",
+            f"The measured boundary lies only {100 * (ratio - 1):.0f} % above the enforced "
+            "limit: the 2/√12 bound of the rotational mode is close to the real one, and the "
+            f"energy already rises as dt approaches it (max kinetic energy per disk "
+            f"{max(lo['kinetic_per_disk']):.1e} at dt {lo['dt_ratio']:g}, "
+            f"{max(hi['kinetic_per_disk']):.1e} at {hi['dt_ratio']:g}). Above the boundary the "
+            "overlap check stops the run within tens of steps, before anything is non-finite; "
+            "the error names the assembly, the step and the quantity. The time steps of the "
+            "speed–accuracy study (0.05–0.4 t_c) lie below both; at 0.4 the energy is that of "
+            "0.2. Close to the boundary the growth is slow, so the boundary is for this many "
+            "steps (a longer run could fail slightly lower).",
             "",
         ]
     n = doc["newton"]
@@ -413,15 +425,20 @@ def write_section(doc: dict, path: Path) -> None:
     for c in t["cases"]:
         lines.append(f"| {c['case']} | " + " | ".join(f"{e:.1e}" for e in c["max_abs_error"])
                      + f" | {c['bins_for_tolerance'] or 'not reached'} |")
-    lines += ["", "Second order in the grid step where every gap is either clearly positive "
-              "or clearly negative (three sizes); **first order** (error × bins constant) "
-              "wherever a neighbour set closes exactly (six equal disks around a seventh, "
-              "Σθ = 2π): the transfer operator smears that zero over one grid cell. The "
-              "paper's own mixture contains that set (six small disks around a small one), so "
-              "its error is first order: ~1e-5 at the default 2048 bins, not the 1e-7 of a "
-              "mixture without exact zeros; `method='auto'` keeps exact enumeration for it. "
-              "The toolkit cannot detect the smearing at run time (no error is raised); it "
-              "refuses a grid that is too coarse and pre-knowledge it cannot honour:", "",
+    lines += ["", "The error falls as 1/bins (first order) in every case once the grid is "
+              "fine, because every mixture contains a neighbour set that closes exactly: six "
+              "disks of the inner disk's own size around it (Σθ = 2π), whose zero gap the "
+              "transfer operator smears over one grid cell. Its constant scales with that "
+              "set's probability, P_D^7: 0.076 for the paper's small disks (fraction 0.69), "
+              "4.6e-4 for three equal fractions, 1 for equal disks. So on the paper's own "
+              "mixture the transfer method is off by ~1e-5 at the default 2048 bins and "
+              "needs ~2e4 bins for 1e-6; the ~1e-7 at 2048 bins in BENCHMARKS (entropy "
+              "section) holds where that set is rare (three sizes here: 2.1e-7). "
+              "`method='auto'` keeps exact enumeration for up to four sizes at the default "
+              "n_cap, which avoids the issue for the paper's scene. The toolkit does not "
+              "detect the smearing at run time (no error is raised: a stated, measured error "
+              "is all it has); it refuses a grid that is too coarse and pre-knowledge it "
+              "cannot honour:", "",
               f"> {t['error']}", "", f"> {t['mean_deficit_error']}", ""]
     j = doc["journal"]
     lines += ["### The journal on wrapping faces and tiny cells", "",
