@@ -75,7 +75,8 @@ SETTINGS = {
         # finer increments
         Setting(4e-6), Setting(4e-6, dt_ratio=0.4), Setting(2e-6),
         Setting(2e-6, dt_ratio=0.2),
-        # below the reference's I at a quarter of its steps per strain (batch of 4)
+        # the reference's I at half its steps (dt 0.2), and below it at dt 0.4 (batches of 4)
+        Setting(2e-6, dt_ratio=0.2, assemblies=4),
         Setting(2e-6, dt_ratio=0.4, assemblies=4),
     ]
 }
