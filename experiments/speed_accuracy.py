@@ -80,6 +80,10 @@ SETTINGS = {
         Setting(2e-6, dt_ratio=0.4, assemblies=4),
     ]
 }
+#: Time steps whose statistics differ from the reference's at the reference's own I (measured
+#: by this study: increment 4e-6 with dt 0.4 t_c, I = 9.2e-4, gives n̄ +0.23 against the
+#: reference): excluded from the Pareto front and the I -> 0 fits, shown in the chart.
+BIASED_DT_RATIOS = (0.4,)
 #: The reference as a setting (not rerun).
 REFERENCE_SETTING = Setting(1e-6)
 
@@ -224,8 +228,11 @@ def table_rows(runs: Path, reference: str) -> tuple[list[dict], dict]:
                                    + timing.get("load_average_end", np.nan)),
         })
     ok = [r for r in rows if "error" not in r]
-    front = pareto_front([r["wall_seconds"] for r in ok], [r["error_nbar"] for r in ok])
-    for r, f in zip(ok, front, strict=True):
+    valid = [r for r in ok if r["dt_ratio"] not in BIASED_DT_RATIOS]
+    front = pareto_front([r["wall_seconds"] for r in valid], [r["error_nbar"] for r in valid])
+    for r in ok:
+        r["pareto"] = False
+    for r, f in zip(valid, front, strict=True):
         r["pareto"] = bool(f)
     return rows, stats_by
 
@@ -249,15 +256,15 @@ def write_table(rows: list[dict], path: Path) -> None:
 def limit_fits(rows: list[dict], stats_by: dict) -> dict:
     """I -> 0 fits of n̄, the rattler fraction and q/p: the increment series at dt 0.1 t_c
     (float64, 8 assemblies, the reference included), and every float64 setting of >= 4
-    assemblies with I <= 1e-2 (any dt: the study shows the statistics collapse on I)."""
+    assemblies with I <= 1e-2 and a dt not in :data:`BIASED_DT_RATIOS`."""
     from granjax.analysis import quasistatic_limit
 
     out = {}
     ok = [r for r in rows if "error" not in r and r["dtype"] == "float64"
-          and r["assemblies"] >= 4]
+          and r["assemblies"] >= 4 and r["dt_ratio"] not in BIASED_DT_RATIOS]
     series = [r for r in ok if r["dt_ratio"] == 0.1 and r["assemblies"] == 8]
     for label, sel in (("increment series (dt 0.1)", series),
-                       ("float64, I <= 1e-2", [r for r in ok if r["inertial_number"] <= 1e-2]),
+                       ("dt <= 0.2, I <= 1e-2", [r for r in ok if r["inertial_number"] <= 1e-2]),
                        ):
         if len(sel) < 4:
             continue
@@ -451,8 +458,9 @@ def write_section(rows: list[dict], fits: dict, path: Path) -> None:
             lines.append(f"| {r['setting']} | {r['increment']:g} | {r['dt_ratio']:g} | "
                          f"{r['inertial_number']:.2g} | {r['dtype']} | {r['assemblies']} | "
                          f"{r['wall_seconds']:.0f} | | failed: {r['error']} | | | | |")
-    lines += ["", "Pareto: not dominated in (wall seconds, |Δn̄|); n̄ is the statistic the "
-              "paper is about and the one that moves most with I.", ""]
+    lines += ["", "Pareto: not dominated in (wall seconds, |Δn̄|) among the settings at a "
+              f"resolved time step (dt not in {list(BIASED_DT_RATIOS)}, see below); n̄ is the "
+              "statistic the paper is about and the one that moves most with I.", ""]
     lines += _findings(by, ref, quick)
     lines += ["", "### The quasi-static limit I → 0", "",
               "`granjax.analysis.quasistatic_limit` (x0 + a I^b, weighted least squares, "
@@ -472,67 +480,88 @@ def write_section(rows: list[dict], fits: dict, path: Path) -> None:
     io.atomic_write_text(path, "\n".join(lines) + "\n")
 
 
+def _row(r: dict | None, m: str = "error_nbar", digits: int = 3) -> str:
+    if r is None:
+        return "(not run)"
+    return f"{r[m]:+.{digits}f} ± {r[m + '_sem']:.{digits}f}"
+
+
 def _findings(by: dict, ref: dict, quick: dict | None) -> list[str]:
     out = ["### What the chart says", ""]
     a = by.get("inc1e-05_dt0.05_float64_b8")
     b = by.get("inc2e-05_dt0.1_float64_b8")
     if a and b:
         out.append(
-            f"- **The statistics collapse on I, not on the increment or dt alone.** At I = "
+            f"- **At dt ≤ 0.1 t_c the statistics collapse on I.** At I = "
             f"{a['inertial_number']:.2g}, increment 1e-5 with dt 0.05 and increment 2e-5 with "
             f"dt 0.1 give n̄ {a['nbar']:.3f} and {b['nbar']:.3f}, rattlers "
             f"{a['rattler_fraction']:.3f} and {b['rattler_fraction']:.3f}, q/p "
-            f"{a['q_over_p']:.4f} and {b['q_over_p']:.4f} "
-            "— the same within their errors, while the first costs twice the steps.")
-    c = by.get("inc1e-05_dt0.4_float64_b8")
-    if c and quick:
-        out.append(
-            f"- **A larger safe dt is the cheap way to a low I.** At the quick scale's increment "
-            f"(1e-5, same cost), dt 0.4 t_c gives I = {c['inertial_number']:.2g} and Δn̄ = "
-            f"{c['error_nbar']:+.3f} ± {c['error_nbar_sem']:.3f}, against Δn̄ = "
-            f"{quick['error_nbar']:+.3f} at dt 0.1 (I = {quick['inertial_number']:.2g}); dt 0.4 is "
-            "below the stability limit 2/√12 = 0.577 that `make_params` enforces and below the "
-            "measured blow-up (results/stability).")
+            f"{a['q_over_p']:.4f} and {b['q_over_p']:.4f}: the same within their errors, "
+            "while the first costs twice the steps.")
     d = by.get("inc4e-06_dt0.4_float64_b8")
+    c = by.get("inc1e-05_dt0.4_float64_b8")
     if d:
         out.append(
-            f"- At the reference's own I ({d['inertial_number']:.2g}), increment 4e-6 with dt 0.4 "
-            f"costs {d['wall_seconds']:.0f} s (a quarter of the steps) and differs from the "
-            f"reference by Δn̄ = {d['error_nbar']:+.3f} ± {d['error_nbar_sem']:.3f}, Δrattlers = "
-            f"{d['error_rattler']:+.3f} ± {d['error_rattler_sem']:.3f}, Δq/p = "
-            f"{d['error_q_over_p']:+.4f} ± {d['error_q_over_p_sem']:.4f}: the time-step error of "
-            "velocity Verlet at dt 0.4 t_c is not what sets these statistics.")
+            f"- **At dt 0.4 t_c they do not.** At the reference's own I "
+            f"({d['inertial_number']:.2g}), increment 4e-6 with dt 0.4 (a quarter of the steps) "
+            f"differs from the reference by Δn̄ = {_row(d)}, Δrattlers = "
+            f"{_row(d, 'error_rattler')}, Δq/p = {_row(d, 'error_q_over_p', 4)}: a time-step "
+            "error, not an inertial one, though dt 0.4 is below the enforced stability limit "
+            "(0.577) and the measured blow-up (0.61, results/stability). Likely cause, not "
+            "checked here: the contact oscillation (period 2π√(m_eff/kn) = 4.4 t_c for two "
+            "small disks; the rotational mode 1.8 t_c) is sampled by 11 and 4.5 steps, which "
+            "changes what the discrete dashpots dissipate per collision. Settings at dt 0.4 are "
+            "therefore kept out of the Pareto front and the I → 0 fits (`BIASED_DT_RATIOS`)."
+            + (f" At the quick scale's increment, dt 0.4 looks excellent (Δn̄ = {_row(c)} at "
+               f"I = {c['inertial_number']:.2g}) only because the dt bias (+0.2) cancels the "
+               "I bias (≈ −0.25 at that I on the dt 0.1 curve)." if c else ""))
+    e = by.get("inc2e-06_dt0.2_float64_b4")
+    g = by.get("inc1e-05_dt0.2_float64_b8")
+    if e:
+        out.append(
+            f"- dt 0.2 t_c at the reference's I (increment 2e-6, half the steps, 4 assemblies): "
+            f"Δn̄ = {_row(e)}, Δrattlers = {_row(e, 'error_rattler')}, Δq/p = "
+            f"{_row(e, 'error_q_over_p', 4)}.")
+    elif g:
+        out.append("- dt 0.2 t_c was not checked at the reference's I; at I = 4.6e-3 it lies "
+                   "close to the dt 0.1 curve (limit.png).")
     f32 = by.get("inc1e-05_dt0.1_float32_b8")
     if f32 and quick:
         out.append(
             f"- **float32 buys nothing here**: at the quick scale it gives Δn̄ = "
             f"{f32['error_nbar']:+.3f} against {quick['error_nbar']:+.3f} in float64 (the same "
-            f"statistics) but cost {f32['wall_seconds']:.0f} s against {quick['wall_seconds']:.0f}"
-            " s on this CPU (XLA's CPU kernels are not faster in float32 at this size, and the "
-            "load varied). Its rounding of fractional positions (~2e-6 d in a 28-d cell) is ~1 % "
-            "of the contact overlaps at p = 2e-4 kn; at increments of 1e-6 the per-step change of "
-            "the cell side (2.8e-5) is ~15 ulp of float32, so the strain rate itself is quantised.")
+            f"statistics) and cost {f32['wall_seconds']:.0f} s against "
+            f"{quick['wall_seconds']:.0f} s on this CPU (XLA's CPU kernels are not faster in "
+            "float32 at this size; the load varied). Its rounding of fractional positions "
+            "(~2e-6 d in a 28-d cell) is ~1 % of the contact overlaps at p = 2e-4 kn, and at an "
+            "increment of 1e-6 the per-step change of the cell side (2.8e-5) is ~15 ulp of "
+            "float32, so the strain rate itself would be quantised.")
     b4 = by.get("inc1e-05_dt0.1_float64_b4")
     b2 = by.get("inc1e-05_dt0.1_float64_b2")
     if quick and b4:
         out.append(
-            f"- **Fewer assemblies** cost proportionally less and leave the bias unchanged "
-            f"(Δn̄ {quick['error_nbar']:+.3f} at 8, {b4['error_nbar']:+.3f} at 4"
+            f"- **Fewer assemblies** cost less and leave the bias where it is (Δn̄ "
+            f"{quick['error_nbar']:+.3f} at 8, {b4['error_nbar']:+.3f} at 4"
             + (f", {b2['error_nbar']:+.3f} at 2" if b2 else "")
-            + " assemblies) while the standard error grows as 1/√B: at I ≈ 1e-2 the error is "
-            "bias, not noise, so batch size is the last thing to spend on.")
+            + " assemblies) while the standard error grows as 1/√B; at I ≈ 1e-2 the error is "
+            "bias, not noise. Batch 2 and 4 are on the front only because wall time falls "
+            "with B (less than proportionally: 91 s for 2, 116 s for 4, 304 s for 8, at "
+            "different loads).")
     if quick:
         out.append(
             f"- **The quick scale** (`SCALES['quick']`: 8 assemblies, increment 1e-5, dt 0.1, "
-            f"float64; ringed in the chart) costs {quick['wall_seconds']:.0f} s here and is off "
-            f"by Δn̄ = {quick['error_nbar']:+.3f}, Δrattlers = {quick['error_rattler']:+.3f}, "
-            f"Δq/p = {quick['error_q_over_p']:+.4f}: it was chosen to finish in minutes on two "
-            "cores, which it does, and it is a quick scale for the pipeline, not for the "
-            "quasi-static numbers. It is not on the Pareto front: dt 0.4 at the same increment "
-            "dominates it (same cost, ~10x smaller error). The study's recommendation for the "
-            "quick scale is increment 1e-5 with dt_ratio 0.4 (I = 2.3e-3), and for its I → 0 "
-            "series the same increments at dt 0.4 (I four times lower at the same cost); the "
-            "scale itself is left as it is (granjax.scales), for the reproduction to adopt.")
+            f"float64; ringed) costs {quick['wall_seconds']:.0f} s of shearing here and is off "
+            f"by Δn̄ = {_row(quick)}, Δrattlers = {_row(quick, 'error_rattler')}, Δq/p = "
+            f"{_row(quick, 'error_q_over_p', 4)} at I = {quick['inertial_number']:.1e}. It was "
+            "chosen to run the whole pipeline in minutes on two cores, which it does, with "
+            "every statistic labelled by its I; it is not a quasi-static measurement, and no "
+            "setting of this cost is: the errors are set by I, which only more steps (a "
+            "smaller increment at a resolved dt) lower. It is not on the front because batches "
+            "of 2 and 4 at the same increment are cheaper with the same bias; 8 assemblies are "
+            "kept so that its standard errors (±0.01 in n̄) stay below the differences the "
+            "report discusses. A quick scale meant to approach the paper's numbers needs "
+            "I ≲ 1e-3, i.e. the reference's cost (or half of it at dt 0.2 if that checks out "
+            "above).")
     return out
 
 
