@@ -308,12 +308,14 @@ def plot_chart(rows: list[dict], path: Path) -> None:
     metrics = [("error_nbar", "|error of n̄|"), ("error_rattler", "|error of rattler fraction|"),
                ("error_q_over_p", "|error of q/p|"), ("kl_pn", "KL(P_n || P_n ref)")]
     fig, axes = plt.subplots(2, 2, figsize=(12, 9), constrained_layout=True)
-    groups = {"increment (dt 0.1)": "o", "dt_ratio": "s", "float32": "D", "assemblies": "^",
-              "reference": "*"}
+    groups = {"increment (dt 0.1)": "o", "dt_ratio": "s", "dt 0.4 (biased, off the front)": "X",
+              "float32": "D", "assemblies": "^", "reference": "*"}
 
     def group(r):
         if r["setting"] == REFERENCE_SETTING.name:
             return "reference"
+        if r["dt_ratio"] in BIASED_DT_RATIOS:
+            return "dt 0.4 (biased, off the front)"
         if r["dtype"] == "float32":
             return "float32"
         if r["assemblies"] != 8:
@@ -477,7 +479,31 @@ def write_section(rows: list[dict], fits: dict, path: Path) -> None:
                      f"{cell(f, 'mean_coordination')} | {cell(f, 'rattler_fraction')} | "
                      f"{cell(f, 'q_over_p')} |")
     lines += ["", "![I -> 0](limit.png)", ""]
+    series = fits.get("increment series (dt 0.1)")
+    if series:
+        n0 = series["mean_coordination"]
+        r0 = series["rattler_fraction"]
+        lines += [
+            f"Over the dt 0.1 series (I = {min(n0['inertial_number']):.1e} to "
+            f"{max(n0['inertial_number']):.1e}) n̄ falls almost linearly in log I and shows no "
+            f"sign of levelling off: the fit puts b at {n0['b']:.2f} and x0 at "
+            f"{n0['x0']:.2f} ± {n0['x0_sem']:.2f}"
+            + (", above the compacted state's 4.06 — not a limit the data determine. "
+               if n0["b"] < 0.3 else ". ")
+            + "An n̄ extrapolated from I ≥ 1e-3 is not to be trusted; the paper's 3.23 "
+            f"(at its unknown I) sits {3.23 - ref_nbar(fits, series):+.2f} from the reference. "
+            f"The rattler fraction does level off: x0 = {r0['x0']:.3f} ± {r0['x0_sem']:.3f} "
+            f"(b = {r0['b']:.2f}), beside the paper's ≈ 0.11. For the reproduction's I → 0 "
+            "series (quick scale: increments 1e-5…1e-4 at dt 0.1, I = 9e-3…9e-2) this means: "
+            "rattlers and q/p extrapolate, n̄ does not; it needs runs at I ≤ 1e-3.",
+            ""]
     io.atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+def ref_nbar(fits: dict, series: dict) -> float:
+    """n̄ of the lowest-I run of a fit (the reference in the dt 0.1 series)."""
+    f = series["mean_coordination"]
+    return float(f["mean"][int(np.argmin(f["inertial_number"]))])
 
 
 def _row(r: dict | None, m: str = "error_nbar", digits: int = 3) -> str:
