@@ -78,6 +78,7 @@ SETTINGS = {
         # the reference's I at half its steps (dt 0.2), and below it at dt 0.4 (batches of 4)
         Setting(2e-6, dt_ratio=0.2, assemblies=4),
         Setting(2e-6, dt_ratio=0.4, assemblies=4),
+        Setting(2e-6, assemblies=4),
     ]
 }
 #: Time steps whose statistics differ from the reference's at the reference's own I (measured
@@ -255,14 +256,15 @@ def write_table(rows: list[dict], path: Path) -> None:
 
 def limit_fits(rows: list[dict], stats_by: dict) -> dict:
     """I -> 0 fits of n̄, the rattler fraction and q/p: the increment series at dt 0.1 t_c
-    (float64, 8 assemblies, the reference included), and every float64 setting of >= 4
+    (float64, >= 4 assemblies, the reference included; the batch-size runs at the quick
+    scale's increment are one more I = 9.2e-3 point each), and every float64 setting of >= 4
     assemblies with I <= 1e-2 and a dt not in :data:`BIASED_DT_RATIOS`."""
     from granjax.analysis import quasistatic_limit
 
     out = {}
     ok = [r for r in rows if "error" not in r and r["dtype"] == "float64"
           and r["assemblies"] >= 4 and r["dt_ratio"] not in BIASED_DT_RATIOS]
-    series = [r for r in ok if r["dt_ratio"] == 0.1 and r["assemblies"] == 8]
+    series = [r for r in ok if r["dt_ratio"] == 0.1]
     for label, sel in (("increment series (dt 0.1)", series),
                        ("dt <= 0.2, I <= 1e-2", [r for r in ok if r["inertial_number"] <= 1e-2]),
                        ):
