@@ -6,6 +6,10 @@ Subpackages (imported on demand, so that ``import granjax`` does not start JAX):
   MinXEnt) on one Newton solver with implicit gradients.
 - :mod:`granjax.topology` -- contact-network analysis on host arrays.
 - :mod:`granjax.dem` -- 2D frictional-disk DEM on jax-md.
+- :mod:`granjax.analysis` -- run-level critical-state statistics and the I -> 0 limit (numpy).
+- :mod:`granjax.scales` -- the scales of a study (quick, paper).
+- :mod:`granjax.packings` -- compacted packings rebuilt from a run's strain-0 snapshots.
+- :mod:`granjax.sensitivity` -- forward-mode derivatives through the DEM and their check.
 """
 
 __version__ = "0.1.0"
