@@ -41,7 +41,7 @@ SNAPSHOTS = (0.16, 0.18, 0.20, 0.225, 0.25)
 COLUMNS = ("setting", "increment", "dt_ratio", "inertial_number", "dtype", "assemblies",
            "wall_seconds", "error_nbar", "error_rattler", "error_q_over_p", "kl_pn", "pareto",
            "error_nbar_sem", "error_rattler_sem", "error_q_over_p_sem", "kl_pn_sem",
-           "nbar", "rattler_fraction", "q_over_p", "load_average")
+           "nbar", "rattler_fraction", "q_over_p", "load_average", "particle_steps")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -227,6 +227,9 @@ def table_rows(runs: Path, reference: str) -> tuple[list[dict], dict]:
             "q_over_p": mean_sem(st.q_over_p)[0],
             "load_average": 0.5 * (timing.get("load_average_start", np.nan)
                                    + timing.get("load_average_end", np.nan)),
+            # the machine-independent cost: assemblies x disks x steps
+            "particle_steps": float(s.assemblies * s.scene().n_disks
+                                    * round(s.scene().strain / s.increment)),
         })
     ok = [r for r in rows if "error" not in r]
     valid = [r for r in ok if r["dt_ratio"] not in BIASED_DT_RATIOS]
@@ -437,7 +440,8 @@ def write_section(rows: list[dict], fits: dict, path: Path) -> None:
         "Cost is the wall time of the shear stage (compile included; packings reused). **The "
         "machine was shared**: two cores, three other sessions' jobs alongside (the load "
         "average during each run is in the table, 3–12); costs are comparable to a factor "
-        "of ~2, not better. The reference's 937 s is its shear stage at load 3–5 "
+        "of ~2, not better; the table's `particle_steps` (assemblies × disks × steps) is the "
+        "machine-independent cost. The reference's 937 s is its shear stage at load 3–5 "
         "(BENCHMARKS.md, DEM validation). The cost of a run is set by its number of steps "
         "(strain / increment) and batch size; dt does not enter it.",
         "",
