@@ -592,8 +592,10 @@ def _findings(by: dict, ref: dict, quick: dict | None) -> list[str]:
             "of 2 and 4 at the same increment are cheaper with the same bias; 8 assemblies are "
             "kept so that its standard errors (±0.01 in n̄) stay below the differences the "
             "report discusses. A quick scale meant to approach the paper's numbers needs "
-            "I ≲ 1e-3, i.e. the reference's cost (or half of it at dt 0.2 if that checks out "
-            "above).")
+            "I ≲ 1e-3"
+            + (f": increment 2e-6 at dt 0.2 reaches the reference's statistics (Δn̄ = {_row(e)})"
+               " with half its steps per assembly, the cheapest setting here that does."
+               if e else ", i.e. the reference's cost."))
     return out
 
 
