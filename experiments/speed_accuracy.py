@@ -486,22 +486,38 @@ def write_section(rows: list[dict], fits: dict, path: Path) -> None:
                      f"{cell(f, 'q_over_p')} |")
     lines += ["", "![I -> 0](limit.png)", ""]
     series = fits.get("increment series (dt 0.1)")
+    other = fits.get("dt <= 0.2, I <= 1e-2")
     if series:
         n0 = series["mean_coordination"]
-        r0 = series["rattler_fraction"]
+
+        def spread(m):
+            if not other:
+                return ""
+            return (f" ({series[m]['x0']:.3f} from the dt 0.1 series, {other[m]['x0']:.3f} from "
+                    "the runs at I ≤ 1e-2)")
+
+        robust = [m for m in ("mean_coordination", "rattler_fraction", "q_over_p")
+                  if other and abs(series[m]["x0"] - other[m]["x0"])
+                  <= 2 * np.hypot(series[m]["x0_sem"], other[m]["x0_sem"])]
+        names = {"mean_coordination": "n̄", "rattler_fraction": "the rattler fraction",
+                 "q_over_p": "q/p"}
         lines += [
             f"Over the dt 0.1 series (I = {min(n0['inertial_number']):.1e} to "
-            f"{max(n0['inertial_number']):.1e}) n̄ falls almost linearly in log I and shows no "
+            f"{max(n0['inertial_number']):.1e}) n̄ falls almost linearly in log I with no "
             f"sign of levelling off: the fit puts b at {n0['b']:.2f} and x0 at "
             f"{n0['x0']:.2f} ± {n0['x0_sem']:.2f}"
-            + (", above the compacted state's 4.06 — not a limit the data determine. "
+            + (", near the jammed compacted state's 4.06: not a limit the data determine. "
                if n0["b"] < 0.3 else ". ")
-            + "An n̄ extrapolated from I ≥ 1e-3 is not to be trusted; the paper's 3.23 "
-            f"(at its unknown I) sits {3.23 - ref_nbar(fits, series):+.2f} from the reference. "
-            f"The rattler fraction does level off: x0 = {r0['x0']:.3f} ± {r0['x0_sem']:.3f} "
-            f"(b = {r0['b']:.2f}), beside the paper's ≈ 0.11. For the reproduction's I → 0 "
-            "series (quick scale: increments 1e-5…1e-4 at dt 0.1, I = 9e-3…9e-2) this means: "
-            "rattlers and q/p extrapolate, n̄ does not; it needs runs at I ≤ 1e-3.",
+            + "A limit fitted over one to two decades of I that all lie above 1e-3 depends on "
+            "which runs enter it: x0 of n̄" + spread("mean_coordination") + ", of the rattler "
+            "fraction" + spread("rattler_fraction") + ", of q/p" + spread("q_over_p") + ". "
+            + ("Only " + " and ".join(names[m] for m in robust) + " agree between the two "
+               "within 2 s.e." if robust else "None agrees between the two within 2 s.e.")
+            + f" The paper's n̄ = 3.23 (at its unstated I) is {3.23 - ref_nbar(fits, series):+.2f}"
+            " from the reference. For the reproduction's I → 0 series (the quick scale's "
+            "increments 1e-5…1e-4 at dt 0.1, I = 9e-3…9e-2, all far from quasi-static) this "
+            "means: report the fit with its inputs and do not read the paper's numbers off it; "
+            "a limit needs runs at I ≤ 1e-3 (increments ≤ 2e-6 at dt 0.2).",
             ""]
     io.atomic_write_text(path, "\n".join(lines) + "\n")
 
