@@ -272,7 +272,9 @@ def write_section(doc: dict, path: Path) -> None:
         "`meaningful_horizon_steps`, the compacted start). At the paper's increment that is "
         f"{doc['meaningful_horizon_steps'] * 1e-6:.0e} of strain. Beyond it the two disagree "
         "because the flow map is only piecewise smooth: contacts open, close, start and stop "
-        "sliding, and a difference of width 2h averages over every such event inside ±h while "
+        "sliding (and a closing contact's normal force jumps from 0 to its dashpot's c_n|v_n|, "
+        "a discontinuity, not only a kink), and a difference of width 2h averages over every "
+        "such event inside ±h while "
         "the jvp differentiates the branch the run is on; the tangent then also grows with "
         "the flow's chaos. A derivative of a critical-state statistic with respect to μ must "
         "come from a sweep (one batch, one μ per assembly), not from autodiff through the run.",
