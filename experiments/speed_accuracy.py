@@ -511,7 +511,8 @@ def write_section(rows: list[dict], fits: dict, path: Path) -> None:
             + "A limit fitted over one to two decades of I that all lie above 1e-3 depends on "
             "which runs enter it: x0 of n̄" + spread("mean_coordination") + ", of the rattler "
             "fraction" + spread("rattler_fraction") + ", of q/p" + spread("q_over_p") + ". "
-            + ("Only " + " and ".join(names[m] for m in robust) + " agree between the two "
+            + ("Only " + " and ".join(names[m] for m in robust)
+               + (" agrees" if len(robust) == 1 else " agree") + " between the two "
                "within 2 s.e." if robust else "None agrees between the two within 2 s.e.")
             + f" The paper's n̄ = 3.23 (at its unstated I) is {3.23 - ref_nbar(fits, series):+.2f}"
             " from the reference. For the reproduction's I → 0 series (the quick scale's "
