@@ -1,0 +1,647 @@
+"""Speed against accuracy of a critical-state study: wall-clock cost against the error of n̄,
+the rattler fraction, q/p and P_n, over strain increment, time step, dtype and batch size.
+
+Every setting shears the reference run's own packings (its strain-0 snapshots, rebuilt by
+:func:`granjax.packings.from_snapshots`: same seeds, no compaction differences, no
+compaction cost) through :func:`granjax.dem.shear` to 25 % strain, with snapshots at the
+paper's five strains; its statistics come from :func:`granjax.analysis.run_statistics` (the
+implementation the reproduction uses) and its errors are paired differences, assembly by
+assembly, against the reference run (the finest affordable: increment 1e-6, dt 0.1 t_c,
+float64, I = 9.2e-4). The I -> 0 fit of n̄ and the rattler fraction over the increment
+series is :func:`granjax.analysis.quasistatic_limit`.
+
+Two phases (one command each, the first resumable: a setting whose ``timing.json`` exists
+is skipped):
+
+  python experiments/speed_accuracy.py run [--settings NAME ...]   # shear, runs/<setting>/
+  python experiments/speed_accuracy.py analyze                      # table, chart, section
+
+Writes ``results/speed_accuracy/``: ``table.csv`` (one row per setting, the columns of
+:data:`COLUMNS`), ``speed_accuracy.png``, ``limit.png`` (I -> 0), ``summary.json``,
+``section.md``. Run it niced on a shared machine; wall seconds are of the shear stage only
+(the packings are reused), compile time included, and the load average is recorded.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+REFERENCE = "/work/runs/paper8"
+#: The reference's shear-stage wall time (granjax shear, 8 x 676, increment 1e-6, float64,
+#: 250,000 steps, BENCHMARKS.md "DEM validation": 15 min 37 s at load 3-5).
+REFERENCE_WALL = 937.0
+SNAPSHOTS = (0.16, 0.18, 0.20, 0.225, 0.25)
+COLUMNS = ("setting", "increment", "dt_ratio", "inertial_number", "dtype", "assemblies",
+           "wall_seconds", "error_nbar", "error_rattler", "error_q_over_p", "kl_pn", "pareto",
+           "error_nbar_sem", "error_rattler_sem", "error_q_over_p_sem", "kl_pn_sem",
+           "nbar", "rattler_fraction", "q_over_p", "load_average", "particle_steps")
+
+
+@dataclasses.dataclass(frozen=True)
+class Setting:
+    increment: float
+    dt_ratio: float = 0.1
+    dtype: str = "float64"
+    assemblies: int = 8
+
+    @property
+    def name(self) -> str:
+        return f"inc{self.increment:.0e}_dt{self.dt_ratio:g}_{self.dtype}_b{self.assemblies}"
+
+    def scene(self):
+        from granjax.dem import Scene
+
+        return Scene(increment=self.increment, dt_ratio=self.dt_ratio, dtype=self.dtype,
+                     snapshot_strains=SNAPSHOTS)
+
+
+#: The settings, cheapest first within each group (the run phase goes in this order).
+SETTINGS = {
+    s.name: s for s in [
+        # the increment series at the default dt (I -> 0 fit with the reference's 1e-6)
+        Setting(1e-4), Setting(4e-5), Setting(2e-5), Setting(1e-5),
+        # the time step at the quick scale's increment
+        Setting(1e-5, dt_ratio=0.05), Setting(1e-5, dt_ratio=0.2), Setting(1e-5, dt_ratio=0.4),
+        # dtype and batch size at the quick scale's increment
+        Setting(1e-5, dtype="float32"), Setting(1e-5, assemblies=4),
+        Setting(1e-5, assemblies=2),
+        # finer increments
+        Setting(4e-6), Setting(4e-6, dt_ratio=0.4), Setting(2e-6),
+        Setting(2e-6, dt_ratio=0.2),
+        # the reference's I at half its steps (dt 0.2), and below it at dt 0.4 (batches of 4)
+        Setting(2e-6, dt_ratio=0.2, assemblies=4),
+        Setting(2e-6, dt_ratio=0.4, assemblies=4),
+        Setting(2e-6, assemblies=4),
+    ]
+}
+#: Time steps whose statistics differ from the reference's at the reference's own I (measured
+#: by this study: increment 4e-6 with dt 0.4 t_c, I = 9.2e-4, gives n̄ +0.23 against the
+#: reference): excluded from the Pareto front and the I -> 0 fits, shown in the chart.
+BIASED_DT_RATIOS = (0.4,)
+#: The reference as a setting (not rerun).
+REFERENCE_SETTING = Setting(1e-6)
+
+
+def run_setting(setting: Setting, runs: Path, reference: str = REFERENCE) -> dict:
+    """Shear one setting from the reference's packings; writes runs/<name>/timing.json."""
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    from granjax import io, packings
+    from granjax.dem import DEMError, shear
+
+    scene = setting.scene()
+    files = [p for _, p in packings.strain_zero_files(reference)][: setting.assemblies]
+    asm = packings.from_snapshots(scene, files)
+    out = runs / setting.name
+    load0 = os.getloadavg()[0]
+    t0 = time.perf_counter()
+    try:
+        res = shear(scene, asm, snapshots=SNAPSHOTS, out=out, progress=False)
+    except DEMError as e:  # a failed setting is a result too (the stability map's subject)
+        timing = {"setting": dataclasses.asdict(setting), "error": str(e),
+                  "wall_seconds": time.perf_counter() - t0}
+        io.atomic_write_json(out / "timing.json", timing)
+        return timing
+    wall = time.perf_counter() - t0
+    timing = {
+        "setting": dataclasses.asdict(setting), "wall_seconds": wall,
+        "steps": int(round(scene.strain / scene.increment)),
+        "load_average_start": load0, "load_average_end": os.getloadavg()[0],
+        "inertial_number": float(res.inertial_number[0]), "seeds": list(asm.seeds),
+        "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
+    io.atomic_write_json(out / "timing.json", timing)
+    return timing
+
+
+def main_run(args) -> None:
+    runs = Path(args.runs)
+    names = args.settings or list(SETTINGS)
+    for name in names:
+        s = SETTINGS[name]
+        if (runs / name / "timing.json").exists():
+            print(f"{name}: done, skipped", flush=True)
+            continue
+        t = run_setting(s, runs, args.reference)
+        if "error" in t:
+            print(f"{name}: FAILED after {t['wall_seconds']:.1f} s: {t['error']}", flush=True)
+            continue
+        print(f"{name}: {t['wall_seconds']:.1f} s, I = {t['inertial_number']:.3g}, load "
+              f"{t['load_average_start']:.1f}-{t['load_average_end']:.1f}", flush=True)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="phase", required=True)
+    r = sub.add_parser("run", help="shear the settings (skips finished ones)")
+    r.add_argument("--settings", nargs="*", choices=sorted(SETTINGS))
+    a = sub.add_parser("analyze", help="table, chart and section from the runs")
+    for p in (r, a):
+        p.add_argument("--runs", default="results/speed_accuracy/runs")
+        p.add_argument("--reference", default=REFERENCE)
+        p.add_argument("--out", default="results")
+    args = ap.parse_args(argv)
+    if args.phase == "run":
+        main_run(args)
+    else:
+        main_analyze(args)
+
+
+def _paired(x: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
+    """Mean and standard error of the per-assembly differences x - ref (same seeds)."""
+    from granjax.analysis import mean_sem
+
+    return mean_sem(np.asarray(x, float) - np.asarray(ref, float)[: len(x)])
+
+
+def _kl(stats, ref_dist: np.ndarray) -> tuple[float, float]:
+    """KL(P_n of the setting || P_n of the reference) and its jackknife s.e. over the
+    setting's assemblies."""
+    from granjax.analysis import jackknife_sem, kl_divergence
+
+    b = stats.coordination_counts.shape[0]
+    kl = kl_divergence(stats.coordination_distribution(), ref_dist)
+    sem = jackknife_sem(lambda k: kl_divergence(stats.coordination_distribution(k), ref_dist), b)
+    return kl, sem
+
+
+def pareto_front(cost, error) -> np.ndarray:
+    """(K,) bool: not dominated (another point at most as costly and at most as wrong, and
+    better in one of the two). NaN errors are never on the front."""
+    cost, error = np.asarray(cost, float), np.abs(np.asarray(error, float))
+    out = np.zeros(cost.size, bool)
+    for k in range(cost.size):
+        if not np.isfinite(error[k]):
+            continue
+        dom = (cost <= cost[k]) & (error <= error[k]) & ((cost < cost[k]) | (error < error[k]))
+        out[k] = not np.any(dom & np.isfinite(error))
+    return out
+
+
+def table_rows(runs: Path, reference: str) -> tuple[list[dict], dict]:
+    """Rows of the table (reference first) and the statistics per setting."""
+    from granjax.analysis import mean_sem, run_statistics
+
+    ref = run_statistics(reference)
+    ref_dist = ref.coordination_distribution()
+    settings = [(REFERENCE_SETTING, Path(reference), {"wall_seconds": REFERENCE_WALL,
+                                                     "load_average_start": float("nan")})]
+    for name, s in SETTINGS.items():
+        t = runs / name / "timing.json"
+        if t.exists():
+            timing = json.loads(t.read_text())
+            settings.append((s, runs / name, timing))
+    rows, stats_by = [], {}
+    for s, folder, timing in settings:
+        if "error" in timing:
+            rows.append({"setting": s.name, "increment": s.increment, "dt_ratio": s.dt_ratio,
+                         "inertial_number": s.scene().inertial_number(), "dtype": s.dtype,
+                         "assemblies": s.assemblies, "wall_seconds": timing["wall_seconds"],
+                         "error": timing["error"]})
+            continue
+        st = ref if folder == Path(reference) else run_statistics(folder)
+        stats_by[s.name] = st
+        en, en_s = _paired(st.mean_coordination, ref.mean_coordination)
+        er, er_s = _paired(st.rattler_fraction, ref.rattler_fraction)
+        eq, eq_s = _paired(st.q_over_p, ref.q_over_p)
+        kl, kl_s = _kl(st, ref_dist)
+        if st is ref:  # zero by definition; its _sem columns carry the reference's own s.e.
+            en_s, er_s, eq_s = (mean_sem(x)[1] for x in (ref.mean_coordination,
+                                                         ref.rattler_fraction, ref.q_over_p))
+        rows.append({
+            "setting": s.name, "increment": s.increment, "dt_ratio": s.dt_ratio,
+            "inertial_number": float(st.inertial_number[0]), "dtype": s.dtype,
+            "assemblies": s.assemblies, "wall_seconds": float(timing["wall_seconds"]),
+            "error_nbar": en, "error_rattler": er, "error_q_over_p": eq, "kl_pn": kl,
+            "error_nbar_sem": en_s, "error_rattler_sem": er_s, "error_q_over_p_sem": eq_s,
+            "kl_pn_sem": kl_s, "nbar": mean_sem(st.mean_coordination)[0],
+            "rattler_fraction": mean_sem(st.rattler_fraction)[0],
+            "q_over_p": mean_sem(st.q_over_p)[0],
+            "load_average": 0.5 * (timing.get("load_average_start", np.nan)
+                                   + timing.get("load_average_end", np.nan)),
+            # the machine-independent cost: assemblies x disks x steps
+            "particle_steps": float(s.assemblies * s.scene().n_disks
+                                    * round(s.scene().strain / s.increment)),
+        })
+    ok = [r for r in rows if "error" not in r]
+    valid = [r for r in ok if r["dt_ratio"] not in BIASED_DT_RATIOS]
+    front = pareto_front([r["wall_seconds"] for r in valid], [r["error_nbar"] for r in valid])
+    for r in ok:
+        r["pareto"] = False
+    for r, f in zip(valid, front, strict=True):
+        r["pareto"] = bool(f)
+    return rows, stats_by
+
+
+def write_table(rows: list[dict], path: Path) -> None:
+    from granjax import io
+
+    lines = [",".join(COLUMNS)]
+    for r in rows:
+        if "error" in r:
+            continue
+        vals = []
+        for c in COLUMNS:
+            v = r.get(c, "")
+            vals.append(str(v).lower() if isinstance(v, bool) else (
+                repr(float(v)) if isinstance(v, float) else str(v)))
+        lines.append(",".join(vals))
+    io.atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+def limit_fits(rows: list[dict], stats_by: dict) -> dict:
+    """I -> 0 fits of n̄, the rattler fraction and q/p: the increment series at dt 0.1 t_c
+    (float64, >= 4 assemblies, the reference included; the batch-size runs at the quick
+    scale's increment are one more I = 9.2e-3 point each), and every float64 setting of >= 4
+    assemblies with I <= 1e-2 and a dt not in :data:`BIASED_DT_RATIOS`."""
+    from granjax.analysis import quasistatic_limit
+
+    out = {}
+    ok = [r for r in rows if "error" not in r and r["dtype"] == "float64"
+          and r["assemblies"] >= 4 and r["dt_ratio"] not in BIASED_DT_RATIOS]
+    series = [r for r in ok if r["dt_ratio"] == 0.1]
+    for label, sel in (("increment series (dt 0.1)", series),
+                       ("dt <= 0.2, I <= 1e-2", [r for r in ok if r["inertial_number"] <= 1e-2]),
+                       ):
+        if len(sel) < 4:
+            continue
+        inertial = [r["inertial_number"] for r in sel]
+        out[label] = {
+            "settings": [r["setting"] for r in sel],
+            "mean_coordination": quasistatic_limit(
+                inertial, [stats_by[r["setting"]].mean_coordination for r in sel]).to_dict(),
+            "rattler_fraction": quasistatic_limit(
+                inertial, [stats_by[r["setting"]].rattler_fraction for r in sel]).to_dict(),
+            "q_over_p": quasistatic_limit(
+                inertial, [stats_by[r["setting"]].q_over_p for r in sel]).to_dict(),
+        }
+    return out
+
+
+QUICK_NOTE = ("SCALES['quick'] (granjax.scales): 8 assemblies, increment 1e-5, dt 0.1 t_c, "
+              "float64")
+
+
+def _is_quick(r: dict) -> bool:
+    from granjax.scales import SCALES
+
+    q = SCALES["quick"]
+    return (r["increment"] == q.increment and r["dt_ratio"] == q.dt_ratio
+            and r["dtype"] == q.dtype and r["assemblies"] == q.assemblies)
+
+
+def plot_chart(rows: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from granjax import plotting
+
+    ok = [r for r in rows if "error" not in r]
+    ref_row = next(r for r in ok if r["setting"] == REFERENCE_SETTING.name)
+    ref_sem = {m: ref_row[m + "_sem"] for m in ("error_nbar", "error_rattler",
+                                                 "error_q_over_p", "kl_pn")}
+    metrics = [("error_nbar", "|error of n̄|"), ("error_rattler", "|error of rattler fraction|"),
+               ("error_q_over_p", "|error of q/p|"), ("kl_pn", "KL(P_n || P_n ref)")]
+    fig, axes = plt.subplots(2, 2, figsize=(12, 9), constrained_layout=True)
+    groups = {"increment (dt 0.1)": "o", "dt_ratio": "s", "dt 0.4 (biased, off the front)": "X",
+              "float32": "D", "assemblies": "^", "reference": "*"}
+
+    def group(r):
+        if r["setting"] == REFERENCE_SETTING.name:
+            return "reference"
+        if r["dt_ratio"] in BIASED_DT_RATIOS:
+            return "dt 0.4 (biased, off the front)"
+        if r["dtype"] == "float32":
+            return "float32"
+        if r["assemblies"] != 8:
+            return "assemblies"
+        if r["dt_ratio"] != 0.1:
+            return "dt_ratio"
+        return "increment (dt 0.1)"
+
+    for ax, (m, label) in zip(axes.ravel(), metrics, strict=True):
+        for g, marker in groups.items():
+            sel = [r for r in ok if group(r) == g]
+            if not sel:
+                continue
+            x = [r["wall_seconds"] for r in sel]
+            # the reference's own error is zero by definition: plot its standard error
+            # (the noise floor below which no error here is resolved)
+            y = [max(abs(r[m]) if g != "reference" else r[m + "_sem"], 1e-5) for r in sel]
+            e = [r[m + "_sem"] if g != "reference" else 0.0 for r in sel]
+            ax.errorbar(x, y, yerr=np.nan_to_num(np.asarray(e, float)), fmt=marker,
+                        label=g, ms=8 if g != "reference" else 14, capsize=2)
+            for r, xx, yy in zip(sel, x, y, strict=True):
+                ax.annotate(f"{r['increment']:.0e}/{r['dt_ratio']:g}"
+                            + ("" if r["assemblies"] == 8 else f"/b{r['assemblies']}"),
+                            (xx, yy), fontsize=6, xytext=(3, 3), textcoords="offset points")
+        front = sorted([r for r in ok if r["pareto"]], key=lambda r: r["wall_seconds"])
+        floor = ref_sem[m]
+        ax.plot([r["wall_seconds"] for r in front],
+                [max(abs(r[m]), floor) for r in front], "k-", lw=0.8, alpha=0.6,
+                label="Pareto front (n̄)")
+        ax.axhline(floor, color="0.5", ls=":", lw=1, label="reference s.e. (noise floor)")
+        quick = [r for r in ok if _is_quick(r)]
+        for r in quick:
+            ax.plot([r["wall_seconds"]], [max(abs(r[m]), 1e-5)], "o", ms=16, mfc="none",
+                    mec="r", mew=1.5, label="quick scale")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("wall seconds of the shear stage (8 x 676 unless marked; shared 2-core "
+                      "machine)", fontsize=8)
+        ax.set_ylabel(label)
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle("speed against accuracy (labels: increment / dt_ratio); errors against the "
+                 "reference, increment 1e-6, dt 0.1, float64, I = 9.2e-4", fontsize=10)
+    plotting.save_png(fig, path)
+    plt.close(fig)
+
+
+def plot_limit(fits: dict, rows: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from granjax import plotting
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), constrained_layout=True)
+    ok = [r for r in rows if "error" not in r and r["dtype"] == "float64"
+          and r["assemblies"] >= 4]
+    key = "increment series (dt 0.1)"
+    for ax, (m, label) in zip(axes, (("mean_coordination", "n̄"),
+                                     ("rattler_fraction", "rattler fraction"),
+                                     ("q_over_p", "q/p")), strict=True):
+        if key in fits:
+            f = fits[key][m]
+            inert = np.asarray(f["inertial_number"])
+            ax.errorbar(inert, f["mean"], yerr=f["sem"], fmt="o", label="dt 0.1 series")
+            grid = np.geomspace(1e-5, inert.max(), 100)
+            ax.plot(grid, f["x0"] + f["a"] * grid ** f["b"], "-",
+                    label=f"x0 + a I^b: x0 = {f['x0']:.3f} ± {f['x0_sem']:.3f}, b = {f['b']:.2f}")
+        other = [r for r in ok if r["dt_ratio"] != 0.1]
+        col = {"mean_coordination": "nbar", "rattler_fraction": "rattler_fraction",
+               "q_over_p": "q_over_p"}[m]
+        ax.plot([r["inertial_number"] for r in other], [r[col] for r in other], "s",
+                label="other dt (not fitted)")
+        ax.set_xscale("log")
+        ax.set_xlabel("inertial number I")
+        ax.set_ylabel(label)
+        ax.legend(fontsize=7)
+        ax.grid(True, which="both", alpha=0.3)
+    plotting.save_png(fig, path)
+    plt.close(fig)
+
+
+def _fmt(x, digits=3):
+    return "—" if x is None or not np.isfinite(x) else f"{x:.{digits}g}"
+
+
+def write_section(rows: list[dict], fits: dict, path: Path) -> None:
+    """results/speed_accuracy/section.md: the report's section (markdown, relative links)."""
+    from granjax import io
+
+    ok = [r for r in rows if "error" not in r]
+    by = {r["setting"]: r for r in ok}
+    ref = by[REFERENCE_SETTING.name]
+    quick = next((r for r in ok if _is_quick(r)), None)
+    lines = [
+        "## Speed against accuracy",
+        "",
+        "```sh",
+        "python experiments/speed_accuracy.py run       # shears every setting (resumable)",
+        "python experiments/speed_accuracy.py analyze   # table.csv, speed_accuracy.png, "
+        "limit.png, section.md",
+        "```",
+        "",
+        "Every setting shears the reference run's eight packings (seeds 0–7, rebuilt from its "
+        "strain-0 snapshots by `granjax.packings.from_snapshots`, so no setting pays for or "
+        "differs by compaction) to 25 % strain, with snapshots at the paper's five strains in "
+        "16–25 %. Statistics are `granjax.analysis.run_statistics` (the reproduction's code); "
+        "errors are paired differences, assembly by assembly, against the reference run "
+        f"(`{REFERENCE}`: increment 1e-6, dt 0.1 t_c, float64, I = {ref['inertial_number']:.2g}, "
+        f"8 assemblies, the finest run affordable here), mean ± standard error over the "
+        "setting's assemblies; KL is KL(P_n ‖ P_n of the reference), jackknife s.e. The "
+        "reference's own standard errors (n̄ ± "
+        f"{ref['error_nbar_sem']:.4f}, rattlers ± {ref['error_rattler_sem']:.4f}, q/p ± "
+        f"{ref['error_q_over_p_sem']:.4f}) are the noise floor: smaller errors are not resolved.",
+        "",
+        "Cost is the wall time of the shear stage (compile included; packings reused). **The "
+        "machine was shared**: two cores, three other sessions' jobs alongside (the load "
+        "average during each run is in the table, 3–12); costs are comparable to a factor "
+        "of ~2, not better; the table's `particle_steps` (assemblies × disks × steps) is the "
+        "machine-independent cost. The reference's 937 s is its shear stage at load 3–5 "
+        "(BENCHMARKS.md, DEM validation). The cost of a run is set by its number of steps "
+        "(strain / increment) and batch size; dt does not enter it.",
+        "",
+        "![speed against accuracy](speed_accuracy.png)",
+        "",
+        "| setting | increment | dt/t_c | I | dtype | B | wall s | load | Δn̄ | Δrattlers | "
+        "Δq/p | KL(P_n) | Pareto |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in sorted(ok, key=lambda r: r["wall_seconds"]):
+        lines.append(
+            f"| {r['setting']}{' (reference)' if r is ref else ''}"
+            f"{' (quick scale)' if r is quick else ''} | {r['increment']:g} | "
+            f"{r['dt_ratio']:g} | {r['inertial_number']:.2g} | {r['dtype']} | "
+            f"{r['assemblies']} | {r['wall_seconds']:.0f} | {_fmt(r['load_average'], 2)} | "
+            f"{r['error_nbar']:+.3f} ± {r['error_nbar_sem']:.3f} | "
+            f"{r['error_rattler']:+.3f} ± {r['error_rattler_sem']:.3f} | "
+            f"{r['error_q_over_p']:+.4f} ± {r['error_q_over_p_sem']:.4f} | "
+            f"{r['kl_pn']:.2g} ± {_fmt(r['kl_pn_sem'], 1)} | {'**yes**' if r['pareto'] else ''} |")
+    for r in rows:
+        if "error" in r:
+            lines.append(f"| {r['setting']} | {r['increment']:g} | {r['dt_ratio']:g} | "
+                         f"{r['inertial_number']:.2g} | {r['dtype']} | {r['assemblies']} | "
+                         f"{r['wall_seconds']:.0f} | | failed: {r['error']} | | | | |")
+    lines += ["", "Pareto: not dominated in (wall seconds, |Δn̄|) among the settings at a "
+              f"resolved time step (dt not in {list(BIASED_DT_RATIOS)}, see below); n̄ is the "
+              "statistic the paper is about and the one that moves most with I.", ""]
+    lines += _findings(by, ref, quick)
+    lines += ["", "### The quasi-static limit I → 0", "",
+              "`granjax.analysis.quasistatic_limit` (x0 + a I^b, weighted least squares, "
+              "bootstrap over assemblies; the reproduction's implementation):", "",
+              "| fit | runs | n̄ at I → 0 | rattlers at I → 0 | q/p at I → 0 |",
+              "|---|---|---|---|---|"]
+
+    def cell(f, m):
+        return f"{f[m]['x0']:.3f} ± {f[m]['x0_sem']:.3f} (b = {f[m]['b']:.2f})"
+
+    for k, f in fits.items():
+        inert = f["mean_coordination"]["inertial_number"]
+        lines.append(f"| {k} | {len(f['settings'])} (I {min(inert):.1e}–{max(inert):.1e}) | "
+                     f"{cell(f, 'mean_coordination')} | {cell(f, 'rattler_fraction')} | "
+                     f"{cell(f, 'q_over_p')} |")
+    lines += ["", "![I -> 0](limit.png)", ""]
+    series = fits.get("increment series (dt 0.1)")
+    other = fits.get("dt <= 0.2, I <= 1e-2")
+    if series:
+        n0 = series["mean_coordination"]
+
+        def spread(m):
+            if not other:
+                return ""
+            return (f" ({series[m]['x0']:.3f} from the dt 0.1 series, {other[m]['x0']:.3f} from "
+                    "the runs at I ≤ 1e-2)")
+
+        robust = [m for m in ("mean_coordination", "rattler_fraction", "q_over_p")
+                  if other and abs(series[m]["x0"] - other[m]["x0"])
+                  <= 2 * np.hypot(series[m]["x0_sem"], other[m]["x0_sem"])]
+        names = {"mean_coordination": "n̄", "rattler_fraction": "the rattler fraction",
+                 "q_over_p": "q/p"}
+        lines += [
+            f"Over the dt 0.1 series (I = {min(n0['inertial_number']):.1e} to "
+            f"{max(n0['inertial_number']):.1e}) n̄ falls almost linearly in log I with no "
+            f"sign of levelling off: the fit puts b at {n0['b']:.2f} and x0 at "
+            f"{n0['x0']:.2f} ± {n0['x0_sem']:.2f}"
+            + (", near the jammed compacted state's 4.06: not a limit the data determine. "
+               if n0["b"] < 0.3 else ". ")
+            + "A limit fitted over one to two decades of I that all lie above 1e-3 depends on "
+            "which runs enter it: x0 of n̄" + spread("mean_coordination") + ", of the rattler "
+            "fraction" + spread("rattler_fraction") + ", of q/p" + spread("q_over_p") + ". "
+            + ("Only " + " and ".join(names[m] for m in robust)
+               + (" agrees" if len(robust) == 1 else " agree") + " between the two "
+               "within 2 s.e." if robust else "None agrees between the two within 2 s.e.")
+            + f" The paper's n̄ = 3.23 (at its unstated I) is {3.23 - ref_nbar(fits, series):+.2f}"
+            " from the reference. For the reproduction's I → 0 series (the quick scale's "
+            "increments 1e-5…1e-4 at dt 0.1, I = 9e-3…9e-2, all far from quasi-static) this "
+            "means: report the fit with its inputs and do not read the paper's numbers off it; "
+            "a limit needs runs at I ≤ 1e-3 (increments ≤ 2e-6 at dt 0.2).",
+            ""]
+    io.atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+def ref_nbar(fits: dict, series: dict) -> float:
+    """n̄ of the lowest-I run of a fit (the reference in the dt 0.1 series)."""
+    f = series["mean_coordination"]
+    return float(f["mean"][int(np.argmin(f["inertial_number"]))])
+
+
+def _row(r: dict | None, m: str = "error_nbar", digits: int = 3) -> str:
+    if r is None:
+        return "(not run)"
+    return f"{r[m]:+.{digits}f} ± {r[m + '_sem']:.{digits}f}"
+
+
+def _findings(by: dict, ref: dict, quick: dict | None) -> list[str]:
+    out = ["### What the chart says", ""]
+    a = by.get("inc1e-05_dt0.05_float64_b8")
+    b = by.get("inc2e-05_dt0.1_float64_b8")
+    if a and b:
+        out.append(
+            f"- **At dt ≤ 0.1 t_c the statistics collapse on I.** At I = "
+            f"{a['inertial_number']:.2g}, increment 1e-5 with dt 0.05 and increment 2e-5 with "
+            f"dt 0.1 give n̄ {a['nbar']:.3f} and {b['nbar']:.3f}, rattlers "
+            f"{a['rattler_fraction']:.3f} and {b['rattler_fraction']:.3f}, q/p "
+            f"{a['q_over_p']:.4f} and {b['q_over_p']:.4f}: the same within their errors, "
+            "while the first costs twice the steps.")
+    d = by.get("inc4e-06_dt0.4_float64_b8")
+    c = by.get("inc1e-05_dt0.4_float64_b8")
+    if d:
+        out.append(
+            f"- **At dt 0.4 t_c they do not.** At the reference's own I "
+            f"({d['inertial_number']:.2g}), increment 4e-6 with dt 0.4 (a quarter of the steps) "
+            f"differs from the reference by Δn̄ = {_row(d)}, Δrattlers = "
+            f"{_row(d, 'error_rattler')}, Δq/p = {_row(d, 'error_q_over_p', 4)}: a time-step "
+            "error, not an inertial one, though dt 0.4 is below the enforced stability limit "
+            "(0.577) and the measured blow-up (0.61, results/stability). Likely cause, not "
+            "checked here: the contact oscillation (period 2π√(m_eff/kn) = 4.4 t_c for two "
+            "small disks; the rotational mode 1.8 t_c) is sampled by 11 and 4.5 steps, which "
+            "changes what the discrete dashpots dissipate per collision. Settings at dt 0.4 are "
+            "therefore kept out of the Pareto front and the I → 0 fits (`BIASED_DT_RATIOS`)."
+            + (f" At the quick scale's increment, dt 0.4 looks excellent (Δn̄ = {_row(c)} at "
+               f"I = {c['inertial_number']:.2g}) only because the dt bias (+0.2) cancels the "
+               "I bias (≈ −0.25 at that I on the dt 0.1 curve)." if c else ""))
+    e = by.get("inc2e-06_dt0.2_float64_b4")
+    g = by.get("inc1e-05_dt0.2_float64_b8")
+    if e:
+        out.append(
+            f"- dt 0.2 t_c at the reference's I (increment 2e-6, half the steps, 4 assemblies): "
+            f"Δn̄ = {_row(e)}, Δrattlers = {_row(e, 'error_rattler')}, Δq/p = "
+            f"{_row(e, 'error_q_over_p', 4)}.")
+    elif g:
+        out.append("- dt 0.2 t_c was not checked at the reference's I; at I = 4.6e-3 it lies "
+                   "close to the dt 0.1 curve (limit.png).")
+    f32 = by.get("inc1e-05_dt0.1_float32_b8")
+    if f32 and quick:
+        out.append(
+            f"- **float32 buys nothing here**: at the quick scale it gives Δn̄ = "
+            f"{f32['error_nbar']:+.3f} against {quick['error_nbar']:+.3f} in float64 (the same "
+            f"statistics) and cost {f32['wall_seconds']:.0f} s against "
+            f"{quick['wall_seconds']:.0f} s on this CPU (XLA's CPU kernels are not faster in "
+            "float32 at this size; the load varied). Its rounding of fractional positions "
+            "(~2e-6 d in a 28-d cell) is ~1 % of the contact overlaps at p = 2e-4 kn, and at an "
+            "increment of 1e-6 the per-step change of the cell side (2.8e-5) is ~15 ulp of "
+            "float32, so the strain rate itself would be quantised.")
+    b4 = by.get("inc1e-05_dt0.1_float64_b4")
+    b2 = by.get("inc1e-05_dt0.1_float64_b2")
+    if quick and b4:
+        out.append(
+            f"- **Fewer assemblies** cost less and leave the bias where it is (Δn̄ "
+            f"{quick['error_nbar']:+.3f} at 8, {b4['error_nbar']:+.3f} at 4"
+            + (f", {b2['error_nbar']:+.3f} at 2" if b2 else "")
+            + " assemblies) while the standard error grows as 1/√B; at I ≈ 1e-2 the error is "
+            "bias, not noise. Batch 2 and 4 are on the front only because wall time falls "
+            "with B (less than proportionally: 91 s for 2, 116 s for 4, 304 s for 8, at "
+            "different loads).")
+    if quick:
+        out.append(
+            f"- **The quick scale** (`SCALES['quick']`: 8 assemblies, increment 1e-5, dt 0.1, "
+            f"float64; ringed) costs {quick['wall_seconds']:.0f} s of shearing here and is off "
+            f"by Δn̄ = {_row(quick)}, Δrattlers = {_row(quick, 'error_rattler')}, Δq/p = "
+            f"{_row(quick, 'error_q_over_p', 4)} at I = {quick['inertial_number']:.1e}. It was "
+            "chosen to run the whole pipeline in minutes on two cores, which it does, with "
+            "every statistic labelled by its I; it is not a quasi-static measurement, and no "
+            "setting of this cost is: the errors are set by I, which only more steps (a "
+            "smaller increment at a resolved dt) lower. It is not on the front because batches "
+            "of 2 and 4 at the same increment are cheaper with the same bias; 8 assemblies are "
+            "kept so that its standard errors (±0.01 in n̄) stay below the differences the "
+            "report discusses. A quick scale meant to approach the paper's numbers needs "
+            "I ≲ 1e-3"
+            + (f": increment 2e-6 at dt 0.2 reaches the reference's statistics (Δn̄ = {_row(e)})"
+               " with half its steps per assembly, the cheapest setting here that does."
+               if e else ", i.e. the reference's cost."))
+    return out
+
+
+def main_analyze(args) -> None:
+    from granjax import io
+
+    out = Path(args.out) / "speed_accuracy"
+    rows, stats_by = table_rows(Path(args.runs), args.reference)
+    write_table(rows, out / "table.csv")
+    fits = limit_fits(rows, stats_by)
+    plot_chart(rows, out / "speed_accuracy.png")
+    plot_limit(fits, rows, out / "limit.png")
+    write_section(rows, fits, out / "section.md")
+    io.atomic_write_json(out / "summary.json", {"rows": rows, "limit": fits,
+                                                "reference": args.reference,
+                                                "reference_wall_seconds": REFERENCE_WALL})
+    for r in rows:
+        if "error" in r:
+            print(f"{r['setting']:28s} FAILED {r['error']}")
+            continue
+        print(f"{r['setting']:28s} I={r['inertial_number']:.2e} wall={r['wall_seconds']:7.1f}"
+              f" dn={r['error_nbar']:+.4f}±{r['error_nbar_sem']:.4f} "
+              f"dr={r['error_rattler']:+.4f} dq={r['error_q_over_p']:+.4f} kl={r['kl_pn']:.2e}"
+              f" pareto={r['pareto']}")
+    for k, f in fits.items():
+        print(k, {m: (round(f[m]["x0"], 4), round(f[m]["x0_sem"], 4), round(f[m]["b"], 2))
+                  for m in ("mean_coordination", "rattler_fraction", "q_over_p")})
+    print(f"wrote {out}/table.csv, speed_accuracy.png, limit.png, summary.json")
+
+
+if __name__ == "__main__":
+    main()
