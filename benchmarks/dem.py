@@ -4,6 +4,11 @@ Usage::
 
     python benchmarks/dem.py --quick --json              # a few minutes
     python benchmarks/dem.py --lmp /path/to/venv/bin/lmp  # with the LAMMPS peer
+    python benchmarks/dem.py --scaling --plot scaling.png # cost against size and batch
+
+The batch is sharded over every JAX device, as in ``granjax shear`` (on CPU the script,
+like the CLI, makes one host device per core before JAX starts, unless ``XLA_FLAGS``
+already sets ``--xla_force_host_platform_device_count``; ``--devices N`` limits them).
 
 What is measured (both sides the shear stage only, the same packing, increment and steps):
 
@@ -21,7 +26,10 @@ What is measured (both sides the shear stage only, the same packing, increment a
 
 The last line of ``--json`` output is one JSON object: {"granjax": [...], "lammps": [...],
 "ratio_batch8_float64", "ratio_batch8_float32"} (granjax's best at batch >= 8 in that dtype
-over LAMMPS's best; null without LAMMPS). The machine is shared: run it on an idle machine.
+over LAMMPS's best; null without LAMMPS), plus "ratios" (every batch and dtype over LAMMPS's
+best), "memory" (bytes of state per assembly, the compiled chunk's peak per assembly, the
+largest batch that fits 24 GiB) and, with ``--scaling``, "scaling" (time per step against
+disks and batch). The machine is shared: run it on an idle machine.
 """
 
 from __future__ import annotations
@@ -47,7 +55,7 @@ PEER = ROOT.parent / "shared" / "peers" / "lammps"
 
 def _parse(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--quick", action="store_true", help="batches 1 8, 1000 steps")
+    p.add_argument("--quick", action="store_true", help="1000 steps per setting")
     p.add_argument("--json", action="store_true", help="print one JSON line at the end")
     p.add_argument("--disks", type=int, default=676)
     p.add_argument("--batches", type=int, nargs="+", default=None)
@@ -59,6 +67,14 @@ def _parse(argv=None):
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--lmp", type=str, default=None, help="LAMMPS binary (peer's wheel)")
     p.add_argument("--mpirun", type=str, default=None, help="mpirun for the 2-rank run")
+    p.add_argument("--devices", type=int, default=None,
+                   help="shard over the first N JAX devices (default: all)")
+    p.add_argument("--layout", default="auto", choices=("auto", "map", "vmap"),
+                   help="the engine's batch layout (auto: map on CPU, vmap on accelerators)")
+    p.add_argument("--scaling", action="store_true",
+                   help="also time 676, 2704, 10816 disks (the packing tiled 1x1, 2x2, 4x4)")
+    p.add_argument("--plot", type=Path, default=None, help="log-log PNG of --scaling")
+    p.add_argument("--memory-budget-gib", type=float, default=24.0)
     return p.parse_args(argv)
 
 
@@ -83,7 +99,14 @@ def _replicate(packed, batch: int, dtype: str):
     return jax.tree_util.tree_map(rep, packed.state)
 
 
-def bench_granjax(scene, packed, batch: int, dtype: str, steps: int) -> dict:
+def _state_bytes(state) -> int:
+    import jax
+
+    return int(sum(x.nbytes for x in jax.tree_util.tree_leaves(state)))
+
+
+def bench_granjax(scene, packed, batch: int, dtype: str, steps: int, devices=None,
+                  layout="auto", state=None) -> dict:
     import dataclasses
 
     import jax
@@ -94,14 +117,16 @@ def bench_granjax(scene, packed, batch: int, dtype: str, steps: int) -> dict:
     params = driver.make_params(sc, friction=np.full(batch, sc.friction),
                                 normal_stiffness=np.ones(batch),
                                 stiffness_ratio=np.ones(batch), stage="shear")
-    eng = driver.engine_for(sc, "biaxial")
-    state = _replicate(packed, batch, dtype)
+    eng = driver.engine_for(sc, "biaxial", devices=devices, layout=layout)
+    if state is None:
+        state = _replicate(packed, batch, dtype)
     state = state.set(box0=state.box)
     rebuilds0 = np.asarray(state.rebuilds).copy()
     t0 = time.perf_counter()
     state = driver.advance(eng, state, params, eng.chunk_length, stage="bench")
     jax.block_until_ready(state.position)
     compile_s = time.perf_counter() - t0
+    rebuilds1 = np.asarray(state.rebuilds).copy()
     done, t0 = 0, time.perf_counter()
     while done < steps:
         n = min(eng.chunk_length, steps - done)
@@ -109,11 +134,139 @@ def bench_granjax(scene, packed, batch: int, dtype: str, steps: int) -> dict:
         done += n
     jax.block_until_ready(state.position)
     wall = time.perf_counter() - t0
+    # the same first chunk again, compiled: its time, to separate compilation from it
+    t1 = time.perf_counter()
+    jax.block_until_ready(driver.advance(eng, state, params, eng.chunk_length,
+                                         stage="bench").position)
+    chunk_s = time.perf_counter() - t1
     return {"batch": batch, "dtype": dtype, "neighbor_format": "OrderedSparse",
-            "particle_steps_per_s": batch * scene.n_disks * steps / wall,
-            "wall_s": wall, "first_chunk_s_with_compile": compile_s, "steps": steps,
-            "rebuilds_per_assembly": float(np.mean(np.asarray(state.rebuilds) - rebuilds0)),
+            "devices": len(eng.devices), "layout": eng.layout, "disks": int(sc.n_disks),
+            "particle_steps_per_s": batch * sc.n_disks * steps / wall,
+            "us_per_assembly_step": wall / steps / batch * 1e6,
+            "wall_s": wall, "first_chunk_s_with_compile": compile_s,
+            "compile_s": max(0.0, compile_s - chunk_s), "steps": steps,
+            "pair_slots": int(state.history.shape[-1]),
+            "rebuilds_per_assembly": float(np.mean(np.asarray(state.rebuilds) - rebuilds1)),
+            "rebuilds_first_chunk": float(np.mean(rebuilds1 - rebuilds0)),
+            "state_bytes_per_assembly": _state_bytes(state) // batch,
             "timed_after_steps": eng.chunk_length}
+
+
+def memory(scene, packed, dtype: str, budget_gib: float, devices=None, layout="auto") -> dict:
+    """Bytes of state per assembly, the compiled chunk's peak per assembly (arguments, outputs
+    and temporaries, from XLA's memory analysis at batch 8), and the largest batch within
+    the budget (from the peak; on one device)."""
+    import dataclasses
+
+    import jax.numpy as jnp
+
+    from granjax.dem import driver
+
+    sc = dataclasses.replace(scene, dtype=dtype)
+    b = 8
+    params = driver.make_params(sc, friction=np.full(b, sc.friction), normal_stiffness=np.ones(b),
+                                stiffness_ratio=np.ones(b), stage="shear")
+    eng = driver.engine_for(sc, "biaxial", devices=1, layout=layout)
+    state = _replicate(packed, b, dtype)
+    per = _state_bytes(state) // b
+    out = {"dtype": dtype, "disks": int(sc.n_disks), "state_bytes_per_assembly": per,
+           "largest_batch_by_state": int(budget_gib * 2**30 // per)}
+    try:
+        ma = eng.chunk.lower(state, params, jnp.int32(1)).compile().memory_analysis()
+        peak = (ma.argument_size_in_bytes + ma.output_size_in_bytes
+                + ma.temp_size_in_bytes) / b
+        out.update(peak_bytes_per_assembly=int(peak),
+                   largest_batch_by_peak=int(budget_gib * 2**30 // peak))
+    except Exception as e:  # memory analysis is backend-dependent
+        out["memory_analysis_error"] = repr(e)
+    return out
+
+
+def _tiled(scene, packed, k: int):
+    """The packing tiled k x k (k^2 N disks, the same periodic structure), small disks first
+    as ``Scene.radii`` orders them; contact history starts empty."""
+    import dataclasses
+
+    import jax
+
+    from granjax.dem import driver
+
+    st = jax.tree_util.tree_map(lambda x: np.asarray(x[0]), packed.state)
+    n = scene.n_disks
+    radius = scene.radii()
+    pos, vel, spin, rad = [], [], [], []
+    for a in range(k):
+        for b in range(k):
+            pos.append((st.position + np.array([a, b])) / k)
+            vel.append(st.velocity)
+            spin.append(st.spin)
+            rad.append(radius)
+    pos, vel, spin, rad = map(np.concatenate, (pos, vel, spin, rad))
+    order = np.argsort(rad, kind="stable")
+    big = scene.with_disks(k * k * n)
+    big = dataclasses.replace(big, n_small=int(np.sum(rad == rad.min())),
+                              n_large=int(np.sum(rad != rad.min())))
+    assert np.allclose(big.radii(), rad[order])
+    params = driver.make_params(big, friction=np.full(1, big.friction), normal_stiffness=np.ones(1),
+                                stiffness_ratio=np.ones(1), stage="shear")
+    eng = driver.engine_for(big, "biaxial", devices=1)
+    state = driver.init_batch(eng, pos[order][None], vel[order][None], spin[order][None],
+                              (st.box * k)[None], params)
+    return big, state
+
+
+def scaling(scene, packed, steps: int, dtype: str, devices=None, layout="auto") -> list[dict]:
+    """Time per step against the number of disks (batch 1, one device) and against the batch
+    (676 disks, all devices)."""
+    import dataclasses
+
+    import jax
+
+    rows = []
+    for k in (1, 2, 4):
+        big, state = _tiled(dataclasses.replace(scene, dtype=dtype), packed, k)
+        state = jax.tree_util.tree_map(
+            lambda x: x.astype(dtype) if np.issubdtype(x.dtype, np.floating) else x, state)
+        r = bench_granjax(big, None, 1, dtype, max(200, steps // (k * k)), devices=1,
+                          layout=layout, state=state)
+        r["kind"] = "size"
+        rows.append(r)
+        print(f"scaling: {big.n_disks} disks {dtype}: {r['us_per_assembly_step']:.1f} us/step, "
+              f"{r['pair_slots']} pair slots", file=sys.stderr)
+    return rows
+
+
+def plot_scaling(rows: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.6))
+    for dtype, mark in (("float64", "o-"), ("float32", "s--")):
+        size = sorted((r for r in rows if r.get("kind") == "size" and r["dtype"] == dtype),
+                      key=lambda r: r["disks"])
+        if size:
+            x = np.array([r["disks"] for r in size])
+            y = np.array([r["us_per_assembly_step"] for r in size])
+            a.loglog(x, y, mark, label=dtype)
+        batch = sorted((r for r in rows if r.get("kind") == "batch" and r["dtype"] == dtype),
+                       key=lambda r: r["batch"])
+        if batch:
+            x = np.array([r["batch"] for r in batch])
+            y = np.array([r["batch"] * r["us_per_assembly_step"] for r in batch])
+            b.loglog(x, y, mark, label=dtype)
+    for ax, xl, yl in ((a, "disks (batch 1, one device)", "wall per step (us)"),
+                       (b, "batch (676 disks, all devices)", "wall per batched step (us)")):
+        lo, hi = ax.get_xlim()
+        ax.set_xlabel(xl)
+        ax.set_ylabel(yl)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend()
+    a.set_title("cost against size (slope 1 = linear)")
+    b.set_title("cost against batch")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
 
 
 def _lammps_data(path: Path, scene, packed) -> None:
@@ -182,12 +335,15 @@ def bench_lammps(args, scene, packed, steps: int) -> list[dict]:
 
 def main(argv=None) -> int:
     args = _parse(argv)
+    from granjax.cli import use_host_devices
+
+    use_host_devices()  # as granjax shear: one CPU device per core, before JAX starts
     import jax
 
     jax.config.update("jax_enable_x64", True)
     from granjax.dem import Scene
 
-    batches = args.batches or ([1, 8] if args.quick else [1, 8, 32, 64])
+    batches = args.batches or [1, 8, 32, 64]
     steps = args.steps or (1000 if args.quick else 10000)
     scene = Scene(increment=args.increment, dt_ratio=args.dt_ratio).with_disks(args.disks)
     if args.quick:  # a faster (looser) compaction to the same p
@@ -199,12 +355,16 @@ def main(argv=None) -> int:
     rows = []
     for dtype in args.dtypes:
         for b in batches:
-            row = bench_granjax(scene, packed, b, dtype, steps)
+            row = bench_granjax(scene, packed, b, dtype, steps, args.devices, args.layout)
+            row["kind"] = "batch"
             rows.append(row)
             print(f"granjax batch {b:3d} {dtype}: {row['particle_steps_per_s']:.3e} "
-                  f"particle-steps/s (first chunk incl. compile "
-                  f"{row['first_chunk_s_with_compile']:.1f} s)", file=sys.stderr)
+                  f"particle-steps/s ({row['devices']} devices, {row['layout']}; compile "
+                  f"{row['compile_s']:.1f} s)", file=sys.stderr)
     lammps = bench_lammps(args, scene, packed, steps)
+    for r in lammps:
+        print(f"LAMMPS {r['mode']}: {r['particle_steps_per_s']:.3e} particle-steps/s",
+              file=sys.stderr)
     best_lammps = max((r["particle_steps_per_s"] for r in lammps), default=None)
 
     def ratio(dtype):
@@ -213,12 +373,27 @@ def main(argv=None) -> int:
             return None
         return max(best) / best_lammps
 
+    ratios = [{"batch": r["batch"], "dtype": r["dtype"],
+               "ratio": None if best_lammps is None else r["particle_steps_per_s"] / best_lammps}
+              for r in rows]
+    mem = [memory(scene, packed, dtype, args.memory_budget_gib, layout=args.layout)
+           for dtype in args.dtypes]
     result = {"granjax": rows, "lammps": lammps,
               "ratio_batch8_float64": ratio("float64"), "ratio_batch8_float32": ratio("float32"),
+              "ratios": ratios, "memory": mem,
               "disks": scene.n_disks, "steps": steps, "increment": args.increment,
               "dt_ratio": args.dt_ratio, "compaction_s": compaction_s,
-              "device": str(jax.devices()[0]), "lammps_note": None if args.lmp else
-              "no --lmp given: LAMMPS not measured"}
+              "device": str(jax.devices()[0]), "device_count": len(jax.devices()),
+              "xla_flags": os.environ.get("XLA_FLAGS", ""),
+              "load_average": os.getloadavg(),
+              "lammps_note": None if args.lmp else "no --lmp given: LAMMPS not measured"}
+    if args.scaling:
+        size_rows = []
+        for dtype in args.dtypes:
+            size_rows += scaling(scene, packed, steps, dtype, args.devices, args.layout)
+        result["scaling"] = size_rows + [r for r in rows if r["disks"] == scene.n_disks]
+        if args.plot:
+            plot_scaling(result["scaling"], args.plot)
     if args.json:
         print(json.dumps(result))
     else:

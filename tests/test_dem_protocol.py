@@ -219,14 +219,14 @@ def test_overflow_is_reallocated(rebuild_runs):
     eng = driver.engine_for(scene, "biaxial", force_rebuild=True)
     good = neighbors.spec_of(jax.tree_util.tree_map(lambda x: x[0], one.state.neighbors))
     occupied = int(np.sum(np.asarray(one.state.neighbors.idx[0, 0]) < scene.n_disks))
-    tight = good._replace(capacity=occupied)
-    state = driver.reallocate(eng, one.state, 1.0, spec=tight)
+    tight = good._replace(pair_capacity=occupied)
+    state = driver.reallocate(eng, one.state, 1.0, spec=tight, radius=scene.radii()[None])
     assert int(neighbors.overflow_code(state.neighbors)[0]) == 0
     res = shear(scene, dataclasses.replace(one, state=state), snapshots=(), progress=False,
                 force_rebuild=True)
     new = neighbors.spec_of(jax.tree_util.tree_map(lambda x: x[0],
                                                    res.assemblies.state.neighbors))
-    assert new.capacity > tight.capacity  # it did overflow and was reallocated
+    assert new.slots > tight.slots  # it did overflow and was reallocated
     a, b = _contacts(res.assemblies.state, 0), _contacts(runs[True], 0)
     assert set(a) == set(b)
     for key in a:

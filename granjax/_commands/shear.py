@@ -24,6 +24,9 @@ DESCRIPTION = (
 
 PAPER_SNAPSHOTS = (0.16, 0.18, 0.20, 0.225, 0.25)
 
+#: granjax.cli gives this command one CPU device per core before JAX starts (XLA_FLAGS).
+HOST_DEVICES = True
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--assemblies", type=int, default=8, help="assemblies in the batch")
@@ -50,6 +53,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="floating-point type of the simulation")
     parser.add_argument("--resume", action="store_true",
                         help="continue the run in DIR from its checkpoint up to --strain")
+    parser.add_argument("--devices", type=int, default=None, metavar="N",
+                        help="shard the assemblies over the first N JAX devices (default: all; "
+                        "on CPU the command makes one device per core unless XLA_FLAGS already "
+                        "sets --xla_force_host_platform_device_count)")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
@@ -84,6 +91,8 @@ def _validate(args) -> int:
                      f"{STABILITY_LIMIT:.4f}")
     if args.damping < 0:
         return _fail("--damping", f"{args.damping} must be >= 0")
+    if args.devices is not None and args.devices < 1:
+        return _fail("--devices", f"{args.devices} must be >= 1")
     if args.resume and not (args.out / "checkpoint.npz").exists():
         return _fail("--resume", f"no checkpoint in {args.out}")
     return 0
@@ -122,15 +131,21 @@ def run(args) -> int:
     from granjax import io
     from granjax.dem import HISTORY_COLUMNS, DEMError, compact, shear
 
+    if args.devices is not None and args.devices > len(jax.devices()):
+        return _fail("--devices", f"{args.devices} is more than the {len(jax.devices())} "
+                     "devices JAX sees")
     try:
         if args.resume:
-            result = shear(scene, None, out=args.out, resume=True, progress=not args.quiet)
+            result = shear(scene, None, out=args.out, resume=True, progress=not args.quiet,
+                           devices=args.devices)
         else:
             seeds = [args.seed + k for k in range(args.assemblies)]
             mus = [args.friction[k % len(args.friction)] for k in range(args.assemblies)]
-            packed = compact(scene, seeds, friction=mus, progress=not args.quiet)
+            packed = compact(scene, seeds, friction=mus, progress=not args.quiet,
+                             devices=args.devices)
             io.atomic_write_json(args.out / "compaction.json", packed.summary())
-            result = shear(scene, packed, out=args.out, progress=not args.quiet)
+            result = shear(scene, packed, out=args.out, progress=not args.quiet,
+                           devices=args.devices)
     except DEMError as e:
         print(f"granjax shear: failed: {e}", file=sys.stderr)
         return 1
@@ -158,4 +173,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="granjax shear", description=DESCRIPTION,
                                      formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     add_arguments(parser)
-    return run(parser.parse_args(argv))
+    args = parser.parse_args(argv)
+    from granjax.cli import use_host_devices
+
+    use_host_devices()
+    return run(args)

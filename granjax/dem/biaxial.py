@@ -141,7 +141,8 @@ def shear(scene: Scene, state: Assemblies | None, *, strain: float | None = None
           snapshots: Sequence[float] | None = None, out: str | Path | None = None,
           resume: bool = False, progress: bool = True, record_strain: float = 1e-3,
           checkpoint_seconds: float = 600.0, chunk_length: int = 256,
-          force_rebuild: bool = False, stop_after_steps: int | None = None) -> ShearResult:
+          force_rebuild: bool = False, stop_after_steps: int | None = None,
+          devices: int | None = None) -> ShearResult:
     """Biaxial compression of a batch at constant mean stress.
 
     Args:
@@ -160,6 +161,9 @@ def shear(scene: Scene, state: Assemblies | None, *, strain: float | None = None
       force_rebuild: rebuild the neighbor lists every step (tests).
       stop_after_steps: stop (with a checkpoint) after this many steps of this call, as if
         interrupted (tests of resume).
+      devices: shard the batch over the first ``devices`` JAX devices (None: all that JAX
+        sees). Outputs and checkpoints do not depend on it (a run may resume on another
+        layout).
 
     Returns:
       :class:`ShearResult`.
@@ -181,7 +185,7 @@ def shear(scene: Scene, state: Assemblies | None, *, strain: float | None = None
     if resume and out is None:
         raise ValueError("shear: resume=True needs out (the folder with checkpoint.npz)")
     eng = driver.engine_for(scene, "biaxial", force_rebuild=force_rebuild,
-                            chunk_length=chunk_length)
+                            chunk_length=chunk_length, devices=devices)
     inc = scene.increment
     final_step = int(round(strain / inc))
     snap_strain = {int(round(s / inc)): s for s in snaps}  # step -> requested strain

@@ -120,7 +120,8 @@ def random_mixture(scene: Scene, seed: int, max_tries: int = 100_000):
 
 
 def compact(scene: Scene, seeds: Sequence[int], *, friction=None, normal_stiffness=None,
-            stiffness_ratio=None, progress: bool = True, chunk_length: int = 256) -> Assemblies:
+            stiffness_ratio=None, progress: bool = True, chunk_length: int = 256,
+            devices: int | None = None) -> Assemblies:
     """Compact random sparse mixtures isotropically to the target mean stress.
 
     Args:
@@ -131,6 +132,9 @@ def compact(scene: Scene, seeds: Sequence[int], *, friction=None, normal_stiffne
         of each assembly and the scene's compaction friction.
       progress: show a tqdm bar.
       chunk_length: steps per compiled chunk.
+      devices: shard the batch over the first ``devices`` JAX devices (None: all that JAX
+        sees; see :func:`granjax.dem.driver.default_devices`). The result does not depend on
+        it.
 
     Returns:
       :class:`Assemblies` (batched state at p = p0, at rest).
@@ -155,7 +159,8 @@ def compact(scene: Scene, seeds: Sequence[int], *, friction=None, normal_stiffne
     mixtures = [random_mixture(scene, s) for s in seeds]
     position = np.stack([m[0] for m in mixtures])
     box = np.stack([[m[1], m[1]] for m in mixtures])
-    eng = driver.engine_for(scene, "isotropic", compaction=True, chunk_length=chunk_length)
+    eng = driver.engine_for(scene, "isotropic", compaction=True, chunk_length=chunk_length,
+                            devices=devices)
     state = driver.init_batch(eng, position, np.zeros_like(position),
                               np.zeros(position.shape[:2]), box, params)
     bar = _bar(progress, total=None, desc="compaction")

@@ -101,14 +101,64 @@ def pair_force(
     Returns:
       :class:`ContactResult`.
     """
-    dtype = branch.dtype
+    res = pair_law(branch[..., 0], branch[..., 1], branch_rate[..., 0], branch_rate[..., 1],
+                   spin_i, spin_j, radius_i, radius_j, mass_i, mass_j, history, valid, law, dt)
+    return ContactResult(
+        force=jnp.stack([res.force_x, res.force_y], axis=-1),
+        torque_i=-radius_i * res.tangential_force,
+        torque_j=-radius_j * res.tangential_force,
+        normal_force=res.normal_force,
+        tangential_force=res.tangential_force,
+        history=res.history,
+        overlap=res.overlap,
+        touching=res.touching,
+    )
+
+
+class PairLaw(NamedTuple):
+    """What :func:`pair_law` returns, one array per component (each of the pairs' shape).
+
+    Attributes:
+      force_x, force_y: force on j from i (zero when not touching).
+      normal_force, tangential_force, history, overlap, touching: as :class:`ContactResult`.
+    """
+
+    force_x: jnp.ndarray
+    force_y: jnp.ndarray
+    normal_force: jnp.ndarray
+    tangential_force: jnp.ndarray
+    history: jnp.ndarray
+    overlap: jnp.ndarray
+    touching: jnp.ndarray
+
+
+def pair_law(branch_x, branch_y, rate_x, rate_y, spin_i, spin_j, radius_i, radius_j, mass_i,
+             mass_j, history, valid, law: ContactLaw, dt) -> PairLaw:
+    """The contact law of :func:`pair_force`, elementwise over arrays of pairs.
+
+    The same arithmetic, written component by component (x and y separate, no length-2
+    vector axis): every argument is an array of the pairs' shape (e.g. (C,), or scalars), the
+    fields of ``law`` and ``dt`` broadcast. This is the form the integrator uses: XLA turns
+    vmapped 2-vector dot products into tiny batched matrix products, and a trailing axis of 2
+    into strided memory; plain elementwise arithmetic fuses into one loop over the pairs.
+
+    Args:
+      branch_x, branch_y: components of l (length).
+      rate_x, rate_y: components of dl/dt (length per time).
+      spin_i, spin_j, radius_i, radius_j, mass_i, mass_j, history, valid, law, dt: as
+        :func:`pair_force`.
+
+    Returns:
+      :class:`PairLaw`.
+    """
+    dtype = jnp.result_type(branch_x)
     zero = jnp.zeros((), dtype)
-    d2 = jnp.sum(branch * branch)
+    d2 = branch_x * branch_x + branch_y * branch_y
     positive = d2 > 0
     # Gradient-safe: no sqrt or division at zero distance (coincident centres, padding).
     dist = jnp.sqrt(jnp.where(positive, d2, jnp.ones((), dtype)))
-    n = jnp.where(positive, branch / dist, jnp.zeros_like(branch))
-    t = jnp.stack([-n[1], n[0]])
+    inv = jnp.where(positive, 1 / dist, zero)
+    nx, ny = branch_x * inv, branch_y * inv  # t = (-ny, nx)
     overlap = radius_i + radius_j - dist
     touching = valid & positive & (overlap > 0)
 
@@ -117,8 +167,8 @@ def pair_force(
     c_n = 2 * law.normal_damping * jnp.sqrt(m_eff * kn)
     c_t = 2 * law.tangential_damping * jnp.sqrt(m_eff * kt)
 
-    v_n = jnp.dot(branch_rate, n)
-    v_t = jnp.dot(branch_rate, t) - (radius_i * spin_i + radius_j * spin_j)
+    v_n = rate_x * nx + rate_y * ny
+    v_t = (rate_y * nx - rate_x * ny) - (radius_i * spin_i + radius_j * spin_j)
 
     fn = jnp.maximum(kn * overlap - c_n * v_n, zero)
     xi_trial = history + v_t * dt
@@ -131,11 +181,9 @@ def pair_force(
     fn = jnp.where(touching, fn, zero)
     ft = jnp.where(touching, ft, zero)
     xi = jnp.where(touching, xi, zero)
-    force = fn * n + ft * t
-    return ContactResult(
-        force=force,
-        torque_i=-radius_i * ft,
-        torque_j=-radius_j * ft,
+    return PairLaw(
+        force_x=fn * nx - ft * ny,
+        force_y=fn * ny + ft * nx,
         normal_force=fn,
         tangential_force=ft,
         history=xi,

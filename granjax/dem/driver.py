@@ -41,7 +41,20 @@ class DEMError(RuntimeError):
 
 
 class Engine(NamedTuple):
-    """Static pieces of one configuration: jax-md objects, the simulator, chunk cache."""
+    """Static pieces of one configuration: jax-md objects, the simulator, the chunk.
+
+    Attributes:
+      cutoff, skin, list_radius: contact distance, skin, their sum.
+      displacement_fn, neighbor_fns: the jax-md objects the lists are allocated with.
+      simulator: :class:`granjax.dem.integrator.Simulator`.
+      chunk: ``(state, params, n_active) -> state``, jit-compiled; the batch (a multiple of
+        ``devices``) sharded over the devices; use :func:`advance`, which pads.
+      chunk_length: the most steps one chunk call takes.
+      devices: the devices the batch is sharded over (a 1-D mesh, axis ``"assembly"``).
+      layout: ``"map"`` (each device runs its assemblies one after the other, each for the
+        whole chunk: the CPU default) or ``"vmap"`` (all of a device's assemblies step
+        together: the accelerator default).
+    """
 
     cutoff: float
     skin: float
@@ -49,8 +62,16 @@ class Engine(NamedTuple):
     displacement_fn: object
     neighbor_fns: object
     simulator: integrator.Simulator
-    chunk: object  # (state, params, n_active) -> state, jit-compiled
+    chunk: object
     chunk_length: int
+    devices: tuple
+    layout: str
+
+    @property
+    def sharding(self):
+        """The NamedSharding of a batched array (leading assembly axis split over devices)."""
+        mesh = jax.sharding.Mesh(np.asarray(self.devices), ("assembly",))
+        return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("assembly"))
 
 
 @functools.lru_cache(maxsize=8)
@@ -61,32 +82,77 @@ def _space(list_radius: float):
     return displacement_fn, neighbors.make_neighbor_fns(displacement_fn, list_radius)
 
 
+LAYOUTS = ("auto", "map", "vmap")
+
+
+def default_devices(devices: int | None = None) -> tuple:
+    """The first ``devices`` of ``jax.devices()`` (all of them if None).
+
+    On CPU, JAX sees one device unless ``XLA_FLAGS`` holds
+    ``--xla_force_host_platform_device_count=N`` before JAX starts (``granjax shear`` sets it
+    to the number of cores); with several hosts, ``jax.distributed.initialize()`` first.
+    """
+    every = tuple(jax.devices())
+    if devices is None:
+        return every
+    if not 1 <= int(devices) <= len(every):
+        raise ValueError(f"devices = {devices} is out of range (allowed: 1 .. {len(every)}, "
+                         f"the devices JAX sees)")
+    return every[:int(devices)]
+
+
 @functools.lru_cache(maxsize=32)
 def engine(cutoff: float, skin: float, control: str, compaction: bool = False,
-           force_rebuild: bool = False, chunk_length: int = 256) -> Engine:
-    """The memoised engine of one static configuration."""
+           force_rebuild: bool = False, chunk_length: int = 256, devices: int | None = None,
+           layout: str = "auto") -> Engine:
+    """The memoised engine of one static configuration.
+
+    Args:
+      cutoff, skin, control, compaction, force_rebuild: as
+        :func:`granjax.dem.integrator.make_simulator`.
+      chunk_length: the most steps of one compiled call.
+      devices: shard the batch over the first ``devices`` JAX devices (None: all).
+      layout: ``"map"``, ``"vmap"`` or ``"auto"`` (``"map"`` on CPU, ``"vmap"`` elsewhere),
+        see :class:`Engine`.
+    """
+    if layout not in LAYOUTS:
+        raise ValueError(f"layout = {layout!r} is not one of {LAYOUTS}")
+    devs = default_devices(devices)
+    if layout == "auto":
+        layout = "map" if devs[0].platform == "cpu" else "vmap"
     displacement_fn, neighbor_fns = _space(cutoff + skin)
     list_radius = cutoff + skin
     sim = integrator.make_simulator(
         cutoff, skin, control, force_rebuild=force_rebuild, compaction=compaction,
         displacement_fn=displacement_fn, neighbor_fns=neighbor_fns)
 
-    @jax.jit
-    def chunk(state, params, n_active):
-        def body(s, k):
-            return lax.cond(k < n_active, lambda x: sim.step(x, params), lambda x: x, s), None
+    def local(state, params, n_active):
+        # the assemblies of one device; n_active <= chunk_length steps each
+        n_active = jnp.minimum(n_active, chunk_length)
+        if layout == "map":
+            # one assembly after the other, each for the whole chunk (its state stays in
+            # cache; its rebuilds and its stop at an error are its own)
+            return lax.map(lambda sp: sim.run(sp[0], sp[1], n_active), (state, params))
+        return lax.fori_loop(0, n_active, lambda k, s: sim.step(s, params), state)
 
-        state, _ = lax.scan(body, state, jnp.arange(chunk_length))
-        return state
+    if len(devs) == 1:
+        chunk = jax.jit(local)
+    else:
+        mesh = jax.sharding.Mesh(np.asarray(devs), ("assembly",))
+        batch = jax.sharding.PartitionSpec("assembly")
+        chunk = jax.jit(jax.shard_map(
+            local, mesh=mesh, in_specs=(batch, batch, jax.sharding.PartitionSpec()),
+            out_specs=batch, check_vma=False))
 
     return Engine(cutoff, skin, list_radius, displacement_fn, neighbor_fns, sim, chunk,
-                  chunk_length)
+                  chunk_length, devs, layout)
 
 
 def engine_for(scene: Scene, control: str, compaction: bool = False,
-               force_rebuild: bool = False, chunk_length: int = 256) -> Engine:
+               force_rebuild: bool = False, chunk_length: int = 256,
+               devices: int | None = None, layout: str = "auto") -> Engine:
     return engine(float(scene.cutoff), float(scene.skin), control, compaction, force_rebuild,
-                  int(chunk_length))
+                  int(chunk_length), None if devices is None else int(devices), layout)
 
 
 def dtype_of(scene: Scene):
@@ -175,18 +241,20 @@ def init_batch(eng: Engine, position, velocity, spin, box, params: Params, growt
     position = jnp.asarray(position, dtype)
     box = jnp.asarray(box, dtype)
     nbrs, _ = neighbors.allocate_batch(eng.neighbor_fns, position, box, eng.list_radius,
-                                       growth=growth)
+                                       growth=growth, radius=params.radius, skin=eng.skin)
     return jax.jit(jax.vmap(eng.simulator.init))(
         position, jnp.asarray(velocity, dtype), jnp.asarray(spin, dtype), box, nbrs, params)
 
 
 def reallocate(eng: Engine, state: DEMState, growth: float, spec=None,
-               margin: float = 0.1) -> DEMState:
+               margin: float = 0.1, radius=None) -> DEMState:
     """New neighbor lists (capacities x ``growth``, cells sized for a cell side smaller by
-    ``margin``) with the per-pair arrays carried over."""
+    ``margin``) with the per-pair arrays carried over; with ``radius`` (B, N), only the
+    pairs of :func:`granjax.dem.neighbors.pair_filter` are kept (as every step's rebuild
+    does), else every pair within the list radius."""
     nbrs, _ = neighbors.allocate_batch(eng.neighbor_fns, state.position, state.box,
                                        eng.list_radius, growth=growth, margin=margin,
-                                       spec=spec)
+                                       spec=spec, radius=radius, skin=eng.skin)
     n = state.position.shape[1]
     carry = jax.jit(jax.vmap(lambda oi, ov, ni: neighbors.carry_history(oi, ov, ni, n)))
     old = state.neighbors.idx
@@ -232,6 +300,38 @@ def raise_errors(state: DEMState, stage: str) -> None:
                    assembly=a, step=step, quantity="neighbor list", value=bits)
 
 
+def _pad(tree, pad: int, frozen: bool = False):
+    """Append ``pad`` copies of assembly 0 (marked done, so that they stay frozen)."""
+    def one(x):
+        return jnp.concatenate([x, jnp.broadcast_to(x[:1], (pad,) + x.shape[1:])])
+
+    out = jax.tree_util.tree_map(one, tree)
+    if frozen:
+        out = out.set(done=out.done.at[-pad:].set(True))
+    return out
+
+
+def run_chunk(eng: Engine, state: DEMState, params: Params, n_steps: int) -> DEMState:
+    """One compiled chunk (``n_steps`` <= ``eng.chunk_length``) on the batch, sharded over
+    ``eng.devices``: a batch that does not divide is padded with frozen copies of assembly 0,
+    dropped again before the state is returned (they never reach any output)."""
+    b = state.position.shape[0]
+    pad = (-b) % len(eng.devices)
+    if pad:
+        state, params = _pad(state, pad, frozen=True), _pad(params, pad)
+    if len(eng.devices) > 1:
+        state, params = jax.device_put((state, params), eng.sharding)
+    new = eng.chunk(state, params, jnp.asarray(n_steps, jnp.int32))
+    if jax.process_count() > 1:  # several hosts: every host's loop reads the whole batch
+        from jax.experimental import multihost_utils
+
+        new = jax.tree_util.tree_map(
+            lambda x: jnp.asarray(multihost_utils.process_allgather(x, tiled=True)), new)
+    if pad:
+        new = jax.tree_util.tree_map(lambda x: x[:b], new)
+    return new
+
+
 def advance(eng: Engine, state: DEMState, params: Params, n_steps: int, *, stage: str,
             max_reallocations: int = 6, growth_factor: float = 1.5) -> DEMState:
     """Advance the batch by ``n_steps`` (<= the chunk length), fixing overflows on the host.
@@ -241,7 +341,7 @@ def advance(eng: Engine, state: DEMState, params: Params, n_steps: int, *, stage
     """
     growth = 1.0
     for attempt in range(max_reallocations + 1):
-        new = eng.chunk(state, params, jnp.asarray(n_steps, jnp.int32))
+        new = run_chunk(eng, state, params, n_steps)
         err = np.asarray(new.error)
         overflow = (err & integrator.NEIGHBOR_OVERFLOW) != 0
         if not overflow.any():
@@ -254,7 +354,8 @@ def advance(eng: Engine, state: DEMState, params: Params, n_steps: int, *, stage
         if code & 3:  # list or cell-list capacity: grow; CELL_SIZE_TOO_SMALL alone: resize
             growth *= growth_factor
         # a cell that shrinks past the margin within one chunk: leave more room next time
-        state = reallocate(eng, state, growth, margin=min(0.5, 0.1 * (attempt + 1)))
+        state = reallocate(eng, state, growth, margin=min(0.5, 0.1 * (attempt + 1)),
+                           radius=params.radius)
     a = int(np.nonzero(overflow)[0][0])
     step = int(np.asarray(new.error_step)[a])
     code = int(neighbors.overflow_code(new.neighbors)[a])

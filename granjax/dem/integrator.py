@@ -39,7 +39,7 @@ from jax import lax
 from jax_md import dataclasses, partition, space
 
 from granjax.dem import cell, neighbors
-from granjax.dem.contact import ContactLaw, pair_force
+from granjax.dem.contact import ContactLaw, pair_law
 
 # Error bits of DEMState.error.
 NONFINITE = 1
@@ -140,11 +140,14 @@ class DEMState:
 
 
 class Simulator(NamedTuple):
-    """``init(position, velocity, spin, box, neighbors, params) -> DEMState`` (one assembly)
-    and ``step(state, params) -> state`` (a batch, leading assembly axis)."""
+    """``init(position, velocity, spin, box, neighbors, params) -> DEMState`` (one assembly),
+    ``step(state, params) -> state`` (a batch, leading assembly axis; frozen assemblies
+    kept) and ``run(state, params, n_steps) -> state`` (one assembly, up to ``n_steps``
+    steps, stopping after an error or ``done``)."""
 
     init: Callable
     step: Callable
+    run: Callable
 
 
 class Geometry(NamedTuple):
@@ -180,42 +183,60 @@ def pair_geometry(position, box, idx) -> Geometry:
 
 def _forces(state: DEMState, params: Params, dt):
     """Contact forces of one assembly at its (predicted) positions and half-step velocities;
-    the springs advance by v_t dt (dt = 0: evaluate without advancing)."""
+    the springs advance by v_t dt (dt = 0: evaluate without advancing).
+
+    Written component by component over the (C,) pair slots (:func:`pair_law`): the branch
+    vector is the minimum image of pair_geometry (jax-md's ``periodic_displacement`` on the
+    fractional difference, times the diagonal cell), so its derivatives are exact as there.
+
+    Returns:
+      (PairLaw of the (C,) slots, (N, 2) force, (N,) torque, (2, 2) stress, max overlap /
+      smaller radius).
+    """
     n = state.position.shape[0]
     idx = state.neighbors.idx
     i, j = idx[0], idx[1]
     valid = (i < n) & (j < n)
-    geom = pair_geometry(state.position, state.box, idx)
     take = lambda x, k: jnp.take(x, k, axis=0, mode="clip")  # noqa: E731
+    pos, vel, box = state.position, state.velocity, state.box
+    wx = space.periodic_displacement(1.0, take(pos[:, 0], j) - take(pos[:, 0], i))
+    wy = space.periodic_displacement(1.0, take(pos[:, 1], j) - take(pos[:, 1], i))
+    bx, by = wx * box[0], wy * box[1]
     # velocity gradient diag(dL/dt / L); affine = 0 drops it (the LAMMPS peer's contacts)
-    gradient = params.affine * state.box_rate / state.box
-    rate = take(state.velocity, j) - take(state.velocity, i) + geom.branch * gradient
-    law_fn = jax.vmap(pair_force, in_axes=(0, 0, 0, 0, 0, 0, 0, 0, 0, 0, None, None))
-    res = law_fn(
-        geom.branch, rate, take(state.spin, i), take(state.spin, j),
-        take(params.radius, i), take(params.radius, j),
-        take(params.mass, i), take(params.mass, j),
-        state.history, valid, params.law, dt,
-    )
-    # One scatter per quantity, pairs in canonical (i, j) order; padding goes to slot n.
+    gradient = params.affine * state.box_rate / box
+    rate_x = take(vel[:, 0], j) - take(vel[:, 0], i) + bx * gradient[0]
+    rate_y = take(vel[:, 1], j) - take(vel[:, 1], i) + by * gradient[1]
+    radius_i, radius_j = take(params.radius, i), take(params.radius, j)
+    res = pair_law(bx, by, rate_x, rate_y, take(state.spin, i), take(state.spin, j),
+                   radius_i, radius_j, take(params.mass, i), take(params.mass, j),
+                   state.history, valid, params.law, dt)
+    # One scatter per component, pairs in canonical (i, j) order; padding goes to slot n.
+    # Each particle's sum then adds its contacts in the same order whatever non-touching
+    # pairs the list holds (they add exact zeros).
     ends = jnp.concatenate([j, i])
-    force = jax.ops.segment_sum(jnp.concatenate([res.force, -res.force]), ends, n + 1)[:n]
-    torque = jax.ops.segment_sum(
-        jnp.concatenate([res.torque_j, res.torque_i]), ends, n + 1)[:n]
-    half = 0.5 * res.force[:, :, None] * geom.branch[:, None, :]
-    moment = jax.ops.segment_sum(jnp.concatenate([half, half]), ends, n + 1)[:n]
-    stress = cell.contact_stress(moment, state.box)
-    small = jnp.minimum(take(params.radius, i), take(params.radius, j))
+
+    def scatter(on_j, on_i):
+        return jax.ops.segment_sum(jnp.concatenate([on_j, on_i]), ends, n + 1)[:n]
+
+    fx, fy, ft = res.force_x, res.force_y, res.tangential_force
+    force = jnp.stack([scatter(fx, -fx), scatter(fy, -fy)], axis=-1)
+    torque = scatter(-radius_j * ft, -radius_i * ft)
+    # sigma = sum_c f (x) l / A, a plain sum over the pair slots (zeros off contact)
+    moment = jnp.stack([jnp.stack([jnp.sum(fx * bx), jnp.sum(fx * by)]),
+                        jnp.stack([jnp.sum(fy * bx), jnp.sum(fy * by)])])
+    stress = moment / (box[0] * box[1])
+    small = jnp.minimum(radius_i, radius_j)
     ratio = jnp.where(res.touching, res.overlap / small, jnp.zeros_like(small))
     return res, force, torque, stress, jnp.max(ratio)
 
 
 def _finite(state: DEMState):
-    ok = jnp.ones((), bool)
-    for x in (state.position, state.velocity, state.spin, state.force, state.torque,
-              state.box, state.stress, state.history):
-        ok = ok & jnp.all(jnp.isfinite(x))
-    return ok
+    """Finite state, from four small reductions: the kinetic energy covers every velocity
+    and spin, the stress every touching pair's force (and so the particles' forces, torques
+    and springs, which come from them or from velocities), the positions' sum (fractional,
+    bounded) every position, and the box itself."""
+    return (jnp.isfinite(state.kinetic) & jnp.all(jnp.isfinite(state.stress))
+            & jnp.isfinite(jnp.sum(state.position)) & jnp.all(jnp.isfinite(state.box)))
 
 
 def make_simulator(scene_cutoff: float, skin: float, control: str, *,
@@ -278,13 +299,6 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
             scene_cutoff, skin)
         return new, need
 
-    def _rebuild(state: DEMState) -> DEMState:
-        n = state.position.shape[0]
-        nbrs = neighbors.rebuild(neighbor_fns, state.neighbors, state.position, state.box, n)
-        history = neighbors.carry_history(state.neighbors.idx, state.history, nbrs.idx, n)
-        return state.set(neighbors=nbrs, history=history, reference_box=state.box,
-                         rebuilds=state.rebuilds + 1)
-
     def _correct(state: DEMState, params: Params, advance: bool = True) -> DEMState:
         dt = params.dt
         res, force, torque, stress, max_overlap = _forces(
@@ -321,20 +335,64 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
             new = new.set(done=state.done | (converged & advance))
         return new
 
+    def _rebuild_fields(nb, position, box, radius):
+        """Rebuild one assembly's list and carry its springs over; ``nb`` = (neighbors,
+        history, reference_box, rebuilds), the only fields a rebuild changes."""
+        nbrs, history, _, rebuilds = nb
+        n = position.shape[0]
+        new = neighbors.rebuild(neighbor_fns, nbrs, position, box, n, radius=radius,
+                                skin=skin)
+        return new, neighbors.carry_history(nbrs.idx, history, new.idx, n), box, rebuilds + 1
+
+    def _fields(state):
+        return (state.neighbors, state.history, state.reference_box, state.rebuilds)
+
+    def _with_fields(state, nb):
+        nbrs, history, reference_box, rebuilds = nb
+        return state.set(neighbors=nbrs, history=history, reference_box=reference_box,
+                         rebuilds=rebuilds)
+
+    def step_one(state: DEMState, params: Params) -> DEMState:
+        """One step of one assembly (no freeze: the caller stops at an error or ``done``)."""
+        pred, need = _predict(state, params)
+        nb = lax.cond(need, lambda c: _rebuild_fields(c, pred.position, pred.box,
+                                                      params.radius),
+                      lambda c: c, _fields(pred))
+        return _correct(_with_fields(pred, nb), params)
+
+    def run(state: DEMState, params: Params, n_steps) -> DEMState:
+        """Up to ``n_steps`` steps of one assembly, stopping after the step that sets an
+        error bit or ``done`` (that state is kept: the freeze of :func:`step`)."""
+
+        def going(c):
+            k, s = c
+            return (k < n_steps) & (s.error == 0) & ~s.done
+
+        return lax.while_loop(going, lambda c: (c[0] + 1, step_one(c[1], params)),
+                              (jnp.zeros((), jnp.int32), state))[1]
+
     def step(state: DEMState, params: Params) -> DEMState:
         active = (state.error == 0) & ~state.done
-        pred, need = jax.vmap(_predict)(state, params)
-        need = need & active
-        pred = lax.cond(
-            jnp.any(need),
-            lambda s: _tree_where_batch(need, jax.vmap(_rebuild)(s), s),
-            lambda s: s,
-            pred,
-        )
-        new = jax.vmap(_correct)(pred, params)
-        return _tree_where_batch(active, new, state)
 
-    return Simulator(init, step)
+        def advance(s):
+            pred, need = jax.vmap(_predict)(s, params)
+            need = need & active
+            nb = _fields(pred)
+            # one batch-level cond: where any list needs it, rebuild all, keep those asked for
+            nb = lax.cond(
+                jnp.any(need),
+                lambda c: _tree_where_batch(
+                    need, jax.vmap(_rebuild_fields)(c, pred.position, pred.box,
+                                                    params.radius), c),
+                lambda c: c, nb)
+            return jax.vmap(_correct)(_with_fields(pred, nb), params)
+
+        # the per-assembly freeze only when some assembly is frozen: selecting between the
+        # new and the old state costs as much as a third of a step
+        return lax.cond(jnp.all(active), advance,
+                        lambda s: _tree_where_batch(active, advance(s), s), state)
+
+    return Simulator(init, step, run)
 
 
 def _tree_where_batch(pred, new, old):

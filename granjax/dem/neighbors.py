@@ -37,14 +37,22 @@ class NeighborSpec(NamedTuple):
     """Static shape of a neighbor list (what a checkpoint needs to rebuild the same one).
 
     Attributes:
-      capacity: number of pair slots C.
+      capacity: pair slots of jax-md's build (its ``max_occupancy``).
       cell_list_capacity: particles per cell, or -1 when no cell list is used.
       cell_size: fractional cell size, or -1.0 when no cell list is used.
+      pair_capacity: pair slots C kept after the per-pair filter (:func:`rebuild`); -1 (a
+        checkpoint from before the filter) means ``capacity``.
     """
 
     capacity: int
     cell_list_capacity: int
     cell_size: float
+    pair_capacity: int = -1
+
+    @property
+    def slots(self) -> int:
+        """The pair slots C of the stored list."""
+        return self.capacity if self.pair_capacity < 0 else self.pair_capacity
 
 
 def make_space():
@@ -125,10 +133,48 @@ def needs_rebuild(position, box, reference_position, reference_box, cutoff, skin
     return 2 * disp + strain * (cutoff + skin) > skin
 
 
-def rebuild(neighbor_fns, nbrs, position, box, n: int):
-    """Rebuild one assembly's list at fixed capacity, in canonical (i, j) order."""
+def pair_filter(idx, position, box, radius, skin):
+    """(C,) bool: valid pairs closer than their own contact distance plus the skin,
+    ``|l| < r_i + r_j + skin``.
+
+    jax-md lists every pair within the one list radius (the largest contact distance plus the
+    skin); a pair of small disks can touch only at 1.0, not 1.5, so about a third of those
+    pairs can never touch before the next rebuild. The rebuild criterion
+    (:func:`needs_rebuild`) guarantees it: a pair farther than r_i + r_j + skin at the build
+    comes within r_i + r_j only after 2 max|displacement| + strain (r_i + r_j + skin) > skin,
+    and the criterion, with the larger cutoff + skin, rebuilds before that.
+    """
+    n = position.shape[0]
+    i, j = idx[0], idx[1]
+    take = lambda x, k: jnp.take(x, k, axis=0, mode="clip")  # noqa: E731
+    d = space.periodic_displacement(1.0, take(position, j) - take(position, i)) * box
+    reach = take(radius, i) + take(radius, j) + skin
+    return (i < n) & (j < n) & (jnp.sum(d * d, axis=-1) < reach * reach)
+
+
+def rebuild(neighbor_fns, nbrs, position, box, n: int, radius=None, skin=None):
+    """Rebuild one assembly's list in canonical (i, j) order.
+
+    Args:
+      neighbor_fns, nbrs: the jax-md object and the list to rebuild (its static capacities).
+      position: (N, 2) fractional; box: (2,) side lengths; n: N.
+      radius: (N,) radii and ``skin``: with both, keep only the pairs of
+        :func:`pair_filter`, in the list's own number of slots (``nbrs.idx.shape[1]``, fewer
+        than jax-md's); more pairs than slots set jax-md's overflow bit. Without them, every
+        pair of jax-md's build is kept.
+    """
     new = neighbor_fns.update(position, nbrs, box=box_matrix(box))
-    return dataclasses.replace(new, idx=canonical_order(new.idx, n))
+    if radius is None:
+        return dataclasses.replace(new, idx=canonical_order(new.idx, n))
+    keep = pair_filter(new.idx, position, box, radius, skin)
+    slots = nbrs.idx.shape[-1]
+    idx = canonical_order(jnp.where(keep[None], new.idx, n), n)
+    if idx.shape[-1] < slots:  # more slots than jax-md's buffer (a tight spec in tests)
+        idx = jnp.pad(idx, ((0, 0), (0, slots - idx.shape[-1])), constant_values=n)
+    idx = idx[:, :slots]
+    err = new.error.update(partition.PartitionErrorCode.NEIGHBOR_LIST_OVERFLOW,
+                           jnp.sum(keep) > slots)
+    return dataclasses.replace(new, idx=idx, error=err)
 
 
 def _template(neighbor_fns, position, side: float, list_radius: float,
@@ -146,22 +192,24 @@ def _template(neighbor_fns, position, side: float, list_radius: float,
         return nbrs
     return dataclasses.replace(
         nbrs,
-        idx=jnp.full((2, spec.capacity), position.shape[0], dtype=nbrs.idx.dtype),
+        idx=jnp.full((2, spec.slots), position.shape[0], dtype=nbrs.idx.dtype),
         max_occupancy=spec.capacity,
         cell_list_capacity=spec.cell_list_capacity if spec.cell_size > 0 else None,
     )
 
 
 def spec_of(nbrs) -> NeighborSpec:
+    """The :class:`NeighborSpec` of one (unbatched, or any slice of a stacked) list."""
+    slots = int(nbrs.idx.shape[-1])
     if nbrs.cell_list_fn is None:
-        return NeighborSpec(int(nbrs.max_occupancy), -1, -1.0)
-    return NeighborSpec(
-        int(nbrs.max_occupancy), int(nbrs.cell_list_capacity), float(np.asarray(nbrs.cell_size))
-    )
+        return NeighborSpec(int(nbrs.max_occupancy), -1, -1.0, slots)
+    return NeighborSpec(int(nbrs.max_occupancy), int(nbrs.cell_list_capacity),
+                        float(np.asarray(nbrs.cell_size)), slots)
 
 
 def allocate_batch(neighbor_fns, positions, boxes, list_radius: float, growth: float = 1.0,
-                   margin: float = 0.1, spec: NeighborSpec | None = None):
+                   margin: float = 0.1, spec: NeighborSpec | None = None, radius=None,
+                   skin: float | None = None):
     """Allocate a stacked neighbor list for a batch, on the host.
 
     Each assembly is allocated by jax-md; the batch takes the largest capacities (times
@@ -175,6 +223,9 @@ def allocate_batch(neighbor_fns, positions, boxes, list_radius: float, growth: f
       margin: the cells are sized for a cell side smaller by this fraction, so that
         CELL_SIZE_TOO_SMALL comes later as the cell shrinks (larger cells are valid, slower).
       spec: if given, use exactly this static shape (resume from a checkpoint).
+      radius: (B, N) radii and ``skin``: keep only the pairs of :func:`pair_filter` (the
+        pair slots sized for them, with jax-md's 1.25 margin times ``growth``); None keeps
+        every pair within ``list_radius``.
 
     Returns:
       (stacked NeighborList, NeighborSpec).
@@ -182,14 +233,22 @@ def allocate_batch(neighbor_fns, positions, boxes, list_radius: float, growth: f
     positions = jnp.asarray(positions)
     boxes = jnp.asarray(boxes)
     b, n = positions.shape[:2]
+    filtered = radius is not None
+    if filtered:
+        radius = jnp.asarray(radius, positions.dtype)
     side = float(np.min(np.asarray(boxes))) * (1.0 - margin)
     if spec is None:
-        caps, cell_caps, cell_sizes = [], [], []
+        caps, cell_caps, cell_sizes, kept = [], [], [], []
         for k in range(b):
-            s = spec_of(_template(neighbor_fns, positions[k], side, list_radius, None))
+            nb = _template(neighbor_fns, positions[k], side, list_radius, None)
+            s = spec_of(nb)
             caps.append(s.capacity)
             cell_caps.append(s.cell_list_capacity)
             cell_sizes.append(s.cell_size)
+            if filtered:
+                full = neighbor_fns.update(positions[k], nb, box=box_matrix(boxes[k]))
+                kept.append(int(jnp.sum(pair_filter(full.idx, positions[k], boxes[k],
+                                                    radius[k], skin))))
         limit = n * (n - 1) // 2
         capacity = int(min(limit, max(8, int(np.ceil(max(caps) * growth)))))
         if min(cell_sizes) > 0:
@@ -197,12 +256,19 @@ def allocate_batch(neighbor_fns, positions, boxes, list_radius: float, growth: f
             cell_cap = int(np.ceil(max(cell_caps) * growth))
         else:
             cell_size, cell_cap = -1.0, -1
-        spec = NeighborSpec(capacity, cell_cap, float(cell_size))
+        slots = -1
+        if filtered:
+            slots = int(min(capacity, max(8, int(np.ceil(max(kept) * 1.25 * growth)))))
+        spec = NeighborSpec(capacity, cell_cap, float(cell_size), slots)
     template = _template(neighbor_fns, positions[0], side, list_radius, spec)
     stacked = _stack(template, b)
-    rebuilt = jax.jit(jax.vmap(lambda nb, s, L: rebuild(neighbor_fns, nb, s, L, n)))(
-        stacked, positions, boxes
-    )
+    if filtered:
+        rebuilt = jax.jit(jax.vmap(
+            lambda nb, s, L, r: rebuild(neighbor_fns, nb, s, L, n, radius=r, skin=skin)))(
+            stacked, positions, boxes, radius)
+    else:
+        rebuilt = jax.jit(jax.vmap(lambda nb, s, L: rebuild(neighbor_fns, nb, s, L, n)))(
+            stacked, positions, boxes)
     return rebuilt, spec
 
 
