@@ -132,8 +132,17 @@ class PairLaw(NamedTuple):
     touching: jnp.ndarray
 
 
+def pair_damping(mass_i, mass_j, law: ContactLaw):
+    """Dashpot coefficients (c_n, c_t) = 2 zeta sqrt(m_eff k), m_eff = m_i m_j / (m_i + m_j)
+    (constant for a pair: the integrator computes them once per neighbor-list build)."""
+    m_eff = mass_i * mass_j / (mass_i + mass_j)
+    c_n = 2 * law.normal_damping * jnp.sqrt(m_eff * law.normal_stiffness)
+    c_t = 2 * law.tangential_damping * jnp.sqrt(m_eff * law.tangential_stiffness)
+    return c_n, c_t
+
+
 def pair_law(branch_x, branch_y, rate_x, rate_y, spin_i, spin_j, radius_i, radius_j, mass_i,
-             mass_j, history, valid, law: ContactLaw, dt) -> PairLaw:
+             mass_j, history, valid, law: ContactLaw, dt, damping=None) -> PairLaw:
     """The contact law of :func:`pair_force`, elementwise over arrays of pairs.
 
     The same arithmetic, written component by component (x and y separate, no length-2
@@ -147,6 +156,8 @@ def pair_law(branch_x, branch_y, rate_x, rate_y, spin_i, spin_j, radius_i, radiu
       rate_x, rate_y: components of dl/dt (length per time).
       spin_i, spin_j, radius_i, radius_j, mass_i, mass_j, history, valid, law, dt: as
         :func:`pair_force`.
+      damping: (c_n, c_t) of :func:`pair_damping` if already known (the masses are then
+        not used).
 
     Returns:
       :class:`PairLaw`.
@@ -162,10 +173,8 @@ def pair_law(branch_x, branch_y, rate_x, rate_y, spin_i, spin_j, radius_i, radiu
     overlap = radius_i + radius_j - dist
     touching = valid & positive & (overlap > 0)
 
-    m_eff = mass_i * mass_j / (mass_i + mass_j)
     kn, kt = law.normal_stiffness, law.tangential_stiffness
-    c_n = 2 * law.normal_damping * jnp.sqrt(m_eff * kn)
-    c_t = 2 * law.tangential_damping * jnp.sqrt(m_eff * kt)
+    c_n, c_t = pair_damping(mass_i, mass_j, law) if damping is None else damping
 
     v_n = rate_x * nx + rate_y * ny
     v_t = (rate_y * nx - rate_x * ny) - (radius_i * spin_i + radius_j * spin_j)

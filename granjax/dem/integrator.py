@@ -39,7 +39,7 @@ from jax import lax
 from jax_md import dataclasses, partition, space
 
 from granjax.dem import cell, neighbors
-from granjax.dem.contact import ContactLaw, pair_law
+from granjax.dem.contact import ContactLaw, pair_damping, pair_law
 
 # Error bits of DEMState.error.
 NONFINITE = 1
@@ -181,7 +181,33 @@ def pair_geometry(position, box, idx) -> Geometry:
     return Geometry(branch, shift)
 
 
-def _forces(state: DEMState, params: Params, dt):
+class PairCache(NamedTuple):
+    """What the contact law needs of each pair slot that changes only with the list: the
+    radii, the dashpot coefficients, 1 / (smaller radius), the slot's validity and the
+    scatter targets. Derived data, never stored: :func:`Simulator.run` computes it after
+    every build; the batched step every step."""
+
+    radius_i: jnp.ndarray
+    radius_j: jnp.ndarray
+    damping_n: jnp.ndarray
+    damping_t: jnp.ndarray
+    inv_small: jnp.ndarray
+    valid: jnp.ndarray
+    ends: jnp.ndarray
+
+
+def pair_cache(idx, params: Params) -> PairCache:
+    """:class:`PairCache` of a (2, C) pair list of one assembly."""
+    n = params.radius.shape[0]
+    i, j = idx[0], idx[1]
+    take = lambda x, k: jnp.take(x, k, axis=0, mode="clip")  # noqa: E731
+    radius_i, radius_j = take(params.radius, i), take(params.radius, j)
+    c_n, c_t = pair_damping(take(params.mass, i), take(params.mass, j), params.law)
+    return PairCache(radius_i, radius_j, c_n, c_t, 1 / jnp.minimum(radius_i, radius_j),
+                     (i < n) & (j < n), jnp.concatenate([j, i]))
+
+
+def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None):
     """Contact forces of one assembly at its (predicted) positions and half-step velocities;
     the springs advance by v_t dt (dt = 0: evaluate without advancing).
 
@@ -196,7 +222,8 @@ def _forces(state: DEMState, params: Params, dt):
     n = state.position.shape[0]
     idx = state.neighbors.idx
     i, j = idx[0], idx[1]
-    valid = (i < n) & (j < n)
+    if cache is None:
+        cache = pair_cache(idx, params)
     take = lambda x, k: jnp.take(x, k, axis=0, mode="clip")  # noqa: E731
     pos, vel, box = state.position, state.velocity, state.box
     wx = space.periodic_displacement(1.0, take(pos[:, 0], j) - take(pos[:, 0], i))
@@ -206,28 +233,34 @@ def _forces(state: DEMState, params: Params, dt):
     gradient = params.affine * state.box_rate / box
     rate_x = take(vel[:, 0], j) - take(vel[:, 0], i) + bx * gradient[0]
     rate_y = take(vel[:, 1], j) - take(vel[:, 1], i) + by * gradient[1]
-    radius_i, radius_j = take(params.radius, i), take(params.radius, j)
+    radius_i, radius_j = cache.radius_i, cache.radius_j
     res = pair_law(bx, by, rate_x, rate_y, take(state.spin, i), take(state.spin, j),
-                   radius_i, radius_j, take(params.mass, i), take(params.mass, j),
-                   state.history, valid, params.law, dt)
+                   radius_i, radius_j, None, None, state.history, cache.valid, params.law, dt,
+                   damping=(cache.damping_n, cache.damping_t))
     # One scatter per component, pairs in canonical (i, j) order; padding goes to slot n.
     # Each particle's sum then adds its contacts in the same order whatever non-touching
     # pairs the list holds (they add exact zeros).
-    ends = jnp.concatenate([j, i])
-
     def scatter(on_j, on_i):
-        return jax.ops.segment_sum(jnp.concatenate([on_j, on_i]), ends, n + 1)[:n]
+        # the j ends, then the i ends, added in place into one buffer
+        total = jnp.zeros((n + 1,), on_j.dtype)
+        return total.at[j].add(on_j, mode="promise_in_bounds").at[i].add(
+            on_i, mode="promise_in_bounds")[:n]
 
     fx, fy, ft = res.force_x, res.force_y, res.tangential_force
     force = jnp.stack([scatter(fx, -fx), scatter(fy, -fy)], axis=-1)
     torque = scatter(-radius_j * ft, -radius_i * ft)
-    # sigma = sum_c f (x) l / A, a plain sum over the pair slots (zeros off contact)
-    moment = jnp.stack([jnp.stack([jnp.sum(fx * bx), jnp.sum(fx * by)]),
-                        jnp.stack([jnp.sum(fy * bx), jnp.sum(fy * by)])])
-    stress = moment / (box[0] * box[1])
-    small = jnp.minimum(radius_i, radius_j)
-    ratio = jnp.where(res.touching, res.overlap / small, jnp.zeros_like(small))
+    # sigma = sum_c f (x) l / A, a plain sum over the pair slots (zeros off contact), the
+    # four components in one reduction
+    moment = jnp.sum(jnp.stack([fx * bx, fx * by, fy * bx, fy * by]), axis=1)
+    stress = moment.reshape(2, 2) / (box[0] * box[1])
+    ratio = jnp.where(res.touching, res.overlap * cache.inv_small, jnp.zeros_like(fx))
     return res, force, torque, stress, jnp.max(ratio)
+
+
+def _counts(state: DEMState, params: Params) -> DEMState:
+    """Porosity and contact count of a state (functions of its box and normal forces)."""
+    return state.set(porosity=cell.porosity(state.box, params.radius),
+                     contacts=jnp.sum(state.normal_force > 0).astype(jnp.int32))
 
 
 def _finite(state: DEMState):
@@ -299,24 +332,26 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
             scene_cutoff, skin)
         return new, need
 
-    def _correct(state: DEMState, params: Params, advance: bool = True) -> DEMState:
+    def _correct(state: DEMState, params: Params, advance: bool = True,
+                 cache: PairCache | None = None, lean: bool = False) -> DEMState:
+        # lean: leave porosity and the contact count alone (run() sets them once at its end)
         dt = params.dt
         res, force, torque, stress, max_overlap = _forces(
-            state, params, dt if advance else jnp.zeros_like(dt))
+            state, params, dt if advance else jnp.zeros_like(dt), cache)
         if advance:
             velocity = state.velocity + 0.5 * dt * force / params.mass[:, None]
             spin = state.spin + 0.5 * dt * torque / params.inertia
             step = state.step + 1
         else:
             velocity, spin, step = state.velocity, state.spin, state.step
-        kinetic = 0.5 * jnp.sum(params.mass[:, None] * velocity**2) + 0.5 * jnp.sum(
-            params.inertia * spin**2)
+        kinetic = 0.5 * jnp.sum(params.mass * (velocity[:, 0] ** 2 + velocity[:, 1] ** 2)
+                                + params.inertia * spin**2)
         new = state.set(
             velocity=velocity, spin=spin, force=force, torque=torque, history=res.history,
             normal_force=res.normal_force, tangential_force=res.tangential_force,
-            stress=stress, porosity=cell.porosity(state.box, params.radius), kinetic=kinetic,
-            max_overlap=max_overlap,
-            contacts=jnp.sum(res.normal_force > 0).astype(jnp.int32), step=step)
+            stress=stress, kinetic=kinetic, max_overlap=max_overlap, step=step)
+        if not lean:
+            new = _counts(new, params)
         err = jnp.where(_finite(new), 0, NONFINITE)
         err = err | jnp.where(max_overlap > params.overlap_limit, OVERLAP, 0)
         code = new.neighbors.error.code.astype(jnp.int32) & neighbors.OVERFLOW_BITS
@@ -352,24 +387,29 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
         return state.set(neighbors=nbrs, history=history, reference_box=reference_box,
                          rebuilds=rebuilds)
 
-    def step_one(state: DEMState, params: Params) -> DEMState:
-        """One step of one assembly (no freeze: the caller stops at an error or ``done``)."""
-        pred, need = _predict(state, params)
-        nb = lax.cond(need, lambda c: _rebuild_fields(c, pred.position, pred.box,
-                                                      params.radius),
-                      lambda c: c, _fields(pred))
-        return _correct(_with_fields(pred, nb), params)
-
     def run(state: DEMState, params: Params, n_steps) -> DEMState:
         """Up to ``n_steps`` steps of one assembly, stopping after the step that sets an
-        error bit or ``done`` (that state is kept: the freeze of :func:`step`)."""
+        error bit or ``done`` (that state is kept: the freeze of :func:`step`). The pair
+        constants (:class:`PairCache`) are computed at the start and after each rebuild
+        only; porosity and the contact count once at the end (the same values)."""
 
         def going(c):
-            k, s = c
+            k, s, _ = c
             return (k < n_steps) & (s.error == 0) & ~s.done
 
-        return lax.while_loop(going, lambda c: (c[0] + 1, step_one(c[1], params)),
-                              (jnp.zeros((), jnp.int32), state))[1]
+        def body(c):
+            k, s, cache = c
+            pred, need = _predict(s, params)
+
+            def rebuilt(c):
+                nb = _rebuild_fields(c[0], pred.position, pred.box, params.radius)
+                return nb, pair_cache(nb[0].idx, params)
+
+            nb, cache = lax.cond(need, rebuilt, lambda c: c, (_fields(pred), cache))
+            return k + 1, _correct(_with_fields(pred, nb), params, cache=cache, lean=True), cache
+
+        start = (jnp.zeros((), jnp.int32), state, pair_cache(state.neighbors.idx, params))
+        return _counts(lax.while_loop(going, body, start)[1], params)
 
     def step(state: DEMState, params: Params) -> DEMState:
         active = (state.error == 0) & ~state.done
