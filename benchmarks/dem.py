@@ -250,15 +250,17 @@ def plot_scaling(rows: list[dict], path: Path) -> None:
             x = np.array([r["disks"] for r in size])
             y = np.array([r["us_per_assembly_step"] for r in size])
             a.loglog(x, y, mark, label=dtype)
+            if dtype == "float64":
+                a.loglog(x, y[0] * x / x[0], ":", color="0.5", label="linear")
         batch = sorted((r for r in rows if r.get("kind") == "batch" and r["dtype"] == dtype),
                        key=lambda r: r["batch"])
         if batch:
             x = np.array([r["batch"] for r in batch])
             y = np.array([r["batch"] * r["us_per_assembly_step"] for r in batch])
             b.loglog(x, y, mark, label=dtype)
+    disks = min((r["disks"] for r in rows), default=0)
     for ax, xl, yl in ((a, "disks (batch 1, one device)", "wall per step (us)"),
-                       (b, "batch (676 disks, all devices)", "wall per batched step (us)")):
-        lo, hi = ax.get_xlim()
+                       (b, f"batch ({disks} disks, all devices)", "wall per batched step (us)")):
         ax.set_xlabel(xl)
         ax.set_ylabel(yl)
         ax.grid(True, which="both", alpha=0.3)
