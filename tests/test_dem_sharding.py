@@ -85,3 +85,41 @@ def test_sharded_and_unsharded_continuations_agree(tmp_path):
         assert a[key].shape == b[key].shape and a[key].dtype == b[key].dtype, key
     np.testing.assert_array_equal(a["state.step"], b["state.step"])
     np.testing.assert_allclose(a["state.position"], b["state.position"], rtol=0, atol=1e-12)
+
+
+@pytest.mark.filterwarnings("ignore::FutureWarning")
+def test_vmap_layout_matches_map_layout():
+    """The accelerator layout (all assemblies step together, vmap) and the CPU layout (one
+    after the other) run the same physics: over 300 steps with rebuilds and a frozen
+    assembly (an error set by hand), positions agree to 1e-12 of the cell (the vmapped
+    reductions sum in another order), the frozen one is left exactly as it was."""
+    import jax
+
+    from granjax.dem import Scene, driver, random_mixture
+
+    scene = Scene(increment=1e-4, initial_packing_fraction=0.5).with_disks(40)
+    mixes = [random_mixture(scene, s) for s in (1, 2, 3)]
+    pos = np.stack([m[0] for m in mixes])
+    box = np.array([[m[1], m[1]] for m in mixes])
+    vel = np.random.default_rng(0).normal(scale=0.01, size=(3, 40, 2))
+    params = driver.make_params(scene, friction=np.full(3, 0.5), normal_stiffness=np.ones(3),
+                                stiffness_ratio=np.ones(3), stage="compaction")
+    out = {}
+    for layout in ("map", "vmap"):
+        eng = driver.engine_for(scene, "isotropic", devices=1, layout=layout, chunk_length=100)
+        assert eng.layout == layout
+        state = driver.init_batch(eng, pos, vel, np.zeros((3, 40)), box, params)
+        state = state.set(done=state.done.at[1].set(True))
+        start = jax.tree_util.tree_map(lambda x: np.asarray(x[1]), state)
+        for _ in range(3):
+            state = driver.advance(eng, state, params, 100, stage="test")
+        frozen = jax.tree_util.tree_map(lambda x: np.asarray(x[1]), state)
+        for a, b in zip(jax.tree_util.tree_leaves(start), jax.tree_util.tree_leaves(frozen),
+                        strict=True):
+            np.testing.assert_array_equal(a, b)
+        out[layout] = state
+    assert np.all(np.asarray(out["map"].rebuilds)[[0, 2]] > 1)
+    np.testing.assert_array_equal(np.asarray(out["map"].rebuilds),
+                                  np.asarray(out["vmap"].rebuilds))
+    np.testing.assert_allclose(np.asarray(out["map"].position),
+                               np.asarray(out["vmap"].position), rtol=0, atol=1e-12)
