@@ -5,7 +5,7 @@ sheared biaxially in float64 and in float32 (positions are fractional in both); 
 load-bearing coordination n̄, the rattler fraction (``granjax.topology`` on the snapshots
 in the critical-state window) and q/p (history, averaged over the window) are compared:
 float32 agrees when the difference of the means is within the spread (standard deviation
-over assemblies) of float64. A cheap scale by default: increment 1e-5 (I ~ 9e-3), six
+over assemblies, pooled over the two dtypes). A cheap scale by default: increment 1e-5 (I ~ 9e-3), six
 assemblies of the paper's 676 disks, snapshots at the paper's five strains.
 
 Run:  python experiments/dem_float32.py --out results/dem_float32
@@ -99,11 +99,14 @@ def main(argv=None) -> int:
     for key in ("mean_coordination", "rattler_fraction", "q_over_p"):
         a = np.asarray(out["dtypes"]["float64"]["per_assembly"][key])
         b = np.asarray(out["dtypes"]["float32"]["per_assembly"][key])
-        spread = float(a.std(ddof=1))
+        # spread: the standard deviation over assemblies, pooled over the two dtypes
+        spread = float(np.sqrt((a.var(ddof=1) + b.var(ddof=1)) / 2))
+        se = float(np.sqrt(a.var(ddof=1) / a.size + b.var(ddof=1) / b.size))
         cmp[key] = {"float64_mean": float(a.mean()), "float32_mean": float(b.mean()),
-                    "float64_std": spread, "float32_std": float(b.std(ddof=1)),
-                    "difference": float(b.mean() - a.mean()),
+                    "float64_std": float(a.std(ddof=1)), "float32_std": float(b.std(ddof=1)),
+                    "difference": float(b.mean() - a.mean()), "spread": spread,
                     "difference_over_spread": float((b.mean() - a.mean()) / spread),
+                    "difference_over_standard_error": float((b.mean() - a.mean()) / se),
                     "within_spread": bool(abs(b.mean() - a.mean()) <= spread)}
     out["comparison"] = cmp
     out["float32_counts"] = all(v["within_spread"] for v in cmp.values())
