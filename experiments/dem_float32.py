@@ -5,8 +5,8 @@ sheared biaxially in float64 and in float32 (positions are fractional in both); 
 load-bearing coordination n̄, the rattler fraction (``granjax.topology`` on the snapshots
 in the critical-state window) and q/p (history, averaged over the window) are compared:
 float32 agrees when the difference of the means is within the spread (standard deviation
-over assemblies, pooled over the two dtypes). A cheap scale by default: increment 1e-5 (I ~ 9e-3), six
-assemblies of the paper's 676 disks, snapshots at the paper's five strains.
+over assemblies, pooled over the two dtypes). A cheap scale by default: increment 1e-5
+(I ~ 9e-3), six assemblies of the paper's 676 disks, snapshots at the paper's five strains.
 
 Run:  python experiments/dem_float32.py --out results/dem_float32
 Writes ``results/dem_float32/summary.json`` and the two run folders ``float64/``,
