@@ -1,8 +1,10 @@
 """The batch driver: parameters, compiled chunks, the host loop, loud failures, checkpoints.
 
-A chunk is one jit-compiled ``lax.scan`` of a fixed length over the batched step; the number
-of steps it actually takes is a traced argument (a scalar ``lax.cond`` per step), so one
-compiled chunk serves every stretch between events (snapshots, records, checkpoints). After
+A chunk is one jit-compiled call of at most ``chunk_length`` steps; the number of steps it
+takes is a traced argument (a loop's trip count), so one compiled chunk serves every stretch
+between events (snapshots, records, checkpoints). The batch is sharded over the engine's
+devices (``shard_map`` over a 1-D mesh); on each device the assemblies run one after the
+other (layout ``"map"``, the CPU default) or step together (``"vmap"``). After
 each chunk the host reads the error bits: a neighbor-list overflow is fixed by reallocating
 from the chunk's start with larger capacities and running the chunk again; any other error,
 or an overflow that stays after ``max_reallocations`` tries, raises :class:`DEMError` naming

@@ -1,9 +1,12 @@
 """Velocity Verlet for translation and rotation in a deforming periodic cell, batched.
 
 State of one assembly (:class:`DEMState`); a batch is the same pytree with a leading assembly
-axis. The kernels below act on one assembly and are lifted with ``jax.vmap``; only the
-neighbor-list rebuild is decided per assembly but run under one batch-level ``lax.cond``
-(so that a vmapped step does not rebuild every list every step).
+axis. The kernels below act on one assembly. Two ways to advance a batch
+(:class:`Simulator`): ``run`` steps one assembly in a ``while_loop`` (its own rebuild
+decisions, its own stop at an error; the driver maps it over a device's assemblies, the CPU
+layout), and ``step`` lifts the kernels with ``jax.vmap`` (all assemblies together, one
+batch-level ``lax.cond`` for the rebuilds; the accelerator layout, and the tests' and
+gradients' entry point).
 
 One step, for each assembly (positions fractional s, peculiar velocities v = H ds/dt):
 
