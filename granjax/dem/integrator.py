@@ -186,8 +186,7 @@ def pair_geometry(position, box, idx) -> Geometry:
 
 class PairCache(NamedTuple):
     """What the contact law needs of each pair slot that changes only with the list: the
-    radii, the dashpot coefficients, 1 / (smaller radius), the slot's validity and the
-    scatter targets. Derived data, never stored: :func:`Simulator.run` computes it after
+    radii, the dashpot coefficients, 1 / (smaller radius) and the slot's validity. Derived data, never stored: :func:`Simulator.run` computes it after
     every build; the batched step every step."""
 
     radius_i: jnp.ndarray
@@ -196,7 +195,6 @@ class PairCache(NamedTuple):
     damping_t: jnp.ndarray
     inv_small: jnp.ndarray
     valid: jnp.ndarray
-    ends: jnp.ndarray
 
 
 def pair_cache(idx, params: Params) -> PairCache:
@@ -207,7 +205,7 @@ def pair_cache(idx, params: Params) -> PairCache:
     radius_i, radius_j = take(params.radius, i), take(params.radius, j)
     c_n, c_t = pair_damping(take(params.mass, i), take(params.mass, j), params.law)
     return PairCache(radius_i, radius_j, c_n, c_t, 1 / jnp.minimum(radius_i, radius_j),
-                     (i < n) & (j < n), jnp.concatenate([j, i]))
+                     (i < n) & (j < n))
 
 
 def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None):
