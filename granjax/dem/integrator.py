@@ -186,8 +186,9 @@ def pair_geometry(position, box, idx) -> Geometry:
 
 class PairCache(NamedTuple):
     """What the contact law needs of each pair slot that changes only with the list: the
-    radii, the dashpot coefficients, 1 / (smaller radius) and the slot's validity. Derived data, never stored: :func:`Simulator.run` computes it after
-    every build; the batched step every step."""
+    radii, the dashpot coefficients, 1 / (smaller radius) and the slot's validity, each (C,).
+    Derived data, never stored: :func:`Simulator.run` computes it after every build; the
+    batched step every step."""
 
     radius_i: jnp.ndarray
     radius_j: jnp.ndarray
