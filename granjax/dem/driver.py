@@ -142,9 +142,21 @@ def engine(cutoff: float, skin: float, control: str, compaction: bool = False,
     else:
         mesh = jax.sharding.Mesh(np.asarray(devs), ("assembly",))
         batch = jax.sharding.PartitionSpec("assembly")
-        chunk = jax.jit(jax.shard_map(
+        sharded = jax.shard_map(
             local, mesh=mesh, in_specs=(batch, batch, jax.sharding.PartitionSpec()),
-            out_specs=batch, check_vma=False))
+            out_specs=batch, check_vma=False)
+
+        def padded(state, params, n_active):
+            # a batch that does not divide: frozen copies of assembly 0 are appended and
+            # dropped inside the compiled call (one dispatch per chunk, no host-side copies)
+            b = state.position.shape[0]
+            pad = (-b) % len(devs)
+            if not pad:
+                return sharded(state, params, n_active)
+            out = sharded(_pad(state, pad, frozen=True), _pad(params, pad), n_active)
+            return jax.tree_util.tree_map(lambda x: x[:b], out)
+
+        chunk = jax.jit(padded)
 
     return Engine(cutoff, skin, list_radius, displacement_fn, neighbor_fns, sim, chunk,
                   chunk_length, devs, layout)
@@ -315,22 +327,22 @@ def _pad(tree, pad: int, frozen: bool = False):
 
 def run_chunk(eng: Engine, state: DEMState, params: Params, n_steps: int) -> DEMState:
     """One compiled chunk (``n_steps`` <= ``eng.chunk_length``) on the batch, sharded over
-    ``eng.devices``: a batch that does not divide is padded with frozen copies of assembly 0,
-    dropped again before the state is returned (they never reach any output)."""
+    ``eng.devices``: a batch that does not divide is padded with frozen copies of assembly 0
+    inside the compiled chunk, dropped again before it returns (they never reach any
+    output)."""
     b = state.position.shape[0]
-    pad = (-b) % len(eng.devices)
-    if pad:
-        state, params = _pad(state, pad, frozen=True), _pad(params, pad)
     if len(eng.devices) > 1:
-        state, params = jax.device_put((state, params), eng.sharding)
+        # one placement per batch shape, so that the chunk compiles once: split over the
+        # devices, or (a batch to be padded inside the chunk) replicated on all of them
+        spec = jax.sharding.PartitionSpec("assembly" if b % len(eng.devices) == 0 else None)
+        place = jax.sharding.NamedSharding(eng.sharding.mesh, spec)
+        state, params = jax.device_put((state, params), place)
     new = eng.chunk(state, params, jnp.asarray(n_steps, jnp.int32))
     if jax.process_count() > 1:  # several hosts: every host's loop reads the whole batch
         from jax.experimental import multihost_utils
 
         new = jax.tree_util.tree_map(
             lambda x: jnp.asarray(multihost_utils.process_allgather(x, tiled=True)), new)
-    if pad:
-        new = jax.tree_util.tree_map(lambda x: x[:b], new)
     return new
 
 
