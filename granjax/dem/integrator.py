@@ -1,9 +1,12 @@
 """Velocity Verlet for translation and rotation in a deforming periodic cell, batched.
 
 State of one assembly (:class:`DEMState`); a batch is the same pytree with a leading assembly
-axis. The kernels below act on one assembly and are lifted with ``jax.vmap``; only the
-neighbor-list rebuild is decided per assembly but run under one batch-level ``lax.cond``
-(so that a vmapped step does not rebuild every list every step).
+axis. The kernels below act on one assembly. Two ways to advance a batch
+(:class:`Simulator`): ``run`` steps one assembly in a ``while_loop`` (its own rebuild
+decisions, its own stop at an error; the driver maps it over a device's assemblies, the CPU
+layout), and ``step`` lifts the kernels with ``jax.vmap`` (all assemblies together, one
+batch-level ``lax.cond`` for the rebuilds; the accelerator layout, and the tests' and
+gradients' entry point).
 
 One step, for each assembly (positions fractional s, peculiar velocities v = H ds/dt):
 
@@ -39,7 +42,7 @@ from jax import lax
 from jax_md import dataclasses, partition, space
 
 from granjax.dem import cell, neighbors
-from granjax.dem.contact import ContactLaw, pair_force
+from granjax.dem.contact import ContactLaw, pair_damping, pair_law
 
 # Error bits of DEMState.error.
 NONFINITE = 1
@@ -140,11 +143,14 @@ class DEMState:
 
 
 class Simulator(NamedTuple):
-    """``init(position, velocity, spin, box, neighbors, params) -> DEMState`` (one assembly)
-    and ``step(state, params) -> state`` (a batch, leading assembly axis)."""
+    """``init(position, velocity, spin, box, neighbors, params) -> DEMState`` (one assembly),
+    ``step(state, params) -> state`` (a batch, leading assembly axis; frozen assemblies
+    kept) and ``run(state, params, n_steps) -> state`` (one assembly, up to ``n_steps``
+    steps, stopping after an error or ``done``)."""
 
     init: Callable
     step: Callable
+    run: Callable
 
 
 class Geometry(NamedTuple):
@@ -178,44 +184,94 @@ def pair_geometry(position, box, idx) -> Geometry:
     return Geometry(branch, shift)
 
 
-def _forces(state: DEMState, params: Params, dt):
+class PairCache(NamedTuple):
+    """What the contact law needs of each pair slot that changes only with the list: the
+    radii, the dashpot coefficients, 1 / (smaller radius) and the slot's validity, each (C,).
+    Derived data, never stored: :func:`Simulator.run` computes it after every build; the
+    batched step every step."""
+
+    radius_i: jnp.ndarray
+    radius_j: jnp.ndarray
+    damping_n: jnp.ndarray
+    damping_t: jnp.ndarray
+    inv_small: jnp.ndarray
+    valid: jnp.ndarray
+
+
+def pair_cache(idx, params: Params) -> PairCache:
+    """:class:`PairCache` of a (2, C) pair list of one assembly."""
+    n = params.radius.shape[0]
+    i, j = idx[0], idx[1]
+    take = lambda x, k: jnp.take(x, k, axis=0, mode="clip")  # noqa: E731
+    radius_i, radius_j = take(params.radius, i), take(params.radius, j)
+    c_n, c_t = pair_damping(take(params.mass, i), take(params.mass, j), params.law)
+    return PairCache(radius_i, radius_j, c_n, c_t, 1 / jnp.minimum(radius_i, radius_j),
+                     (i < n) & (j < n))
+
+
+def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None):
     """Contact forces of one assembly at its (predicted) positions and half-step velocities;
-    the springs advance by v_t dt (dt = 0: evaluate without advancing)."""
+    the springs advance by v_t dt (dt = 0: evaluate without advancing).
+
+    Written component by component over the (C,) pair slots (:func:`pair_law`): the branch
+    vector is the minimum image of pair_geometry (jax-md's ``periodic_displacement`` on the
+    fractional difference, times the diagonal cell), so its derivatives are exact as there.
+
+    Returns:
+      (PairLaw of the (C,) slots, (N, 2) force, (N,) torque, (2, 2) stress, max overlap /
+      smaller radius).
+    """
     n = state.position.shape[0]
     idx = state.neighbors.idx
     i, j = idx[0], idx[1]
-    valid = (i < n) & (j < n)
-    geom = pair_geometry(state.position, state.box, idx)
+    if cache is None:
+        cache = pair_cache(idx, params)
     take = lambda x, k: jnp.take(x, k, axis=0, mode="clip")  # noqa: E731
+    pos, vel, box = state.position, state.velocity, state.box
+    wx = space.periodic_displacement(1.0, take(pos[:, 0], j) - take(pos[:, 0], i))
+    wy = space.periodic_displacement(1.0, take(pos[:, 1], j) - take(pos[:, 1], i))
+    bx, by = wx * box[0], wy * box[1]
     # velocity gradient diag(dL/dt / L); affine = 0 drops it (the LAMMPS peer's contacts)
-    gradient = params.affine * state.box_rate / state.box
-    rate = take(state.velocity, j) - take(state.velocity, i) + geom.branch * gradient
-    law_fn = jax.vmap(pair_force, in_axes=(0, 0, 0, 0, 0, 0, 0, 0, 0, 0, None, None))
-    res = law_fn(
-        geom.branch, rate, take(state.spin, i), take(state.spin, j),
-        take(params.radius, i), take(params.radius, j),
-        take(params.mass, i), take(params.mass, j),
-        state.history, valid, params.law, dt,
-    )
-    # One scatter per quantity, pairs in canonical (i, j) order; padding goes to slot n.
-    ends = jnp.concatenate([j, i])
-    force = jax.ops.segment_sum(jnp.concatenate([res.force, -res.force]), ends, n + 1)[:n]
-    torque = jax.ops.segment_sum(
-        jnp.concatenate([res.torque_j, res.torque_i]), ends, n + 1)[:n]
-    half = 0.5 * res.force[:, :, None] * geom.branch[:, None, :]
-    moment = jax.ops.segment_sum(jnp.concatenate([half, half]), ends, n + 1)[:n]
-    stress = cell.contact_stress(moment, state.box)
-    small = jnp.minimum(take(params.radius, i), take(params.radius, j))
-    ratio = jnp.where(res.touching, res.overlap / small, jnp.zeros_like(small))
+    gradient = params.affine * state.box_rate / box
+    rate_x = take(vel[:, 0], j) - take(vel[:, 0], i) + bx * gradient[0]
+    rate_y = take(vel[:, 1], j) - take(vel[:, 1], i) + by * gradient[1]
+    radius_i, radius_j = cache.radius_i, cache.radius_j
+    res = pair_law(bx, by, rate_x, rate_y, take(state.spin, i), take(state.spin, j),
+                   radius_i, radius_j, None, None, state.history, cache.valid, params.law, dt,
+                   damping=(cache.damping_n, cache.damping_t))
+    # One scatter per component, pairs in canonical (i, j) order; padding goes to slot n.
+    # Each particle's sum then adds its contacts in the same order whatever non-touching
+    # pairs the list holds (they add exact zeros).
+    def scatter(on_j, on_i):
+        # the j ends, then the i ends, added in place into one buffer
+        total = jnp.zeros((n + 1,), on_j.dtype)
+        return total.at[j].add(on_j, mode="promise_in_bounds").at[i].add(
+            on_i, mode="promise_in_bounds")[:n]
+
+    fx, fy, ft = res.force_x, res.force_y, res.tangential_force
+    force = jnp.stack([scatter(fx, -fx), scatter(fy, -fy)], axis=-1)
+    torque = scatter(-radius_j * ft, -radius_i * ft)
+    # sigma = sum_c f (x) l / A, a plain sum over the pair slots (zeros off contact), the
+    # four components in one reduction
+    moment = jnp.sum(jnp.stack([fx * bx, fx * by, fy * bx, fy * by]), axis=1)
+    stress = moment.reshape(2, 2) / (box[0] * box[1])
+    ratio = jnp.where(res.touching, res.overlap * cache.inv_small, jnp.zeros_like(fx))
     return res, force, torque, stress, jnp.max(ratio)
 
 
+def _counts(state: DEMState, params: Params) -> DEMState:
+    """Porosity and contact count of a state (functions of its box and normal forces)."""
+    return state.set(porosity=cell.porosity(state.box, params.radius),
+                     contacts=jnp.sum(state.normal_force > 0).astype(jnp.int32))
+
+
 def _finite(state: DEMState):
-    ok = jnp.ones((), bool)
-    for x in (state.position, state.velocity, state.spin, state.force, state.torque,
-              state.box, state.stress, state.history):
-        ok = ok & jnp.all(jnp.isfinite(x))
-    return ok
+    """Finite state, from four small reductions: the kinetic energy covers every velocity
+    and spin, the stress every touching pair's force (and so the particles' forces, torques
+    and springs, which come from them or from velocities), the positions' sum (fractional,
+    bounded) every position, and the box itself."""
+    return (jnp.isfinite(state.kinetic) & jnp.all(jnp.isfinite(state.stress))
+            & jnp.isfinite(jnp.sum(state.position)) & jnp.all(jnp.isfinite(state.box)))
 
 
 def make_simulator(scene_cutoff: float, skin: float, control: str, *,
@@ -278,31 +334,26 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
             scene_cutoff, skin)
         return new, need
 
-    def _rebuild(state: DEMState) -> DEMState:
-        n = state.position.shape[0]
-        nbrs = neighbors.rebuild(neighbor_fns, state.neighbors, state.position, state.box, n)
-        history = neighbors.carry_history(state.neighbors.idx, state.history, nbrs.idx, n)
-        return state.set(neighbors=nbrs, history=history, reference_box=state.box,
-                         rebuilds=state.rebuilds + 1)
-
-    def _correct(state: DEMState, params: Params, advance: bool = True) -> DEMState:
+    def _correct(state: DEMState, params: Params, advance: bool = True,
+                 cache: PairCache | None = None, lean: bool = False) -> DEMState:
+        # lean: leave porosity and the contact count alone (run() sets them once at its end)
         dt = params.dt
         res, force, torque, stress, max_overlap = _forces(
-            state, params, dt if advance else jnp.zeros_like(dt))
+            state, params, dt if advance else jnp.zeros_like(dt), cache)
         if advance:
             velocity = state.velocity + 0.5 * dt * force / params.mass[:, None]
             spin = state.spin + 0.5 * dt * torque / params.inertia
             step = state.step + 1
         else:
             velocity, spin, step = state.velocity, state.spin, state.step
-        kinetic = 0.5 * jnp.sum(params.mass[:, None] * velocity**2) + 0.5 * jnp.sum(
-            params.inertia * spin**2)
+        kinetic = 0.5 * jnp.sum(params.mass * (velocity[:, 0] ** 2 + velocity[:, 1] ** 2)
+                                + params.inertia * spin**2)
         new = state.set(
             velocity=velocity, spin=spin, force=force, torque=torque, history=res.history,
             normal_force=res.normal_force, tangential_force=res.tangential_force,
-            stress=stress, porosity=cell.porosity(state.box, params.radius), kinetic=kinetic,
-            max_overlap=max_overlap,
-            contacts=jnp.sum(res.normal_force > 0).astype(jnp.int32), step=step)
+            stress=stress, kinetic=kinetic, max_overlap=max_overlap, step=step)
+        if not lean:
+            new = _counts(new, params)
         err = jnp.where(_finite(new), 0, NONFINITE)
         err = err | jnp.where(max_overlap > params.overlap_limit, OVERLAP, 0)
         code = new.neighbors.error.code.astype(jnp.int32) & neighbors.OVERFLOW_BITS
@@ -321,20 +372,69 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
             new = new.set(done=state.done | (converged & advance))
         return new
 
+    def _rebuild_fields(nb, position, box, radius):
+        """Rebuild one assembly's list and carry its springs over; ``nb`` = (neighbors,
+        history, reference_box, rebuilds), the only fields a rebuild changes."""
+        nbrs, history, _, rebuilds = nb
+        n = position.shape[0]
+        new = neighbors.rebuild(neighbor_fns, nbrs, position, box, n, radius=radius,
+                                skin=skin)
+        return new, neighbors.carry_history(nbrs.idx, history, new.idx, n), box, rebuilds + 1
+
+    def _fields(state):
+        return (state.neighbors, state.history, state.reference_box, state.rebuilds)
+
+    def _with_fields(state, nb):
+        nbrs, history, reference_box, rebuilds = nb
+        return state.set(neighbors=nbrs, history=history, reference_box=reference_box,
+                         rebuilds=rebuilds)
+
+    def run(state: DEMState, params: Params, n_steps) -> DEMState:
+        """Up to ``n_steps`` steps of one assembly, stopping after the step that sets an
+        error bit or ``done`` (that state is kept: the freeze of :func:`step`). The pair
+        constants (:class:`PairCache`) are computed at the start and after each rebuild
+        only; porosity and the contact count once at the end (the same values)."""
+
+        def going(c):
+            k, s, _ = c
+            return (k < n_steps) & (s.error == 0) & ~s.done
+
+        def body(c):
+            k, s, cache = c
+            pred, need = _predict(s, params)
+
+            def rebuilt(c):
+                nb = _rebuild_fields(c[0], pred.position, pred.box, params.radius)
+                return nb, pair_cache(nb[0].idx, params)
+
+            nb, cache = lax.cond(need, rebuilt, lambda c: c, (_fields(pred), cache))
+            return k + 1, _correct(_with_fields(pred, nb), params, cache=cache, lean=True), cache
+
+        start = (jnp.zeros((), jnp.int32), state, pair_cache(state.neighbors.idx, params))
+        return _counts(lax.while_loop(going, body, start)[1], params)
+
     def step(state: DEMState, params: Params) -> DEMState:
         active = (state.error == 0) & ~state.done
-        pred, need = jax.vmap(_predict)(state, params)
-        need = need & active
-        pred = lax.cond(
-            jnp.any(need),
-            lambda s: _tree_where_batch(need, jax.vmap(_rebuild)(s), s),
-            lambda s: s,
-            pred,
-        )
-        new = jax.vmap(_correct)(pred, params)
-        return _tree_where_batch(active, new, state)
 
-    return Simulator(init, step)
+        def advance(s):
+            pred, need = jax.vmap(_predict)(s, params)
+            need = need & active
+            nb = _fields(pred)
+            # one batch-level cond: where any list needs it, rebuild all, keep those asked for
+            nb = lax.cond(
+                jnp.any(need),
+                lambda c: _tree_where_batch(
+                    need, jax.vmap(_rebuild_fields)(c, pred.position, pred.box,
+                                                    params.radius), c),
+                lambda c: c, nb)
+            return jax.vmap(_correct)(_with_fields(pred, nb), params)
+
+        # the per-assembly freeze only when some assembly is frozen: selecting between the
+        # new and the old state costs as much as a third of a step
+        return lax.cond(jnp.all(active), advance,
+                        lambda s: _tree_where_batch(active, advance(s), s), state)
+
+    return Simulator(init, step, run)
 
 
 def _tree_where_batch(pred, new, old):
