@@ -6,6 +6,9 @@ import argparse
 import sys
 from pathlib import Path
 
+#: ``granjax`` gives this command one CPU device per core before JAX starts (sharding).
+HOST_DEVICES = True
+
 HELP = "reproduce the paper end to end: DEM runs, every figure, Table 2 -> report.md"
 DESCRIPTION = (
     "Runs the whole chain of the paper at a scale: compaction, the main biaxial run, the "
@@ -24,7 +27,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scale", default="quick", choices=sorted(SCALES),
                         help="quick: 8 assemblies at increment 1e-5; paper: 168 at 1e-6")
     parser.add_argument("--out", type=Path, default=None,
-                        help="output folder (default results/reproduce-<scale>)")
+                        help="output folder (default reproduce-<scale>)")
     parser.add_argument("--resume", action="store_true",
                         help="continue a previous call into --out (finished stages skipped)")
     parser.add_argument("--main-run", type=Path, default=None,
@@ -33,6 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="largest batch per compaction/shear call (default: <= 32)")
     parser.add_argument("--rate", type=float, default=None,
                         help="particle-steps per second assumed by the cost estimate")
+    parser.add_argument("--devices", type=int, default=None, metavar="N",
+                        help="shard the assemblies over the first N JAX devices (default: all; "
+                        "on CPU one per core)")
     parser.add_argument("--quiet", action="store_true", help="no progress bars or messages")
 
 
@@ -51,10 +57,11 @@ def _validate(args) -> int:
                              "shear folder)")
     if args.chunk is not None and args.chunk < 1:
         return _fail("--chunk", f"{args.chunk} must be >= 1")
+    if args.devices is not None and args.devices < 1:
+        return _fail("--devices", f"{args.devices} must be >= 1")
     if args.rate is not None and not args.rate > 0:
         return _fail("--rate", f"{args.rate} must be > 0")
-    out = args.out if args.out is not None else Path(
-        "results/reproduce-quick" if args.scale == "quick" else f"results/reproduce-{args.scale}")
+    out = args.out if args.out is not None else Path(f"reproduce-{args.scale}")
     if args.resume and not (out / "plan.json").exists():
         return _fail("--resume", f"{out} holds no reproduction to resume (no plan.json)")
     if not args.resume and (out / "plan.json").exists():
@@ -71,13 +78,17 @@ def run(args) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", True)
+    if args.devices is not None and args.devices > len(jax.devices()):
+        return _fail("--devices", f"{args.devices} is more than the {len(jax.devices())} "
+                     "devices JAX sees")
     from granjax.dem import DEMError
     from granjax.reproduce import RATE, reproduce
 
     log = (lambda *a, **k: None) if args.quiet else print
     try:
         reproduce(args.scale, args.out, resume=args.resume, main_run=args.main_run,
-                  progress=not args.quiet, rate=args.rate or RATE, chunk=args.chunk, log=log)
+                  progress=not args.quiet, rate=args.rate or RATE, chunk=args.chunk, log=log,
+                  devices=args.devices)
     except ValueError as e:
         return _fail("arguments", str(e))
     except DEMError as e:

@@ -61,19 +61,21 @@ KNOWN_INERTIAL_SERIES = (
 
 
 def _default_out(scale: str) -> str:
-    return "results/reproduce-quick" if scale == "quick" else f"results/reproduce-{scale}"
+    # not under results/: results/reproduce-quick/ holds the committed reproduction
+    return f"reproduce-{scale}"
 
 
 def reproduce(scale: str = "quick", out: str | os.PathLike | None = None, *,
               resume: bool = False, main_run: str | os.PathLike | None = None,
               progress: bool = True, rate: float = RATE, chunk: int | None = None,
-              sections_root: str | os.PathLike = "results", log=print) -> dict:
+              sections_root: str | os.PathLike = "results", log=print,
+              devices: int | None = None) -> dict:
     """Runs the whole chain at ``scale`` into ``out`` and returns summary.json's dict.
 
     Args:
       scale: a key of :data:`granjax.scales.SCALES` ("quick", "paper"), or a
         :class:`~granjax.scales.Scale`.
-      out: output folder (default ``results/reproduce-<scale>``).
+      out: output folder (default ``reproduce-<scale>`` in the working directory).
       resume: continue a previous call into ``out``: finished stages are skipped, unfinished
         shear runs resume from their checkpoints; the analysis is redone (minutes at most).
       main_run: an existing :func:`granjax.dem.shear` folder used as the main run (e.g. the
@@ -84,6 +86,8 @@ def reproduce(scale: str = "quick", out: str | os.PathLike | None = None, *,
       sections_root: folder whose ``speed_accuracy``, ``sensitivity``, ``stability``
         subfolders may hold a ``section.md`` to include.
       log: where progress lines go (``print``).
+      devices: shard every DEM batch over the first N JAX devices (None: all JAX sees; the
+        ``granjax reproduce`` CLI makes one CPU device per core before JAX starts).
 
     Returns:
       The summary (the keys of :data:`SUMMARY_KEYS` and their ``_sem``).
@@ -124,7 +128,7 @@ def reproduce(scale: str = "quick", out: str | os.PathLike | None = None, *,
         cost_particle_steps=p.cost()))
     log(p.estimate(rate))
     t0 = time.monotonic()
-    times = simulate(p, out, progress=progress, log=log)
+    times = simulate(p, out, progress=progress, log=log, devices=devices)
     t1 = time.monotonic()
     summary = analyse(p, out, progress=progress, log=log, sections_root=sections_root,
                       session_seconds={"simulate": t1 - t0, **times}, t_start=t0)

@@ -41,9 +41,10 @@ from granjax.scales import Scale
 #: (8 x 676 disks, seeds 0-7: 76k-162k per assembly, mean 104k, the batch 161,893 steps, in
 #: BENCHMARKS.md's run and again in the quick reproduction; larger batches wait longer).
 COMPACTION_STEPS = 165_000
-#: Particle-steps per second assumed by the estimate (batch 8 on this project's 2-core machine,
-#: BENCHMARKS.md "DEM throughput"); override with ``rate=``.
-RATE = 3.0e6
+#: Particle-steps per second assumed by the estimate: float64, batch 8 on two host devices of
+#: this project's 2-core machine measured 1.47e7 (BENCHMARKS.md "The quiet run"); 1.2e7 leaves
+#: room for rebuilds and the host loop. Override with ``rate=`` (``--rate``).
+RATE = 1.2e7
 #: The paper's critical-state window (snapshots in it are analysed).
 WINDOW = (0.16, 0.25)
 DISKS = 676
@@ -249,7 +250,7 @@ def run_folder(out: str | os.PathLike, run: RunSpec) -> Path:
     return Path(run.external) if run.external else Path(out) / "runs" / run.name
 
 
-def stage_compaction(p: Plan, out: Path, *, progress: bool, log) -> None:
+def stage_compaction(p: Plan, out: Path, *, progress: bool, log, devices=None) -> None:
     """Stage 1 (see the module docstring)."""
     from granjax.dem import compact, shear
 
@@ -260,7 +261,7 @@ def stage_compaction(p: Plan, out: Path, *, progress: bool, log) -> None:
             continue
         t0 = time.monotonic()
         scene = p.scene()
-        packed = compact(scene, list(range(c0, c1)), progress=progress)
+        packed = compact(scene, list(range(c0, c1)), progress=progress, devices=devices)
         for run in p.runs:
             if run.external:
                 continue
@@ -279,7 +280,7 @@ def stage_compaction(p: Plan, out: Path, *, progress: bool, log) -> None:
                 asm = packed.select([q - c0 for q in pk]).with_friction(
                     [run.friction[j] for j in part])
                 shear(p.scene(run.increment, run.snapshots), asm, out=folder,
-                      stop_after_steps=0, progress=False)
+                      stop_after_steps=0, progress=False, devices=devices)
         summary = packed.summary()
         for s in summary:
             s["assembly"] += c0
@@ -288,7 +289,7 @@ def stage_compaction(p: Plan, out: Path, *, progress: bool, log) -> None:
             f"({max(s['steps'] for s in summary)} steps)")
 
 
-def stage_shear(p: Plan, out: Path, *, progress: bool, log) -> None:
+def stage_shear(p: Plan, out: Path, *, progress: bool, log, devices=None) -> None:
     """Stage 2: every unfinished run part to the final strain (resumes its checkpoint)."""
     from granjax.dem import DEMError, shear
 
@@ -302,7 +303,7 @@ def stage_shear(p: Plan, out: Path, *, progress: bool, log) -> None:
             t0 = time.monotonic()
             try:
                 shear(p.scene(run.increment, run.snapshots), None, out=folder, resume=True,
-                      progress=progress)
+                      progress=progress, devices=devices)
             except DEMError as e:
                 _write_json(folder / "failed.json", {"error": str(e), "assembly": e.assembly,
                                                      "step": e.step})
@@ -369,12 +370,17 @@ def run_failed(out: str | os.PathLike, run: RunSpec) -> str | None:
     return None
 
 
-def simulate(p: Plan, out: str | os.PathLike, *, progress: bool = True, log=print) -> dict:
-    """Stages 1-3; returns wall seconds per stage (0 where skipped as finished)."""
+def simulate(p: Plan, out: str | os.PathLike, *, progress: bool = True, log=print,
+             devices: int | None = None) -> dict:
+    """Stages 1-3; returns wall seconds per stage (0 where skipped as finished).
+
+    ``devices``: shard each batch over the first N JAX devices (None: every device JAX sees;
+    the results do not depend on it)."""
     out = Path(out)
     times = {}
-    for name, fn in (("compaction", lambda: stage_compaction(p, out, progress=progress, log=log)),
-                     ("shear", lambda: stage_shear(p, out, progress=progress, log=log)),
+    kw = {"progress": progress, "log": log, "devices": devices}
+    for name, fn in (("compaction", lambda: stage_compaction(p, out, **kw)),
+                     ("shear", lambda: stage_shear(p, out, **kw)),
                      ("merge", lambda: stage_merge(p, out, log))):
         t0 = time.monotonic()
         fn()
