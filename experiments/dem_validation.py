@@ -58,38 +58,6 @@ def mean_se(values) -> dict:
     return {"mean": float(v.mean()), "se": se, "n": int(v.size)}
 
 
-def read_history(path: Path) -> np.ndarray:
-    """history.csv -> (R, 9) array (``granjax.dem.read_history``; the header is checked)."""
-    from granjax.dem import HISTORY_COLUMNS
-    from granjax.dem import read_history as read
-
-    with open(path) as f:
-        header = tuple(f.readline().strip().split(","))
-    if header != HISTORY_COLUMNS:
-        raise ValueError(f"{path}: columns {header}, expected {HISTORY_COLUMNS}")
-    return read(path)
-
-
-def curves(hist: np.ndarray):
-    """(strain (S,), assemblies (B,), q/p (B, S), porosity (B, S)) on the common strain grid."""
-    ids = np.unique(hist[:, 0]).astype(int)
-    grid = None
-    qp, por = [], []
-    for a in ids:
-        rows = hist[hist[:, 0] == a]
-        rows = rows[np.argsort(rows[:, 1], kind="stable")]
-        # a resumed run may repeat a row: keep the last one per strain
-        _, last = np.unique(np.round(rows[::-1, 1], 9), return_index=True)
-        rows = rows[::-1][last]
-        s = np.round(rows[:, 1], 9)
-        grid = s if grid is None else np.intersect1d(grid, s)
-        qp.append(dict(zip(s, rows[:, 5], strict=True)))
-        por.append(dict(zip(s, rows[:, 6], strict=True)))
-    qp = np.array([[d[x] for x in grid] for d in qp])
-    por = np.array([[d[x] for x in grid] for d in por])
-    return grid, ids, qp, por
-
-
 def running_mean(y: np.ndarray, strain: np.ndarray, width: float) -> np.ndarray:
     """Centred running mean over ``width`` of strain; NaN where the window does not fit."""
     h = max(1, int(round(0.5 * width / np.median(np.diff(strain)))))
@@ -211,8 +179,10 @@ def summarise(
     band_std=2.0,
     band_frac=0.05,
 ) -> dict:
-    hist = read_history(run / "history.csv")
-    strain, ids, qp, por = curves(hist)
+    from granjax.analysis import read_curves
+
+    cur = read_curves(run / "history.csv")  # header checked, last duplicate row kept
+    strain, ids, qp, por = cur.strain, cur.assemblies, cur.q_over_p, cur.porosity
     win = (strain >= lo - 1e-9) & (strain <= hi + 1e-9)
     per = []
     for b, a in enumerate(ids):
@@ -259,7 +229,7 @@ def summarise(
         "run": str(run),
         "assemblies": int(ids.size),
         "final_strain": float(strain[-1]),
-        "inertial_number": mean_se(np.unique(hist[:, 8])),
+        "inertial_number": mean_se(np.unique(cur.inertial_number)),
         "window": [lo, hi],
         "tail_from": tail_lo,
         "smooth_width": smooth,
