@@ -1,14 +1,15 @@
 """Speed against accuracy of a critical-state study: wall-clock cost against the error of n̄,
 the rattler fraction, q/p and P_n, over strain increment, time step, dtype and batch size.
 
-Every setting shears the reference run's own packings (its strain-0 snapshots, rebuilt by
-:func:`granjax.packings.from_snapshots`: same seeds, no compaction differences, no
-compaction cost) through :func:`granjax.dem.shear` to 25 % strain, with snapshots at the
-paper's five strains; its statistics come from :func:`granjax.analysis.run_statistics` (the
-implementation the reproduction uses) and its errors are paired differences, assembly by
-assembly, against the reference run (the finest affordable: increment 1e-6, dt 0.1 t_c,
-float64, I = 9.2e-4). The I -> 0 fit of n̄ and the rattler fraction over the increment
-series is :func:`granjax.analysis.quasistatic_limit`.
+Every setting shears the same packings (the strain-0 snapshots of ``--packings``, a
+``granjax shear`` folder, rebuilt by :func:`granjax.packings.from_snapshots`: same seeds, no
+compaction differences, no compaction cost) through :func:`granjax.dem.shear` to 25 % strain,
+with snapshots at the paper's five strains; its statistics come from
+:func:`granjax.analysis.run_statistics` (the implementation the reproduction uses) and its
+errors are paired differences, assembly by assembly, against the reference setting (the
+finest affordable: increment 1e-7, dt 0.1 t_c, float64, I = 9.2e-5, :data:`REFERENCE_SETTING`,
+run by this study like every other). The I -> 0 fit of n̄ and the rattler fraction over the
+increment series is :func:`granjax.analysis.quasistatic_limit`.
 
 Two phases (one command each, the first resumable: a setting whose ``timing.json`` exists
 is skipped):
@@ -33,10 +34,9 @@ from pathlib import Path
 
 import numpy as np
 
-REFERENCE = "/work/runs/paper8"
-#: The reference's shear-stage wall time (granjax shear, 8 x 676, increment 1e-6, float64,
-#: 250,000 steps, BENCHMARKS.md "DEM validation": 15 min 37 s at load 3-5).
-REFERENCE_WALL = 937.0
+#: The packings every setting shears: the paper-increment validation run (8 x 676, seeds 0-7,
+#: BENCHMARKS.md "DEM validation"), its strain-0 snapshots.
+PACKINGS = "/work/runs/paper8"
 SNAPSHOTS = (0.16, 0.18, 0.20, 0.225, 0.25)
 COLUMNS = ("setting", "increment", "dt_ratio", "inertial_number", "dtype", "assemblies",
            "wall_seconds", "error_nbar", "error_rattler", "error_q_over_p", "kl_pn", "pareto",
@@ -65,7 +65,7 @@ class Setting:
 #: The settings, cheapest first within each group (the run phase goes in this order).
 SETTINGS = {
     s.name: s for s in [
-        # the increment series at the default dt (I -> 0 fit with the reference's 1e-6)
+        # the increment series at the default dt (the I -> 0 fit; 1e-7 is the reference)
         Setting(1e-4), Setting(4e-5), Setting(2e-5), Setting(1e-5),
         # the time step at the quick scale's increment
         Setting(1e-5, dt_ratio=0.05), Setting(1e-5, dt_ratio=0.2), Setting(1e-5, dt_ratio=0.4),
@@ -75,22 +75,28 @@ SETTINGS = {
         # finer increments
         Setting(4e-6), Setting(4e-6, dt_ratio=0.4), Setting(2e-6),
         Setting(2e-6, dt_ratio=0.2),
-        # the reference's I at half its steps (dt 0.2), and below it at dt 0.4 (batches of 4)
+        # the paper increment's I at half its steps (dt 0.2), and below it at dt 0.4 (batches of 4)
         Setting(2e-6, dt_ratio=0.2, assemblies=4),
         Setting(2e-6, dt_ratio=0.4, assemblies=4),
         Setting(2e-6, assemblies=4),
+        # the paper's increment, float64 and float32; below it; the reference
+        Setting(1e-6), Setting(1e-6, dtype="float32"), Setting(3e-7, assemblies=4),
+        Setting(1e-7),
     ]
 }
-#: Time steps whose statistics differ from the reference's at the reference's own I (measured
-#: by this study: increment 4e-6 with dt 0.4 t_c, I = 9.2e-4, gives n̄ +0.23 against the
-#: reference): excluded from the Pareto front and the I -> 0 fits, shown in the chart.
+#: Time steps whose statistics differ from those of dt 0.1 t_c at the same I (measured by this
+#: study: increment 4e-6 with dt 0.4 t_c, I = 9.2e-4, gives n̄ +0.23 against increment 1e-6
+#: at dt 0.1): excluded from the Pareto front and the I -> 0 fits, shown in the chart.
 BIASED_DT_RATIOS = (0.4,)
-#: The reference as a setting (not rerun).
-REFERENCE_SETTING = Setting(1e-6)
+#: The reference: the finest setting (lowest I, float64), 2.5e6 steps per assembly.
+REFERENCE_SETTING = Setting(1e-7)
+#: The paper's increment at the default dt (the same-I comparison of the dt findings).
+PAPER_SETTING = Setting(1e-6)
 
 
-def run_setting(setting: Setting, runs: Path, reference: str = REFERENCE) -> dict:
-    """Shear one setting from the reference's packings; writes runs/<name>/timing.json."""
+def run_setting(setting: Setting, runs: Path, packings_from: str = PACKINGS) -> dict:
+    """Shear one setting from the packings of ``packings_from``; writes
+    runs/<name>/timing.json."""
     import jax
 
     jax.config.update("jax_enable_x64", True)
@@ -98,7 +104,7 @@ def run_setting(setting: Setting, runs: Path, reference: str = REFERENCE) -> dic
     from granjax.dem import DEMError, shear
 
     scene = setting.scene()
-    files = [p for _, p in packings.strain_zero_files(reference)][: setting.assemblies]
+    files = [p for _, p in packings.strain_zero_files(packings_from)][: setting.assemblies]
     asm = packings.from_snapshots(scene, files)
     out = runs / setting.name
     load0 = os.getloadavg()[0]
@@ -130,7 +136,7 @@ def main_run(args) -> None:
         if (runs / name / "timing.json").exists():
             print(f"{name}: done, skipped", flush=True)
             continue
-        t = run_setting(s, runs, args.reference)
+        t = run_setting(s, runs, args.packings)
         if "error" in t:
             print(f"{name}: FAILED after {t['wall_seconds']:.1f} s: {t['error']}", flush=True)
             continue
@@ -146,7 +152,8 @@ def main(argv=None):
     a = sub.add_parser("analyze", help="table, chart and section from the runs")
     for p in (r, a):
         p.add_argument("--runs", default="results/speed_accuracy/runs")
-        p.add_argument("--reference", default=REFERENCE)
+        p.add_argument("--packings", default=PACKINGS,
+                       help="granjax shear folder whose strain-0 snapshots every setting shears")
         p.add_argument("--out", default="results")
     args = ap.parse_args(argv)
     if args.phase == "run":
@@ -186,15 +193,22 @@ def pareto_front(cost, error) -> np.ndarray:
     return out
 
 
-def table_rows(runs: Path, reference: str) -> tuple[list[dict], dict]:
-    """Rows of the table (reference first) and the statistics per setting."""
+def table_rows(runs: Path) -> tuple[list[dict], dict]:
+    """Rows of the table (reference first) and the statistics per setting.
+
+    Raises:
+      FileNotFoundError: the reference setting has not been run.
+    """
     from granjax.analysis import mean_sem, run_statistics
 
-    ref = run_statistics(reference)
+    ref_dir = runs / REFERENCE_SETTING.name
+    if not (ref_dir / "timing.json").exists():
+        raise FileNotFoundError(f"the reference setting {REFERENCE_SETTING.name} has not been "
+                                f"run (no {ref_dir}/timing.json): run it first")
+    ref = run_statistics(ref_dir)
     ref_dist = ref.coordination_distribution()
-    settings = [(REFERENCE_SETTING, Path(reference), {"wall_seconds": REFERENCE_WALL,
-                                                     "load_average_start": float("nan")})]
-    for name, s in SETTINGS.items():
+    settings = []
+    for name, s in sorted(SETTINGS.items(), key=lambda kv: kv[1] != REFERENCE_SETTING):
         t = runs / name / "timing.json"
         if t.exists():
             timing = json.loads(t.read_text())
@@ -207,7 +221,7 @@ def table_rows(runs: Path, reference: str) -> tuple[list[dict], dict]:
                          "assemblies": s.assemblies, "wall_seconds": timing["wall_seconds"],
                          "error": timing["error"]})
             continue
-        st = ref if folder == Path(reference) else run_statistics(folder)
+        st = ref if s == REFERENCE_SETTING else run_statistics(folder)
         stats_by[s.name] = st
         en, en_s = _paired(st.mean_coordination, ref.mean_coordination)
         er, er_s = _paired(st.rattler_fraction, ref.rattler_fraction)
@@ -357,13 +371,14 @@ def plot_chart(rows: list[dict], path: Path) -> None:
                     mec="r", mew=1.5, label="quick scale")
         ax.set_xscale("log")
         ax.set_yscale("log")
-        ax.set_xlabel("wall seconds of the shear stage (8 x 676 unless marked; shared 2-core "
-                      "machine)", fontsize=8)
+        ax.set_xlabel("wall seconds of the shear stage (8 x 676 unless marked; 2 CPU cores)",
+                      fontsize=8)
         ax.set_ylabel(label)
         ax.grid(True, which="both", alpha=0.3)
     axes[0, 0].legend(fontsize=7)
     fig.suptitle("speed against accuracy (labels: increment / dt_ratio); errors against the "
-                 "reference, increment 1e-6, dt 0.1, float64, I = 9.2e-4", fontsize=10)
+                 f"reference, increment {REFERENCE_SETTING.increment:g}, dt 0.1, float64, I = "
+                 f"{ref_row['inertial_number']:.2g}", fontsize=10)
     plotting.save_png(fig, path)
     plt.close(fig)
 
@@ -408,7 +423,8 @@ def _fmt(x, digits=3):
     return "—" if x is None or not np.isfinite(x) else f"{x:.{digits}g}"
 
 
-def write_section(rows: list[dict], fits: dict, path: Path) -> None:
+def write_section(rows: list[dict], fits: dict, path: Path, stats_by: dict | None = None
+                  ) -> None:
     """results/speed_accuracy/section.md: the report's section (markdown, relative links)."""
     from granjax import io
 
@@ -416,6 +432,7 @@ def write_section(rows: list[dict], fits: dict, path: Path) -> None:
     by = {r["setting"]: r for r in ok}
     ref = by[REFERENCE_SETTING.name]
     quick = next((r for r in ok if _is_quick(r)), None)
+    loads = [r["load_average"] for r in ok if np.isfinite(r["load_average"])]
     lines = [
         "## Speed against accuracy",
         "",
@@ -425,25 +442,28 @@ def write_section(rows: list[dict], fits: dict, path: Path) -> None:
         "limit.png, section.md",
         "```",
         "",
-        "Every setting shears the reference run's eight packings (seeds 0–7, rebuilt from its "
-        "strain-0 snapshots by `granjax.packings.from_snapshots`, so no setting pays for or "
-        "differs by compaction) to 25 % strain, with snapshots at the paper's five strains in "
-        "16–25 %. Statistics are `granjax.analysis.run_statistics` (the reproduction's code); "
-        "errors are paired differences, assembly by assembly, against the reference run "
-        f"(`{REFERENCE}`: increment 1e-6, dt 0.1 t_c, float64, I = {ref['inertial_number']:.2g}, "
-        f"8 assemblies, the finest run affordable here), mean ± standard error over the "
+        "Every setting shears the same eight packings (seeds 0–7 of the paper-increment "
+        "validation run, rebuilt from its strain-0 snapshots by "
+        "`granjax.packings.from_snapshots`, so no setting pays for or differs by compaction) "
+        "to 25 % strain, with snapshots at the paper's five strains in 16–25 %. Statistics are "
+        "`granjax.analysis.run_statistics` (the reproduction's code); errors are paired "
+        "differences, assembly by assembly, against the reference setting "
+        f"(`{REFERENCE_SETTING.name}`: increment {REFERENCE_SETTING.increment:g}, dt 0.1 t_c, "
+        f"float64, I = {ref['inertial_number']:.2g}, 8 assemblies, "
+        f"{round(REFERENCE_SETTING.scene().strain / REFERENCE_SETTING.increment):,} steps each: "
+        "the finest run affordable here), mean ± standard error over the "
         "setting's assemblies; KL is KL(P_n ‖ P_n of the reference), jackknife s.e. The "
         "reference's own standard errors (n̄ ± "
         f"{ref['error_nbar_sem']:.4f}, rattlers ± {ref['error_rattler_sem']:.4f}, q/p ± "
         f"{ref['error_q_over_p_sem']:.4f}) are the noise floor: smaller errors are not resolved.",
         "",
-        "Cost is the wall time of the shear stage (compile included; packings reused). **The "
-        "machine was shared**: two cores, three other sessions' jobs alongside (the load "
-        "average during each run is in the table, 3–12); costs are comparable to a factor "
-        "of ~2, not better; the table's `particle_steps` (assemblies × disks × steps) is the "
-        "machine-independent cost. The reference's 937 s is its shear stage at load 3–5 "
-        "(BENCHMARKS.md, DEM validation). The cost of a run is set by its number of steps "
-        "(strain / increment) and batch size; dt does not enter it.",
+        "Cost is the wall time of the shear stage on two CPU cores (2 host devices, the "
+        "default engine; compile included; packings reused), the runs one after the other "
+        "with nothing else on the machine (load average during the runs "
+        + (f"{min(loads):.1f}–{max(loads):.1f}" if loads else "not recorded")
+        + "; the load of a 2-device run itself is about 2). The table's `particle_steps` "
+        "(assemblies × disks × steps) is the machine-independent cost. The cost of a run is "
+        "set by its number of steps (strain / increment) and batch size; dt does not enter it.",
         "",
         "![speed against accuracy](speed_accuracy.png)",
         "",
@@ -469,7 +489,7 @@ def write_section(rows: list[dict], fits: dict, path: Path) -> None:
     lines += ["", "Pareto: not dominated in (wall seconds, |Δn̄|) among the settings at a "
               f"resolved time step (dt not in {list(BIASED_DT_RATIOS)}, see below); n̄ is the "
               "statistic the paper is about and the one that moves most with I.", ""]
-    lines += _findings(by, ref, quick)
+    lines += _findings(by, ref, quick, stats_by or {})
     lines += ["", "### The quasi-static limit I → 0", "",
               "`granjax.analysis.quasistatic_limit` (x0 + a I^b, weighted least squares, "
               "bootstrap over assemblies; the reproduction's implementation):", "",
@@ -535,8 +555,18 @@ def _row(r: dict | None, m: str = "error_nbar", digits: int = 3) -> str:
     return f"{r[m]:+.{digits}f} ± {r[m + '_sem']:.{digits}f}"
 
 
-def _findings(by: dict, ref: dict, quick: dict | None) -> list[str]:
+def _same_i(stats_by: dict, a: str, b: str, attr: str) -> str:
+    """Paired difference a - b of one statistic (same packings), mean ± s.e., as text."""
+    if a not in stats_by or b not in stats_by:
+        return "(not run)"
+    x, y = getattr(stats_by[a], attr), getattr(stats_by[b], attr)
+    m, e = _paired(x, y[: len(x)])
+    return f"{m:+.3f} ± {e:.3f}"
+
+
+def _findings(by: dict, ref: dict, quick: dict | None, stats_by: dict) -> list[str]:
     out = ["### What the chart says", ""]
+    paper = by.get(PAPER_SETTING.name)
     a = by.get("inc1e-05_dt0.05_float64_b8")
     b = by.get("inc2e-05_dt0.1_float64_b8")
     if a and b:
@@ -549,42 +579,56 @@ def _findings(by: dict, ref: dict, quick: dict | None) -> list[str]:
             "while the first costs twice the steps.")
     d = by.get("inc4e-06_dt0.4_float64_b8")
     c = by.get("inc1e-05_dt0.4_float64_b8")
-    if d:
+    if d and paper:
+        pn = PAPER_SETTING.name
         out.append(
-            f"- **At dt 0.4 t_c they do not.** At the reference's own I "
+            f"- **At dt 0.4 t_c they do not.** At the paper increment's I "
             f"({d['inertial_number']:.2g}), increment 4e-6 with dt 0.4 (a quarter of the steps) "
-            f"differs from the reference by Δn̄ = {_row(d)}, Δrattlers = "
-            f"{_row(d, 'error_rattler')}, Δq/p = {_row(d, 'error_q_over_p', 4)}: a time-step "
+            f"differs from increment 1e-6 at dt 0.1 by Δn̄ = "
+            f"{_same_i(stats_by, d['setting'], pn, 'mean_coordination')}, Δrattlers = "
+            f"{_same_i(stats_by, d['setting'], pn, 'rattler_fraction')}, Δq/p = "
+            f"{_same_i(stats_by, d['setting'], pn, 'q_over_p')}: a time-step "
             "error, not an inertial one, though dt 0.4 is below the enforced stability limit "
             "(0.577) and the measured blow-up (0.61, results/stability). Likely cause, not "
             "checked here: the contact oscillation (period 2π√(m_eff/kn) = 4.4 t_c for two "
             "small disks; the rotational mode 1.8 t_c) is sampled by 11 and 4.5 steps, which "
             "changes what the discrete dashpots dissipate per collision. Settings at dt 0.4 are "
             "therefore kept out of the Pareto front and the I → 0 fits (`BIASED_DT_RATIOS`)."
-            + (f" At the quick scale's increment, dt 0.4 looks excellent (Δn̄ = {_row(c)} at "
-               f"I = {c['inertial_number']:.2g}) only because the dt bias (+0.2) cancels the "
-               "I bias (≈ −0.25 at that I on the dt 0.1 curve)." if c else ""))
+            + (f" At the quick scale's increment, dt 0.4 looks better than dt 0.1 (Δn̄ = "
+               f"{_row(c)} at I = {c['inertial_number']:.2g}) only because the dt bias (+0.2) "
+               "cancels part of the I bias." if c else ""))
     e = by.get("inc2e-06_dt0.2_float64_b4")
     g = by.get("inc1e-05_dt0.2_float64_b8")
-    if e:
+    if e and paper:
+        pn = PAPER_SETTING.name
         out.append(
-            f"- dt 0.2 t_c at the reference's I (increment 2e-6, half the steps, 4 assemblies): "
-            f"Δn̄ = {_row(e)}, Δrattlers = {_row(e, 'error_rattler')}, Δq/p = "
-            f"{_row(e, 'error_q_over_p', 4)}.")
+            f"- dt 0.2 t_c at the paper increment's I (increment 2e-6, half the steps, 4 "
+            f"assemblies) against increment 1e-6 at dt 0.1: Δn̄ = "
+            f"{_same_i(stats_by, e['setting'], pn, 'mean_coordination')}, Δrattlers = "
+            f"{_same_i(stats_by, e['setting'], pn, 'rattler_fraction')}, Δq/p = "
+            f"{_same_i(stats_by, e['setting'], pn, 'q_over_p')}.")
     elif g:
-        out.append("- dt 0.2 t_c was not checked at the reference's I; at I = 4.6e-3 it lies "
-                   "close to the dt 0.1 curve (limit.png).")
+        out.append("- dt 0.2 t_c was not checked at the paper increment's I; at I = 4.6e-3 it "
+                   "lies close to the dt 0.1 curve (limit.png).")
     f32 = by.get("inc1e-05_dt0.1_float32_b8")
+    f32p = by.get("inc1e-06_dt0.1_float32_b8")
     if f32 and quick:
         out.append(
-            f"- **float32 buys nothing here**: at the quick scale it gives Δn̄ = "
-            f"{f32['error_nbar']:+.3f} against {quick['error_nbar']:+.3f} in float64 (the same "
-            f"statistics) and cost {f32['wall_seconds']:.0f} s against "
-            f"{quick['wall_seconds']:.0f} s on this CPU (XLA's CPU kernels are not faster in "
-            "float32 at this size; the load varied). Its rounding of fractional positions "
-            "(~2e-6 d in a 28-d cell) is ~1 % of the contact overlaps at p = 2e-4 kn, and at an "
-            "increment of 1e-6 the per-step change of the cell side (2.8e-5) is ~15 ulp of "
-            "float32, so the strain rate itself would be quantised.")
+            f"- **float32** at the quick scale gives Δn̄ = {f32['error_nbar']:+.3f} against "
+            f"{quick['error_nbar']:+.3f} in float64 (paired float32 − float64: Δn̄ "
+            f"{_same_i(stats_by, f32['setting'], quick['setting'], 'mean_coordination')}, "
+            f"Δrattlers {_same_i(stats_by, f32['setting'], quick['setting'], 'rattler_fraction')}"
+            f", Δq/p {_same_i(stats_by, f32['setting'], quick['setting'], 'q_over_p')}) and "
+            f"cost {f32['wall_seconds']:.0f} s against {quick['wall_seconds']:.0f} s."
+            + (f" At the paper's increment 1e-6 (where a step moves a disk ~1e-6 d, near "
+               f"float32's resolution of fractional positions in a 28-d cell, ~2e-6 d): paired "
+               f"float32 − float64 Δn̄ "
+               f"{_same_i(stats_by, f32p['setting'], PAPER_SETTING.name, 'mean_coordination')}"
+               f", Δrattlers "
+               f"{_same_i(stats_by, f32p['setting'], PAPER_SETTING.name, 'rattler_fraction')}, "
+               f"Δq/p {_same_i(stats_by, f32p['setting'], PAPER_SETTING.name, 'q_over_p')}; "
+               f"cost {f32p['wall_seconds']:.0f} s against "
+               f"{paper['wall_seconds']:.0f} s in float64." if f32p and paper else ""))
     b4 = by.get("inc1e-05_dt0.1_float64_b4")
     b2 = by.get("inc1e-05_dt0.1_float64_b2")
     if quick and b4:
@@ -620,15 +664,15 @@ def main_analyze(args) -> None:
     from granjax import io
 
     out = Path(args.out) / "speed_accuracy"
-    rows, stats_by = table_rows(Path(args.runs), args.reference)
+    rows, stats_by = table_rows(Path(args.runs))
     write_table(rows, out / "table.csv")
     fits = limit_fits(rows, stats_by)
     plot_chart(rows, out / "speed_accuracy.png")
     plot_limit(fits, rows, out / "limit.png")
-    write_section(rows, fits, out / "section.md")
+    write_section(rows, fits, out / "section.md", stats_by)
     io.atomic_write_json(out / "summary.json", {"rows": rows, "limit": fits,
-                                                "reference": args.reference,
-                                                "reference_wall_seconds": REFERENCE_WALL})
+                                                "reference": REFERENCE_SETTING.name,
+                                                "packings": args.packings})
     for r in rows:
         if "error" in r:
             print(f"{r['setting']:28s} FAILED {r['error']}")

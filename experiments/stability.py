@@ -83,6 +83,26 @@ def _dt_run(eng, state, params, ratio: float, steps: int) -> dict:
             "steps": done, "seconds": time.perf_counter() - t0}
 
 
+def accuracy_check() -> dict:
+    """The accuracy boundary of the time step: what ``make_params`` says just above
+    :data:`granjax.dem.scene.ACCURACY_LIMIT` (a TimeStepBiasWarning: stable, biased) and that
+    it says nothing at the limit itself."""
+    import warnings
+
+    from granjax.dem.scene import ACCURACY_LIMIT, TimeStepBiasWarning
+
+    kw = dict(friction=np.ones(1), normal_stiffness=np.ones(1), stiffness_ratio=np.ones(1),
+              stage="shear")
+    out = {"dt_ratio_biased_above": ACCURACY_LIMIT}
+    for key, ratio in (("warning_at_limit", ACCURACY_LIMIT), ("warning", 0.4)):
+        with warnings.catch_warnings(record=True) as w:
+            warnings.simplefilter("always")
+            driver.make_params(Scene(dt_ratio=ratio), **kw)
+        hits = [str(x.message) for x in w if issubclass(x.category, TimeStepBiasWarning)]
+        out[key] = hits[0] if hits else None
+    return out
+
+
 def dem_time_step(cfg: Config) -> dict:
     scene = Scene()
     try:
@@ -125,6 +145,7 @@ def dem_time_step(cfg: Config) -> dict:
                      "steps": cfg.steps, "stability_limit_checked": scene.stability_limit()},
         "error": first["error"]["message"] if first else None,
         "check_error": check,
+        "accuracy": accuracy_check(),
         "runs": runs,
     }
 
@@ -396,10 +417,21 @@ def write_section(doc: dict, path: Path) -> None:
             "speed–accuracy study (0.05–0.4 t_c) lie below both; at 0.4 the energy is that of "
             "0.2. Stable is not accurate, though: at dt 0.4 the critical-state statistics are "
             "biased at equal inertial number (n̄ +0.23 at I = 9.2e-4, see the speed–accuracy "
-            "section), a failure no check reports. Close to the boundary the growth is slow, so "
-            "the boundary is for this many steps (a longer run could fail slightly lower).",
+            "section). Close to the boundary the growth is slow, so the boundary is for this "
+            "many steps (a longer run could fail slightly lower).",
             "",
         ]
+        acc = d.get("accuracy")
+        if acc:
+            lines += [
+                f"The accuracy boundary: above dt = {acc['dt_ratio_biased_above']:g} t_c "
+                "(`granjax.dem.scene.ACCURACY_LIMIT`, from the speed–accuracy study) "
+                "`make_params` runs but warns (`TimeStepBiasWarning`; at the limit itself: "
+                + ("none" if acc["warning_at_limit"] is None else "a warning") + "):",
+                "",
+                f"> {acc['warning']}",
+                "",
+            ]
     n = doc["newton"]
     lines += ["### Newton on the dual, damped and undamped", "",
               "Model I voids, n̄ over the whole feasible range (60 values), starts at "
@@ -482,6 +514,10 @@ def main(argv=None):
 
         out = Path(args.out) / "stability"
         doc = json.loads((out / "summary.json").read_text())
+        if "dem_time_step" in doc and "accuracy" not in doc["dem_time_step"]:
+            # added after the DEM scan was run: the check itself needs no DEM run
+            doc["dem_time_step"]["accuracy"] = accuracy_check()
+            io.atomic_write_json(out / "summary.json", doc)
         _plot(doc, out)
         write_section(doc, out / "section.md")
         return

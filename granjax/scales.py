@@ -60,7 +60,11 @@ SCALES: dict[str, Scale] = {
     "quick": Scale(
         name="quick", assemblies=8, increment=1e-5, sweep_assemblies=2,
         limit_increments=(1e-6, 2.5e-6, 5e-6, 1e-5), limit_assemblies=2),
+    # paper: the I series goes BELOW the paper's increment (I 9.2e-5 .. 1.8e-3, 20x), where
+    # the statistics still move (n-bar 3.12 at I = 9.2e-4, the quick scale's limit fit 3.28):
+    # an extrapolation from above the main run's I would rest on the least quasi-static points.
+    # 8 assemblies per extra run: 1e-7 alone is 2.5e6 steps (1.35e10 particle-steps).
     "paper": Scale(
         name="paper", assemblies=168, increment=1e-6, sweep_assemblies=8,
-        limit_increments=(1e-6, 2.2e-6, 4.6e-6, 1e-5), limit_assemblies=16),
+        limit_increments=(1e-7, 2.5e-7, 5e-7, 1e-6, 2e-6), limit_assemblies=8),
 }

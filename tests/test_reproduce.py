@@ -30,7 +30,7 @@ def test_paper_plan_cost_chunks_and_reuse():
     assert sorted(set(sweep.friction)) == [0.1, 0.3, 0.5, 0.7, 0.9]
     assert max(sweep.packings) < SCALES["paper"].sweep_assemblies
     limits = [r for r in p.runs if r.name.startswith("limit_")]
-    assert [r.increment for r in limits] == [2.2e-6, 4.6e-6, 1e-5]  # the main's 1e-6 not rerun
+    assert [r.increment for r in limits] == [1e-7, 2.5e-7, 5e-7, 2e-6]  # the main's 1e-6 not rerun
     cost = p.cost()
     assert cost["main"] == pytest.approx(168 * 676 * 250_000)
     # compaction of 168 packings in chunks of 32 at the estimate's steps per batch

@@ -27,6 +27,24 @@ def test_time_step_above_the_stability_limit_is_refused_before_any_step():
     assert e.value.quantity == "dt"
 
 
+def test_time_step_above_the_accuracy_limit_warns_and_runs():
+    """Stable but biased: dt 0.4 t_c (n̄ +0.23 at I = 9.2e-4 in the speed-accuracy study) gets
+    a TimeStepBiasWarning naming the limit; 0.2 t_c and below get none."""
+    import warnings
+
+    from granjax.dem import TimeStepBiasWarning
+    from granjax.dem.scene import ACCURACY_LIMIT
+
+    kw = dict(friction=np.ones(1), normal_stiffness=np.ones(1), stiffness_ratio=np.ones(1),
+              stage="shear")
+    with pytest.warns(TimeStepBiasWarning, match=r"dt = 0.4 t_c is stable but above 0.2 t_c"):
+        params = driver.make_params(Scene(dt_ratio=0.4), **kw)
+    assert np.allclose(params.dt, 0.4 * params.time_unit)  # warned, not refused
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", TimeStepBiasWarning)
+        driver.make_params(Scene(dt_ratio=ACCURACY_LIMIT), **kw)
+
+
 def _shear(dt_ratio: float, steps: int):
     asm = packings.from_snapshots(SCENE, sorted(DATA.glob("*.npz")))
     eng = driver.engine_for(SCENE, "biaxial", chunk_length=64)

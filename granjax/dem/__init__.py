@@ -23,6 +23,7 @@ _EXPORTS = {
     "shear": "biaxial", "Assemblies": "compaction", "compact": "compaction",
     "random_mixture": "compaction", "ContactLaw": "contact", "pair_force": "contact",
     "DEMError": "driver", "DEMState": "integrator", "Params": "integrator", "Scene": "scene",
+    "TimeStepBiasWarning": "scene",
     "assemblies_from_lammps": "lammps",
 }
 

@@ -17,6 +17,16 @@ import numpy as np
 #: the rotational mode of a small disk with six contacts (rotational stiffness 6 k r^2,
 #: inertia m r^2 / 2) has omega^2 = 12 k / m, and velocity Verlet needs dt < 2 / omega.
 STABILITY_LIMIT: float = 2.0 / math.sqrt(12.0)
+#: The largest dt_ratio whose critical-state statistics were not measurably biased (the
+#: speed-accuracy study, results/speed_accuracy: at the paper increment's I = 9.2e-4, dt 0.2 t_c
+#: agrees with dt 0.1 within the errors, dt 0.4 t_c shifts n̄ by +0.23 although it is stable).
+#: Above it the DEM warns (:class:`TimeStepBiasWarning`); it does not refuse.
+ACCURACY_LIMIT: float = 0.2
+
+
+class TimeStepBiasWarning(UserWarning):
+    """A time step below the stability limit but above :data:`ACCURACY_LIMIT`: the run is
+    stable, its statistics are biased (a time-step error, not an inertial one)."""
 
 
 @dataclasses.dataclass(frozen=True)
