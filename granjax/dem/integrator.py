@@ -266,7 +266,7 @@ class GroupCache(NamedTuple):
     """:class:`PairCache` of a group of K assemblies (each field (K, C)) and the flat
     indices of its pair ends: ``gather_i``/``gather_j`` into the group's (K N,) particle
     arrays (clipped inside each assembly, as ``mode="clip"``), ``scatter_i``/``scatter_j``
-    into a (K (N + 1),) buffer (padding slots go to each assembly's extra slot N)."""
+    into a (K N + 1,) buffer (padding slots go to the extra slot K N)."""
 
     pair: PairCache
     gather_i: jnp.ndarray
@@ -283,7 +283,7 @@ def group_cache(idx, params: Params) -> GroupCache:
     i, j = idx[:, 0], idx[:, 1]
     assembly = jnp.arange(k, dtype=i.dtype)[:, None]
     gather = lambda m: (jnp.minimum(m, n - 1) + assembly * n).reshape(-1)  # noqa: E731
-    scatter = lambda m: (m + assembly * (n + 1)).reshape(-1)  # noqa: E731
+    scatter = lambda m: jnp.where(m < n, m + assembly * n, k * n).reshape(-1)  # noqa: E731
     return GroupCache(pair, gather(i), gather(j), scatter(i), scatter(j))
 
 
@@ -323,13 +323,20 @@ def _forces_group(state: DEMState, params: Params, gc: GroupCache):
                    damping=(cache.damping_n, cache.damping_t))
 
     def scatter(on_j, on_i):
-        total = jnp.zeros((k * (n + 1),), on_j.dtype)
+        # one buffer for the group, padding slots into its one extra slot at the end
+        total = jnp.zeros((k * n + 1,), on_j.dtype)
         total = total.at[gc.scatter_j].add(on_j.reshape(-1), mode="promise_in_bounds").at[
             gc.scatter_i].add(on_i.reshape(-1), mode="promise_in_bounds")
-        return total.reshape(k, n + 1)[:, :n]
+        return total[: k * n].reshape(k, n)
 
     fx, fy, ft = res.force_x, res.force_y, res.tangential_force
-    force = jnp.stack([scatter(fx, -fx), scatter(fy, -fy)], axis=-1)
+    # the (K, N, 2) force straight from one interleaved buffer (x at 2 m, y at 2 m + 1): no
+    # stacking copy; each component still sums its j ends, then its i ends, in pair order
+    fbuf = jnp.zeros((2 * (k * n + 1),), fx.dtype)
+    for comp, f in ((0, fx), (1, fy)):
+        fbuf = fbuf.at[2 * gc.scatter_j + comp].add(f.reshape(-1), mode="promise_in_bounds")
+        fbuf = fbuf.at[2 * gc.scatter_i + comp].add(-f.reshape(-1), mode="promise_in_bounds")
+    force = fbuf[: 2 * k * n].reshape(k, n, 2)
     torque = scatter(-cache.radius_j * ft, -cache.radius_i * ft)
     moment = jnp.sum(jnp.stack([fx * bx, fx * by, fy * bx, fy * by]), axis=-1)  # (4, K)
     stress = moment.T.reshape(k, 2, 2) / (lx * ly)[:, :, None]
@@ -505,13 +512,20 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
         def gcache(idx):
             return group_cache(idx, params)
 
-        def going(c):
-            k, s, _ = c
-            return (k < n_steps) & jnp.any((s.error == 0) & ~s.done)
+        def active_of(s):
+            return (s.error == 0) & ~s.done
 
-        def body(c):
+        def all_going(c):
+            k, s, _ = c
+            return (k < n_steps) & jnp.all(active_of(s))
+
+        def any_going(c):
+            k, s, _ = c
+            return (k < n_steps) & jnp.any(active_of(s))
+
+        def body(c, freeze: bool):
             k, s, gc = c
-            active = (s.error == 0) & ~s.done
+            active = active_of(s)
             pred, need = jax.vmap(_predict)(s, params)
             need = need & active
 
@@ -526,12 +540,17 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
             forces = _forces_group(pred, params, gc)
             new = jax.vmap(lambda a, b, f: _correct(a, b, forces=f, lean=True))(
                 pred, params, forces)
-            new = lax.cond(jnp.all(active), lambda n, o: n,
-                           lambda n, o: _tree_where_batch(active, n, o), new, s)
+            if freeze:
+                new = _tree_where_batch(active, new, s)
             return k + 1, new, gc
 
+        # two loops: while every member is active, no freeze at all (a select, or a cond
+        # around it, costs ~10 % of a step: measured); once one has stopped (an error, a
+        # finished compaction), the rest go on with the frozen ones selected back each step
         start = (jnp.zeros((), jnp.int32), state, gcache(state.neighbors.idx))
-        return jax.vmap(_counts)(lax.while_loop(going, body, start)[1], params)
+        mid = lax.while_loop(all_going, lambda c: body(c, False), start)
+        end = lax.while_loop(any_going, lambda c: body(c, True), mid)
+        return jax.vmap(_counts)(end[1], params)
 
     def step(state: DEMState, params: Params) -> DEMState:
         active = (state.error == 0) & ~state.done

@@ -128,7 +128,10 @@ def needs_rebuild(position, box, reference_position, reference_box, cutoff, skin
     """
     ds = position - reference_position
     ds = ds - jnp.round(ds)
-    disp = jnp.sqrt(jnp.max(jnp.sum((ds * box) ** 2, axis=-1)))
+    # component by component: a sum over the trailing axis of 2 becomes a slow library
+    # reduction on XLA's CPU (16 us of a grouped step, measured); the same arithmetic
+    dx, dy = ds[..., 0] * box[..., 0:1], ds[..., 1] * box[..., 1:2]
+    disp = jnp.sqrt(jnp.max(dx * dx + dy * dy, axis=-1))
     strain = jnp.max(jnp.abs(box / reference_box - 1))
     return 2 * disp + strain * (cutoff + skin) > skin
 
