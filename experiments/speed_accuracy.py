@@ -41,7 +41,7 @@ SNAPSHOTS = (0.16, 0.18, 0.20, 0.225, 0.25)
 COLUMNS = ("setting", "increment", "dt_ratio", "inertial_number", "dtype", "assemblies",
            "wall_seconds", "error_nbar", "error_rattler", "error_q_over_p", "kl_pn", "pareto",
            "error_nbar_sem", "error_rattler_sem", "error_q_over_p_sem", "kl_pn_sem",
-           "nbar", "rattler_fraction", "q_over_p", "load_average", "particle_steps")
+           "nbar", "rattler_fraction", "q_over_p", "load_average", "particle_steps", "paired")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,15 +73,13 @@ SETTINGS = {
         Setting(1e-5, dtype="float32"), Setting(1e-5, assemblies=4),
         Setting(1e-5, assemblies=2),
         # finer increments
-        Setting(4e-6), Setting(4e-6, dt_ratio=0.4), Setting(2e-6),
-        Setting(2e-6, dt_ratio=0.2),
+        Setting(4e-6), Setting(4e-6, dt_ratio=0.4),
         # the paper increment's I at half its steps (dt 0.2), and below it at dt 0.4 (batches of 4)
         Setting(2e-6, dt_ratio=0.2, assemblies=4),
         Setting(2e-6, dt_ratio=0.4, assemblies=4),
         Setting(2e-6, assemblies=4),
-        # the paper's increment, float64 and float32; below it; the reference
-        Setting(1e-6), Setting(1e-6, dtype="float32"), Setting(3e-7, assemblies=4),
-        Setting(1e-7),
+        # the paper's increment, float64 and float32; the reference (I = 9.2e-5)
+        Setting(1e-6), Setting(1e-6, dtype="float32"), Setting(1e-7),
     ]
 }
 #: Time steps whose statistics differ from those of dt 0.1 t_c at the same I (measured by this
@@ -155,6 +153,8 @@ def main(argv=None):
         p.add_argument("--packings", default=PACKINGS,
                        help="granjax shear folder whose strain-0 snapshots every setting shears")
         p.add_argument("--out", default="results")
+    a.add_argument("--reference-run", type=Path, default=None,
+                   help="a shear folder at the reference setting (default: runs/<reference>)")
     args = ap.parse_args(argv)
     if args.phase == "run":
         main_run(args)
@@ -167,6 +167,17 @@ def _paired(x: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
     from granjax.analysis import mean_sem
 
     return mean_sem(np.asarray(x, float) - np.asarray(ref, float)[: len(x)])
+
+
+def _difference(x, ref, paired: bool) -> tuple[float, float]:
+    """x - ref: paired (the same packings, assembly by assembly) or of the means (the two
+    standard errors combined in quadrature)."""
+    from granjax.analysis import mean_sem
+
+    if paired:
+        return _paired(x, ref)
+    (mx, sx), (mr, sr) = mean_sem(np.asarray(x, float)), mean_sem(np.asarray(ref, float))
+    return mx - mr, float(np.hypot(sx, sr))
 
 
 def _kl(stats, ref_dist: np.ndarray) -> tuple[float, float]:
@@ -193,24 +204,62 @@ def pareto_front(cost, error) -> np.ndarray:
     return out
 
 
-def table_rows(runs: Path) -> tuple[list[dict], dict]:
+def same_packings(run_a, run_b) -> bool:
+    """Whether two shear folders start from the same packings (their strain-0 snapshots:
+    the same assemblies, positions equal to 1e-12 of the cell)."""
+    from granjax import packings
+
+    fa, fb = packings.strain_zero_files(run_a), packings.strain_zero_files(run_b)
+    n = min(len(fa), len(fb))
+    if n == 0:
+        return False
+    for (_, a), (_, b) in zip(fa[:n], fb[:n], strict=True):
+        with np.load(a) as za, np.load(b) as zb:
+            if za["positions"].shape != zb["positions"].shape or not np.allclose(
+                    za["positions"], zb["positions"], rtol=0, atol=1e-12 * za["box"].max()):
+                return False
+    return True
+
+
+def reference_timing(ref_dir: Path) -> dict:
+    """The reference's timing: its ``timing.json`` (run by this study) or, for a run of
+    ``granjax reproduce`` (``runs/<run>/part_NNN/done.json``), the sum of its parts' walls."""
+    t = ref_dir / "timing.json"
+    if t.exists():
+        return json.loads(t.read_text())
+    parts = sorted(ref_dir.glob("part_*/done.json"))
+    if not parts:
+        raise FileNotFoundError(f"the reference {ref_dir} has neither timing.json nor "
+                                "part_*/done.json: run the reference setting first (or pass a "
+                                "finished `granjax reproduce` run as --reference-run)")
+    wall = sum(json.loads(p.read_text())["wall_seconds"] for p in parts)
+    return {"wall_seconds": wall, "load_average_start": float("nan"),
+            "load_average_end": float("nan"), "source": str(ref_dir)}
+
+
+def table_rows(runs: Path, reference_run: Path | None = None, packings_from: str = PACKINGS
+               ) -> tuple[list[dict], dict]:
     """Rows of the table (reference first) and the statistics per setting.
 
+    The reference is ``runs/<REFERENCE_SETTING>`` or ``reference_run`` (a shear folder at
+    the reference setting, e.g. the 1e-7 run of ``granjax reproduce --scale paper``). Errors
+    are paired differences where the reference starts from the settings' packings, otherwise
+    differences of the means with the two standard errors combined (and ``paired`` false).
+
     Raises:
-      FileNotFoundError: the reference setting has not been run.
+      FileNotFoundError: the reference has not been run.
     """
     from granjax.analysis import mean_sem, run_statistics
 
-    ref_dir = runs / REFERENCE_SETTING.name
-    if not (ref_dir / "timing.json").exists():
-        raise FileNotFoundError(f"the reference setting {REFERENCE_SETTING.name} has not been "
-                                f"run (no {ref_dir}/timing.json): run it first")
+    ref_dir = Path(reference_run) if reference_run else runs / REFERENCE_SETTING.name
+    ref_timing = reference_timing(ref_dir)
     ref = run_statistics(ref_dir)
     ref_dist = ref.coordination_distribution()
-    settings = []
-    for name, s in sorted(SETTINGS.items(), key=lambda kv: kv[1] != REFERENCE_SETTING):
+    paired = same_packings(ref_dir, packings_from)
+    settings = [(REFERENCE_SETTING, ref_dir, ref_timing)]
+    for name, s in SETTINGS.items():
         t = runs / name / "timing.json"
-        if t.exists():
+        if s != REFERENCE_SETTING and t.exists():
             timing = json.loads(t.read_text())
             settings.append((s, runs / name, timing))
     rows, stats_by = [], {}
@@ -223,9 +272,9 @@ def table_rows(runs: Path) -> tuple[list[dict], dict]:
             continue
         st = ref if s == REFERENCE_SETTING else run_statistics(folder)
         stats_by[s.name] = st
-        en, en_s = _paired(st.mean_coordination, ref.mean_coordination)
-        er, er_s = _paired(st.rattler_fraction, ref.rattler_fraction)
-        eq, eq_s = _paired(st.q_over_p, ref.q_over_p)
+        en, en_s = _difference(st.mean_coordination, ref.mean_coordination, paired)
+        er, er_s = _difference(st.rattler_fraction, ref.rattler_fraction, paired)
+        eq, eq_s = _difference(st.q_over_p, ref.q_over_p, paired)
         kl, kl_s = _kl(st, ref_dist)
         if st is ref:  # zero by definition; its _sem columns carry the reference's own s.e.
             en_s, er_s, eq_s = (mean_sem(x)[1] for x in (ref.mean_coordination,
@@ -239,6 +288,7 @@ def table_rows(runs: Path) -> tuple[list[dict], dict]:
             "kl_pn_sem": kl_s, "nbar": mean_sem(st.mean_coordination)[0],
             "rattler_fraction": mean_sem(st.rattler_fraction)[0],
             "q_over_p": mean_sem(st.q_over_p)[0],
+            "paired": bool(paired or st is ref),
             "load_average": 0.5 * (timing.get("load_average_start", np.nan)
                                    + timing.get("load_average_end", np.nan)),
             # the machine-independent cost: assemblies x disks x steps
@@ -446,13 +496,19 @@ def write_section(rows: list[dict], fits: dict, path: Path, stats_by: dict | Non
         "validation run, rebuilt from its strain-0 snapshots by "
         "`granjax.packings.from_snapshots`, so no setting pays for or differs by compaction) "
         "to 25 % strain, with snapshots at the paper's five strains in 16–25 %. Statistics are "
-        "`granjax.analysis.run_statistics` (the reproduction's code); errors are paired "
-        "differences, assembly by assembly, against the reference setting "
+        "`granjax.analysis.run_statistics` (the reproduction's code); errors are differences "
+        "against the reference setting "
         f"(`{REFERENCE_SETTING.name}`: increment {REFERENCE_SETTING.increment:g}, dt 0.1 t_c, "
         f"float64, I = {ref['inertial_number']:.2g}, 8 assemblies, "
         f"{round(REFERENCE_SETTING.scene().strain / REFERENCE_SETTING.increment):,} steps each: "
-        "the finest run affordable here), mean ± standard error over the "
-        "setting's assemblies; KL is KL(P_n ‖ P_n of the reference), jackknife s.e. The "
+        "the finest run affordable here"
+        + ("; the same packings, so the differences are paired, assembly by assembly"
+           if all(r.get("paired", True) for r in ok) else
+           "; run by `granjax reproduce --scale paper` on its own packings (seeds 0–7 of that "
+           "compaction), so the differences are of the means with both standard errors "
+           "combined, not paired; the other settings' differences among themselves (the "
+           "same-I comparisons below) are paired")
+        + "), mean ± standard error; KL is KL(P_n ‖ P_n of the reference), jackknife s.e. The "
         "reference's own standard errors (n̄ ± "
         f"{ref['error_nbar_sem']:.4f}, rattlers ± {ref['error_rattler_sem']:.4f}, q/p ± "
         f"{ref['error_q_over_p_sem']:.4f}) are the noise floor: smaller errors are not resolved.",
@@ -521,24 +577,25 @@ def write_section(rows: list[dict], fits: dict, path: Path, stats_by: dict | Non
                   <= 2 * np.hypot(series[m]["x0_sem"], other[m]["x0_sem"])]
         names = {"mean_coordination": "n̄", "rattler_fraction": "the rattler fraction",
                  "q_over_p": "q/p"}
+        lo_i, hi_i = min(n0["inertial_number"]), max(n0["inertial_number"])
+        edge = n0["b"] < 0.1 + 1e-3 or n0["b"] > 3.0 - 1e-3
         lines += [
-            f"Over the dt 0.1 series (I = {min(n0['inertial_number']):.1e} to "
-            f"{max(n0['inertial_number']):.1e}) n̄ falls almost linearly in log I with no "
-            f"sign of levelling off: the fit puts b at {n0['b']:.2f} and x0 at "
-            f"{n0['x0']:.2f} ± {n0['x0_sem']:.2f}"
-            + (", near the jammed compacted state's 4.06: not a limit the data determine. "
-               if n0["b"] < 0.3 else ". ")
-            + "A limit fitted over one to two decades of I that all lie above 1e-3 depends on "
-            "which runs enter it: x0 of n̄" + spread("mean_coordination") + ", of the rattler "
-            "fraction" + spread("rattler_fraction") + ", of q/p" + spread("q_over_p") + ". "
+            f"Over the dt 0.1 series (I = {lo_i:.1e} to {hi_i:.1e}, "
+            f"{np.log10(hi_i / lo_i):.1f} decades) the fit of n̄ puts b at {n0['b']:.2f} and "
+            f"x0 at {n0['x0']:.3f} ± {n0['x0_sem']:.3f}"
+            + (" — b at the edge of its range: the data do not determine the power law, and "
+               "x0 is not a measurement. " if edge else ". ")
+            + "How much x0 depends on which runs enter it: x0 of n̄"
+            + spread("mean_coordination") + ", of the rattler fraction"
+            + spread("rattler_fraction") + ", of q/p" + spread("q_over_p") + ". "
             + ("Only " + " and ".join(names[m] for m in robust)
                + (" agrees" if len(robust) == 1 else " agree") + " between the two "
-               "within 2 s.e." if robust else "None agrees between the two within 2 s.e.")
+               "within 2 s.e." if robust and len(robust) < 3 else
+               "All three agree between the two within 2 s.e." if robust else
+               "None agrees between the two within 2 s.e.")
             + f" The paper's n̄ = 3.23 (at its unstated I) is {3.23 - ref_nbar(fits, series):+.2f}"
-            " from the reference. For the reproduction's I → 0 series (the quick scale's "
-            "increments 1e-5…1e-4 at dt 0.1, I = 9e-3…9e-2, all far from quasi-static) this "
-            "means: report the fit with its inputs and do not read the paper's numbers off it; "
-            "a limit needs runs at I ≤ 1e-3 (increments ≤ 2e-6 at dt 0.2).",
+            f" from the reference (I = {lo_i:.1e}). The reproduction's own I → 0 series "
+            "(`granjax.scales`, `granjax reproduce`) uses the same fit.",
             ""]
     io.atomic_write_text(path, "\n".join(lines) + "\n")
 
@@ -637,9 +694,10 @@ def _findings(by: dict, ref: dict, quick: dict | None, stats_by: dict) -> list[s
             f"{quick['error_nbar']:+.3f} at 8, {b4['error_nbar']:+.3f} at 4"
             + (f", {b2['error_nbar']:+.3f} at 2" if b2 else "")
             + " assemblies) while the standard error grows as 1/√B; at I ≈ 1e-2 the error is "
-            "bias, not noise. Batch 2 and 4 are on the front only because wall time falls "
-            "with B (less than proportionally: 91 s for 2, 116 s for 4, 304 s for 8, at "
-            "different loads).")
+            "bias, not noise. Wall time falls with B less than proportionally ("
+            + (f"{b2['wall_seconds']:.0f} s for 2, " if b2 else "")
+            + f"{b4['wall_seconds']:.0f} s for 4, {quick['wall_seconds']:.0f} s for 8: "
+            "compilation and the per-chunk host work do not shrink with B).")
     if quick:
         out.append(
             f"- **The quick scale** (`SCALES['quick']`: 8 assemblies, increment 1e-5, dt 0.1, "
@@ -649,14 +707,16 @@ def _findings(by: dict, ref: dict, quick: dict | None, stats_by: dict) -> list[s
             "chosen to run the whole pipeline in minutes on two cores, which it does, with "
             "every statistic labelled by its I; it is not a quasi-static measurement, and no "
             "setting of this cost is: the errors are set by I, which only more steps (a "
-            "smaller increment at a resolved dt) lower. It is not on the front because batches "
-            "of 2 and 4 at the same increment are cheaper with the same bias; 8 assemblies are "
-            "kept so that its standard errors (±0.01 in n̄) stay below the differences the "
-            "report discusses. A quick scale meant to approach the paper's numbers needs "
-            "I ≲ 1e-3"
-            + (f": increment 2e-6 at dt 0.2 reaches the reference's statistics (Δn̄ = {_row(e)})"
-               " with half its steps per assembly, the cheapest setting here that does."
-               if e else ", i.e. the reference's cost."))
+            "smaller increment at a resolved dt) lower. It is "
+            + ("on the front. " if quick.get("pareto") else
+               "not on the front (fewer assemblies at the same increment are cheaper with the "
+               "same bias). ")
+            + "8 assemblies are kept so that its standard errors (±0.01 in n̄) stay below the "
+            "differences the report discusses."
+            + (f" Even the paper's increment (I = {paper['inertial_number']:.1e}) is Δn̄ = "
+               f"{_row(paper)}, Δrattlers = {_row(paper, 'error_rattler')} from the reference "
+               f"at I = {ref['inertial_number']:.1e}; the cheapest setting at the paper "
+               "increment's I is increment 2e-6 at dt 0.2 (half the steps)." if paper else ""))
     return out
 
 
@@ -664,7 +724,7 @@ def main_analyze(args) -> None:
     from granjax import io
 
     out = Path(args.out) / "speed_accuracy"
-    rows, stats_by = table_rows(Path(args.runs))
+    rows, stats_by = table_rows(Path(args.runs), args.reference_run, args.packings)
     write_table(rows, out / "table.csv")
     fits = limit_fits(rows, stats_by)
     plot_chart(rows, out / "speed_accuracy.png")
@@ -672,6 +732,7 @@ def main_analyze(args) -> None:
     write_section(rows, fits, out / "section.md", stats_by)
     io.atomic_write_json(out / "summary.json", {"rows": rows, "limit": fits,
                                                 "reference": REFERENCE_SETTING.name,
+                                                "reference_run": str(args.reference_run or ""),
                                                 "packings": args.packings})
     for r in rows:
         if "error" in r:
