@@ -15,7 +15,14 @@ from granjax import io
 from granjax._commands import reproduce as cmd
 from granjax.dem.biaxial import HISTORY_COLUMNS
 from granjax.dem.scene import Scene
-from granjax.reproduce import COMPACTION_STEPS, SEM_KEYS, SUMMARY_KEYS, plan, reproduce
+from granjax.reproduce import (
+    COMPACTION_STEPS,
+    SEM_KEYS,
+    SUMMARY_KEYS,
+    plan,
+    render_report,
+    reproduce,
+)
 from granjax.scales import SCALES, Scale
 
 
@@ -149,6 +156,10 @@ def test_summary_keys_and_report_on_a_tiny_run(fake_run, tmp_path):
         assert f"figures/{fig}.png" in report
         assert (out / "figures" / f"{fig}.png").stat().st_size > 1000
     assert "| quantity | paper | granjax | note |" in report
+    # the report again from summary.json + analysis.json alone: the same text
+    (out / "report.md").unlink()
+    assert render_report(out, sections_root=tmp_path / "none") == report
+    assert (out / "report.md").read_text() == report
     # a second call into the same folder needs resume=True
     with pytest.raises(ValueError, match="resume"):
         reproduce(tiny, out, main_run=run, progress=False, log=lambda *a: None)

@@ -40,6 +40,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="shard the assemblies over the first N JAX devices (default: all; "
                         "on CPU one per core)")
     parser.add_argument("--quiet", action="store_true", help="no progress bars or messages")
+    parser.add_argument("--report-only", action="store_true",
+                        help="only write --out/report.md again from its summary.json and "
+                        "analysis.json (nothing run), with the study sections of --sections")
+    parser.add_argument("--sections", type=Path, default=Path("results"),
+                        help="folder holding the studies' speed_accuracy/, sensitivity/, "
+                        "stability/ sections for the report")
 
 
 def _fail(name: str, message: str) -> int:
@@ -72,6 +78,17 @@ def _validate(args) -> int:
 
 
 def run(args) -> int:
+    if args.report_only:
+        out = args.out if args.out is not None else Path(f"reproduce-{args.scale}")
+        from granjax.reproduce import render_report
+
+        try:
+            render_report(out, sections_root=args.sections)
+        except FileNotFoundError as e:
+            return _fail("--report-only", str(e))
+        if not args.quiet:
+            print(f"granjax reproduce: wrote {out}/report.md")
+        return 0
     status = _validate(args)
     if status:
         return status
@@ -88,7 +105,7 @@ def run(args) -> int:
     try:
         reproduce(args.scale, args.out, resume=args.resume, main_run=args.main_run,
                   progress=not args.quiet, rate=args.rate or RATE, chunk=args.chunk, log=log,
-                  devices=args.devices)
+                  devices=args.devices, sections_root=args.sections)
     except ValueError as e:
         return _fail("arguments", str(e))
     except DEMError as e:

@@ -135,6 +135,33 @@ def reproduce(scale: str = "quick", out: str | os.PathLike | None = None, *,
     return summary
 
 
+def render_report(out: str | os.PathLike, *, sections_root: str | os.PathLike = "results"
+                  ) -> str:
+    """Write ``out/report.md`` again from ``out/summary.json`` and ``out/analysis.json``
+    (nothing simulated or analysed): e.g. with the study sections of ``sections_root`` after
+    the folder was moved, or after ``out/notes.md`` was written.
+
+    Returns:
+      the report's text.
+
+    Raises:
+      FileNotFoundError: ``out`` holds no finished analysis.
+    """
+    from types import SimpleNamespace
+
+    out = Path(out)
+    need = [out / n for n in ("summary.json", "analysis.json", "plan.json")]
+    for f in need:
+        if not f.exists():
+            raise FileNotFoundError(f"render_report: {f} does not exist (run granjax reproduce "
+                                    "into this folder first)")
+    summary = json.loads(need[0].read_text())
+    r = json.loads(need[1].read_text())
+    runs = json.loads(need[2].read_text())["runs"]
+    r["plan"] = SimpleNamespace(main=SimpleNamespace(external=runs[0]["external"]))
+    return write_report(out / "report.md", summary, r, sections_root=sections_root)
+
+
 def _wall(out: Path, session: float) -> tuple[float, str, list]:
     """Total wall seconds over every call into ``out`` (this one included), its note, and the
     list of calls to record in ``out/wall.json`` once the report is written."""
