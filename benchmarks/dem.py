@@ -70,7 +70,7 @@ def _parse(argv=None):
     p.add_argument("--devices", type=int, default=None,
                    help="shard over the first N JAX devices (default: all)")
     p.add_argument("--layout", default="auto", choices=("auto", "map", "vmap", "group"),
-                   help="the engine's batch layout (auto: group for shearing on CPU, vmap on accelerators)")
+                   help="the engine's batch layout (auto: map on CPU, vmap on accelerators)")
     p.add_argument("--scaling", action="store_true",
                    help="also time 676, 2704, 10816 disks (the packing tiled 1x1, 2x2, 4x4)")
     p.add_argument("--plot", type=Path, default=None, help="log-log PNG of --scaling")

@@ -83,7 +83,7 @@ SETTINGS = {
     ]
 }
 #: Time steps whose statistics differ from those of dt 0.1 t_c at the same I (measured by this
-#: study: increment 4e-6 with dt 0.4 t_c, I = 9.2e-4, gives n̄ +0.23 against increment 1e-6
+#: study: increment 4e-6 with dt 0.4 t_c, I = 9.2e-4, gives n̄ +0.22 against increment 1e-6
 #: at dt 0.1): excluded from the Pareto front and the I -> 0 fits, shown in the chart.
 BIASED_DT_RATIOS = (0.4,)
 #: The reference: the finest setting (lowest I, float64), 2.5e6 steps per assembly.
@@ -157,6 +157,9 @@ def main(argv=None):
                    help="a shear folder at the reference setting (default: runs/<reference>)")
     args = ap.parse_args(argv)
     if args.phase == "run":
+        from granjax.cli import use_host_devices
+
+        use_host_devices()  # as granjax shear: one CPU device per core, before JAX starts
         main_run(args)
     else:
         main_analyze(args)

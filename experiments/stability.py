@@ -416,7 +416,7 @@ def write_section(doc: dict, path: Path) -> None:
             "the error names the assembly, the step and the quantity. The time steps of the "
             "speed–accuracy study (0.05–0.4 t_c) lie below both; at 0.4 the energy is that of "
             "0.2. Stable is not accurate, though: at dt 0.4 the critical-state statistics are "
-            "biased at equal inertial number (n̄ +0.23 at I = 9.2e-4, see the speed–accuracy "
+            "biased at equal inertial number (n̄ +0.22 at I = 9.2e-4, see the speed–accuracy "
             "section). Close to the boundary the growth is slow, so the boundary is for this "
             "many steps (a longer run could fail slightly lower).",
             "",

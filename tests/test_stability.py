@@ -28,7 +28,7 @@ def test_time_step_above_the_stability_limit_is_refused_before_any_step():
 
 
 def test_time_step_above_the_accuracy_limit_warns_and_runs():
-    """Stable but biased: dt 0.4 t_c (n̄ +0.23 at I = 9.2e-4 in the speed-accuracy study) gets
+    """Stable but biased: dt 0.4 t_c (n̄ +0.22 at I = 9.2e-4 in the speed-accuracy study) gets
     a TimeStepBiasWarning naming the limit; 0.2 t_c and below get none."""
     import warnings
 

@@ -3,10 +3,9 @@
 A chunk is one jit-compiled call of at most ``chunk_length`` steps; the number of steps it
 takes is a traced argument (a loop's trip count), so one compiled chunk serves every stretch
 between events (snapshots, records, checkpoints). The batch is sharded over the engine's
-devices (``shard_map`` over a 1-D mesh); on each device the assemblies run in groups that
-step together with flat gathers and scatters (layout ``"group"``, the CPU default for
-shearing), one after the other (``"map"``, the CPU default for compaction) or all together
-(``"vmap"``, the accelerator default). After
+devices (``shard_map`` over a 1-D mesh); on each device the assemblies run one after the
+other (layout ``"map"``, the CPU default), in groups that step together with flat gathers and
+scatters (``"group"``) or all together (``"vmap"``, the accelerator default). After
 each chunk the host reads the error bits: a neighbor-list overflow is fixed by reallocating
 from the chunk's start with larger capacities and running the chunk again; any other error,
 or an overflow that stays after ``max_reallocations`` tries, raises :class:`DEMError` naming
@@ -57,9 +56,9 @@ class Engine(NamedTuple):
       chunk_length: the most steps one chunk call takes.
       devices: the devices the batch is sharded over (a 1-D mesh, axis ``"assembly"``).
       layout: ``"map"`` (each device runs its assemblies one after the other, each for the
-        whole chunk: the CPU default for compaction), ``"group"`` (groups of up to
-        ``group_size`` assemblies step together with flat gathers and scatters, the groups
-        one after the other: the CPU default for shearing) or ``"vmap"`` (all of a device's
+        whole chunk: the CPU default), ``"group"`` (groups of up to ``group_size``
+        assemblies step together with flat gathers and scatters, the groups one after the
+        other) or ``"vmap"`` (all of a device's
         assemblies step together: the accelerator default).
       group_size: the largest group of the ``"group"`` layout (:func:`group_length`).
     """
@@ -121,18 +120,17 @@ def engine(cutoff: float, skin: float, control: str, compaction: bool = False,
         :func:`granjax.dem.integrator.make_simulator`.
       chunk_length: the most steps of one compiled call.
       devices: shard the batch over the first ``devices`` JAX devices (None: all).
-      layout: ``"map"``, ``"vmap"``, ``"group"`` or ``"auto"`` (on CPU ``"group"`` for
-        shearing and ``"map"`` for compaction; ``"vmap"`` elsewhere),
+      layout: ``"map"``, ``"vmap"``, ``"group"`` or ``"auto"`` (``"map"`` on CPU,
+        ``"vmap"`` elsewhere),
         see :class:`Engine`.
     """
     if layout not in LAYOUTS:
         raise ValueError(f"layout = {layout!r} is not one of {LAYOUTS}")
     devs = default_devices(devices)
     if layout == "auto":
-        # CPU: groups that step together for shearing (every assembly runs the same steps);
-        # one assembly after the other for compaction (each stops at its own step, and a
-        # finished member would make its group select every step)
-        layout = ("map" if compaction else "group") if devs[0].platform == "cpu" else "vmap"
+        # CPU: one assembly after the other (measured fastest on two idle cores: the grouped
+        # layout ran 0.66-0.80x of it, BENCHMARKS.md "Session 3")
+        layout = "map" if devs[0].platform == "cpu" else "vmap"
     if int(group_size) < 1:
         raise ValueError(f"group_size = {group_size} must be >= 1")
     displacement_fn, neighbor_fns = _space(cutoff + skin)
@@ -249,7 +247,7 @@ def check_time_step(scene: Scene, stiffness_ratio: np.ndarray) -> None:
     if scene.dt_ratio > ACCURACY_LIMIT:
         warnings.warn(TimeStepBiasWarning(
             f"time step dt = {scene.dt_ratio} t_c is stable but above {ACCURACY_LIMIT} t_c, "
-            "where the critical-state statistics are measurably biased (dt 0.4 t_c: n̄ +0.23 "
+            "where the critical-state statistics are measurably biased (dt 0.4 t_c: n̄ +0.22 "
             "at the paper increment's inertial number, results/speed_accuracy); use "
             f"dt_ratio <= {ACCURACY_LIMIT} for measurements"), stacklevel=3)
 

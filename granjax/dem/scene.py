@@ -19,7 +19,8 @@ import numpy as np
 STABILITY_LIMIT: float = 2.0 / math.sqrt(12.0)
 #: The largest dt_ratio whose critical-state statistics were not measurably biased (the
 #: speed-accuracy study, results/speed_accuracy: at the paper increment's I = 9.2e-4, dt 0.2 t_c
-#: agrees with dt 0.1 within the errors, dt 0.4 t_c shifts n̄ by +0.23 although it is stable).
+#: agrees with dt 0.1 within the errors, dt 0.4 t_c shifts n̄ by +0.22 although it is
+#: stable).
 #: Above it the DEM warns (:class:`TimeStepBiasWarning`); it does not refuse.
 ACCURACY_LIMIT: float = 0.2
 
