@@ -222,10 +222,15 @@ def write_report(path: str | os.PathLike, s: dict, r: dict, *, sections_root="re
         sec = root / folder / "section.md"
         if not sec.exists():
             continue
-        lines += ["", f"## {heading} (from `{sec}`)", "", sec.read_text().strip(), ""]
+        text = sec.read_text().strip()
+        extra = []
         for png in sorted((root / folder).glob("*.png")):
             rel = os.path.relpath(png, out)
-            lines.append(f"![{png.stem}]({rel})")
+            if f"]({png.name})" in text:  # the section's own link, relative to its folder
+                text = text.replace(f"]({png.name})", f"]({rel})")
+            else:
+                extra.append(f"![{png.stem}]({rel})")
+        lines += ["", f"## {heading} (from `{sec}`)", "", text, ""] + extra
     lines += ["", "## Files", "",
               "`summary.json` (these numbers for machines), `figures/` (PNG, CSV and JSON per "
               "figure), `runs/` (the shear folders: snapshots, history.csv, checkpoints; not "
