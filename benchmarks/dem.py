@@ -69,7 +69,7 @@ def _parse(argv=None):
     p.add_argument("--mpirun", type=str, default=None, help="mpirun for the 2-rank run")
     p.add_argument("--devices", type=int, default=None,
                    help="shard over the first N JAX devices (default: all)")
-    p.add_argument("--layout", default="auto", choices=("auto", "map", "vmap", "group"),
+    p.add_argument("--layout", default="auto", choices=("auto", "map", "vmap"),
                    help="the engine's batch layout (auto: map on CPU, vmap on accelerators)")
     p.add_argument("--scaling", action="store_true",
                    help="also time 676, 2704, 10816 disks (the packing tiled 1x1, 2x2, 4x4)")

@@ -624,6 +624,12 @@ def _same_i(stats_by: dict, a: str, b: str, attr: str) -> str:
     return f"{m:+.3f} ± {e:.3f}"
 
 
+def _same_i3(stats_by: dict, a: str, b: str, sep: str = " = ") -> str:
+    """:func:`_same_i` of n̄, the rattler fraction and q/p, as one phrase."""
+    return ", ".join(f"{label}{sep}{_same_i(stats_by, a, b, attr)}" for label, attr in (
+        ("Δn̄", "mean_coordination"), ("Δrattlers", "rattler_fraction"), ("Δq/p", "q_over_p")))
+
+
 def _findings(by: dict, ref: dict, quick: dict | None, stats_by: dict) -> list[str]:
     out = ["### What the chart says", ""]
     paper = by.get(PAPER_SETTING.name)
@@ -644,10 +650,8 @@ def _findings(by: dict, ref: dict, quick: dict | None, stats_by: dict) -> list[s
         out.append(
             f"- **At dt 0.4 t_c they do not.** At the paper increment's I "
             f"({d['inertial_number']:.2g}), increment 4e-6 with dt 0.4 (a quarter of the steps) "
-            f"differs from increment 1e-6 at dt 0.1 by Δn̄ = "
-            f"{_same_i(stats_by, d['setting'], pn, 'mean_coordination')}, Δrattlers = "
-            f"{_same_i(stats_by, d['setting'], pn, 'rattler_fraction')}, Δq/p = "
-            f"{_same_i(stats_by, d['setting'], pn, 'q_over_p')}: a time-step "
+            f"differs from increment 1e-6 at dt 0.1 by {_same_i3(stats_by, d['setting'], pn)}"
+            ": a time-step "
             "error, not an inertial one, though dt 0.4 is below the enforced stability limit "
             "(0.577) and the measured blow-up (0.61, results/stability). Likely cause, not "
             "checked here: the contact oscillation (period 2π√(m_eff/kn) = 4.4 t_c for two "
@@ -663,10 +667,8 @@ def _findings(by: dict, ref: dict, quick: dict | None, stats_by: dict) -> list[s
         pn = PAPER_SETTING.name
         out.append(
             f"- dt 0.2 t_c at the paper increment's I (increment 2e-6, half the steps, 4 "
-            f"assemblies) against increment 1e-6 at dt 0.1: Δn̄ = "
-            f"{_same_i(stats_by, e['setting'], pn, 'mean_coordination')}, Δrattlers = "
-            f"{_same_i(stats_by, e['setting'], pn, 'rattler_fraction')}, Δq/p = "
-            f"{_same_i(stats_by, e['setting'], pn, 'q_over_p')}.")
+            f"assemblies) against increment 1e-6 at dt 0.1: "
+            f"{_same_i3(stats_by, e['setting'], pn)}.")
     elif g:
         out.append("- dt 0.2 t_c was not checked at the paper increment's I; at I = 4.6e-3 it "
                    "lies close to the dt 0.1 curve (limit.png).")
@@ -675,18 +677,13 @@ def _findings(by: dict, ref: dict, quick: dict | None, stats_by: dict) -> list[s
     if f32 and quick:
         out.append(
             f"- **float32** at the quick scale gives Δn̄ = {f32['error_nbar']:+.3f} against "
-            f"{quick['error_nbar']:+.3f} in float64 (paired float32 − float64: Δn̄ "
-            f"{_same_i(stats_by, f32['setting'], quick['setting'], 'mean_coordination')}, "
-            f"Δrattlers {_same_i(stats_by, f32['setting'], quick['setting'], 'rattler_fraction')}"
-            f", Δq/p {_same_i(stats_by, f32['setting'], quick['setting'], 'q_over_p')}) and "
+            f"{quick['error_nbar']:+.3f} in float64 (paired float32 − float64: "
+            f"{_same_i3(stats_by, f32['setting'], quick['setting'], ' ')}) and "
             f"cost {f32['wall_seconds']:.0f} s against {quick['wall_seconds']:.0f} s."
             + (f" At the paper's increment 1e-6 (where a step moves a disk ~1e-6 d, near "
                f"float32's resolution of fractional positions in a 28-d cell, ~2e-6 d): paired "
-               f"float32 − float64 Δn̄ "
-               f"{_same_i(stats_by, f32p['setting'], PAPER_SETTING.name, 'mean_coordination')}"
-               f", Δrattlers "
-               f"{_same_i(stats_by, f32p['setting'], PAPER_SETTING.name, 'rattler_fraction')}, "
-               f"Δq/p {_same_i(stats_by, f32p['setting'], PAPER_SETTING.name, 'q_over_p')}; "
+               f"float32 − float64 "
+               f"{_same_i3(stats_by, f32p['setting'], PAPER_SETTING.name, ' ')}; "
                f"cost {f32p['wall_seconds']:.0f} s against "
                f"{paper['wall_seconds']:.0f} s in float64." if f32p and paper else ""))
     b4 = by.get("inc1e-05_dt0.1_float64_b4")

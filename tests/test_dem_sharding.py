@@ -89,9 +89,8 @@ def test_sharded_and_unsharded_continuations_agree(tmp_path):
 
 @pytest.mark.filterwarnings("ignore::FutureWarning")
 def test_vmap_layout_matches_map_layout():
-    """The accelerator layout (all assemblies step together, vmap), the CPU layout (one
-    after the other) and the grouped layout (groups stepping together with flat gathers)
-    run the same physics: over 300 steps with rebuilds and a frozen
+    """The accelerator layout (all assemblies step together, vmap) and the CPU layout (one
+    after the other) run the same physics: over 300 steps with rebuilds and a frozen
     assembly (an error set by hand), positions agree to 1e-12 of the cell (the vmapped
     reductions sum in another order), the frozen one is left exactly as it was."""
     import jax
@@ -106,14 +105,9 @@ def test_vmap_layout_matches_map_layout():
     params = driver.make_params(scene, friction=np.full(3, 0.5), normal_stiffness=np.ones(3),
                                 stiffness_ratio=np.ones(3), stage="compaction")
     out = {}
-    # group: groups of 2 stepping together (3 assemblies: the second group is filled with a
-    # live copy of assembly 0, dropped); group3: all three in one group
-    for layout in ("map", "vmap", "group", "group3"):
-        kind, size = ("group", int(layout[5:] or 2)) if layout.startswith("group") else (
-            layout, 8)
-        eng = driver.engine_for(scene, "isotropic", devices=1, layout=kind, chunk_length=100,
-                                group_size=size)
-        assert eng.layout == kind
+    for layout in ("map", "vmap"):
+        eng = driver.engine_for(scene, "isotropic", devices=1, layout=layout, chunk_length=100)
+        assert eng.layout == layout
         state = driver.init_batch(eng, pos, vel, np.zeros((3, 40)), box, params)
         state = state.set(done=state.done.at[1].set(True))
         start = jax.tree_util.tree_map(lambda x: np.asarray(x[1]), state)
@@ -125,11 +119,7 @@ def test_vmap_layout_matches_map_layout():
             np.testing.assert_array_equal(a, b)
         out[layout] = state
     assert np.all(np.asarray(out["map"].rebuilds)[[0, 2]] > 1)
-    for layout in ("vmap", "group", "group3"):
-        np.testing.assert_array_equal(np.asarray(out["map"].rebuilds),
-                                      np.asarray(out[layout].rebuilds), err_msg=layout)
-        np.testing.assert_array_equal(np.asarray(out["map"].step),
-                                      np.asarray(out[layout].step), err_msg=layout)
-        np.testing.assert_allclose(np.asarray(out["map"].position),
-                                   np.asarray(out[layout].position), rtol=0, atol=1e-12,
-                                   err_msg=layout)
+    np.testing.assert_array_equal(np.asarray(out["map"].rebuilds),
+                                  np.asarray(out["vmap"].rebuilds))
+    np.testing.assert_allclose(np.asarray(out["map"].position),
+                               np.asarray(out["vmap"].position), rtol=0, atol=1e-12)

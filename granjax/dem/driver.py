@@ -4,8 +4,7 @@ A chunk is one jit-compiled call of at most ``chunk_length`` steps; the number o
 takes is a traced argument (a loop's trip count), so one compiled chunk serves every stretch
 between events (snapshots, records, checkpoints). The batch is sharded over the engine's
 devices (``shard_map`` over a 1-D mesh); on each device the assemblies run one after the
-other (layout ``"map"``, the CPU default), in groups that step together with flat gathers and
-scatters (``"group"``) or all together (``"vmap"``, the accelerator default). After
+other (layout ``"map"``, the CPU default) or step together (``"vmap"``). After
 each chunk the host reads the error bits: a neighbor-list overflow is fixed by reallocating
 from the chunk's start with larger capacities and running the chunk again; any other error,
 or an overflow that stays after ``max_reallocations`` tries, raises :class:`DEMError` naming
@@ -56,11 +55,8 @@ class Engine(NamedTuple):
       chunk_length: the most steps one chunk call takes.
       devices: the devices the batch is sharded over (a 1-D mesh, axis ``"assembly"``).
       layout: ``"map"`` (each device runs its assemblies one after the other, each for the
-        whole chunk: the CPU default), ``"group"`` (groups of up to ``group_size``
-        assemblies step together with flat gathers and scatters, the groups one after the
-        other) or ``"vmap"`` (all of a device's
-        assemblies step together: the accelerator default).
-      group_size: the largest group of the ``"group"`` layout (:func:`group_length`).
+        whole chunk: the CPU default) or ``"vmap"`` (all of a device's assemblies step
+        together: the accelerator default).
     """
 
     cutoff: float
@@ -73,7 +69,6 @@ class Engine(NamedTuple):
     chunk_length: int
     devices: tuple
     layout: str
-    group_size: int = 8
 
     @property
     def sharding(self):
@@ -90,7 +85,7 @@ def _space(list_radius: float):
     return displacement_fn, neighbors.make_neighbor_fns(displacement_fn, list_radius)
 
 
-LAYOUTS = ("auto", "map", "vmap", "group")
+LAYOUTS = ("auto", "map", "vmap")
 
 
 def default_devices(devices: int | None = None) -> tuple:
@@ -112,7 +107,7 @@ def default_devices(devices: int | None = None) -> tuple:
 @functools.lru_cache(maxsize=32)
 def engine(cutoff: float, skin: float, control: str, compaction: bool = False,
            force_rebuild: bool = False, chunk_length: int = 256, devices: int | None = None,
-           layout: str = "auto", group_size: int = 8) -> Engine:
+           layout: str = "auto") -> Engine:
     """The memoised engine of one static configuration.
 
     Args:
@@ -120,19 +115,14 @@ def engine(cutoff: float, skin: float, control: str, compaction: bool = False,
         :func:`granjax.dem.integrator.make_simulator`.
       chunk_length: the most steps of one compiled call.
       devices: shard the batch over the first ``devices`` JAX devices (None: all).
-      layout: ``"map"``, ``"vmap"``, ``"group"`` or ``"auto"`` (``"map"`` on CPU,
-        ``"vmap"`` elsewhere),
+      layout: ``"map"``, ``"vmap"`` or ``"auto"`` (``"map"`` on CPU, ``"vmap"`` elsewhere),
         see :class:`Engine`.
     """
     if layout not in LAYOUTS:
         raise ValueError(f"layout = {layout!r} is not one of {LAYOUTS}")
     devs = default_devices(devices)
     if layout == "auto":
-        # CPU: one assembly after the other (measured fastest on two idle cores: the grouped
-        # layout ran 0.66-0.80x of it, BENCHMARKS.md "Session 3")
         layout = "map" if devs[0].platform == "cpu" else "vmap"
-    if int(group_size) < 1:
-        raise ValueError(f"group_size = {group_size} must be >= 1")
     displacement_fn, neighbor_fns = _space(cutoff + skin)
     list_radius = cutoff + skin
     sim = integrator.make_simulator(
@@ -146,8 +136,6 @@ def engine(cutoff: float, skin: float, control: str, compaction: bool = False,
             # one assembly after the other, each for the whole chunk (its state stays in
             # cache; its rebuilds and its stop at an error are its own)
             return lax.map(lambda sp: sim.run(sp[0], sp[1], n_active), (state, params))
-        if layout == "group":
-            return _grouped(sim, state, params, n_active, group_size)
         return lax.fori_loop(0, n_active, lambda k, s: sim.step(s, params), state)
 
     if len(devs) == 1:
@@ -172,45 +160,14 @@ def engine(cutoff: float, skin: float, control: str, compaction: bool = False,
         chunk = jax.jit(padded)
 
     return Engine(cutoff, skin, list_radius, displacement_fn, neighbor_fns, sim, chunk,
-                  chunk_length, devs, layout, int(group_size))
-
-
-def group_length(batch: int, group_size: int) -> int:
-    """The group length G used for a device's ``batch`` assemblies: the G in
-    [group_size / 2, group_size] (at most ``batch``) that needs the fewest filler copies,
-    the largest such G on a tie (e.g. batch 21, group_size 8 -> 7 groups of 3, no filler)."""
-    top = max(1, min(int(group_size), int(batch)))
-    cands = range(max(1, top // 2), top + 1)
-    return min(cands, key=lambda g: (-(-batch // g) * g, -g))
-
-
-def _grouped(sim, state, params, n_active, group_size: int):
-    """Layout "group": a device's B assemblies in groups of G = min(group_size, B) that step
-    together (:func:`~granjax.dem.integrator.Simulator` ``run_group``), the groups one after
-    the other. A B that G does not divide is filled with copies of the first assemblies
-    (live, not frozen: a frozen member would make its whole group select every step); their
-    results are dropped."""
-    b = state.position.shape[0]
-    g = group_length(b, group_size)
-    pad = (-b) % g
-
-    def grouped(x):
-        if pad:
-            x = jnp.concatenate([x, x[:pad]], axis=0)
-        return x.reshape((-1, g) + x.shape[1:])
-
-    st, pa = (jax.tree_util.tree_map(grouped, t) for t in (state, params))
-    out = lax.map(lambda sp: sim.run_group(sp[0], sp[1], n_active), (st, pa))
-    return jax.tree_util.tree_map(lambda x: x.reshape((-1,) + x.shape[2:])[:b], out)
+                  chunk_length, devs, layout)
 
 
 def engine_for(scene: Scene, control: str, compaction: bool = False,
                force_rebuild: bool = False, chunk_length: int = 256,
-               devices: int | None = None, layout: str = "auto",
-               group_size: int = 8) -> Engine:
+               devices: int | None = None, layout: str = "auto") -> Engine:
     return engine(float(scene.cutoff), float(scene.skin), control, compaction, force_rebuild,
-                  int(chunk_length), None if devices is None else int(devices), layout,
-                  int(group_size))
+                  int(chunk_length), None if devices is None else int(devices), layout)
 
 
 def dtype_of(scene: Scene):

@@ -145,15 +145,12 @@ class DEMState:
 class Simulator(NamedTuple):
     """``init(position, velocity, spin, box, neighbors, params) -> DEMState`` (one assembly),
     ``step(state, params) -> state`` (a batch, leading assembly axis; frozen assemblies
-    kept), ``run(state, params, n_steps) -> state`` (one assembly, up to ``n_steps``
-    steps, stopping after an error or ``done``) and ``run_group(state, params, n_steps)``
-    (a group of K assemblies stepping together with flat gathers and scatters, each
-    stopping after its own error or ``done``)."""
+    kept) and ``run(state, params, n_steps) -> state`` (one assembly, up to ``n_steps``
+    steps, stopping after an error or ``done``)."""
 
     init: Callable
     step: Callable
     run: Callable
-    run_group: Callable
 
 
 class Geometry(NamedTuple):
@@ -262,88 +259,6 @@ def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None)
     return res, force, torque, stress, jnp.max(ratio)
 
 
-class GroupCache(NamedTuple):
-    """:class:`PairCache` of a group of K assemblies (each field (K, C)) and the flat
-    indices of its pair ends: ``gather_i``/``gather_j`` into the group's (K N,) particle
-    arrays (clipped inside each assembly, as ``mode="clip"``), ``scatter_i``/``scatter_j``
-    into a (K N + 1,) buffer (padding slots go to the extra slot K N)."""
-
-    pair: PairCache
-    gather_i: jnp.ndarray
-    gather_j: jnp.ndarray
-    scatter_i: jnp.ndarray
-    scatter_j: jnp.ndarray
-
-
-def group_cache(idx, params: Params) -> GroupCache:
-    """:class:`GroupCache` of (K, 2, C) pair lists and (K,)-batched params."""
-    k, _, c = idx.shape
-    n = params.radius.shape[-1]
-    pair = jax.vmap(pair_cache)(idx, params)
-    i, j = idx[:, 0], idx[:, 1]
-    assembly = jnp.arange(k, dtype=i.dtype)[:, None]
-    gather = lambda m: (jnp.minimum(m, n - 1) + assembly * n).reshape(-1)  # noqa: E731
-    scatter = lambda m: jnp.where(m < n, m + assembly * n, k * n).reshape(-1)  # noqa: E731
-    return GroupCache(pair, gather(i), gather(j), scatter(i), scatter(j))
-
-
-def _forces_group(state: DEMState, params: Params, gc: GroupCache):
-    """:func:`_forces` of K assemblies at once (leading axis K of ``state`` and ``params``):
-    the same arithmetic, pair by pair, on the (K, C) slots, with one flat gather per
-    particle field and one flat scatter per force component for the whole group (XLA's CPU
-    gathers and scatters with a batch dimension, what ``vmap`` makes of :func:`_forces`, are
-    slower per element than the flat ones).
-
-    Returns:
-      the tuple of :func:`_forces`, each with a leading K axis.
-    """
-    k, n = state.position.shape[:2]
-    c = state.history.shape[-1]
-    cache = gc.pair
-
-    def take(x, m):  # x (K, N) -> (K, C) at the flat indices m
-        return jnp.take(x.reshape(-1), m, mode="clip").reshape(k, c)
-
-    pos, vel, box = state.position, state.velocity, state.box
-    lx, ly = box[:, 0:1], box[:, 1:2]
-    wx = space.periodic_displacement(1.0, take(pos[..., 0], gc.gather_j)
-                                     - take(pos[..., 0], gc.gather_i))
-    wy = space.periodic_displacement(1.0, take(pos[..., 1], gc.gather_j)
-                                     - take(pos[..., 1], gc.gather_i))
-    bx, by = wx * lx, wy * ly
-    gradient = params.affine[:, None] * state.box_rate / box
-    rate_x = take(vel[..., 0], gc.gather_j) - take(vel[..., 0], gc.gather_i) + bx * gradient[
-        :, 0:1]
-    rate_y = take(vel[..., 1], gc.gather_j) - take(vel[..., 1], gc.gather_i) + by * gradient[
-        :, 1:2]
-    law = jax.tree_util.tree_map(lambda x: x[:, None], params.law)
-    res = pair_law(bx, by, rate_x, rate_y, take(state.spin, gc.gather_i),
-                   take(state.spin, gc.gather_j), cache.radius_i, cache.radius_j, None, None,
-                   state.history, cache.valid, law, params.dt[:, None],
-                   damping=(cache.damping_n, cache.damping_t))
-
-    def scatter(on_j, on_i):
-        # one buffer for the group, padding slots into its one extra slot at the end
-        total = jnp.zeros((k * n + 1,), on_j.dtype)
-        total = total.at[gc.scatter_j].add(on_j.reshape(-1), mode="promise_in_bounds").at[
-            gc.scatter_i].add(on_i.reshape(-1), mode="promise_in_bounds")
-        return total[: k * n].reshape(k, n)
-
-    fx, fy, ft = res.force_x, res.force_y, res.tangential_force
-    # the (K, N, 2) force straight from one interleaved buffer (x at 2 m, y at 2 m + 1): no
-    # stacking copy; each component still sums its j ends, then its i ends, in pair order
-    fbuf = jnp.zeros((2 * (k * n + 1),), fx.dtype)
-    for comp, f in ((0, fx), (1, fy)):
-        fbuf = fbuf.at[2 * gc.scatter_j + comp].add(f.reshape(-1), mode="promise_in_bounds")
-        fbuf = fbuf.at[2 * gc.scatter_i + comp].add(-f.reshape(-1), mode="promise_in_bounds")
-    force = fbuf[: 2 * k * n].reshape(k, n, 2)
-    torque = scatter(-cache.radius_j * ft, -cache.radius_i * ft)
-    moment = jnp.sum(jnp.stack([fx * bx, fx * by, fy * bx, fy * by]), axis=-1)  # (4, K)
-    stress = moment.T.reshape(k, 2, 2) / (lx * ly)[:, :, None]
-    ratio = jnp.where(res.touching, res.overlap * cache.inv_small, jnp.zeros_like(fx))
-    return res, force, torque, stress, jnp.max(ratio, axis=-1)
-
-
 def _counts(state: DEMState, params: Params) -> DEMState:
     """Porosity and contact count of a state (functions of its box and normal forces)."""
     return state.set(porosity=cell.porosity(state.box, params.radius),
@@ -420,14 +335,11 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
         return new, need
 
     def _correct(state: DEMState, params: Params, advance: bool = True,
-                 cache: PairCache | None = None, lean: bool = False,
-                 forces=None) -> DEMState:
-        # lean: leave porosity and the contact count alone (run() sets them once at its end);
-        # forces: the result of _forces (or of _forces_group for this assembly) if known
+                 cache: PairCache | None = None, lean: bool = False) -> DEMState:
+        # lean: leave porosity and the contact count alone (run() sets them once at its end)
         dt = params.dt
-        if forces is None:
-            forces = _forces(state, params, dt if advance else jnp.zeros_like(dt), cache)
-        res, force, torque, stress, max_overlap = forces
+        res, force, torque, stress, max_overlap = _forces(
+            state, params, dt if advance else jnp.zeros_like(dt), cache)
         if advance:
             velocity = state.velocity + 0.5 * dt * force / params.mass[:, None]
             spin = state.spin + 0.5 * dt * torque / params.inertia
@@ -501,57 +413,6 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
         start = (jnp.zeros((), jnp.int32), state, pair_cache(state.neighbors.idx, params))
         return _counts(lax.while_loop(going, body, start)[1], params)
 
-    def run_group(state: DEMState, params: Params, n_steps) -> DEMState:
-        """Up to ``n_steps`` steps of a group of K assemblies (leading axis K) that step
-        together, with flat gathers and scatters (:func:`_forces_group`): one set of XLA
-        operations per step for the whole group, so the fixed cost of each operation is paid
-        once per K assembly-steps. Each assembly keeps its own rebuild decisions (a build
-        where any needs one, kept only where asked: builds are rare) and stops after the step
-        that sets its error bit or ``done`` (frozen: kept as it was, as :func:`step`)."""
-
-        def gcache(idx):
-            return group_cache(idx, params)
-
-        def active_of(s):
-            return (s.error == 0) & ~s.done
-
-        def all_going(c):
-            k, s, _ = c
-            return (k < n_steps) & jnp.all(active_of(s))
-
-        def any_going(c):
-            k, s, _ = c
-            return (k < n_steps) & jnp.any(active_of(s))
-
-        def body(c, freeze: bool):
-            k, s, gc = c
-            active = active_of(s)
-            pred, need = jax.vmap(_predict)(s, params)
-            need = need & active
-
-            def rebuilt(c):
-                nb, _ = c
-                new = jax.vmap(_rebuild_fields)(nb, pred.position, pred.box, params.radius)
-                nb = _tree_where_batch(need, new, nb)
-                return nb, gcache(nb[0].idx)
-
-            nb, gc = lax.cond(jnp.any(need), rebuilt, lambda c: c, (_fields(pred), gc))
-            pred = _with_fields(pred, nb)
-            forces = _forces_group(pred, params, gc)
-            new = jax.vmap(lambda a, b, f: _correct(a, b, forces=f, lean=True))(
-                pred, params, forces)
-            if freeze:
-                new = _tree_where_batch(active, new, s)
-            return k + 1, new, gc
-
-        # two loops: while every member is active, no freeze at all (a select, or a cond
-        # around it, costs ~10 % of a step: measured); once one has stopped (an error, a
-        # finished compaction), the rest go on with the frozen ones selected back each step
-        start = (jnp.zeros((), jnp.int32), state, gcache(state.neighbors.idx))
-        mid = lax.while_loop(all_going, lambda c: body(c, False), start)
-        end = lax.while_loop(any_going, lambda c: body(c, True), mid)
-        return jax.vmap(_counts)(end[1], params)
-
     def step(state: DEMState, params: Params) -> DEMState:
         active = (state.error == 0) & ~state.done
 
@@ -573,7 +434,7 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
         return lax.cond(jnp.all(active), advance,
                         lambda s: _tree_where_batch(active, advance(s), s), state)
 
-    return Simulator(init, step, run, run_group)
+    return Simulator(init, step, run)
 
 
 def _tree_where_batch(pred, new, old):
