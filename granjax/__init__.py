@@ -6,6 +6,8 @@ Subpackages (imported on demand, so that ``import granjax`` does not start JAX):
   MinXEnt) on one Newton solver with implicit gradients.
 - :mod:`granjax.topology` -- contact-network analysis on host arrays.
 - :mod:`granjax.dem` -- 2D frictional-disk DEM on jax-md.
+- :mod:`granjax.runs` -- the run folder's files: history.csv, snapshot names, run records,
+  merging (numpy).
 - :mod:`granjax.analysis` -- run-level critical-state statistics and the I -> 0 limit (numpy).
 - :mod:`granjax.scales` -- the scales of a study (quick, paper).
 - :mod:`granjax.packings` -- compacted packings rebuilt from a run's strain-0 snapshots.

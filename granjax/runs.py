@@ -1,0 +1,478 @@
+"""The run folder's formats: file names, history.csv, snapshot names, run records, merging.
+
+A run folder (written by :func:`granjax.dem.shear`, joined from parts by :func:`merge`):
+
+- :data:`HISTORY` (``history.csv``): a header line naming the columns
+  (:data:`HISTORY_COLUMNS`), then one line per assembly per recorded step; ``assembly`` as an
+  integer, every other value as ``repr(float)`` (the shortest text that reads back to the
+  same float). Lines are only ever appended whole (:class:`HistoryWriter`); a last line
+  without its newline, or with the wrong number of fields, is what a run killed mid-append
+  leaves and is ignored by :func:`read_history`.
+- :data:`SNAPSHOTS` (``snapshots/``): one ``.npz`` per assembly and strain
+  (:func:`granjax.io.write_snapshot`), named by :func:`snapshot_name`.
+- :data:`CHECKPOINT` (``checkpoint.npz``): the state of a run
+  (:func:`granjax.dem.driver.write_checkpoint`); :func:`checkpoint_info` reads its JSON record
+  without JAX.
+- :data:`RUN_RECORD` (``run.json``, ``granjax shear``), :data:`COMPACTION`
+  (``compaction.json``), :data:`MERGED` (``merged.json``, :func:`merge`): JSON records;
+  :func:`read_run_info` reads the run's scene and friction from whichever is there.
+
+Also the paper's critical-state window :data:`WINDOW`. The paper's scene itself (the 468:208
+mixture, the snapshot strains) is :class:`granjax.dem.Scene`'s defaults.
+
+No JAX here.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from granjax import io
+
+#: Columns of ``history.csv``, in the order :class:`HistoryWriter` writes them: the assembly
+#: (integer id), the compressive engineering strain 1 - Lx/Lx0, the stress diagonal s11, s22
+#: (force per length, units of kn), p = (s11 + s22)/2, q/p = (s11 - s22)/(s11 + s22), the
+#: porosity, contacts per disk (2 M / N) and the inertial number.
+HISTORY_COLUMNS: tuple[str, ...] = ("assembly", "strain", "s11", "s22", "p", "q_over_p",
+                                    "porosity", "contacts_per_disk", "inertial_number")
+#: File names inside a run folder.
+HISTORY = "history.csv"
+SNAPSHOTS = "snapshots"
+CHECKPOINT = "checkpoint.npz"
+RUN_RECORD = "run.json"
+COMPACTION = "compaction.json"
+MERGED = "merged.json"
+#: The paper's critical-state window of strain (snapshots and history rows in it are analysed).
+WINDOW: tuple[float, float] = (0.16, 0.25)
+#: Snapshot file names (:func:`snapshot_name`): group 1 the assembly, group 2 the strain.
+SNAPSHOT_PATTERN = re.compile(r"a(\d+)_strain([0-9.]+)\.npz$")
+
+_INTEGER_COLUMNS = frozenset({"assembly"})
+
+
+# --- history.csv -------------------------------------------------------------------------------
+
+def column(name: str, columns: Sequence[str] = HISTORY_COLUMNS) -> int:
+    """Index of the column ``name`` in ``columns`` (default :data:`HISTORY_COLUMNS`).
+
+    Raises:
+      ValueError: ``name`` is not one of ``columns``.
+    """
+    columns = tuple(columns)
+    if name not in columns:
+        raise ValueError(f"column: name = {name!r} is not a history column (allowed: "
+                         f"{', '.join(columns)})")
+    return columns.index(name)
+
+
+def _check_columns(columns: Sequence[str]) -> tuple[str, ...]:
+    columns = tuple(columns)
+    if not columns:
+        raise ValueError("history: columns is empty")
+    for c in columns:
+        if not isinstance(c, str) or not c or any(ch in c for ch in ",\n\r#"):
+            raise ValueError(f"history: column name {c!r} must be a non-empty str without "
+                             "',', '#' or line breaks")
+    if len(set(columns)) != len(columns):
+        raise ValueError(f"history: columns {columns} repeat a name")
+    return columns
+
+
+def _header(columns: tuple[str, ...]) -> bytes:
+    return (",".join(columns) + "\n").encode()
+
+
+def _format_rows(rows, columns: tuple[str, ...], path: Path) -> bytes:
+    """(R, C) rows -> the complete lines of history.csv (b"" for R = 0)."""
+    rows = np.asarray(rows, dtype=np.float64)
+    if rows.ndim != 2 or rows.shape[1] != len(columns):
+        raise ValueError(f"{path}: rows of shape {rows.shape}, expected (R, {len(columns)}) "
+                         f"for the columns {', '.join(columns)}")
+    whole = [k for k, c in enumerate(columns) if c in _INTEGER_COLUMNS]
+    for k in whole:
+        v = rows[:, k]
+        if not np.all(np.isfinite(v) & (v == np.round(v))):
+            raise ValueError(f"{path}: column {columns[k]!r} holds values that are not "
+                             "integers")
+    lines = []
+    for r in rows.tolist():
+        for k in whole:
+            r[k] = int(r[k])
+        lines.append(",".join(map(repr, r)))
+    return ("\n".join(lines) + "\n").encode() if lines else b""
+
+
+def read_history(path: str | os.PathLike,
+                 columns: Sequence[str] = HISTORY_COLUMNS) -> np.ndarray:
+    """Read ``history.csv`` by the names in its header.
+
+    A last line without its newline, or with the wrong number of fields, is ignored (what a
+    run killed mid-append leaves); floats read back bit for bit what was written.
+
+    Args:
+      path: the file.
+      columns: the columns to return, in this order (the file may hold more, in any order).
+
+    Returns:
+      (R, len(columns)) float64 array; (0, len(columns)) for a file with only its header.
+
+    Raises:
+      ValueError: no header line, a column of ``columns`` missing from the header, or a line
+        before the last with the wrong number of fields (naming the file).
+    """
+    path = Path(path)
+    columns = _check_columns(columns)
+    lines = path.read_text(encoding="utf-8").split("\n")
+    # the element after the last newline: "" for a complete file, else a partial line
+    lines.pop()
+    if not lines:
+        raise ValueError(f"{path}: no header line (an empty history)")
+    names = [h.strip() for h in lines[0].rstrip("\r").lstrip("#").split(",")]
+    where = {c: k for k, c in enumerate(names)}
+    for c in columns:
+        if c not in where:
+            raise ValueError(f"{path}: no column {c!r} (the header has {', '.join(names)})")
+    body = lines[1:]
+    width = len(names)
+    if body and body[-1].count(",") != width - 1:
+        body.pop()
+    for k, line in enumerate(body):
+        if line.count(",") != width - 1:
+            raise ValueError(f"{path}: line {k + 2} has {line.count(',') + 1} fields, "
+                             f"expected {width}")
+    if not body:
+        return np.zeros((0, len(columns)))
+    table = np.loadtxt(body, delimiter=",", dtype=np.float64, ndmin=2)
+    return table[:, [where[c] for c in columns]]
+
+
+def write_history(path: str | os.PathLike, rows,
+                  columns: Sequence[str] = HISTORY_COLUMNS) -> Path:
+    """Write a whole ``history.csv`` atomically (temporary file + rename), in the format of
+    :class:`HistoryWriter`.
+
+    Args:
+      path: the file (its folder is created).
+      rows: (R, len(columns)) values; the ``assembly`` column must hold integers.
+      columns: the header.
+
+    Returns:
+      the path.
+
+    Raises:
+      ValueError: rows of another width, or a non-integer assembly.
+    """
+    path = Path(path)
+    columns = _check_columns(columns)
+    return io.atomic_write_bytes(path, _header(columns) + _format_rows(rows, columns, path))
+
+
+def _end_of_last_line(f, size: int) -> int:
+    """Offset just after the last b"\\n" of the open binary file ``f`` (0 if none)."""
+    pos = size
+    while pos > 0:
+        start = max(0, pos - 65536)
+        f.seek(start)
+        chunk = f.read(pos - start)
+        k = chunk.rfind(b"\n")
+        if k >= 0:
+            return start + k + 1
+        pos = start
+    return 0
+
+
+class HistoryWriter:
+    """The appending writer of ``history.csv``.
+
+    Opening an existing file checks its header against ``columns`` and cuts off a last line
+    without its newline (left by a run killed mid-append). :meth:`append` adds complete lines
+    with one ``os.write`` on a file opened in append mode, so an append costs what it writes;
+    the lines reach the operating system at once (nothing is buffered in this process) but
+    are not forced to disk: :meth:`sync` does that (call it before writing a checkpoint that
+    counts the rows). One writer per file at a time.
+
+    Args:
+      path: the file (created with its header if missing or empty; its folder too).
+      columns: the header (default :data:`HISTORY_COLUMNS`).
+      new: start the file afresh (header only), replacing whatever is there.
+
+    Raises:
+      ValueError: the existing file's header differs from ``columns`` (naming the file).
+    """
+
+    def __init__(self, path: str | os.PathLike, columns: Sequence[str] = HISTORY_COLUMNS, *,
+                 new: bool = False):
+        self.path = Path(path)
+        self.columns = _check_columns(columns)
+        self._header = _header(self.columns)
+        self._fd: int | None = None
+        if new:
+            write_history(self.path, np.zeros((0, len(self.columns))), self.columns)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)
+        try:
+            self._prepare(fd)
+        except BaseException:
+            os.close(fd)
+            raise
+        self._fd = fd
+
+    def _prepare(self, fd: int) -> None:
+        size = os.fstat(fd).st_size
+        with open(self.path, "rb") as f:
+            first = f.readline()
+            if first.endswith(b"\n"):
+                if first != self._header:
+                    raise ValueError(f"{self.path}: header {first.decode(errors='replace')!r}"
+                                     f" differs from the columns {','.join(self.columns)!r}")
+                end = _end_of_last_line(f, size)
+            elif self._header.startswith(first):
+                end = 0  # empty, or a header cut short
+            else:
+                raise ValueError(f"{self.path}: not a history file with the columns "
+                                 f"{','.join(self.columns)!r} (no header line)")
+        if end < size:
+            os.ftruncate(fd, end)
+        if end == 0:
+            self._write(fd, self._header)
+
+    @staticmethod
+    def _write(fd: int, data: bytes) -> None:
+        done = os.write(fd, data)
+        while done < len(data):  # a short write (a full disk, a signal): finish or raise
+            done += os.write(fd, data[done:])
+
+    def _open_fd(self) -> int:
+        if self._fd is None:
+            raise ValueError(f"{self.path}: the HistoryWriter is closed")
+        return self._fd
+
+    def append(self, rows) -> None:
+        """Append ``rows``, (R, len(columns)), as R complete lines (one ``os.write``).
+
+        Raises:
+          ValueError: rows of another width, a non-integer assembly, or a closed writer.
+        """
+        fd = self._open_fd()
+        data = _format_rows(rows, self.columns, self.path)
+        if data:
+            self._write(fd, data)
+
+    def sync(self) -> None:
+        """Force the appended lines to disk (``os.fsync``)."""
+        os.fsync(self._open_fd())
+
+    def truncate(self, n_rows: int) -> None:
+        """Cut the file back to its header and its first ``n_rows`` complete rows, atomically
+        (temporary file + rename); appends continue after them.
+
+        Raises:
+          ValueError: ``n_rows`` < 0, or the file holds fewer complete rows.
+        """
+        self._open_fd()
+        n_rows = int(n_rows)
+        if n_rows < 0:
+            raise ValueError(f"{self.path}: truncate: n_rows = {n_rows} must be >= 0")
+        lines = self.path.read_bytes().split(b"\n")
+        complete = len(lines) - 2  # the header, and what follows the last newline
+        if complete < n_rows:
+            raise ValueError(f"{self.path}: truncate: the file holds {complete} complete "
+                             f"rows, fewer than n_rows = {n_rows}")
+        io.atomic_write_bytes(self.path, b"\n".join(lines[:1 + n_rows]) + b"\n")
+        os.close(self._fd)
+        self._fd = None
+        self._fd = os.open(self.path, os.O_WRONLY | os.O_APPEND)
+
+    def close(self) -> None:
+        """Close the file (again: nothing)."""
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
+    def __enter__(self) -> HistoryWriter:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+# --- snapshots ---------------------------------------------------------------------------------
+
+def snapshot_name(assembly: int, strain: float) -> str:
+    """The file name of the snapshot of ``assembly`` at ``strain``:
+    ``a{assembly:03d}_strain{strain:.5f}.npz``.
+
+    Raises:
+      ValueError: a negative assembly, or a strain that is negative or not finite.
+    """
+    if int(assembly) != assembly or assembly < 0:
+        raise ValueError(f"snapshot_name: assembly = {assembly!r} must be an integer >= 0")
+    if not (np.isfinite(strain) and strain >= 0):
+        raise ValueError(f"snapshot_name: strain = {strain!r} must be finite and >= 0")
+    return f"a{int(assembly):03d}_strain{float(strain):.5f}.npz"
+
+
+def parse_snapshot_name(name: str | os.PathLike) -> tuple[int, float]:
+    """(assembly, strain) of a snapshot file name (a path: its last component).
+
+    Raises:
+      ValueError: not a name of the form :func:`snapshot_name` writes.
+    """
+    base = Path(name).name
+    m = SNAPSHOT_PATTERN.fullmatch(base)
+    if m is not None and m.group(2).count(".") <= 1 and m.group(2) != ".":
+        return int(m.group(1)), float(m.group(2))
+    raise ValueError(f"parse_snapshot_name: {base!r} is not a snapshot name "
+                     "(a{assembly:03d}_strain{strain:.5f}.npz)")
+
+
+def snapshot_files(run: str | os.PathLike) -> list[Path]:
+    """The snapshot files of a run folder (``run/snapshots``), sorted by (assembly, strain);
+    files with other names are left out ([] without the folder)."""
+    keyed = []
+    folder = Path(run, SNAPSHOTS)
+    if not folder.is_dir():
+        return []
+    for path in folder.glob("*.npz"):
+        try:
+            keyed.append((parse_snapshot_name(path.name), path.name, path))
+        except ValueError:
+            continue
+    return [path for _, _, path in sorted(keyed)]
+
+
+# --- run metadata ------------------------------------------------------------------------------
+
+def checkpoint_info(run: str | os.PathLike) -> dict:
+    """The JSON record (``info``) of ``run/checkpoint.npz``: the scene (``Scene.to_json``
+    text), seeds, friction, stiffnesses, compaction steps and step of the run.
+
+    Raises:
+      FileNotFoundError: no checkpoint.
+    """
+    with np.load(Path(run, CHECKPOINT), allow_pickle=False) as z:
+        return json.loads(str(z["info"]))
+
+
+def _read_json(path: Path) -> dict | None:
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def read_run_info(run: str | os.PathLike) -> dict:
+    """Assemblies, disks, increment, friction per assembly, dt and I of a run folder.
+
+    The scene comes from ``merged.json`` (a run joined by :func:`merge`), else ``run.json``,
+    else ``checkpoint.npz``; the friction per assembly from ``merged.json``, else the
+    checkpoint, else the scene's for every assembly; the assemblies and the mean inertial
+    number from ``history.csv``.
+
+    Returns:
+      {"assemblies": B, "disks": N, "increment", "friction": [B floats], "dt",
+      "inertial_number", "scene": :class:`granjax.dem.Scene`}.
+
+    Raises:
+      ValueError: no scene in any record, or a history without rows.
+      FileNotFoundError: no ``history.csv``.
+    """
+    from granjax.dem.scene import Scene
+
+    run = Path(run)
+    scene = friction = None
+    merged = _read_json(run / MERGED)
+    if merged is not None and "scene" in merged:
+        scene = Scene.from_json(json.dumps(merged["scene"]))
+        friction = [float(m) for m in merged["friction"]]
+    if scene is None:
+        record = _read_json(run / RUN_RECORD)
+        if record is not None:
+            scene = Scene.from_json(json.dumps(record["scene"]))
+    if (scene is None or friction is None) and (run / CHECKPOINT).exists():
+        info = checkpoint_info(run)
+        scene = Scene.from_json(info["scene"]) if scene is None else scene
+        friction = [float(m) for m in info["friction"]]
+    hist = read_history(run / HISTORY, ("assembly", "strain", "inertial_number"))
+    if hist.shape[0] == 0:
+        raise ValueError(f"{run / HISTORY}: the history has no rows")
+    if scene is None:
+        raise ValueError(f"{run}: no {MERGED}, {RUN_RECORD} or {CHECKPOINT} (cannot read the "
+                         "scene)")
+    inertial = []
+    for a in np.unique(hist[:, 0]):
+        rows = hist[hist[:, 0] == a]
+        strain = np.round(rows[:, 1], 9)
+        inertial.append(rows[np.flatnonzero(strain == strain.min())[-1], 2])
+    b = len(inertial)
+    return {"assemblies": b, "disks": scene.n_disks, "increment": scene.increment,
+            "friction": friction or [scene.friction] * b, "dt": scene.dt(),
+            "inertial_number": float(np.mean(inertial)), "scene": scene}
+
+
+# --- merged runs -------------------------------------------------------------------------------
+
+def merge(parts: Sequence[str | os.PathLike], dest: str | os.PathLike, *,
+          assemblies: Sequence[int] | None = None, record: dict | None = None) -> Path:
+    """Join run folders into one run folder: histories concatenated and snapshots hard-linked
+    (copied where links fail), assemblies renumbered in order.
+
+    Part k's assembly a becomes a + assemblies[0] + ... + assemblies[k - 1]. ``dest/snapshots``
+    is rebuilt from scratch; ``dest/history.csv`` is written atomically, then
+    ``dest/merged.json`` (when ``record`` is given), which marks the merge as finished.
+
+    Args:
+      parts: run folders (``history.csv``, ``snapshots/``), in assembly order.
+      dest: the merged folder (created).
+      assemblies: assemblies of each part (default: 1 + the largest assembly in its history).
+      record: written as ``dest/merged.json`` after ``{"parts": P, "assemblies": B}``; with
+        ``"scene"`` (``Scene.to_json`` as a dict) and ``"friction"`` (B floats) it is what
+        :func:`read_run_info` reads.
+
+    Returns:
+      ``dest``.
+
+    Raises:
+      ValueError: no parts, ``assemblies`` of another length, or an assembly of a part (in
+        its history or its snapshots) outside 0 .. assemblies[k] - 1.
+    """
+    parts = [Path(q) for q in parts]
+    dest = Path(dest)
+    if not parts:
+        raise ValueError("merge: parts is empty")
+    a_col = column("assembly")
+    histories = [read_history(q / HISTORY) for q in parts]
+    if assemblies is None:
+        assemblies = [int(h[:, a_col].max()) + 1 if h.size else 0 for h in histories]
+    assemblies = [int(n) for n in assemblies]
+    if len(assemblies) != len(parts):
+        raise ValueError(f"merge: assemblies has {len(assemblies)} entries for {len(parts)} "
+                         "parts")
+    snaps = dest / SNAPSHOTS
+    if snaps.exists():
+        shutil.rmtree(snaps)
+    snaps.mkdir(parents=True)
+    offset = 0
+    for q, h, size in zip(parts, histories, assemblies, strict=True):
+        if h.size and (h[:, a_col].min() < 0 or h[:, a_col].max() >= size):
+            raise ValueError(f"merge: {q / HISTORY} has assemblies outside 0..{size - 1}")
+        h[:, a_col] += offset
+        for f in snapshot_files(q):
+            a, s = parse_snapshot_name(f.name)
+            if a >= size:
+                raise ValueError(f"merge: {f} is outside the part's assemblies 0..{size - 1}")
+            target = snaps / snapshot_name(a + offset, s)
+            try:
+                os.link(f, target)
+            except OSError:
+                shutil.copy2(f, target)
+        offset += size
+    write_history(dest / HISTORY, np.concatenate(histories))
+    if record is not None:
+        io.atomic_write_json(dest / MERGED, {"parts": len(parts), "assemblies": offset,
+                                             **record})
+    return dest
