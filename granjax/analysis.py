@@ -2,7 +2,7 @@
 
 One implementation shared by ``granjax reproduce``, the speed-accuracy study and the DEM
 validation: a run folder written by :func:`granjax.dem.shear` (``history.csv`` and
-``snapshots/a{k:03d}_strain{s:.5f}.npz``) becomes a :class:`RunStatistics` with every
+``snapshots/``, the formats of :mod:`granjax.runs`) becomes a :class:`RunStatistics` with every
 critical-state statistic per assembly and as mean ± standard error over assemblies; several
 runs at different inertial numbers give :func:`quasistatic_limit`, the least-squares fit of
 x(I) = x0 + a I^b with its bootstrap uncertainty over assemblies.
@@ -27,16 +27,13 @@ No JAX here.
 from __future__ import annotations
 
 import dataclasses
-import re
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-#: Snapshot file names written by :func:`granjax.dem.shear`.
-SNAPSHOT_NAME = re.compile(r"a(\d+)_strain([0-9.]+)\.npz$")
-#: The paper's critical-state window of strain.
-WINDOW = (0.16, 0.25)
+from granjax import runs
+from granjax.runs import WINDOW
 
 
 def mean_sem(values) -> tuple[float, float]:
@@ -68,23 +65,24 @@ class Curves:
 
 
 def read_curves(history) -> Curves:
-    """``history.csv`` (path) or its (R, 9) array -> :class:`Curves`.
+    """``history.csv`` (path, read by its header's column names) or its (R, 9) array
+    (columns :data:`granjax.runs.HISTORY_COLUMNS`) -> :class:`Curves`.
 
     A resumed run may repeat a row; the last one per (assembly, strain) is kept.
-    """
-    from granjax.dem.biaxial import HISTORY_COLUMNS, read_history
 
+    Raises:
+      ValueError: no rows, or a file without one of the columns.
+    """
     if isinstance(history, (str, Path)):
-        with open(history) as f:
-            header = tuple(f.readline().strip().split(","))
-        if header != HISTORY_COLUMNS:
-            raise ValueError(f"{history}: columns {header}, expected {HISTORY_COLUMNS}")
-        hist = read_history(history)
+        hist = runs.read_history(history)
     else:
         hist = np.asarray(history, dtype=float)
     if hist.ndim != 2 or hist.shape[0] == 0:
         raise ValueError("read_curves: the history has no rows")
-    col = {c: k for k, c in enumerate(HISTORY_COLUMNS)}
+    if hist.shape[1] != len(runs.HISTORY_COLUMNS):
+        raise ValueError(f"read_curves: history of shape {hist.shape}, expected (R, "
+                         f"{len(runs.HISTORY_COLUMNS)}) (columns granjax.runs.HISTORY_COLUMNS)")
+    col = {c: runs.column(c) for c in runs.HISTORY_COLUMNS}
     ids = np.unique(hist[:, col["assembly"]]).astype(int)
     grid = None
     rows_by = []
@@ -220,13 +218,11 @@ class RunStatistics:
 
 
 def snapshot_files(run, window: tuple[float, float] = WINDOW) -> list[tuple[int, float, Path]]:
-    """(assembly, strain, path) of the run's snapshots with strain in ``window``, sorted."""
+    """(assembly, strain, path) of the run's snapshots with strain in ``window``, sorted by
+    (assembly, strain) (:func:`granjax.runs.snapshot_files`)."""
     out = []
-    for path in sorted(Path(run, "snapshots").glob("*.npz")):
-        m = SNAPSHOT_NAME.search(path.name)
-        if m is None:
-            continue
-        a, s = int(m.group(1)), float(m.group(2))
+    for path in runs.snapshot_files(run):
+        a, s = runs.parse_snapshot_name(path.name)
         if window[0] - 1e-9 <= s <= window[1] + 1e-9:
             out.append((a, s, path))
     return out
@@ -247,7 +243,7 @@ def run_statistics(run, window: tuple[float, float] = WINDOW, points: int = 11,
     """
     from granjax import topology
 
-    cur = read_curves(Path(run) / "history.csv")
+    cur = read_curves(Path(run) / runs.HISTORY)
     b = cur.assemblies.size
     win = (cur.strain >= window[0] - 1e-9) & (cur.strain <= window[1] + 1e-9)
     qp = cur.q_over_p[:, win].mean(1) if win.any() else np.full(b, np.nan)

@@ -19,16 +19,16 @@ from pathlib import Path
 
 import numpy as np
 
-from granjax.analysis import SNAPSHOT_NAME
+from granjax import runs
 
 
 def strain_zero_files(run) -> list[tuple[int, Path]]:
     """(assembly, path) of the strain-0 snapshots of a run folder, sorted by assembly."""
     out = []
-    for path in sorted(Path(run, "snapshots").glob("*.npz")):
-        m = SNAPSHOT_NAME.search(path.name)
-        if m is not None and float(m.group(2)) == 0.0:
-            out.append((int(m.group(1)), path))
+    for path in runs.snapshot_files(run):
+        a, s = runs.parse_snapshot_name(path.name)
+        if s == 0.0:
+            out.append((a, path))
     return out
 
 

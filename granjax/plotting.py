@@ -1,4 +1,5 @@
-"""Figures (matplotlib). Core modules never import this; it imports them only for types.
+"""Figures (matplotlib). Core modules never import this; it imports them only for types (and
+:data:`granjax.runs.WINDOW`, the default shaded window).
 
 Topology figures (:func:`plot_particle_graph`, paper Fig. 1 style, and :func:`plot_histograms`)
 draw on a headless ``matplotlib.figure.Figure`` (no pyplot state) and save PNGs atomically.
@@ -12,6 +13,8 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
+
+from granjax.runs import WINDOW
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -369,7 +372,7 @@ def _figure(ncols: int = 1, width: float = 4.6, height: float = 3.4):
 
 
 def plot_stress_porosity(strain, q_over_p, porosity, *, peak_strain=None, critical_strain=None,
-                         window=(0.16, 0.25), snapshots=(), label: str = ""):
+                         window=WINDOW, snapshots=(), label: str = ""):
     """Paper Fig. 3: q/p and porosity against strain, assembly mean with ±1 std and ±1 s.e.
 
     Args:

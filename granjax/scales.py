@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import dataclasses
 
+from granjax.dem.scene import Scene
+
 
 @dataclasses.dataclass(frozen=True)
 class Scale:
@@ -22,7 +24,8 @@ class Scale:
       increment: strain per step of the main run (the paper: 1e-6).
       dt_ratio: time step in t_c = sqrt(m_min / kn).
       dtype: "float64" or "float32".
-      strain: final strain; snapshots: snapshot strains (0 = the compacted state).
+      strain: final strain; snapshots: snapshot strains (0 = the compacted state, then the
+        paper's, :attr:`Scene.snapshot_strains`).
       friction_sweep: friction coefficients of the sweep (one batch, one mu per assembly).
       sweep_assemblies: assemblies per friction coefficient.
       limit_increments: increments of the inertial-number series (>= 4, spanning >= a decade
@@ -37,7 +40,7 @@ class Scale:
     dt_ratio: float = 0.1
     dtype: str = "float64"
     strain: float = 0.25
-    snapshots: tuple[float, ...] = (0.0, 0.16, 0.18, 0.20, 0.225, 0.25)
+    snapshots: tuple[float, ...] = (0.0, *Scene().snapshot_strains)
     friction_sweep: tuple[float, ...] = (0.1, 0.3, 0.5, 0.7, 0.9)
     sweep_assemblies: int = 2
     limit_increments: tuple[float, ...] = ()

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from granjax import analysis
-from granjax.dem.biaxial import HISTORY_COLUMNS
+from granjax.runs import HISTORY_COLUMNS
 
 
 def _history(qp_curve, por_curve, strain, inertial=1e-3, assemblies=3, noise=0.0, seed=0):
