@@ -11,9 +11,8 @@ import numpy as np
 import pytest
 from test_topology_support import random_packing
 
-from granjax import io
+from granjax import io, runs
 from granjax._commands import reproduce as cmd
-from granjax.dem.biaxial import HISTORY_COLUMNS
 from granjax.dem.scene import Scene
 from granjax.reproduce import (
     COMPACTION_STEPS,
@@ -100,14 +99,13 @@ def _fake_run(folder, assemblies=3, disks=80):
         for s, q, ph in zip(strain, qp, por, strict=True):
             rows.append([a, s, 2.4e-4, 1.6e-4, 2e-4, q, ph, 3.5, scene.inertial_number()])
     folder.mkdir(parents=True)
-    np.savetxt(folder / "history.csv", np.array(rows), delimiter=",",
-               header=",".join(HISTORY_COLUMNS), comments="")
-    io.atomic_write_json(folder / "run.json", {"scene": json.loads(scene.to_json())})
+    runs.write_history(folder / runs.HISTORY, np.array(rows))
+    io.atomic_write_json(folder / runs.RUN_RECORD, {"scene": json.loads(scene.to_json())})
     for a in range(assemblies):
         for k, s in enumerate((0.0, 0.16, 0.2, 0.25)):
             snap = random_packing(n=disks, seed=10 * a + k)
             snap["meta"] = {"strain": s, "friction": 0.5}
-            io.write_snapshot(folder / "snapshots" / f"a{a:03d}_strain{s:.5f}.npz", **snap)
+            io.write_snapshot(folder / runs.SNAPSHOTS / runs.snapshot_name(a, s), **snap)
 
 
 @pytest.fixture(scope="module")
@@ -198,3 +196,32 @@ def test_table2_distance_over_the_bins_the_dem_populates():
     assert out == pytest.approx(0.10)
     full = np.array([0, 0, 0.1, 0.4, 0.3, 0.1, 0.06, 0.04])
     assert _distance(model, full) == (pytest.approx(0.0), 0.0)
+
+
+def test_stage_merge_joins_the_parts_of_a_run(tmp_path):
+    from granjax.reproduce import read_run_info
+    from granjax.reproduce._chain import stage_merge
+
+    tiny = Scale(name="tiny", assemblies=3, increment=1e-6, friction_sweep=(),
+                 limit_increments=(), limit_assemblies=2)
+    p = plan(tiny, chunk=2, disks=80)
+    assert [len(x) for x in p.parts(p.main)] == [2, 1]
+    out = tmp_path / "out"
+    parts = [out / "runs" / "main" / "part_000", out / "runs" / "main" / "part_001"]
+    _fake_run(parts[0], assemblies=2)
+    _fake_run(parts[1], assemblies=1)
+    stage_merge(p, out, log=lambda *a: None)
+    dest = out / "runs" / "main"
+    h0, h1 = (runs.read_history(q / runs.HISTORY) for q in parts)
+    h1[:, runs.column("assembly")] += 2
+    np.testing.assert_array_equal(runs.read_history(dest / runs.HISTORY),
+                                  np.concatenate([h0, h1]))
+    names = [runs.parse_snapshot_name(f) for f in runs.snapshot_files(dest)]
+    assert names == [(a, s) for a in range(3) for s in (0.0, 0.16, 0.2, 0.25)]
+    assert (dest / runs.SNAPSHOTS / runs.snapshot_name(2, 0.16)).read_bytes() == (
+        parts[1] / runs.SNAPSHOTS / runs.snapshot_name(0, 0.16)).read_bytes()
+    info = read_run_info(dest)
+    assert (info["assemblies"], info["disks"], info["friction"]) == (3, 80, [0.5] * 3)
+    doc = json.loads((dest / runs.MERGED).read_text())
+    assert list(doc) == ["parts", "assemblies", "packings", "friction", "increment",
+                         "inertial_number", "dt", "scene"]

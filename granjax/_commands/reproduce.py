@@ -57,7 +57,9 @@ def _validate(args) -> int:
     if args.main_run is not None:
         if not args.main_run.is_dir():
             return _fail("--main-run", f"{args.main_run} is not a folder")
-        for need in ("history.csv", "snapshots"):
+        from granjax import runs
+
+        for need in (runs.HISTORY, runs.SNAPSHOTS):
             if not (args.main_run / need).exists():
                 return _fail("--main-run", f"{args.main_run} has no {need} (not a granjax "
                              "shear folder)")

@@ -29,7 +29,6 @@ from granjax.reproduce._chain import RATE as RATE
 from granjax.reproduce._chain import Plan as Plan
 from granjax.reproduce._chain import RunSpec as RunSpec
 from granjax.reproduce._chain import plan as plan
-from granjax.reproduce._chain import read_run_info as read_run_info
 from granjax.reproduce._chain import run_failed as run_failed
 from granjax.reproduce._chain import run_folder as run_folder
 from granjax.reproduce._chain import simulate as simulate
@@ -51,6 +50,7 @@ from granjax.reproduce._results import figure10 as figure10
 from granjax.reproduce._results import json_ready as json_ready
 from granjax.reproduce._results import limit_figure as limit_figure
 from granjax.reproduce._results import table2 as table2
+from granjax.runs import read_run_info as read_run_info
 
 #: Known measurements of this project on the paper's scene (BENCHMARKS.md, DEM validation):
 #: (code, I, n̄, rattler fraction).

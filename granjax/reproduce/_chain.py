@@ -14,7 +14,7 @@ Stages (each writes under ``DIR`` and is skipped by ``resume=True`` once finishe
    ``part_NNN/failed.json`` and the chain goes on (the main run's failure stops it).
 3. ``merge``: the parts of a run are joined into ``DIR/runs/<run>/history.csv`` and
    ``DIR/runs/<run>/snapshots/`` (hard links), the layout of one :func:`granjax.dem.shear`
-   folder, with assemblies renumbered in plan order.
+   folder, with assemblies renumbered in plan order (:func:`granjax.runs.merge`).
 
 Runs: ``main`` (the scale's assemblies at its increment, μ = 0.5; or an existing shear folder
 given as ``main_run``), ``sweep`` (the friction sweep: ONE batch, ``sweep_assemblies``
@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from granjax.runs import CHECKPOINT, HISTORY, MERGED, SNAPSHOTS, WINDOW, merge, read_run_info
 from granjax.scales import Scale
 
 #: Compaction steps of one batch, for the cost estimate: the slowest assembly sets it
@@ -45,8 +46,6 @@ COMPACTION_STEPS = 165_000
 #: this project's 2-core machine measured 1.47e7 (BENCHMARKS.md "The quiet run"); 1.2e7 leaves
 #: room for rebuilds and the host loop. Override with ``rate=`` (``--rate``).
 RATE = 1.2e7
-#: The paper's critical-state window (snapshots in it are analysed).
-WINDOW = (0.16, 0.25)
 DISKS = 676
 
 
@@ -168,7 +167,7 @@ def plan(scale: Scale, *, main_run: str | os.PathLike | None = None, disks: int 
     main_b = scale.assemblies
     if main_run is not None:
         main_run = Path(main_run)
-        for need in ("history.csv", "snapshots"):
+        for need in (HISTORY, SNAPSHOTS):
             if not (main_run / need).exists():
                 raise ValueError(f"plan: main_run = {main_run} has no {need} (not a granjax "
                                  "shear folder)")
@@ -201,36 +200,6 @@ def plan(scale: Scale, *, main_run: str | os.PathLike | None = None, disks: int 
     used = [r.packings for r in runs if r.external is None]
     packings = max((max(p) + 1 for p in used), default=0)
     return Plan(scale, int(disks), packings, tuple(runs), chunk)
-
-
-def read_run_info(run: str | os.PathLike) -> dict:
-    """Assemblies, disks, increment, friction per assembly, dt and I of a shear folder."""
-    from granjax.analysis import read_curves
-    from granjax.dem.scene import Scene
-
-    run = Path(run)
-    scene = None
-    friction = None
-    if (run / "merged.json").exists():  # a run joined by stage_merge
-        doc = json.loads((run / "merged.json").read_text())
-        if "scene" in doc:
-            scene = Scene.from_json(json.dumps(doc["scene"]))
-            friction = [float(m) for m in doc["friction"]]
-    if scene is None and (run / "run.json").exists():
-        scene = Scene.from_json(json.dumps(json.loads((run / "run.json").read_text())["scene"]))
-    if scene is None and (run / "checkpoint.npz").exists():
-        with np.load(run / "checkpoint.npz") as z:
-            info = json.loads(str(z["info"]))
-        scene = Scene.from_json(info["scene"])
-        friction = [float(m) for m in info["friction"]]
-    cur = read_curves(run / "history.csv")
-    if scene is None:
-        raise ValueError(f"{run}: no merged.json, run.json or checkpoint.npz (cannot read the "
-                         "scene)")
-    b = int(cur.assemblies.size)
-    return {"assemblies": b, "disks": scene.n_disks, "increment": scene.increment,
-            "friction": friction or [scene.friction] * b, "dt": scene.dt(),
-            "inertial_number": float(np.mean(cur.inertial_number)), "scene": scene}
 
 
 # --- stages ------------------------------------------------------------------------------------
@@ -273,7 +242,7 @@ def stage_compaction(p: Plan, out: Path, *, progress: bool, log, devices=None) -
                                          "chunks")
                     continue
                 folder = _part_dir(out, run, k)
-                if (folder / "checkpoint.npz").exists():
+                if (folder / CHECKPOINT).exists():
                     continue
                 if folder.exists():
                     shutil.rmtree(folder)
@@ -317,46 +286,23 @@ def stage_shear(p: Plan, out: Path, *, progress: bool, log, devices=None) -> Non
 
 
 def stage_merge(p: Plan, out: Path, log) -> None:
-    """Stage 3: join the parts of each run into one shear-folder layout."""
-    from granjax.analysis import SNAPSHOT_NAME
-    from granjax.dem.biaxial import HISTORY_COLUMNS, read_history
-
+    """Stage 3: join the parts of each run into one shear-folder layout
+    (:func:`granjax.runs.merge`, ``merged.json`` the plan's record of the run)."""
     for run in p.runs:
         if run.external:
             continue
         dest = out / "runs" / run.name
-        if (dest / "merged.json").exists():
+        if (dest / MERGED).exists():
             continue
         parts = [_part_dir(out, run, k) for k, _ in enumerate(p.parts(run))]
         if any((q / "failed.json").exists() for q in parts):
-            _write_json(dest / "merged.json", {"failed": True})
+            _write_json(dest / MERGED, {"failed": True})
             continue
-        rows, offset = [], 0
-        snaps = dest / "snapshots"
-        if snaps.exists():
-            shutil.rmtree(snaps)
-        snaps.mkdir(parents=True)
-        for q, part in zip(parts, p.parts(run), strict=True):
-            h = read_history(q / "history.csv")
-            h[:, 0] += offset
-            rows.append(h)
-            for f in sorted((q / "snapshots").glob("*.npz")):
-                m = SNAPSHOT_NAME.search(f.name)
-                target = snaps / f"a{int(m.group(1)) + offset:03d}_strain{m.group(2)}.npz"
-                try:
-                    os.link(f, target)
-                except OSError:
-                    shutil.copy2(f, target)
-            offset += len(part)
-        hist = np.concatenate(rows)
-        np.savetxt(dest / "history.csv", hist, delimiter=",", header=",".join(HISTORY_COLUMNS),
-                   comments="", fmt="%.17g")
         scene = p.scene(run.increment, run.snapshots)
-        _write_json(dest / "merged.json", {
-            "parts": len(parts), "assemblies": run.assemblies, "packings": list(run.packings),
-            "friction": list(run.friction), "increment": run.increment,
-            "inertial_number": scene.inertial_number(), "dt": scene.dt(),
-            "scene": json.loads(scene.to_json())})
+        merge(parts, dest, assemblies=[len(part) for part in p.parts(run)], record={
+            "packings": list(run.packings), "friction": list(run.friction),
+            "increment": run.increment, "inertial_number": scene.inertial_number(),
+            "dt": scene.dt(), "scene": json.loads(scene.to_json())})
         log(f"merged {run.name}: {len(parts)} part(s), {run.assemblies} assemblies")
 
 

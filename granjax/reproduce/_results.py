@@ -10,14 +10,15 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import json
 import math
 import os
 from pathlib import Path
 
 import numpy as np
 
-from granjax import analysis, io, plotting, topology
+from granjax import analysis, io, plotting, runs, topology
+from granjax.dem.scene import Scene
+from granjax.runs import WINDOW
 
 #: The paper's numbers (Kuhn; Section/figure in the comment).
 PAPER = {
@@ -35,11 +36,13 @@ PAPER = {
     "deficit_large_deg": 172.0,
     "distances": {"model1": 0.268, "model2": 0.077, "model3": 0.019},
 }
-#: The paper's mixture: diameters and number fractions (468 : 208).
-DIAMETERS = (1.0, 1.5)
-FRACTIONS = (468 / 676, 208 / 676)
+_PAPER_SCENE = Scene()
+#: The paper's mixture (the :class:`~granjax.dem.Scene` defaults): diameters and number
+#: fractions.
+DIAMETERS = (_PAPER_SCENE.d_small, _PAPER_SCENE.d_large)
+FRACTIONS = (_PAPER_SCENE.n_small / _PAPER_SCENE.n_disks,
+             _PAPER_SCENE.n_large / _PAPER_SCENE.n_disks)
 L_MAX, N_MAX = 14, 7
-WINDOW = analysis.WINDOW
 
 
 # --- one run, analysed once --------------------------------------------------------------------
@@ -72,15 +75,12 @@ class AnalysedRun:
 
 
 def _friction_of(run: Path, b: int) -> np.ndarray:
-    for name in ("merged.json",):
-        if (run / name).exists():
-            doc = json.loads((run / name).read_text())
-            if "friction" in doc:
-                return np.asarray(doc["friction"], dtype=float)
-    if (run / "checkpoint.npz").exists():
-        with np.load(run / "checkpoint.npz") as z:
-            return np.asarray(json.loads(str(z["info"]))["friction"], dtype=float)
-    return np.full(b, np.nan)
+    """(B,) μ per assembly (:func:`granjax.runs.read_run_info`); NaN for a folder without a
+    scene record."""
+    try:
+        return np.asarray(runs.read_run_info(run)["friction"], dtype=float)
+    except ValueError:
+        return np.full(b, np.nan)
 
 
 def analyse_run(run: str | os.PathLike, *, journals: bool = True,
