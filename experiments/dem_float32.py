@@ -28,6 +28,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "experiments"))
 
+from granjax.runs import WINDOW  # noqa: E402
+
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -35,7 +37,7 @@ def main(argv=None) -> int:
     p.add_argument("--disks", type=int, default=676)
     p.add_argument("--increment", type=float, default=1e-5)
     p.add_argument("--strain", type=float, default=0.25)
-    p.add_argument("--window", type=float, nargs=2, default=(0.16, 0.25))
+    p.add_argument("--window", type=float, nargs=2, default=WINDOW)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--devices", type=int, default=None)
     p.add_argument("--out", type=Path, default=Path("results/dem_float32"))
@@ -51,7 +53,7 @@ def main(argv=None) -> int:
     from granjax import io
     from granjax.dem import Scene, compact, shear
 
-    snaps = (0.16, 0.18, 0.20, 0.225, 0.25)
+    snaps = Scene().snapshot_strains  # the paper's five
     base = Scene(increment=args.increment, strain=args.strain, snapshot_strains=snaps,
                  compaction_gain=3e-4, compaction_max_rate=1e-4, pressure_tolerance=1e-2,
                  kinetic_tolerance=1e-9).with_disks(args.disks)

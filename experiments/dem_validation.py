@@ -2,7 +2,7 @@
 
 Reads a run folder written by ``granjax shear`` (or a LAMMPS run converted to the same files):
 
-- ``history.csv`` (columns ``granjax.dem.HISTORY_COLUMNS``; one row per assembly per 1e-3 of
+- ``history.csv`` (columns ``granjax.runs.HISTORY_COLUMNS``; one row per assembly per 1e-3 of
   strain) -- q/p and porosity against strain;
 - the snapshots' topology: ``analysis/analysis.json`` of ``granjax analyze`` when present
   (``--analysis``), otherwise computed here from ``snapshots/*.npz`` with the same library
@@ -14,7 +14,7 @@ the B assemblies:
 
 - peak: the strain of the maximum of q/p (raw history rows) and that maximum;
 - critical state: q/p and porosity averaged over the paper's snapshot window
-  [--window-lo, --window-hi] = [0.16, 0.25];
+  [--window-lo, --window-hi] = ``granjax.runs.WINDOW`` (16-25 %);
 - onset of the critical state: the first strain from which the running mean (centred
   window --smooth = 0.02 of strain) stays within a band around the tail mean (tail
   [--tail-lo, end] = [0.20, 0.25]) up to the last strain where the window fits; the band
@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import re
 import sys
 from pathlib import Path
 
@@ -44,9 +43,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from granjax import io  # noqa: E402
-
-SNAPSHOT_NAME = re.compile(r"a(\d+)_strain([0-9.]+)\.npz$")
+from granjax import io, runs  # noqa: E402
+from granjax.dem.scene import Scene  # noqa: E402
+from granjax.runs import WINDOW  # noqa: E402
 
 
 def mean_se(values) -> dict:
@@ -103,13 +102,14 @@ def topology_entries(run: Path, analysis: Path | None) -> list[dict]:
     entries = []
     if analysis is not None and analysis.exists():
         for g in json.loads(analysis.read_text())["graphs"]:
-            m = SNAPSHOT_NAME.search(g["source"])
-            if m is None:
-                raise ValueError(f"{analysis}: unexpected snapshot name {g['source']!r}")
+            try:
+                a, s = runs.parse_snapshot_name(g["source"])
+            except ValueError:
+                raise ValueError(f"{analysis}: unexpected snapshot name {g['source']!r}") from None
             entries.append(
                 {
-                    "assembly": int(m.group(1)),
-                    "strain": float(m.group(2)),
+                    "assembly": a,
+                    "strain": s,
                     **{
                         k: g[k]
                         for k in (
@@ -125,16 +125,14 @@ def topology_entries(run: Path, analysis: Path | None) -> list[dict]:
         return entries
     from granjax import topology
 
-    for path in sorted((run / "snapshots").glob("*.npz")):
-        m = SNAPSHOT_NAME.search(path.name)
-        if m is None:
-            continue
+    for path in runs.snapshot_files(run):
+        a, s = runs.parse_snapshot_name(path.name)
         graph = topology.load_bearing_graph(topology.read_snapshot(path))
         st = topology.graph_statistics(graph, topology.faces(graph))
         entries.append(
             {
-                "assembly": int(m.group(1)),
-                "strain": float(m.group(2)),
+                "assembly": a,
+                "strain": s,
                 "particles": st.particles,
                 "load_bearing": st.load_bearing,
                 "contacts": st.contacts,
@@ -172,8 +170,8 @@ def topology_summary(entries: list[dict], lo: float, hi: float) -> dict:
 def summarise(
     run: Path,
     analysis: Path | None,
-    lo=0.16,
-    hi=0.25,
+    lo=WINDOW[0],
+    hi=WINDOW[1],
     tail_lo=0.20,
     smooth=0.02,
     band_std=2.0,
@@ -181,7 +179,7 @@ def summarise(
 ) -> dict:
     from granjax.analysis import read_curves
 
-    cur = read_curves(run / "history.csv")  # header checked, last duplicate row kept
+    cur = read_curves(run / runs.HISTORY)  # read by column names, last duplicate row kept
     strain, ids, qp, por = cur.strain, cur.assemblies, cur.q_over_p, cur.porosity
     win = (strain >= lo - 1e-9) & (strain <= hi + 1e-9)
     per = []
@@ -258,10 +256,10 @@ def summarise(
     entries = topology_entries(run, analysis)
     out["topology_critical"] = topology_summary(entries, lo, hi)
     out["topology_compacted"] = topology_summary(entries, 0.0, 0.0)
-    for name in ("compaction.json", "run.json"):
+    for name in (runs.COMPACTION, runs.RUN_RECORD):
         if (run / name).exists():
             data = json.loads((run / name).read_text())
-            if name == "compaction.json":
+            if name == runs.COMPACTION:
                 out["compaction"] = {
                     k: mean_se([d[k] for d in data])
                     for k in (
@@ -281,7 +279,7 @@ def summarise(
 # --- the LAMMPS peer on the same scene (../shared/peers/lammps), converted to a run folder ---
 
 PEER = Path(__file__).resolve().parents[2] / "shared" / "peers" / "lammps"
-SNAPSHOT_STRAINS = (0.0, 0.16, 0.18, 0.20, 0.225, 0.25)
+SNAPSHOT_STRAINS = (0.0, *Scene().snapshot_strains)
 
 
 def lammps_shear_input(rate: float, targets: list[tuple[float, int]], record: int) -> str:
@@ -329,7 +327,8 @@ def run_lammps(
     record_strain: float = 1e-3,
 ) -> dict:
     """Compact (peer's prep.in) and shear (peer's shear.in + dumps) one assembly per seed, then
-    write ``work/history.csv`` and ``work/snapshots/a{k}_strain{s}.npz`` like ``granjax shear``.
+    write ``work/history.csv`` and ``work/snapshots/`` like ``granjax shear`` (the formats of
+    ``granjax.runs``).
 
     ``rate`` is LAMMPS's true strain per step (``x trate``); the engineering strain after n
     steps is 1 - exp(-rate n), so snapshot steps are round(-ln(1 - s) / rate) and the history
@@ -349,11 +348,11 @@ def run_lammps(
     if targets[-1][1] < final:
         targets.append((strain, final))
     record = max(1, int(round(record_strain / rate)))
-    d_mean = (468 * 1.0 + 208 * 1.5) / 676
+    d_mean = Scene().mean_diameter  # the peer's mixture is the paper's
     dt = dtfac * math.sqrt(math.pi / 4)
     inertial_true = rate / dt * d_mean * math.sqrt(1.0 / 2e-4)
     rows, cost = [], []
-    (work / "snapshots").mkdir(parents=True, exist_ok=True)
+    (work / runs.SNAPSHOTS).mkdir(parents=True, exist_ok=True)
     for k, seed in enumerate(seeds):
         d = work / f"a{k:03d}"
         d.mkdir(parents=True, exist_ok=True)
@@ -447,21 +446,9 @@ def run_lammps(
                     "dtfac": dtfac,
                 },
             )
-            io.write_snapshot(work / "snapshots" / f"a{k:03d}_strain{s:.5f}.npz", **snap)
-    from granjax.dem import HISTORY_COLUMNS
-
+            io.write_snapshot(work / runs.SNAPSHOTS / runs.snapshot_name(k, s), **snap)
     rows.sort(key=lambda r: (r[1], r[0]))
-    io.atomic_write_text(
-        work / "history.csv",
-        "\n".join(
-            [",".join(HISTORY_COLUMNS)]
-            + [
-                ",".join(repr(float(x)) if i else str(int(x)) for i, x in enumerate(r))
-                for r in rows
-            ]
-        )
-        + "\n",
-    )
+    runs.write_history(work / runs.HISTORY, np.array(rows).reshape(-1, len(runs.HISTORY_COLUMNS)))
     info = {
         "lmp": str(lmp),
         "seeds": list(map(int, seeds)),
@@ -523,8 +510,8 @@ def main(argv=None) -> int:
         help="analysis.json of granjax analyze (default: RUN/analysis/analysis.json)",
     )
     p.add_argument("--label", default="granjax")
-    p.add_argument("--window-lo", type=float, default=0.16)
-    p.add_argument("--window-hi", type=float, default=0.25)
+    p.add_argument("--window-lo", type=float, default=WINDOW[0])
+    p.add_argument("--window-hi", type=float, default=WINDOW[1])
     p.add_argument("--tail-lo", type=float, default=0.20)
     p.add_argument("--smooth", type=float, default=0.02)
     p.add_argument("--band-std", type=float, default=2.0)

@@ -27,7 +27,7 @@ jax.config.update("jax_enable_x64", True)
 
 import numpy as np  # noqa: E402
 
-from granjax import entropy, io, plotting, reproduce  # noqa: E402
+from granjax import entropy, io, plotting, reproduce, runs  # noqa: E402
 from granjax.reproduce._results import (  # noqa: E402
     DIAMETERS,
     FRACTIONS,
@@ -42,7 +42,7 @@ PAPER = reproduce.PAPER["distances"]
 @dataclasses.dataclass(frozen=True)
 class Config:
     run: str
-    min_strain: float = 0.16
+    min_strain: float = runs.WINDOW[0]
     friction: float = 0.5
     out: str = "results"
 
@@ -83,8 +83,8 @@ def run(cfg: Config) -> dict:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     g = ap.add_mutually_exclusive_group(required=True)
-    g.add_argument("--run", help="granjax shear folder (history.csv, snapshots/)")
-    g.add_argument("--snapshots", help="RUN/snapshots (the run folder is its parent)")
+    g.add_argument("--run", help=f"granjax shear folder ({runs.HISTORY}, {runs.SNAPSHOTS}/)")
+    g.add_argument("--snapshots", help=f"RUN/{runs.SNAPSHOTS} (the run folder is its parent)")
     ap.add_argument("--min-strain", type=float, default=Config.min_strain)
     ap.add_argument("--out", default=Config.out)
     args = ap.parse_args(argv)
