@@ -22,8 +22,6 @@ DESCRIPTION = (
     "(--resume continues from it, bit-identically). Units: small diameter 1, kn 1, density 1."
 )
 
-PAPER_SNAPSHOTS = (0.16, 0.18, 0.20, 0.225, 0.25)
-
 #: granjax.cli gives this command one CPU device per core before JAX starts (XLA_FLAGS).
 HOST_DEVICES = True
 
@@ -37,8 +35,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--increment", type=float, default=1e-6,
                         help="compressive engineering strain per step")
     parser.add_argument("--strain", type=float, default=0.25, help="final strain")
+    from granjax.dem.scene import COMPACTION_PROTOCOLS, Scene
+
     parser.add_argument("--snapshots", type=float, nargs="*", default=None, metavar="STRAIN",
-                        help=f"snapshot strains (default: {' '.join(map(str, PAPER_SNAPSHOTS))}; "
+                        help="snapshot strains (default: "
+                        f"{' '.join(map(str, Scene().snapshot_strains))}; "
                         "on --resume: those of the first run)")
     parser.add_argument("--seed", type=int, default=0,
                         help="seed of assembly 0 (assembly k uses seed + k)")
@@ -57,6 +58,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="shard the assemblies over the first N JAX devices (default: all; "
                         "on CPU the command makes one device per core unless XLA_FLAGS already "
                         "sets --xla_force_host_platform_device_count)")
+    parser.add_argument("--compaction", choices=tuple(COMPACTION_PROTOCOLS), default="fast",
+                        help="compaction protocol: fast (dt 0.2 t_c, a fast start, a preload "
+                        "to 3 p0; the default) or peer (the LAMMPS peer's)")
+    parser.add_argument("--no-compile-cache", action="store_true",
+                        help="do not use JAX's persistent compilation cache (granjax keeps it "
+                        "under $XDG_CACHE_HOME/granjax/jax; GRANJAX_COMPILE_CACHE=0 does the "
+                        "same)")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
@@ -67,6 +75,7 @@ def _fail(name: str, message: str) -> int:
 
 def _validate(args) -> int:
     """Exit status 2 with a message naming the argument; 0 if all is well (no JAX here)."""
+    from granjax import runs
     from granjax.dem.scene import STABILITY_LIMIT
 
     if args.assemblies < 1:
@@ -93,7 +102,7 @@ def _validate(args) -> int:
         return _fail("--damping", f"{args.damping} must be >= 0")
     if args.devices is not None and args.devices < 1:
         return _fail("--devices", f"{args.devices} must be >= 1")
-    if args.resume and not (args.out / "checkpoint.npz").exists():
+    if args.resume and not (args.out / runs.CHECKPOINT).exists():
         return _fail("--resume", f"no checkpoint in {args.out}")
     return 0
 
@@ -103,24 +112,27 @@ def run(args) -> int:
     if status:
         return status
     import dataclasses
+    import os
 
     import numpy as np
 
+    from granjax import runs
     from granjax.dem.scene import Scene
 
+    if args.no_compile_cache:
+        os.environ["GRANJAX_COMPILE_CACHE"] = "0"
     if args.resume:
-        with np.load(args.out / "checkpoint.npz") as z:
-            info = json.loads(str(z["info"]))
-        saved = Scene.from_json(info["scene"])
+        saved = Scene.from_json(runs.checkpoint_info(args.out)["scene"])
         snaps = saved.snapshot_strains if args.snapshots is None else tuple(args.snapshots)
         snaps = tuple(s for s in snaps if s <= args.strain + 1e-12)
         scene = dataclasses.replace(saved, strain=args.strain, snapshot_strains=snaps)
     else:
-        snaps = PAPER_SNAPSHOTS if args.snapshots is None else tuple(args.snapshots)
+        snaps = Scene().snapshot_strains if args.snapshots is None else tuple(args.snapshots)
         try:
             scene = Scene(friction=args.friction[0], increment=args.increment,
                           strain=args.strain, snapshot_strains=snaps, dt_ratio=args.dt_ratio,
                           damping_ratio=args.damping, dtype=args.dtype).with_disks(args.disks)
+            scene = scene.with_compaction(args.compaction)
         except ValueError as e:
             return _fail("arguments", str(e))
 
@@ -129,7 +141,8 @@ def run(args) -> int:
     if scene.dtype == "float64":
         jax.config.update("jax_enable_x64", True)
     from granjax import io
-    from granjax.dem import HISTORY_COLUMNS, DEMError, compact, shear
+    from granjax.dem import DEMError, compact, shear
+    from granjax.runs import HISTORY_COLUMNS
 
     if args.devices is not None and args.devices > len(jax.devices()):
         return _fail("--devices", f"{args.devices} is more than the {len(jax.devices())} "
@@ -143,7 +156,7 @@ def run(args) -> int:
             mus = [args.friction[k % len(args.friction)] for k in range(args.assemblies)]
             packed = compact(scene, seeds, friction=mus, progress=not args.quiet,
                              devices=args.devices)
-            io.atomic_write_json(args.out / "compaction.json", packed.summary())
+            io.atomic_write_json(args.out / runs.COMPACTION, packed.summary())
             result = shear(scene, packed, out=args.out, progress=not args.quiet,
                            devices=args.devices)
     except DEMError as e:
@@ -154,12 +167,12 @@ def run(args) -> int:
     report = {
         "scene": json.loads(scene.to_json()),
         "inertial_number": result.inertial_number.tolist(),
-        "servo_error_mean": float(np.mean(hist[:, 4] / p0 - 1)),
-        "servo_error_max": float(np.max(np.abs(hist[:, 4] / p0 - 1))),
+        "servo_error_mean": float(np.mean(hist[:, runs.column("p")] / p0 - 1)),
+        "servo_error_max": float(np.max(np.abs(hist[:, runs.column("p")] / p0 - 1))),
         "final": [row.tolist() for row in hist[-result.assemblies.size:]],
         "history_columns": list(HISTORY_COLUMNS),
     }
-    io.atomic_write_json(args.out / "run.json", report)
+    io.atomic_write_json(args.out / runs.RUN_RECORD, report)
     if not args.quiet:
         print(f"granjax shear: {result.assemblies.size} assemblies to strain {scene.strain}, "
               f"I = {result.inertial_number[0]:.3g}, servo error mean "

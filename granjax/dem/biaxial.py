@@ -2,11 +2,12 @@
 
 The width shrinks by ``increment`` of engineering strain per step (Lx = Lx0 (1 - n inc),
 exact at every step n), the height is servoed on p = (s11 + s22)/2 (:mod:`granjax.dem.cell`).
-Files written under ``out`` (all atomically):
+Files written under ``out`` (snapshots and checkpoints atomically):
 
-- ``snapshots/a{assembly:03d}_strain{strain:.5f}.npz``: the snapshot format of DESIGN.md,
-  one per assembly and requested strain (strain 0 = the compacted state);
-- ``history.csv``: one row per assembly per recorded step, columns :data:`HISTORY_COLUMNS`;
+- ``snapshots/``: the snapshot format of DESIGN.md, one per assembly and requested strain
+  (strain 0 = the compacted state), named by :func:`granjax.runs.snapshot_name`;
+- ``history.csv``: one row per assembly per recorded step, columns :data:`HISTORY_COLUMNS`,
+  appended by :class:`granjax.runs.HistoryWriter`;
 - ``checkpoint.npz``: everything the next step depends on (positions, velocities, spins,
   forces, cell, servo state, tangential history and the neighbor list it is aligned with),
   written at the start, at every snapshot, every ``checkpoint_seconds`` and when the run
@@ -20,25 +21,28 @@ definition of DESIGN.md, I = (increment / dt) d_mean sqrt(rho / p), constant ove
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import NamedTuple
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
-from granjax import __version__, io
-from granjax.dem import cell, driver
+from granjax import __version__, io, runs
+from granjax.dem import driver
 from granjax.dem.compaction import Assemblies, _bar
-from granjax.dem.integrator import DEMState, pair_geometry
+from granjax.dem.integrator import DEMState
 from granjax.dem.scene import Scene
+from granjax.runs import HISTORY_COLUMNS, read_history, snapshot_name
 
-HISTORY_COLUMNS = ("assembly", "strain", "s11", "s22", "p", "q_over_p", "porosity",
-                   "contacts_per_disk", "inertial_number")
-CHECKPOINT = "checkpoint.npz"
+__all__ = ["HISTORY_COLUMNS", "SNAPSHOT_FIELDS", "ShearResult", "history_rows", "host_state",
+           "read_history", "shear", "snapshot", "snapshot_name"]
+
+CHECKPOINT = runs.CHECKPOINT
+#: The shear stage's cells are sized for this fraction of its narrowest side (the servoed
+#: height may fall a little below its start).
+SIDE_MARGIN = 0.97
 
 
 class ShearResult(NamedTuple):
@@ -58,39 +62,53 @@ class ShearResult(NamedTuple):
     inertial_number: np.ndarray
 
 
-def snapshot_name(assembly: int, strain: float) -> str:
-    return f"a{assembly:03d}_strain{strain:.5f}.npz"
-
-
 def _inertial_numbers(scene: Scene, kn: np.ndarray) -> np.ndarray:
     return np.array([scene.inertial_number(float(k)) for k in kn])
 
 
-@jax.jit
-def _geometry_batch(position, box, idx):
-    return jax.vmap(pair_geometry)(position, box, idx)
+#: The state fields a snapshot reads (host copies, :func:`host_state`).
+SNAPSHOT_FIELDS = ("position", "box", "stress", "step", "porosity", "normal_force",
+                   "tangential_force")
 
 
-def snapshot(scene: Scene, asm: Assemblies, params, state: DEMState, a: int, seed: int,
+def host_state(state: DEMState, fields: Sequence[str] = SNAPSHOT_FIELDS) -> dict:
+    """Host (numpy) copies of ``fields`` of a batched state and its pair list ``idx``, in
+    one device-to-host transfer."""
+    return jax.device_get({"idx": state.neighbors.idx,
+                           **{f: getattr(state, f) for f in fields}})
+
+
+def _geometry(position: np.ndarray, box: np.ndarray, idx: np.ndarray):
+    """Branch vectors (C, 2) and image shifts (C, 2) of one assembly's pairs on the host
+    (the minimum image of :func:`granjax.dem.integrator.pair_geometry`)."""
+    n = position.shape[0]
+    i, j = np.minimum(idx[0], n - 1), np.minimum(idx[1], n - 1)
+    raw = position[j] - position[i]
+    wrapped = np.mod(raw + 0.5, 1.0) - 0.5
+    return wrapped * box, np.round(wrapped - raw).astype(np.int32)
+
+
+def snapshot(scene: Scene, asm: Assemblies, params, state, a: int, seed: int,
              inertial_number: float) -> dict:
-    """The snapshot of assembly ``a`` (host dict in the DESIGN.md format)."""
-    geom = _geometry_batch(state.position[a:a + 1], state.box[a:a + 1],
-                           state.neighbors.idx[a:a + 1])
-    branch = np.asarray(geom.branch[0])
-    shift = np.asarray(geom.shift[0])
-    idx = np.asarray(state.neighbors.idx[a])
+    """The snapshot of assembly ``a`` (host dict in the DESIGN.md format).
+
+    ``state``: the batched :class:`DEMState`, or its :func:`host_state` copy."""
+    host = state if isinstance(state, dict) else host_state(state)
+    idx = np.asarray(host["idx"][a])
+    position = np.asarray(host["position"][a])
+    box = np.asarray(host["box"][a], np.float64)
+    branch, shift = _geometry(position, np.asarray(host["box"][a]), idx)
     n = scene.n_disks
     radius = np.asarray(params.radius[a], np.float64)
     valid = (idx[0] < n) & (idx[1] < n)
     ii, jj = np.minimum(idx[0], n - 1), np.minimum(idx[1], n - 1)
     dist = np.sqrt(np.sum(branch.astype(np.float64) ** 2, axis=1))
     touching = valid & (dist < radius[ii] + radius[jj]) & (dist > 0)
-    box = np.asarray(state.box[a], np.float64)
-    stress = np.asarray(state.stress[a], np.float64)
-    step = int(np.asarray(state.step[a]))
+    stress = np.asarray(host["stress"][a], np.float64)
+    step = int(host["step"][a])
     strain = step * scene.increment
     kn = float(asm.normal_stiffness[a])
-    fn = np.asarray(state.normal_force[a], np.float64)[touching]
+    fn = np.asarray(host["normal_force"][a], np.float64)[touching]
     meta = {
         "assembly": int(a), "seed": int(seed), "step": step, "strain": float(strain),
         "friction": float(asm.friction[a]), "normal_stiffness": kn,
@@ -98,43 +116,38 @@ def snapshot(scene: Scene, asm: Assemblies, params, state: DEMState, a: int, see
         "stress": stress.tolist(), "pressure_target": scene.pressure * kn,
         "dt": float(np.asarray(params.dt[a])), "inertial_number": float(inertial_number),
         "increment": scene.increment, "damping_ratio": scene.damping_ratio,
-        "porosity": float(np.asarray(state.porosity[a])),
+        "porosity": float(host["porosity"][a]),
         "mean_overlap_over_mean_radius": float(fn.mean() / kn / radius.mean()) if fn.size else 0.0,
         "dtype": scene.dtype, "n_disks": n, "version": __version__,
     }
     return {
         "box": np.diag(box),
-        "positions": np.asarray(state.position[a], np.float64) * box,
+        "positions": position.astype(np.float64) * box,
         "radii": radius,
         "contacts": np.stack([idx[0][touching], idx[1][touching]], axis=1),
         "shifts": shift[touching],
         "normal_force": fn,
-        "tangential_force": np.asarray(state.tangential_force[a], np.float64)[touching],
+        "tangential_force": np.asarray(host["tangential_force"][a], np.float64)[touching],
         "meta": meta,
     }
 
 
-def _history_rows(scene: Scene, state: DEMState, params, inertial: np.ndarray) -> np.ndarray:
-    stress = np.asarray(state.stress, np.float64)
+def history_rows(scene: Scene, summary: driver.ChunkSummary, inertial: np.ndarray
+                 ) -> np.ndarray:
+    """(B, 9) rows of ``history.csv`` (columns :data:`HISTORY_COLUMNS`) from a chunk's
+    host summary."""
+    stress = np.asarray(summary.stress, np.float64)
     b = stress.shape[0]
-    rows = np.empty((b, len(HISTORY_COLUMNS)))
-    rows[:, 0] = np.arange(b)
-    rows[:, 1] = np.asarray(state.step) * scene.increment
-    rows[:, 2] = stress[:, 0, 0]
-    rows[:, 3] = stress[:, 1, 1]
-    rows[:, 4] = np.asarray(cell.mean_stress(stress))
-    rows[:, 5] = np.asarray(cell.stress_ratio(stress))
-    rows[:, 6] = np.asarray(state.porosity, np.float64)
-    rows[:, 7] = 2 * np.asarray(state.contacts) / scene.n_disks
-    rows[:, 8] = inertial
-    return rows
-
-
-def _write_history(path: Path, rows: np.ndarray) -> None:
-    lines = [",".join(HISTORY_COLUMNS)]
-    for r in rows:
-        lines.append(",".join([str(int(r[0]))] + [repr(float(x)) for x in r[1:]]))
-    io.atomic_write_text(path, "\n".join(lines) + "\n")
+    s11, s22 = stress[:, 0, 0], stress[:, 1, 1]
+    total = s11 + s22
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratio = np.where(total != 0, (s11 - s22) / np.where(total != 0, total, 1.0), 0.0)
+    values = {"assembly": np.arange(b), "strain": np.asarray(summary.step) * scene.increment,
+              "s11": s11, "s22": s22, "p": 0.5 * total, "q_over_p": ratio,
+              "porosity": np.asarray(summary.porosity, np.float64),
+              "contacts_per_disk": 2 * np.asarray(summary.contacts) / scene.n_disks,
+              "inertial_number": inertial}
+    return np.stack([np.asarray(values[c], np.float64) for c in HISTORY_COLUMNS], axis=1)
 
 
 def shear(scene: Scene, state: Assemblies | None, *, strain: float | None = None,
@@ -184,8 +197,16 @@ def shear(scene: Scene, state: Assemblies | None, *, strain: float | None = None
     out = None if out is None else Path(out)
     if resume and out is None:
         raise ValueError("shear: resume=True needs out (the folder with checkpoint.npz)")
+    if resume and not (out / CHECKPOINT).exists():
+        raise ValueError(f"shear: resume=True but {out / CHECKPOINT} does not exist")
+    if resume:
+        friction = runs.checkpoint_info(out)["friction"]
+    else:
+        friction = None if state is None else state.friction
+    frictionless = friction is not None and bool(np.all(np.asarray(friction) == 0))
     eng = driver.engine_for(scene, "biaxial", force_rebuild=force_rebuild,
-                            chunk_length=chunk_length, devices=devices)
+                            chunk_length=chunk_length, devices=devices,
+                            frictionless=frictionless)
     inc = scene.increment
     final_step = int(round(strain / inc))
     snap_strain = {int(round(s / inc)): s for s in snaps}  # step -> requested strain
@@ -194,8 +215,6 @@ def shear(scene: Scene, state: Assemblies | None, *, strain: float | None = None
 
     if resume:
         ckpt = out / CHECKPOINT
-        if not ckpt.exists():
-            raise ValueError(f"shear: resume=True but {ckpt} does not exist")
         st, params, info, extra = driver.read_checkpoint(ckpt, eng)
         saved = Scene.from_json(info["scene"])
         if saved.increment != scene.increment or saved.n_disks != scene.n_disks:
@@ -211,8 +230,13 @@ def shear(scene: Scene, state: Assemblies | None, *, strain: float | None = None
         params = driver.make_params(scene, friction=asm.friction,
                                     normal_stiffness=asm.normal_stiffness,
                                     stiffness_ratio=asm.stiffness_ratio, stage="shear")
-        st = asm.state.set(box0=asm.state.box, step=jnp.zeros_like(asm.state.step),
-                           done=jnp.zeros_like(asm.state.done))
+        st = asm.state.set(box0=asm.state.box, step=np.zeros(asm.size, np.int32),
+                           done=np.zeros(asm.size, bool))
+        # the lists sized once for the stage: cells for the narrowest cell it reaches
+        box0 = np.asarray(st.box, np.float64)
+        min_side = SIDE_MARGIN * min(float(np.min(box0[:, 0])) * (1 - strain),
+                                     float(np.min(box0[:, 1])))
+        st = driver.reallocate(eng, st, radius=params.radius, min_side=min_side)
         history = np.zeros((0, len(HISTORY_COLUMNS)))
     inertial = _inertial_numbers(scene, asm.normal_stiffness)
     step = int(np.asarray(st.step)[0])
@@ -228,67 +252,78 @@ def shear(scene: Scene, state: Assemblies | None, *, strain: float | None = None
         "compaction_steps": np.asarray(asm.compaction_steps).tolist(),
         "version": __version__,
     }
+    writer = None
+    if out is not None:
+        if resume:  # rows appended after the checkpoint are dropped: they come again
+            writer = runs.HistoryWriter(out / runs.HISTORY)
+            writer.truncate(history.shape[0])
+        else:
+            writer = runs.HistoryWriter(out / runs.HISTORY, new=True)
+    rows = [history]
 
-    def checkpoint(state_now, hist):
+    def checkpoint(state_now):
         if out is not None:
+            hist = np.concatenate(rows)
+            writer.sync()  # the rows the checkpoint counts are on disk before it
             driver.write_checkpoint(out / CHECKPOINT, state_now, params,
                                     dict(info, step=int(np.asarray(state_now.step)[0])),
                                     extra={"history": hist})
 
-    def events_at(k, state_now, hist):
+    def record(k, summary):
         if k % record_every == 0 or k == final_step:
-            if hist.size == 0 or hist[-1, 1] < k * inc - 0.5 * inc:
-                hist = np.concatenate([hist, _history_rows(scene, state_now, params, inertial)])
-                if out is not None:
-                    _write_history(out / "history.csv", hist)
-        if k in snap_steps:
-            for a in range(asm.size):
-                snap = snapshot(scene, asm, params, state_now, a, asm.seeds[a], inertial[a])
-                taken[(a, snap_strain[k])] = snap
-                if out is not None:
-                    io.write_snapshot(out / "snapshots" / snapshot_name(a, snap_strain[k]),
-                                      **snap)
-            checkpoint(state_now, hist)
-        return hist
+            last = rows[-1]
+            if last.size == 0 or last[-1, runs.column("strain")] < k * inc - 0.5 * inc:
+                new_rows = history_rows(scene, summary, inertial)
+                rows.append(new_rows)
+                if writer is not None:
+                    writer.append(new_rows)
 
+    def snapshots_at(k, state_now):
+        host = host_state(state_now)
+        for a in range(asm.size):
+            snap = snapshot(scene, asm, params, host, a, asm.seeds[a], inertial[a])
+            taken[(a, snap_strain[k])] = snap
+            if out is not None:
+                io.write_snapshot(out / runs.SNAPSHOTS / runs.snapshot_name(a, snap_strain[k]),
+                                  **snap)
+
+    last_ckpt = [time.monotonic()]
+
+    def on_chunk(k, state_now, summary):
+        record(k, summary)
+        if k in snap_strain:
+            snapshots_at(k, state_now)
+            checkpoint(state_now)
+            last_ckpt[0] = time.monotonic()
+        elif time.monotonic() - last_ckpt[0] > checkpoint_seconds:
+            checkpoint(state_now)
+            last_ckpt[0] = time.monotonic()
+        if bar is not None and rows[-1].size:
+            bar.set_postfix(q_over_p=f"{rows[-1][-1, runs.column('q_over_p')]:.3f}")
+        return False
+
+    bar = None
     if not resume:
-        history = events_at(0, st, history)
-        checkpoint(st, history)
+        on_chunk(0, st, driver.summary_of(st))
+        if 0 not in snap_strain:
+            checkpoint(st)
     bar = _bar(progress, total=final_step, desc="shear")
     if bar is not None:
         bar.update(step)
-    last_ckpt = time.monotonic()
     limit = final_step if stop_after_steps is None else min(final_step, step + stop_after_steps)
+    events = list(range((step // record_every + 1) * record_every, limit, record_every))
+    events += [s for s in snap_steps if s > step]
     try:
-        while step < limit:
-            nxt = min(limit, step + eng.chunk_length, (step // record_every + 1) * record_every)
-            later = [s for s in snap_steps if s > step]
-            if later:
-                nxt = min(nxt, later[0])
-            st = driver.advance(eng, st, params, nxt - step, stage="shear")
-            if bar is not None:
-                bar.update(nxt - step)
-            step = nxt
-            history = events_at(step, st, history)
-            if bar is not None:
-                bar.set_postfix(q_over_p=f"{history[-1, 5]:.3f}" if history.size else "-")
-            if time.monotonic() - last_ckpt > checkpoint_seconds:
-                checkpoint(st, history)
-                last_ckpt = time.monotonic()
+        st, step = driver.run_until(eng, st, params, limit, stage="shear", start=step,
+                                    events=events, on_chunk=on_chunk, progress=bar)
+        checkpoint(st)
     finally:
         if bar is not None:
             bar.close()
-    checkpoint(st, history)
+        if writer is not None:
+            writer.close()
     final = Assemblies(scene, asm.seeds, st, asm.friction, asm.normal_stiffness,
                        asm.stiffness_ratio, asm.compaction_steps)
-    return ShearResult(final, history, taken, inertial)
+    return ShearResult(final, np.concatenate(rows), taken, inertial)
 
 
-def read_history(path) -> np.ndarray:
-    """history.csv -> (R, 9) float array (columns :data:`HISTORY_COLUMNS`)."""
-    return np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-
-
-def read_meta(path) -> dict:
-    with np.load(path) as z:
-        return json.loads(str(z["meta"]))

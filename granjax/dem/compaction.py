@@ -15,12 +15,26 @@ import dataclasses
 from collections.abc import Sequence
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from granjax.dem import cell, driver
 from granjax.dem.integrator import DEMState
 from granjax.dem.scene import Scene
+
+#: The densest packing fraction a compaction is sized for (cells and pair buffers of its
+#: neighbor lists): above the random close packing of disks (about 0.84), below the
+#: hexagonal 0.907. A denser state only costs a reallocation.
+DENSEST_PACKING = 0.88
+
+
+#: The preload's stopping test (``Scene.compaction_preload``) as multiples of the final
+#: pressure and kinetic-energy tolerances.
+PRELOAD_TOLERANCE = (10.0, 100.0)
+
+#: Pairs per disk within r_i + r_j + skin that a compaction's pair slots are sized for: the
+#: compacted bidisperse packings of the default scene hold 2.6 at skin 0.2 d_small (a scene
+#: that holds more regrows its lists once).
+DENSE_PAIRS_PER_DISK = 2.6
 
 
 @dataclasses.dataclass(frozen=True)
@@ -64,13 +78,12 @@ class Assemblies:
 
     def summary(self) -> list[dict]:
         """Per assembly: p / p0, packing fraction, contacts per disk, mean overlap / mean radius."""
-        st = self.state
+        stresses, boxes, forces = jax.device_get(
+            (self.state.stress, self.state.box, self.state.normal_force))
         radius = self.scene.radii()
         out = []
         for a in range(self.size):
-            stress = np.asarray(st.stress[a])
-            box = np.asarray(st.box[a])
-            fn = np.asarray(st.normal_force[a])
+            stress, box, fn = stresses[a], boxes[a], forces[a]
             kn = float(self.normal_stiffness[a])
             p0 = self.scene.pressure * kn
             touching = fn > 0
@@ -160,36 +173,51 @@ def compact(scene: Scene, seeds: Sequence[int], *, friction=None, normal_stiffne
     position = np.stack([m[0] for m in mixtures])
     box = np.stack([[m[1], m[1]] for m in mixtures])
     eng = driver.engine_for(scene, "isotropic", compaction=True, chunk_length=chunk_length,
-                            devices=devices)
+                            devices=devices, frictionless=scene.compaction_friction == 0)
+    # the lists sized once for the stage's densest state (cells, pair buffers)
+    area = np.pi * np.sum(scene.radii() ** 2)
+    min_side = float(np.sqrt(area / DENSEST_PACKING))
+    density = float(np.max(box[:, 0] * box[:, 1])) / min_side**2
     state = driver.init_batch(eng, position, np.zeros_like(position),
-                              np.zeros(position.shape[:2]), box, params)
+                              np.zeros(position.shape[:2]), box, params, min_side=min_side,
+                              density=density, pairs_per_disk=DENSE_PAIRS_PER_DISK)
     bar = _bar(progress, total=None, desc="compaction")
+
+    def on_chunk(k, state_now, summary):
+        if bar is not None:
+            p = cell.mean_stress(summary.stress) / np.asarray(params.pressure_target)
+            bar.set_postfix(done=int(np.sum(summary.done)), p_err=f"{np.max(np.abs(p - 1)):.2e}")
+        return bool(np.all(summary.done))
+
     steps = 0
     try:
-        while not bool(np.all(np.asarray(state.done))):
-            if steps >= scene.compaction_max_steps:
-                a = int(np.nonzero(~np.asarray(state.done))[0][0])
-                p = float(cell.mean_stress(state.stress[a]) / params.pressure_target[a])
-                ke = float(state.kinetic[a]) / scene.n_disks
-                raise driver.DEMError(
-                    f"compaction: assembly {a}, step {steps}: not converged after "
-                    f"{scene.compaction_max_steps} steps (p / p0 = {p:.6g}, kinetic energy "
-                    f"per disk = {ke:.3g})", assembly=a, step=steps, quantity="pressure",
-                    value=p)
-            n = min(eng.chunk_length, scene.compaction_max_steps - steps)
-            state = driver.advance(eng, state, params, n, stage="compaction")
-            steps += n
-            if bar is not None:
-                p = np.asarray(cell.mean_stress(state.stress) / params.pressure_target)
-                bar.update(n)
-                bar.set_postfix(done=int(np.sum(np.asarray(state.done))),
-                                p_err=f"{np.max(np.abs(p - 1)):.2e}")
+        if scene.compaction_preload > 1:
+            preload = params._replace(
+                pressure_target=params.pressure_target * scene.compaction_preload,
+                pressure_tolerance=params.pressure_tolerance * PRELOAD_TOLERANCE[0],
+                kinetic_tolerance=params.kinetic_tolerance * PRELOAD_TOLERANCE[1],
+                drag=np.ones_like(np.asarray(params.drag)))
+            state, steps = driver.run_until(eng, state, preload, scene.compaction_max_steps,
+                                            stage="compaction", on_chunk=on_chunk,
+                                            progress=bar)
+            state = state.set(done=np.zeros(b, bool))
+        state, steps = driver.run_until(eng, state, params, scene.compaction_max_steps,
+                                        stage="compaction", start=steps, on_chunk=on_chunk,
+                                        progress=bar)
     finally:
         if bar is not None:
             bar.close()
+    done = np.asarray(state.done)
+    if not done.all():
+        a = int(np.nonzero(~done)[0][0])
+        p = float(cell.mean_stress(np.asarray(state.stress[a])) / params.pressure_target[a])
+        ke = float(state.kinetic[a]) / scene.n_disks
+        raise driver.DEMError(
+            f"compaction: assembly {a}, step {steps}: not converged after "
+            f"{scene.compaction_max_steps} steps (p / p0 = {p:.6g}, kinetic energy "
+            f"per disk = {ke:.3g})", assembly=a, step=steps, quantity="pressure", value=p)
     compaction_steps = np.asarray(state.step).copy()
-    state = state.set(box0=state.box, step=jnp.zeros_like(state.step),
-                      done=jnp.zeros_like(state.done))
+    state = state.set(box0=state.box, step=np.zeros(b, np.int32), done=np.zeros(b, bool))
     return Assemblies(scene, seeds, state, mu, kn, ratio, compaction_steps)
 
 

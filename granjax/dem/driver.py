@@ -16,10 +16,12 @@ notebooks and the tests that use the same configuration compile once.
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import functools
 import json
 import warnings
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import jax
@@ -27,11 +29,13 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-from granjax import io
+from granjax import compile_cache, io
 from granjax.dem import integrator, neighbors
 from granjax.dem.contact import ContactLaw
 from granjax.dem.integrator import DEMState, Params
 from granjax.dem.scene import ACCURACY_LIMIT, Scene, TimeStepBiasWarning
+
+compile_cache.configure()
 
 
 class DEMError(RuntimeError):
@@ -57,6 +61,8 @@ class Engine(NamedTuple):
       layout: ``"map"`` (each device runs its assemblies one after the other, each for the
         whole chunk: the CPU default) or ``"vmap"`` (all of a device's assemblies step
         together: the accelerator default).
+      init: ``jax.jit(jax.vmap(simulator.init))``, compiled once per engine.
+      frictionless: the normal law alone (every assembly at mu = 0).
     """
 
     cutoff: float
@@ -69,20 +75,14 @@ class Engine(NamedTuple):
     chunk_length: int
     devices: tuple
     layout: str
+    init: object = None
+    frictionless: bool = False
 
     @property
     def sharding(self):
         """The NamedSharding of a batched array (leading assembly axis split over devices)."""
         mesh = jax.sharding.Mesh(np.asarray(self.devices), ("assembly",))
         return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("assembly"))
-
-
-@functools.lru_cache(maxsize=8)
-def _space(list_radius: float):
-    """One periodic space and one jax-md ``neighbor_list`` object per list radius, shared by
-    every engine (a list's static update function then matches whichever engine steps it)."""
-    displacement_fn, _ = neighbors.make_space()
-    return displacement_fn, neighbors.make_neighbor_fns(displacement_fn, list_radius)
 
 
 LAYOUTS = ("auto", "map", "vmap")
@@ -107,7 +107,7 @@ def default_devices(devices: int | None = None) -> tuple:
 @functools.lru_cache(maxsize=32)
 def engine(cutoff: float, skin: float, control: str, compaction: bool = False,
            force_rebuild: bool = False, chunk_length: int = 256, devices: int | None = None,
-           layout: str = "auto") -> Engine:
+           layout: str = "auto", frictionless: bool = False) -> Engine:
     """The memoised engine of one static configuration.
 
     Args:
@@ -117,17 +117,18 @@ def engine(cutoff: float, skin: float, control: str, compaction: bool = False,
       devices: shard the batch over the first ``devices`` JAX devices (None: all).
       layout: ``"map"``, ``"vmap"`` or ``"auto"`` (``"map"`` on CPU, ``"vmap"`` elsewhere),
         see :class:`Engine`.
+      frictionless: the normal law alone, no rotation (a stage where every mu is 0).
     """
     if layout not in LAYOUTS:
         raise ValueError(f"layout = {layout!r} is not one of {LAYOUTS}")
     devs = default_devices(devices)
     if layout == "auto":
         layout = "map" if devs[0].platform == "cpu" else "vmap"
-    displacement_fn, neighbor_fns = _space(cutoff + skin)
     list_radius = cutoff + skin
+    displacement_fn, neighbor_fns = neighbors.fns_for(list_radius)
     sim = integrator.make_simulator(
         cutoff, skin, control, force_rebuild=force_rebuild, compaction=compaction,
-        displacement_fn=displacement_fn, neighbor_fns=neighbor_fns)
+        frictionless=frictionless, displacement_fn=displacement_fn, neighbor_fns=neighbor_fns)
 
     def local(state, params, n_active):
         # the assemblies of one device; n_active <= chunk_length steps each
@@ -160,14 +161,23 @@ def engine(cutoff: float, skin: float, control: str, compaction: bool = False,
         chunk = jax.jit(padded)
 
     return Engine(cutoff, skin, list_radius, displacement_fn, neighbor_fns, sim, chunk,
-                  chunk_length, devs, layout)
+                  chunk_length, devs, layout, jax.jit(jax.vmap(sim.init)), bool(frictionless))
 
 
 def engine_for(scene: Scene, control: str, compaction: bool = False,
                force_rebuild: bool = False, chunk_length: int = 256,
-               devices: int | None = None, layout: str = "auto") -> Engine:
+               devices: int | None = None, layout: str = "auto",
+               frictionless: bool = False) -> Engine:
+    """The memoised :func:`engine` of ``scene``'s contact distance and skin.
+
+    Args:
+      scene: the scene (its cutoff and skin).
+      control, compaction, force_rebuild, chunk_length, devices, layout, frictionless: as
+        :func:`engine`.
+    """
     return engine(float(scene.cutoff), float(scene.skin), control, compaction, force_rebuild,
-                  int(chunk_length), None if devices is None else int(devices), layout)
+                  int(chunk_length), None if devices is None else int(devices), layout,
+                  bool(frictionless))
 
 
 def dtype_of(scene: Scene):
@@ -189,18 +199,20 @@ def _per_assembly(name: str, value, default: float, b: int) -> np.ndarray:
     return arr
 
 
-def check_time_step(scene: Scene, stiffness_ratio: np.ndarray) -> None:
+def check_time_step(scene: Scene, stiffness_ratio: np.ndarray,
+                    dt_ratio: float | None = None) -> None:
     """Loud failure for a time step above the stability limit (per assembly, step 0), and a
     :class:`~granjax.dem.scene.TimeStepBiasWarning` for one above
     :data:`~granjax.dem.scene.ACCURACY_LIMIT` (stable, but its statistics measurably biased).
     """
+    dt_ratio = scene.dt_ratio if dt_ratio is None else float(dt_ratio)
     for a, ratio in enumerate(np.asarray(stiffness_ratio)):
         limit = scene.stability_limit(float(ratio))
-        if scene.dt_ratio > limit:
+        if dt_ratio > limit:
             raise DEMError(
-                f"assembly {a}, step 0: time step dt = {scene.dt_ratio} t_c is above the "
+                f"assembly {a}, step 0: time step dt = {dt_ratio} t_c is above the "
                 f"stability limit {limit:.4f} t_c (kt/kn = {ratio})",
-                assembly=a, step=0, quantity="dt", value=scene.dt_ratio)
+                assembly=a, step=0, quantity="dt", value=dt_ratio)
     if scene.dt_ratio > ACCURACY_LIMIT:
         warnings.warn(TimeStepBiasWarning(
             f"time step dt = {scene.dt_ratio} t_c is stable but above {ACCURACY_LIMIT} t_c, "
@@ -223,73 +235,102 @@ def make_params(scene: Scene, *, friction, normal_stiffness, stiffness_ratio,
     kn = np.asarray(normal_stiffness, np.float64)
     ratio = np.asarray(stiffness_ratio, np.float64)
     b = friction.shape[0]
-    check_time_step(scene, ratio)
+    check_time_step(scene, ratio, scene.compaction_time_step() if stage == "compaction"
+                    else scene.dt_ratio)
     radius = scene.radii()
     mass = scene.density * np.pi * radius**2
     t_c = np.array([scene.time_unit(k) for k in kn])
+    dt_ratio, drag, free_rate = scene.dt_ratio, 0.0, 0.0
     if stage == "compaction":
         mu = np.full(b, scene.compaction_friction)
         gain, rate = scene.compaction_gain, scene.compaction_max_rate
+        dt_ratio = scene.compaction_time_step()
+        drag, free_rate = scene.compaction_drag, scene.compaction_free_rate
     elif stage == "shear":
         mu, gain, rate = friction, scene.servo_gain, scene.servo_max_rate
     else:
-        raise ValueError(f"stage={stage!r}")
+        raise ValueError(f"make_params: stage = {stage!r} is not 'compaction' or 'shear'")
 
     def arr(x):
-        return jnp.asarray(np.broadcast_to(np.asarray(x, np.float64), (b,)), dtype)
+        return jnp.asarray(np.broadcast_to(np.asarray(x, np.float64), (b,)).astype(dtype))
 
     def per_disk(x):
-        return jnp.asarray(np.broadcast_to(x, (b,) + x.shape), dtype)
+        return jnp.asarray(np.broadcast_to(x, (b,) + x.shape).astype(dtype))
 
     law = ContactLaw(
         friction=arr(mu), normal_stiffness=arr(kn), tangential_stiffness=arr(kn * ratio),
         normal_damping=arr(scene.damping_ratio),
         tangential_damping=arr(scene.damping_ratio * scene.tangential_damping))
     return Params(
-        law=law, dt=arr(scene.dt_ratio * t_c), time_unit=arr(t_c),
+        law=law, dt=arr(dt_ratio * t_c), time_unit=arr(t_c),
         increment=arr(scene.increment), pressure_target=arr(scene.pressure * kn),
         gain=arr(gain), max_rate=arr(rate),
-        smoothing=arr(min(1.0, scene.dt_ratio / scene.servo_time)),
+        smoothing=arr(min(1.0, dt_ratio / scene.servo_time)),
         radius=per_disk(radius), mass=per_disk(mass),
         inertia=per_disk(0.5 * mass * radius**2), overlap_limit=arr(scene.overlap_limit),
         affine=arr(1.0 if scene.affine_contact_velocity else 0.0),
         pressure_tolerance=arr(scene.pressure_tolerance),
-        kinetic_tolerance=arr(scene.kinetic_tolerance), length_unit=arr(scene.d_small))
+        kinetic_tolerance=arr(scene.kinetic_tolerance), length_unit=arr(scene.d_small),
+        drag=arr(np.exp(-drag * dt_ratio)), free_rate=arr(free_rate))
 
 
-def init_batch(eng: Engine, position, velocity, spin, box, params: Params, growth: float = 1.0):
-    """A batched :class:`DEMState` from host arrays (B, N, 2) fractional positions etc.
+def init_batch(eng: Engine, position, velocity, spin, box, params: Params, growth: float = 1.0,
+               *, spec: neighbors.NeighborSpec | None = None, min_side: float | None = None,
+               density: float = 1.0, pairs_per_disk: float = 0.0) -> DEMState:
+    """A batched :class:`DEMState` from host arrays: (B, N, 2) fractional positions, (B, N, 2)
+    velocities, (B, N) spins, (B, 2) sides.
 
-    Every floating array takes the dtype of ``params`` (the scene's)."""
+    The lists take ``spec``, or one sized by :func:`granjax.dem.neighbors.stage_spec` for
+    the stage's smallest side ``min_side``, largest number density ``density`` (x the
+    present one) and ``pairs_per_disk``. Every floating array takes the dtype of
+    ``params`` (the scene's)."""
     dtype = params.dt.dtype
-    position = jnp.asarray(position, dtype)
-    box = jnp.asarray(box, dtype)
+    position = jnp.asarray(np.asarray(position).astype(dtype))
+    box = jnp.asarray(np.asarray(box).astype(dtype))
     nbrs, _ = neighbors.allocate_batch(eng.neighbor_fns, position, box, eng.list_radius,
-                                       growth=growth, radius=params.radius, skin=eng.skin)
-    return jax.jit(jax.vmap(eng.simulator.init))(
-        position, jnp.asarray(velocity, dtype), jnp.asarray(spin, dtype), box, nbrs, params)
+                                       growth=growth, radius=params.radius, skin=eng.skin,
+                                       spec=spec, min_side=min_side, density=density,
+                                       pairs_per_disk=pairs_per_disk)
+    return eng.init(position, jnp.asarray(np.asarray(velocity).astype(dtype)),
+                    jnp.asarray(np.asarray(spin).astype(dtype)), box, nbrs, params)
 
 
-def reallocate(eng: Engine, state: DEMState, growth: float, spec=None,
-               margin: float = 0.1, radius=None) -> DEMState:
-    """New neighbor lists (capacities x ``growth``, cells sized for a cell side smaller by
-    ``margin``) with the per-pair arrays carried over; with ``radius`` (B, N), only the
+@functools.partial(jax.jit, static_argnames=("n",))
+def _carry_batch(old_idx, new_idx, values, n: int):
+    """Per-pair arrays (a tuple of (B, C_old)) re-aligned with the new (B, 2, C) lists."""
+    return tuple(jax.vmap(lambda oi, v, ni: neighbors.carry_history(oi, v, ni, n))(
+        old_idx, v, new_idx) for v in values)
+
+
+def reallocate(eng: Engine, state: DEMState, growth: float = 1.0,
+               spec: neighbors.NeighborSpec | None = None, margin: float = 0.1, radius=None,
+               *, min_side: float | None = None, density: float = 1.0,
+               least: neighbors.NeighborSpec | None = None) -> DEMState:
+    """New neighbor lists with the per-pair arrays carried over (by (i, j) ids).
+
+    The static shape is ``spec``, or one sized by
+    :func:`granjax.dem.neighbors.stage_spec` (``growth``, ``margin``, ``min_side``,
+    ``density``, ``least``) on the ladder of capacities. With ``radius`` (B, N), only the
     pairs of :func:`granjax.dem.neighbors.pair_filter` are kept (as every step's rebuild
     does), else every pair within the list radius."""
+    if spec is None:
+        spec = neighbors.stage_spec(
+            np.asarray(state.position), np.asarray(state.box), eng.list_radius,
+            radius=None if radius is None else np.asarray(radius), skin=eng.skin,
+            min_side=min_side, density=density, growth=growth, margin=margin, least=least)
     nbrs, _ = neighbors.allocate_batch(eng.neighbor_fns, state.position, state.box,
-                                       eng.list_radius, growth=growth, margin=margin,
-                                       spec=spec, radius=radius, skin=eng.skin)
-    n = state.position.shape[1]
-    carry = jax.jit(jax.vmap(lambda oi, ov, ni: neighbors.carry_history(oi, ov, ni, n)))
-    old = state.neighbors.idx
-    return state.set(
-        neighbors=nbrs,
-        history=carry(old, state.history, nbrs.idx),
-        normal_force=carry(old, state.normal_force, nbrs.idx),
-        tangential_force=carry(old, state.tangential_force, nbrs.idx),
-        reference_box=state.box,
-        rebuilds=state.rebuilds + 1,
-    )
+                                       eng.list_radius, spec=spec, radius=radius,
+                                       skin=eng.skin)
+    history, fn, ft = _carry_batch(state.neighbors.idx, nbrs.idx,
+                                   (state.history, state.normal_force,
+                                    state.tangential_force), state.position.shape[1])
+    return state.set(neighbors=nbrs, history=history, normal_force=fn, tangential_force=ft,
+                     reference_box=state.box, rebuilds=state.rebuilds + 1)
+
+
+def spec_of_batch(state: DEMState) -> neighbors.NeighborSpec:
+    """The :class:`~granjax.dem.neighbors.NeighborSpec` of a batched state's lists."""
+    return neighbors.spec_of(state.neighbors)
 
 
 def raise_errors(state: DEMState, stage: str) -> None:
@@ -346,7 +387,13 @@ def run_chunk(eng: Engine, state: DEMState, params: Params, n_steps: int) -> DEM
         # devices, or (a batch to be padded inside the chunk) replicated on all of them
         spec = jax.sharding.PartitionSpec("assembly" if b % len(eng.devices) == 0 else None)
         place = jax.sharding.NamedSharding(eng.sharding.mesh, spec)
-        state, params = jax.device_put((state, params), place)
+
+        def put(x):  # placed from the host where it must move (no compiled slicing)
+            if isinstance(x, jax.Array) and x.sharding == place:
+                return x
+            return jax.device_put(np.asarray(x), place)
+
+        state, params = jax.tree_util.tree_map(put, (state, params))
     new = eng.chunk(state, params, jnp.asarray(n_steps, jnp.int32))
     if jax.process_count() > 1:  # several hosts: every host's loop reads the whole batch
         from jax.experimental import multihost_utils
@@ -356,30 +403,54 @@ def run_chunk(eng: Engine, state: DEMState, params: Params, n_steps: int) -> DEM
     return new
 
 
-def advance(eng: Engine, state: DEMState, params: Params, n_steps: int, *, stage: str,
-            max_reallocations: int = 6, growth_factor: float = 1.5) -> DEMState:
-    """Advance the batch by ``n_steps`` (<= the chunk length), fixing overflows on the host.
+class ChunkSummary(NamedTuple):
+    """Host copies (numpy) of the small per-assembly fields after a chunk, fetched in one
+    transfer: ``step``, ``done``, ``error`` (B,), ``stress`` (B, 2, 2), ``porosity``,
+    ``contacts``, ``kinetic`` (B,)."""
 
-    Raises:
-      DEMError: on any error bit, or an overflow that remains after ``max_reallocations``.
-    """
+    step: np.ndarray
+    done: np.ndarray
+    error: np.ndarray
+    stress: np.ndarray
+    porosity: np.ndarray
+    contacts: np.ndarray
+    kinetic: np.ndarray
+
+
+def summary_of(state: DEMState) -> ChunkSummary:
+    """The :class:`ChunkSummary` of a batched state (one device-to-host transfer)."""
+    return ChunkSummary(*jax.device_get((state.step, state.done, state.error, state.stress,
+                                         state.porosity, state.contacts, state.kinetic)))
+
+
+def _checked(eng: Engine, state: DEMState, new: DEMState, params: Params, n_steps: int,
+             stage: str, max_reallocations: int, growth_factor: float):
+    """``new`` (the chunk run from ``state``) once its error bits are read: an overflow is
+    fixed by regrowing the lists from ``state`` and running the chunk again; any other
+    error raises. Returns (new, its summary)."""
     growth = 1.0
     for attempt in range(max_reallocations + 1):
-        new = run_chunk(eng, state, params, n_steps)
-        err = np.asarray(new.error)
+        summary = summary_of(new)
+        err = summary.error
         overflow = (err & integrator.NEIGHBOR_OVERFLOW) != 0
         if not overflow.any():
-            raise_errors(new, stage)
-            return new
+            if err.any():
+                raise_errors(new, stage)
+            return new, summary
         other = (err & ~integrator.NEIGHBOR_OVERFLOW) != 0
         if other.any():
             raise_errors(new.set(error=jnp.asarray(err & ~integrator.NEIGHBOR_OVERFLOW)), stage)
-        code = np.bitwise_or.reduce(neighbors.overflow_code(new.neighbors))
-        if code & 3:  # list or cell-list capacity: grow; CELL_SIZE_TOO_SMALL alone: resize
-            growth *= growth_factor
-        # a cell that shrinks past the margin within one chunk: leave more room next time
+        if attempt == max_reallocations:
+            break
+        code = int(np.bitwise_or.reduce(neighbors.overflow_code(new.neighbors)))
+        growth *= growth_factor
+        old = spec_of_batch(state)
+        min_side = None  # CELL_SIZE_TOO_SMALL: cells for a side 10 % smaller per try
+        if not code & 4 and old.cell_size > 0:  # else the same cells
+            min_side = (round(1.0 / old.cell_size) + 0.5) * eng.list_radius
         state = reallocate(eng, state, growth, margin=min(0.5, 0.1 * (attempt + 1)),
-                           radius=params.radius)
+                           radius=params.radius, least=old, min_side=min_side)
+        new = run_chunk(eng, state, params, n_steps)
     a = int(np.nonzero(overflow)[0][0])
     step = int(np.asarray(new.error_step)[a])
     code = int(neighbors.overflow_code(new.neighbors)[a])
@@ -387,6 +458,78 @@ def advance(eng: Engine, state: DEMState, params: Params, n_steps: int, *, stage
         f"{stage}: assembly {a}, step {step}: neighbor-list overflow (jax-md code {code}) "
         f"not fixed by {max_reallocations} reallocations", assembly=a, step=step,
         quantity="neighbor list", value=code)
+
+
+def advance(eng: Engine, state: DEMState, params: Params, n_steps: int, *, stage: str,
+            max_reallocations: int = 6, growth_factor: float = 1.5) -> DEMState:
+    """Advance the batch by ``n_steps`` (<= the chunk length), fixing overflows on the host.
+
+    An overflowed list is regrown from the chunk's start and the chunk run again: the
+    capacities up the ladder of :func:`granjax.dem.neighbors.rung` (x ``growth_factor``
+    per try on what the state needs now), the cells for a 10 % smaller side per try after
+    CELL_SIZE_TOO_SMALL, else the same cells. Each new shape compiles the chunk once per
+    process.
+
+    Raises:
+      DEMError: on any error bit, or an overflow that remains after ``max_reallocations``.
+    """
+    new = run_chunk(eng, state, params, n_steps)
+    return _checked(eng, state, new, params, n_steps, stage, max_reallocations,
+                    growth_factor)[0]
+
+
+def run_until(eng: Engine, state: DEMState, params: Params, stop: int, *, stage: str,
+              start: int = 0, events: Sequence[int] = (), on_chunk=None, progress=None,
+              max_reallocations: int = 6, growth_factor: float = 1.5) -> tuple[DEMState, int]:
+    """The host loop shared by every stage: advance the batch from loop step ``start`` to
+    ``stop`` in compiled chunks that end at every step of ``events`` (and at least every
+    ``eng.chunk_length`` steps), keeping the engine busy.
+
+    After each chunk the host reads one :class:`ChunkSummary` (fixing overflows as
+    :func:`advance`), dispatches the next chunk (JAX's asynchronous dispatch: it runs while
+    the host works), then calls ``on_chunk(k, state, summary)`` with the loop step ``k``
+    reached; a true return value stops the loop there (the chunk in flight is dropped).
+
+    Args:
+      eng, state, params: the engine and the batch.
+      stop: the loop step to reach; start: the loop step of ``state``.
+      stage: the name used in errors.
+      events: loop steps at which a chunk must end (records, snapshots).
+      on_chunk: ``(k, state, summary) -> bool | None``, host work between chunks.
+      progress: a tqdm-like bar (``update(n)``), or None.
+      max_reallocations, growth_factor: as :func:`advance`.
+
+    Returns:
+      (the state at the last step reached, that loop step).
+
+    Raises:
+      DEMError: as :func:`advance`.
+    """
+    marks = sorted({int(e) for e in events if start < int(e) < stop})
+
+    def next_end(k):
+        end = min(stop, k + eng.chunk_length)
+        i = bisect.bisect_right(marks, k)
+        return min(end, marks[i]) if i < len(marks) else end
+
+    k = int(start)
+    if k >= stop:
+        return state, k
+    end = next_end(k)
+    pending = run_chunk(eng, state, params, end - k)
+    while True:
+        new, summary = _checked(eng, state, pending, params, end - k, stage,
+                                max_reallocations, growth_factor)
+        n_done, k, state = end - k, end, new
+        if k < stop:  # the next chunk runs while the host writes this one's outputs
+            end = next_end(k)
+            pending = run_chunk(eng, state, params, end - k)
+        if progress is not None:
+            progress.update(n_done)
+        if on_chunk is not None and on_chunk(k, state, summary):
+            return state, k
+        if k >= stop:
+            return state, k
 
 
 # -- checkpoints -------------------------------------------------------------------------------
@@ -405,7 +548,7 @@ def checkpoint_arrays(state: DEMState, params: Params) -> dict[str, np.ndarray]:
             out[f"params.{f}"] = np.asarray(getattr(params, f))
     for f in ContactLaw._fields:
         out[f"law.{f}"] = np.asarray(getattr(params.law, f))
-    spec = neighbors.spec_of(jax.tree_util.tree_map(lambda x: x[0], state.neighbors))
+    spec = neighbors.spec_of(state.neighbors)
     out["nbrs.spec"] = np.asarray(json.dumps(spec._asdict()))
     return out
 
@@ -420,13 +563,19 @@ def write_checkpoint(path, state: DEMState, params: Params, info: dict,
     return io.atomic_savez(path, arrays)
 
 
+#: Params fields that older checkpoints lack, and their values then (no drag, no free rate).
+_PARAM_DEFAULTS = {"drag": lambda dt: jnp.ones_like(jnp.asarray(dt)),
+                   "free_rate": lambda dt: jnp.zeros_like(jnp.asarray(dt))}
+
+
 def read_checkpoint(path, eng: Engine):
     """Inverse of :func:`write_checkpoint`: (state, params, info, extra)."""
     with np.load(path, allow_pickle=False) as z:
         data = {k: z[k] for k in z.files}
     spec = neighbors.NeighborSpec(**json.loads(str(data["nbrs.spec"])))
     law = ContactLaw(**{f: jnp.asarray(data[f"law.{f}"]) for f in ContactLaw._fields})
-    params = Params(law=law, **{f: jnp.asarray(data[f"params.{f}"])
+    params = Params(law=law, **{f: jnp.asarray(data[f"params.{f}"]) if f"params.{f}" in data
+                                else _PARAM_DEFAULTS[f](data["params.dt"])
                                 for f in Params._fields if f != "law"})
     position = data["state.position"]
     nbrs = neighbors.restore(eng.neighbor_fns, position, eng.list_radius, spec,

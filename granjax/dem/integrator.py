@@ -39,10 +39,10 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 from jax import lax
-from jax_md import dataclasses, partition, space
 
+from granjax._jaxmd import dataclasses, partition, space
 from granjax.dem import cell, neighbors
-from granjax.dem.contact import ContactLaw, pair_damping, pair_law
+from granjax.dem.contact import ContactLaw, normal_law, pair_damping, pair_law
 
 # Error bits of DEMState.error.
 NONFINITE = 1
@@ -75,6 +75,10 @@ class Params(NamedTuple):
       pressure_tolerance, kinetic_tolerance: compaction stopping test (kinetic energy per
         disk in kn d_small^2).
       length_unit: d_small (for the kinetic tolerance).
+      drag: velocity factor per step exp(-gamma dt) of a viscous drag on every disk, applied
+        by compaction kernels only (1: none).
+      free_rate: cap on |dL/L| per step of the isotropic servo while p < p0 / 2 (compaction:
+        the sparse mixture is compressed fast until a load-bearing network forms).
     """
 
     law: ContactLaw
@@ -93,6 +97,8 @@ class Params(NamedTuple):
     pressure_tolerance: jnp.ndarray
     kinetic_tolerance: jnp.ndarray
     length_unit: jnp.ndarray
+    drag: jnp.ndarray
+    free_rate: jnp.ndarray
 
 
 @dataclasses.dataclass
@@ -209,13 +215,17 @@ def pair_cache(idx, params: Params) -> PairCache:
                      (i < n) & (j < n))
 
 
-def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None):
+def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None,
+            frictionless: bool = False):
     """Contact forces of one assembly at its (predicted) positions and half-step velocities;
     the springs advance by v_t dt (dt = 0: evaluate without advancing).
 
     Written component by component over the (C,) pair slots (:func:`pair_law`): the branch
     vector is the minimum image of pair_geometry (jax-md's ``periodic_displacement`` on the
     fractional difference, times the diagonal cell), so its derivatives are exact as there.
+
+    ``frictionless`` (static): the normal law alone (no tangential force, spring or torque:
+    the law at mu = 0, where they are zero), for stages run without friction.
 
     Returns:
       (PairLaw of the (C,) slots, (N, 2) force, (N,) torque, (2, 2) stress, max overlap /
@@ -236,9 +246,13 @@ def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None)
     rate_x = take(vel[:, 0], j) - take(vel[:, 0], i) + bx * gradient[0]
     rate_y = take(vel[:, 1], j) - take(vel[:, 1], i) + by * gradient[1]
     radius_i, radius_j = cache.radius_i, cache.radius_j
-    res = pair_law(bx, by, rate_x, rate_y, take(state.spin, i), take(state.spin, j),
-                   radius_i, radius_j, None, None, state.history, cache.valid, params.law, dt,
-                   damping=(cache.damping_n, cache.damping_t))
+    if frictionless:
+        res = normal_law(bx, by, rate_x, rate_y, radius_i, radius_j, cache.valid, params.law,
+                         cache.damping_n)
+    else:
+        res = pair_law(bx, by, rate_x, rate_y, take(state.spin, i), take(state.spin, j),
+                       radius_i, radius_j, None, None, state.history, cache.valid, params.law,
+                       dt, damping=(cache.damping_n, cache.damping_t))
     # One scatter per component, pairs in canonical (i, j) order; padding goes to slot n.
     # Each particle's sum then adds its contacts in the same order whatever non-touching
     # pairs the list holds (they add exact zeros).
@@ -250,7 +264,7 @@ def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None)
 
     fx, fy, ft = res.force_x, res.force_y, res.tangential_force
     force = jnp.stack([scatter(fx, -fx), scatter(fy, -fy)], axis=-1)
-    torque = scatter(-radius_j * ft, -radius_i * ft)
+    torque = state.torque if frictionless else scatter(-radius_j * ft, -radius_i * ft)
     # sigma = sum_c f (x) l / A, a plain sum over the pair slots (zeros off contact), the
     # four components in one reduction
     moment = jnp.sum(jnp.stack([fx * bx, fx * by, fy * bx, fy * by]), axis=1)
@@ -276,7 +290,8 @@ def _finite(state: DEMState):
 
 def make_simulator(scene_cutoff: float, skin: float, control: str, *,
                    force_rebuild: bool = False, compaction: bool = False,
-                   displacement_fn=None, neighbor_fns=None) -> Simulator:
+                   frictionless: bool = False, displacement_fn=None,
+                   neighbor_fns=None) -> Simulator:
     """Build the (init, step) pair.
 
     Args:
@@ -285,7 +300,10 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
       control: cell control, one of :data:`granjax.dem.cell.CELL_CONTROLS`.
       force_rebuild: rebuild every list every step (tests).
       compaction: stop (freeze) each assembly when |p/p0 - 1| and the kinetic energy per
-        disk fall below the tolerances of its params.
+        disk fall below the tolerances of its params; apply its params' ``drag`` and
+        ``free_rate``.
+      frictionless: the normal law alone, no rotation (every assembly at mu = 0: spins,
+        torques and tangential springs stay zero).
       displacement_fn, neighbor_fns: jax-md objects of the neighbor lists (made here if not
         given; pass the ones the lists were allocated with).
 
@@ -321,10 +339,15 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
     def _predict(state: DEMState, params: Params):
         dt = params.dt
         velocity = state.velocity + 0.5 * dt * state.force / params.mass[:, None]
-        spin = state.spin + 0.5 * dt * state.torque / params.inertia
+        spin = state.spin if frictionless else (
+            state.spin + 0.5 * dt * state.torque / params.inertia)
+        max_rate = params.max_rate
+        if compaction:
+            sparse = cell.mean_stress(state.stress) < 0.5 * params.pressure_target
+            max_rate = jnp.where(sparse, jnp.maximum(params.free_rate, max_rate), max_rate)
         box, servo_rate = cell.next_box(
             control, state.box, state.box0, state.step, state.stress, state.servo_rate,
-            params.pressure_target, params.gain, params.max_rate, params.smoothing,
+            params.pressure_target, params.gain, max_rate, params.smoothing,
             params.increment, dt, params.time_unit)
         position = neighbors.wrap(state.position + velocity * dt / box)
         new = state.set(position=position, velocity=velocity, spin=spin, box=box,
@@ -339,17 +362,23 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
         # lean: leave porosity and the contact count alone (run() sets them once at its end)
         dt = params.dt
         res, force, torque, stress, max_overlap = _forces(
-            state, params, dt if advance else jnp.zeros_like(dt), cache)
+            state, params, dt if advance else jnp.zeros_like(dt), cache, frictionless)
         if advance:
             velocity = state.velocity + 0.5 * dt * force / params.mass[:, None]
-            spin = state.spin + 0.5 * dt * torque / params.inertia
+            if compaction:
+                velocity = velocity * params.drag
+            spin = state.spin if frictionless else (
+                state.spin + 0.5 * dt * torque / params.inertia)
             step = state.step + 1
         else:
             velocity, spin, step = state.velocity, state.spin, state.step
-        kinetic = 0.5 * jnp.sum(params.mass * (velocity[:, 0] ** 2 + velocity[:, 1] ** 2)
-                                + params.inertia * spin**2)
+        energy = params.mass * (velocity[:, 0] ** 2 + velocity[:, 1] ** 2)
+        if not frictionless:
+            energy = energy + params.inertia * spin**2
+        kinetic = 0.5 * jnp.sum(energy)
+        history = state.history if frictionless else res.history
         new = state.set(
-            velocity=velocity, spin=spin, force=force, torque=torque, history=res.history,
+            velocity=velocity, spin=spin, force=force, torque=torque, history=history,
             normal_force=res.normal_force, tangential_force=res.tangential_force,
             stress=stress, kinetic=kinetic, max_overlap=max_overlap, step=step)
         if not lean:

@@ -21,12 +21,14 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax_md import partition, space
+
+from granjax._jaxmd import partition, space
 
 #: Overflow bits of jax-md's PartitionErrorCode that we act on (neighbor list overflow,
 #: cell list overflow, cell size too small).
@@ -180,25 +182,141 @@ def rebuild(neighbor_fns, nbrs, position, box, n: int, radius=None, skin=None):
     return dataclasses.replace(new, idx=idx, error=err)
 
 
-def _template(neighbor_fns, position, side: float, list_radius: float,
-              spec: NeighborSpec | None):
-    """Allocate one list on the host for a square cell of ``side``; with ``spec``, force its
-    static capacities to ``spec`` (the cell size is reproduced through the allocation box)."""
-    if spec is not None:
-        if spec.cell_size > 0:
-            side = (round(1.0 / spec.cell_size) + 0.5) * list_radius
-        else:
-            side = 2.5 * list_radius  # fewer than 3 cells per side: jax-md uses all pairs
-    alloc_box = jnp.diag(jnp.asarray([side, side], dtype=position.dtype))
-    nbrs = neighbor_fns.allocate(position, box=alloc_box)
-    if spec is None:
-        return nbrs
-    return dataclasses.replace(
-        nbrs,
-        idx=jnp.full((2, spec.slots), position.shape[0], dtype=nbrs.idx.dtype),
-        max_occupancy=spec.capacity,
-        cell_list_capacity=spec.cell_list_capacity if spec.cell_size > 0 else None,
-    )
+def rung(x: float) -> int:
+    """The smallest size >= ``x`` on the fixed ladder of capacities: m 2^e with m in 8..15
+    (steps of at most 12.5 %; at least 8). Capacities that grow only on this ladder give a
+    bounded number of array shapes, hence of compilations, over a run and across runs."""
+    x = max(8, int(np.ceil(x)))
+    e = max(0, x.bit_length() - 4)
+    m = -(-x // (1 << e))  # ceil
+    if m == 16:
+        m, e = 8, e + 1
+    return int(m << e)
+
+
+@functools.lru_cache(maxsize=8)
+def fns_for(list_radius: float):
+    """``(displacement_fn, neighbor_fns)`` shared by every engine of one list radius (a list's
+    static update function then matches whichever engine steps it)."""
+    displacement_fn, _ = make_space()
+    return displacement_fn, make_neighbor_fns(displacement_fn, float(list_radius))
+
+
+def _pair_counts(position: np.ndarray, box: np.ndarray, radius: np.ndarray, list_radius: float,
+                 skin: float | None, block: int = 512) -> tuple[int, int]:
+    """(pairs within ``list_radius``, pairs within r_i + r_j + skin) of one assembly, on the
+    host (minimum image, blocks of rows)."""
+    n = position.shape[0]
+    x = np.asarray(position, np.float64)
+    box = np.asarray(box, np.float64)
+    r = np.asarray(radius, np.float64)
+    within = kept = 0
+    for a in range(0, n, block):
+        d = x[None, :, :] - x[a:a + block, None, :]
+        d -= np.round(d)
+        d *= box
+        d2 = np.einsum("ijk,ijk->ij", d, d)
+        upper = np.arange(n)[None, :] > np.arange(a, min(n, a + block))[:, None]
+        within += int(np.count_nonzero(upper & (d2 < list_radius**2)))
+        if skin is not None:
+            reach = r[a:a + block, None] + r[None, :] + skin
+            kept += int(np.count_nonzero(upper & (d2 < reach * reach)))
+    return within, kept
+
+
+def stage_spec(positions, boxes, list_radius: float, *, radius=None, skin: float | None = None,
+               min_side: float | None = None, density: float = 1.0, growth: float = 1.0,
+               margin: float = 0.1, least: NeighborSpec | None = None,
+               pairs_per_disk: float = 0.0) -> NeighborSpec:
+    """The static list shape for a whole stage, sized on the host from the stage's extreme.
+
+    What costs only at a rebuild is sized generously once: the cells for the smallest cell
+    side the stage reaches (``min_side``), jax-md's pair buffer for ``density`` times the
+    present number density. The per-step pair slots (``radius`` and ``skin`` given) stay
+    tight: 1.25 x ``growth`` times the pairs of :func:`pair_filter` now, times ``density``.
+    Every capacity is a :func:`rung` of the fixed ladder, and at least that of ``least``.
+
+    Args:
+      positions: (B, N, 2) fractional; boxes: (B, 2) side lengths.
+      list_radius: cutoff + skin (length).
+      radius: (B, N) radii; skin: the list skin (both or neither).
+      min_side: the smallest cell side of the stage (default: the present smallest side
+        x (1 - ``margin``)).
+      density: the stage's largest number density over the present one (>= 1).
+      growth: factor on every capacity (after an overflow).
+      least: a spec whose capacities are kept as lower bounds (a regrown list).
+      pairs_per_disk: a floor on the filtered pairs per disk the slots are sized for (a
+        stage that ends denser than it starts: compaction).
+    """
+    pos = np.asarray(positions, np.float64)
+    bx = np.asarray(boxes, np.float64)
+    b, n = pos.shape[:2]
+    side = float(np.min(bx)) * (1.0 - margin) if min_side is None else float(min_side)
+    cells = int(np.floor(side / list_radius))
+    within, kept, fill = [], [], []
+    rad = None if radius is None else np.broadcast_to(np.asarray(radius, np.float64), (b, n))
+    for k in range(b):
+        w, c = _pair_counts(pos[k], bx[k], np.zeros(n) if rad is None else rad[k], list_radius,
+                            None if rad is None else skin)
+        within.append(w)
+        kept.append(c)
+        if cells >= 3:
+            cid = np.floor(np.mod(pos[k], 1.0) * cells).astype(np.int64) % cells
+            fill.append(int(np.bincount(cid[:, 0] * cells + cid[:, 1]).max()))
+    limit = n * (n - 1) // 2
+    scale = max(1.0, float(density)) * growth
+    capacity = min(limit, rung(max(within) * 1.25 * scale))
+    if cells >= 3:
+        cell_size, cell_cap = 1.0 / cells, rung(max(fill) * 1.25 * growth)
+    else:
+        cell_size, cell_cap = -1.0, -1
+    dense = max(max(kept) * max(1.0, float(density)), pairs_per_disk * n)
+    slots = -1 if rad is None else min(capacity, rung(dense * 1.25 * growth))
+    if least is not None:
+        capacity = max(capacity, least.capacity)
+        if least.pair_capacity > 0 and slots > 0:
+            slots = max(slots, least.pair_capacity)
+        if cell_cap > 0 and least.cell_list_capacity > 0 and cell_size == least.cell_size:
+            cell_cap = max(cell_cap, least.cell_list_capacity)
+    return NeighborSpec(int(capacity), int(cell_cap), float(cell_size), int(slots))
+
+
+def _cell_size(cells: int) -> float:
+    """The fractional cell size jax-md reads back as exactly ``cells`` cells per side (the
+    largest double c with floor(1 / c) = cells: 1 / (1 / k) falls below k for some k)."""
+    c = 1.0 / cells
+    while np.floor(1.0 / c) < cells:
+        c = float(np.nextafter(c, 0.0))
+    return c
+
+
+@functools.lru_cache(maxsize=8)
+def _update_fn(list_radius: float):
+    """jax-md's update function of the list object of ``list_radius`` (the same for every
+    list it allocates), read off one allocation of three particles."""
+    _, neighbor_fns = fns_for(list_radius)
+    three = jnp.asarray([[0.1, 0.1], [0.5, 0.5], [0.9, 0.2]])
+    return neighbor_fns.allocate(three, box=jnp.eye(2) * list_radius).update_fn
+
+
+@functools.lru_cache(maxsize=64)
+def template(list_radius: float, spec: NeighborSpec, n: int, dtype: str):
+    """One unbatched list of static shape ``spec`` for ``n`` particles (pairs all padding),
+    made once per (list radius, spec, n, dtype) from jax-md's own pieces (its cell-list
+    functions and update function): every list of that shape shares these static fields, so
+    compiled functions taking such lists are reused rather than compiled again."""
+    if spec.cell_size > 0:
+        cell_size = _cell_size(int(round(1.0 / spec.cell_size)))
+        cell_fn = partition.cell_list(1.0, cell_size, 1.25)
+        cell_cap = int(spec.cell_list_capacity)
+    else:
+        cell_size, cell_fn, cell_cap = None, None, None
+    return partition.NeighborList(
+        np.full((2, spec.slots), n, dtype=np.int32),
+        np.zeros((n, 2), dtype),
+        partition.PartitionError(np.zeros((), np.uint8)),
+        cell_cap, int(spec.capacity), partition.NeighborListFormat.OrderedSparse, cell_size,
+        cell_fn, _update_fn(float(list_radius)))
 
 
 def spec_of(nbrs) -> NeighborSpec:
@@ -206,77 +324,59 @@ def spec_of(nbrs) -> NeighborSpec:
     slots = int(nbrs.idx.shape[-1])
     if nbrs.cell_list_fn is None:
         return NeighborSpec(int(nbrs.max_occupancy), -1, -1.0, slots)
-    return NeighborSpec(int(nbrs.max_occupancy), int(nbrs.cell_list_capacity),
-                        float(np.asarray(nbrs.cell_size)), slots)
+    cells = int(np.floor(1.0 / float(np.asarray(nbrs.cell_size))))
+    return NeighborSpec(int(nbrs.max_occupancy), int(nbrs.cell_list_capacity), 1.0 / cells,
+                        slots)
+
+
+@functools.partial(jax.jit, static_argnames=("neighbor_fns", "skin"))
+def _rebuild_batch(neighbor_fns, stacked, positions, boxes, radius, skin):
+    n = positions.shape[1]
+    if radius is None:
+        return jax.vmap(lambda nb, s, L: rebuild(neighbor_fns, nb, s, L, n))(
+            stacked, positions, boxes)
+    return jax.vmap(lambda nb, s, L, r: rebuild(neighbor_fns, nb, s, L, n, radius=r,
+                                                skin=skin))(stacked, positions, boxes, radius)
 
 
 def allocate_batch(neighbor_fns, positions, boxes, list_radius: float, growth: float = 1.0,
                    margin: float = 0.1, spec: NeighborSpec | None = None, radius=None,
-                   skin: float | None = None):
-    """Allocate a stacked neighbor list for a batch, on the host.
-
-    Each assembly is allocated by jax-md; the batch takes the largest capacities (times
-    ``growth``), then every list is rebuilt at that shared capacity (one static shape).
+                   skin: float | None = None, min_side: float | None = None,
+                   density: float = 1.0, pairs_per_disk: float = 0.0):
+    """A stacked neighbor list for a batch, built at one static shape shared by the batch.
 
     Args:
-      neighbor_fns: from :func:`make_neighbor_fns`.
+      neighbor_fns: from :func:`fns_for` (the one object of this list radius).
       positions: (B, N, 2) fractional; boxes: (B, 2) side lengths.
       list_radius: cutoff + skin, length units.
-      growth: factor on the capacities (the host raises it after an overflow).
-      margin: the cells are sized for a cell side smaller by this fraction, so that
-        CELL_SIZE_TOO_SMALL comes later as the cell shrinks (larger cells are valid, slower).
-      spec: if given, use exactly this static shape (resume from a checkpoint).
-      radius: (B, N) radii and ``skin``: keep only the pairs of :func:`pair_filter` (the
-        pair slots sized for them, with jax-md's 1.25 margin times ``growth``); None keeps
-        every pair within ``list_radius``.
+      growth, margin, min_side, density, pairs_per_disk: sizing, see :func:`stage_spec`
+        (unused with ``spec``).
+      spec: if given, use exactly this static shape (a checkpoint, a stage's spec).
+      radius: (B, N) radii and ``skin``: keep only the pairs of :func:`pair_filter` in the
+        spec's pair slots; None keeps every pair within ``list_radius``.
 
     Returns:
       (stacked NeighborList, NeighborSpec).
     """
     positions = jnp.asarray(positions)
-    boxes = jnp.asarray(boxes)
+    boxes = jnp.asarray(boxes, positions.dtype)
     b, n = positions.shape[:2]
-    filtered = radius is not None
-    if filtered:
-        radius = jnp.asarray(radius, positions.dtype)
-    side = float(np.min(np.asarray(boxes))) * (1.0 - margin)
     if spec is None:
-        caps, cell_caps, cell_sizes, kept = [], [], [], []
-        for k in range(b):
-            nb = _template(neighbor_fns, positions[k], side, list_radius, None)
-            s = spec_of(nb)
-            caps.append(s.capacity)
-            cell_caps.append(s.cell_list_capacity)
-            cell_sizes.append(s.cell_size)
-            if filtered:
-                full = neighbor_fns.update(positions[k], nb, box=box_matrix(boxes[k]))
-                kept.append(int(jnp.sum(pair_filter(full.idx, positions[k], boxes[k],
-                                                    radius[k], skin))))
-        limit = n * (n - 1) // 2
-        capacity = int(min(limit, max(8, int(np.ceil(max(caps) * growth)))))
-        if min(cell_sizes) > 0:
-            cell_size = max(cell_sizes)
-            cell_cap = int(np.ceil(max(cell_caps) * growth))
-        else:
-            cell_size, cell_cap = -1.0, -1
-        slots = -1
-        if filtered:
-            slots = int(min(capacity, max(8, int(np.ceil(max(kept) * 1.25 * growth)))))
-        spec = NeighborSpec(capacity, cell_cap, float(cell_size), slots)
-    template = _template(neighbor_fns, positions[0], side, list_radius, spec)
-    stacked = _stack(template, b)
-    if filtered:
-        rebuilt = jax.jit(jax.vmap(
-            lambda nb, s, L, r: rebuild(neighbor_fns, nb, s, L, n, radius=r, skin=skin)))(
-            stacked, positions, boxes, radius)
-    else:
-        rebuilt = jax.jit(jax.vmap(lambda nb, s, L: rebuild(neighbor_fns, nb, s, L, n)))(
-            stacked, positions, boxes)
+        spec = stage_spec(np.asarray(positions), np.asarray(boxes), list_radius,
+                          radius=None if radius is None else np.asarray(radius), skin=skin,
+                          min_side=min_side, density=density, growth=growth, margin=margin,
+                          pairs_per_disk=pairs_per_disk)
+    stacked = _stack(template(float(list_radius), spec, n, np.dtype(positions.dtype).name), b)
+    if radius is not None:
+        radius = jnp.broadcast_to(jnp.asarray(radius, positions.dtype), (b, n))
+    rebuilt = _rebuild_batch(neighbor_fns, stacked, positions, boxes, radius,
+                             None if radius is None else float(skin))
     return rebuilt, spec
 
 
 def _stack(template, b: int):
-    return jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (b,) + x.shape), template)
+    return jax.tree_util.tree_map(lambda x: np.broadcast_to(np.asarray(x), (b,) + x.shape),
+                                  template)
 
 
 def overflow_code(nbrs) -> np.ndarray:
@@ -287,14 +387,13 @@ def overflow_code(nbrs) -> np.ndarray:
 def restore(neighbor_fns, positions, list_radius: float, spec: NeighborSpec, idx,
             reference_position):
     """A stacked list with the static shape ``spec`` and the stored arrays (checkpoint)."""
-    positions = jnp.asarray(positions)
-    template = _template(neighbor_fns, positions[0], 1.0, list_radius, spec)
-    b = positions.shape[0]
-    stacked = _stack(template, b)
-    err = dataclasses.replace(stacked.error, code=jnp.zeros((b,), stacked.error.code.dtype))
+    positions = np.asarray(positions)
+    b, n = positions.shape[:2]
+    stacked = _stack(template(float(list_radius), spec, n, positions.dtype.name), b)
     return dataclasses.replace(
         stacked,
-        idx=jnp.asarray(idx, dtype=template.idx.dtype),
+        idx=jnp.asarray(idx, dtype=stacked.idx.dtype),
         reference_position=jnp.asarray(reference_position, dtype=positions.dtype),
-        error=err,
+        error=dataclasses.replace(stacked.error,
+                                  code=jnp.zeros((b,), stacked.error.code.dtype)),
     )

@@ -66,6 +66,22 @@ class Scene:
       pressure_tolerance: compaction stops when |p / p_target - 1| < this ...
       kinetic_tolerance: ... and kinetic energy per disk < this (in kn d_small^2).
       compaction_max_steps: compaction fails loudly past this many steps.
+      compaction_dt_ratio: time step of the compaction stage in t_c (None: ``dt_ratio``).
+        Compaction is frictionless by default and its end state is a packing at rest, not
+        a flow, so it may take a larger step than the measurements.
+      compaction_drag: viscous drag rate gamma (per t_c) on every disk's velocity during
+        the last phase of compaction (after the preload, if any; 0: none, the LAMMPS peer's
+        stage): it removes the kinetic energy that contact damping alone leaves (rattlers,
+        soft modes), so the packing comes to rest sooner. During the preload it would slow
+        the rearrangements that jam the packing.
+      compaction_free_rate: cap on the isotropic servo's |dL/L| per step while p < p0 / 2
+        (0: ``compaction_max_rate`` throughout, the peer's): the sparse mixture is
+        compressed fast until a load-bearing network forms.
+      compaction_preload: the packing is first brought to this multiple of p0 (to 1 % and a
+        kinetic energy per disk 100 x the final tolerance), then unloaded to p0 (1: straight
+        to p0, the peer's). Near p0 a freshly jammed frictionless packing creeps for tens of
+        thousands of steps; compacted deeper, its rearrangements end sooner, and unloading
+        is nearly elastic.
       skin: neighbor-list skin (0.2 d_small, the peer's).
       overlap_limit: the run stops if an overlap exceeds this fraction of the smaller radius.
       affine_contact_velocity: the contacts' relative velocity includes the cell's affine
@@ -101,6 +117,10 @@ class Scene:
     pressure_tolerance: float = 1e-3
     kinetic_tolerance: float = 1e-11
     compaction_max_steps: int = 2_000_000
+    compaction_dt_ratio: float | None = 0.2
+    compaction_drag: float = 0.02
+    compaction_free_rate: float = 2e-4
+    compaction_preload: float = 3.0
     skin: float = 0.2
     overlap_limit: float = 0.05
     affine_contact_velocity: bool = True
@@ -136,6 +156,26 @@ class Scene:
         _check(self.servo_time > 0, "servo_time", self.servo_time, "> 0")
         _check(0 < self.overlap_limit < 1, "overlap_limit", self.overlap_limit, "0 < x < 1")
         _check(self.dtype in ("float64", "float32"), "dtype", self.dtype, "float64 or float32")
+        _check(self.compaction_dt_ratio is None or self.compaction_dt_ratio > 0,
+               "compaction_dt_ratio", self.compaction_dt_ratio, "> 0 or None")
+        _check(self.compaction_drag >= 0, "compaction_drag", self.compaction_drag, ">= 0")
+        _check(self.compaction_free_rate >= 0, "compaction_free_rate",
+               self.compaction_free_rate, ">= 0")
+        _check(self.compaction_preload >= 1, "compaction_preload", self.compaction_preload,
+               ">= 1")
+
+    def with_compaction(self, protocol: str) -> Scene:
+        """The same scene with the compaction protocol ``protocol`` of
+        :data:`COMPACTION_PROTOCOLS` ("fast": the default; "peer": the LAMMPS peer's, dt
+        ``dt_ratio``, no drag, the servo's cap throughout)."""
+        if protocol not in COMPACTION_PROTOCOLS:
+            raise ValueError(f"Scene: compaction protocol = {protocol!r} is not one of "
+                             f"{tuple(COMPACTION_PROTOCOLS)}")
+        return dataclasses.replace(self, **COMPACTION_PROTOCOLS[protocol])
+
+    def compaction_time_step(self) -> float:
+        """The compaction stage's time step in t_c."""
+        return self.dt_ratio if self.compaction_dt_ratio is None else self.compaction_dt_ratio
 
     # -- derived quantities -------------------------------------------------------------------
     @property
@@ -199,6 +239,17 @@ class Scene:
         d = json.loads(text)
         d["snapshot_strains"] = tuple(d["snapshot_strains"])
         return cls(**d)
+
+
+#: Named compaction protocols (the fields they set); "fast" is the Scene's default.
+COMPACTION_PROTOCOLS = {
+    "fast": {"compaction_dt_ratio": Scene.compaction_dt_ratio,
+             "compaction_drag": Scene.compaction_drag,
+             "compaction_free_rate": Scene.compaction_free_rate,
+             "compaction_preload": Scene.compaction_preload},
+    "peer": {"compaction_dt_ratio": None, "compaction_drag": 0.0, "compaction_free_rate": 0.0,
+             "compaction_preload": 1.0},
+}
 
 
 def _check(ok: bool, name: str, value, allowed: str) -> None:

@@ -1,0 +1,49 @@
+"""JAX's persistent compilation cache, on by default for granjax.
+
+Compiled DEM kernels are stored on disk and reused by later processes (a second ``granjax
+shear``, the notebooks, the test suite's subprocesses), so a kernel compiles once per machine
+rather than once per process. Where it lives, first match:
+
+1. JAX's own setting (``JAX_COMPILATION_CACHE_DIR`` or ``jax.config``), left as it is;
+2. ``$XDG_CACHE_HOME/granjax/jax``;
+3. ``~/.cache/granjax/jax``.
+
+``GRANJAX_COMPILE_CACHE=0`` (or ``granjax shear --no-compile-cache``, which sets it) turns it
+off. :func:`configure` runs when :mod:`granjax.dem.driver` is imported, before any kernel is
+compiled.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+#: The environment variable that turns the cache off ("0", "off", "false", "no").
+ENV = "GRANJAX_COMPILE_CACHE"
+#: Compilations shorter than this (seconds) are not written to the cache.
+MIN_COMPILE_SECONDS = 0.2
+
+
+def enabled() -> bool:
+    """Whether granjax turns the persistent cache on (``GRANJAX_COMPILE_CACHE``)."""
+    return os.environ.get(ENV, "1").strip().lower() not in ("0", "off", "false", "no")
+
+
+def default_dir() -> Path:
+    """``$XDG_CACHE_HOME/granjax/jax`` (``~/.cache/granjax/jax`` when unset)."""
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "granjax" / "jax"
+
+
+def configure() -> str | None:
+    """Turn the persistent cache on (unless disabled); returns its folder, or None."""
+    import jax
+
+    if not enabled():
+        return None
+    folder = jax.config.jax_compilation_cache_dir
+    if not folder:
+        folder = str(default_dir())
+        jax.config.update("jax_compilation_cache_dir", folder)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_SECONDS)
+    return folder
