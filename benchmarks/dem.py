@@ -75,6 +75,11 @@ def _parse(argv=None):
                    help="also time 676, 2704, 10816 disks (the packing tiled 1x1, 2x2, 4x4)")
     p.add_argument("--plot", type=Path, default=None, help="log-log PNG of --scaling")
     p.add_argument("--memory-budget-gib", type=float, default=24.0)
+    p.add_argument("--distinct", action="store_true",
+                   help="distinct packings (one compaction per seed, at the largest batch) "
+                   "instead of one packing replicated: their lists rebuild at different steps")
+    p.add_argument("--json-out", type=Path, default=None,
+                   help="write the rows so far to this JSON file after each configuration")
     return p.parse_args(argv)
 
 
@@ -99,6 +104,22 @@ def _replicate(packed, batch: int, dtype: str):
     return jax.tree_util.tree_map(rep, packed.state)
 
 
+def _cast(state, dtype: str):
+    import jax
+
+    return jax.tree_util.tree_map(
+        lambda x: x.astype(dtype) if np.issubdtype(x.dtype, np.floating) else x, state)
+
+
+def _distinct(scene, batch: int, seed: int):
+    """``batch`` distinct packings (seeds seed, seed + 1, ...), compacted together."""
+    from granjax.dem import compact
+
+    t0 = time.perf_counter()
+    packed = compact(scene, [seed + k for k in range(batch)], progress=False)
+    return packed, time.perf_counter() - t0
+
+
 def _state_bytes(state) -> int:
     import jax
 
@@ -120,6 +141,8 @@ def bench_granjax(scene, packed, batch: int, dtype: str, steps: int, devices=Non
     eng = driver.engine_for(sc, "biaxial", devices=devices, layout=layout)
     if state is None:
         state = _replicate(packed, batch, dtype)
+    elif state.position.dtype != np.dtype(dtype):
+        state = _cast(state, dtype)
     state = state.set(box0=state.box)
     rebuilds0 = np.asarray(state.rebuilds).copy()
     t0 = time.perf_counter()
@@ -127,11 +150,8 @@ def bench_granjax(scene, packed, batch: int, dtype: str, steps: int, devices=Non
     jax.block_until_ready(state.position)
     compile_s = time.perf_counter() - t0
     rebuilds1 = np.asarray(state.rebuilds).copy()
-    done, t0 = 0, time.perf_counter()
-    while done < steps:
-        n = min(eng.chunk_length, steps - done)
-        state = driver.advance(eng, state, params, n, stage="bench")
-        done += n
+    t0 = time.perf_counter()
+    state, _ = driver.run_until(eng, state, params, steps, stage="bench")
     jax.block_until_ready(state.position)
     wall = time.perf_counter() - t0
     # the same first chunk again, compiled: its time, to separate compilation from it
@@ -354,12 +374,24 @@ def main(argv=None) -> int:
         scene = dataclasses.replace(scene, compaction_gain=3e-4, compaction_max_rate=1e-4,
                                     pressure_tolerance=1e-2, kinetic_tolerance=1e-9)
     packed, compaction_s = _packing(scene, args.seed)
+    distinct = None
+    if args.distinct:
+        distinct, compaction_s = _distinct(scene, max(batches), args.seed)
     rows = []
     for dtype in args.dtypes:
         for b in batches:
-            row = bench_granjax(scene, packed, b, dtype, steps, args.devices, args.layout)
+            state = None
+            if distinct is not None:
+                state = distinct.select(range(b)).state
+            row = bench_granjax(scene, packed, b, dtype, steps, args.devices, args.layout,
+                                state=state)
             row["kind"] = "batch"
+            row["packings"] = "distinct" if distinct is not None else "replicated"
             rows.append(row)
+            if args.json_out is not None:
+                args.json_out.parent.mkdir(parents=True, exist_ok=True)
+                args.json_out.write_text(json.dumps({"granjax": rows, "steps": steps,
+                                                     "device": str(jax.devices()[0])}) + "\n")
             print(f"granjax batch {b:3d} {dtype}: {row['particle_steps_per_s']:.3e} "
                   f"particle-steps/s ({row['devices']} devices, {row['layout']}; compile "
                   f"{row['compile_s']:.1f} s)", file=sys.stderr)

@@ -208,20 +208,17 @@ def run_granjax(scene: Scene, start: glmp.LammpsState, params: dict, steps: int,
 
     if 0 in keep:
         grab(st, 0)
-    k = 0
-    while k < steps:
-        nxt = min(steps, (k // record + 1) * record)
-        later = [s for s in keep if s > k]
-        if later:
-            nxt = min(nxt, later[0])
-        st = driver.advance(eng, st, prm, nxt - k, stage="crosscheck")
-        k = nxt
+
+    def on_chunk(k, state, summary):
         if k % record == 0:
             rec_steps.append(k)
-            stress.append(np.asarray(st.stress[0]))
-            boxes.append(np.asarray(st.box[0]))
+            stress.append(summary.stress[0])
+            boxes.append(np.asarray(state.box[0]))
         if k in keep:
-            grab(st, k)
+            grab(state, k)
+
+    driver.run_until(eng, st, prm, steps, stage="crosscheck", on_chunk=on_chunk,
+                     events=list(range(record, steps, record)) + keep)
     return np.array(rec_steps), np.array(stress), np.array(boxes), states, prm
 
 
@@ -353,8 +350,8 @@ def projection_prediction(scene: Scene, start: glmp.LammpsState, params: dict, s
     eng = driver.engine_for(scene, "biaxial", chunk_length=1)
     st, n = asm.state, scene.n_disks
     deficit, normal, spring, sticking = {}, {}, {}, {}
-    for _ in range(steps):
-        st = driver.advance(eng, st, prm, 1, stage="crosscheck")
+
+    def observe(k, st, summary):
         idx = np.asarray(st.neighbors.idx[0]).T
         xi, ft = np.asarray(st.history[0]), np.asarray(st.tangential_force[0])
         fn, pos, box = np.asarray(st.normal_force[0]), np.asarray(st.position[0]), \
@@ -378,6 +375,8 @@ def projection_prediction(scene: Scene, start: glmp.LammpsState, params: dict, s
         for p in set(normal) - now:  # opened: history reset in both codes
             for table in (normal, spring, sticking, deficit):
                 table.pop(p, None)
+
+    st, _ = driver.run_until(eng, st, prm, steps, stage="crosscheck", on_chunk=observe)
     state = {f: np.asarray(getattr(st, f)[0]) for f in
              ("position", "velocity", "spin", "box", "history")}
     state["pairs"] = np.asarray(st.neighbors.idx[0]).T

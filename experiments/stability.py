@@ -69,12 +69,14 @@ def _dt_run(eng, state, params, ratio: float, steps: int) -> dict:
     ke = []
     done = 0
     t0 = time.perf_counter()
+
+    def on_chunk(k, s, summary):
+        nonlocal done
+        done = k
+        ke.append(float(np.max(summary.kinetic)) / scene.n_disks)
+
     try:
-        while done < steps:
-            n = min(eng.chunk_length, steps - done)
-            state = driver.advance(eng, state, p, n, stage="shear")
-            done += n
-            ke.append(float(np.max(np.asarray(state.kinetic))) / scene.n_disks)
+        driver.run_until(eng, state, p, steps, stage="shear", on_chunk=on_chunk)
         err = None
     except DEMError as e:
         err = {"message": str(e), "quantity": e.quantity, "step": e.step,

@@ -47,3 +47,50 @@ def configure() -> str | None:
         jax.config.update("jax_compilation_cache_dir", folder)
         jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_SECONDS)
     return folder
+
+
+class CompileLog:
+    """Counts XLA compilations, and their seconds, by function name while active.
+
+    A context manager over :mod:`jax.monitoring` (the backend-compile event, which also
+    fires when an executable comes from the persistent cache)::
+
+        with CompileLog() as log:
+            ...
+        log.count("local"), log.seconds()   # names as jax gives them, "jit(local)" or "local"
+
+    Attributes:
+      events: [(function name, seconds)] in order.
+    """
+
+    EVENT = "/jax/core/compile/backend_compile_duration"
+
+    def __init__(self):
+        self.events: list[tuple[str, float]] = []
+
+    def _listen(self, event: str, duration: float, **kwargs) -> None:
+        if event == self.EVENT:
+            self.events.append((str(kwargs.get("fun_name", "?")), float(duration)))
+
+    def __enter__(self) -> CompileLog:
+        import jax.monitoring
+
+        jax.monitoring.register_event_duration_secs_listener(self._listen)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        import jax.monitoring
+
+        jax.monitoring.unregister_event_duration_listener(self._listen)
+
+    @staticmethod
+    def _is(event_name: str, name: str | None) -> bool:
+        return name is None or event_name in (name, f"jit({name})")
+
+    def count(self, name: str | None = None) -> int:
+        """Compilations of the function ``name`` (None: all)."""
+        return sum(1 for n, _ in self.events if self._is(n, name))
+
+    def seconds(self, name: str | None = None) -> float:
+        """Seconds spent compiling ``name`` (None: all)."""
+        return sum(s for n, s in self.events if self._is(n, name))

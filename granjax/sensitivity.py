@@ -151,21 +151,29 @@ def run(eng, state, params, horizons: Sequence[int], *, tangent: bool = False,
     hs = np.array(sorted({int(h) for h in horizons}))
     values = {q: [] for q in QUANTITIES}
     tangents = {q: [] for q in QUANTITIES} if tangent else None
-    if tangent:
+    if not tangent:
+        if hs.size == 0 or hs[0] < 1:
+            raise ValueError(f"horizons must be positive integers, got {list(horizons)}")
+        marks = set(hs.tolist())
+
+        def on_chunk(k, s, summary):
+            if k in marks:
+                out = jax.device_get(outputs(s, params))
+                for q in QUANTITIES:
+                    values[q].append(np.asarray(out[q], np.float64))
+
+        driver.run_until(eng, state, params, int(hs[-1]), stage=stage, events=hs,
+                         on_chunk=on_chunk)
+    else:
         chunk = _tangent_chunk(eng)
         dstate, dparams = _zero_tangent(state), friction_tangent_params(params)
-    for n, record in _pieces(hs, eng.chunk_length):
-        if tangent:
+        for n, record in _pieces(hs, eng.chunk_length):
             state, dstate, out, dout = chunk(state, dstate, params, dparams,
                                              jnp.asarray(n, jnp.int32))
             driver.raise_errors(state, stage)
-        else:
-            state = driver.advance(eng, state, params, n, stage=stage)
-            out = outputs(state, params)
-        if record:
-            for q in QUANTITIES:
-                values[q].append(np.asarray(out[q], np.float64))
-                if tangent:
+            if record:
+                for q in QUANTITIES:
+                    values[q].append(np.asarray(out[q], np.float64))
                     tangents[q].append(np.asarray(dout[q], np.float64))
     stack = lambda d: None if d is None else {k: np.stack(v) for k, v in d.items()}  # noqa: E731
     return Trajectory(hs, stack(values), stack(tangents))

@@ -147,18 +147,27 @@ def run(args) -> int:
     if args.devices is not None and args.devices > len(jax.devices()):
         return _fail("--devices", f"{args.devices} is more than the {len(jax.devices())} "
                      "devices JAX sees")
+    import time
+
+    wall = {}
     try:
         if args.resume:
+            t0 = time.perf_counter()
             result = shear(scene, None, out=args.out, resume=True, progress=not args.quiet,
                            devices=args.devices)
+            wall["shear"] = time.perf_counter() - t0
         else:
             seeds = [args.seed + k for k in range(args.assemblies)]
             mus = [args.friction[k % len(args.friction)] for k in range(args.assemblies)]
+            t0 = time.perf_counter()
             packed = compact(scene, seeds, friction=mus, progress=not args.quiet,
                              devices=args.devices)
+            wall["compaction"] = time.perf_counter() - t0
             io.atomic_write_json(args.out / runs.COMPACTION, packed.summary())
+            t0 = time.perf_counter()
             result = shear(scene, packed, out=args.out, progress=not args.quiet,
                            devices=args.devices)
+            wall["shear"] = time.perf_counter() - t0
     except DEMError as e:
         print(f"granjax shear: failed: {e}", file=sys.stderr)
         return 1
@@ -171,6 +180,7 @@ def run(args) -> int:
         "servo_error_max": float(np.max(np.abs(hist[:, runs.column("p")] / p0 - 1))),
         "final": [row.tolist() for row in hist[-result.assemblies.size:]],
         "history_columns": list(HISTORY_COLUMNS),
+        "wall_seconds": wall,
     }
     io.atomic_write_json(args.out / runs.RUN_RECORD, report)
     if not args.quiet:

@@ -30,7 +30,7 @@ import jax
 import numpy as np
 
 from granjax import __version__, io, runs
-from granjax.dem import driver
+from granjax.dem import driver, neighbors
 from granjax.dem.compaction import Assemblies, _bar
 from granjax.dem.integrator import DEMState
 from granjax.dem.scene import Scene
@@ -78,16 +78,6 @@ def host_state(state: DEMState, fields: Sequence[str] = SNAPSHOT_FIELDS) -> dict
                            **{f: getattr(state, f) for f in fields}})
 
 
-def _geometry(position: np.ndarray, box: np.ndarray, idx: np.ndarray):
-    """Branch vectors (C, 2) and image shifts (C, 2) of one assembly's pairs on the host
-    (the minimum image of :func:`granjax.dem.integrator.pair_geometry`)."""
-    n = position.shape[0]
-    i, j = np.minimum(idx[0], n - 1), np.minimum(idx[1], n - 1)
-    raw = position[j] - position[i]
-    wrapped = np.mod(raw + 0.5, 1.0) - 0.5
-    return wrapped * box, np.round(wrapped - raw).astype(np.int32)
-
-
 def snapshot(scene: Scene, asm: Assemblies, params, state, a: int, seed: int,
              inertial_number: float) -> dict:
     """The snapshot of assembly ``a`` (host dict in the DESIGN.md format).
@@ -97,7 +87,7 @@ def snapshot(scene: Scene, asm: Assemblies, params, state, a: int, seed: int,
     idx = np.asarray(host["idx"][a])
     position = np.asarray(host["position"][a])
     box = np.asarray(host["box"][a], np.float64)
-    branch, shift = _geometry(position, np.asarray(host["box"][a]), idx)
+    branch, shift = neighbors.host_branches(position, np.asarray(host["box"][a]), idx)
     n = scene.n_disks
     radius = np.asarray(params.radius[a], np.float64)
     valid = (idx[0] < n) & (idx[1] < n)

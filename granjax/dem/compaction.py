@@ -17,7 +17,7 @@ from collections.abc import Sequence
 import jax
 import numpy as np
 
-from granjax.dem import cell, driver
+from granjax.dem import cell, driver, neighbors
 from granjax.dem.integrator import DEMState
 from granjax.dem.scene import Scene
 
@@ -77,13 +77,23 @@ class Assemblies:
         return dataclasses.replace(self, friction=mu)
 
     def summary(self) -> list[dict]:
-        """Per assembly: p / p0, packing fraction, contacts per disk, mean overlap / mean radius."""
-        stresses, boxes, forces = jax.device_get(
-            (self.state.stress, self.state.box, self.state.normal_force))
+        """Per assembly: p / p0, packing fraction, contacts per disk, the mean normal force
+        over kn and the mean geometric overlap of the touching pairs (the paper's "contact
+        indentation"), each over the mean radius, and the compaction steps."""
+        stresses, boxes, forces, positions, pairs = jax.device_get(
+            (self.state.stress, self.state.box, self.state.normal_force, self.state.position,
+             self.state.neighbors.idx))
         radius = self.scene.radii()
         out = []
         for a in range(self.size):
             stress, box, fn = stresses[a], boxes[a], forces[a]
+            branch, _ = neighbors.host_branches(np.asarray(positions[a], np.float64),
+                                                np.asarray(box, np.float64), pairs[a])
+            n = radius.size
+            valid = (pairs[a][0] < n) & (pairs[a][1] < n)
+            ii, jj = np.minimum(pairs[a][0], n - 1), np.minimum(pairs[a][1], n - 1)
+            overlap = radius[ii] + radius[jj] - np.sqrt(np.sum(branch**2, axis=1))
+            overlap = overlap[valid & (overlap > 0)]
             kn = float(self.normal_stiffness[a])
             p0 = self.scene.pressure * kn
             touching = fn > 0
@@ -95,6 +105,8 @@ class Assemblies:
                 "contacts_per_disk": float(2 * touching.sum() / radius.size),
                 "mean_overlap_over_mean_radius": float(
                     fn[touching].mean() / kn / radius.mean()) if touching.any() else 0.0,
+                "mean_indentation_over_mean_radius": float(
+                    overlap.mean() / radius.mean()) if overlap.size else 0.0,
                 "steps": int(self.compaction_steps[a]),
             })
         return out

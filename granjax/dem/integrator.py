@@ -5,8 +5,8 @@ axis. The kernels below act on one assembly. Two ways to advance a batch
 (:class:`Simulator`): ``run`` steps one assembly in a ``while_loop`` (its own rebuild
 decisions, its own stop at an error; the driver maps it over a device's assemblies, the CPU
 layout), and ``step`` lifts the kernels with ``jax.vmap`` (all assemblies together, one
-batch-level ``lax.cond`` for the rebuilds; the accelerator layout, and the tests' and
-gradients' entry point).
+batch-level ``lax.cond`` for the rebuilds, which every assembly adopts; the accelerator
+layout, and the tests' and gradients' entry point).
 
 One step, for each assembly (positions fractional s, peculiar velocities v = H ds/dt):
 
@@ -449,12 +449,13 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
             pred, need = jax.vmap(_predict)(s, params)
             need = need & active
             nb = _fields(pred)
-            # one batch-level cond: where any list needs it, rebuild all, keep those asked for
+            # one batch-level cond: where any list needs it, every list is rebuilt and every
+            # assembly adopts its new one (the work is done for all of them anyway; a list
+            # may always be rebuilt early, and the canonical order keeps the dynamics)
             nb = lax.cond(
                 jnp.any(need),
-                lambda c: _tree_where_batch(
-                    need, jax.vmap(_rebuild_fields)(c, pred.position, pred.box,
-                                                    params.radius), c),
+                lambda c: jax.vmap(_rebuild_fields)(c, pred.position, pred.box,
+                                                    params.radius),
                 lambda c: c, nb)
             return jax.vmap(_correct)(_with_fields(pred, nb), params)
 

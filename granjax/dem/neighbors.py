@@ -117,6 +117,17 @@ def carry_history(old_idx, old_values, new_idx, n: int):
     return jnp.where(mask, picked, jnp.zeros_like(picked))
 
 
+def host_branches(position: np.ndarray, box: np.ndarray, idx: np.ndarray):
+    """Branch vectors (C, 2) and image shifts (C, 2) int of one assembly's (2, C) pairs, on
+    the host (numpy): the minimum image of
+    :func:`granjax.dem.integrator.pair_geometry`, padding pairs clipped to particle N - 1."""
+    n = position.shape[0]
+    i, j = np.minimum(idx[0], n - 1), np.minimum(idx[1], n - 1)
+    raw = position[j] - position[i]
+    wrapped = np.mod(raw + 0.5, 1.0) - 0.5
+    return wrapped * box, np.round(wrapped - raw).astype(np.int32)
+
+
 def needs_rebuild(position, box, reference_position, reference_box, cutoff, skin):
     """Per-assembly rebuild test including the cell strain since the last build.
 
@@ -296,7 +307,7 @@ def _update_fn(list_radius: float):
     list it allocates), read off one allocation of three particles."""
     _, neighbor_fns = fns_for(list_radius)
     three = jnp.asarray([[0.1, 0.1], [0.5, 0.5], [0.9, 0.2]])
-    return neighbor_fns.allocate(three, box=jnp.eye(2) * list_radius).update_fn
+    return neighbor_fns.allocate(three, box=jnp.eye(2) * (4.5 * list_radius)).update_fn
 
 
 @functools.lru_cache(maxsize=64)
