@@ -1,4 +1,4 @@
-"""The project's own contracts: README commands, CI script, CLI."""
+"""The project's own contracts: README commands, CI script, CLI, the Markdown documents."""
 
 import json
 import re
@@ -78,3 +78,54 @@ def test_models_table_and_bad_input(capsys):
     assert "mean_coordination must be > 2" in capsys.readouterr().err
     assert cli.main(["models", "--diameters", "1", "2", "--fractions", "1"]) == 2
     assert "--fractions needs one value per diameter" in capsys.readouterr().err
+
+
+# The top-level documents are references, not logs: no paths of one machine, no times of day,
+# no dates, no words about who ran what in which session (history lives in git).
+_LOG_PATTERNS = {
+    "absolute machine path": re.compile(r"(?<![\w.])/(?:work|tmp|home|root|Users)/"),
+    "time of day": re.compile(
+        r"\b\d{1,2}:\d{2}(?::\d{2})?\s?(?:UTC|utc)\b|\b\d{1,2}:\d{2}\s?[–-]\s?\d{1,2}:\d{2}\b"
+    ),
+    "date": re.compile(r"\b(?:19|20)\d{2}-\d{2}-\d{2}\b"),
+    "session": re.compile(r"\b[Ss]ession \d|\b[Tt]his session\b"),
+}
+BENCHMARKS_MAX_CHARS = 30_000
+
+
+def _tracked(*patterns):
+    """Tracked files matching the git pathspecs (the top-level *.md when git is unavailable)."""
+    out = subprocess.run(
+        ["git", "ls-files", "--", *patterns], capture_output=True, text=True, cwd=ROOT
+    )
+    if out.returncode != 0:
+        return sorted(p.name for p in ROOT.glob("*.md"))
+    return out.stdout.split()
+
+
+def _documents():
+    """(name, text) of the top-level Markdown files and the notebooks' Markdown cells."""
+    for name in _tracked("*.md"):
+        if "/" not in name:
+            yield name, (ROOT / name).read_text(encoding="utf-8")
+    for name in _tracked("notebooks/*.ipynb"):
+        cells = json.loads((ROOT / name).read_text(encoding="utf-8"))["cells"]
+        text = "\n".join("".join(c["source"]) for c in cells if c["cell_type"] == "markdown")
+        yield name, text
+
+
+def test_documents_are_references_not_logs():
+    names = [name for name, _ in _documents()]
+    assert "README.md" in names and "BENCHMARKS.md" in names
+    offences = [
+        f"{name}:{text.count(chr(10), 0, m.start()) + 1}: {what}: {m.group(0)!r}"
+        for name, text in _documents()
+        for what, pattern in _LOG_PATTERNS.items()
+        for m in pattern.finditer(text)
+    ]
+    assert not offences, "\n".join(offences)
+
+
+def test_benchmarks_md_stays_short():
+    n = len((ROOT / "BENCHMARKS.md").read_text(encoding="utf-8"))
+    assert n <= BENCHMARKS_MAX_CHARS, f"BENCHMARKS.md has {n} characters > {BENCHMARKS_MAX_CHARS}"
