@@ -78,6 +78,9 @@ def _parse(argv=None):
     p.add_argument("--distinct", action="store_true",
                    help="distinct packings (one compaction per seed, at the largest batch) "
                    "instead of one packing replicated: their lists rebuild at different steps")
+    p.add_argument("--end-to-end", action="store_true",
+                   help="also time granjax.dem.shear itself (snapshots, history, "
+                   "checkpoints) on the same batches, beside the engine")
     p.add_argument("--json-out", type=Path, default=None,
                    help="write the rows so far to this JSON file after each configuration")
     return p.parse_args(argv)
@@ -170,6 +173,36 @@ def bench_granjax(scene, packed, batch: int, dtype: str, steps: int, devices=Non
             "rebuilds_first_chunk": float(np.mean(rebuilds1 - rebuilds0)),
             "state_bytes_per_assembly": _state_bytes(state) // batch,
             "timed_after_steps": eng.chunk_length}
+
+
+def bench_end_to_end(scene, packed, batch: int, dtype: str, steps: int, devices=None,
+                     state=None) -> dict:
+    """``granjax.dem.shear`` itself on the same batch (snapshots at half and all of the
+    steps, history rows every 1e-3 of strain, checkpoints, into a temporary folder), after
+    one untimed call that compiles: particle-steps/s of the whole call."""
+    import dataclasses
+
+    from granjax.dem import shear
+    from granjax.dem.compaction import Assemblies
+
+    sc = dataclasses.replace(scene, dtype=dtype)
+    if state is None:
+        state = _replicate(packed, batch, dtype)
+    elif state.position.dtype != np.dtype(dtype):
+        state = _cast(state, dtype)
+    asm = Assemblies(sc, tuple(range(batch)), state, np.full(batch, sc.friction),
+                     np.ones(batch), np.ones(batch), np.full(batch, -1))
+    strain = steps * sc.increment
+    with tempfile.TemporaryDirectory() as tmp:
+        shear(sc, asm, strain=sc.increment * 16, snapshots=(), progress=False,
+              devices=devices)
+        t0 = time.perf_counter()
+        shear(sc, asm, strain=strain, snapshots=(strain / 2, strain), out=Path(tmp) / "run",
+              progress=False, devices=devices)
+        wall = time.perf_counter() - t0
+    return {"batch": batch, "dtype": dtype, "kind": "end_to_end", "steps": steps,
+            "disks": int(sc.n_disks),
+            "wall_s": wall, "particle_steps_per_s": batch * sc.n_disks * steps / wall}
 
 
 def memory(scene, packed, dtype: str, budget_gib: float, devices=None, layout="auto") -> dict:
@@ -388,6 +421,14 @@ def main(argv=None) -> int:
             row["kind"] = "batch"
             row["packings"] = "distinct" if distinct is not None else "replicated"
             rows.append(row)
+            if args.end_to_end:
+                e2e = bench_end_to_end(scene, packed, b, dtype, steps, args.devices,
+                                       state=state)
+                e2e["over_engine"] = e2e["particle_steps_per_s"] / row["particle_steps_per_s"]
+                rows.append(e2e)
+                print(f"granjax shear end to end, batch {b:3d} {dtype}: "
+                      f"{e2e['particle_steps_per_s']:.3e} particle-steps/s "
+                      f"({e2e['over_engine']:.2f} of the engine)", file=sys.stderr)
             if args.json_out is not None:
                 args.json_out.parent.mkdir(parents=True, exist_ok=True)
                 args.json_out.write_text(json.dumps({"granjax": rows, "steps": steps,
@@ -402,12 +443,13 @@ def main(argv=None) -> int:
     best_lammps = max((r["particle_steps_per_s"] for r in lammps), default=None)
 
     def ratio(dtype):
-        best = [r["particle_steps_per_s"] for r in rows if r["dtype"] == dtype and r["batch"] >= 8]
+        best = [r["particle_steps_per_s"] for r in rows
+                if r["dtype"] == dtype and r["batch"] >= 8 and r["kind"] == "batch"]
         if not best or best_lammps is None:
             return None
         return max(best) / best_lammps
 
-    ratios = [{"batch": r["batch"], "dtype": r["dtype"],
+    ratios = [{"batch": r["batch"], "dtype": r["dtype"], "kind": r["kind"],
                "ratio": None if best_lammps is None else r["particle_steps_per_s"] / best_lammps}
               for r in rows]
     mem = [memory(scene, packed, dtype, args.memory_budget_gib, layout=args.layout)

@@ -1,11 +1,17 @@
 """2D frictional-disk DEM on jax-md: Cundall-Strack contacts with tangential history, a
 stress-controlled deformable periodic cell, many assemblies per compiled call.
 
-Public API (shared by the CLI and the notebooks):
+Public API (shared by the CLI, the notebooks, the experiments and the benchmarks):
 
 - :class:`Scene` -- the frozen configuration, defaults = the paper's scene;
+  :data:`COMPACTION_PROTOCOLS` -- its named compaction protocols (``Scene.with_compaction``);
 - :func:`compact` -- random sparse mixtures compacted isotropically to p (a batch);
 - :func:`shear` -- biaxial compression at constant p, snapshots, history, checkpoints;
+- the engine beneath them: :func:`engine_for` (the memoised compiled engine of a scene and a
+  stage), :func:`make_params` (per-assembly parameters of a stage), :func:`init_batch` and
+  :func:`reallocate` (states and neighbor lists), :func:`advance` (one chunk, overflows
+  fixed), :func:`run_until` (the host loop every stage uses), :class:`ChunkSummary`,
+  :func:`write_checkpoint` / :func:`read_checkpoint`;
 - :class:`DEMError` -- a loud failure naming the assembly, the step and the quantity.
 
 Modules: :mod:`~granjax.dem.contact` (contact law), :mod:`~granjax.dem.cell` (cell, stress,
@@ -23,7 +29,11 @@ _EXPORTS = {
     "shear": "biaxial", "Assemblies": "compaction", "compact": "compaction",
     "random_mixture": "compaction", "ContactLaw": "contact", "pair_force": "contact",
     "DEMError": "driver", "DEMState": "integrator", "Params": "integrator", "Scene": "scene",
-    "TimeStepBiasWarning": "scene",
+    "TimeStepBiasWarning": "scene", "COMPACTION_PROTOCOLS": "scene",
+    "Engine": "driver", "engine_for": "driver", "make_params": "driver",
+    "init_batch": "driver", "reallocate": "driver", "advance": "driver",
+    "run_until": "driver", "ChunkSummary": "driver", "write_checkpoint": "driver",
+    "read_checkpoint": "driver", "per_assembly": "driver",
     "assemblies_from_lammps": "lammps",
 }
 

@@ -31,7 +31,7 @@ import numpy as np
 
 from granjax import __version__, io, runs
 from granjax.dem import driver, neighbors
-from granjax.dem.compaction import Assemblies, _bar
+from granjax.dem.compaction import Assemblies, progress_bar
 from granjax.dem.integrator import DEMState
 from granjax.dem.scene import Scene
 from granjax.runs import HISTORY_COLUMNS, read_history, snapshot_name
@@ -297,7 +297,7 @@ def shear(scene: Scene, state: Assemblies | None, *, strain: float | None = None
         on_chunk(0, st, driver.summary_of(st))
         if 0 not in snap_strain:
             checkpoint(st)
-    bar = _bar(progress, total=final_step, desc="shear")
+    bar = progress_bar(progress, total=final_step, desc="shear")
     if bar is not None:
         bar.update(step)
     limit = final_step if stop_after_steps is None else min(final_step, step + stop_after_steps)

@@ -71,7 +71,7 @@ class Assemblies:
 
     def with_friction(self, friction) -> Assemblies:
         """The same packings with new shear-stage friction coefficients (a friction sweep)."""
-        mu = driver._per_assembly("friction", friction, self.scene.friction, self.size)
+        mu = driver.per_assembly("friction", friction, self.scene.friction, self.size)
         if np.any(mu < 0):
             raise ValueError(f"friction must be >= 0, got {mu.tolist()}")
         return dataclasses.replace(self, friction=mu)
@@ -172,9 +172,9 @@ def compact(scene: Scene, seeds: Sequence[int], *, friction=None, normal_stiffne
     b = len(seeds)
     if b < 1:
         raise ValueError("compact: seeds must hold at least one seed")
-    mu = driver._per_assembly("friction", friction, scene.friction, b)
-    kn = driver._per_assembly("normal_stiffness", normal_stiffness, scene.normal_stiffness, b)
-    ratio = driver._per_assembly("stiffness_ratio", stiffness_ratio, scene.stiffness_ratio, b)
+    mu = driver.per_assembly("friction", friction, scene.friction, b)
+    kn = driver.per_assembly("normal_stiffness", normal_stiffness, scene.normal_stiffness, b)
+    ratio = driver.per_assembly("stiffness_ratio", stiffness_ratio, scene.stiffness_ratio, b)
     if np.any(mu < 0):
         raise ValueError(f"compact: friction must be >= 0, got {mu.tolist()}")
     if np.any(kn <= 0) or np.any(ratio <= 0):
@@ -193,7 +193,7 @@ def compact(scene: Scene, seeds: Sequence[int], *, friction=None, normal_stiffne
     state = driver.init_batch(eng, position, np.zeros_like(position),
                               np.zeros(position.shape[:2]), box, params, min_side=min_side,
                               density=density, pairs_per_disk=DENSE_PAIRS_PER_DISK)
-    bar = _bar(progress, total=None, desc="compaction")
+    bar = progress_bar(progress, total=None, desc="compaction")
 
     def on_chunk(k, state_now, summary):
         if bar is not None:
@@ -233,7 +233,8 @@ def compact(scene: Scene, seeds: Sequence[int], *, friction=None, normal_stiffne
     return Assemblies(scene, seeds, state, mu, kn, ratio, compaction_steps)
 
 
-def _bar(progress: bool, total, desc: str):
+def progress_bar(progress: bool, total, desc: str):
+    """A tqdm bar of ``total`` steps labelled ``desc`` (None when ``progress`` is false)."""
     if not progress:
         return None
     from tqdm.auto import tqdm

@@ -188,7 +188,12 @@ def dtype_of(scene: Scene):
     return jnp.float64 if scene.dtype == "float64" else jnp.float32
 
 
-def _per_assembly(name: str, value, default: float, b: int) -> np.ndarray:
+def per_assembly(name: str, value, default: float, b: int) -> np.ndarray:
+    """(B,) float64 per-assembly values: ``default`` for None, a scalar broadcast, or B values.
+
+    Raises:
+      ValueError: another number of values than ``b`` (naming ``name``).
+    """
     if value is None:
         return np.full(b, float(default))
     arr = np.atleast_1d(np.asarray(value, dtype=np.float64))

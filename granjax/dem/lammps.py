@@ -274,7 +274,7 @@ def assemblies_from_lammps(scene: Scene, state: LammpsState, *, seed: int = -1,
     if radius.shape != state.radius.shape or not np.array_equal(radius, state.radius):
         raise ValueError("assemblies_from_lammps: the scene's disks (counts, diameters) differ "
                          "from the dump's; use scene_for(state, scene)")
-    mu = driver._per_assembly("friction", friction, scene.friction, 1)
+    mu = driver.per_assembly("friction", friction, scene.friction, 1)
     kn = np.array([scene.normal_stiffness])
     ratio = np.array([scene.stiffness_ratio])
     params = driver.make_params(scene, friction=mu, normal_stiffness=kn, stiffness_ratio=ratio,
