@@ -1,4 +1,4 @@
-"""The (l, ΔM) journal: hand-worked spiral, Fig. 2b / 2c, round trips, statistics."""
+"""The lifted journal: hand-worked spiral, Fig. 2b / 2c, round trips, statistics."""
 
 from __future__ import annotations
 
@@ -60,7 +60,7 @@ def test_square_lattice_worked_by_hand():
     #    (NE shares the edge from the node right of TR and the first new edge TR -> above TR.)
     # The ring is closed without a pseudo-face; the nine faces are the 3 x 3 block.
     snap, graph, faces = sup.analysed(sup.lattice("square", 7, 7, jitter=0.0))
-    j = topology.journal(faces)
+    j = topology.lifted_journal(faces)
     expected = [(4, 4), (4, 3), (4, 3), (4, 2), (4, 3), (4, 2), (4, 3), (4, 2), (4, 2)]
     assert [tuple(e) for e in j.entries[:9].tolist()] == expected
     assert not j.pseudo[:9].any()
@@ -103,7 +103,7 @@ def test_fig2b_condition_2_strands_a_triangle():
     m = planar_map(pts, edges)
     names = list(pts)
     seed = (face_with(m, {0, 1, 2, 3}), names.index("P0"))
-    j = topology.journal(m, seed=seed, num_faces=3)
+    j = topology.lifted_journal(m, seed=seed, num_faces=3)
     assert [tuple(e) for e in j.entries.tolist()] == [(4, 4), (2, 1), (3, 2), (2, 1), (5, 3)]
     assert j.reason.tolist() == [
         topology.REAL,
@@ -144,7 +144,7 @@ def test_fig2c_condition_3_strands_a_quadrilateral():
     ]
     m = planar_map(pts, edges)
     seed = (face_with(m, set(range(6))), 0)
-    j = topology.journal(m, seed=seed, num_faces=3)
+    j = topology.lifted_journal(m, seed=seed, num_faces=3)
     assert [tuple(e) for e in j.entries.tolist()] == [(6, 6), (2, 1), (4, 1), (2, 1), (4, 2)]
     assert j.reason.tolist() == [
         topology.REAL,
@@ -165,7 +165,7 @@ def test_full_lap_of_pseudo_faces_is_an_error():
     # encoder: a patch of one face has only its outer face outside, which is never real
     lone = topology.patch_faces(topology.decode_journal([(5, 5)], [False]))
     with pytest.raises(topology.JournalError, match="full lap of 5 pseudo-faces"):
-        topology.journal(lone, seed=(0, 0), num_faces=2)
+        topology.lifted_journal(lone, seed=(0, 0), num_faces=2)
 
 
 @pytest.mark.parametrize(
@@ -215,7 +215,7 @@ def test_round_trip_random_packings(seed, n, laps, which):
     seeds = [topology.default_seed(faces), *topology.random_seeds(faces, 1, rng_seed=which)]
     for s in seeds:
         try:
-            j = topology.journal(faces, seed=s, num_faces=laps * faces.num_faces)
+            j = topology.lifted_journal(faces, seed=s, num_faces=laps * faces.num_faces)
         except topology.JournalError:
             # only where a face visits a node twice: a pendant block (behind a cut vertex or
             # a bridge) can leave a face that no terminus may add (see journal's docstring)
@@ -238,7 +238,7 @@ def test_round_trip_random_packings(seed, n, laps, which):
     if not simple:
         return
     dual = topology.dual_faces(faces)
-    jd = topology.dual_journal(faces, num_faces=laps * graph.num_nodes)
+    jd = topology.dual_journal(faces, num_faces=laps * graph.num_nodes, reading="lifted")
     assert_same(round_trip(jd), jd)
     assert _lifted_patch_size(dual, jd) == (jd.num_nodes, jd.num_edges)
 
@@ -248,17 +248,17 @@ def test_round_trip_random_packings(seed, n, laps, which):
 )
 def test_lattice_journals_have_no_pseudo_faces(kind, nx, ny):
     snap, graph, faces = sup.analysed(sup.lattice(kind, nx, ny))
-    j = topology.journal(faces)
+    j = topology.lifted_journal(faces)
     assert not j.pseudo.any() and j.num_real == faces.num_faces
     l = int(faces.valence[0])
     assert np.all(j.entries[:, 0] == l)
-    jd = topology.dual_journal(faces)
+    jd = topology.dual_journal(faces, reading="lifted")
     assert not jd.pseudo.any() and np.all(jd.entries[:, 0] == graph.coordination[0])
     assert_same(round_trip(j), j)
 
 
 def _delta_m_check(faces, graph, laps):
-    j = topology.journal(faces, num_faces=laps * faces.num_faces)
+    j = topology.lifted_journal(faces, num_faces=laps * faces.num_faces)
     real = j.entries[~j.pseudo]
     # exact bookkeeping: each interior edge is counted by two faces, each perimeter edge by one
     assert 2 * real[:, 1].sum() == real[:, 0].sum() + j.perimeter
@@ -295,7 +295,7 @@ def test_mean_delta_m_long_journal_random_packing(seed):
 
 def test_journal_statistics_and_entropy():
     snap, graph, faces = sup.analysed(sup.random_packing(50, 3))
-    j = topology.journal(faces)
+    j = topology.lifted_journal(faces)
     stats = topology.journal_statistics(j)
     real = j.entries[1:][~j.pseudo[1:]]
     assert stats.total == len(real)  # every real face but the seed, all with 1 <= ΔM <= l-1
@@ -312,26 +312,26 @@ def test_journal_statistics_and_entropy():
     # a lattice journal has one species: H = 0 would need one (l, ΔM) pair; the triangular
     # spiral has ΔM in {1, 2}, so 0 < H <= ln 2
     tri = topology.journal_statistics(
-        topology.journal(sup.analysed(sup.lattice("triangular", 8, 8))[2])
+        topology.lifted_journal(sup.analysed(sup.lattice("triangular", 8, 8))[2])
     )
     assert 0 < tri.entropy <= np.log(2) + 1e-12
 
 
 def test_seed_study_is_reproducible():
     snap, graph, faces = sup.analysed(sup.random_packing(50, 4))
-    a = topology.seed_study(faces, 5, rng_seed=7)
-    b = topology.seed_study(faces, 5, rng_seed=7)
+    a = topology.seed_study(faces, 5, rng_seed=7, reading="lifted")
+    b = topology.seed_study(faces, 5, rng_seed=7, reading="lifted")
     np.testing.assert_array_equal(a.seeds, b.seeds)
     np.testing.assert_array_equal(a.entropy, b.entropy)
     assert a.seeds.shape == (6, 2) and tuple(a.seeds[0]) == topology.default_seed(faces)
     for (f, v), h in zip(a.seeds.tolist(), a.entropy.tolist(), strict=True):
         assert faces.real[f] and v in faces.origin[faces.face_walk(f)]
-        assert h == topology.journal_statistics(topology.journal(faces, seed=(f, v))).entropy
+        assert h == topology.journal_statistics(topology.lifted_journal(faces, seed=(f, v))).entropy
     assert a.entropy_std >= 0 and a.probability_std.shape == a.probabilities.shape[1:]
     assert not a.failed.any()  # a well-relaxed packing: every seed's journal completes
     np.testing.assert_allclose(a.probability_mean.sum(), 1.0, rtol=1e-12)
     np.testing.assert_allclose(a.entropy_std, np.std(a.entropy, ddof=1), rtol=1e-12)
-    c = topology.seed_study(faces, 5, rng_seed=8)
+    c = topology.seed_study(faces, 5, rng_seed=8, reading="lifted")
     assert not np.array_equal(a.seeds[1:], c.seeds[1:])
 
 
@@ -359,7 +359,7 @@ def test_dual_journal_long(source):
     else:
         snap, graph, faces = sup.analysed(sup.random_packing(50, 6))
     laps = 20
-    jd = topology.dual_journal(faces, num_faces=laps * graph.num_nodes)
+    jd = topology.dual_journal(faces, num_faces=laps * graph.num_nodes, reading="lifted")
     real = jd.entries[~jd.pseudo]
     assert 2 * real[:, 1].sum() == real[:, 0].sum() + jd.perimeter
     stats = topology.journal_statistics(jd, min_valence=2)

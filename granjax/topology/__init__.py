@@ -10,8 +10,10 @@ and on its dual, the void graph. Every result is a frozen dataclass of numpy arr
     graph = topology.load_bearing_graph(snap)             # rattlers, islands, n per particle
     faces = topology.faces(graph)                         # voids, valence l, wrapping faces
     stats = topology.graph_statistics(graph, faces)       # histograms; pool_statistics(...)
-    j = topology.journal(faces)                           # (l, ΔM) entries + pseudo flags
-    patch = topology.decode_journal(j.entries, j.pseudo)  # encode_patch(patch) == j
+    j = topology.journal(faces)                           # torus: every face once, (l, ΔM)
+    m = topology.decode_torus_journal(j.entries, j.pseudo, j.forced, j.forced_walks)
+    jl = topology.journal(faces, reading="lifted")        # a patch on the lifted plane
+    patch = topology.decode_journal(jl.entries, jl.pseudo)  # encode_patch(patch) == jl
     h = topology.journal_statistics(j).entropy            # H_l, paper Eq. (Hl)
     jd = topology.dual_journal(faces)                     # (n, ΔM), paper Table 1
     d = topology.deficit_angles(snap, graph)              # 2π − Σθ per particle
@@ -28,19 +30,30 @@ from granjax.topology._graph import ContactGraph as ContactGraph
 from granjax.topology._graph import load_bearing_graph as load_bearing_graph
 from granjax.topology._journal import BEHIND as BEHIND
 from granjax.topology._journal import FACE_ORDER as FACE_ORDER
+from granjax.topology._journal import FORCED as FORCED
+from granjax.topology._journal import LAST_NEW as LAST_NEW
 from granjax.topology._journal import NOT_REAL as NOT_REAL
 from granjax.topology._journal import PARALLEL as PARALLEL
 from granjax.topology._journal import PERIMETER_ORDER as PERIMETER_ORDER
 from granjax.topology._journal import REAL as REAL
+from granjax.topology._journal import RUN_END as RUN_END
+from granjax.topology._journal import TERMINI as TERMINI
 from granjax.topology._journal import Journal as Journal
 from granjax.topology._journal import JournalError as JournalError
 from granjax.topology._journal import Patch as Patch
 from granjax.topology._journal import decode_journal as decode_journal
 from granjax.topology._journal import default_seed as default_seed
 from granjax.topology._journal import encode_patch as encode_patch
-from granjax.topology._journal import journal as journal
+from granjax.topology._journal import lifted_journal as lifted_journal
 from granjax.topology._journal import patch_faces as patch_faces
 from granjax.topology._journal import random_seeds as random_seeds
+from granjax.topology._torus import READINGS as READINGS
+from granjax.topology._torus import TorusMap as TorusMap
+from granjax.topology._torus import decode_torus_journal as decode_torus_journal
+from granjax.topology._torus import decoder_numbering as decoder_numbering
+from granjax.topology._torus import journal as journal
+from granjax.topology._torus import torus_journal as torus_journal
+from granjax.topology._torus import torus_map_faces as torus_map_faces
 from granjax.topology._snapshot import REQUIRED_KEYS as REQUIRED_KEYS
 from granjax.topology._snapshot import Snapshot as Snapshot
 from granjax.topology._snapshot import read_snapshot as read_snapshot

@@ -1,10 +1,12 @@
-"""The (l, ΔM) journal of the paper's spiral construction (Section 2, Fig. 2) and its decoder.
+"""The (l, ΔM) journal of the paper's spiral construction (Section 2, Fig. 2): the record, the
+seeds, and the *lifted* reading with its decoder (the torus reading is in ``_torus.py``).
 
 Terminology (paper Section 2): the *patch* is the set of faces added so far; its *perimeter*
 runs counter-clockwise (patch on the left); the *terminus* is the perimeter node from which
-the next face is tried. The patch lives on the periodic graph lifted to the plane: a lifted
-node is (particle, cell offset), generated as needed, so a journal can run for as many faces
-as asked (one cell's worth, L faces, by default).
+the next face is tried. In the lifted reading the patch lives on the periodic graph lifted to
+the plane: a lifted node is (particle, cell offset), generated as needed, so a journal can run
+for as many faces as asked (one cell's worth, L faces, by default), and faces of the cell are
+entered once per lifted copy reached.
 """
 
 from __future__ import annotations
@@ -36,6 +38,18 @@ than the k + 1 nodes of its shared run: on graphs with parallel edges (the void 
 two-sided face would be stranded between two parallel edges; also when the candidate's walk
 visits a node twice (a cut vertex)."""
 
+FORCED = 6
+"""A real face added by the closing rule of the torus reading (after a full lap of
+pseudo-faces the face at the terminus is added whatever conditions 1-3 say)."""
+
+RUN_END = "run-end"
+"""Terminus rule: after a face shares the perimeter run t .. t+k, the next terminus is t+k, the
+far end of the run (a pseudo-face, sharing t -> t+1, likewise ends at t+1)."""
+LAST_NEW = "last-new"
+"""Terminus rule: the last new node (the node just before t+k on the new perimeter), or t itself
+when ΔM = 1."""
+TERMINI = (RUN_END, LAST_NEW)
+
 _CELL = 1 << 20  # cell offsets (ox, oy) are coded as ox * _CELL + oy; |oy| stays far below this
 
 
@@ -48,20 +62,37 @@ class Journal:
     """One journal {s_i} = {(l_i, ΔM_i)} (paper Section 2, Fig. 2a).
 
     Entry 0 is the seed face, (l, l). Every further entry is a real face (l, ΔM), added with ΔM
-    new edges and ΔM - 1 new nodes (ΔM = 1 .. l - 1), or a pseudo-face (2, 1) that moves the
-    terminus one perimeter edge forward; ``pseudo`` tells them apart (the paper: "a list must
-    be maintained"), ``reason`` says which condition made it a pseudo-face.
+    new edges (ΔM - 1 new nodes for a face of the spiral, ΔM = 1 .. l - 1), or a pseudo-face
+    (2, 1) that moves the terminus one perimeter edge forward; ``pseudo`` tells them apart
+    (the paper: "a list must be maintained"), ``reason`` says which condition made it a
+    pseudo-face. In the torus reading ``forced`` flags the real faces added by the closing
+    rule; for them (l, ΔM) do not say how the face meets the patch, and ``forced_walks``
+    holds that (see :func:`~granjax.topology.decode_torus_journal`).
 
     Attributes:
       entries: (K, 2) int, (l, ΔM) per entry in order; pseudo-faces are (2, 1).
       pseudo: (K,) bool.
-      reason: (K,) int8, ``REAL`` (0) or the first failed condition ``BEHIND`` (1),
-        ``FACE_ORDER`` (2), ``PERIMETER_ORDER`` (3), ``NOT_REAL`` (4) or ``PARALLEL`` (5).
+      reason: (K,) int8, ``REAL`` (0), ``FORCED`` (6), or the first failed condition
+        ``BEHIND`` (1), ``FACE_ORDER`` (2), ``PERIMETER_ORDER`` (3), ``NOT_REAL`` (4) or
+        ``PARALLEL`` (5).
       faces: (K,) int, the face of the map added by each real entry, -1 for pseudo-faces.
-      cells: (K, 2) int, the cell of the lifted copy of that face (0 for pseudo-faces).
+      cells: (K, 2) int, the cell of the lifted copy of that face (0 for pseudo-faces and in
+        the torus reading).
       seed_face: index of the seed face in the map.
       seed_vertex: the seed vertex (a node of the map), the first terminus.
-      perimeter: perimeter length (edges) when the journal ended.
+      perimeter: perimeter length (edges) when the journal ended (0 for a complete torus
+        journal).
+      reading: ``"lifted"`` or ``"torus"``.
+      terminus: the terminus rule, ``"run-end"`` or ``"last-new"``.
+      forced: (K,) bool, entries added by the closing rule (all False in the lifted reading).
+      forced_walks: one (l, 2) int array per forced entry, in journal order: per corner of the
+        face, starting at the terminus edge's far node and going counter-clockwise around
+        the face, (decoder id of its node or -1 for a new node, decoder id of the existing
+        half-edge that is the twin of the corner's outgoing edge or -1 for a new edge); ids
+        count nodes and edges in the order the decoder creates them.
+      starts: (K,) int, per real entry the half-edge of the map that begins the face's walk
+        (the far side of the perimeter edge in front of the terminus), -1 for pseudo-faces;
+        None in the lifted reading.
     """
 
     entries: np.ndarray
@@ -72,10 +103,19 @@ class Journal:
     seed_face: int
     seed_vertex: int
     perimeter: int
+    reading: str = "lifted"
+    terminus: str = LAST_NEW
+    forced: np.ndarray | None = None
+    forced_walks: tuple = ()
+    starts: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.forced is None:
+            object.__setattr__(self, "forced", np.zeros(self.pseudo.shape[0], dtype=bool))
 
     @property
     def num_real(self) -> int:
-        """Real faces, seed included (the journal length L of the paper)."""
+        """Real faces, seed and forced entries included (the journal length L of the paper)."""
         return int((~self.pseudo).sum())
 
     @property
@@ -85,7 +125,8 @@ class Journal:
 
     @property
     def num_nodes(self) -> int:
-        """N of the patch: 1 + Σ (ΔM - 1) over real faces, seed included (Eq. MDeltaN)."""
+        """1 + Σ (ΔM - 1) over real faces, seed included (Eq. MDeltaN): N of a lifted patch;
+        N + 1 for a complete torus journal (the Euler term of the torus, N - M + L = 0)."""
         return int(1 + (self.entries[~self.pseudo, 1] - 1).sum())
 
 
@@ -139,8 +180,11 @@ def random_seeds(faces: Faces, count: int, rng_seed: int = 0) -> list[tuple[int,
     return seeds
 
 
-def journal(
-    faces: Faces, seed: tuple[int, int] | None = None, num_faces: int | None = None
+def lifted_journal(
+    faces: Faces,
+    seed: tuple[int, int] | None = None,
+    num_faces: int | None = None,
+    terminus: str = LAST_NEW,
 ) -> Journal:
     """The spiral construction of paper Section 2 on the periodic map lifted to the plane.
 
@@ -159,76 +203,24 @@ def journal(
     Then ΔM = l - k new edges and ΔM - 1 new nodes replace the run t..t+k on the perimeter.
     Otherwise the entry is a pseudo-face (2, 1) and t moves one perimeter edge forward. A full
     lap of pseudo-faces (as many in a row as the perimeter has edges) raises
-    :class:`JournalError`, never a hang: on a map whose faces are bounded by simple cycles some
-    face on the perimeter always meets the conditions, so it signals a defect of the graph.
+    :class:`JournalError`, never a hang.
 
-    DESIGN.md sums conditions 1-3 up as "shares one contiguous run of perimeter edges that
-    starts at t". The paper's conditions 2 and 3 say more: the candidate may not touch the
-    perimeter anywhere else either, not even at a single node without a shared edge (that
-    would strand the faces between); we apply the paper's conditions as stated. The two
-    readings differ only if "shares" leaves nodes out, and then they are not both readings of
-    the paper: a face touching the perimeter at a further node would add fewer than ΔM - 1
-    new nodes (against Eq. MDeltaN) and enclose a hole. Conditions 2 and 3 reject few
-    candidates (7 % of the pseudo-faces on the benchmark graphs, 11 % on 400-disk random
-    packings), so the rough rim described below does not come from them.
-
-    On a graph with parallel edges (the void graph has them: two voids separated by a chain
-    of two-contact particles share several dual edges) the node lists of conditions 2 and 3
-    cannot see a two-sided face stranded between two parallel edges; after conditions 1-3 we
-    also require the existing nodes of the candidate to be exactly the k + 1 nodes t .. t+k of
-    the shared run (``reason = PARALLEL`` otherwise). On a simple graph (the particle graph
-    lifted to the plane) this adds nothing to the paper's conditions, since the only edge
-    joining two consecutive perimeter nodes is the perimeter edge.
+    On a graph with parallel edges (the void graph) the node lists of conditions 2 and 3
+    cannot see a two-sided face stranded between two parallel edges; after conditions 1-3 the
+    existing nodes of the candidate must also be exactly the k + 1 nodes t .. t+k of the
+    shared run (``reason = PARALLEL`` otherwise). On a simple graph this adds nothing.
 
     The construction assumes faces bounded by simple cycles (a 2-connected graph). A graph
-    with a cut vertex or a bridge (a pendant block) has faces whose walk visits a node twice;
-    the journal is still defined (a face that surrounds the whole patch shares the whole
-    perimeter), but ΔM then counts each side of a bridge and ΔM - 1 counts a cut vertex once
-    per visit, so :func:`decode_journal` rebuilds the patch cut open at those nodes (the
-    journal itself still round-trips), and a face wrapped around a pendant block may be
-    addable from no terminus, which ends in :class:`JournalError`. Load-bearing networks in
-    static equilibrium have no pendant blocks (a block held at one node cannot carry load).
+    with a cut vertex or a bridge has faces whose walk visits a node twice; the journal is
+    still defined, but :func:`decode_journal` rebuilds the patch cut open at those nodes, and a
+    face wrapped around a pendant block may be addable from no terminus
+    (:class:`JournalError`).
 
-    Where the terminus goes after a face is added (our reading, DESIGN.md, kept after checking
-    the alternatives): the node just before the run's end t+k on the new perimeter (the last
-    new node, the first new one met clockwise around the face from t), or t itself when
-    ΔM = 1. The paper says only that face i starts from "the terminal vertex of the previous
-    face" and spirals counter-clockwise; the candidate face at a terminus and conditions 1-3
-    leave no other freedom. ``experiments/journal_readings.py`` compares the candidates for
-    that vertex: t+k, the end of the shared run (the next candidate, across t+k -> t+k+1,
-    skips the faces between the new edge into t+k and t+k's other edges, leaving a notch);
-    the last node of the face listed clockwise from t (the new node next to t, or t+k when
-    ΔM = 1); t itself; and the last new node with t+k when ΔM = 1. Ours is the only one with no
-    pseudo-face on the triangular, square and honeycomb lattices (t+k needs 1.1 per real face
-    on the honeycomb, the last listed node and t grow the patch as a strip, P = 2 L on the
-    square lattice), and it gives the smallest perimeter and fewest pseudo-faces on the
-    random graphs (benchmark graphs: 2.4 pseudo-faces per real face and P = 1.33 L against
-    3.6 and 1.47 L with t+k). It is the reading under which the face after each face is its
-    neighbour across the newest edge, as in a spiral, and it fits Fig. 2a's remarks (several
-    faces from one node when ΔM = 1, some nodes the start of none).
-
-    The rough rim on disordered graphs is inherent in the paper's rules, not in this reading.
-    On lattices the patch stays round (P ~ sqrt(L)); on random packings it grows notched and
-    dendritic (on 400-disk random packings, n̄ = 3.26: P / sqrt(L) = 15.6 after L faces and
-    19.3 after 4 L; on the benchmark graphs 25.5 and 43.8), so <ΔM> = l̄/2 + P/(2L) stays
-    above the paper's n̄/(n̄ - 2) (Eq. avgMi neglects P). Three quarters of the pseudo-faces
-    are at a saturated terminus, a node with no edge left outside the patch: its last face
-    holds the perimeter edge behind it (condition 1) and so can only be added from a terminus
-    behind it, a lap later. That is the paper's own example (face 9 at node 3, skipped by
-    pseudo-face 4), and no rule a decoder could follow avoids it: a face begins at a vertex
-    of the previous face and pseudo-faces only move forward, so the terminus never steps
-    back, and whether a perimeter node is saturated cannot be seen from the patch. Our
-    account of the growth (from the plots of ``granjax.plotting.plot_journal``, not proven):
-    a notch fills from its bottom, and the faces across it start on its near wall, which the
-    spiral passes before the bottom is filled, so each waits a further lap and notches deepen.
-    (Diagnostic, not a journal: letting the terminus step back one node at a saturated node
-    keeps P / sqrt(L) at 11.6 from L to 4 L on those random packings.) The paper counts
-    "the total number of faces, L, in the load-bearing graph" as the journal's length, which
-    suggests its journals covered each face of the periodic graph once, where Σ ΔM = M and
-    Eq. avgMi holds whatever the rim; the rules as stated stall there (a full lap of
-    pseudo-faces once the patch meets its own periodic image, at 84-89 % of L even on
-    lattices) and the paper does not say how it finished, so we follow issue 4 and DESIGN.md:
-    L faces on the lifted plane. Compare measured P_{l,ΔM} with Model I with the rim in mind.
+    Where the terminus goes after a face is added is the ``terminus`` rule: ``"last-new"``
+    (the node just before the run's end t+k on the new perimeter, or t itself when ΔM = 1) or
+    ``"run-end"`` (t+k). The lifted patch keeps a rough rim on disordered graphs, so
+    <ΔM> = l̄/2 + P/(2L) (P the final perimeter) stays above n̄/(n̄ - 2) of Eq. avgMi; the
+    torus reading (:func:`~granjax.topology.torus_journal`) enters every face once instead.
 
     Args:
       faces: the map (:func:`~granjax.topology.faces`, :func:`~granjax.topology.dual_faces`,
@@ -236,14 +228,19 @@ def journal(
       seed: (face, vertex) with the vertex on the face; default :func:`default_seed`.
       num_faces: real faces to add, seed included (default: the map's real face count L, one
         cell's worth; on the lifted periodic map it may be larger).
+      terminus: ``"last-new"`` or ``"run-end"``.
 
     Returns:
-      The :class:`Journal`.
+      The :class:`Journal` (``reading = "lifted"``).
 
     Raises:
-      ValueError: if the seed is not a real face or the vertex is not on it.
+      ValueError: if the seed is not a real face or the vertex is not on it, or an unknown
+        terminus rule.
       JournalError: on a full lap of pseudo-faces.
     """
+    if terminus not in TERMINI:
+        raise ValueError(f"terminus: {terminus!r}, expected one of {TERMINI}")
+    run_end = terminus == RUN_END
     if seed is None:
         seed = default_seed(faces)
     seed_face, seed_vertex = int(seed[0]), int(seed[1])
@@ -402,8 +399,11 @@ def journal(
             pnode[e[k]] = nk
             count[nk] = count.get(nk, 0) + 1
         in_patch.add(fkey)
+        if run_end:
+            front = path[0] if run == perimeter else after
+        else:
+            front = path[-1]
         perimeter += new - run
-        front = path[-1]
         log.append((REAL, valence, new, f, cf))
         n_real += 1
 
@@ -420,6 +420,8 @@ def journal(
         seed_face=seed_face,
         seed_vertex=seed_vertex,
         perimeter=perimeter,
+        reading="lifted",
+        terminus=terminus,
     )
 
 
@@ -459,21 +461,26 @@ class Patch:
         return np.diff(self.face_ptr)
 
 
-def decode_journal(entries: np.ndarray | Sequence, pseudo: np.ndarray | Sequence) -> Patch:
-    """Rebuilds the combinatorial patch from a journal (the paper's uniqueness claim).
+def decode_journal(
+    entries: np.ndarray | Sequence, pseudo: np.ndarray | Sequence, terminus: str = LAST_NEW
+) -> Patch:
+    """Rebuilds the combinatorial patch from a lifted journal (the paper's uniqueness claim).
 
     Args:
       entries: (K, 2) int, (l, ΔM) per entry; entry 0 the seed (l, l).
       pseudo: (K,) bool, pseudo-face flags (entry 0 must be a real face).
+      terminus: the terminus rule the journal was made with (``"last-new"``, ``"run-end"``).
 
     Returns:
-      The :class:`Patch`; ``patch_faces(patch)`` and :func:`journal` with seed (0, 0) give the
-      same journal back.
+      The :class:`Patch`; ``encode_patch(patch, terminus)`` gives the same journal back.
 
     Raises:
       ValueError: on a malformed journal: a bad seed, ΔM outside 1 .. l - 1, a face sharing
         more edges than the perimeter has, or a full lap of pseudo-faces without progress.
     """
+    if terminus not in TERMINI:
+        raise ValueError(f"terminus: {terminus!r}, expected one of {TERMINI}")
+    run_end = terminus == RUN_END
     entries = np.asarray(entries, dtype=np.int64).reshape(-1, 2)
     pseudo = np.asarray(pseudo, dtype=bool).reshape(-1)
     if entries.shape[0] != pseudo.shape[0] or entries.shape[0] == 0:
@@ -533,14 +540,14 @@ def decode_journal(entries: np.ndarray | Sequence, pseudo: np.ndarray | Sequence
         # replace the run by the new path on the perimeter
         if run == size:
             perimeter = path
-            ti = len(path) - 1
+            ti = 0 if run_end else len(path) - 1
         elif ti + run <= size:
             perimeter[ti : ti + run] = path
-            ti = ti + dm - 1
+            ti = (ti + dm) % len(perimeter) if run_end else ti + dm - 1
         else:
             wrap = ti + run - size
             perimeter = perimeter[wrap:ti] + path
-            ti = len(perimeter) - 1
+            ti = 0 if run_end else len(perimeter) - 1
     ptr = np.concatenate([[0], np.cumsum([len(w) for w in walks])])
     return Patch(
         num_nodes=num_nodes,
@@ -556,7 +563,7 @@ def patch_faces(patch: Patch) -> Faces:
     """The patch as a planar map: its faces plus the outer face (last, not real).
 
     Shifts and offsets are zero (one copy), node positions and centroids are zero (the map is
-    combinatorial); ``journal(patch_faces(p), seed=(0, 0))`` re-encodes it.
+    combinatorial); ``lifted_journal(patch_faces(p), seed=(0, 0))`` re-encodes it.
     """
     count = patch.tail.shape[0]
     twin = np.arange(count) ^ 1
@@ -591,6 +598,8 @@ def patch_faces(patch: Patch) -> Faces:
     )
 
 
-def encode_patch(patch: Patch) -> Journal:
-    """The journal of a decoded patch from its seed (face 0, node 0), for all its faces."""
-    return journal(patch_faces(patch), seed=(0, 0), num_faces=patch.num_faces)
+def encode_patch(patch: Patch, terminus: str = LAST_NEW) -> Journal:
+    """The lifted journal of a decoded patch from its seed (face 0, node 0), all its faces."""
+    return lifted_journal(
+        patch_faces(patch), seed=(0, 0), num_faces=patch.num_faces, terminus=terminus
+    )

@@ -9,7 +9,8 @@ import numpy as np
 
 from granjax.topology._faces import Faces, dual_faces
 from granjax.topology._graph import ContactGraph
-from granjax.topology._journal import Journal, JournalError, default_seed, journal, random_seeds
+from granjax.topology._journal import Journal, JournalError, default_seed, random_seeds
+from granjax.topology._torus import journal
 
 
 def _counts(values: np.ndarray, size: int | None = None) -> np.ndarray:
@@ -219,7 +220,8 @@ class SeedStudy:
         it failed).
       mean_delta_m: (K,) float, ⟨ΔM⟩ of each journal (NaN where it failed).
       failed: (K,) bool, seeds whose journal raised :class:`~granjax.topology.JournalError`
-        (a full lap of pseudo-faces, possible on graphs with pendant blocks); the spreads
+        (lifted reading: a full lap of pseudo-faces, possible on graphs with pendant
+        blocks); the spreads
         below are over the other seeds.
     """
 
@@ -260,6 +262,9 @@ def seed_study(
     rng_seed: int = 0,
     min_valence: int = 3,
     default: tuple[int, int] | None = None,
+    *,
+    reading: str = "torus",
+    terminus: str | None = None,
 ) -> SeedStudy:
     """Runs the journal from the default seed and ``num_seeds`` random ones (fixed RNG).
 
@@ -269,6 +274,7 @@ def seed_study(
       rng_seed: seed of ``numpy.random.default_rng``.
       min_valence: passed to :func:`journal_statistics`.
       default: the first seed (default: :func:`~granjax.topology.default_seed`).
+      reading, terminus: passed to :func:`~granjax.topology.journal`.
 
     Returns:
       The :class:`SeedStudy` (num_seeds + 1 journals).
@@ -277,7 +283,8 @@ def seed_study(
     stats: list[JournalStatistics | None] = []
     for s in seeds:
         try:
-            stats.append(journal_statistics(journal(faces, seed=s), min_valence))
+            j = journal(faces, seed=s, reading=reading, terminus=terminus)
+            stats.append(journal_statistics(j, min_valence))
         except JournalError:
             stats.append(None)
     size = max([s.counts.shape[0] for s in stats if s is not None], default=min_valence + 1)
@@ -298,7 +305,12 @@ def seed_study(
 
 
 def dual_journal(
-    faces: Faces, seed: tuple[int, int] | None = None, num_faces: int | None = None
+    faces: Faces,
+    seed: tuple[int, int] | None = None,
+    num_faces: int | None = None,
+    *,
+    reading: str = "torus",
+    terminus: str | None = None,
 ) -> Journal:
     """The journal {(n, ΔM)} on the void graph (paper Table 1).
 
@@ -312,5 +324,8 @@ def dual_journal(
       seed: (particle, void) in the dual's numbering (dual face, dual node); default: the
         particle nearest the cell centre and its void first counter-clockwise from +x.
       num_faces: real dual faces (particles) to add; default N.
+      reading, terminus: passed to :func:`~granjax.topology.journal`.
     """
-    return journal(dual_faces(faces), seed=seed, num_faces=num_faces)
+    return journal(
+        dual_faces(faces), seed=seed, num_faces=num_faces, reading=reading, terminus=terminus
+    )
