@@ -47,13 +47,6 @@ from granjax.topology._journal import encode_patch as encode_patch
 from granjax.topology._journal import lifted_journal as lifted_journal
 from granjax.topology._journal import patch_faces as patch_faces
 from granjax.topology._journal import random_seeds as random_seeds
-from granjax.topology._torus import READINGS as READINGS
-from granjax.topology._torus import TorusMap as TorusMap
-from granjax.topology._torus import decode_torus_journal as decode_torus_journal
-from granjax.topology._torus import decoder_numbering as decoder_numbering
-from granjax.topology._torus import journal as journal
-from granjax.topology._torus import torus_journal as torus_journal
-from granjax.topology._torus import torus_map_faces as torus_map_faces
 from granjax.topology._snapshot import REQUIRED_KEYS as REQUIRED_KEYS
 from granjax.topology._snapshot import Snapshot as Snapshot
 from granjax.topology._snapshot import read_snapshot as read_snapshot
@@ -65,3 +58,10 @@ from granjax.topology._statistics import graph_statistics as graph_statistics
 from granjax.topology._statistics import journal_statistics as journal_statistics
 from granjax.topology._statistics import pool_statistics as pool_statistics
 from granjax.topology._statistics import seed_study as seed_study
+from granjax.topology._torus import READINGS as READINGS
+from granjax.topology._torus import TorusMap as TorusMap
+from granjax.topology._torus import decode_torus_journal as decode_torus_journal
+from granjax.topology._torus import decoder_numbering as decoder_numbering
+from granjax.topology._torus import journal as journal
+from granjax.topology._torus import torus_journal as torus_journal
+from granjax.topology._torus import torus_map_faces as torus_map_faces

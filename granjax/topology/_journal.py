@@ -93,6 +93,8 @@ class Journal:
       starts: (K,) int, per real entry the half-edge of the map that begins the face's walk
         (the far side of the perimeter edge in front of the terminus), -1 for pseudo-faces;
         None in the lifted reading.
+      termini: (K,) int, the terminus (a node of the map) after each entry, -1 after the
+        last; entry 0's is the seed vertex. None in the lifted reading.
     """
 
     entries: np.ndarray
@@ -108,6 +110,7 @@ class Journal:
     forced: np.ndarray | None = None
     forced_walks: tuple = ()
     starts: np.ndarray | None = None
+    termini: np.ndarray | None = None
 
     def __post_init__(self):
         if self.forced is None:
@@ -133,14 +136,15 @@ class Journal:
 def default_seed(faces: Faces) -> tuple[int, int]:
     """The default seed: (face, vertex).
 
-    The real face whose centroid is nearest the cell centre (minimum-image distance), and its
-    vertex first counter-clockwise from the +x direction seen from that centroid (the vertex
-    with the smallest polar angle in [0, 2π)).
+    The real face whose centroid is nearest the cell centre (minimum-image distance), among
+    the faces whose walk visits no node twice where there are any, and its vertex first
+    counter-clockwise from the +x direction seen from that centroid (the vertex with the
+    smallest polar angle in [0, 2π)).
 
     Raises:
       ValueError: if the map has no real face.
     """
-    real = np.flatnonzero(faces.real)
+    real = _seed_faces(faces)
     if real.size == 0:
         raise ValueError("default_seed: the map has no real (non-wrapping) face")
     box = faces.box
@@ -149,6 +153,16 @@ def default_seed(faces: Faces) -> tuple[int, int]:
     frac -= np.round(frac)
     f = int(real[np.argmin(np.linalg.norm(frac @ box.T, axis=1))])
     return f, _first_ccw_vertex(faces, f)
+
+
+def _seed_faces(faces: Faces) -> np.ndarray:
+    """Indices of the real faces a seed is drawn from: those whose walk visits no node twice
+    (a seed (l, l) has l distinct nodes), or all real faces if none is."""
+    real = faces.real.copy()
+    pairs = np.unique(np.stack([faces.face, faces.origin], axis=1), axis=0)
+    distinct = np.bincount(pairs[:, 0], minlength=faces.num_faces)
+    simple = real & (distinct == faces.valence)
+    return np.flatnonzero(simple if simple.any() else real)
 
 
 def _first_ccw_vertex(faces: Faces, f: int) -> int:
@@ -162,14 +176,15 @@ def _first_ccw_vertex(faces: Faces, f: int) -> int:
 def random_seeds(faces: Faces, count: int, rng_seed: int = 0) -> list[tuple[int, int]]:
     """``count`` further seeds (face, vertex) from a fixed random generator.
 
-    Faces are drawn uniformly among the real faces (without replacement while there are enough
-    of them), and a vertex uniformly among each face's vertices, from
+    Faces are drawn uniformly among the real faces whose walk visits no node twice (all real
+    faces if none is; without replacement while there are enough of them), and a vertex
+    uniformly among each face's vertices, from
     ``numpy.random.default_rng(rng_seed)``, so the same call gives the same seeds.
     """
     if count < 0:
         raise ValueError(f"count: {count}, expected >= 0")
     rng = np.random.default_rng(rng_seed)
-    real = np.flatnonzero(faces.real)
+    real = _seed_faces(faces)
     if real.size == 0:
         raise ValueError("random_seeds: the map has no real (non-wrapping) face")
     chosen = rng.choice(real, size=count, replace=count > real.size)

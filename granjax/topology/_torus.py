@@ -202,10 +202,13 @@ def torus_journal(
             born[x] = edges_made
             edges_made += 1
     if fc[twin[h0]] == seed_face:
-        raise ValueError(f"seed: the edge after vertex {seed_vertex} has face {seed_face} on "
-                         "both sides (a bridge); choose another vertex")
+        raise ValueError(
+            f"seed: the edge after vertex {seed_vertex} has face {seed_face} on "
+            "both sides (a bridge); choose another vertex"
+        )
     front = h0
     log = [(REAL, len(e), len(e), seed_face, h0)]
+    term_log = [seed_vertex]
     pseudo_rows = {r: (r, 2, 1, -1, -1) for r in (BEHIND, FACE_ORDER, PERIMETER_ORDER, PARALLEL)}
     n_real = 1
     lap_start = -1
@@ -265,6 +268,7 @@ def torus_journal(
             if lap_start < 0:
                 lap_start = front
             front = succ(front)
+            term_log.append(org[front])
             if front == lap_start:
                 force = True  # a full lap of pseudo-faces: the closing rule
             continue
@@ -291,6 +295,7 @@ def torus_journal(
         force = False
         lap_start = -1
         if n_real == num_faces:
+            term_log.append(-1)
             break
         last = e[(valence - run) % valence]
         if not run_end and not inp[fc[twin[last]]]:
@@ -302,6 +307,7 @@ def torus_journal(
             if not left:
                 raise JournalError(f"torus_journal: no perimeter left after {n_real} faces")
             front = min(left, key=born.__getitem__)
+        term_log.append(org[front])
 
     table = np.asarray(log, dtype=np.int64).reshape(-1, 5)
     reason_arr = table[:, 0].astype(np.int8)
@@ -322,6 +328,7 @@ def torus_journal(
         forced=forced,
         forced_walks=walks,
         starts=table[:, 4].copy(),
+        termini=np.asarray(term_log, dtype=np.int64),
     )
 
 
@@ -461,11 +468,14 @@ def decode_torus_journal(
     forced = np.asarray(forced, dtype=bool).reshape(-1)
     k_all = entries.shape[0]
     if k_all == 0 or pseudo.shape[0] != k_all or forced.shape[0] != k_all:
-        raise ValueError("decode_torus_journal: entries, pseudo and forced must be non-empty "
-                         "and of one length")
+        raise ValueError(
+            "decode_torus_journal: entries, pseudo and forced must be non-empty and of one length"
+        )
     if int(forced.sum()) != len(forced_walks):
-        raise ValueError(f"decode_torus_journal: {int(forced.sum())} forced entries but "
-                         f"{len(forced_walks)} forced walks")
+        raise ValueError(
+            f"decode_torus_journal: {int(forced.sum())} forced entries but "
+            f"{len(forced_walks)} forced walks"
+        )
     l0, m0 = entries[0].tolist()
     if pseudo[0] or forced[0] or l0 != m0 or l0 < 1:
         raise ValueError(
@@ -493,8 +503,9 @@ def decode_torus_journal(
             if refs[c] >= 0:
                 x = refs[c] ^ 1
                 if x >= len(face) or face[x] >= 0 or tail[x] != nodes[c]:
-                    raise ValueError(f"decode_torus_journal: face {fid}: corner {c} does not "
-                                     "fit the patch")
+                    raise ValueError(
+                        f"decode_torus_journal: face {fid}: corner {c} does not fit the patch"
+                    )
             else:
                 x = len(tail)
                 tail.extend((nodes[c], nodes[(c + 1) % size]))
@@ -520,8 +531,10 @@ def decode_torus_journal(
         if forced[step]:
             rec = np.asarray(next(fw), dtype=np.int64).reshape(-1, 2)
             if rec.shape[0] != valence or rec[0, 1] != front:
-                raise ValueError(f"decode_torus_journal: entry {step}: the forced record does "
-                                 "not start across the terminus edge")
+                raise ValueError(
+                    f"decode_torus_journal: entry {step}: the forced record does "
+                    "not start across the terminus edge"
+                )
             nodes = []
             for v in rec[:, 0].tolist():
                 if v < 0:
@@ -529,18 +542,21 @@ def decode_torus_journal(
                     num_nodes += 1
                 nodes.append(v)
             refs = rec[:, 1].tolist()
-            shared = {r for r in refs if r >= 0 and face[r] >= 0 and face[r ^ 1] < 0}
+            shared = {r for r in refs if 0 <= r < len(face) and face[r] >= 0 and face[r ^ 1] < 0}
         else:
             k = valence - dm
             if not (1 <= dm <= valence - 1):
-                raise ValueError(f"decode_torus_journal: entry {step} = {(valence, dm)} needs "
-                                 "1 <= ΔM <= l - 1")
+                raise ValueError(
+                    f"decode_torus_journal: entry {step} = {(valence, dm)} needs 1 <= ΔM <= l - 1"
+                )
             run = [front]
             for _ in range(k - 1):
                 run.append(succ(run[-1]))
                 if run[-1] == front:
-                    raise ValueError(f"decode_torus_journal: entry {step} = {(valence, dm)} "
-                                     "shares more edges than the perimeter cycle has")
+                    raise ValueError(
+                        f"decode_torus_journal: entry {step} = {(valence, dm)} "
+                        "shares more edges than the perimeter cycle has"
+                    )
             inner = list(range(num_nodes, num_nodes + dm - 1))
             num_nodes += dm - 1
             # corners: t+1 (across the terminus edge), t, the new nodes, then back along the
