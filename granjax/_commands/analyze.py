@@ -12,7 +12,7 @@ HELP = "topology of snapshots: load-bearing graph, voids, valences, journals -> 
 DESCRIPTION = (
     "Analyse snapshots (.npz, the DESIGN.md format): load-bearing graph, rattlers, voids on "
     "the torus, coordination and valence histograms, and the (l, ΔM) journal of each graph; "
-    "pooled statistics over all of them. Writes OUT/analysis.json, OUT/graph_000.png, ... "
+    "pooled statistics over all of them (--journal: torus, every face once, or lifted). Writes OUT/analysis.json, OUT/graph_000.png, ... "
     "(the first --figures snapshots) and OUT/histograms.png. Every snapshot is read and "
     "checked before anything is written; a defective one stops the command (exit status 2)."
 )
@@ -33,6 +33,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--force-tol", type=float, default=0.0, help="normal-force threshold (snapshot units)"
     )
     parser.add_argument("--figures", type=int, default=1, help="particle-graph figures to draw")
+    parser.add_argument(
+        "--journal",
+        choices=("torus", "lifted"),
+        default="torus",
+        help="journal reading: torus (every face of the periodic graph once; the default) or "
+        "lifted (a patch of L faces on the graph lifted to the plane)",
+    )
 
 
 def _snapshot_paths(inputs: list[str]) -> list[Path]:
@@ -109,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
         journal = None
         if faces.cellular and faces.num_faces:
             try:
-                journal = topology.journal(faces)
+                journal = topology.journal(faces, reading=args.journal)
             except topology.JournalError as exc:
                 print(f"granjax analyze: warning: {snap.source}: {exc}", file=sys.stderr)
         if journal is not None:
@@ -117,10 +124,21 @@ def run(args: argparse.Namespace) -> int:
             entry["journal"] = {
                 "entries": journal.entries.tolist(),
                 "pseudo": journal.pseudo.tolist(),
+                "forced": journal.forced.tolist(),
+                "forced_walks": [w.tolist() for w in journal.forced_walks],
+                "reading": journal.reading,
+                "terminus": journal.terminus,
                 "entropy": _num(topology.journal_statistics(journal).entropy),
             }
         else:  # a non-cellular graph (or a failed journal) has no journal
-            entry["journal"] = {"entries": [], "pseudo": [], "entropy": None}
+            entry["journal"] = {
+                "entries": [],
+                "pseudo": [],
+                "forced": [],
+                "forced_walks": [],
+                "reading": args.journal,
+                "entropy": None,
+            }
         graphs_json.append(entry)
         per_graph.append(stats)
         results.append((snap, graph, faces))
@@ -137,7 +155,7 @@ def run(args: argparse.Namespace) -> int:
         if first is None:
             return fail("--seeds: no cellular graph to run the seed study on")
         snap, faces = first
-        study = topology.seed_study(faces, args.seeds, rng_seed=0)
+        study = topology.seed_study(faces, args.seeds, rng_seed=0, reading=args.journal)
         if study.failed.any():
             print(
                 f"granjax analyze: warning: {snap.source}: seed study: {int(study.failed.sum())}"
@@ -163,7 +181,10 @@ def run(args: argparse.Namespace) -> int:
     for k, (snap, graph, faces) in enumerate(results[: args.figures]):
         plotting.plot_particle_graph(snap, graph, faces, path=out / f"graph_{k:03d}.png")
     plotting.plot_histograms(pooled, jstats, path=out / "histograms.png")
-    gio.atomic_write_json(out / "analysis.json", {"graphs": graphs_json, "pooled": pooled_json})
+    # compact JSON: the C encoder (indented output is written by the pure-Python one)
+    gio.atomic_write_json(
+        out / "analysis.json", {"graphs": graphs_json, "pooled": pooled_json}, indent=None
+    )
     print(
         f"granjax analyze: {len(snapshots)} snapshot(s), n̄ = {pooled.mean_coordination:.4f}, "
         f"l̄ = {pooled.mean_valence:.4f}, rattlers {pooled.rattler_fraction:.1%} -> "

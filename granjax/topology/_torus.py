@@ -172,6 +172,14 @@ def torus_journal(
     )
     place = place.tolist()
     inp = [False] * nf  # face in the patch
+    # A candidate's check reads only the faces around its nodes: a rejection at a perimeter
+    # half-edge stays valid until a face touching one of those nodes is added (stamp).
+    node_faces = [[] for _ in range(max(faces.num_nodes, 1))]
+    for h, v in enumerate(org):
+        node_faces[v].append(fc[h])
+    stamp = [0] * nf  # n_real when a face sharing a node with this one was last added
+    checked = [-1] * len(order)  # n_real when the candidate at this half-edge was rejected
+    verdict = [REAL] * len(order)
     pc = [0] * max(faces.num_nodes, 1)  # boundary half-edges per tail node
 
     def walk_from(h: int) -> list[int]:
@@ -216,6 +224,13 @@ def torus_journal(
     while n_real < num_faces:
         tb = twin[front]
         f = fc[tb]
+        if not force and checked[front] >= stamp[f]:
+            log.append(pseudo_rows[verdict[front]])
+            front = succ(front)
+            term_log.append(org[front])
+            if front == lap_start:
+                force = True
+            continue
         e = walk_from(tb)
         valence = len(e)
         # the run of perimeter edges in front of t shared with f; q: the perimeter edge after it
@@ -265,6 +280,8 @@ def torus_journal(
                         reason = PARALLEL
         if reason != REAL:
             log.append(pseudo_rows[reason])
+            checked[front] = n_real
+            verdict[front] = reason
             if lap_start < 0:
                 lap_start = front
             front = succ(front)
@@ -290,6 +307,9 @@ def torus_journal(
                 edges_made += 1
         new += inner // 2
         inp[f] = True
+        for x in e:
+            for g in node_faces[org[x]]:
+                stamp[g] = n_real + 1
         log.append((FORCED if force else REAL, valence, new, f, tb))
         n_real += 1
         force = False
