@@ -24,6 +24,7 @@ GRAPH_KEYS = {
     "valence_histogram",
     "journal",
 }
+JOURNAL_KEYS = {"entries", "pseudo", "forced", "forced_walks", "reading", "terminus", "entropy"}
 POOLED_KEYS = (GRAPH_KEYS - {"source", "journal"}) | {"journal_histogram", "journal_entropy"}
 
 
@@ -59,7 +60,7 @@ def test_analyze_writes_the_contract(tmp_path, main, capsys):
     assert len(result["graphs"]) == 4
     for g in result["graphs"]:
         assert set(g) == GRAPH_KEYS
-        assert set(g["journal"]) == {"entries", "pseudo", "entropy"}
+        assert set(g["journal"]) == JOURNAL_KEYS
     assert set(result["pooled"]) == POOLED_KEYS | {"seed_study"}
     for png in ("graph_000.png", "graph_001.png", "histograms.png"):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -82,11 +83,13 @@ def test_analyze_writes_the_contract(tmp_path, main, capsys):
             j = topology.journal(faces)
             assert g["journal"]["entries"] == j.entries.tolist()
             assert g["journal"]["pseudo"] == j.pseudo.tolist()
+            assert g["journal"]["forced"] == j.forced.tolist() and any(j.forced)
+            assert g["journal"]["reading"] == "torus"
             nbar = g["mean_coordination"]
             assert g["mean_valence"] == pytest.approx(2 * nbar / (nbar - 2), rel=1e-12)
         else:  # the ring: reported, no journal, no voids
             assert g["wrapping_faces"] == 2 and g["voids"] == 0
-            assert g["journal"] == {"entries": [], "pseudo": [], "entropy": None}
+            assert g["journal"]["entries"] == [] and g["journal"]["entropy"] is None
             assert g["mean_valence"] is None and g["valence_histogram"] == {}
     pooled = result["pooled"]
     m = sum(s.contacts for s in stats)
@@ -172,7 +175,15 @@ def test_analyze_reports_a_failed_journal(tmp_path, main, monkeypatch, capsys):
     assert main(["analyze", str(data), "--out", str(out), "--figures", "0"]) == 0
     assert "warning" in capsys.readouterr().err
     result = json.loads((out / "analysis.json").read_text())
-    assert result["graphs"][0]["journal"] == {"entries": [], "pseudo": [], "entropy": None}
+    assert result["graphs"][0]["journal"] == {
+        "entries": [],
+        "pseudo": [],
+        "forced": [],
+        "forced_walks": [],
+        "reading": "torus",
+        "terminus": None,
+        "entropy": None,
+    }
     assert result["graphs"][1]["journal"]["entries"]
     assert not (out / "graph_000.png").exists() and (out / "histograms.png").exists()
 
@@ -197,3 +208,27 @@ def test_plot_journal(tmp_path):
     fig = plotting.plot_journal(faces, j, path=tmp_path / "j.png")
     assert (tmp_path / "j.png").read_bytes()[:4] == b"\x89PNG"
     assert len(fig.axes[0].collections[0].get_paths()) == j.num_real
+
+
+def test_analyze_journal_reading_flag(tmp_path, main):
+    data = tmp_path / "snaps"
+    _write(data, "p.npz", sup.random_packing(40, 5))
+    snap = topology.read_snapshot(data / "p.npz")
+    faces = topology.faces(topology.load_bearing_graph(snap))
+    for reading in ("torus", "lifted"):
+        out = tmp_path / reading
+        assert main(["analyze", str(data), "--out", str(out), "--journal", reading]) == 0
+        g = json.loads((out / "analysis.json").read_text())["graphs"][0]["journal"]
+        j = topology.journal(faces, reading=reading)
+        assert g["reading"] == reading and g["entries"] == j.entries.tolist()
+        assert g["forced"] == j.forced.tolist() and len(g["forced"]) == len(g["entries"])
+        # the JSON alone decodes: (l, ΔM), the flags and the forced entries' records
+        if reading == "torus":
+            m = topology.decode_torus_journal(
+                g["entries"], g["pseudo"], g["forced"], g["forced_walks"], g["terminus"]
+            )
+            assert m.closed and m.num_edges == faces.num_edges
+        else:
+            assert not any(g["forced"]) and g["forced_walks"] == []
+    with pytest.raises(SystemExit):
+        main(["analyze", str(data), "--out", str(tmp_path / "x"), "--journal", "plane"])

@@ -12,7 +12,8 @@ HELP = "topology of snapshots: load-bearing graph, voids, valences, journals -> 
 DESCRIPTION = (
     "Analyse snapshots (.npz, the DESIGN.md format): load-bearing graph, rattlers, voids on "
     "the torus, coordination and valence histograms, and the (l, ΔM) journal of each graph; "
-    "pooled statistics over all of them (--journal: torus, every face once, or lifted). Writes OUT/analysis.json, OUT/graph_000.png, ... "
+    "pooled statistics over all of them (--journal: torus, every face once, or lifted). "
+    "Writes OUT/analysis.json, OUT/graph_000.png, ... "
     "(the first --figures snapshots) and OUT/histograms.png. Every snapshot is read and "
     "checked before anything is written; a defective one stops the command (exit status 2)."
 )
@@ -137,6 +138,7 @@ def run(args: argparse.Namespace) -> int:
                 "forced": [],
                 "forced_walks": [],
                 "reading": args.journal,
+                "terminus": None,
                 "entropy": None,
             }
         graphs_json.append(entry)
