@@ -84,8 +84,9 @@ def _friction_of(run: Path, b: int) -> np.ndarray:
 
 
 def analyse_run(run: str | os.PathLike, *, journals: bool = True,
-                window: tuple[float, float] = WINDOW) -> AnalysedRun:
-    """Statistics, journals and deficit angles of the window snapshots of one shear folder.
+                window: tuple[float, float] = WINDOW, reading: str = "torus") -> AnalysedRun:
+    """Statistics, journals (``reading``: :func:`granjax.topology.journal`) and deficit angles
+    of the window snapshots of one shear folder.
 
     Raises:
       ValueError: not a shear folder, or a defective snapshot.
@@ -104,7 +105,7 @@ def analyse_run(run: str | os.PathLike, *, journals: bool = True,
         ds[row[a]].append(topology.deficit_angles(snap, graph))
         if journals:
             try:
-                js[row[a]].append(topology.journal(topology.faces(graph)))
+                js[row[a]].append(topology.journal(topology.faces(graph), reading=reading))
             except topology.JournalError:
                 failures += 1
     b = stats.assemblies.size
@@ -182,14 +183,6 @@ def deficits_per_assembly(r: AnalysedRun) -> tuple[np.ndarray, np.ndarray]:
         small.append(np.nanmean(dfc[rad <= cut]) if np.any(rad <= cut) else np.nan)
         large.append(np.nanmean(dfc[rad > cut]) if np.any(rad > cut) else np.nan)
     return np.array(small), np.array(large)
-
-
-class _Measured:
-    """A measured distribution with ``values`` and ``marginal`` (for entropy.distance)."""
-
-    def __init__(self, probabilities):
-        self.marginal = np.asarray(probabilities, dtype=float)
-        self.values = np.arange(self.marginal.size)
 
 
 def _label(r: AnalysedRun) -> str:
@@ -307,7 +300,8 @@ def figure4(r: AnalysedRun, out: str | os.PathLike, *, seeds: int = 50,
     files = [f for f in analysis.snapshot_files(r.path) if f[0] == int(r.stats.assemblies[0])]
     a, s, path = files[len(files) // 2]
     graph = topology.load_bearing_graph(topology.read_snapshot(path))
-    study = topology.seed_study(topology.faces(graph), max(seeds - 1, 1))
+    reading = js[0].reading
+    study = topology.seed_study(topology.faces(graph), max(seeds - 1, 1), reading=reading)
     ok = study.probabilities[~study.failed]
     fig = plotting.plot_journal_probabilities(
         valences, pooled.probabilities, model, ok, measured_entropy=pooled.entropy,
@@ -332,7 +326,9 @@ def figure4(r: AnalysedRun, out: str | os.PathLike, *, seeds: int = 50,
         "journal_entropy_sem": jackknife(lambda k: journal_entropy(r, k), b),
         "journal_entropy_per_assembly": journal_entropy_per_assembly(r),
         "model1_entropy": float(m1.entropy), "mean_coordination_pooled": nbar,
-        "journals": len(js), "journal_failures": r.journal_failures,
+        "journals": len(js), "journal_failures": r.journal_failures, "journal_reading": reading,
+        "forced_per_journal": float(np.mean([j.forced.sum() for j in js])),
+        "pseudo_per_face": float(sum(j.pseudo.sum() for j in js) / sum(j.num_real for j in js)),
         "seed_study": {"snapshot": str(path.name), "seeds": int(study.entropy.size),
                        "failed": int(study.failed.sum()), "entropy_mean": study.entropy_mean,
                        "entropy_std": study.entropy_std,
