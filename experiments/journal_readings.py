@@ -1,202 +1,40 @@
-"""Which reading of the paper's spiral (Section 2, Fig. 2) gives a round patch? Diagnostics.
+"""The journal's readings compared (paper Section 2, Figs. 2 and 4): torus against lifted.
 
-Measures, for several readings of "the terminal vertex of the previous face" and two
-diagnostic variants that are not readings of the paper, on lattices, bond-diluted triangular
-lattices, random packings (the tests' generator, 400 disks) and the benchmark graphs
-(``benchmarks/topology.py``, first 5): pseudo-faces per real face, perimeter P / L and
-P / sqrt(L) after L and 4 L real faces (L = faces per cell), <ΔM> against n̄/(n̄ - 2), <l>,
-and H_l of the real faces (paper Eq. Hl). A round patch has P / sqrt(L) constant in L; a
-dendritic one has P / L constant.
+For each set of snapshots given (folders of ``.npz``, e.g. the critical-state snapshots of a
+``granjax shear`` run) and each reading/terminus: pseudo-faces per real face, forced entries
+per graph, <ΔM> - n̄/(n̄ - 2) (Eq. avgMi) per graph, P(ΔM | l) for l = 5 and 7 with 16-84 %
+bootstrap intervals over graphs, H_l of the pooled journals against Model I at the same n̄
+(Eq. Hl), and the seed study of the paper (one graph, 50 seeds: std/mean of P_{5,ΔM} and of
+H_l; the paper: < 9 % and < 0.5 %). Lattices (triangular, square, honeycomb) for the terminus
+rules: pseudo-faces and P/sqrt(L) of the lifted patch after L and 4 L faces (a round patch
+keeps P/sqrt(L) constant), and the fraction of the torus the spiral reaches before its first
+full lap of pseudo-faces.
 
-Readings (where the terminus goes after a real face added from terminus t, sharing the
-perimeter run t .. e and adding new nodes n_1 .. n_{ΔM-1}, n_1 next to e):
-
-* ``last-new``: n_1, or t when ΔM = 1 (the package's reading, DESIGN.md);
-* ``last-new/e``: n_1, or e when ΔM = 1;
-* ``run-end``: e;
-* ``list-end``: the last node of the face listed clockwise from t (n_{ΔM-1}, or e);
-* ``stay``: t.
-
-Diagnostics (not the paper's rules):
-
-* ``backup``: ``last-new``, but where the candidate at t holds the perimeter edge behind t
-  (t saturated: no edge of t left outside the patch) the terminus steps back one node
-  instead of a pseudo-face. A decoder cannot follow this (it does not know which perimeter
-  nodes are saturated), so it is not a journal; it tests whether the deferral at saturated
-  nodes is what makes the patch ragged.
-* ``torus``: ``last-new`` on the periodic map itself (no lifting: each face at most once),
-  stopped at the first full lap of pseudo-faces; reports the fraction of the L faces reached.
-
-Also printed: the encode -> decode -> encode round trip of our reading on every graph, the
-seed study of the paper (std/mean of P_{5,ΔM} and of H_l over 50 random seeds on one random
-packing) for ``last-new``, ``backup`` and ``torus``, and per row the share of the
-pseudo-faces at a saturated terminus (the candidate holds the perimeter edge behind t) and
-the share from conditions 2 and 3.
-
-The variants are made by patching a copy of ``granjax.topology._journal`` (each patch is
-checked to apply exactly once, so a change there fails loudly here). Runtime ~30 s.
+Writes ``OUT/journal_readings/readings.json`` and prints a Markdown table.
 
 Usage::
 
-    PYTHONPATH=.:tests python experiments/journal_readings.py
+    PYTHONPATH=.:tests python experiments/journal_readings.py SNAPSHOT_DIR [...] \\
+        [--seeds 50] [--bootstrap 1000] [--out results]
 """
 
 from __future__ import annotations
 
-import dataclasses
-import inspect
-import sys
-import types
+import argparse
+import json
+from pathlib import Path
 
 import numpy as np
 
-from granjax import topology
-from granjax.topology import _journal
+from granjax import io, topology
 
-READINGS = ["last-new", "last-new/e", "run-end", "list-end", "stay"]
-
-
-def _variant_module() -> types.ModuleType:
-    src = inspect.getsource(_journal)
-    patches = [
-        (
-            "        front = path[-1]\n",
-            "        if TERMINUS == 'last-new':\n"
-            "            front = path[-1]\n"
-            "        elif TERMINUS == 'last-new/e':\n"
-            "            front = path[-1] if new >= 2 else after\n"
-            "        elif TERMINUS == 'run-end':\n"
-            "            front = after\n"
-            "        elif TERMINUS == 'list-end':\n"
-            "            front = path[1] if new >= 2 else after\n"
-            "        elif TERMINUS == 'stay':\n"
-            "            front = path[0]\n",
-        ),
-        (
-            "            reason = BEHIND\n        else:",
-            "            reason = BEHIND\n"
-            "            SATURATED[0] += 1\n"
-            "            if BACKUP and front not in _nob:\n"
-            "                _nob.add(front)\n"
-            "                front = pb\n"
-            "                continue\n"
-            "        else:",
-        ),
-        ("    while n_real < num_faces:\n", "    _nob = set()\n    while n_real < num_faces:\n"),
-        (
-            "        lap = 0\n        valence = len(e)",
-            "        lap = 0\n        _nob = set()\n        valence = len(e)",
-        ),
-        (
-            "            if lap >= perimeter:\n                raise JournalError(",
-            "            if lap >= perimeter and STOP:\n"
-            "                break\n"
-            "            if lap >= perimeter:\n"
-            "                raise JournalError(",
-        ),
-        (
-            "class JournalError",
-            "TERMINUS = 'last-new'\nBACKUP = False\nSTOP = False\nSATURATED = [0]\n"
-            "\n\nclass JournalError",
-        ),
-    ]
-    for old, new in patches:
-        if src.count(old) != 1:
-            raise RuntimeError(f"patch does not apply once: {old!r}")
-        src = src.replace(old, new)
-    mod = types.ModuleType("_journal_variants")
-    sys.modules[mod.__name__] = mod
-    exec(compile(src, "_journal_variants", "exec"), mod.__dict__)
-    return mod
-
-
-def diluted_triangular(n: int, fraction: float, seed: int) -> topology.Faces:
-    import test_topology_support as sup
-
-    d = dict(sup.lattice("triangular", n, n, jitter=0.02, seed=seed))
-    keep = np.random.default_rng(100 + seed).random(d["contacts"].shape[0]) >= fraction
-    for key in ("contacts", "shifts", "normal_force", "tangential_force"):
-        if key in d:
-            d[key] = d[key][keep]
-    return sup.analysed(d)[2]
-
-
-def graph_sets() -> dict[str, list[topology.Faces]]:
-    sys.path.insert(0, "benchmarks")
-    import test_topology_support as sup
-    from topology import make_snapshots  # benchmarks/topology.py
-
-    def faces_of(snap):
-        return topology.faces(topology.load_bearing_graph(topology.read_snapshot(snap)))
-
-    sets = {
-        "triangular 16x16": [
-            sup.analysed(sup.lattice("triangular", 16, 16, seed=s))[2] for s in (0, 1)
-        ],
-        "square 16x16": [sup.analysed(sup.lattice("square", 16, 16, seed=s))[2] for s in (0, 1)],
-        "honeycomb 18x18": [
-            sup.analysed(sup.lattice("honeycomb", 18, 18, seed=s))[2] for s in (0, 1)
-        ],
-    }
-    for frac in (0.2, 0.4):
-        sets[f"triangular 20x20, {frac:.0%} bonds cut"] = [
-            diluted_triangular(20, frac, s) for s in (0, 1)
-        ]
-    sets["random packing 400"] = [
-        sup.analysed(sup.random_packing(n=400, seed=s, overlap=1.0015, iterations=600))[2]
-        for s in (0, 1, 2)
-    ]
-    sets["benchmark graphs (5)"] = [faces_of(s) for s in make_snapshots(5, 0)]
-    return {k: [f for f in v if f.cellular] for k, v in sets.items()}
-
-
-def measure(mod, fs, factor=1, torus=False):
-    js, perim, reached, nbar = [], [], [], []
-    mod.SATURATED[0] = 0
-    for f in fs:
-        L = int(f.real.sum())
-        m = f
-        if torus:
-            m = dataclasses.replace(f, offset=np.zeros_like(f.offset), shift=np.zeros_like(f.shift))
-        j = mod.journal(m, num_faces=factor * L)
-        js.append(j)
-        perim.append((j.perimeter, j.num_real))
-        reached.append(j.num_real / (factor * L))
-        nbar.append(f.origin.shape[0] / f.num_nodes)
-    st = topology.journal_statistics(list(js))
-    p = np.array(perim, float)
-    ps = sum(int(j.pseudo.sum()) for j in js) / sum(j.num_real for j in js)
-    nb = float(np.mean(nbar))
-    return {
-        "pseudo/real": ps,
-        "P/L": float(np.mean(p[:, 0] / p[:, 1])),
-        "P/sqrtL": float(np.mean(p[:, 0] / np.sqrt(p[:, 1]))),
-        "<dM>": st.mean_delta_m,
-        "n/(n-2)": nb / (nb - 2),
-        "H_l": st.entropy,
-        "reached": float(np.mean(reached)),
-        "saturated": mod.SATURATED[0] / max(1, sum(int(j.pseudo.sum()) for j in js)),
-        "cond23": sum(int(np.isin(j.reason, (2, 3)).sum()) for j in js)
-        / max(1, sum(int(j.pseudo.sum()) for j in js)),
-    }
-
-
-def seed_spread(mod, f, count=50, torus=False):
-    """Spread over ``count`` random seeds: std/mean of P_{5,ΔM} (ΔM = 1..4) and of H_l."""
-    m = f
-    if torus:
-        m = dataclasses.replace(f, offset=np.zeros_like(f.offset), shift=np.zeros_like(f.shift))
-    p5, h = [], []
-    for seed in topology.random_seeds(f, count, 0):
-        st = topology.journal_statistics([mod.journal(m, seed=seed)])
-        p5.append(st.counts[5, 1:5] / st.counts.sum())
-        h.append(st.entropy)
-    p5, h = np.array(p5), np.array(h)
-    return p5.std(0) / p5.mean(0), h.std() / h.mean()
+VARIANTS = [("torus", "run-end"), ("torus", "last-new"), ("lifted", "last-new"),
+            ("lifted", "run-end")]  # fmt: skip
 
 
 def model_one_entropy(mean_valence: float, l_max: int = 14) -> float:
-    """H_l of Model I at this l̄: P_{l,ΔM} ∝ exp(-λ l) on l = 3..l_max, ΔM = 1..l-1."""
+    """H_l of Model I at this l̄: P_{l,ΔM} ∝ exp(-λ l) on l = 3..l_max, ΔM = 1..l-1 (λ2 = 0:
+    a uniform ΔM has mean l/2, so <ΔM> = l̄/2 = n̄/(n̄ - 2) holds by itself)."""
     ls = np.arange(3, l_max + 1)
     lo, hi = -5.0, 10.0
     for _ in range(200):  # bisection on λ: the mean valence decreases with λ
@@ -207,65 +45,124 @@ def model_one_entropy(mean_valence: float, l_max: int = 14) -> float:
     return float(-(p * np.log(p / (ls - 1))).sum())
 
 
-def main() -> int:
-    mod = _variant_module()
-    sets = graph_sets()
-    print("encode -> decode -> encode, our reading, L faces, every graph:", end=" ")
-    ok = [
-        np.array_equal(r.entries, j.entries) and np.array_equal(r.pseudo, j.pseudo)
-        for fs in sets.values()
-        for f in fs
-        for j in [topology.journal(f)]
-        for r in [topology.encode_patch(topology.decode_journal(j.entries, j.pseudo))]
-    ]
-    print(f"{sum(ok)} of {len(ok)} round-trip")
-    f = sets["random packing 400"][0]
-    for label, backup, torus in [
-        ("last-new", False, False),
-        ("backup", True, False),
-        ("torus", False, True),
-    ]:
-        mod.TERMINUS, mod.BACKUP, mod.STOP = "last-new", backup, torus
-        p5, h = seed_spread(mod, f, torus=torus)
-        print(
-            f"seed spread ({label}, random packing 0, 50 seeds): "
-            f"P_5,ΔM std/mean {np.round(p5, 2)}, H_l {h:.2%}"
-        )
-    print(f"Model I H_l at the paper's l̄ = 5.24: {model_one_entropy(5.24):.3f}")
-    print("saturated: share of the pseudo-faces at a saturated terminus; cond 2/3: share from them")
-    print(
-        "| graphs | n̄ | l̄ | variant | faces | pseudo/real | P/L | P/√L | ⟨ΔM⟩ | n̄/(n̄-2) | H_l "
-        "| saturated | cond 2/3 |"
-    )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
-    for name, fs in sets.items():
-        nb = np.mean([f.origin.shape[0] / f.num_nodes for f in fs])
-        lb = np.mean([f.origin.shape[0] / f.real.sum() for f in fs])
-        print(
-            f"| {name} | {nb:.2f} | {lb:.2f} | Model I at this l̄ | | | | | | | "
-            f"{model_one_entropy(lb):.3f} | | |"
-        )
-        runs = [(r, False, False) for r in READINGS] + [
-            ("backup", True, False),
-            ("torus", False, True),
-        ]
-        for label, backup, torus in runs:
-            mod.TERMINUS = "last-new" if label in ("backup", "torus") else label
-            mod.BACKUP, mod.STOP = backup, torus
-            for factor in (1,) if torus else (1, 4):
-                try:
-                    r = measure(mod, fs, factor, torus)
-                except mod.JournalError as exc:
-                    print(f"| {name} | | | {label} | {factor} L | JournalError: {exc} |")
-                    continue
-                faces = f"{r['reached']:.0%} of L" if torus else f"{factor} L"
-                sat = "-" if backup else f"{r['saturated']:.0%}"  # backup steps back instead
-                print(
-                    f"| {name} | {nb:.2f} | {lb:.2f} | {label} | {faces} | {r['pseudo/real']:.2f} "
-                    f"| {r['P/L']:.2f} | {r['P/sqrtL']:.1f} | {r['<dM>']:.2f} "
-                    f"| {r['n/(n-2)']:.2f} | {r['H_l']:.3f} | {sat} | {r['cond23']:.0%} |",
-                    flush=True,
-                )
+def conditional(counts: np.ndarray, l: int) -> np.ndarray:
+    """P(ΔM | l) for ΔM = 1 .. l - 1 from a counts[l, ΔM] table."""
+    row = np.zeros(l - 1)
+    if l < counts.shape[0]:
+        row = counts[l, 1:l].astype(float)
+    return row / row.sum() if row.sum() else row
+
+
+def shapes(journals, rng, bootstrap: int) -> dict:
+    counts = [topology.journal_statistics(j).counts for j in journals]
+    size = max(c.shape[0] for c in counts)
+    table = np.zeros((len(counts), size, size))
+    for k, c in enumerate(counts):
+        table[k, : c.shape[0], : c.shape[1]] = c
+    out = {}
+    for l in (5, 7):
+        point = conditional(table.sum(0), l)
+        boots = np.array([conditional(table[rng.integers(0, len(counts), len(counts))].sum(0), l)
+                          for _ in range(bootstrap)])  # fmt: skip
+        out[str(l)] = {"p": point.tolist(), "lo": np.percentile(boots, 16, 0).tolist(),
+                       "hi": np.percentile(boots, 84, 0).tolist()}  # fmt: skip
+    return out
+
+
+def graph_set(folder: Path) -> list[tuple]:
+    out = []
+    for p in sorted(folder.glob("*.npz")):
+        graph = topology.load_bearing_graph(topology.read_snapshot(p))
+        faces = topology.faces(graph)
+        if faces.cellular:
+            out.append((p.name, graph, faces))
+    return out
+
+
+def measure(graphs, reading, terminus, seeds, bootstrap) -> dict:
+    rng = np.random.default_rng(0)
+    js = [topology.journal(f, reading=reading, terminus=terminus) for _, _, f in graphs]
+    pooled = topology.journal_statistics(js)
+    nbar = 2 * sum(g.num_edges for _, g, _ in graphs) / sum(g.num_nodes for _, g, _ in graphs)
+    lbar = 2 * nbar / (nbar - 2)
+    dm = [topology.journal_statistics(j).mean_delta_m - g.mean_coordination /
+          (g.mean_coordination - 2) for (_, g, _), j in zip(graphs, js, strict=True)]  # fmt: skip
+    study = topology.seed_study(graphs[0][2], seeds - 1, rng_seed=0, reading=reading,
+                                terminus=terminus)  # fmt: skip
+    ok = study.probabilities[~study.failed]
+    p5 = ok[:, 5, 1:5] if ok.shape[1] > 5 else np.zeros((len(ok), 4))
+    return {
+        "reading": reading, "terminus": terminus, "graphs": len(graphs),
+        "pseudo_per_face": sum(int(j.pseudo.sum()) for j in js) / sum(j.num_real for j in js),
+        "forced_per_graph": float(np.mean([j.forced.sum() for j in js])),
+        "faces_per_graph": float(np.mean([j.num_real for j in js])),
+        "cell_faces_per_graph": float(np.mean([f.num_faces for _, _, f in graphs])),
+        "delta_m_excess_mean": float(np.mean(dm)),
+        "delta_m_excess_range": [float(np.min(dm)), float(np.max(dm))],
+        "shape": shapes(js, rng, bootstrap),
+        "entropy": pooled.entropy, "model1_entropy": model_one_entropy(lbar),
+        "mean_coordination": nbar,
+        "seed_study": {"graph": graphs[0][0], "seeds": int(study.entropy.size),
+                       "p5_relative_std": (p5.std(0, ddof=1) / p5.mean(0)).tolist(),
+                       "entropy_relative_std": study.entropy_std / study.entropy_mean},
+    }  # fmt: skip
+
+
+def lattices() -> list[dict]:
+    import test_topology_support as sup
+
+    rows = []
+    for kind, n in [("triangular", 16), ("square", 16), ("honeycomb", 18)]:
+        faces = sup.analysed(sup.lattice(kind, n, n))[2]
+        L = faces.num_faces
+        for terminus in topology.TERMINI:
+            row = {"lattice": f"{kind} {n}x{n}", "terminus": terminus}
+            for factor in (1, 4):
+                j = topology.journal(faces, reading="lifted", terminus=terminus,
+                                     num_faces=factor * L)  # fmt: skip
+                row[f"lifted_{factor}L"] = {
+                    "pseudo_per_face": float(j.pseudo.sum() / j.num_real),
+                    "P_over_sqrtL": float(j.perimeter / np.sqrt(j.num_real)),
+                }
+            t = topology.journal(faces, terminus=terminus)
+            first = int(np.flatnonzero(t.forced)[0])
+            row["torus_reached_before_first_stall"] = float((~t.pseudo[:first]).sum() / L)
+            rows.append(row)
+    return rows
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("folders", nargs="+", type=Path, help="folders of snapshots (.npz)")
+    ap.add_argument("--seeds", type=int, default=50)
+    ap.add_argument("--bootstrap", type=int, default=1000)
+    ap.add_argument("--out", default="results")
+    args = ap.parse_args(argv)
+    doc = {"lattices": lattices(), "sets": {}}
+    for row in doc["lattices"]:
+        print(json.dumps(row))
+    print("| set | reading | terminus | pseudo/face | forced/graph | <ΔM> - n̄/(n̄-2) | "
+          "P(ΔM|5) [16-84 %] | P(ΔM|7) | H_l | Model I | seed spread P5 | seed spread H_l |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for folder in args.folders:
+        graphs = graph_set(folder)
+        res = [measure(graphs, r, t, args.seeds, args.bootstrap) for r, t in VARIANTS]
+        doc["sets"][str(folder)] = res
+        for r in res:
+            def fmt(s):
+                return " ".join(f"{p:.3f} [{a:.3f}, {b:.3f}]" for p, a, b in
+                                zip(s["p"], s["lo"], s["hi"], strict=True))  # fmt: skip
+            ss = r["seed_study"]
+            print(f"| {folder.name} ({r['graphs']}, n̄ {r['mean_coordination']:.3f}) | "
+                  f"{r['reading']} | {r['terminus']} | {r['pseudo_per_face']:.2f} | "
+                  f"{r['forced_per_graph']:.1f} | {r['delta_m_excess_mean']:+.4f} | "
+                  f"{fmt(r['shape']['5'])} | {fmt(r['shape']['7'])} | {r['entropy']:.3f} | "
+                  f"{r['model1_entropy']:.3f} | "
+                  f"{' '.join(f'{x:.0%}' for x in ss['p5_relative_std'])} | "
+                  f"{ss['entropy_relative_std']:.2%} |", flush=True)
+    out = Path(args.out) / "journal_readings"
+    io.atomic_write_json(out / "readings.json", doc)
+    print(f"wrote {out / 'readings.json'}")
     return 0
 
 
