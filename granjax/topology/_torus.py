@@ -96,12 +96,15 @@ def torus_journal(
 
     Terminus rule ``"run-end"`` (default): after a face sharing the run t .. t+k the terminus
     is t+k, the far end of the run, so that a real face follows the rule of a pseudo-face (a
-    two-edge face sharing t -> t+1 ends at t+1, "skips to the next node"). It reproduces the
-    worked example of the paper's Fig. 2a (face 9 refused as the fourth entry because of the
-    edge 3-8 behind node 3, pseudo-face 4 skipping to node 4, face 9 added from node 8) and
-    keeps the triangular, square and honeycomb lattices round with no pseudo-face; the
-    alternative ``"last-new"`` (the last new node; t when ΔM = 1) does neither on the
-    honeycomb lattice. Both are available.
+    two-edge face sharing t -> t+1 ends at t+1: it "skips to the next node", as the paper
+    says of pseudo-face 4). A graph that reads as the text of Fig. 2a (face 9 refused as the
+    fourth entry for the edge 3-8 behind node 3, pseudo-face 4 skipping to node 4, face 9
+    added later from node 8) is in the tests; the text alone, without the figure, admits such
+    a graph under ``"last-new"`` too. ``"last-new"`` (the last new node; t when ΔM = 1) grows
+    lattices without a pseudo-face, where run-end defers the face at each corner of the spiral
+    by a lap; both keep a lattice's patch round (perimeter ~ sqrt(L)). On critical-state
+    packings the two differ in P_{l,ΔM}: with run-end ΔM = 1 and l - 1 are the most frequent,
+    as the paper reports of its Fig. 4 (``experiments/journal_readings.py``).
 
     Closing rule: once the patch has grown round the torus and meets itself, the faces left
     form bands one face wide along the periodic directions, each touching the patch on both
