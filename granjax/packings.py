@@ -81,7 +81,7 @@ def from_snapshots(scene, paths: Sequence, *, friction=None, check: float | str 
             metas.append(meta)
     b = len(pos)
     mu = np.asarray([m["friction"] for m in metas], np.float64) if friction is None else (
-        driver._per_assembly("friction", friction, scene.friction, b))
+        driver.per_assembly("friction", friction, scene.friction, b))
     kn = np.asarray([m.get("normal_stiffness", scene.normal_stiffness) for m in metas])
     ratio = np.asarray([m.get("tangential_stiffness", kn[k] * scene.stiffness_ratio) / kn[k]
                         for k, m in enumerate(metas)])

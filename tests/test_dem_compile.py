@@ -61,10 +61,13 @@ def test_forced_reallocations_compile_once_per_new_shape(counted):
 
 
 def test_ladder_is_fixed_and_tight():
-    sizes = [neighbors.rung(x) for x in range(1, 5000)]
-    assert all(s >= x for x, s in zip(range(1, 5000), sizes, strict=True))
-    assert all(s <= max(8, 1.125 * x) for x, s in zip(range(1, 5000), sizes, strict=True))
-    assert len(set(sizes)) <= 8 * 10  # 8 rungs per doubling
+    xs = range(1, 1 << 14)
+    sizes = [neighbors.rung(x) for x in xs]
+    assert all(s >= x for x, s in zip(xs, sizes, strict=True))
+    assert all(s <= max(16, 1.0625 * x) for x, s in zip(xs, sizes, strict=True))
+    assert all(neighbors.rung(s) == s for s in sizes)  # a rung is its own rung
+    # 16 rungs per doubling above 16: 16 .. 2^14 holds 10 doublings
+    assert len(set(sizes)) <= 16 * 10 + 1
 
 
 def test_frictionless_kernel_matches_the_full_law_at_zero_friction():

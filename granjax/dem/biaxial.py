@@ -89,7 +89,7 @@ def snapshot(scene: Scene, asm: Assemblies, params, state, a: int, seed: int,
     box = np.asarray(host["box"][a], np.float64)
     branch, shift = neighbors.host_branches(position, np.asarray(host["box"][a]), idx)
     n = scene.n_disks
-    radius = np.asarray(params.radius[a], np.float64)
+    radius = np.asarray(params.radius, np.float64)[a]
     valid = (idx[0] < n) & (idx[1] < n)
     ii, jj = np.minimum(idx[0], n - 1), np.minimum(idx[1], n - 1)
     dist = np.sqrt(np.sum(branch.astype(np.float64) ** 2, axis=1))
@@ -104,7 +104,7 @@ def snapshot(scene: Scene, asm: Assemblies, params, state, a: int, seed: int,
         "friction": float(asm.friction[a]), "normal_stiffness": kn,
         "tangential_stiffness": kn * float(asm.stiffness_ratio[a]),
         "stress": stress.tolist(), "pressure_target": scene.pressure * kn,
-        "dt": float(np.asarray(params.dt[a])), "inertial_number": float(inertial_number),
+        "dt": float(np.asarray(params.dt)[a]), "inertial_number": float(inertial_number),
         "increment": scene.increment, "damping_ratio": scene.damping_ratio,
         "porosity": float(host["porosity"][a]),
         "mean_overlap_over_mean_radius": float(fn.mean() / kn / radius.mean()) if fn.size else 0.0,

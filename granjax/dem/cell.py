@@ -42,15 +42,6 @@ def porosity(box: jnp.ndarray, radius: jnp.ndarray) -> jnp.ndarray:
     return 1 - jnp.pi * jnp.sum(radius * radius) / (box[0] * box[1])
 
 
-def contact_stress(particle_moment: jnp.ndarray, box: jnp.ndarray) -> jnp.ndarray:
-    """Stress (2, 2) from per-particle halves of sum f (x) l, shape (N, 2, 2).
-
-    Summing per particle (a fixed shape N) rather than per pair keeps the reduction order
-    independent of the neighbor list's capacity and build time.
-    """
-    return jnp.sum(particle_moment, axis=0) / (box[0] * box[1])
-
-
 def next_box(control: str, box, box0, step, stress, servo_rate, pressure_target, gain,
              max_rate, smoothing, increment, dt, time_unit):
     """The side lengths (2,) at step ``step + 1`` and the new servo state.

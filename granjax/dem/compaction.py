@@ -204,11 +204,12 @@ def compact(scene: Scene, seeds: Sequence[int], *, friction=None, normal_stiffne
     steps = 0
     try:
         if scene.compaction_preload > 1:
+            host = jax.device_get(params)
             preload = params._replace(
-                pressure_target=params.pressure_target * scene.compaction_preload,
-                pressure_tolerance=params.pressure_tolerance * PRELOAD_TOLERANCE[0],
-                kinetic_tolerance=params.kinetic_tolerance * PRELOAD_TOLERANCE[1],
-                drag=np.ones_like(np.asarray(params.drag)))
+                pressure_target=host.pressure_target * scene.compaction_preload,
+                pressure_tolerance=host.pressure_tolerance * PRELOAD_TOLERANCE[0],
+                kinetic_tolerance=host.kinetic_tolerance * PRELOAD_TOLERANCE[1],
+                drag=np.ones_like(host.drag))
             state, steps = driver.run_until(eng, state, preload, scene.compaction_max_steps,
                                             stage="compaction", on_chunk=on_chunk,
                                             progress=bar)

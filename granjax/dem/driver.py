@@ -301,10 +301,11 @@ def init_batch(eng: Engine, position, velocity, spin, box, params: Params, growt
 
 
 @functools.partial(jax.jit, static_argnames=("n",))
-def _carry_batch(old_idx, new_idx, values, n: int):
-    """Per-pair arrays (a tuple of (B, C_old)) re-aligned with the new (B, 2, C) lists."""
+def _carry_batch(old_idx, new_idx, values, rebuilds, n: int):
+    """Per-pair arrays (a tuple of (B, C_old)) re-aligned with the new (B, 2, C) lists, and
+    the rebuild counts plus one."""
     return tuple(jax.vmap(lambda oi, v, ni: neighbors.carry_history(oi, v, ni, n))(
-        old_idx, v, new_idx) for v in values)
+        old_idx, v, new_idx) for v in values), rebuilds + 1
 
 
 def reallocate(eng: Engine, state: DEMState, growth: float = 1.0,
@@ -326,11 +327,12 @@ def reallocate(eng: Engine, state: DEMState, growth: float = 1.0,
     nbrs, _ = neighbors.allocate_batch(eng.neighbor_fns, state.position, state.box,
                                        eng.list_radius, spec=spec, radius=radius,
                                        skin=eng.skin)
-    history, fn, ft = _carry_batch(state.neighbors.idx, nbrs.idx,
-                                   (state.history, state.normal_force,
-                                    state.tangential_force), state.position.shape[1])
+    (history, fn, ft), rebuilds = _carry_batch(
+        state.neighbors.idx, nbrs.idx, (state.history, state.normal_force,
+                                        state.tangential_force), state.rebuilds,
+        state.position.shape[1])
     return state.set(neighbors=nbrs, history=history, normal_force=fn, tangential_force=ft,
-                     reference_box=state.box, rebuilds=state.rebuilds + 1)
+                     reference_box=state.box, rebuilds=rebuilds)
 
 
 def spec_of_batch(state: DEMState) -> neighbors.NeighborSpec:

@@ -193,15 +193,20 @@ def rebuild(neighbor_fns, nbrs, position, box, n: int, radius=None, skin=None):
     return dataclasses.replace(new, idx=idx, error=err)
 
 
+#: Headroom of the per-step pair slots over the pairs a stage holds when they are sized (the
+#: ladder adds up to 6.25 % more); a stage that outgrows them regrows once (one compilation).
+SLOT_MARGIN = 1.1
+
+
 def rung(x: float) -> int:
-    """The smallest size >= ``x`` on the fixed ladder of capacities: m 2^e with m in 8..15
-    (steps of at most 12.5 %; at least 8). Capacities that grow only on this ladder give a
+    """The smallest size >= ``x`` on the fixed ladder of capacities: m 2^e with m in 16..31
+    (steps of at most 6.25 %; at least 16). Capacities that grow only on this ladder give a
     bounded number of array shapes, hence of compilations, over a run and across runs."""
-    x = max(8, int(np.ceil(x)))
-    e = max(0, x.bit_length() - 4)
+    x = max(16, int(np.ceil(x)))
+    e = max(0, x.bit_length() - 5)
     m = -(-x // (1 << e))  # ceil
-    if m == 16:
-        m, e = 8, e + 1
+    if m == 32:
+        m, e = 16, e + 1
     return int(m << e)
 
 
@@ -244,7 +249,8 @@ def stage_spec(positions, boxes, list_radius: float, *, radius=None, skin: float
     What costs only at a rebuild is sized generously once: the cells for the smallest cell
     side the stage reaches (``min_side``), jax-md's pair buffer for ``density`` times the
     present number density. The per-step pair slots (``radius`` and ``skin`` given) stay
-    tight: 1.25 x ``growth`` times the pairs of :func:`pair_filter` now, times ``density``.
+    tight: :data:`SLOT_MARGIN` x ``growth`` times the pairs of :func:`pair_filter` now, times
+    ``density``, rounded up the ladder.
     Every capacity is a :func:`rung` of the fixed ladder, and at least that of ``least``.
 
     Args:
@@ -282,7 +288,7 @@ def stage_spec(positions, boxes, list_radius: float, *, radius=None, skin: float
     else:
         cell_size, cell_cap = -1.0, -1
     dense = max(max(kept) * max(1.0, float(density)), pairs_per_disk * n)
-    slots = -1 if rad is None else min(capacity, rung(dense * 1.25 * growth))
+    slots = -1 if rad is None else min(capacity, rung(dense * SLOT_MARGIN * growth))
     if least is not None:
         capacity = max(capacity, least.capacity)
         if least.pair_capacity > 0 and slots > 0:
@@ -301,21 +307,14 @@ def _cell_size(cells: int) -> float:
     return c
 
 
-@functools.lru_cache(maxsize=8)
-def _update_fn(list_radius: float):
-    """jax-md's update function of the list object of ``list_radius`` (the same for every
-    list it allocates), read off one allocation of three particles."""
-    _, neighbor_fns = fns_for(list_radius)
-    three = jnp.asarray([[0.1, 0.1], [0.5, 0.5], [0.9, 0.2]])
-    return neighbor_fns.allocate(three, box=jnp.eye(2) * (4.5 * list_radius)).update_fn
-
-
 @functools.lru_cache(maxsize=64)
 def template(list_radius: float, spec: NeighborSpec, n: int, dtype: str):
     """One unbatched list of static shape ``spec`` for ``n`` particles (pairs all padding),
     made once per (list radius, spec, n, dtype) from jax-md's own pieces (its cell-list
-    functions and update function): every list of that shape shares these static fields, so
-    compiled functions taking such lists are reused rather than compiled again."""
+    functions, and the update function of the list object of ``list_radius``, which a
+    rebuild hands on to the list it returns): every list of that shape shares these static
+    fields, so compiled functions taking such lists are reused rather than compiled again.
+    No array is computed (nothing compiles)."""
     if spec.cell_size > 0:
         cell_size = _cell_size(int(round(1.0 / spec.cell_size)))
         cell_fn = partition.cell_list(1.0, cell_size, 1.25)
@@ -327,7 +326,7 @@ def template(list_radius: float, spec: NeighborSpec, n: int, dtype: str):
         np.zeros((n, 2), dtype),
         partition.PartitionError(np.zeros((), np.uint8)),
         cell_cap, int(spec.capacity), partition.NeighborListFormat.OrderedSparse, cell_size,
-        cell_fn, _update_fn(float(list_radius)))
+        cell_fn, fns_for(float(list_radius))[1].update)
 
 
 def spec_of(nbrs) -> NeighborSpec:

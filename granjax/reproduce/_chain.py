@@ -38,13 +38,13 @@ import numpy as np
 from granjax.runs import CHECKPOINT, HISTORY, MERGED, SNAPSHOTS, WINDOW, merge, read_run_info
 from granjax.scales import Scale
 
-#: Compaction steps of one batch, for the cost estimate: the slowest assembly sets it
-#: (8 x 676 disks, seeds 0-7: 76k-162k per assembly, mean 104k, the batch 161,893 steps, in
-#: BENCHMARKS.md's run and again in the quick reproduction; larger batches wait longer).
-COMPACTION_STEPS = 165_000
-#: Particle-steps per second assumed by the estimate: float64, batch 8 on two host devices of
-#: this project's 2-core machine measured 1.47e7 (BENCHMARKS.md "The quiet run"); 1.2e7 leaves
-#: room for rebuilds and the host loop. Override with ``rate=`` (``--rate``).
+#: Compaction steps of one batch, for the cost estimate: the slowest assembly of each phase
+#: sets it (the fast protocol, 8 x 676 disks, seeds 0-7: 16,880-28,243 steps per packing;
+#: larger batches wait longer).
+COMPACTION_STEPS = 40_000
+#: Particle-steps per second assumed by the estimate: ``granjax shear`` at batch 8 on two host
+#: devices of a 2-core machine, snapshots and records included (BENCHMARKS.md); a little below
+#: it, for rebuilds and the analysis. Override with ``rate=`` (``--rate``).
 RATE = 1.2e7
 DISKS = 676
 
