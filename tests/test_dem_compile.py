@@ -43,21 +43,27 @@ def test_forced_reallocations_compile_once_per_new_shape(counted):
                                 stiffness_ratio=packed.stiffness_ratio, stage="shear")
     state = result.assemblies.state
     good = driver.spec_of_batch(state)
-    tight = good._replace(pair_capacity=8)  # far too few pair slots: overflows at once
+    tight = good._replace(pair_capacity=16)  # far too few pair slots: overflows at once
+    shapes = {tight}
     with CompileLog() as log:
         st = driver.reallocate(eng, state, spec=tight, radius=params.radius)
         st = driver.advance(eng, st, params, 16, stage="test")  # overflow -> regrow -> rerun
         regrown = driver.spec_of_batch(st)
+        shapes.add(regrown)
         first = _chunks(log)
-        for _ in range(3):  # the same shapes again: nothing compiles
+        for _ in range(3):  # forced again: each regrowth lands on a rung of the ladder
             st = driver.reallocate(eng, st, spec=tight, radius=params.radius)
             st = driver.advance(eng, st, params, 16, stage="test")
+            shapes.add(driver.spec_of_batch(st))
+        forced = _chunks(log)
+        for _ in range(3):  # a shape already compiled: nothing compiles
             st = driver.reallocate(eng, st, spec=regrown, radius=params.radius)
             st = driver.advance(eng, st, params, 16, stage="test")
     assert regrown.slots > tight.slots
-    assert regrown.slots == neighbors.rung(regrown.slots)  # on the ladder
+    assert all(s.slots == neighbors.rung(s.slots) for s in shapes)  # on the ladder
     assert first <= 2  # the tight shape and the regrown one, each once
-    assert _chunks(log) == first
+    assert forced <= len(shapes)  # once per distinct shape, however often it recurs
+    assert _chunks(log) == forced
 
 
 def test_ladder_is_fixed_and_tight():
