@@ -147,6 +147,10 @@ def bench_granjax(scene, packed, batch: int, dtype: str, steps: int, devices=Non
     elif state.position.dtype != np.dtype(dtype):
         state = _cast(state, dtype)
     state = state.set(box0=state.box)
+    # the lists as the shear stage sizes them (granjax.dem.shear does the same)
+    from granjax.dem.biaxial import stage_lists
+
+    state = stage_lists(eng, state, params, steps * sc.increment)
     rebuilds0 = np.asarray(state.rebuilds).copy()
     t0 = time.perf_counter()
     state = driver.advance(eng, state, params, eng.chunk_length, stage="bench")

@@ -279,7 +279,8 @@ def _journal_case(label: str, snap: dict) -> dict:
         f = topology.faces(g)
         out.update(nodes=int(g.num_nodes), faces=int(f.num_faces),
                    wrapping_faces=int(f.wrapping_faces), cellular=bool(f.cellular))
-        j = topology.journal(f, num_faces=max(1, f.num_faces - f.wrapping_faces))
+        j = topology.journal(f, num_faces=max(1, f.num_faces - f.wrapping_faces),
+                             reading="lifted")
         out.update(outcome="journal", entries=int(len(j.entries)),
                    pseudo=int(np.sum(j.pseudo)))
     except topology.JournalError as e:

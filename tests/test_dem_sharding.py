@@ -88,11 +88,30 @@ def test_sharded_and_unsharded_continuations_agree(tmp_path):
 
 
 @pytest.mark.filterwarnings("ignore::FutureWarning")
+def _assembly(state, a: int) -> dict:
+    """Host copies of assembly ``a``: every per-disk and per-cell field, and the per-pair
+    fields keyed by the (i, j) pairs of its list (independent of the list's padding)."""
+    import jax
+
+    out = {f: np.asarray(getattr(state, f)[a]) for f in
+           ("position", "velocity", "spin", "force", "torque", "box", "stress", "step")}
+    idx, n = np.asarray(state.neighbors.idx[a]), state.position.shape[1]
+    valid = (idx[0] < n) & (idx[1] < n)
+    out["pairs"] = idx[:, valid]
+    for f in ("history", "normal_force", "tangential_force"):
+        out[f] = np.asarray(getattr(state, f)[a])[valid]
+    jax.block_until_ready(state.position)
+    return out
+
+
 def test_vmap_layout_matches_map_layout():
     """The accelerator layout (all assemblies step together, vmap) and the CPU layout (one
     after the other) run the same physics: over 300 steps with rebuilds and a frozen
     assembly (an error set by hand), positions agree to 1e-12 of the cell (the vmapped
-    reductions sum in another order), the frozen one is left exactly as it was."""
+    reductions sum in another order), the frozen one is left exactly as it was (its pairs
+    and their springs; a regrown list may pad them into more slots). In the vmap layout
+    every active assembly adopts the lists rebuilt when any one asks, so it rebuilds at
+    least as often."""
     import jax
 
     from granjax.dem import Scene, driver, random_mixture
@@ -110,16 +129,16 @@ def test_vmap_layout_matches_map_layout():
         assert eng.layout == layout
         state = driver.init_batch(eng, pos, vel, np.zeros((3, 40)), box, params)
         state = state.set(done=state.done.at[1].set(True))
-        start = jax.tree_util.tree_map(lambda x: np.asarray(x[1]), state)
+        start = _assembly(state, 1)
         for _ in range(3):
             state = driver.advance(eng, state, params, 100, stage="test")
-        frozen = jax.tree_util.tree_map(lambda x: np.asarray(x[1]), state)
-        for a, b in zip(jax.tree_util.tree_leaves(start), jax.tree_util.tree_leaves(frozen),
-                        strict=True):
-            np.testing.assert_array_equal(a, b)
+        frozen = _assembly(state, 1)
+        assert start.keys() == frozen.keys()
+        for k in start:
+            np.testing.assert_array_equal(start[k], frozen[k], err_msg=k)
         out[layout] = state
     assert np.all(np.asarray(out["map"].rebuilds)[[0, 2]] > 1)
-    np.testing.assert_array_equal(np.asarray(out["map"].rebuilds),
-                                  np.asarray(out["vmap"].rebuilds))
+    assert np.all(np.asarray(out["vmap"].rebuilds)[[0, 2]]
+                  >= np.asarray(out["map"].rebuilds)[[0, 2]])
     np.testing.assert_allclose(np.asarray(out["map"].position),
                                np.asarray(out["vmap"].position), rtol=0, atol=1e-12)

@@ -152,7 +152,9 @@ def test_journal_in_tiny_cells_and_on_wrapping_faces():
         "tangential_force": np.zeros(n), "meta": "{}"})
     fr = topology.faces(topology.load_bearing_graph(ring))
     assert fr.wrapping_faces == 2 and not fr.cellular
-    with pytest.raises(ValueError, match="no real \\(non-wrapping\\) face"):
+    with pytest.raises(ValueError, match="cellular map"):  # the torus reading (default)
         topology.journal(fr, num_faces=1)
+    with pytest.raises(ValueError, match="no real \\(non-wrapping\\) face"):
+        topology.journal(fr, num_faces=1, reading="lifted")
     with pytest.raises(ValueError, match="wrap the torus"):
         topology.dual_faces(fr)

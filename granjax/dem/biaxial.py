@@ -37,7 +37,7 @@ from granjax.dem.scene import Scene
 from granjax.runs import HISTORY_COLUMNS, read_history, snapshot_name
 
 __all__ = ["HISTORY_COLUMNS", "SNAPSHOT_FIELDS", "ShearResult", "history_rows", "host_state",
-           "read_history", "shear", "snapshot", "snapshot_name"]
+           "read_history", "shear", "snapshot", "snapshot_name", "stage_lists"]
 
 CHECKPOINT = runs.CHECKPOINT
 #: The shear stage's cells are sized for this fraction of its narrowest side (the servoed
@@ -76,6 +76,16 @@ def host_state(state: DEMState, fields: Sequence[str] = SNAPSHOT_FIELDS) -> dict
     one device-to-host transfer."""
     return jax.device_get({"idx": state.neighbors.idx,
                            **{f: getattr(state, f) for f in fields}})
+
+
+def stage_lists(eng: driver.Engine, state: DEMState, params, strain: float) -> DEMState:
+    """``state`` with neighbor lists sized once for a biaxial stage to ``strain``: cells for
+    the narrowest cell it reaches (the width at ``strain``, or the height), pair slots and
+    buffers for the present pairs (:func:`granjax.dem.neighbors.stage_spec`)."""
+    box0 = np.asarray(state.box, np.float64)
+    min_side = SIDE_MARGIN * min(float(np.min(box0[:, 0])) * (1 - strain),
+                                 float(np.min(box0[:, 1])))
+    return driver.reallocate(eng, state, radius=params.radius, min_side=min_side)
 
 
 def snapshot(scene: Scene, asm: Assemblies, params, state, a: int, seed: int,
@@ -222,11 +232,7 @@ def shear(scene: Scene, state: Assemblies | None, *, strain: float | None = None
                                     stiffness_ratio=asm.stiffness_ratio, stage="shear")
         st = asm.state.set(box0=asm.state.box, step=np.zeros(asm.size, np.int32),
                            done=np.zeros(asm.size, bool))
-        # the lists sized once for the stage: cells for the narrowest cell it reaches
-        box0 = np.asarray(st.box, np.float64)
-        min_side = SIDE_MARGIN * min(float(np.min(box0[:, 0])) * (1 - strain),
-                                     float(np.min(box0[:, 1])))
-        st = driver.reallocate(eng, st, radius=params.radius, min_side=min_side)
+        st = stage_lists(eng, st, params, strain)
         history = np.zeros((0, len(HISTORY_COLUMNS)))
     inertial = _inertial_numbers(scene, asm.normal_stiffness)
     step = int(np.asarray(st.step)[0])
