@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
 from pathlib import Path
@@ -67,6 +68,65 @@ def _histogram(probabilities, counts) -> dict[str, float]:
     return {str(k): float(probabilities[k]) for k in range(len(counts)) if counts[k] > 0}
 
 
+def _bools_text(flags) -> str:
+    """JSON text of a (K,) bool array, as ``json.dumps(flags.tolist())`` writes it."""
+    import numpy as np
+
+    words = np.array(["false", "true"], dtype=object)
+    return "[" + ", ".join(words[np.asarray(flags, dtype=bool).view(np.uint8)].tolist()) + "]"
+
+
+def _pairs_text(pairs) -> str:
+    """JSON text of a (K, 2) int array, as ``json.dumps(pairs.tolist())`` writes it: each
+    distinct pair is formatted once."""
+    import numpy as np
+
+    pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    if pairs.shape[0] == 0:
+        return "[]"
+    low = pairs.min(axis=0)
+    span = int(pairs[:, 1].max() - low[1]) + 1
+    code = (pairs[:, 0] - low[0]) * span + (pairs[:, 1] - low[1])
+    words = np.empty(int(code.max()) + 1, dtype=object)
+    for c in np.flatnonzero(np.bincount(code)).tolist():
+        words[c] = f"[{c // span + int(low[0])}, {c % span + int(low[1])}]"
+    return "[" + ", ".join(words[code].tolist()) + "]"
+
+
+def _journal_text(journal, reading: str) -> str:
+    """JSON text of a graph's ``"journal"`` object (the same text ``json.dumps`` writes; the
+    long lists are formatted directly)."""
+    if journal is None:  # a non-cellular graph (or a failed journal) has no journal
+        return json.dumps(
+            {
+                "entries": [],
+                "pseudo": [],
+                "forced": [],
+                "forced_walks": [],
+                "reading": reading,
+                "terminus": None,
+                "entropy": None,
+            }
+        )
+    from granjax import topology
+
+    rest = {
+        "forced_walks": [w.tolist() for w in journal.forced_walks],
+        "reading": journal.reading,
+        "terminus": journal.terminus,
+        "entropy": _num(topology.journal_statistics(journal).entropy),
+    }
+    return (
+        f'{{"entries": {_pairs_text(journal.entries)}, "pseudo": {_bools_text(journal.pseudo)}, '
+        f'"forced": {_bools_text(journal.forced)}, {json.dumps(rest)[1:]}'
+    )
+
+
+def _graph_text(entry: dict[str, Any], journal_text: str) -> str:
+    """JSON text of one graph's object: ``entry`` followed by its ``"journal"``."""
+    return f'{json.dumps(entry)[:-1]}, "journal": {journal_text}}}'
+
+
 def _statistics_json(s) -> dict[str, Any]:
     return {
         "particles": s.particles,
@@ -104,7 +164,7 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         return fail(str(exc))
 
-    graphs_json, per_graph, journals = [], [], []
+    graph_texts, per_graph, journals = [], [], []
     results = []
     for snap in snapshots:
         graph = topology.load_bearing_graph(snap, force_tol=args.force_tol)
@@ -113,7 +173,6 @@ def run(args: argparse.Namespace) -> int:
         except ValueError as exc:
             return fail(f"{snap.source}: {exc}")
         stats = topology.graph_statistics(graph, faces)
-        entry: dict[str, Any] = {"source": snap.source, **_statistics_json(stats)}
         journal = None
         if faces.cellular and faces.num_faces:
             try:
@@ -122,26 +181,8 @@ def run(args: argparse.Namespace) -> int:
                 print(f"granjax analyze: warning: {snap.source}: {exc}", file=sys.stderr)
         if journal is not None:
             journals.append(journal)
-            entry["journal"] = {
-                "entries": journal.entries.tolist(),
-                "pseudo": journal.pseudo.tolist(),
-                "forced": journal.forced.tolist(),
-                "forced_walks": [w.tolist() for w in journal.forced_walks],
-                "reading": journal.reading,
-                "terminus": journal.terminus,
-                "entropy": _num(topology.journal_statistics(journal).entropy),
-            }
-        else:  # a non-cellular graph (or a failed journal) has no journal
-            entry["journal"] = {
-                "entries": [],
-                "pseudo": [],
-                "forced": [],
-                "forced_walks": [],
-                "reading": args.journal,
-                "terminus": None,
-                "entropy": None,
-            }
-        graphs_json.append(entry)
+        entry = {"source": snap.source, **_statistics_json(stats)}
+        graph_texts.append(_graph_text(entry, _journal_text(journal, args.journal)))
         per_graph.append(stats)
         results.append((snap, graph, faces))
 
@@ -183,10 +224,10 @@ def run(args: argparse.Namespace) -> int:
     for k, (snap, graph, faces) in enumerate(results[: args.figures]):
         plotting.plot_particle_graph(snap, graph, faces, path=out / f"graph_{k:03d}.png")
     plotting.plot_histograms(pooled, jstats, path=out / "histograms.png")
-    # compact JSON: the C encoder (indented output is written by the pure-Python one)
-    gio.atomic_write_json(
-        out / "analysis.json", {"graphs": graphs_json, "pooled": pooled_json}, indent=None
-    )
+    # compact JSON (json.dumps(..., indent=None) of {"graphs": [...], "pooled": {...}}), each
+    # graph's text made as it was analysed
+    text = f'{{"graphs": [{", ".join(graph_texts)}], "pooled": {json.dumps(pooled_json)}}}\n'
+    gio.atomic_write_text(out / "analysis.json", text)
     print(
         f"granjax analyze: {len(snapshots)} snapshot(s), n̄ = {pooled.mean_coordination:.4f}, "
         f"l̄ = {pooled.mean_valence:.4f}, rattlers {pooled.rattler_fraction:.1%} -> "

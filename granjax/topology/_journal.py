@@ -159,7 +159,8 @@ def _seed_faces(faces: Faces) -> np.ndarray:
     """Indices of the real faces a seed is drawn from: those whose walk visits no node twice
     (a seed (l, l) has l distinct nodes), or all real faces if none is."""
     real = faces.real.copy()
-    keys = np.unique(faces.face.astype(np.int64) * max(faces.num_nodes, 1) + faces.origin)
+    keys = np.sort(faces.face.astype(np.int64) * max(faces.num_nodes, 1) + faces.origin)
+    keys = keys[np.concatenate([keys[:1] >= 0, keys[1:] != keys[:-1]])]  # unique (sorted)
     distinct = np.bincount(keys // max(faces.num_nodes, 1), minlength=faces.num_faces)
     simple = real & (distinct == faces.valence)
     return np.flatnonzero(simple if simple.any() else real)

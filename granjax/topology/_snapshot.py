@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+import io
 import json
 import os
+import re
+import struct
+import zipfile
+import zlib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -86,6 +91,68 @@ def _array(name: str, value: Any, ndim: int, kind: str, shape: tuple) -> np.ndar
     return a
 
 
+_NPY_HEADER = re.compile(
+    r"\{'descr': '([<>|=]?[a-zA-Z]\d*)', 'fortran_order': (False|True), "
+    r"'shape': \(((?:\d+, ?)*\d*)\), \}\s*\Z"
+)
+
+
+def _read_npz(path: Path) -> dict[str, np.ndarray] | None:
+    """The arrays of an uncompressed ``.npz`` (as ``numpy.savez`` writes it), from one read of
+    the file; None for anything else (compressed or encrypted members, other member names,
+    object or structured dtypes, a bad CRC, an unreadable file), which ``numpy.load`` reads
+    (or rejects) instead. The arrays are read-only views of the file's bytes."""
+    try:
+        buf = path.read_bytes()
+        with zipfile.ZipFile(io.BytesIO(buf)) as z:
+            infos = z.infolist()
+    except (OSError, zipfile.BadZipFile, ValueError):
+        return None
+    view = memoryview(buf)
+    out: dict[str, np.ndarray] = {}
+    for info in infos:
+        name = info.filename
+        if (
+            info.compress_type != zipfile.ZIP_STORED
+            or info.flag_bits & 0x1
+            or not name.endswith(".npy")
+            or name[:-4] in out
+        ):
+            return None
+        start = info.header_offset
+        if buf[start : start + 4] != b"PK\x03\x04":
+            return None
+        name_len, extra_len = struct.unpack_from("<HH", buf, start + 26)
+        begin = start + 30 + name_len + extra_len
+        data = view[begin : begin + info.compress_size]
+        if len(data) != info.file_size or zlib.crc32(data) != info.CRC:
+            return None
+        if bytes(data[:6]) != b"\x93NUMPY" or data[6] not in (1, 2, 3):
+            return None
+        major = data[6]
+        if major == 1:
+            (size,) = struct.unpack_from("<H", data, 8)
+            offset = 10
+        else:
+            (size,) = struct.unpack_from("<I", data, 8)
+            offset = 12
+        header = bytes(data[offset : offset + size]).decode("utf8" if major == 3 else "latin1")
+        match = _NPY_HEADER.match(header)
+        if match is None:
+            return None
+        dtype = np.dtype(match[1])
+        if dtype.hasobject or dtype.fields is not None:
+            return None
+        shape = tuple(int(d) for d in match[3].split(",") if d.strip())
+        items = int(np.prod(shape, dtype=np.int64))
+        offset += size
+        if offset + items * dtype.itemsize != len(data):
+            return None
+        array = np.frombuffer(data, dtype=dtype, count=items, offset=offset)
+        out[name[:-4]] = array.reshape(shape, order="F" if match[2] == "True" else "C")
+    return out
+
+
 def read_snapshot(
     source: str | os.PathLike | Mapping[str, Any], *, name: str | None = None
 ) -> Snapshot:
@@ -117,11 +184,13 @@ def read_snapshot(
     else:
         label = name or str(source)
         path = Path(source)
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                data = {k: z[k] for k in z.files}
-        except (OSError, ValueError) as exc:
-            raise ValueError(f"{label}: cannot read as .npz ({exc})") from exc
+        data = _read_npz(path)
+        if data is None:
+            try:
+                with np.load(path, allow_pickle=False) as z:
+                    data = {k: z[k] for k in z.files}
+            except (OSError, ValueError) as exc:
+                raise ValueError(f"{label}: cannot read as .npz ({exc})") from exc
     try:
         return _validate(data, label)
     except ValueError as exc:
@@ -163,8 +232,9 @@ def _validate(data: dict[str, Any], label: str) -> Snapshot:
     swap = contacts[:, 0] > contacts[:, 1]
     contacts = np.where(swap[:, None], contacts[:, ::-1], contacts)
     shifts = np.where(swap[:, None], -shifts, shifts)
-    if m:
-        key = np.concatenate([contacts, shifts], axis=1)
+    key = np.concatenate([contacts, shifts], axis=1)
+    rows = key[np.lexsort(key.T[::-1])]
+    if m and np.any(np.all(rows[1:] == rows[:-1], axis=1)):  # a duplicate: say which
         uniq, first, counts = np.unique(key, axis=0, return_index=True, return_counts=True)
         if np.any(counts > 1):
             row = uniq[np.argmax(counts > 1)]

@@ -163,100 +163,122 @@ def torus_journal(
         raise ValueError(f"num_faces: {num_faces}, expected 1 .. {nf} (the faces of the map)")
     run_end = terminus == RUN_END
 
-    twin = faces.twin.tolist()
+    origin = faces.origin
+    twin_arr = faces.twin
+    order_arr = faces.face_halfedges
+    ptr_arr = faces.face_ptr
+    count = origin.shape[0]
+    num_nodes = max(faces.num_nodes, 1)
+    twin = twin_arr.tolist()
     nxt = faces.next.tolist()
-    fc = faces.face.tolist()
-    org = faces.origin.tolist()
-    order = faces.face_halfedges.tolist()
-    ptr = faces.face_ptr.tolist()
-    place = np.empty(faces.origin.shape[0], dtype=np.int64)
-    place[faces.face_halfedges] = np.arange(faces.face_halfedges.shape[0]) - np.repeat(
-        faces.face_ptr[:-1], np.diff(faces.face_ptr)
+    org = origin.tolist()
+    across = faces.face[twin_arr].tolist()  # the face on the other side of each half-edge
+    turn = faces.next[twin_arr].tolist()  # next half-edge out of the head, clockwise
+    order = order_arr.tolist()
+    ptr = ptr_arr.tolist()
+    valences = np.diff(ptr_arr)
+    first = np.repeat(ptr_arr[:-1], valences)
+    place_arr = np.empty(count, dtype=np.int64)
+    place_arr[order_arr] = np.arange(order_arr.shape[0]) - first
+    place = place_arr.tolist()
+    # per face: its nodes in clockwise order, twice over (a clockwise window from any corner is
+    # one slice of it), and whether its walk visits a node twice
+    size = np.repeat(valences, 2 * valences)
+    k = np.arange(2 * count) - np.repeat(2 * ptr_arr[:-1], 2 * valences)
+    twice = origin[order_arr[np.repeat(ptr_arr[:-1], 2 * valences) + size - 1 - k % size]]
+    twice = twice.tolist()
+    cw_nodes = [twice[2 * a : 2 * b] for a, b in zip(ptr[:-1], ptr[1:], strict=True)]
+    keys = np.sort(faces.face.astype(np.int64) * num_nodes + origin)
+    distinct = np.bincount(
+        keys[np.concatenate([keys[:1] >= 0, keys[1:] != keys[:-1]])] // num_nodes, minlength=nf
     )
-    place = place.tolist()
+    repeats = (distinct != valences).tolist()
     inp = [False] * nf  # face in the patch
+    shared = [0] * nf  # half-edges of each face whose twin lies in the patch
     # A candidate's check reads only the faces around its nodes: a rejection at a perimeter
     # half-edge stays valid until a face touching one of those nodes is added (stamp).
-    node_faces = [[] for _ in range(max(faces.num_nodes, 1))]
-    for h, v in enumerate(org):
-        node_faces[v].append(fc[h])
+    by_node = np.argsort(origin, kind="stable")
+    node_ptr = np.searchsorted(origin[by_node], np.arange(num_nodes + 1)).tolist()
+    around = faces.face[by_node].tolist()
+    node_faces = [around[a:b] for a, b in zip(node_ptr[:-1], node_ptr[1:], strict=True)]
     stamp = [0] * nf  # n_real when a face sharing a node with this one was last added
-    checked = [-1] * len(order)  # n_real when the candidate at this half-edge was rejected
-    verdict = [REAL] * len(order)
-    pc = [0] * max(faces.num_nodes, 1)  # boundary half-edges per tail node
-
-    def walk_from(h: int) -> list[int]:
-        f = fc[h]
-        a, b = ptr[f], ptr[f + 1]
-        i = a + place[h]
-        return order[i:b] + order[a:i]
-
-    def succ(q: int) -> int:
-        x = nxt[q]
-        while inp[fc[twin[x]]]:
-            x = nxt[twin[x]]
-        return x
+    checked = [-1] * count  # n_real when the candidate at this half-edge was rejected
+    verdict = [REAL] * count
+    pc = [0] * num_nodes  # boundary half-edges per tail node
 
     seed_walk = faces.face_walk(seed_face).tolist()
     tails = [org[h] for h in seed_walk]
     if seed_vertex not in tails:
         raise ValueError(f"seed: vertex {seed_vertex} is not on face {seed_face}")
     h0 = seed_walk[tails.index(seed_vertex)]
-    e = walk_from(h0)
+    a = ptr[seed_face]
+    i = a + place[h0]
+    e = order[i : ptr[seed_face + 1]] + order[a:i]
     inp[seed_face] = True
-    born = [-1] * len(twin)  # creation order of each edge's half-edge in its first face
-    edges_made = 0
+    born = [-1] * count  # creation order of each edge's half-edge in its first face
+    born_order = []  # the half-edges with a creation order, in that order
+    oldest = 0  # born_order[:oldest] has left the perimeter for good
     for x in e:
-        if fc[twin[x]] != seed_face:
+        shared[across[x]] += 1
+        if across[x] != seed_face:
             pc[org[x]] += 1
         if born[twin[x]] < 0:
-            born[x] = edges_made
-            edges_made += 1
-    if fc[twin[h0]] == seed_face:
+            born[x] = len(born_order)
+            born_order.append(x)
+    if across[h0] == seed_face:
         raise ValueError(
             f"seed: the edge after vertex {seed_vertex} has face {seed_face} on "
             "both sides (a bridge); choose another vertex"
         )
     front = h0
-    log = [(REAL, len(e), len(e), seed_face, h0)]
-    term_log = [seed_vertex]
-    pseudo_rows = {r: (r, 2, 1, -1, -1) for r in (BEHIND, FACE_ORDER, PERIMETER_ORDER, PARALLEL)}
+    # the record: per entry its reason and the perimeter edge in front of the terminus after
+    # it (-1 after the last); per real entry (l, ΔM, face, start)
+    reasons = [REAL]
+    fronts = [h0]
+    real_rows = [len(e), len(e), seed_face, h0]
     n_real = 1
     lap_start = -1
     force = False
+    add_reason = reasons.append
+    add_front = fronts.append
     while n_real < num_faces:
+        if not force:
+            # rejections still valid (no face added near the candidate since): pseudo-faces
+            while checked[front] >= stamp[across[front]]:
+                add_reason(verdict[front])
+                front = nxt[front]
+                while inp[across[front]]:
+                    front = turn[front]
+                add_front(front)
+                if front == lap_start:
+                    force = True
+                    break
+            if force:
+                continue
         tb = twin[front]
-        f = fc[tb]
-        if not force and checked[front] >= stamp[f]:
-            log.append(pseudo_rows[verdict[front]])
-            front = succ(front)
-            term_log.append(org[front])
-            if front == lap_start:
-                force = True
-            continue
-        e = walk_from(tb)
-        valence = len(e)
+        f = across[front]
         # the run of perimeter edges in front of t shared with f; q: the perimeter edge after it
-        run = 0
-        q = front
-        while fc[twin[q]] == f:
+        q = nxt[front]  # across[front] is f: the run has at least one edge
+        while inp[across[q]]:
+            q = turn[q]
+        after = q  # the perimeter edge after front
+        run = 1
+        while q != front and across[q] == f:
             run += 1
-            q = succ(q)
-            if q == front:
-                break
+            q = nxt[q]
+            while inp[across[q]]:
+                q = turn[q]
         reason = REAL
         if not force:
-            existing = 0
-            for x in e:
-                if inp[fc[twin[x]]]:
-                    existing += 1
-            if existing != run:
+            if shared[f] != run:
                 reason = BEHIND  # condition 1: a shared edge outside the run in front of t
             else:
                 # condition 2: clockwise from t: t, t+1, then tails of e[l-1] .. e[2]
+                valence = ptr[f + 1] - ptr[f]
+                s = (valence - 2 - place[tb]) % valence
+                cw = cw_nodes[f][s : s + valence]
                 seen_new = False
                 old_nodes = 0
-                cw = [org[e[1]], org[e[0]]] + [org[x] for x in e[:1:-1]]
                 for v in cw:
                     if pc[v]:
                         if seen_new:
@@ -265,84 +287,109 @@ def torus_journal(
                         old_nodes += 1
                     else:
                         seen_new = True
-                if reason == REAL and len(set(cw)) != valence:
+                if reason == REAL and repeats[f]:
                     reason = PARALLEL  # the walk visits a node twice: (l, ΔM) cannot say so
                 if reason == REAL:
                     # condition 3: counter-clockwise from t, nodes of f then nodes not in f
-                    mine = {v for v in cw if pc[v]}
+                    mine = cw[:old_nodes]  # distinct nodes: the old ones come first
+                    members = set(mine)
                     prefix = 0
                     r = front
-                    while org[r] in mine:
+                    while org[r] in members:
                         prefix += 1
-                        r = succ(r)
+                        r = nxt[r]
+                        while inp[across[r]]:
+                            r = turn[r]
                         if r == front:
                             break
-                    if prefix != sum(pc[v] for v in mine):
+                    if prefix != sum([pc[v] for v in mine]):
                         reason = PERIMETER_ORDER
                     elif old_nodes != run + 1:
                         reason = PARALLEL
         if reason != REAL:
-            log.append(pseudo_rows[reason])
+            add_reason(reason)
             checked[front] = n_real
             verdict[front] = reason
             if lap_start < 0:
                 lap_start = front
-            front = succ(front)
-            term_log.append(org[front])
+            front = after
+            add_front(front)
             if front == lap_start:
                 force = True  # a full lap of pseudo-faces: the closing rule
             continue
+        a = ptr[f]
+        i = a + place[tb]
+        e = order[i : ptr[f + 1]] + order[a:i]
+        valence = len(e)
         new = 0
         inner = 0
         for x in e:
-            g = fc[twin[x]]
+            g = across[x]
+            shared[g] += 1
             if g == f:
                 inner += 1  # an edge with f on both sides: one new edge, two half-edges
                 if born[twin[x]] < 0:
-                    born[x] = edges_made
-                    edges_made += 1
+                    born[x] = len(born_order)
+                    born_order.append(x)
             elif inp[g]:
                 pc[org[twin[x]]] -= 1
             else:
                 new += 1
                 pc[org[x]] += 1
-                born[x] = edges_made
-                edges_made += 1
+                born[x] = len(born_order)
+                born_order.append(x)
         new += inner // 2
         inp[f] = True
+        mark = n_real + 1
         for x in e:
             for g in node_faces[org[x]]:
-                stamp[g] = n_real + 1
-        log.append((FORCED if force else REAL, valence, new, f, tb))
+                stamp[g] = mark
+        add_reason(FORCED if force else REAL)
+        real_rows += (valence, new, f, tb)
         n_real += 1
         force = False
         lap_start = -1
         if n_real == num_faces:
-            term_log.append(-1)
+            add_front(-1)
             break
         last = e[(valence - run) % valence]
-        if not run_end and not inp[fc[twin[last]]]:
+        if not run_end and not inp[across[last]]:
             front = last
-        elif fc[twin[q]] != f and not inp[fc[twin[q]]]:
+        elif across[q] != f and not inp[across[q]]:
             front = q
         else:  # the terminus's cycle closed: go on from the oldest perimeter edge left
-            left = [h for h in range(len(twin)) if inp[fc[h]] and not inp[fc[twin[h]]]]
-            if not left:
+            # (every perimeter half-edge has a creation order, and one that has left the
+            # perimeter never comes back to it)
+            while oldest < len(born_order) and inp[across[born_order[oldest]]]:
+                oldest += 1
+            if oldest == len(born_order):
                 raise JournalError(f"torus_journal: no perimeter left after {n_real} faces")
-            front = min(left, key=born.__getitem__)
-        term_log.append(org[front])
+            front = born_order[oldest]
+        add_front(front)
 
-    table = np.asarray(log, dtype=np.int64).reshape(-1, 5)
-    reason_arr = table[:, 0].astype(np.int8)
+    size = len(reasons)
+    reason_arr = np.fromiter(reasons, dtype=np.int8, count=size)
     pseudo = (reason_arr != REAL) & (reason_arr != FORCED)
     forced = reason_arr == FORCED
-    walks = _forced_walks(faces, table[:, 4], pseudo, forced, walk_from)
+    rows = np.fromiter(real_rows, dtype=np.int64, count=len(real_rows)).reshape(-1, 4)
+    real = np.flatnonzero(~pseudo)
+    entries = np.empty((size, 2), dtype=np.int64)
+    entries[:, 0] = 2
+    entries[:, 1] = 1
+    entries[real] = rows[:, :2]
+    face_of = np.full(size, -1, dtype=np.int64)
+    face_of[real] = rows[:, 2]
+    starts = np.full(size, -1, dtype=np.int64)
+    starts[real] = rows[:, 3]
+    front_arr = np.fromiter(fronts, dtype=np.int64, count=size)
+    termini = np.where(front_arr >= 0, origin[np.maximum(front_arr, 0)], -1).astype(np.int64)
+    walks = _forced_walks(faces, rows[:, 2], rows[:, 3], forced[real], place_arr)
     return Journal(
-        entries=table[:, 1:3].copy(),
+        entries=entries,
         pseudo=pseudo,
         reason=reason_arr,
-        faces=table[:, 3].copy(),
-        cells=np.zeros((table.shape[0], 2), dtype=np.int64),
+        faces=face_of,
+        cells=np.zeros((size, 2), dtype=np.int64),
         seed_face=seed_face,
         seed_vertex=seed_vertex,
         perimeter=int(sum(pc)),
@@ -350,40 +397,51 @@ def torus_journal(
         terminus=terminus,
         forced=forced,
         forced_walks=walks,
-        starts=table[:, 4].copy(),
-        termini=np.asarray(term_log, dtype=np.int64),
+        starts=starts,
+        termini=termini,
     )
 
 
-def _forced_walks(faces, starts, pseudo, forced, walk_from) -> tuple:
-    """Replays the real entries in order, numbering nodes and half-edges as the decoder
-    creates them, and returns the corner records of the forced entries."""
-    twin = faces.twin.tolist()
-    org = faces.origin.tolist()
-    node_id = [-1] * max(faces.num_nodes, 1)
-    hid = [-1] * len(twin)
-    count = [0, 0]  # nodes, edges
-    out = []
-    for k in np.flatnonzero(~pseudo).tolist():
-        rec = []
-        for x in walk_from(int(starts[k])):
-            v = org[x]
-            node = node_id[v]
-            if node < 0:
-                node_id[v] = count[0]
-                count[0] += 1
-            t = twin[x]
-            ref = hid[t]
-            if ref >= 0:
-                hid[x] = ref ^ 1
-            else:
-                hid[x] = 2 * count[1]
-                hid[t] = 2 * count[1] + 1
-                count[1] += 1
-            rec.append((node, ref))
-        if forced[k]:
-            out.append(np.asarray(rec, dtype=np.int64).reshape(-1, 2))
-    return tuple(out)
+def _forced_walks(faces, real_faces, real_starts, real_forced, place) -> tuple:
+    """The corner records of the forced entries: the real entries' walks replayed in order,
+    nodes and half-edges numbered as the decoder creates them.
+
+    Every face is entered at most once, so each half-edge occurs at most once in the replay: a
+    node's id is the rank of its first occurrence, -1 at that occurrence; a corner's edge
+    reference is the id of its twin when the twin came earlier (2 x the rank of the edge's
+    first occurrence), -1 otherwise.
+    """
+    if not real_forced.any():
+        return ()
+    ptr = faces.face_ptr
+    length = ptr[real_faces + 1] - ptr[real_faces]
+    total = int(length.sum())
+    entry_start = np.cumsum(length) - length
+    k = np.arange(total) - np.repeat(entry_start, length)
+    first = np.repeat(ptr[real_faces], length)
+    size = np.repeat(length, length)
+    walk = faces.face_halfedges[first + (np.repeat(place[real_starts], length) + k) % size]
+    position = np.full(faces.origin.shape[0], total, dtype=np.int64)
+    position[walk] = np.arange(total)
+    # nodes: -1 at the first occurrence, else the rank of that first occurrence
+    node = faces.origin[walk]
+    seen = np.full(max(faces.num_nodes, 1), total, dtype=np.int64)
+    np.minimum.at(seen, node, np.arange(total))
+    node_rank = np.cumsum(np.bincount(seen[seen < total], minlength=total + 1)) - 1
+    first_seen = seen[node]
+    node_ref = np.where(first_seen == np.arange(total), -1, node_rank[first_seen])
+    # edges: numbered by the position of their first half-edge
+    twin_pos = position[faces.twin[walk]]
+    is_first = np.arange(total) < twin_pos
+    edge_rank = np.cumsum(is_first) - 1
+    edge_ref = np.where(is_first, -1, 2 * edge_rank[np.minimum(twin_pos, total - 1)])
+    rec = np.stack([node_ref, edge_ref], axis=1)
+    return tuple(
+        rec[a : a + n].copy()
+        for a, n in zip(
+            entry_start[real_forced].tolist(), length[real_forced].tolist(), strict=True
+        )
+    )
 
 
 def decoder_numbering(j: Journal, faces: Faces) -> np.ndarray:
