@@ -162,17 +162,7 @@ def pair_law(branch_x, branch_y, rate_x, rate_y, spin_i, spin_j, radius_i, radiu
     Returns:
       :class:`PairLaw`.
     """
-    dtype = jnp.result_type(branch_x)
-    zero = jnp.zeros((), dtype)
-    d2 = branch_x * branch_x + branch_y * branch_y
-    positive = d2 > 0
-    # Gradient-safe: no sqrt or division at zero distance (coincident centres, padding).
-    dist = jnp.sqrt(jnp.where(positive, d2, jnp.ones((), dtype)))
-    inv = jnp.where(positive, 1 / dist, zero)
-    nx, ny = branch_x * inv, branch_y * inv  # t = (-ny, nx)
-    overlap = radius_i + radius_j - dist
-    touching = valid & positive & (overlap > 0)
-
+    zero, nx, ny, overlap, touching = _geometry(branch_x, branch_y, radius_i, radius_j, valid)
     kn, kt = law.normal_stiffness, law.tangential_stiffness
     c_n, c_t = pair_damping(mass_i, mass_j, law) if damping is None else damping
 
@@ -206,18 +196,25 @@ def normal_law(branch_x, branch_y, rate_x, rate_y, radius_i, radius_j, valid, la
     """The normal part of :func:`pair_law` alone (the whole law at mu = 0, where the
     tangential force is zero): elementwise over arrays of pairs, ``damping_n`` = c_n of
     :func:`pair_damping`. ``tangential_force`` and ``history`` are returned as zeros."""
-    dtype = jnp.result_type(branch_x)
-    zero = jnp.zeros((), dtype)
-    d2 = branch_x * branch_x + branch_y * branch_y
-    positive = d2 > 0
-    dist = jnp.sqrt(jnp.where(positive, d2, jnp.ones((), dtype)))
-    inv = jnp.where(positive, 1 / dist, zero)
-    nx, ny = branch_x * inv, branch_y * inv
-    overlap = radius_i + radius_j - dist
-    touching = valid & positive & (overlap > 0)
+    zero, nx, ny, overlap, touching = _geometry(branch_x, branch_y, radius_i, radius_j, valid)
     v_n = rate_x * nx + rate_y * ny
     fn = jnp.where(touching, jnp.maximum(law.normal_stiffness * overlap - damping_n * v_n, zero),
                    zero)
     zeros = jnp.zeros_like(fn)
     return PairLaw(force_x=fn * nx, force_y=fn * ny, normal_force=fn, tangential_force=zeros,
                    history=zeros, overlap=overlap, touching=touching)
+
+
+def _geometry(branch_x, branch_y, radius_i, radius_j, valid):
+    """(zero, n_x, n_y, overlap, touching) of pairs with branch components (bx, by)."""
+    dtype = jnp.result_type(branch_x)
+    zero = jnp.zeros((), dtype)
+    d2 = branch_x * branch_x + branch_y * branch_y
+    positive = d2 > 0
+    # Gradient-safe: no sqrt or division at zero distance (coincident centres, padding).
+    dist = jnp.sqrt(jnp.where(positive, d2, jnp.ones((), dtype)))
+    inv = jnp.where(positive, 1 / dist, zero)
+    nx, ny = branch_x * inv, branch_y * inv  # t = (-ny, nx)
+    overlap = radius_i + radius_j - dist
+    touching = valid & positive & (overlap > 0)
+    return zero, nx, ny, overlap, touching
