@@ -138,3 +138,20 @@ def test_fast_compaction_protocol_and_the_peer_one_are_selectable():
     # at rest at p0 (the stopping test's tolerance), indentation measured geometrically
     assert abs(summary["pressure_over_target"] - 1) < peer.pressure_tolerance
     assert 0 < summary["mean_indentation_over_mean_radius"] < 0.01
+
+
+def test_pressure_for_indentation_reaches_the_papers_measure():
+    """The paper's compaction target (mean contact indentation 2e-4 of the mean radius) is
+    met by the pressure found, within the requested tolerance, and the packings are at rest
+    at that pressure."""
+    from granjax.dem import pressure_for_indentation
+
+    scene, packed = pressure_for_indentation(SCENE, [5, 6], 2e-4, tolerance=0.05,
+                                             progress=False)
+    rows = packed.summary()
+    measured = np.mean([r["mean_indentation_over_mean_radius"] for r in rows])
+    assert abs(measured / 2e-4 - 1) <= 0.05
+    assert scene.pressure < SCENE.pressure  # at p0 = 2e-4 kn the overlaps are larger
+    assert all(abs(r["pressure_over_target"] - 1) < scene.pressure_tolerance for r in rows)
+    with pytest.raises(ValueError, match="indentation"):
+        pressure_for_indentation(SCENE, [5], 0.0)

@@ -61,6 +61,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--compaction", choices=tuple(COMPACTION_PROTOCOLS), default="fast",
                         help="compaction protocol: fast (dt 0.2 t_c, a fast start, a preload "
                         "to 3 p0; the default) or peer (the LAMMPS peer's)")
+    parser.add_argument("--indentation", type=float, default=None, metavar="X",
+                        help="compact to the pressure at which the mean contact indentation is "
+                        "X mean radii (the paper's 2e-4; found by recompacting, starting from "
+                        "p = 2e-4 kn), and shear at that pressure")
     parser.add_argument("--no-compile-cache", action="store_true",
                         help="do not use JAX's persistent compilation cache (granjax keeps it "
                         "under $XDG_CACHE_HOME/granjax/jax; GRANJAX_COMPILE_CACHE=0 does the "
@@ -100,6 +104,10 @@ def _validate(args) -> int:
                      f"{STABILITY_LIMIT:.4f}")
     if args.damping < 0:
         return _fail("--damping", f"{args.damping} must be >= 0")
+    if args.indentation is not None and not 0 < args.indentation < 0.05:
+        return _fail("--indentation", f"{args.indentation} must be in (0, 0.05)")
+    if args.indentation is not None and args.resume:
+        return _fail("--indentation", "applies to a new run, not to --resume")
     if args.devices is not None and args.devices < 1:
         return _fail("--devices", f"{args.devices} must be >= 1")
     if args.resume and not (args.out / runs.CHECKPOINT).exists():
@@ -141,7 +149,7 @@ def run(args) -> int:
     if scene.dtype == "float64":
         jax.config.update("jax_enable_x64", True)
     from granjax import io
-    from granjax.dem import DEMError, compact, shear
+    from granjax.dem import DEMError, compact, pressure_for_indentation, shear
     from granjax.runs import HISTORY_COLUMNS
 
     if args.devices is not None and args.devices > len(jax.devices()):
@@ -160,8 +168,13 @@ def run(args) -> int:
             seeds = [args.seed + k for k in range(args.assemblies)]
             mus = [args.friction[k % len(args.friction)] for k in range(args.assemblies)]
             t0 = time.perf_counter()
-            packed = compact(scene, seeds, friction=mus, progress=not args.quiet,
-                             devices=args.devices)
+            if args.indentation is None:
+                packed = compact(scene, seeds, friction=mus, progress=not args.quiet,
+                                 devices=args.devices)
+            else:
+                scene, packed = pressure_for_indentation(
+                    scene, seeds, args.indentation, friction=mus, progress=not args.quiet,
+                    devices=args.devices)
             wall["compaction"] = time.perf_counter() - t0
             io.atomic_write_json(args.out / runs.COMPACTION, packed.summary())
             t0 = time.perf_counter()

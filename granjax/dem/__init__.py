@@ -6,6 +6,7 @@ Public API (shared by the CLI, the notebooks, the experiments and the benchmarks
 - :class:`Scene` -- the frozen configuration, defaults = the paper's scene;
   :data:`COMPACTION_PROTOCOLS` -- its named compaction protocols (``Scene.with_compaction``);
 - :func:`compact` -- random sparse mixtures compacted isotropically to p (a batch);
+  :func:`pressure_for_indentation` -- the p at which they reach a mean contact indentation;
 - :func:`shear` -- biaxial compression at constant p, snapshots, history, checkpoints;
 - the engine beneath them: :func:`engine_for` (the memoised compiled engine of a scene and a
   stage), :func:`make_params` (per-assembly parameters of a stage), :func:`init_batch` and
@@ -34,6 +35,7 @@ _EXPORTS = {
     "init_batch": "driver", "reallocate": "driver", "advance": "driver",
     "run_until": "driver", "ChunkSummary": "driver", "write_checkpoint": "driver",
     "read_checkpoint": "driver", "per_assembly": "driver",
+    "pressure_for_indentation": "compaction",
     "assemblies_from_lammps": "lammps",
 }
 

@@ -241,3 +241,51 @@ def progress_bar(progress: bool, total, desc: str):
     from tqdm.auto import tqdm
 
     return tqdm(total=total, desc=desc, unit="step", leave=False)
+
+
+def pressure_for_indentation(scene: Scene, seeds: Sequence[int], indentation: float, *,
+                             tolerance: float = 0.02, max_iterations: int = 5,
+                             progress: bool = True, devices: int | None = None, **kwargs):
+    """The scene whose pressure gives packings a mean contact indentation of ``indentation``
+    mean radii (the paper compacts "until the average contact indentation was 0.0002 times
+    the average radius"), and those packings.
+
+    The batch is compacted at ``scene.pressure``; its mean geometric indentation over the
+    mean radius (:meth:`Assemblies.summary`, averaged over the batch) sets the next pressure,
+    p <- p * indentation / measured (the overlaps of linear springs grow with p), and the
+    mixtures are compacted again from the start at it, until the measured value is within
+    ``tolerance`` (relative) of ``indentation``.
+
+    Args:
+      scene: the scene (its pressure is the first guess).
+      seeds: the mixtures' seeds (as :func:`compact`).
+      indentation: the target mean indentation / mean radius, in (0, 0.05).
+      tolerance: relative tolerance on the batch mean.
+      max_iterations: compactions at most.
+      progress, devices, kwargs: as :func:`compact`.
+
+    Returns:
+      (scene with the found ``pressure``, :class:`Assemblies` compacted at it).
+
+    Raises:
+      ValueError: ``indentation`` or ``tolerance`` out of range.
+      DEMError: no pressure within ``tolerance`` after ``max_iterations`` compactions.
+    """
+    if not 0 < indentation < 0.05:
+        raise ValueError(f"pressure_for_indentation: indentation = {indentation} is out of "
+                         "range (allowed: 0 < x < 0.05 mean radii)")
+    if not 0 < tolerance < 1:
+        raise ValueError(f"pressure_for_indentation: tolerance = {tolerance} is out of range "
+                         "(allowed: 0 < x < 1)")
+    measured = float("nan")
+    for _ in range(max_iterations):
+        packed = compact(scene, seeds, progress=progress, devices=devices, **kwargs)
+        measured = float(np.mean([d["mean_indentation_over_mean_radius"]
+                                  for d in packed.summary()]))
+        if abs(measured / indentation - 1) <= tolerance:
+            return scene, packed
+        scene = dataclasses.replace(scene, pressure=scene.pressure * indentation / measured)
+    raise driver.DEMError(
+        f"compaction: mean indentation {measured:.4g} of the mean radius after "
+        f"{max_iterations} compactions, target {indentation:.4g} (tolerance {tolerance:.0%})",
+        quantity="indentation", value=measured)
