@@ -15,7 +15,7 @@ DESCRIPTION = (
     "friction sweep (one batch, one μ per assembly), the inertial-number series for the "
     "quasi-static limit, then every figure, Table 2, the deficit angles, DIR/summary.json and "
     "DIR/report.md (the paper's numbers beside ours). Prints the cost estimate first. "
-    "--scale quick (default) finishes in about 7 minutes on two CPU cores; "
+    "--scale quick (default) finishes in about 3 minutes on two CPU cores; "
     "--scale paper is the paper's 168 assemblies at increment 1e-6 (hours; resumable chunks). "
     "--resume continues an interrupted call into the same DIR."
 )
