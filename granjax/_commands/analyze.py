@@ -68,12 +68,23 @@ def _histogram(probabilities, counts) -> dict[str, float]:
     return {str(k): float(probabilities[k]) for k in range(len(counts)) if counts[k] > 0}
 
 
+def _list_text(items: list[str], index) -> str:
+    """``"[" + ", ".join(items[k] for k in index) + "]"`` for ASCII ``items`` and a (K,) int
+    array ``index``, made with one gather of fixed-width bytes."""
+    import numpy as np
+
+    if len(index) == 0:
+        return "[]"
+    words = np.array([f"{item}, ".encode() for item in items])  # NUL-padded to one width
+    joined = words[index].tobytes().translate(None, b"\x00")
+    return "[" + joined[:-2].decode("ascii") + "]"
+
+
 def _bools_text(flags) -> str:
     """JSON text of a (K,) bool array, as ``json.dumps(flags.tolist())`` writes it."""
     import numpy as np
 
-    words = np.array(["false", "true"], dtype=object)
-    return "[" + ", ".join(words[np.asarray(flags, dtype=bool).view(np.uint8)].tolist()) + "]"
+    return _list_text(["false", "true"], np.asarray(flags, dtype=bool).view(np.uint8))
 
 
 def _pairs_text(pairs) -> str:
@@ -84,13 +95,13 @@ def _pairs_text(pairs) -> str:
     pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
     if pairs.shape[0] == 0:
         return "[]"
-    low = pairs.min(axis=0)
-    span = int(pairs[:, 1].max() - low[1]) + 1
-    code = (pairs[:, 0] - low[0]) * span + (pairs[:, 1] - low[1])
-    words = np.empty(int(code.max()) + 1, dtype=object)
-    for c in np.flatnonzero(np.bincount(code)).tolist():
-        words[c] = f"[{c // span + int(low[0])}, {c % span + int(low[1])}]"
-    return "[" + ", ".join(words[code].tolist()) + "]"
+    first, second = pairs[:, 0], pairs[:, 1]
+    low0, low1 = int(first.min()), int(second.min())
+    span = int(second.max()) - low1 + 1
+    code = (first - low0) * span + (second - low1)
+    present = np.bincount(code) > 0
+    items = [f"[{c // span + low0}, {c % span + low1}]" for c in np.flatnonzero(present).tolist()]
+    return _list_text(items, (np.cumsum(present) - 1)[code])
 
 
 def _journal_text(journal, reading: str) -> str:

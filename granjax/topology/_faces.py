@@ -109,7 +109,8 @@ class Faces:
 def _rotation(origin: np.ndarray, angle: np.ndarray, num_nodes: int) -> np.ndarray:
     """Counter-clockwise successor of each half-edge around its origin (by branch angle)."""
     count = origin.shape[0]
-    order = np.lexsort((angle, origin))
+    by_angle = np.argsort(angle, kind="stable")  # = np.lexsort((angle, origin)): two stable
+    order = by_angle[np.argsort(origin[by_angle], kind="stable")]  # sorts, last key first
     ptr = np.concatenate([[0], np.cumsum(np.bincount(origin, minlength=num_nodes))])
     k = np.arange(count)
     grp = origin[order]
@@ -134,17 +135,27 @@ def _cycles(perm: np.ndarray, shift: np.ndarray):
     label = np.arange(count)
     p = perm.copy()
     for _ in range(steps):  # label = min over the next 2^k elements: the cycle minimum
-        label = np.minimum(label, label[p])
+        new = np.minimum(label, label[p])
+        if np.array_equal(new, label):
+            # label <= label at 2^k steps on, all round each cycle: all equal, the minimum
+            break
+        label = new
         p = p[p]
     end = perm == label  # the element just before the cycle minimum
     dist = np.where(end, 0, 1)
     q = np.where(end, np.arange(count), perm)
     for _ in range(steps):  # list ranking: steps from each element to its cycle's end
         dist = dist + dist[q]
-        q = q[q]
+        jumped = q[q]
+        if np.array_equal(jumped, q):  # every pointer at its cycle's end: dist is final
+            break
+        q = jumped
     length = np.bincount(label, minlength=count)
     rank = length[label] - 1 - dist
-    order = np.lexsort((rank, label))
+    # elements by (cycle minimum, rank): each cycle's block starts after the shorter-labelled
+    # cycles' blocks (the order np.lexsort((rank, label)) gives, without a sort)
+    order = np.empty(count, dtype=np.int64)
+    order[(np.cumsum(length) - length)[label] + rank] = np.arange(count)
     roots = label[order]
     first = np.concatenate([[True], roots[1:] != roots[:-1]])
     face_of_root = np.cumsum(first) - 1
@@ -162,8 +173,10 @@ def _cycles(perm: np.ndarray, shift: np.ndarray):
 def _assemble(box, node_positions, origin, twin, nxt, rotation, shift, real=None) -> Faces:
     face, face_ptr, order, offset = _cycles(nxt, shift)
     num_faces = face_ptr.shape[0] - 1
-    shift_sum = np.zeros((num_faces, 2), dtype=np.int64)
-    np.add.at(shift_sum, face, shift)
+    if num_faces:
+        shift_sum = np.add.reduceat(shift[order], face_ptr[:-1], axis=0).astype(np.int64)
+    else:
+        shift_sum = np.zeros((0, 2), dtype=np.int64)
     vertex = node_positions[origin] + offset @ box.T
     count = np.diff(face_ptr)
     centroid = np.stack(

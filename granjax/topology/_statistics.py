@@ -204,8 +204,8 @@ def journal_statistics(
     ok = (pairs[:, 0] >= min_valence) & (pairs[:, 1] >= 1) & (pairs[:, 1] <= pairs[:, 0] - 1)
     pairs = pairs[ok]
     size = int(pairs.max()) + 1 if pairs.size else min_valence + 1
-    counts = np.zeros((size, size), dtype=np.int64)
-    np.add.at(counts, (pairs[:, 0], pairs[:, 1]), 1)
+    cells = np.bincount(pairs[:, 0] * size + pairs[:, 1], minlength=size * size)
+    counts = cells.astype(np.int64).reshape(size, size)
     return JournalStatistics(counts=counts, min_valence=min_valence)
 
 
