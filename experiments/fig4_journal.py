@@ -1,6 +1,7 @@
 """Paper Fig. 4: P_{l,ΔM} for l = 5 and 7 from the reconstructed journals of every
 critical-state graph against Model I at the run's n̄, with the box plot of one graph's
-journals from fifty seeds; measured H_l against Model I's (paper: 3.191 vs 3.306).
+journals from fifty seeds; measured H_l against Model I's (paper:
+:data:`granjax.paper.JOURNAL_ENTROPY` against :data:`granjax.paper.MODEL1_ENTROPY`).
 
 Writes ``results/fig4_journal/`` (PNG, CSV, fig4.json).
 
@@ -30,7 +31,6 @@ def main(argv=None) -> None:
         ap.error(f"--seeds {args.seeds}: must be >= 2")
     out = Path(args.out) / "fig4_journal"
     doc = reproduce.figure4(reproduce.analyse_run(args.run), out, seeds=args.seeds)
-    doc.pop("journal_entropy_per_assembly", None)
     print(json.dumps(reproduce.json_ready(doc), indent=1))
     print(f"wrote {out}")
 

@@ -19,7 +19,7 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-from granjax import reproduce  # noqa: E402
+from granjax import paper, reproduce  # noqa: E402
 
 
 def main(argv=None) -> None:
@@ -30,7 +30,8 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
     out = Path(args.out) / "fig8_9_model2_friction"
     f8 = reproduce.figure8(reproduce.analyse_run(args.run, journals=False), out)
-    print(f"Model II n̄ = {f8['model2_mean_coordination']:.3f} (paper 3.40), DEM "
+    print(f"Model II n̄ = {f8['model2_mean_coordination']:.3f} (paper "
+          f"{paper.MODEL2_MEAN_COORDINATION}), DEM "
           f"{f8['dem_mean_coordination']:.3f}")
     if args.sweep:
         f9 = reproduce.figure9(reproduce.analyse_run(args.sweep, journals=False), out)

@@ -3,11 +3,12 @@
 Pools the coordination histogram of the load-bearing particles over the snapshots of a
 ``granjax shear`` run at or beyond ``--min-strain`` (the critical state; the paper pools
 five strains in 16–25 %), solves every model at the measured n̄ and writes the distances of
-Eq. (distance2) with jackknife standard errors over assemblies beside the paper's (0.268,
-0.077, 0.019) — :func:`granjax.reproduce.table2`, the same numbers ``granjax reproduce``
-reports. Beyond the paper: an effective friction of Models II and III fitted to the measured
-P_n (``entropy.fit_friction``) and Model II with the paper's measured deficits (162°, 172°)
-as pre-knowledge.
+Eq. (distance2) with jackknife standard errors over assemblies beside the paper's
+(:data:`granjax.paper.DISTANCES`) — :func:`granjax.reproduce.table2`, the same numbers
+``granjax reproduce`` reports. Beyond the paper: an effective friction of Models II and III
+fitted to the measured P_n (``entropy.fit_friction``) and Model II with the paper's measured deficits
+(:data:`granjax.paper.DEFICIT_SMALL_DEG`, :data:`granjax.paper.DEFICIT_LARGE_DEG`) as
+pre-knowledge.
 
 Writes ``results/table2/table2.json``, ``table2.csv`` and ``table2.png``.
 
@@ -27,7 +28,7 @@ jax.config.update("jax_enable_x64", True)
 
 import numpy as np  # noqa: E402
 
-from granjax import entropy, io, plotting, reproduce, runs  # noqa: E402
+from granjax import entropy, io, paper, plotting, reproduce, runs  # noqa: E402
 from granjax.reproduce._results import (  # noqa: E402
     DIAMETERS,
     FRACTIONS,
@@ -36,7 +37,7 @@ from granjax.reproduce._results import (  # noqa: E402
     pooled_coordination,
 )
 
-PAPER = reproduce.PAPER["distances"]
+PAPER = paper.DISTANCES
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,7 +54,8 @@ def run(cfg: Config) -> dict:
     doc = reproduce.table2(r, out)
     pn, nbar = pooled_coordination(r)
     pre = entropy.packing_prior(DIAMETERS, FRACTIONS, cfg.friction,
-                                mean_deficit=np.radians([162.0, 172.0]))
+                                mean_deficit=np.radians([paper.DEFICIT_SMALL_DEG,
+                                                        paper.DEFICIT_LARGE_DEG]))
     doc["model2_pre_knowledge"], doc["model2_pre_knowledge_excluded_mass"] = _distance(pre, pn)
     p_dem = pn[2:2 + 11]
     fits = {}

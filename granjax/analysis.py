@@ -5,21 +5,29 @@ validation: a run folder written by :func:`granjax.dem.shear` (``history.csv`` a
 ``snapshots/``, the formats of :mod:`granjax.runs`) becomes a :class:`RunStatistics` with every
 critical-state statistic per assembly and as mean ± standard error over assemblies; several
 runs at different inertial numbers give :func:`quasistatic_limit`, the least-squares fit of
-x(I) = x0 + a I^b with its bootstrap uncertainty over assemblies.
+x(I) = x0 + a I^b with its jackknife uncertainty over assemblies, and :func:`limit_spread`,
+the spread of x0 over the fit ranges.
 
-Definitions (issue 6 of the project; the paper's window is 16-25 % strain):
+Definitions (the paper's window is 16-25 % strain):
 
 - q/p and the solid fraction 1 - porosity per history row, on the strain grid common to the
-  assemblies; the assembly-mean curve after an 11-point running mean;
-- ``peak_strain``: the strain of the maximum of that smoothed assembly-mean q/p;
-- ``critical_strain``: the smallest strain after which the smoothed mean q/p stays within
-  ±10 % of its mean over the window and the smoothed mean solid fraction within ±0.002 of its
-  window mean (both up to the end of the run);
+  assemblies;
+- ``peak_strain``: per assembly, the strain of the maximum of its q/p after an 11-point
+  running mean; :func:`peak_plateau`: the strains where the smoothed assembly-mean q/p is
+  within 1 % and 2 % of its maximum (the width of the peak);
+- ``critical_strain``: per assembly, :func:`settle_strain` — the first strain from which the
+  running mean (0.02 of strain wide) of q/p (from its peak) and of the porosity (from strain
+  0) stay within max(2 × the std of the raw tail values, 5 % of the change to the tail mean)
+  of their means over the tail (strain >= 0.20); the later of the two;
+  :func:`critical_strain` is the older rule on the smoothed assembly-mean curve (±10 % of the
+  window mean of q/p, ±0.002 of its solid fraction), kept to be shown beside it;
 - the topology at the snapshots in the window (:mod:`granjax.topology`: rattlers removed by
   iterated removal of particles with fewer than 2 contacts, islands dropped), pooled per
-  assembly over its snapshots (n̄ = 2 ΣM / ΣN); the pooled P_n over all assemblies;
-- standard errors: std / sqrt(B) (ddof 1) for per-assembly statistics; jackknife over
-  assemblies (leave one out) for the strains read off the assembly-mean curve.
+  assembly over its snapshots (n̄ = 2 ΣM / ΣN); pooled over all assemblies by
+  :func:`pooled_mean` of the summed counts (ratios of sums);
+- standard errors: std / sqrt(B) (ddof 1) for means of per-assembly values
+  (:func:`mean_sem`); :func:`jackknife_sem` (delete-a-group over assemblies, at most 20
+  groups) for every other statistic — pooled ratios, entropies, distances, I -> 0 limits.
 
 No JAX here.
 """
@@ -117,13 +125,6 @@ def running_mean(y: np.ndarray, points: int = 11) -> np.ndarray:
     return (c[..., k + w + 1] - c[..., k - w]) / (2 * w + 1)
 
 
-def peak_strain(strain: np.ndarray, q_over_p: np.ndarray, points: int = 11) -> float:
-    """Strain of the maximum of the assembly-mean q/p ((B, S) or (S,)) after a running mean."""
-    qp = np.asarray(q_over_p, dtype=float)
-    mean = qp.mean(0) if qp.ndim == 2 else qp
-    return float(strain[int(np.argmax(running_mean(mean, points)))])
-
-
 def critical_strain(strain: np.ndarray, q_over_p: np.ndarray, porosity: np.ndarray,
                     window: tuple[float, float] = WINDOW, points: int = 11,
                     q_band: float = 0.10, solid_band: float = 0.002) -> float:
@@ -148,16 +149,144 @@ def critical_strain(strain: np.ndarray, q_over_p: np.ndarray, porosity: np.ndarr
     return float(strain[bad[-1] + 1])
 
 
-def jackknife_sem(statistic, b: int) -> float:
-    """Jackknife standard error of ``statistic(keep)`` over B assemblies (keep: (B,) bool)."""
-    if b < 3:
+def jackknife_groups(b: int, max_groups: int = 20) -> list[np.ndarray]:
+    """The delete-a-group partition of B assemblies: min(B, max_groups) contiguous groups."""
+    return [g for g in np.array_split(np.arange(b), min(b, max_groups)) if g.size]
+
+
+def jackknife_sem(statistic, b: int, max_groups: int = 20) -> float:
+    r"""Delete-a-group jackknife standard error of ``statistic(keep)`` over B assemblies.
+
+    The one resampling method of this project for standard errors over assemblies: the
+    assemblies are split into G = min(B, ``max_groups``) groups (leave-one-out for B <= 20),
+    the statistic is recomputed with each group left out, and
+
+    .. math:: \mathrm{s.e.}^2 = \frac{G - 1}{G} \sum_g (\theta_{-g} - \bar\theta)^2.
+
+    For the mean of per-assembly values and leave-one-out it equals std / sqrt(B).
+
+    Args:
+      statistic: callable of ``keep``, a (B,) bool mask of the assemblies kept.
+      b: number of assemblies B.
+      max_groups: largest number of groups.
+
+    Returns:
+      The standard error; NaN for fewer than 3 groups or fewer than 2 finite values.
+    """
+    groups = jackknife_groups(b, max_groups)
+    if len(groups) < 3:
         return float("nan")
-    keep = ~np.eye(b, dtype=bool)
-    v = np.array([statistic(k) for k in keep], dtype=float)
+    vals = []
+    for grp in groups:
+        keep = np.ones(b, dtype=bool)
+        keep[grp] = False
+        vals.append(statistic(keep))
+    v = np.asarray(vals, dtype=float)
     v = v[np.isfinite(v)]
     if v.size < 2:
         return float("nan")
     return float(np.sqrt((v.size - 1) / v.size * np.sum((v - v.mean()) ** 2)))
+
+
+def pooled_mean(counts) -> float:
+    """Σ_k k c_k / Σ_k c_k of a histogram summed over its leading axes (a ratio of sums: the
+    pooled n̄ of coordination counts, the pooled l̄ of valence counts); NaN if empty."""
+    c = np.asarray(counts, dtype=float)
+    c = c.reshape(-1, c.shape[-1]).sum(0)
+    tot = c.sum()
+    return float(np.arange(c.size) @ c / tot) if tot > 0 else float("nan")
+
+
+def peak_strains(strain: np.ndarray, q_over_p: np.ndarray, points: int = 11) -> np.ndarray:
+    """(B,) strain of the maximum of each assembly's q/p ((B, S)) after a running mean."""
+    qp = np.atleast_2d(np.asarray(q_over_p, dtype=float))
+    return np.asarray(strain, dtype=float)[np.argmax(running_mean(qp, points), axis=1)]
+
+
+def peak_plateau(strain: np.ndarray, q_over_p: np.ndarray, points: int = 11,
+                 fractions: Sequence[float] = (0.01, 0.02)) -> dict:
+    """The strains around the peak where the smoothed assembly-mean q/p is within each
+    fraction of its maximum (the contiguous run that holds the maximum).
+
+    Args:
+      strain: (S,) strain grid.
+      q_over_p: (B, S) or (S,) q/p.
+      points: running-mean width.
+      fractions: relative distances from the maximum.
+
+    Returns:
+      ``{"within_1pct": [lo, hi], "within_2pct": [lo, hi]}`` (keys from ``fractions``).
+    """
+    strain = np.asarray(strain, dtype=float)
+    qp = np.asarray(q_over_p, dtype=float)
+    m = running_mean(qp.mean(0) if qp.ndim == 2 else qp, points)
+    k = int(np.argmax(m))
+    out = {}
+    for f in fractions:
+        ok = m >= (1.0 - f) * m[k]
+        lo = k
+        while lo > 0 and ok[lo - 1]:
+            lo -= 1
+        hi = k
+        while hi < m.size - 1 and ok[hi + 1]:
+            hi += 1
+        out[f"within_{round(100 * f):d}pct"] = [float(strain[lo]), float(strain[hi])]
+    return out
+
+
+def settle_strain(y: np.ndarray, strain: np.ndarray, start: int = 0, tail_lo: float = 0.20,
+                  width: float = 0.02, k_std: float = 2.0, frac: float = 0.05) -> float:
+    """First strain at index >= ``start`` from which the running mean (``width`` of strain,
+    centred; undefined where the window does not fit) of ``y`` stays within
+    max(``k_std`` × the std of the raw ``y`` over the tail, ``frac`` × |tail mean − y[start]|)
+    of the tail mean (tail: strain >= ``tail_lo``), up to the last strain where it is defined.
+
+    Args:
+      y: (S,) one assembly's q/p or porosity.
+      strain: (S,) strain grid (uniform).
+
+    Returns:
+      The strain; NaN if the run does not reach the tail.
+    """
+    y = np.asarray(y, dtype=float)
+    strain = np.asarray(strain, dtype=float)
+    tail = strain >= tail_lo - 1e-12
+    if tail.sum() < 2:
+        return float("nan")
+    mu, sd = y[tail].mean(), y[tail].std(ddof=1)
+    tol = max(k_std * sd, frac * abs(mu - y[start]), 1e-12 * max(abs(mu), 1.0))
+    h = max(1, int(round(0.5 * width / np.median(np.diff(strain)))))
+    c = np.concatenate([[0.0], np.cumsum(y)])
+    rm = np.full(y.shape, np.nan)
+    idx = np.arange(h, y.size - h)
+    rm[idx] = (c[idx + h + 1] - c[idx - h]) / (2 * h + 1)
+    valid = np.isfinite(rm)
+    if not valid.any():
+        return float("nan")
+    ok = np.abs(rm - mu) <= tol
+    k = int(np.nonzero(valid)[0].max())
+    while k - 1 >= start and (ok[k - 1] or not valid[k - 1]):
+        k -= 1
+    return float(strain[k])
+
+
+def critical_strains(strain: np.ndarray, q_over_p: np.ndarray, porosity: np.ndarray, *,
+                     tail_lo: float = 0.20, width: float = 0.02, k_std: float = 2.0,
+                     frac: float = 0.05) -> np.ndarray:
+    """(B,) onset of the critical state per assembly: the later of :func:`settle_strain` of
+    q/p (from its peak) and of the porosity (from strain 0).
+
+    Args:
+      strain: (S,). q_over_p, porosity: (B, S).
+    """
+    qp = np.atleast_2d(np.asarray(q_over_p, dtype=float))
+    por = np.atleast_2d(np.asarray(porosity, dtype=float))
+    out = []
+    for q, ph in zip(qp, por, strict=True):
+        s_q = settle_strain(q, strain, int(np.argmax(q)), tail_lo, width, k_std, frac)
+        s_p = settle_strain(ph, strain, 0, tail_lo, width, k_std, frac)
+        out.append(max(s_q, s_p))
+    return np.asarray(out, dtype=float)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -169,8 +298,10 @@ class RunStatistics:
     Attributes:
       assemblies: (B,) ids. inertial_number: (B,).
       curves: the :class:`Curves`.
-      peak_strain, peak_strain_sem, critical_strain, critical_strain_sem: strains off the
-        assembly-mean curve (jackknife s.e.).
+      peak_strain, critical_strain: (B,) per assembly (:func:`peak_strains`,
+        :func:`critical_strains`).
+      peak_plateau: :func:`peak_plateau` of the assembly-mean curve.
+      critical_strain_mean_curve: :func:`critical_strain` of the assembly-mean curve.
       q_over_p, porosity: (B,) means over the history rows in the window.
       mean_coordination, rattler_fraction: (B,) load-bearing n̄ and rattler fraction of each
         assembly, pooled over its snapshots in the window (NaN without snapshots).
@@ -183,10 +314,10 @@ class RunStatistics:
     assemblies: np.ndarray
     inertial_number: np.ndarray
     curves: Curves
-    peak_strain: float
-    peak_strain_sem: float
-    critical_strain: float
-    critical_strain_sem: float
+    peak_strain: np.ndarray
+    critical_strain: np.ndarray
+    peak_plateau: dict
+    critical_strain_mean_curve: float
     q_over_p: np.ndarray
     porosity: np.ndarray
     mean_coordination: np.ndarray
@@ -199,12 +330,11 @@ class RunStatistics:
         """Means with ``_sem`` for every statistic, plain floats (JSON-ready)."""
         out = {}
         for name in ("q_over_p", "porosity", "mean_coordination", "rattler_fraction",
-                     "inertial_number"):
+                     "inertial_number", "peak_strain", "critical_strain"):
             m, s = mean_sem(getattr(self, name))
             out[name], out[name + "_sem"] = m, s
-        out["peak_strain"], out["peak_strain_sem"] = self.peak_strain, self.peak_strain_sem
-        out["critical_strain"] = self.critical_strain
-        out["critical_strain_sem"] = self.critical_strain_sem
+        out["peak_plateau"] = self.peak_plateau
+        out["critical_strain_mean_curve"] = self.critical_strain_mean_curve
         out["assemblies"] = int(self.assemblies.size)
         out["coordination_distribution"] = self.coordination_distribution().tolist()
         return out
@@ -248,11 +378,10 @@ def run_statistics(run, window: tuple[float, float] = WINDOW, points: int = 11,
     win = (cur.strain >= window[0] - 1e-9) & (cur.strain <= window[1] + 1e-9)
     qp = cur.q_over_p[:, win].mean(1) if win.any() else np.full(b, np.nan)
     por = cur.porosity[:, win].mean(1) if win.any() else np.full(b, np.nan)
-    peak = peak_strain(cur.strain, cur.q_over_p, points)
-    crit = critical_strain(cur.strain, cur.q_over_p, cur.porosity, window, points)
-    peak_sem = jackknife_sem(lambda k: peak_strain(cur.strain, cur.q_over_p[k], points), b)
-    crit_sem = jackknife_sem(lambda k: critical_strain(
-        cur.strain, cur.q_over_p[k], cur.porosity[k], window, points), b)
+    peak = peak_strains(cur.strain, cur.q_over_p, points)
+    crit = critical_strains(cur.strain, cur.q_over_p, cur.porosity)
+    plateau = peak_plateau(cur.strain, cur.q_over_p, points)
+    crit_mean = critical_strain(cur.strain, cur.q_over_p, cur.porosity, window, points)
     row = {int(a): k for k, a in enumerate(cur.assemblies)}
     per: list[list] = [[] for _ in range(b)]
     strains = set()
@@ -276,33 +405,31 @@ def run_statistics(run, window: tuple[float, float] = WINDOW, points: int = 11,
         nbar[k], ratt[k] = p.mean_coordination, p.rattler_fraction
         coord[k, : len(p.coordination_counts)] = p.coordination_counts
         val[k, : len(p.valence_counts)] = p.valence_counts
-    return RunStatistics(cur.assemblies, cur.inertial_number, cur, peak, peak_sem, crit,
-                         crit_sem, qp, por, nbar, ratt, coord, val, tuple(sorted(strains)))
+    return RunStatistics(cur.assemblies, cur.inertial_number, cur, peak, crit, plateau,
+                         crit_mean, qp, por, nbar, ratt, coord, val, tuple(sorted(strains)))
 
 
 @dataclasses.dataclass(frozen=True)
 class LimitFit:
-    """Least-squares fit x(I) = x0 + a I^b and its bootstrap over assemblies.
+    """Least-squares fit x(I) = x0 + a I^b and its jackknife over assemblies.
 
     Attributes:
       x0, a, b: fitted parameters (x0 = the quasi-static limit I -> 0).
-      x0_sem: bootstrap standard deviation of x0 (resampling assemblies within each run).
-      x0_interval: (2,) 16th and 84th bootstrap percentiles of x0.
-      inertial_number: (K,) the runs' inertial numbers; mean, sem: (K,) the data fitted.
+      x0_sem: jackknife standard error of x0 over the assemblies of every run
+        (:func:`jackknife_sem` per run, the runs' variances added).
+      inertial_number: (K,) the runs' inertial numbers; mean, sem: (K,) the data fitted (each
+        run's statistic and its jackknife s.e.).
       residual: root-mean-square residual of the fit.
-      bootstrap: number of bootstrap fits that succeeded.
     """
 
     x0: float
     a: float
     b: float
     x0_sem: float
-    x0_interval: tuple[float, float]
     inertial_number: np.ndarray
     mean: np.ndarray
     sem: np.ndarray
     residual: float
-    bootstrap: int
 
     def __call__(self, inertial) -> np.ndarray:
         """The fitted curve at ``inertial`` (array)."""
@@ -311,9 +438,8 @@ class LimitFit:
     def to_dict(self) -> dict:
         return {
             "x0": self.x0, "a": self.a, "b": self.b, "x0_sem": self.x0_sem,
-            "x0_interval": list(self.x0_interval),
             "inertial_number": self.inertial_number.tolist(), "mean": self.mean.tolist(),
-            "sem": self.sem.tolist(), "residual": self.residual, "bootstrap": self.bootstrap,
+            "sem": self.sem.tolist(), "residual": self.residual,
         }
 
 
@@ -346,20 +472,33 @@ def _fit_power(inertial, y, weights, b_range):
     return float(coef[0]), float(coef[1]), float(b), cost
 
 
-def quasistatic_limit(inertial: Sequence[float], values: Sequence, *, bootstrap: int = 1000,
-                      seed: int = 0, b_range: tuple[float, float] = (0.1, 3.0),
-                      weighted: bool = True) -> LimitFit:
+def _weights(sem: np.ndarray, weighted: bool) -> np.ndarray:
+    if not weighted or not np.all(np.isfinite(sem)) or np.any(sem <= 0):
+        return np.ones_like(sem)
+    w = 1.0 / sem**2
+    return w / w.mean()
+
+
+def _mean_of_finite(v: np.ndarray) -> float:
+    v = np.asarray(v, dtype=float).ravel()
+    v = v[np.isfinite(v)]
+    return float(v.mean()) if v.size else float("nan")
+
+
+def quasistatic_limit(inertial: Sequence[float], values: Sequence, *, statistic=None,
+                      b_range: tuple[float, float] = (0.1, 3.0), weighted: bool = True,
+                      max_groups: int = 20) -> LimitFit:
     """Extrapolate a statistic to I -> 0 by least squares of x(I) = x0 + a I^b.
 
     Args:
       inertial: (K,) inertial numbers of K >= 4 runs (should span at least a decade).
-      values: K arrays, each the statistic per assembly of one run (assemblies may differ in
-        number between runs; NaNs dropped).
-      bootstrap: resamples of the assemblies of every run (with replacement) refitted for the
-        uncertainty of x0.
-      seed: bootstrap random seed.
+      values: K arrays, each with one row per assembly of one run ((B_k,) values or
+        (B_k, ...) counts; assemblies may differ in number between runs).
+      statistic: the run's statistic of the rows of its kept assemblies (default: the mean
+        of the finite values); e.g. :func:`pooled_mean` of coordination counts.
       b_range: allowed exponents b.
-      weighted: weight each run by 1 / sem^2 (False: equal weights).
+      weighted: weight each run by 1 / s.e.^2 (False: equal weights).
+      max_groups: jackknife groups per run.
 
     Returns:
       :class:`LimitFit`.
@@ -367,9 +506,9 @@ def quasistatic_limit(inertial: Sequence[float], values: Sequence, *, bootstrap:
     Raises:
       ValueError: fewer than 4 runs, a non-positive inertial number, or a run without data.
     """
+    stat = _mean_of_finite if statistic is None else statistic
     inertial = np.asarray(inertial, dtype=float)
-    data = [np.asarray(v, dtype=float).ravel() for v in values]
-    data = [v[np.isfinite(v)] for v in data]
+    data = [np.asarray(v, dtype=float) for v in values]
     if inertial.ndim != 1 or inertial.size != len(data):
         raise ValueError(f"quasistatic_limit: {inertial.size} inertial numbers for {len(data)} "
                          "value arrays")
@@ -377,33 +516,58 @@ def quasistatic_limit(inertial: Sequence[float], values: Sequence, *, bootstrap:
         raise ValueError(f"quasistatic_limit: inertial has {inertial.size} runs, needs >= 4")
     if np.any(inertial <= 0):
         raise ValueError("quasistatic_limit: inertial numbers must be > 0")
-    if any(v.size == 0 for v in data):
-        raise ValueError("quasistatic_limit: a run has no finite values")
     if not (0 < b_range[0] < b_range[1]):
         raise ValueError(f"quasistatic_limit: b_range = {b_range} must satisfy 0 < lo < hi")
-    mean = np.array([v.mean() for v in data])
-    sem = np.array([v.std(ddof=1) / np.sqrt(v.size) if v.size > 1 else np.nan for v in data])
+    mean = np.array([stat(v) for v in data], dtype=float)
+    if not np.all(np.isfinite(mean)):
+        raise ValueError("quasistatic_limit: a run has no finite values")
+    sem = np.array([jackknife_sem(lambda keep, v=v: stat(v[keep]), len(v), max_groups)
+                    for v in data])
+    w = _weights(sem, weighted)
+    x0, a, b, _ = _fit_power(inertial, mean, w, b_range)
+    var = 0.0
+    for k, v in enumerate(data):
+        def refit(keep, k=k, v=v):
+            m = mean.copy()
+            m[k] = stat(v[keep])
+            return _fit_power(inertial, m, w, b_range)[0]
 
-    def weights_of(s):
-        if not weighted or not np.all(np.isfinite(s)) or np.any(s <= 0):
-            return np.ones_like(s)
-        w = 1.0 / s**2
-        return w / w.mean()
-
-    x0, a, b, cost = _fit_power(inertial, mean, weights_of(sem), b_range)
-    rng = np.random.default_rng(seed)
-    boots = []
-    for _ in range(int(bootstrap)):
-        res = [v[rng.integers(0, v.size, v.size)] for v in data]
-        m = np.array([r.mean() for r in res])
-        boots.append(_fit_power(inertial, m, weights_of(sem), b_range)[0])
-    boots = np.asarray(boots)
-    boots = boots[np.isfinite(boots)]
-    x0_sem = float(boots.std(ddof=1)) if boots.size > 1 else float("nan")
-    interval = ((float(np.percentile(boots, 16)), float(np.percentile(boots, 84)))
-                if boots.size else (float("nan"), float("nan")))
+        var += jackknife_sem(refit, len(v), max_groups) ** 2
     rms = float(np.sqrt(np.mean((mean - (x0 + a * inertial**b)) ** 2)))
-    return LimitFit(x0, a, b, x0_sem, interval, inertial, mean, sem, rms, int(boots.size))
+    return LimitFit(x0, a, b, float(np.sqrt(var)), inertial, mean, sem, rms)
+
+
+def limit_spread(inertial: Sequence[float], mean: Sequence[float], sem: Sequence[float], *,
+                 min_runs: int = 3, b_range: tuple[float, float] = (0.1, 3.0),
+                 weighted: bool = True) -> dict:
+    """The I -> 0 value x0 of x0 + a I^b over every fit range: each contiguous run of at least
+    ``min_runs`` of the inertial numbers (sorted), fitted as :func:`quasistatic_limit` does.
+
+    Args:
+      inertial, mean, sem: (K,) the runs' inertial numbers, statistics and standard errors.
+      min_runs: fewest runs in a range.
+
+    Returns:
+      ``{"ranges": [[I_lo, I_hi], ...], "x0": [...], "lo", "hi", "spread"}`` (spread =
+      hi − lo; NaN without a range).
+    """
+    order = np.argsort(np.asarray(inertial, dtype=float))
+    inertial = np.asarray(inertial, dtype=float)[order]
+    mean = np.asarray(mean, dtype=float)[order]
+    sem = np.asarray([np.nan if x is None else x for x in np.asarray(sem, dtype=object)[order]],
+                     dtype=float)
+    ranges, x0s = [], []
+    for n in range(min_runs, inertial.size + 1):
+        for i in range(inertial.size - n + 1):
+            sl = slice(i, i + n)
+            x0 = _fit_power(inertial[sl], mean[sl], _weights(sem[sl], weighted), b_range)[0]
+            ranges.append([float(inertial[i]), float(inertial[i + n - 1])])
+            x0s.append(float(x0))
+    if not x0s:
+        return {"ranges": [], "x0": [], "lo": float("nan"), "hi": float("nan"),
+                "spread": float("nan")}
+    return {"ranges": ranges, "x0": x0s, "lo": min(x0s), "hi": max(x0s),
+            "spread": max(x0s) - min(x0s)}
 
 
 def kl_divergence(p, q) -> float:

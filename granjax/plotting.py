@@ -522,13 +522,18 @@ def plot_limit_fits(fits: Sequence[tuple], paper: Sequence[float | None] = ()):
     return fig
 
 
-def plot_deficits(groups: Sequence[tuple], paper: Sequence[float] = (162.0, 172.0)):
+def plot_deficits(groups: Sequence[tuple], paper: Sequence[float] | None = None):
     """Histograms of the deficit angles (degrees) per particle size with the paper's means.
 
     Args:
       groups: (label, deficits (K,) degrees) per size.
-      paper: the paper's mean per size (degrees).
+      paper: the paper's mean per size (degrees; default :data:`granjax.paper.DEFICIT_SMALL_DEG`,
+        :data:`granjax.paper.DEFICIT_LARGE_DEG`).
     """
+    if paper is None:
+        from granjax import paper as _paper
+
+        paper = (_paper.DEFICIT_SMALL_DEG, _paper.DEFICIT_LARGE_DEG)
     fig, (ax,) = _figure(1)
     colors = ("tab:orange", "tab:green", "tab:blue")
     for k, (lab, d) in enumerate(groups):

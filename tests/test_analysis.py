@@ -25,7 +25,8 @@ def test_peak_and_critical_strain_of_a_known_curve():
     qp = 0.3 + 0.4 * np.exp(-((strain - 0.02) / 0.01) ** 2)
     flat = np.full_like(strain, 0.18)
     cur = analysis.read_curves(_history(qp, flat, strain))
-    assert analysis.peak_strain(cur.strain, cur.q_over_p) == pytest.approx(0.02, abs=1e-9)
+    np.testing.assert_allclose(analysis.peak_strains(cur.strain, cur.q_over_p), 0.02,
+                               atol=1e-9)
     crit = analysis.critical_strain(cur.strain, cur.q_over_p, cur.porosity)
     # the raw bump falls below 10 % of 0.3 at 2 % + 1 % sqrt(ln(0.4 / 0.03)); the 11-row
     # running mean (±0.005 of strain) can only delay that, by at most its half-width
@@ -54,12 +55,63 @@ def test_quasistatic_limit_recovers_a_known_law():
     x0, a, b = 3.2, -4.0, 0.5
     sigma = 0.002
     values = [x0 + a * i**b + sigma * rng.standard_normal(16) for i in inertial]
-    fit = analysis.quasistatic_limit(inertial, values, bootstrap=300, seed=0)
-    # the bootstrap spread is the uncertainty of x0: the truth lies within a few of it
+    fit = analysis.quasistatic_limit(inertial, values)
+    # the jackknife s.e. is the uncertainty of x0: the truth lies within a few of it
     assert abs(fit.x0 - x0) < 4 * fit.x0_sem
     assert 0 < fit.x0_sem < 0.1
     assert fit.b == pytest.approx(b, abs=0.2)
     assert fit.residual < 3 * sigma
+    # the per-run s.e. of a mean is the jackknife's: std / sqrt(16) for leave-one-out
+    np.testing.assert_allclose(fit.sem, [analysis.mean_sem(v)[1] for v in values], rtol=1e-12)
+    spread = analysis.limit_spread(inertial, fit.mean, fit.sem)
+    # 3 ranges of 3 runs, 2 of 4, 1 of 5; the full range is the fit above
+    assert len(spread["x0"]) == 6 and spread["ranges"][-1] == [1e-3, 2e-2]
+    assert spread["x0"][-1] == pytest.approx(fit.x0, abs=1e-9)
+    assert spread["spread"] == pytest.approx(max(spread["x0"]) - min(spread["x0"]))
+
+
+def test_quasistatic_limit_of_a_pooled_statistic():
+    # per assembly: coordination counts; the run's statistic is the pooled n̄ (ratio of sums)
+    rng = np.random.default_rng(2)
+    inertial = np.array([1e-4, 3e-4, 1e-3, 3e-3])
+    runs = []
+    for i in inertial:
+        p3 = 0.6 + 40 * i  # more n = 2 particles at larger I
+        runs.append(np.stack([rng.multinomial(1000, [0, 0, p3 / 2, 1 - p3, p3 / 2]) * 0
+                              + rng.multinomial(1000, [0, 0, 0.2 + 40 * i, 0.5, 0.3 - 40 * i])
+                              for _ in range(10)]))
+    fit = analysis.quasistatic_limit(inertial, runs, statistic=analysis.pooled_mean)
+    np.testing.assert_allclose(fit.mean, [analysis.pooled_mean(r) for r in runs])
+    assert abs(fit.x0 - 3.1) < 4 * fit.x0_sem + 1e-3 and np.all(fit.sem > 0)
+
+
+def test_jackknife_sem_of_a_mean_and_of_groups():
+    v = np.random.default_rng(3).standard_normal(12)
+    se = analysis.jackknife_sem(lambda keep: v[keep].mean(), v.size)
+    assert se == pytest.approx(v.std(ddof=1) / np.sqrt(v.size), rel=1e-12)
+    assert len(analysis.jackknife_groups(168)) == 20
+    assert np.isnan(analysis.jackknife_sem(lambda keep: 1.0, 2))
+
+
+def test_peak_plateau_and_critical_strains_per_assembly():
+    strain = np.round(np.arange(0, 0.2501, 1e-3), 9)
+    # a flat-topped q/p: 0.5 between 1 % and 3 %, falling to 0.3 by 6 %
+    qp = np.interp(strain, [0, 0.01, 0.03, 0.06, 0.25], [0.0, 0.5, 0.5, 0.3, 0.3])
+    plateau = analysis.peak_plateau(strain, np.stack([qp, qp]), points=1)
+    assert plateau["within_1pct"][0] <= 0.0105 and plateau["within_1pct"][1] >= 0.03
+    assert plateau["within_2pct"][0] <= plateau["within_1pct"][0]
+    assert plateau["within_2pct"][1] >= plateau["within_1pct"][1]
+    por = np.full_like(strain, 0.18)
+    # noise-free tail: the band is 5 % of the drop 0.5 -> 0.3 (0.01), which the raw curve
+    # enters at 5.85 %; the running mean (±1 % of strain) can only delay that, by at most 1 %
+    crit = analysis.critical_strains(strain, np.stack([qp, qp]), np.stack([por, por]))
+    assert crit.shape == (2,) and crit[0] == crit[1]
+    assert 0.0585 - 1e-9 <= crit[0] <= 0.0685
+
+
+def test_pooled_mean_is_a_ratio_of_sums():
+    c = np.array([[0, 0, 1, 1], [0, 0, 0, 2]])
+    assert analysis.pooled_mean(c) == pytest.approx((2 + 3 + 6) / 4)
 
 
 def test_quasistatic_limit_rejects_bad_input():

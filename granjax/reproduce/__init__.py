@@ -36,7 +36,6 @@ from granjax.reproduce._report import SEM_KEYS as SEM_KEYS
 from granjax.reproduce._report import SUMMARY_KEYS as SUMMARY_KEYS
 from granjax.reproduce._report import build_summary as build_summary
 from granjax.reproduce._report import write_report as write_report
-from granjax.reproduce._results import PAPER as PAPER
 from granjax.reproduce._results import AnalysedRun as AnalysedRun
 from granjax.reproduce._results import analyse_run as analyse_run
 from granjax.reproduce._results import deficit_figure as deficit_figure
@@ -51,13 +50,6 @@ from granjax.reproduce._results import json_ready as json_ready
 from granjax.reproduce._results import limit_figure as limit_figure
 from granjax.reproduce._results import table2 as table2
 from granjax.runs import read_run_info as read_run_info
-
-#: Known measurements of this project on the paper's scene (BENCHMARKS.md, DEM validation):
-#: (code, I, n̄, rattler fraction).
-KNOWN_INERTIAL_SERIES = (
-    ("granjax", 9.2e-4, 3.116, 0.165), ("LAMMPS", 1.15e-3, 3.123, 0.160),
-    ("LAMMPS", 5.75e-4, 3.168, 0.149), ("LAMMPS", 2.88e-4, 3.188, 0.141),
-)
 
 
 def _default_out(scale: str) -> str:
@@ -135,11 +127,30 @@ def reproduce(scale: str = "quick", out: str | os.PathLike | None = None, *,
     return summary
 
 
+def _peak_plateau_from_csv(out: Path) -> dict | None:
+    """:func:`granjax.analysis.peak_plateau` of the assembly-mean q/p stored in
+    ``out/figures/fig3_stress_porosity.csv`` (for an analysis record that predates it)."""
+    import csv
+
+    import numpy as np
+
+    from granjax.analysis import peak_plateau
+
+    f = out / "figures" / "fig3_stress_porosity.csv"
+    if not f.exists():
+        return None
+    with open(f, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    strain = np.array([float(r["strain"]) for r in rows])
+    qp = np.array([float(r["q_over_p_mean"]) for r in rows])
+    return peak_plateau(strain, qp)
+
+
 def render_report(out: str | os.PathLike, *, sections_root: str | os.PathLike = "results"
                   ) -> str:
-    """Write ``out/report.md`` again from ``out/summary.json`` and ``out/analysis.json``
-    (nothing simulated or analysed): e.g. with the study sections of ``sections_root`` after
-    the folder was moved, or after ``out/notes.md`` was written.
+    """Write ``out/summary.json`` and ``out/report.md`` again from ``out/analysis.json`` and
+    ``out/plan.json`` alone (nothing simulated or analysed): e.g. after the report's writer
+    changed, or with the study sections of ``sections_root``.
 
     Returns:
       the report's text.
@@ -147,19 +158,25 @@ def render_report(out: str | os.PathLike, *, sections_root: str | os.PathLike = 
     Raises:
       FileNotFoundError: ``out`` holds no finished analysis.
     """
-    from types import SimpleNamespace
+    from granjax import io
 
     out = Path(out)
-    need = [out / n for n in ("summary.json", "analysis.json", "plan.json")]
+    need = [out / n for n in ("analysis.json", "plan.json")]
     for f in need:
         if not f.exists():
             raise FileNotFoundError(f"render_report: {f} does not exist (run granjax reproduce "
                                     "into this folder first)")
-    summary = json.loads(need[0].read_text())
-    r = json.loads(need[1].read_text())
-    runs = json.loads(need[2].read_text())["runs"]
-    r["plan"] = SimpleNamespace(main=SimpleNamespace(external=runs[0]["external"]))
-    return write_report(out / "report.md", summary, r, sections_root=sections_root)
+    a = json.loads(need[0].read_text())
+    a["plan_record"] = json.loads(need[1].read_text())
+    if "peak_plateau" not in a["fig3"]:
+        plateau = _peak_plateau_from_csv(out)
+        if plateau is not None:
+            a["fig3"]["peak_plateau_mean_curve"] = plateau
+    summary = build_summary(a)
+    if summary.get("peak_plateau") is None:
+        summary["peak_plateau"] = a["fig3"].get("peak_plateau_mean_curve")
+    io.atomic_write_json(out / "summary.json", summary)
+    return write_report(out / "report.md", summary, a, sections_root=sections_root)
 
 
 def _wall(out: Path, session: float) -> tuple[float, str, list]:
@@ -176,19 +193,16 @@ def analyse(p: Plan, out: str | os.PathLike, *, progress: bool = True, log=print
             sections_root="results", session_seconds: dict | None = None,
             t_start: float | None = None) -> dict:
     """The analysis stage: figures into ``out/figures``, summary.json and report.md."""
-    from granjax import io
-    from granjax.reproduce import _notes
-    from granjax.reproduce._results import json_ready, mean_valence_per_assembly
+    from granjax import __version__, io
+    from granjax.reproduce._results import json_ready, pooled_means, run_numbers
 
     out = Path(out)
     figs = out / "figures"
     t0 = time.monotonic() if t_start is None else t_start
     main = analyse_run(run_folder(out, p.main))
     log(f"analysed main run: {main.assemblies} assemblies, I = {main.inertial_number:.3g}")
-    r: dict = {"main": main, "scale_name": p.scale.name, "plan": p}
-    from granjax.analysis import mean_sem
-
-    r["mean_valence"] = mean_sem(mean_valence_per_assembly(main))
+    r: dict = {"main": main, "scale_name": p.scale.name, "plan": p, "version": __version__}
+    r["pooled"] = pooled_means(main)
     r["fig1"] = figure1(main.path, figs)
     r["fig3"] = figure3(main, figs)
     r["fig4"] = figure4(main, figs, seeds=p.scale.journal_seeds)
@@ -212,6 +226,8 @@ def analyse(p: Plan, out: str | os.PathLike, *, progress: bool = True, log=print
         series.append(analyse_run(run_folder(out, spec)))
     r["limit_failed"] = failed
     r["limit"] = limit_figure(series, figs) if len(series) > 1 else None
+    lowest = min(series, key=lambda x: x.inertial_number)
+    r["lowest"] = run_numbers(lowest) if lowest is not main else None
     info = read_run_info(main.path)
     r["scale"] = {"assemblies": main.assemblies, "disks": info["disks"],
                   "increment": info["increment"], "strain": float(max(
@@ -220,12 +236,12 @@ def analyse(p: Plan, out: str | os.PathLike, *, progress: bool = True, log=print
     session = time.monotonic() - t0
     r["wall_seconds"], r["wall_note"], calls = _wall(out, session)
     r["session_seconds"] = dict(session_seconds or {}, total=session)
-    summary = build_summary(r)
-    _notes.add_notes(r, summary, KNOWN_INERTIAL_SERIES)
+    a = json_ready({k: v for k, v in r.items() if k not in ("main", "plan")})
+    io.atomic_write_json(out / "analysis.json", a)
+    a["plan_record"] = json.loads((out / "plan.json").read_text())
+    summary = build_summary(a)
     io.atomic_write_json(out / "summary.json", summary)
-    io.atomic_write_json(out / "analysis.json", json_ready({
-        k: v for k, v in r.items() if k not in ("main", "plan")}))
-    write_report(out / "report.md", summary, r, sections_root=sections_root)
+    write_report(out / "report.md", summary, a, sections_root=sections_root)
     io.atomic_write_json(out / "wall.json", {"calls": calls})
     log(f"wrote {out}/report.md and summary.json ({r['wall_seconds']:.0f} s in all)")
     return summary

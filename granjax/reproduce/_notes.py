@@ -1,189 +1,436 @@
-"""The prose of report.md that depends on the numbers: where we differ from the paper and
-why, what the scale costs, and the quasi-static fits. Every statement is computed from the
-run's own numbers or quotes a measurement of this project (BENCHMARKS.md)."""
+"""The prose of report.md: every sentence a function of the summary and the analysis record.
+
+Each statement is phrased from the sign and the size of a computed difference and quotes its
+standard error (a difference within :data:`RESOLVED` standard errors is called unresolved);
+the paper's values come from :mod:`granjax.paper`. Nothing here names a machine, a person or
+the history of a build: the command, the scale and the costs only.
+"""
 
 from __future__ import annotations
 
-from granjax.reproduce._chain import RATE, plan
-from granjax.scales import SCALES
+import math
+
+from granjax import paper
+
+#: Differences smaller than this many standard errors are reported as unresolved.
+RESOLVED = 2.0
+
+#: The estimators, named once for the report.
+ESTIMATORS = (
+    "Estimators: n̄ and l̄ are ratios of sums over every window snapshot of every assembly "
+    "(so that l̄ = 2n̄/(n̄ − 2) holds as on each graph), H_l is that of the journals of all "
+    "graphs pooled (Eq. Hl), the rattler fraction, q/p, porosity and deficits are means over "
+    "assemblies, the peak and critical strains are found per assembly and averaged. Standard "
+    "errors: std/√B for means over assemblies, the delete-a-group jackknife over assemblies "
+    "(≤ 20 groups; `granjax.analysis.jackknife_sem`) for every other statistic, the I → 0 "
+    "limits included; *limit* = x0 of x0 + a·I^b fitted over the I series (below), shown with "
+    "its range over the fit ranges and the lowest I measured directly.")
 
 
-def _f(x, d=3):
-    """A number, or "—" for None (NaN/inf were cleaned to None)."""
-    return "—" if x is None else f"{x:.{d}f}"
+def fmt(x, d: int = 3) -> str:
+    """A number, or "—" for None/NaN."""
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "—"
+    return f"{x:.{d}f}"
 
 
-def add_notes(r: dict, s: dict, known) -> None:
-    """Fills r["main_note"], r["differences"], r["scale_notes"], r["limit_notes"]."""
-    p = r["plan"]
-    sc = s["scale"]
-    inertial = sc["inertial_number"]
-    ext = p.main.external
-    r["main_note"] = (f"The main run is the existing shear folder `{ext}` (not rerun); the "
-                      "friction sweep and the inertial-number series were run here; the main "
-                      "run's own compute time is not in the wall time below."
-                      if ext else "All runs were made by this command.")
-    lim = r.get("limit") or {}
+def _ok(x) -> bool:
+    return x is not None and not (isinstance(x, float) and not math.isfinite(x))
 
-    def fit(name):
-        return (lim.get(name) or {}).get("fit")
 
-    nb, nbs = s["mean_coordination"], s["mean_coordination_sem"]
-    known_txt = "; ".join(f"{c} at I = {i:.2g}: n̄ {n:.3f}, rattlers {100 * q:.1f} %"
-                          for c, i, n, q in known)
-    diffs = []
-    fn = fit("mean_coordination")
-    lim_txt = (f" Our own I series extrapolates to n̄ = {fn['x0']:.3f} ± {fn['x0_sem']:.3f} "
-               f"as I → 0 ({3.23 - fn['x0']:+.3f} from the paper)." if fn else "")
-    diffs.append(
-        f"- **n̄ and the rattler fraction**: n̄ = {_f(nb)} ± {_f(nbs)} is {3.23 - nb:.3f} below "
-        f"the paper's 3.23 and the rattler fraction {100 * s['rattler_fraction']:.1f} % is "
-        f"{100 * s['rattler_fraction'] - 11:+.1f} points from its ≈ 11 %, at I = {inertial:.2g}. "
-        "We believe the cause is the inertial number: the paper's numbers are a quasi-static "
-        "limit and both statistics move with I (this project's measurements on the paper's "
-        f"scene: {known_txt}; n̄ rises and the rattlers fall as I → 0, and granjax and LAMMPS "
-        f"agree at equal I).{lim_txt} Nothing in the scene was tuned to close the gap.")
-    gap = s["model1_entropy"] - s["journal_entropy"]
-    diffs.append(
-        f"- **H_l**: measured {s['journal_entropy']:.3f} ± {s['journal_entropy_sem']:.3f} "
-        f"against the paper's 3.191 ({s['journal_entropy'] - 3.191:+.3f}). H_l grows as n̄ "
-        "falls (more, larger voids: l̄ = 2n̄/(n̄ − 2)), so the lower n̄ above raises it; "
-        "the paper's finding is the gap to Model I at the same n̄: "
-        f"{s['model1_entropy']:.3f} − {s['journal_entropy']:.3f} = {gap:.3f} here against "
-        "0.115 in the paper (the journals are more ordered than Model I in both).")
+def pm(m, s, digits: int = 3, pct: bool = False) -> str:
+    """"m ± s" (per cent with ``pct``), "m" without s.e., "—" without m."""
+    if not _ok(m):
+        return "—"
+    k = 100.0 if pct else 1.0
+    unit = " %" if pct else ""
+    if not _ok(s):
+        return f"{k * m:.{digits}f}{unit}"
+    return f"{k * m:.{digits}f} ± {k * s:.{digits}f}{unit}"
+
+
+def _sig(d: float, se) -> float | None:
+    return abs(d) / se if _ok(se) and se > 0 else None
+
+
+def versus(ours, sem, ref, digits: int = 3, pct: bool = False, what: str = "the paper's") -> str:
+    """"0.119 below the paper's 3.23 (107 s.e.)", or "within 1.2 s.e. of …"."""
+    if not _ok(ours) or ref is None:
+        return f"{what} {ref}: no value here"
+    k = 100.0 if pct else 1.0
+    unit = " points" if pct else ""
+    d = ours - ref
+    z = _sig(d, sem)
+    r = f"{k * ref:g}{' %' if pct else ''}"
+    if z is not None and z < RESOLVED:
+        return f"within {z:.1f} s.e. of {what} {r}"
+    side = "above" if d > 0 else "below"
+    tail = f" ({z:.0f} s.e.)" if z is not None else ""
+    return f"{k * abs(d):.{digits}f}{unit} {side} {what} {r}{tail}"
+
+
+def valence_identity(nb, lb) -> str:
+    """Whether the reported l̄ equals 2 n̄ / (n̄ − 2) of the reported n̄."""
+    if not (_ok(nb) and _ok(lb)) or nb <= 2:
+        return "l̄ = 2n̄/(n̄ − 2): not checkable here"
+    pred = paper.mean_valence_of(nb)
+    d = lb - pred
+    if abs(d) <= 1e-9 * abs(pred):
+        return f"= 2n̄/(n̄ − 2) of the reported n̄ ({pred:.4f}; pooled sums)"
+    return f"2n̄/(n̄ − 2) of the reported n̄ is {pred:.4f} ({d:+.2g}: not one pooled sum)"
+
+
+def peak_note(s: dict) -> str:
+    """The peak strain's definition, its plateau and where the paper's value lies on it."""
+    pl = s.get("peak_plateau")
+    txt = "per assembly (maximum of its 11-point running mean of q/p), mean ± s.e."
+    if not pl:
+        return txt + "; no plateau in this analysis"
+    w1, w2 = pl["within_1pct"], pl["within_2pct"]
+    txt += (f"; the mean curve is within 1 % of its peak q/p over {100 * w1[0]:.1f}–"
+            f"{100 * w1[1]:.1f} % strain and within 2 % over {100 * w2[0]:.1f}–"
+            f"{100 * w2[1]:.1f} %")
+    inside = w2[0] <= paper.PEAK_STRAIN <= w2[1]
+    txt += (f", which {'holds' if inside else 'does not hold'} the paper's "
+            f"{100 * paper.PEAK_STRAIN:.0f} %")
+    return txt
+
+
+def _range_side(x, lo, hi) -> str:
+    if x < lo:
+        return "below"
+    if x > hi:
+        return "above"
+    return "within"
+
+
+def critical_note(s: dict, a: dict) -> str:
+    """The critical strain's rule, how many assemblies settle, the mean-curve rule beside it,
+    and the comparison with the paper's range."""
+    f3 = a["fig3"]
+    lo, hi = paper.CRITICAL_STRAIN
+    rng = f"{100 * lo:.0f}–{100 * hi:.0f} %"
+    txt = ("per assembly: the later strain from which the running mean (0.02 of strain) of q/p "
+           "(from its peak) and of the porosity stay within max(2 std, 5 % of the change) of "
+           "their tail (≥ 20 %) means")
+    if f3.get("critical_strain_settled") is not None:
+        txt += f"; {f3['critical_strain_settled']} of {f3['assemblies']} assemblies settle"
+    c = s.get("critical_strain")
+    if _ok(c):
+        txt += f"; {_range_side(c, lo, hi)} the paper's {rng}"
+    mc = f3.get("critical_strain_mean_curve", f3.get("critical_strain") if not _ok(c) else None)
+    if _ok(mc):
+        txt += (f"; the mean-curve rule (q/p within ±10 %, solid fraction within ±0.002 of the "
+                f"16–25 % means): {100 * mc:.1f} %, {_range_side(mc, lo, hi)} it")
+    return txt
+
+
+def entropy_gap_note(s: dict) -> str:
+    """The gap Model I − measured H_l, phrased by its sign, beside the paper's."""
+    g = (s["model1_entropy"] - s["journal_entropy"]) if _ok(s.get("journal_entropy")) else None
+    if g is None:
+        return ""
+    pg = paper.entropy_gap()
+    z = _sig(g, s.get("journal_entropy_sem"))
+    if z is not None and z < RESOLVED:
+        what = "the journals are as disordered as Model I (gap unresolved)"
+    elif g > 0:
+        what = "the journals are more ordered than Model I"
+    else:
+        what = "the journals are less ordered than Model I"
+    same = (g > 0) == (pg > 0) and not (z is not None and z < RESOLVED)
+    return (f"gap predicted − measured {g:+.3f}{f' ({z:.0f} s.e.)' if z is not None else ''}: "
+            f"{what}, {'as' if same else 'unlike'} in the paper ({pg:+.3f})")
+
+
+def constraint_note(value, sem, target) -> str:
+    """A journal mean against its constraint at the reported n̄."""
+    if not _ok(value) or target is None:
+        return "not in this analysis"
+    return f"constraint at the reported n̄: {target:.4f}; " + versus(
+        value, sem, target, 4, what="it:").replace("it: ", "")
+
+
+def below_bound(x, bound: float, what: str) -> str:
+    """Whether a measured spread stays below the paper's bound."""
+    if not _ok(x):
+        return f"{what}: not in this analysis"
+    return (f"{what}; {'below' if x < bound else 'above'} the paper's bound "
+            f"({x / bound:.1f}× it)")
+
+
+def friction_cells(f9: dict | None) -> tuple[str, str]:
+    """(granjax cell, note) of the n̄(μ) row: slopes, monotonicity and where Model II lies
+    above the DEM."""
+    if not f9:
+        return "—", "no sweep"
+    mu, dem, sem, m2 = f9["friction"], f9["dem"], f9["dem_sem"], f9["model2"]
+    above, below, tie = [], [], []
+    for m, d, se, p in zip(mu, dem, sem, m2, strict=True):
+        z = _sig(p - d, se)
+        (tie if z is not None and z < RESOLVED else above if p > d else below).append(m)
+    falls = all(b < a for a, b in zip(dem, dem[1:], strict=False))
+    cell = (f"DEM slope {f9['dem_slope']:.3f}, Model II {f9['model2_slope']:.3f} per unit μ; "
+            f"DEM {'falls' if falls else 'does not fall'} monotonically")
+
+    def lst(x):
+        return ", ".join(f"{v:g}" for v in x) if x else "none"
+
+    note = (f"I = {f9['inertial_number']:.2g}, {f9['assemblies_per_friction']} assemblies per "
+            f"μ; Model II above the DEM at μ = {lst(above)}; below at {lst(below)}; within "
+            f"{RESOLVED:.0f} s.e. at {lst(tie)}")
+    return cell, note
+
+
+def order_cells(s: dict) -> tuple[str, str]:
+    """(granjax cell, note) of the Table 2 order row, each step with its s.e."""
     d = s["distances"]
-    diffs.append(
-        f"- **Table 2**: {_f(d['model1'])} / {_f(d['model2'])} / {_f(d['model3'], 4)} against "
-        "0.268 / 0.077 / 0.019. Model II does not use the DEM's n̄ (its own n̄ is "
-        f"{s['model2_mean_coordination']:.2f}), so its distance grows as the DEM's n̄ falls "
-        "below the paper's; Models I and III are solved at the measured n̄. "
-        f"Model III's reading `{s['model3_reading']}` is the one closer to the DEM here.")
-    df = r["deficits"]
-    diffs.append(
-        f"- **Deficit angles**: {s['deficit_small_deg']:.1f}° (small) and "
-        f"{s['deficit_large_deg']:.1f}° (large) against 162° and 172°, over every "
-        "load-bearing particle (n = 2 included, as 2π − 2θ, Model II's convention); over "
-        f"particles with n ≥ 3 only: {df['small_n_ge_3']:.1f}° and {df['large_n_ge_3']:.1f}°. "
-        "The paper does not say which particles it averaged; fewer contacts (lower n̄) mean "
-        "larger deficits.")
-    diffs.append(
-        f"- **Peak and critical strains**: peak {100 * s['peak_strain']:.1f} % (paper 2 %): "
-        "q/p rises to a broad plateau within the first per cent, so the maximum of the "
-        "smoothed mean curve sits anywhere on it; critical strain "
-        f"{100 * s['critical_strain']:.1f} % (paper 16–18 %) by the ±10 % / ±0.002 band rule, "
-        "a definition rather than a measurement (its jackknife s.e. shows how much one "
-        "assembly moves it).")
-    f9 = r.get("fig9")
-    if f9:
-        diffs.append(
-            f"- **n̄(μ)**: the DEM's n̄ falls with μ at {f9['dem_slope']:.3f} per unit μ "
-            f"(monotonic: {f9['dem_falls']}), Model II's at {f9['model2_slope']:.3f}. The "
-            f"sweep runs at I = {f9['inertial_number']:.2g} and its n̄ carry that I (Model II "
-            "has no I): the DEM's values sit below the quasi-static ones by about as much as "
-            "the main run's n̄ does at the same I.")
-    elif r.get("sweep_failed"):
-        diffs.append(f"- **n̄(μ)**: the friction sweep failed: {r['sweep_failed']}")
-    r["differences"] = diffs
+    se = s.get("distances_sem") or {}
+    if any(not _ok(d.get(k)) for k in ("model1", "model2", "model3")):
+        return "—", "a distance is missing"
+    order = sorted(d, key=d.get, reverse=True)
+    names = {"model1": "I", "model2": "II", "model3": "III"}
+    steps = []
+    for a, b in (("model1", "model2"), ("model2", "model3")):
+        diff = d[a] - d[b]
+        comb = math.hypot(se.get(a) or 0.0, se.get(b) or 0.0)
+        z = diff / comb if comb > 0 else None
+        steps.append(f"{names[a]} − {names[b]} = {diff:+.4f}"
+                     + (f" ({z:+.0f} s.e.)" if z is not None else ""))
+    ok = d["model1"] > d["model2"] > d["model3"]
+    return (" > ".join(names[k] for k in order),
+            ("reproduced" if ok else "NOT reproduced") + ": " + "; ".join(steps))
 
-    paper = SCALES["paper"]
-    pp = plan(paper)
+
+def build_lines(s: dict, a: dict, rec: dict) -> list[str]:
+    """The command, the main run's origin and the wall time."""
+    cmd = f"granjax reproduce --scale {a['scale_name']}"
+    ext = bool(rec.get("main_run"))
+    if ext:
+        cmd += " --main-run RUN"
+    lines = [f"Made by `{cmd}`" + (
+        " (the main run an existing shear folder, not rerun; the sweep and the I series run "
+        "by the command; the main run's compute time is not in the wall time below)."
+        if ext else " (every run made by the command).")]
+    cost = rec.get("cost_particle_steps") or {}
+    if cost:
+        lines[-1] += (f" Cost: {sum(cost.values()):.2e} particle-steps, "
+                      f"{s['wall_seconds']:.0f} s of wall time in "
+                      f"{a.get('wall_note', '').split(':')[0] or 'one call'}.")
+    else:
+        lines[-1] += f" Wall time {s['wall_seconds']:.0f} s."
+    return lines
+
+
+def _gap_sentence(name: str, label: str, s: dict, a: dict, low: dict | None, ref: float,
+                  pct: bool = False) -> str:
+    """How the gap to the paper moves from the main run to the lowest I and the limit, and
+    whether the limit closes it."""
+    from granjax.reproduce._report import limit_record
+
+    k = 100.0 if pct else 1.0
+    d = 1 if pct else 3
+    unit = " points" if pct else ""
+    ours, se = s.get(name), s.get(name + "_sem")
+    if not _ok(ours):
+        return f"{label}: no value in this analysis."
+    inertial = s["scale"]["inertial_number"]
+    txt = (f"{label} {pm(ours, se, d, pct)} at I = {inertial:.2g} is "
+           f"{versus(ours, se, ref, d, pct)}.")
+    if low and _ok(low.get(name)) and low["inertial_number"] < inertial:
+        g_main, g_low = ours - ref, low[name] - ref
+        move = "narrows" if abs(g_low) < abs(g_main) else "widens"
+        txt += (f" At the lowest I measured ({low['inertial_number']:.2g}) it is "
+                f"{pm(low[name], low.get(name + '_sem'), d, pct)}: the gap {move} from "
+                f"{k * g_main:+.{d}f} to {k * g_low:+.{d}f}{unit}.")
+    x0 = s.get(name + "_limit")
+    rec = limit_record(a, name) or {}
+    sp = rec.get("spread") or {}
+    if _ok(x0):
+        err = math.hypot(s.get(name + "_limit_sem") or 0.0, 0.5 * (sp.get("spread") or 0.0))
+        gap = x0 - ref
+        txt += (f" The I → 0 fit gives {k * x0:.{d}f}"
+                + (f" ({k * sp['lo']:.{d}f}–{k * sp['hi']:.{d}f} over the fit ranges)"
+                   if sp.get("x0") else "") + f", {k * gap:+.{d}f}{unit} from the paper: ")
+        if err > 0 and abs(gap) <= RESOLVED * err:
+            txt += ("within the extrapolation's uncertainty, so the inertial number can "
+                    "account for the gap.")
+        else:
+            txt += ("outside the extrapolation's uncertainty, so the inertial number does "
+                    f"not account for all of it ({k * abs(gap):.{d}f}{unit} remain).")
+    return txt
+
+
+def differences(s: dict, a: dict, low: dict | None) -> list[str]:
+    """The "where we differ" list."""
+    out = [
+        "- **n̄**: " + _gap_sentence("mean_coordination", "n̄", s, a, low,
+                                    paper.MEAN_COORDINATION),
+        "- **Rattler fraction**: " + _gap_sentence("rattler_fraction", "the rattler fraction",
+                                                   s, a, low, paper.RATTLER_FRACTION, True),
+    ]
+    h, hs = s.get("journal_entropy"), s.get("journal_entropy_sem")
+    if _ok(h):
+        txt = (f"- **H_l**: {pm(h, hs)} is {versus(h, hs, paper.JOURNAL_ENTROPY)}; "
+               f"{_notes_gap(s)}")
+        if low and _ok(low.get("journal_entropy")):
+            txt += (f" At the lowest I ({low['inertial_number']:.2g}): "
+                    f"{pm(low['journal_entropy'], low.get('journal_entropy_sem'))}, "
+                    f"{versus(low['journal_entropy'], low.get('journal_entropy_sem'), paper.JOURNAL_ENTROPY)}.")  # noqa: E501
+        out.append(txt)
+    d, ds = s["distances"], s.get("distances_sem") or {}
+    cells = order_cells(s)
+    txt = ("- **Table 2**: " + "; ".join(
+        f"Model {n} {pm(d[k], ds.get(k), 4)}, {versus(d[k], ds.get(k), paper.DISTANCES[k], 4)}"
+        for k, n in (("model1", "I"), ("model2", "II"), ("model3", "III")))
+        + f"; order {cells[0]} ({cells[1]}). Model II has no n̄ input (its own n̄ is "
+        f"{s['model2_mean_coordination']:.2f}); Models I and III are solved at the reported "
+        "n̄, and Model III is the `" + s["model3_reading"] + "` reading.")
+    if low and low.get("distances"):
+        ld = low["distances"]
+        txt += (f" At the lowest I ({low['inertial_number']:.2g}): " + " / ".join(
+            fmt(ld[k], 4) for k in ("model1", "model2", "model3")) + ", order "
+            + " > ".join({"model1": "I", "model2": "II", "model3": "III"}[k]
+                         for k in sorted(ld, key=ld.get, reverse=True)) + ".")
+    out.append(txt)
+    df = a["deficits"]
+    by = df.get("by_coordination") or {}
+    ns = sorted(int(n) for n in by if "small" in by[n])
+    trend = ""
+    if len(ns) >= 2:
+        first, last = by[str(ns[0])]["small"], by[str(ns[-1])]["small"]
+        trend = (f" The small particles' mean deficit {'falls' if last < first else 'rises'} "
+                 f"from {first:.1f}° at n = {ns[0]} to {last:.1f}° at n = {ns[-1]}.")
+    out.append(
+        f"- **Deficit angles**: {pm(s['deficit_small_deg'], s['deficit_small_deg_sem'], 1)}° "
+        f"(small), {versus(s['deficit_small_deg'], s['deficit_small_deg_sem'], paper.DEFICIT_SMALL_DEG, 1)}, "  # noqa: E501
+        f"and {pm(s['deficit_large_deg'], s['deficit_large_deg_sem'], 1)}° (large), "
+        f"{versus(s['deficit_large_deg'], s['deficit_large_deg_sem'], paper.DEFICIT_LARGE_DEG, 1)}; "  # noqa: E501
+        "over every load-bearing particle, n = 2 included as 2π − 2θ (this project's "
+        f"convention; the paper does not state one); over n ≥ 3 only: {df['small_n_ge_3']:.1f}° "
+        f"and {df['large_n_ge_3']:.1f}°." + trend
+        + (f" At the lowest I ({low['inertial_number']:.2g}): "
+           f"{fmt(low['deficit_small_deg'], 1)}° and {fmt(low['deficit_large_deg'], 1)}°."
+           if low and _ok(low.get("deficit_small_deg")) else ""))
+    out.append(f"- **Peak strain**: {pm(s.get('peak_strain'), s.get('peak_strain_sem'), 1, True)}"
+               f" against the paper's {100 * paper.PEAK_STRAIN:.0f} %: {peak_note(s)}.")
+    out.append(f"- **Critical strain**: "
+               f"{pm(s.get('critical_strain'), s.get('critical_strain_sem'), 1, True)}: "
+               f"{critical_note(s, a)}.")
+    f9 = a.get("fig9")
+    if f9:
+        cell, note = friction_cells(f9)
+        out.append(f"- **n̄(μ)**: {cell}; {note}. The paper: Model II above the DEM except at "
+                   f"μ ≈ {paper.MODEL2_CROSSING_FRICTION}. The sweep carries its own I "
+                   f"({f9['inertial_number']:.2g}); Model II has none.")
+    elif a.get("sweep_failed"):
+        out.append(f"- **n̄(μ)**: the friction sweep failed: {a['sweep_failed']}")
+    return out
+
+
+def _notes_gap(s: dict) -> str:
+    return entropy_gap_note(s) + "."
+
+
+def scale_notes(s: dict, a: dict, rec: dict, low: dict | None) -> list[str]:
+    """What this scale is against the paper's, and what it costs in accuracy."""
+    from granjax.reproduce._chain import RATE, plan
+    from granjax.scales import SCALES
+
+    sc = s["scale"]
+    pp = plan(SCALES["paper"])
     cost_paper = sum(pp.cost().values())
-    cost_here = sum(p.cost().values())
+    cost_here = sum((rec.get("cost_particle_steps") or {}).values())
     notes = [
-        f"This report: scale `{p.scale.name}`, main run {sc['assemblies']} assemblies at "
-        f"increment {sc['increment']:g} (I = {inertial:.2g}); the paper: 168 assemblies at "
-        f"1e-6 (granjax's I = {pp.scene().inertial_number():.2g} at dt = 0.1 t_c).",
-        "",
+        f"This report: scale `{a['scale_name']}`, main run {sc['assemblies']} assemblies at "
+        f"increment {sc['increment']:g} (I = {sc['inertial_number']:.2g}); the paper: "
+        f"{paper.ASSEMBLIES} assemblies at {paper.INCREMENT:g} (granjax's I = "
+        f"{pp.scene().inertial_number():.2g} there).", "",
         f"Cost: this plan is {cost_here:.2e} particle-steps (compaction included), the paper "
         f"scale {cost_paper:.2e} (≈ {cost_paper / RATE / 3600:.1f} h at {RATE:.0e} "
-        "particle-steps/s on two CPU cores; `granjax reproduce --scale paper` runs it in "
-        "resumable chunks of 32 assemblies and prints this estimate first).",
-        "",
+        "particle-steps/s; `granjax reproduce --scale paper` prints this estimate first and "
+        "runs in resumable chunks).", "",
     ]
-    if sc["increment"] > 1.5e-6:
-        fac = sc["increment"] / 1e-6
+    if sc["assemblies"] < paper.ASSEMBLIES:
+        notes.append(f"With {sc['assemblies']} assemblies instead of {paper.ASSEMBLIES} the "
+                     "standard errors are about "
+                     f"{(paper.ASSEMBLIES / sc['assemblies']) ** 0.5:.1f}× the paper scale's.")
+    if low and low["inertial_number"] < sc["inertial_number"] and _ok(
+            low.get("mean_coordination")):
         notes.append(
-            f"What the {p.scale.name} scale costs in accuracy: its main increment is {fac:.0f}× "
-            f"the paper's, so I is {fac:.0f}× higher, and the critical-state topology moves "
-            "with I: the main-run n̄, rattler fraction and H_l are NOT paper-increment values "
-            "(granjax at the paper's increment, 8 assemblies, I = 9.2e-4: n̄ 3.116 ± 0.005, "
-            f"16.5 ± 0.2 % rattlers). With {sc['assemblies']} assemblies instead of 168 the "
-            f"standard errors are about {(168 / sc['assemblies']) ** 0.5:.1f}× the paper "
-            "scale's.")
-        lo = None
-        if lim and len(lim["inertial_number"]):
-            k = int(min(range(len(lim["inertial_number"])),
-                        key=lambda j: lim["inertial_number"][j]))
-            lo = (lim["inertial_number"][k], lim["assemblies"][k],
-                  lim["mean_coordination"]["mean"][k], lim["rattler_fraction"]["mean"][k],
-                  lim["journal_entropy"]["mean"][k])
-        if lo and lo[0] < 0.5 * inertial:
-            notes.append(
-                f"Its own I series measures the cost: at I = {lo[0]:.2g} ({lo[1]} assemblies) "
-                f"n̄ = {lo[2]:.3f}, rattlers {100 * lo[3]:.1f} %, H_l = {lo[4]:.3f}, against "
-                f"the main run's {nb:.3f}, {100 * s['rattler_fraction']:.1f} % and "
-                f"{s['journal_entropy']:.3f} at I = {inertial:.2g}.")
-        notes.append("")
-    if ext and p.scale.limit_increments:
-        notes.append(
-            f"Missing relative to the paper scale: the main run has {sc['assemblies']} "
-            "assemblies instead of 168 (standard errors about "
-            f"{(168 / sc['assemblies']) ** 0.5:.1f}× larger); the sweep and the I series use "
-            f"scale `{p.scale.name}`'s settings (increments "
-            f"{', '.join(f'{x:g}' for x in p.scale.limit_increments)}).")
-    if (r.get("limit_failed") or {}):
-        for k, v in r["limit_failed"].items():
-            notes.append(f"- run `{k}` failed loudly and is left out of the fits: {v}")
-    r["scale_notes"] = notes
+            f"What the main run's I costs, from the I series: at I = {low['inertial_number']:.2g}"
+            f" ({low['assemblies']} assemblies) n̄ = {fmt(low['mean_coordination'])}, rattlers "
+            f"{pm(low.get('rattler_fraction'), None, 1, True)}, H_l = "
+            f"{fmt(low.get('journal_entropy'))}, against the main run's "
+            f"{fmt(s['mean_coordination'])}, {pm(s['rattler_fraction'], None, 1, True)} and "
+            f"{fmt(s['journal_entropy'])} at I = {sc['inertial_number']:.2g}.")
+    lim = a.get("limit") or {}
+    if lim.get("assemblies"):
+        others = [b for b, i in zip(lim["assemblies"], lim["inertial_number"], strict=True)
+                  if abs(i - sc["inertial_number"]) > 1e-9 * sc["inertial_number"]]
+        if others:
+            span = (f"{min(others)}" if min(others) == max(others)
+                    else f"{min(others)}–{max(others)}")
+            notes.append(f"The I series' other runs have {span} assemblies each.")
+    for k, v in (a.get("limit_failed") or {}).items():
+        notes.append(f"- run `{k}` failed loudly and is left out of the fits: {v}")
+    return notes
 
-    ln = []
+
+def limit_notes(s: dict, a: dict, recs: dict) -> list[str]:
+    """The I series table: per statistic the fit, its range over fit ranges and the data."""
+    lim = a.get("limit") or {}
     if not lim:
-        ln.append("No inertial-number series in this plan.")
-    else:
-        ln.append(
-            f"Runs at {len(lim['inertial_number'])} inertial numbers "
-            f"({', '.join(f'{i:.2g}' for i in lim['inertial_number'])}; span "
-            f"{lim['span_decades']:.1f} decades; assemblies "
-            f"{', '.join(str(a) for a in lim['assemblies'])}), each statistic fitted by least "
-            "squares of x(I) = x0 + a·I^b weighted by 1/s.e.², b in [0.1, 3]; x0 ± bootstrap "
-            "std over assemblies (1000 resamples).")
-        ln += ["", "| statistic | x0 (I → 0) | a | b | rms residual | data (I: mean ± s.e.) |",
-               "|---|---|---|---|---|---|"]
-        for name in ("mean_coordination", "rattler_fraction", "journal_entropy"):
-            e = lim.get(name) or {}
-            data = ", ".join(f"{i:.2g}: {m:.4f} ± {(sd or 0):.4f}" for i, m, sd in zip(
-                lim["inertial_number"], e.get("mean", []), e.get("sem", []), strict=False))
-            fitd = e.get("fit")
-            if fitd:
-                ln.append(f"| {name} | {fitd['x0']:.4f} ± {fitd['x0_sem']:.4f} | "
-                          f"{fitd['a']:.3g} | {fitd['b']:.2f} | {fitd['residual']:.2g} | "
-                          f"{data} |")
-            else:
-                ln.append(f"| {name} | — ({e.get('error')}) | | | | {data} |")
-        paper_of = {"mean_coordination": 3.23, "rattler_fraction": 0.11,
-                    "journal_entropy": 3.191}
-        cross = []
-        for name, ref in paper_of.items():
-            fitd = (lim.get(name) or {}).get("fit")
-            if not fitd or fitd["a"] == 0:
-                continue
-            ratio = (ref - fitd["x0"]) / fitd["a"]
-            if ratio > 0:
-                cross.append(f"{name} reaches the paper's {ref} at I ≈ "
-                             f"{ratio ** (1 / fitd['b']):.2g}")
-        if cross:
-            ln += ["", "Read the other way, the fitted curves reach the paper's values at a "
-                   "finite inertial number: " + "; ".join(cross) + " — where the paper's "
-                   "(unstated) I would lie if our scene and its differ only in I."]
-        for name in ("mean_coordination", "rattler_fraction", "journal_entropy"):
-            fitd = (lim.get(name) or {}).get("fit")
-            if fitd and (fitd["b"] < 0.1 + 1e-3 or fitd["b"] > 3.0 - 1e-3):
-                ln += ["", f"The fit of {name} put b at the edge of its range "
-                       f"({fitd['b']:.2f}): the data do not constrain the power law, and its x0 "
-                       "is not a measurement."]
-        if lim["inertial_number"] and min(lim["inertial_number"]) > 5e-4:
-            lo = min(lim["inertial_number"])
-            ln += ["", f"Caution: the smallest I of the series is {lo:.2g}; the extrapolation"
-                   " to I → 0 reaches far below the data, so x0 depends on the assumed form "
-                   "x0 + a·I^b more than its bootstrap s.e. says."]
-    r["limit_notes"] = ln
+        return ["No inertial-number series in this plan."]
+    inertial = lim["inertial_number"]
+    ln = [f"Runs at {len(inertial)} inertial numbers "
+          f"({', '.join(f'{i:.2g}' for i in inertial)}; span {lim['span_decades']:.1f} decades; "
+          f"assemblies {', '.join(str(b) for b in lim['assemblies'])}), each statistic fitted "
+          "by least squares of x(I) = x0 + a·I^b weighted by 1/s.e.², b in [0.1, 3]; x0 ± its "
+          "jackknife s.e. over the assemblies of every run; *over fit ranges*: x0 refitted on "
+          "every range of ≥ 3 contiguous runs.", "",
+          "| statistic (estimator) | x0 (I → 0) | x0 over fit ranges | a | b | rms residual | "
+          "data (I: value ± s.e.) |", "|---|---|---|---|---|---|---|"]
+    for name in ("mean_coordination", "rattler_fraction", "journal_entropy"):
+        e = recs.get(name)
+        if not e:
+            ln.append(f"| {name} | — (not in this analysis with the main run's estimator) "
+                      "| | | | | |")
+            continue
+        data = ", ".join(f"{i:.2g}: {fmt(m, 4)} ± {fmt(sd, 4)}" for i, m, sd in zip(
+            inertial, e.get("mean", []), e.get("sem", []), strict=False))
+        fitd = e.get("fit")
+        sp = e.get("spread")
+        sp_txt = (f"{sp['lo']:.4f}–{sp['hi']:.4f} ({len(sp['x0'])} ranges)"
+                  if sp and sp.get("x0") else "—")
+        if fitd:
+            ln.append(f"| {name} ({e['estimator']}) | {pm(fitd['x0'], fitd['x0_sem'], 4)} | "
+                      f"{sp_txt} | {fitd['a']:.3g} | {fitd['b']:.2f} | {fitd['residual']:.2g} "
+                      f"| {data} |")
+        else:
+            ln.append(f"| {name} ({e['estimator']}) | — ({e.get('error')}) | {sp_txt} | | | | "
+                      f"{data} |")
+    refs = {"mean_coordination": paper.MEAN_COORDINATION,
+            "rattler_fraction": paper.RATTLER_FRACTION, "journal_entropy": paper.JOURNAL_ENTROPY}
+    cross = []
+    for name, ref in refs.items():
+        fitd = (recs.get(name) or {}).get("fit")
+        if not fitd or fitd["a"] == 0:
+            continue
+        ratio = (ref - fitd["x0"]) / fitd["a"]
+        if ratio > 0:
+            cross.append(f"{name} reaches the paper's {ref} at I ≈ "
+                         f"{ratio ** (1 / fitd['b']):.2g}")
+    if cross:
+        ln += ["", "Read the other way, the fitted curves reach the paper's values at a finite "
+               "inertial number: " + "; ".join(cross) + "."]
+    for name in refs:
+        fitd = (recs.get(name) or {}).get("fit")
+        if fitd and (fitd["b"] < 0.1 + 1e-3 or fitd["b"] > 3.0 - 1e-3):
+            ln += ["", f"The fit of {name} put b at the edge of its range ({fitd['b']:.2f}): "
+                   "the data do not constrain the power law, and its x0 is not a measurement."]
+    lo = min(inertial)
+    if lo > 5e-4:
+        ln += ["", f"The smallest I of the series is {lo:.2g}: x0 depends on the assumed form "
+               "x0 + a·I^b, as its range over the fit ranges shows."]
+    return ln

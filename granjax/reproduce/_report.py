@@ -1,197 +1,288 @@
-"""``DIR/summary.json`` (the numbers for machines) and ``DIR/report.md`` (for people)."""
+"""``DIR/summary.json`` (the numbers for machines) and ``DIR/report.md`` (for people).
+
+Both are pure functions of the analysis record (``DIR/analysis.json``, the JSON-ready numbers
+of every figure, with ``plan_record`` = ``DIR/plan.json``): :func:`build_summary` and
+:func:`write_report`, so that ``granjax reproduce --report-only`` rebuilds both from the
+committed files alone. Every sentence is computed from those numbers
+(:mod:`granjax.reproduce._notes`); the paper's values come from :mod:`granjax.paper`.
+"""
 
 from __future__ import annotations
 
-import math
 import os
 from pathlib import Path
 
-from granjax.reproduce._results import PAPER, json_ready
+from granjax import paper
+from granjax.reproduce import _notes
+from granjax.reproduce._notes import fmt, pm
+from granjax.reproduce._results import LIMIT_STATISTICS, json_ready
 
-#: The keys of summary.json (issue 6), besides the ``_sem`` companions.
+#: The keys of summary.json, besides the ``_sem`` companions.
 SUMMARY_KEYS = (
     "mean_coordination", "rattler_fraction", "mean_valence", "peak_strain", "critical_strain",
-    "q_over_p_critical", "porosity_critical", "journal_entropy", "journal_entropy_seed_spread",
-    "model1_entropy", "model2_mean_coordination", "friction_sweep", "distances",
-    "model3_reading", "scale", "mean_coordination_limit", "rattler_fraction_limit",
-    "journal_entropy_limit", "deficit_small_deg", "deficit_large_deg", "wall_seconds",
-    "version",
+    "peak_plateau", "q_over_p_critical", "porosity_critical", "journal_entropy",
+    "journal_entropy_seed_spread", "journal_seed_spread_p5", "journal_mean_l",
+    "journal_mean_dm", "model1_entropy", "model2_mean_coordination", "friction_sweep",
+    "distances", "model3_reading", "scale", "mean_coordination_limit",
+    "mean_coordination_limit_spread", "rattler_fraction_limit", "rattler_fraction_limit_spread",
+    "journal_entropy_limit", "journal_entropy_limit_spread", "lowest_inertial",
+    "deficit_small_deg", "deficit_large_deg", "wall_seconds", "version",
 )
 #: DEM statistics, each with a ``<key>_sem`` beside it.
 SEM_KEYS = (
     "mean_coordination", "rattler_fraction", "mean_valence", "peak_strain", "critical_strain",
-    "q_over_p_critical", "porosity_critical", "journal_entropy", "mean_coordination_limit",
-    "rattler_fraction_limit", "journal_entropy_limit", "deficit_small_deg", "deficit_large_deg",
-    "distances",
+    "q_over_p_critical", "porosity_critical", "journal_entropy", "journal_mean_l",
+    "journal_mean_dm", "mean_coordination_limit", "rattler_fraction_limit",
+    "journal_entropy_limit", "deficit_small_deg", "deficit_large_deg", "distances",
 )
 #: Sections another study may leave for the report: (folder under results/, heading).
 SECTIONS = (("speed_accuracy", "Speed and accuracy"), ("sensitivity", "Sensitivities"),
             ("stability", "Solver stability"))
+#: The estimator of each I-series statistic (the main run's: one estimator per statistic).
+LIMIT_ESTIMATORS = {name: est for name, est, _, _ in LIMIT_STATISTICS}
 
 
-def build_summary(r: dict) -> dict:
-    """summary.json from the collected results ``r`` (see :func:`granjax.reproduce.reproduce`)."""
-    from granjax import __version__, analysis
+def limit_record(a: dict, name: str) -> dict | None:
+    """The I-series record of statistic ``name`` if it uses the main run's estimator
+    (:data:`LIMIT_ESTIMATORS`); an analysis without an estimator field averaged per-assembly
+    values, which for H_l is another estimator and is not used."""
+    rec = (a.get("limit") or {}).get(name)
+    if not rec:
+        return None
+    est = rec.get("estimator", "mean over assemblies")
+    if name != "mean_coordination" and est != LIMIT_ESTIMATORS[name]:
+        return None
+    out = dict(rec, estimator=est)
+    if out.get("spread") is None and len(out.get("mean") or []) >= 3:
+        from granjax.analysis import limit_spread
 
-    main = r["main"]
-    st = main.stats
-    s = {}
-    for key, name in (("mean_coordination", "mean_coordination"),
-                      ("rattler_fraction", "rattler_fraction")):
-        s[key], s[key + "_sem"] = analysis.mean_sem(getattr(st, name))
-    s["mean_valence"], s["mean_valence_sem"] = r["mean_valence"]
-    f3 = r["fig3"]
-    for key in ("peak_strain", "critical_strain", "q_over_p_critical", "porosity_critical"):
+        out["spread"] = limit_spread(a["limit"]["inertial_number"], out["mean"], out["sem"])
+    return out
+
+
+def _main_numbers(a: dict) -> dict:
+    """The main run's pooled n̄, l̄ and rattler fraction (``a["pooled"]``); an analysis without
+    it gives the pooled n̄ and l̄ of Fig. 5 (no s.e.) and the main run's rattler fraction from
+    its I series."""
+    if a.get("pooled"):
+        return a["pooled"]
+    f5 = a.get("fig5") or {}
+    out = {"mean_coordination": f5.get("mean_coordination_pooled"),
+           "mean_valence": f5.get("mean_valence_pooled")}
+    lim = a.get("limit") or {}
+    inertial = (a.get("scale") or {}).get("inertial_number")
+    rf = lim.get("rattler_fraction") or {}
+    for k, i in enumerate(lim.get("inertial_number") or []):
+        if inertial and abs(i - inertial) <= 1e-9 * inertial:
+            out["rattler_fraction"] = rf.get("mean", [None] * (k + 1))[k]
+            out["rattler_fraction_sem"] = rf.get("sem", [None] * (k + 1))[k]
+    return out
+
+
+def _lowest(a: dict) -> dict | None:
+    """The run of the I series with the lowest I: ``a["lowest"]`` (every number of
+    :func:`granjax.reproduce._results.run_numbers`) or, without it, what the I series holds."""
+    lim = a.get("limit") or {}
+    inertial = lim.get("inertial_number") or []
+    if not inertial:
+        return None
+    k = min(range(len(inertial)), key=lambda j: inertial[j])
+    out = {"inertial_number": inertial[k], "assemblies": lim["assemblies"][k],
+           "distances": None, "deficit_small_deg": None, "deficit_large_deg": None}
+    for name in ("mean_coordination", "rattler_fraction", "journal_entropy"):
+        rec = limit_record(a, name)
+        out[name] = rec["mean"][k] if rec else None
+        out[name + "_sem"] = rec["sem"][k] if rec else None
+    low = a.get("lowest")
+    if low and abs(low["inertial_number"] - inertial[k]) <= 1e-9 * inertial[k]:
+        out.update(low)
+    return out
+
+
+def build_summary(a: dict) -> dict:
+    """summary.json from the analysis record ``a`` (see the module docstring)."""
+    from granjax import __version__
+
+    s: dict = {}
+    main = _main_numbers(a)
+    for key in ("mean_coordination", "rattler_fraction", "mean_valence"):
+        s[key], s[key + "_sem"] = main.get(key), main.get(key + "_sem")
+    f3 = a["fig3"]
+    per_assembly = "peak_plateau" in f3  # older analyses read the strains off the mean curve
+    for key in ("peak_strain", "critical_strain"):
+        s[key] = f3[key] if per_assembly else None
+        s[key + "_sem"] = f3[key + "_sem"] if per_assembly else None
+    s["peak_plateau"] = f3.get("peak_plateau")
+    for key in ("q_over_p_critical", "porosity_critical"):
         s[key], s[key + "_sem"] = f3[key], f3[key + "_sem"]
-    f4 = r["fig4"]
+    f4 = a["fig4"]
     s["journal_entropy"], s["journal_entropy_sem"] = f4["journal_entropy"], f4[
         "journal_entropy_sem"]
-    s["journal_entropy_seed_spread"] = f4["seed_study"]["relative_spread"]
+    seed = f4["seed_study"]
+    s["journal_entropy_seed_spread"] = seed["relative_spread"]
+    p5 = [x for x in seed.get("l5_relative_std_of_probabilities") or [] if x is not None]
+    s["journal_seed_spread_p5"] = max(p5) if p5 else None
+    for key in ("journal_mean_l", "journal_mean_dm"):
+        s[key], s[key + "_sem"] = f4.get(key), f4.get(key + "_sem")
     s["model1_entropy"] = f4["model1_entropy"]
-    s["model2_mean_coordination"] = r["fig8"]["model2_mean_coordination"]
-    f9 = r.get("fig9")
+    s["model2_mean_coordination"] = a["fig8"]["model2_mean_coordination"]
+    f9 = a.get("fig9")
     s["friction_sweep"] = ({"friction": f9["friction"], "dem": f9["dem"],
                             "dem_sem": f9["dem_sem"], "model2": f9["model2"],
                             "inertial_number": f9["inertial_number"]} if f9 else
                            {"friction": [], "dem": [], "dem_sem": [], "model2": []})
-    t2 = r["table2"]
+    t2 = a["table2"]
     s["distances"], s["distances_sem"] = t2["distances"], t2["distances_sem"]
     s["model3_reading"] = t2["model3_reading"]
-    s["scale"] = r["scale"]
-    lim = r.get("limit") or {}
+    s["scale"] = a["scale"]
     for name in ("mean_coordination", "rattler_fraction", "journal_entropy"):
-        fit = (lim.get(name) or {}).get("fit")
+        rec = limit_record(a, name) or {}
+        fit, spread = rec.get("fit"), rec.get("spread")
         s[name + "_limit"] = fit["x0"] if fit else None
         s[name + "_limit_sem"] = fit["x0_sem"] if fit else None
-    d = r["deficits"]
+        s[name + "_limit_spread"] = spread["spread"] if spread else None
+    low = _lowest(a)
+    s["lowest_inertial"] = None if low is None else {
+        k: low.get(k) for k in ("inertial_number", "mean_coordination", "rattler_fraction",
+                                "journal_entropy", "distances", "deficit_small_deg",
+                                "deficit_large_deg")}
+    d = a["deficits"]
     for key in ("deficit_small_deg", "deficit_large_deg"):
         s[key], s[key + "_sem"] = d[key], d[key + "_sem"]
-    s["wall_seconds"] = r["wall_seconds"]
-    s["version"] = __version__
+    s["wall_seconds"] = a["wall_seconds"]
+    s["version"] = a.get("version", __version__)
     return json_ready(s)
 
 
-def _pm(m, s, digits=3, pct=False) -> str:
-    if m is None or (isinstance(m, float) and not math.isfinite(m)):
-        return "—"
+def _limit_cell(s: dict, a: dict, name: str, pct: bool = False) -> str:
+    x0 = s.get(name + "_limit")
+    if x0 is None:
+        return "limit I → 0: not in this analysis"
+    rec = limit_record(a, name)
     k = 100.0 if pct else 1.0
+    d = 1 if pct else 3
     unit = " %" if pct else ""
-    if s is None or (isinstance(s, float) and not math.isfinite(s)):
-        return f"{k * m:.{digits}f}{unit}"
-    return f"{k * m:.{digits}f} ± {k * s:.{digits}f}{unit}"
+    spread = (rec or {}).get("spread") or {}
+    txt = f"limit I → 0: {pm(x0, s.get(name + '_limit_sem'), d, pct)}"
+    if spread.get("x0"):
+        txt += (f", {k * spread['lo']:.{d}f}–{k * spread['hi']:.{d}f}{unit} over "
+                f"{len(spread['x0'])} fit ranges")
+    low = _lowest(a) or {}
+    if low.get(name) is not None:
+        txt += (f"; lowest measured I = {low['inertial_number']:.2g}: "
+                f"{pm(low[name], low.get(name + '_sem'), d, pct)}")
+    return txt
 
 
-def _diff(ours, sem, paper) -> str:
-    if ours is None or paper is None:
-        return ""
-    d = ours - paper
-    if sem:
-        return f"{d:+.3f} ({abs(d) / sem:.0f} s.e.)" if sem > 0 else f"{d:+.3f}"
-    return f"{d:+.3f}"
-
-
-def write_report(path: str | os.PathLike, s: dict, r: dict, *, sections_root="results") -> str:
-    """Writes report.md (every figure; the quantity | paper | granjax | note table)."""
-    path = Path(path)
-    out = path.parent
+def _table(s: dict, a: dict) -> list[str]:
     sc = s["scale"]
-    I = sc["inertial_number"]  # noqa: E741
-    It = f"I = {I:.2g}"
-    lim = r.get("limit") or {}
-    title = f"{r['scale_name']} scale"
-    if r["plan"].main.external:
-        title += f", main run `{r['plan'].main.external}`"
-    lines = [f"# granjax reproduce — {title}", ""]
-    lines += [
-        f"Kuhn, *Dense granular flow at the critical state: maximum entropy and topological "
-        f"disorder*, reproduced by granjax {s['version']}. Main run: {sc['assemblies']} "
-        f"assemblies × {sc['disks']} disks (the paper's scene: 468 disks of d = 1 and 208 of "
-        f"d = 1.5, μ = 0.5, kt = kn, p = 2e-4 kn), strain increment {sc['increment']:g} per step,"
-        f" dt = {sc['dt']:.4g}, to {100 * sc['strain']:.0f} % strain: inertial number "
-        f"**{It}**. {r['main_note']}", "",
-        f"Wall time: {s['wall_seconds']:.0f} s in all ({r['wall_note']}).", "",
-    ]
-    lines += ["## Summary: the paper's numbers beside ours", "",
-              "Every DEM figure is mean ± standard error over assemblies (jackknife over "
-              "assemblies for the strains read off the mean curve, for H_l and for Table 2), "
-              "at the inertial number given; *limit* = extrapolated to I → 0 "
-              "(below).", "",
-              "| quantity | paper | granjax | note |", "|---|---|---|---|"]
-
-    def limit_txt(name, pct=False):
-        fit = (lim.get(name) or {}).get("fit")
-        if not fit:
-            return "limit: not available"
-        return (f"limit I → 0: {_pm(fit['x0'], fit['x0_sem'], pct=pct, digits=1 if pct else 3)}"
-                f" (fit over I = {min(fit['inertial_number']):.2g}–"
-                f"{max(fit['inertial_number']):.2g})")
-
-    gap = (s["model1_entropy"] - s["journal_entropy"]) if s["journal_entropy"] else None
-    f9 = r.get("fig9") or {}
+    It = f"I = {sc['inertial_number']:.2g}"
+    f4 = a["fig4"]
+    seed = f4["seed_study"]
+    nb, lb = s["mean_coordination"], s["mean_valence"]
     rows = [
-        ("load-bearing n̄", "3.23", _pm(s["mean_coordination"], s["mean_coordination_sem"]),
-         f"{It}; {_diff(s['mean_coordination'], s['mean_coordination_sem'], 3.23)}; "
-         f"{limit_txt('mean_coordination')}"),
-        ("mean valence l̄", "5.24", _pm(s["mean_valence"], s["mean_valence_sem"]),
-         f"{It}; = 2n̄/(n̄ − 2) on every graph"),
-        ("rattler fraction", "≈ 11 %", _pm(s["rattler_fraction"], s["rattler_fraction_sem"],
-                                           1, True),
-         f"{It}; {limit_txt('rattler_fraction', pct=True)}"),
-        ("peak strain", "2 %", _pm(s["peak_strain"], s["peak_strain_sem"], 1, True),
-         f"{It}; max of the 11-point running mean of the assembly-mean q/p"),
-        ("critical strain", "16–18 %", _pm(s["critical_strain"], s["critical_strain_sem"], 1,
-                                           True),
-         f"{It}; q/p within ±10 % and solid fraction within ±0.002 of their 16–25 % means"),
-        ("q/p at the critical state", "—", _pm(s["q_over_p_critical"],
-                                               s["q_over_p_critical_sem"]), It),
-        ("porosity at the critical state", "—", _pm(s["porosity_critical"],
-                                                    s["porosity_critical_sem"], 4), It),
-        ("H_l measured (journals)", "3.191", _pm(s["journal_entropy"], s["journal_entropy_sem"]),
-         f"{It}; {r['fig4']['journals']} journals pooled; {limit_txt('journal_entropy')}"),
-        ("H_l predicted (Model I at the run's n̄)", "3.306 (at n̄ 3.23)",
-         _pm(s["model1_entropy"], None),
-         f"gap predicted − measured {gap:.3f} (paper 0.115)" if gap is not None else ""),
-        ("seed spread of H_l (50 seeds, one graph)", "< 0.5 %",
-         _pm(s["journal_entropy_seed_spread"], None, 2, True),
-         f"relative std over {r['fig4']['seed_study']['seeds']} seeds on "
-         f"{r['fig4']['seed_study']['snapshot']}"),
-        ("Model II n̄ at μ = 0.5", "3.40", _pm(s["model2_mean_coordination"], None),
-         "the model alone (no DEM input)"),
-        ("n̄(μ) trend", "falls with μ; Model II above the DEM except at μ ≈ 0.1",
-         (f"DEM slope {f9['dem_slope']:.3f}, Model II {f9['model2_slope']:.3f} per unit μ"
-          if f9.get("dem_slope") is not None else "—"),
-         (f"I = {f9['inertial_number']:.2g}, {f9['assemblies_per_friction']} assemblies per μ; "
-          f"DEM falls monotonically: {f9['dem_falls']}") if f9 else "no sweep"),
-        ("deficit angle, small particles", "162°", _pm(s["deficit_small_deg"],
-                                                       s["deficit_small_deg_sem"], 1) + "°",
-         f"{It}; n ≥ 3 only: {r['deficits']['small_n_ge_3']:.1f}°"),
-        ("deficit angle, large particles", "172°", _pm(s["deficit_large_deg"],
-                                                       s["deficit_large_deg_sem"], 1) + "°",
-         f"{It}; n ≥ 3 only: {r['deficits']['large_n_ge_3']:.1f}°"),
+        ("load-bearing n̄", fmt(paper.MEAN_COORDINATION, 2),
+         pm(nb, s["mean_coordination_sem"]),
+         f"{It}; {_notes.versus(nb, s['mean_coordination_sem'], paper.MEAN_COORDINATION)}; "
+         f"{_limit_cell(s, a, 'mean_coordination')}"),
+        ("mean valence l̄", fmt(paper.MEAN_VALENCE, 2), pm(lb, s["mean_valence_sem"]),
+         f"{It}; {_notes.valence_identity(nb, lb)}"),
+        ("rattler fraction", f"≈ {100 * paper.RATTLER_FRACTION:.0f} %",
+         pm(s["rattler_fraction"], s["rattler_fraction_sem"], 1, True),
+         f"{It}; {_limit_cell(s, a, 'rattler_fraction', pct=True)}"),
+        ("peak strain", f"{100 * paper.PEAK_STRAIN:.0f} %",
+         pm(s["peak_strain"], s["peak_strain_sem"], 1, True), f"{It}; {_notes.peak_note(s)}"),
+        ("critical strain", "–".join(f"{100 * x:.0f}" for x in paper.CRITICAL_STRAIN) + " %",
+         pm(s["critical_strain"], s["critical_strain_sem"], 1, True),
+         f"{It}; {_notes.critical_note(s, a)}"),
+        ("q/p at the critical state", "—", pm(s["q_over_p_critical"],
+                                              s["q_over_p_critical_sem"]), It),
+        ("porosity at the critical state", "—", pm(s["porosity_critical"],
+                                                   s["porosity_critical_sem"], 4), It),
+        ("H_l measured (journals pooled)", fmt(paper.JOURNAL_ENTROPY),
+         pm(s["journal_entropy"], s["journal_entropy_sem"]),
+         f"{It}; {f4['journals']} journals; {_limit_cell(s, a, 'journal_entropy')}"),
+        ("H_l predicted (Model I at the reported n̄)",
+         f"{fmt(paper.MODEL1_ENTROPY)} (at n̄ {paper.MEAN_COORDINATION})",
+         pm(s["model1_entropy"], None), _notes.entropy_gap_note(s)),
+        ("journal ⟨l⟩ against Eq. (avgli) 2n̄/(n̄ − 2)", "—",
+         pm(s["journal_mean_l"], s.get("journal_mean_l_sem")),
+         _notes.constraint_note(s["journal_mean_l"], s.get("journal_mean_l_sem"),
+                                paper.mean_valence_of(nb) if nb else None)),
+        ("journal ⟨ΔM⟩ against Eq. (avgMi) n̄/(n̄ − 2)", "—",
+         pm(s["journal_mean_dm"], s.get("journal_mean_dm_sem")),
+         _notes.constraint_note(s["journal_mean_dm"], s.get("journal_mean_dm_sem"),
+                                paper.mean_delta_m_of(nb) if nb else None)),
+        (f"seed spread of H_l ({seed['seeds']} seeds, one graph)",
+         f"< {100 * paper.SEED_SPREAD_ENTROPY:.1f} %",
+         pm(s["journal_entropy_seed_spread"], None, 2, True),
+         _notes.below_bound(s["journal_entropy_seed_spread"], paper.SEED_SPREAD_ENTROPY,
+                            "relative std of H_l over the seeds")),
+        (f"seed spread of P_5,ΔM ({seed['seeds']} seeds, one graph)",
+         f"< {100 * paper.SEED_SPREAD_P5:.0f} %", pm(s["journal_seed_spread_p5"], None, 1, True),
+         _notes.below_bound(s["journal_seed_spread_p5"], paper.SEED_SPREAD_P5,
+                            "largest relative std over ΔM = 1 … 4")),
+        (f"Model II n̄ at μ = {paper.FRICTION}", fmt(paper.MODEL2_MEAN_COORDINATION, 2),
+         pm(s["model2_mean_coordination"], None), "the model alone (no DEM input)"),
+        ("n̄(μ)", f"falls with μ; Model II above the DEM except at μ ≈ "
+         f"{paper.MODEL2_CROSSING_FRICTION}", *_notes.friction_cells(a.get("fig9"))),
+        ("deficit angle, small particles", f"{paper.DEFICIT_SMALL_DEG:.0f}°",
+         pm(s["deficit_small_deg"], s["deficit_small_deg_sem"], 1) + "°",
+         f"{It}; n ≥ 3 only: {a['deficits']['small_n_ge_3']:.1f}°"),
+        ("deficit angle, large particles", f"{paper.DEFICIT_LARGE_DEG:.0f}°",
+         pm(s["deficit_large_deg"], s["deficit_large_deg_sem"], 1) + "°",
+         f"{It}; n ≥ 3 only: {a['deficits']['large_n_ge_3']:.1f}°"),
     ]
+    t2 = a["table2"]
+    low = _lowest(a) or {}
     for k, name in (("model1", "Model I"), ("model2", "Model II"), ("model3", "Model III")):
         note = It
         if k == "model3":
             other = "spread" if s["model3_reading"] == "cell" else "cell"
-            note += (f"; reading `{s['model3_reading']}` (closer to the DEM; `{other}`: "
-                     f"{_pm(r['table2']['all']['model3_' + other], None, 4)})")
-        ex = r["table2"]["excluded_mass"][k]
-        if ex > 0:
+            note += (f"; reading `{s['model3_reading']}` (Eq. PlDeltaMIII as written); "
+                     f"`{other}`: {pm(t2['all']['model3_' + other], None, 4)}")
+        ex = t2["excluded_mass"][k]
+        if ex and ex > 0:
             note += (f"; the DEM has no particle where the model puts {100 * ex:.2f} % of its "
                      "mass (left out of the sum, which is otherwise infinite)")
-        rows.append((f"Table 2: distance of {name}", f"{PAPER['distances'][k]}",
-                     _pm(s["distances"][k], s["distances_sem"][k], 4), note))
-    d = {k: (math.inf if v is None else v) for k, v in s["distances"].items()}
-    order = d["model1"] > d["model2"] > d["model3"]
-    rows.append(("Table 2 order", "I > II > III", "I > II > III" if order else
-                 " > ".join(sorted(d, key=d.get, reverse=True)), "reproduced" if order else
-                 "NOT reproduced"))
-    for row in rows:
-        lines.append("| " + " | ".join(row) + " |")
-    lines += ["", "## Where we differ from the paper, and why", ""]
-    lines += r["differences"]
-    lines += ["", "## Scale", ""] + r["scale_notes"]
+        if low.get("distances"):
+            note += (f"; at the lowest I = {low['inertial_number']:.2g}: "
+                     f"{pm(low['distances'][k], (low.get('distances_sem') or {}).get(k), 4)}")
+        rows.append((f"Table 2: distance of {name}", f"{paper.DISTANCES[k]}",
+                     pm(s["distances"][k], s["distances_sem"][k], 4), note))
+    rows.append(("Table 2 order", "I > II > III", *_notes.order_cells(s)))
+    return ["| quantity | paper | granjax | note |", "|---|---|---|---|"] + [
+        "| " + " | ".join(row) + " |" for row in rows]
+
+
+def write_report(path: str | os.PathLike, s: dict, a: dict, *, sections_root="results") -> str:
+    """Writes report.md from the summary ``s`` and the analysis record ``a``: the command,
+    scale and cost; the quantity | paper | granjax | note table; the differences from the
+    paper; every figure; the studies' sections under ``sections_root``."""
+    path = Path(path)
+    out = path.parent
+    sc = s["scale"]
+    It = f"I = {sc['inertial_number']:.2g}"
+    lim = a.get("limit") or {}
+    rec = a.get("plan_record") or {}
+    lines = [f"# granjax reproduce — {a['scale_name']} scale", ""]
+    lines += [
+        f"Kuhn, *Dense granular flow at the critical state: maximum entropy and topological "
+        f"disorder*, reproduced by granjax {s['version']}. Main run: {sc['assemblies']} "
+        f"assemblies × {sc['disks']} disks (the paper's scene: {paper.DISKS_SMALL} disks of "
+        f"d = 1 and {paper.DISKS_LARGE} of d = {paper.DIAMETER_RATIO}, μ = {paper.FRICTION}, "
+        f"kt = kn, p = {paper.MEAN_STRESS:g} kn), strain increment {sc['increment']:g} per "
+        f"step, dt = {sc['dt']:.4g}, to {100 * sc['strain']:.0f} % strain: inertial number "
+        f"**{It}**.", "",
+    ]
+    lines += _notes.build_lines(s, a, rec)
+    lines += ["", "## Summary: the paper's numbers beside ours", "",
+              _notes.ESTIMATORS, "", *_table(s, a)]
+    lines += ["", "## Where we differ from the paper", ""]
+    lines += _notes.differences(s, a, _lowest(a))
+    lines += ["", "## Scale", ""] + _notes.scale_notes(s, a, rec, _lowest(a))
     fig = "figures"
+    f9 = a.get("fig9")
     lines += ["", "## Figures", "",
               "### Fig. 1: particle graphs", "",
               "Rattlers red, small voids (l = 3, 4) orange, large voids (l ≥ 6) green.", "",
@@ -200,8 +291,9 @@ def write_report(path: str | os.PathLike, s: dict, r: dict, *, sections_root="re
               "### Fig. 3: stress and porosity", "",
               f"![Fig. 3]({fig}/fig3_stress_porosity.png)", "",
               "### Fig. 4: journal probabilities P_{l,ΔM} (l = 5, 7) against Model I", "",
-              "Bars: the journals of all critical-state graphs pooled; boxes: one graph, "
-              "50 seeds.", "", f"![Fig. 4]({fig}/fig4_journal.png)", "",
+              f"Bars: the journals of all critical-state graphs pooled; boxes: one graph, "
+              f"{a['fig4']['seed_study']['seeds']} seeds.", "",
+              f"![Fig. 4]({fig}/fig4_journal.png)", "",
               "### Fig. 5: Model I against the DEM (P_l, P_n)", "",
               f"![Fig. 5]({fig}/fig5_model1.png)", "",
               "### Fig. 8: Model II against the DEM", "", f"![Fig. 8]({fig}/fig8_model2.png)",
@@ -212,11 +304,9 @@ def write_report(path: str | os.PathLike, s: dict, r: dict, *, sections_root="re
               f"![Fig. 10]({fig}/fig10_model3.png)", "",
               "### Deficit angles", "", f"![deficits]({fig}/deficit_angles.png)", "",
               "### The quasi-static limit", ""]
-    lines += r["limit_notes"]
-    if lim.get("inertial_number") is not None and len(lim["inertial_number"]):
+    lines += _notes.limit_notes(s, a, {n: limit_record(a, n) for n in LIMIT_ESTIMATORS})
+    if lim.get("inertial_number"):
         lines += ["", f"![limit]({fig}/quasistatic_limit.png)"]
-    if (out / "notes.md").exists():  # the builder's own notes on this folder
-        lines += ["", "## Notes on this build", "", (out / "notes.md").read_text().strip(), ""]
     root = Path(sections_root)
     for folder, heading in SECTIONS:
         sec = root / folder / "section.md"
@@ -230,13 +320,14 @@ def write_report(path: str | os.PathLike, s: dict, r: dict, *, sections_root="re
                 text = text.replace(f"]({png.name})", f"]({rel})")
             else:
                 extra.append(f"![{png.stem}]({rel})")
-        lines += ["", f"## {heading} (from `{sec}`)", "", text, ""] + extra
+        lines += ["", f"## {heading}", "", text, ""] + extra
     lines += ["", "## Files", "",
-              "`summary.json` (these numbers for machines), `figures/` (PNG, CSV and JSON per "
-              "figure), `runs/` (the shear folders: snapshots, history.csv, checkpoints; not "
-              "committed).", ""]
+              "`summary.json` (these numbers for machines), `analysis.json` (every figure's "
+              "numbers; `granjax reproduce --report-only` rebuilds summary.json and this "
+              "report from it), `figures/` (PNG, CSV and JSON per figure).", ""]
     text = "\n".join(lines) + "\n"
     from granjax import io
 
     io.atomic_write_text(path, text)
     return text
+

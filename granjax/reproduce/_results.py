@@ -16,33 +16,18 @@ from pathlib import Path
 
 import numpy as np
 
-from granjax import analysis, io, plotting, runs, topology
+from granjax import analysis, io, paper, plotting, runs, topology
+from granjax.analysis import jackknife_sem
 from granjax.dem.scene import Scene
 from granjax.runs import WINDOW
 
-#: The paper's numbers (Kuhn; Section/figure in the comment).
-PAPER = {
-    "mean_coordination": 3.23,          # Sec. 2.3, load-bearing
-    "mean_valence": 5.24,
-    "rattler_fraction": 0.11,           # "about 11 %"
-    "peak_strain": 0.02,
-    "critical_strain": (0.16, 0.18),
-    "journal_entropy": 3.191,           # Fig. 4 text
-    "model1_entropy": 3.306,            # at n̄ = 3.23
-    "entropy_gap": 0.115,
-    "journal_entropy_seed_spread": 0.005,  # "less than 0.5 %"
-    "model2_mean_coordination": 3.40,
-    "deficit_small_deg": 162.0,
-    "deficit_large_deg": 172.0,
-    "distances": {"model1": 0.268, "model2": 0.077, "model3": 0.019},
-}
 _PAPER_SCENE = Scene()
 #: The paper's mixture (the :class:`~granjax.dem.Scene` defaults): diameters and number
 #: fractions.
 DIAMETERS = (_PAPER_SCENE.d_small, _PAPER_SCENE.d_large)
 FRACTIONS = (_PAPER_SCENE.n_small / _PAPER_SCENE.n_disks,
              _PAPER_SCENE.n_large / _PAPER_SCENE.n_disks)
-L_MAX, N_MAX = 14, 7
+L_MAX, N_MAX = paper.L_MAX, 7
 
 
 # --- one run, analysed once --------------------------------------------------------------------
@@ -113,48 +98,39 @@ def analyse_run(run: str | os.PathLike, *, journals: bool = True,
                        _friction_of(run, b), float(np.mean(stats.inertial_number)), failures)
 
 
-def _groups(b: int, max_groups: int = 20) -> list[np.ndarray]:
-    """Jackknife groups of assemblies (delete-a-group for large B)."""
-    return [g for g in np.array_split(np.arange(b), min(b, max_groups)) if g.size]
+def journal_counts(r: AnalysedRun) -> np.ndarray:
+    """(B, L, L) int: each assembly's (l, ΔM) counts, its journals pooled over its snapshots
+    (:class:`~granjax.topology.JournalStatistics`), on one common size."""
+    per = [topology.journal_statistics(list(j)).counts if j else np.zeros((1, 1), np.int64)
+           for j in r.journals]
+    size = max([c.shape[0] for c in per] + [L_MAX + 1])
+    out = np.zeros((len(per), size, size), dtype=np.int64)
+    for k, c in enumerate(per):
+        out[k, : c.shape[0], : c.shape[1]] = c
+    return out
 
 
-def jackknife(statistic, b: int, max_groups: int = 20) -> float:
-    """Delete-a-group jackknife standard error of ``statistic(keep (B,) bool)``."""
-    groups = _groups(b, max_groups)
-    g = len(groups)
-    if g < 3:
-        return float("nan")
-    vals = []
-    for grp in groups:
-        keep = np.ones(b, dtype=bool)
-        keep[grp] = False
-        vals.append(statistic(keep))
-    v = np.asarray(vals, dtype=float)
-    v = v[np.isfinite(v)]
-    if v.size < 2:
-        return float("nan")
-    return float(np.sqrt((v.size - 1) / v.size * np.sum((v - v.mean()) ** 2)))
+def pooled_journal_entropy(counts) -> float:
+    """H_l (paper Eq. Hl) of (l, ΔM) counts summed over their leading axes (the journals of
+    the kept assemblies pooled); NaN if empty."""
+    c = np.asarray(counts)
+    c = c.reshape((-1,) + c.shape[-2:]).sum(0)
+    return topology.JournalStatistics(counts=c, min_valence=3).entropy
 
 
 def journal_entropy(r: AnalysedRun, keep=None) -> float:
     """H_l of the journals pooled over the kept assemblies (paper Eq. Hl)."""
-    keep = np.ones(r.assemblies, bool) if keep is None else keep
-    js = [j for k, jj in enumerate(r.journals) if keep[k] for j in jj]
-    return topology.journal_statistics(js).entropy if js else float("nan")
-
-
-def journal_entropy_per_assembly(r: AnalysedRun) -> np.ndarray:
-    """(B,) H_l of each assembly's journals pooled over its snapshots."""
-    return np.array([topology.journal_statistics(list(j)).entropy if j else np.nan
-                     for j in r.journals])
+    c = journal_counts(r)
+    return pooled_journal_entropy(c if keep is None else c[keep])
 
 
 def pooled_coordination(r: AnalysedRun, keep=None) -> tuple[np.ndarray, float]:
-    """(P_n for n = 0 … n_max, n̄) pooled over the kept assemblies' window snapshots."""
+    """(P_n for n = 0 … n_max, n̄) pooled over the kept assemblies' window snapshots (n̄ the
+    ratio of sums, :func:`granjax.analysis.pooled_mean`)."""
     keep = np.ones(r.assemblies, bool) if keep is None else keep
-    c = r.stats.coordination_counts[keep].sum(0).astype(float)
-    p = c / c.sum()
-    return p, float(np.sum(np.arange(p.size) * p))
+    c = r.stats.coordination_counts[keep]
+    tot = c.sum(0).astype(float)
+    return tot / tot.sum(), analysis.pooled_mean(c)
 
 
 def pooled_valence(r: AnalysedRun) -> np.ndarray:
@@ -163,10 +139,21 @@ def pooled_valence(r: AnalysedRun) -> np.ndarray:
     return c / c.sum()
 
 
-def mean_valence_per_assembly(r: AnalysedRun) -> np.ndarray:
-    c = r.stats.valence_counts.astype(float)
-    tot = c.sum(1)
-    return np.where(tot > 0, (c * np.arange(c.shape[1])).sum(1) / np.maximum(tot, 1), np.nan)
+def pooled_means(r: AnalysedRun) -> dict:
+    """The pooled n̄ and l̄ (ratios of the sums over every window snapshot, so that
+    l̄ = 2 n̄ / (n̄ − 2) holds as on each graph) with their jackknife s.e. over assemblies,
+    and the rattler fraction (mean over assemblies, all of one size) with its s.e."""
+    coord, val = r.stats.coordination_counts, r.stats.valence_counts
+    b = r.assemblies
+    rf, rf_sem = analysis.mean_sem(r.stats.rattler_fraction)
+    return {
+        "mean_coordination": analysis.pooled_mean(coord),
+        "mean_coordination_sem": jackknife_sem(lambda k: analysis.pooled_mean(coord[k]), b),
+        "mean_valence": analysis.pooled_mean(val),
+        "mean_valence_sem": jackknife_sem(lambda k: analysis.pooled_mean(val[k]), b),
+        "rattler_fraction": rf, "rattler_fraction_sem": rf_sem,
+        "inertial_number": r.inertial_number, "assemblies": b,
+    }
 
 
 def deficits_per_assembly(r: AnalysedRun) -> tuple[np.ndarray, np.ndarray]:
@@ -253,14 +240,16 @@ def figure1(run: str | os.PathLike, out: str | os.PathLike, *, assembly: int = 0
 
 
 def figure3(r: AnalysedRun, out: str | os.PathLike) -> dict:
-    """Paper Fig. 3: q/p and porosity against strain, peak and critical strains marked."""
+    """Paper Fig. 3: q/p and porosity against strain; the per-assembly peak and critical
+    strains (mean ± s.e.), the plateau of the mean curve and its band-rule critical strain."""
     out = Path(out)
     st = r.stats
     cur = st.curves
+    peak, peak_sem = analysis.mean_sem(st.peak_strain)
+    crit, crit_sem = analysis.mean_sem(st.critical_strain)
     fig = plotting.plot_stress_porosity(
-        cur.strain, cur.q_over_p, cur.porosity, peak_strain=st.peak_strain,
-        critical_strain=st.critical_strain, window=WINDOW, snapshots=st.snapshot_strains,
-        label=_label(r))
+        cur.strain, cur.q_over_p, cur.porosity, peak_strain=peak, critical_strain=crit,
+        window=WINDOW, snapshots=st.snapshot_strains, label=_label(r))
     plotting.save_png(fig, out / "fig3_stress_porosity.png", dpi=110)
     b = cur.q_over_p.shape[0]
     sem = (lambda y: y.std(0, ddof=1) / np.sqrt(b)) if b > 1 else (lambda y: y * np.nan)
@@ -271,8 +260,10 @@ def figure3(r: AnalysedRun, out: str | os.PathLike) -> dict:
                rows)
     q, qs = analysis.mean_sem(st.q_over_p)
     p, ps = analysis.mean_sem(st.porosity)
-    doc = {"peak_strain": st.peak_strain, "peak_strain_sem": st.peak_strain_sem,
-           "critical_strain": st.critical_strain, "critical_strain_sem": st.critical_strain_sem,
+    doc = {"peak_strain": peak, "peak_strain_sem": peak_sem, "peak_plateau": st.peak_plateau,
+           "critical_strain": crit, "critical_strain_sem": crit_sem,
+           "critical_strain_settled": int(np.isfinite(st.critical_strain).sum()),
+           "critical_strain_mean_curve": st.critical_strain_mean_curve,
            "q_over_p_critical": q, "q_over_p_critical_sem": qs, "porosity_critical": p,
            "porosity_critical_sem": ps, "inertial_number": r.inertial_number,
            "assemblies": r.assemblies}
@@ -308,6 +299,7 @@ def figure4(r: AnalysedRun, out: str | os.PathLike, *, seeds: int = 50,
         model_entropy=float(m1.entropy), label=_label(r))
     plotting.save_png(fig, out / "fig4_journal.png", dpi=110)
     b = r.assemblies
+    counts = journal_counts(r)
     per_l = {}
     for l in valences:
         rows = []
@@ -323,8 +315,14 @@ def figure4(r: AnalysedRun, out: str | os.PathLike, *, seeds: int = 50,
     rel = p5.std(0, ddof=1) / np.where(p5.mean(0) > 0, p5.mean(0), np.nan)
     doc = {
         "journal_entropy": pooled.entropy,
-        "journal_entropy_sem": jackknife(lambda k: journal_entropy(r, k), b),
-        "journal_entropy_per_assembly": journal_entropy_per_assembly(r),
+        "journal_entropy_sem": jackknife_sem(lambda k: pooled_journal_entropy(counts[k]), b),
+        "journal_entropy_estimator": "pooled",
+        "journal_mean_l": pooled.mean_valence,
+        "journal_mean_l_sem": jackknife_sem(lambda k: topology.JournalStatistics(
+            counts[k].sum(0), 3).mean_valence, b),
+        "journal_mean_dm": pooled.mean_delta_m,
+        "journal_mean_dm_sem": jackknife_sem(lambda k: topology.JournalStatistics(
+            counts[k].sum(0), 3).mean_delta_m, b),
         "model1_entropy": float(m1.entropy), "mean_coordination_pooled": nbar,
         "journals": len(js), "journal_failures": r.journal_failures, "journal_reading": reading,
         "forced_per_journal": float(np.mean([j.forced.sum() for j in js])),
@@ -397,13 +395,13 @@ def _distance(model, pn: np.ndarray) -> tuple[float, float]:
     return float(np.sum(p[m] * np.log(p[m] / q[m]))), out
 
 
-def table2(r: AnalysedRun, out: str | os.PathLike) -> dict:
-    """Table 2: distances Σ P ln(P / P_DEM) of Models I, II, III (both readings) from the DEM's
-    P_n, with jackknife standard errors over assemblies; the default reading of Model III is
-    the one closer to the DEM. Where the DEM has no particle of some n that a model predicts,
-    the sum runs over the populated bins and ``excluded_mass`` says how much model mass that
-    leaves out (see :func:`_distance`)."""
-    out = Path(out)
+def table2_numbers(r: AnalysedRun) -> dict:
+    """Table 2's numbers: distances Σ P ln(P / P_DEM) of Models I, II, III (both readings)
+    from the DEM's pooled P_n, Models I and III solved at the pooled n̄, with jackknife
+    standard errors over assemblies. Model III is Eq. (PlDeltaMIII) as written (reading
+    :data:`granjax.paper.MODEL3_READING`); the other reading is kept beside it. Where the DEM
+    has no particle of some n that a model predicts, the sum runs over the populated bins and
+    ``excluded_mass`` says how much model mass that leaves out (see :func:`_distance`)."""
 
     def distances(keep=None):
         pn, nbar = pooled_coordination(r, keep)
@@ -412,18 +410,24 @@ def table2(r: AnalysedRun, out: str | os.PathLike) -> dict:
     full = distances()
     d = {k: v[0] for k, v in full.items()}
     excluded = {k: v[1] for k, v in full.items()}
-    names = list(d)
-    sem = {k: jackknife(lambda keep, k=k: distances(keep)[k][0], r.assemblies) for k in names}
-    reading = "cell" if d["model3_cell"] <= d["model3_spread"] else "spread"
+    sem = {k: jackknife_sem(lambda keep, k=k: distances(keep)[k][0], r.assemblies) for k in d}
+    reading = paper.MODEL3_READING
     pick = {"model1": "model1", "model2": "model2", "model3": f"model3_{reading}"}
-    doc = {"distances": {k: d[v] for k, v in pick.items()},
-           "distances_sem": {k: sem[v] for k, v in pick.items()},
-           "excluded_mass": {k: excluded[v] for k, v in pick.items()},
-           "all": d, "all_sem": sem, "all_excluded_mass": excluded, "model3_reading": reading,
-           "paper": PAPER["distances"], "inertial_number": r.inertial_number}
+    return {"distances": {k: d[v] for k, v in pick.items()},
+            "distances_sem": {k: sem[v] for k, v in pick.items()},
+            "excluded_mass": {k: excluded[v] for k, v in pick.items()},
+            "all": d, "all_sem": sem, "all_excluded_mass": excluded, "model3_reading": reading,
+            "paper": dict(paper.DISTANCES), "inertial_number": r.inertial_number}
+
+
+def table2(r: AnalysedRun, out: str | os.PathLike) -> dict:
+    """Table 2 (:func:`table2_numbers`) into ``out/table2.csv`` and ``out/table2.json``."""
+    out = Path(out)
+    doc = table2_numbers(r)
+    d, sem, excluded = doc["all"], doc["all_sem"], doc["all_excluded_mass"]
     _write_csv(out / "table2.csv", ["estimate", "distance", "sem", "excluded_mass", "paper"],
-               [[k, d[k], sem[k], excluded[k], PAPER["distances"].get(k.split("_")[0], "")]
-                for k in names])
+               [[k, d[k], sem[k], excluded[k], paper.DISTANCES.get(k.split("_")[0], "")]
+                for k in d])
     _json(out / "table2.json", doc)
     return doc
 
@@ -515,7 +519,7 @@ def deficit_figure(r: AnalysedRun, out: str | os.PathLike) -> dict:
     cut = 0.5 * (rad.min() + rad.max())
     n_all = np.concatenate([d.coordination for ds in r.deficits for d in ds])
     fig = plotting.plot_deficits([("small", dfc[rad <= cut]), ("large", dfc[rad > cut])],
-                                 paper=(PAPER["deficit_small_deg"], PAPER["deficit_large_deg"]))
+                                 paper=(paper.DEFICIT_SMALL_DEG, paper.DEFICIT_LARGE_DEG))
     plotting.save_png(fig, out / "deficit_angles.png", dpi=110)
     by_n = {}
     for n in np.unique(n_all):
@@ -538,44 +542,67 @@ def deficit_figure(r: AnalysedRun, out: str | os.PathLike) -> dict:
     return doc
 
 
-def limit_figure(runs: list[AnalysedRun], out: str | os.PathLike, *,
-                 bootstrap: int = 1000) -> dict:
-    """The quasi-static limit: n̄, rattler fraction and H_l per run against I, fitted by
-    x(I) = x0 + a I^b (least squares, bootstrap over assemblies); needs >= 4 runs."""
+def run_numbers(r: AnalysedRun) -> dict:
+    """One run's headline numbers: the pooled n̄ and l̄, the rattler fraction, the pooled H_l,
+    Table 2's distances and the mean deficits, each with its s.e. (the main run's estimators,
+    so that runs at different I compare like with like)."""
+    doc = pooled_means(r)
+    counts = journal_counts(r)
+    doc["journal_entropy"] = pooled_journal_entropy(counts)
+    doc["journal_entropy_sem"] = jackknife_sem(
+        lambda k: pooled_journal_entropy(counts[k]), r.assemblies)
+    t2 = table2_numbers(r)
+    doc["distances"], doc["distances_sem"] = t2["distances"], t2["distances_sem"]
+    small, large = deficits_per_assembly(r)
+    doc["deficit_small_deg"], doc["deficit_small_deg_sem"] = analysis.mean_sem(small)
+    doc["deficit_large_deg"], doc["deficit_large_deg_sem"] = analysis.mean_sem(large)
+    return json_ready(doc)
+
+
+#: The statistics of the I -> 0 fits: (name, estimator, per-assembly rows of a run, statistic).
+LIMIT_STATISTICS = (
+    ("mean_coordination", "pooled", lambda r: r.stats.coordination_counts, analysis.pooled_mean),
+    ("rattler_fraction", "mean over assemblies", lambda r: r.stats.rattler_fraction, None),
+    ("journal_entropy", "pooled", journal_counts, pooled_journal_entropy),
+)
+
+
+def limit_figure(runs: list[AnalysedRun], out: str | os.PathLike) -> dict:
+    """The quasi-static limit: n̄ (pooled), rattler fraction and H_l (pooled journals) per
+    run against I, each fitted by x(I) = x0 + a I^b (:func:`granjax.analysis.quasistatic_limit`,
+    >= 4 runs, jackknife s.e.) and refitted over every range of >= 3 contiguous runs
+    (:func:`granjax.analysis.limit_spread`)."""
     out = Path(out)
     runs = sorted(runs, key=lambda r: r.inertial_number)
     inertial = np.array([r.inertial_number for r in runs])
-    series = {
-        "mean_coordination": [r.stats.mean_coordination for r in runs],
-        "rattler_fraction": [r.stats.rattler_fraction for r in runs],
-        "journal_entropy": [journal_entropy_per_assembly(r) for r in runs],
-    }
     doc = {"inertial_number": inertial.tolist(), "assemblies": [r.assemblies for r in runs],
-           "runs": [str(r.path) for r in runs],
+           "runs": [r.path.name for r in runs],
            "span_decades": float(np.log10(inertial.max() / inertial.min())) if runs else 0.0}
     panels = []
     rows = []
-    for name, values in series.items():
-        ms = [analysis.mean_sem(v) for v in values]
+    refs = {"mean_coordination": paper.MEAN_COORDINATION,
+            "rattler_fraction": paper.RATTLER_FRACTION,
+            "journal_entropy": paper.JOURNAL_ENTROPY}
+    for name, estimator, rows_of, statistic in LIMIT_STATISTICS:
+        values = [np.asarray(rows_of(r)) for r in runs]
+        stat = statistic or (lambda v: analysis.mean_sem(v)[0])
+        means = [float(stat(v)) for v in values]
+        sems = [jackknife_sem(lambda k, v=v, f=stat: f(v[k]), len(v)) for v in values]
         fit, err = None, None
         try:
-            fit = analysis.quasistatic_limit(inertial, values, bootstrap=bootstrap)
+            fit = analysis.quasistatic_limit(inertial, values, statistic=statistic)
         except ValueError as e:
             err = str(e)
-        doc[name] = {"mean": [m for m, _ in ms], "sem": [s for _, s in ms],
-                     "fit": fit.to_dict() if fit else None, "error": err}
-        panels.append((name.replace("_", " "), fit, inertial, [m for m, _ in ms],
-                       [s for _, s in ms]))
+        spread = analysis.limit_spread(inertial, means, sems) if len(runs) >= 3 else None
+        doc[name] = {"estimator": estimator, "mean": means, "sem": sems,
+                     "fit": fit.to_dict() if fit else None, "error": err, "spread": spread}
+        panels.append((name.replace("_", " "), fit, inertial, means, sems))
         for k, r in enumerate(runs):
-            rows.append([name, r.inertial_number, r.assemblies, ms[k][0], ms[k][1]])
+            rows.append([name, r.inertial_number, r.assemblies, means[k], sems[k]])
     if runs:
-        fig = plotting.plot_limit_fits(panels, paper=(PAPER["mean_coordination"],
-                                                      PAPER["rattler_fraction"],
-                                                      PAPER["journal_entropy"]))
+        fig = plotting.plot_limit_fits(panels, paper=tuple(refs.values()))
         plotting.save_png(fig, out / "quasistatic_limit.png", dpi=110)
     _write_csv(out / "quasistatic_limit.csv", ["statistic", "inertial_number", "assemblies",
                                                "mean", "sem"], rows)
     _json(out / "quasistatic_limit.json", doc)
     return doc
-
-
