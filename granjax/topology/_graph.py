@@ -77,21 +77,23 @@ class ContactGraph:
 
 
 def _components(n: int, edges: np.ndarray) -> np.ndarray:
-    """Connected-component labels (one representative node index per component), vectorised.
+    """Connected-component labels (the smallest node index of each node's component),
+    vectorised.
 
-    Min-label propagation along edges with pointer jumping; each sweep at least halves the
-    label chains, so it ends in O(log N) sweeps for the graphs met here.
+    Each sweep hooks the label of each edge's larger-labelled end onto the smaller label, then
+    follows labels of labels until every label is its own (pointer jumping); labels only
+    decrease and stay node indices of the component, so when a sweep changes nothing every
+    edge joins equal labels and each is the component's smallest node. O(log N) sweeps.
     """
     label = np.arange(n)
     if edges.shape[0] == 0:
         return label
     i, j = edges.T
     while True:
-        low = np.minimum(label[i], label[j])
+        li, lj = label[i], label[j]
         new = label.copy()
-        np.minimum.at(new, i, low)
-        np.minimum.at(new, j, low)
-        new = new[new]  # pointer jumping: follow the label of the label
+        np.minimum.at(new, li, lj)
+        np.minimum.at(new, lj, li)
         while True:
             jumped = new[new]
             if np.array_equal(jumped, new):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import os
 import re
 import struct
@@ -144,7 +145,7 @@ def _read_npz(path: Path) -> dict[str, np.ndarray] | None:
         if dtype.hasobject or dtype.fields is not None:
             return None
         shape = tuple(int(d) for d in match[3].split(",") if d.strip())
-        items = int(np.prod(shape, dtype=np.int64))
+        items = math.prod(shape)
         offset += size
         if offset + items * dtype.itemsize != len(data):
             return None
@@ -197,6 +198,21 @@ def read_snapshot(
         raise ValueError(f"{label}: {exc}") from None
 
 
+def _has_duplicate_rows(key: np.ndarray, n: int) -> bool:
+    """Whether two rows (i, j, shift x, shift y) of ``key`` (M, 4) int are equal, with
+    ``0 <= i, j < n``: one integer per row where it fits in int64, else a row sort."""
+    low_x, low_y = int(key[:, 2].min()), int(key[:, 3].min())
+    span_x, span_y = int(key[:, 2].max()) - low_x + 1, int(key[:, 3].max()) - low_y + 1
+    if n * n * span_x * span_y < 2**62:
+        code = ((key[:, 0] * n + key[:, 1]) * span_x + (key[:, 2] - low_x)) * span_y + (
+            key[:, 3] - low_y
+        )
+        code.sort()
+        return bool(np.any(code[1:] == code[:-1]))
+    rows = key[np.lexsort(key.T[::-1])]
+    return bool(np.any(np.all(rows[1:] == rows[:-1], axis=1)))
+
+
 def _validate(data: dict[str, Any], label: str) -> Snapshot:
     for key in REQUIRED_KEYS:
         if key not in data:
@@ -232,9 +248,8 @@ def _validate(data: dict[str, Any], label: str) -> Snapshot:
     swap = contacts[:, 0] > contacts[:, 1]
     contacts = np.where(swap[:, None], contacts[:, ::-1], contacts)
     shifts = np.where(swap[:, None], -shifts, shifts)
-    key = np.concatenate([contacts, shifts], axis=1)
-    rows = key[np.lexsort(key.T[::-1])]
-    if m and np.any(np.all(rows[1:] == rows[:-1], axis=1)):  # a duplicate: say which
+    if m and _has_duplicate_rows(np.concatenate([contacts, shifts], axis=1), n):
+        key = np.concatenate([contacts, shifts], axis=1)  # say which (sorted first)
         uniq, first, counts = np.unique(key, axis=0, return_index=True, return_counts=True)
         if np.any(counts > 1):
             row = uniq[np.argmax(counts > 1)]

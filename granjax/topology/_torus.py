@@ -197,10 +197,21 @@ def torus_journal(
     shared = [0] * nf  # half-edges of each face whose twin lies in the patch
     # A candidate's check reads only the faces around its nodes: a rejection at a perimeter
     # half-edge stays valid until a face touching one of those nodes is added (stamp).
-    by_node = np.argsort(origin, kind="stable")
-    node_ptr = np.searchsorted(origin[by_node], np.arange(num_nodes + 1)).tolist()
-    around = faces.face[by_node].tolist()
-    node_faces = [around[a:b] for a, b in zip(node_ptr[:-1], node_ptr[1:], strict=True)]
+    # near[f]: the faces sharing a node with face f (f included), each once
+    by_node = np.argsort(origin)
+    degree = np.bincount(origin, minlength=num_nodes)
+    node_start = np.cumsum(degree) - degree
+    corner_degree = degree[origin]  # per half-edge h: the faces around its tail
+    pair_face = np.repeat(faces.face, corner_degree)
+    pair_slot = np.arange(pair_face.shape[0]) - np.repeat(
+        np.cumsum(corner_degree) - corner_degree, corner_degree
+    )
+    pair_other = faces.face[by_node[np.repeat(node_start[origin], corner_degree) + pair_slot]]
+    pair = np.sort(pair_face * nf + pair_other)
+    pair = pair[np.concatenate([pair[:1] >= 0, pair[1:] != pair[:-1]])]
+    near_ptr = np.searchsorted(pair, np.arange(nf + 1) * nf).tolist()
+    near_all = (pair % nf).tolist()
+    near = [near_all[a:b] for a, b in zip(near_ptr[:-1], near_ptr[1:], strict=True)]
     stamp = [0] * nf  # n_real when a face sharing a node with this one was last added
     checked = [-1] * count  # n_real when the candidate at this half-edge was rejected
     verdict = [REAL] * count
@@ -215,11 +226,13 @@ def torus_journal(
     i = a + place[h0]
     e = order[i : ptr[seed_face + 1]] + order[a:i]
     inp[seed_face] = True
+    across_in = [False] * count  # half-edges whose twin lies in the patch: inp[across[h]]
     born = [-1] * count  # creation order of each edge's half-edge in its first face
     born_order = []  # the half-edges with a creation order, in that order
     oldest = 0  # born_order[:oldest] has left the perimeter for good
     for x in e:
         shared[across[x]] += 1
+        across_in[twin[x]] = True
         if across[x] != seed_face:
             pc[org[x]] += 1
         if born[twin[x]] < 0:
@@ -247,7 +260,7 @@ def torus_journal(
             while checked[front] >= stamp[across[front]]:
                 add_reason(verdict[front])
                 front = nxt[front]
-                while inp[across[front]]:
+                while across_in[front]:
                     front = turn[front]
                 add_front(front)
                 if front == lap_start:
@@ -259,14 +272,14 @@ def torus_journal(
         f = across[front]
         # the run of perimeter edges in front of t shared with f; q: the perimeter edge after it
         q = nxt[front]  # across[front] is f: the run has at least one edge
-        while inp[across[q]]:
+        while across_in[q]:
             q = turn[q]
         after = q  # the perimeter edge after front
         run = 1
         while q != front and across[q] == f:
             run += 1
             q = nxt[q]
-            while inp[across[q]]:
+            while across_in[q]:
                 q = turn[q]
         reason = REAL
         if not force:
@@ -298,7 +311,7 @@ def torus_journal(
                     while org[r] in members:
                         prefix += 1
                         r = nxt[r]
-                        while inp[across[r]]:
+                        while across_in[r]:
                             r = turn[r]
                         if r == front:
                             break
@@ -326,6 +339,7 @@ def torus_journal(
         for x in e:
             g = across[x]
             shared[g] += 1
+            across_in[twin[x]] = True
             if g == f:
                 inner += 1  # an edge with f on both sides: one new edge, two half-edges
                 if born[twin[x]] < 0:
@@ -341,9 +355,8 @@ def torus_journal(
         new += inner // 2
         inp[f] = True
         mark = n_real + 1
-        for x in e:
-            for g in node_faces[org[x]]:
-                stamp[g] = mark
+        for g in near[f]:
+            stamp[g] = mark
         add_reason(FORCED if force else REAL)
         real_rows += (valence, new, f, tb)
         n_real += 1
@@ -353,14 +366,14 @@ def torus_journal(
             add_front(-1)
             break
         last = e[(valence - run) % valence]
-        if not run_end and not inp[across[last]]:
+        if not run_end and not across_in[last]:
             front = last
-        elif across[q] != f and not inp[across[q]]:
+        elif across[q] != f and not across_in[q]:
             front = q
         else:  # the terminus's cycle closed: go on from the oldest perimeter edge left
             # (every perimeter half-edge has a creation order, and one that has left the
             # perimeter never comes back to it)
-            while oldest < len(born_order) and inp[across[born_order[oldest]]]:
+            while oldest < len(born_order) and across_in[born_order[oldest]]:
                 oldest += 1
             if oldest == len(born_order):
                 raise JournalError(f"torus_journal: no perimeter left after {n_real} faces")
