@@ -6,8 +6,8 @@ five strains in 16–25 %), solves every model at the measured n̄ and writes th
 Eq. (distance2) with jackknife standard errors over assemblies beside the paper's
 (:data:`granjax.paper.DISTANCES`) — :func:`granjax.reproduce.table2`, the same numbers
 ``granjax reproduce`` reports. Beyond the paper: an effective friction of Models II and III
-fitted to the measured P_n (``entropy.fit_friction``) and Model II with the paper's measured deficits
-(:data:`granjax.paper.DEFICIT_SMALL_DEG`, :data:`granjax.paper.DEFICIT_LARGE_DEG`) as
+fitted to the measured P_n (``entropy.fit_friction``) and Model II with the paper's measured
+deficits (:data:`granjax.paper.DEFICIT_SMALL_DEG`, :data:`granjax.paper.DEFICIT_LARGE_DEG`) as
 pre-knowledge.
 
 Writes ``results/table2/table2.json``, ``table2.csv`` and ``table2.png``.

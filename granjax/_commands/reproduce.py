@@ -41,8 +41,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "on CPU one per core)")
     parser.add_argument("--quiet", action="store_true", help="no progress bars or messages")
     parser.add_argument("--report-only", action="store_true",
-                        help="only write --out/report.md again from its summary.json and "
-                        "analysis.json (nothing run), with the study sections of --sections")
+                        help="only write --out/summary.json and --out/report.md again from its "
+                        "analysis.json and plan.json (nothing run), with the study sections of "
+                        "--sections")
     parser.add_argument("--sections", type=Path, default=Path("results"),
                         help="folder holding the studies' speed_accuracy/, sensitivity/, "
                         "stability/ sections for the report")
@@ -89,7 +90,7 @@ def run(args) -> int:
         except FileNotFoundError as e:
             return _fail("--report-only", str(e))
         if not args.quiet:
-            print(f"granjax reproduce: wrote {out}/report.md")
+            print(f"granjax reproduce: wrote {out}/summary.json and {out}/report.md")
         return 0
     status = _validate(args)
     if status:

@@ -1,0 +1,139 @@
+"""The report's prose follows the numbers: two contrasting analysis records give opposite
+sentences (granjax.reproduce._report / _notes)."""
+
+from __future__ import annotations
+
+import copy
+
+import pytest
+
+from granjax import paper
+from granjax.reproduce import build_summary, write_report
+
+
+def _record(*, entropy_gap=0.1, order=True, low_n=3.225, crossing=True) -> dict:
+    """A minimal analysis record (the JSON of ``DIR/analysis.json`` with its plan record)."""
+    inertial = [1e-4, 2e-4, 5e-4, 1e-3, 2e-3]
+    n_series = [low_n, 3.20, 3.16, 3.11, 3.03]
+    h = 3.40
+    d = ({"model1": 0.23, "model2": 0.12, "model3": 0.015} if order else
+         {"model1": 0.10, "model2": 0.40, "model3": 0.007})
+    mu = [0.1, 0.3, 0.5, 0.7, 0.9]
+    dem = [3.68, 3.32, 3.11, 2.99, 2.93]
+    m2 = [3.60 if crossing else 3.75, 3.52, 3.40, 3.31, 3.24]
+
+    def rec(mean, sem, estimator):
+        return {"estimator": estimator, "mean": mean, "sem": sem, "fit": None, "error": "-",
+                "spread": None}
+
+    return {
+        "scale_name": "test", "version": "0", "wall_seconds": 10.0, "wall_note": "1 call(s)",
+        "scale": {"assemblies": 8, "disks": 676, "increment": 1e-6, "strain": 0.25,
+                  "dt": 0.0886, "inertial_number": 1e-3},
+        "pooled": {"mean_coordination": 3.11, "mean_coordination_sem": 0.002,
+                   "mean_valence": paper.mean_valence_of(3.11), "mean_valence_sem": 0.004,
+                   "rattler_fraction": 0.165, "rattler_fraction_sem": 0.001},
+        "fig3": {"peak_strain": 0.009, "peak_strain_sem": 0.001, "critical_strain": 0.15,
+                 "critical_strain_sem": 0.01, "critical_strain_settled": 8, "assemblies": 8,
+                 "critical_strain_mean_curve": 0.11,
+                 "peak_plateau": {"within_1pct": [0.006, 0.017], "within_2pct": [0.006, 0.025]},
+                 "q_over_p_critical": 0.28, "q_over_p_critical_sem": 0.001,
+                 "porosity_critical": 0.188, "porosity_critical_sem": 0.0002},
+        "fig4": {"journal_entropy": h, "journal_entropy_sem": 0.002, "journals": 40,
+                 "model1_entropy": h + entropy_gap, "journal_mean_l": 5.60,
+                 "journal_mean_l_sem": 0.004, "journal_mean_dm": 2.80,
+                 "journal_mean_dm_sem": 0.002,
+                 "seed_study": {"seeds": 50, "relative_spread": 0.004,
+                                "l5_relative_std_of_probabilities": [0.05, 0.08, 0.2, 0.1]}},
+        "fig8": {"model2_mean_coordination": 3.40},
+        "fig9": {"friction": mu, "dem": dem, "dem_sem": [0.005] * 5, "model2": m2,
+                 "dem_slope": -0.9, "model2_slope": -0.55, "inertial_number": 1e-3,
+                 "assemblies_per_friction": 8},
+        "table2": {"distances": d, "distances_sem": dict.fromkeys(d, 0.002),
+                   "excluded_mass": dict.fromkeys(d, 0.0), "model3_reading": "cell",
+                   "all": {"model3_cell": d["model3"], "model3_spread": 0.04}},
+        "deficits": {"deficit_small_deg": 168.0, "deficit_small_deg_sem": 0.1,
+                     "deficit_large_deg": 183.0, "deficit_large_deg_sem": 0.1,
+                     "small_n_ge_3": 143.0, "large_n_ge_3": 170.0,
+                     "by_coordination": {"2": {"small": 229.0}, "5": {"small": 38.0}}},
+        "limit": {"inertial_number": inertial, "assemblies": [8, 8, 8, 8, 8],
+                  "span_decades": 1.3,
+                  "mean_coordination": rec(n_series, [0.002] * 5, "pooled"),
+                  "rattler_fraction": rec([0.145, 0.144, 0.15, 0.165, 0.19], [0.003] * 5,
+                                          "mean over assemblies"),
+                  "journal_entropy": rec([3.21, 3.24, 3.30, 3.37, 3.50], [0.006] * 5,
+                                         "pooled")},
+        "limit_failed": {},
+        "plan_record": {"scale": "test", "main_run": None,
+                        "cost_particle_steps": {"main": 1e9}},
+    }
+
+
+def _report(tmp_path, name, a) -> tuple[dict, str]:
+    s = build_summary(copy.deepcopy(a))
+    text = write_report(tmp_path / name / "report.md", s, a, sections_root=tmp_path / "none")
+    return s, text
+
+
+@pytest.fixture
+def folders(tmp_path):
+    for n in ("a", "b"):
+        (tmp_path / n).mkdir()
+    return tmp_path
+
+
+def test_entropy_gap_sign_decides_the_sentence(folders):
+    _, pos = _report(folders, "a", _record(entropy_gap=0.1))
+    _, neg = _report(folders, "b", _record(entropy_gap=-0.1))
+    assert "more ordered than Model I, as in the paper" in pos
+    assert "less ordered than Model I, unlike in the paper" in neg
+    assert "more ordered" not in neg and "less ordered" not in pos
+    _, tie = _report(folders, "b", _record(entropy_gap=0.001))
+    assert "gap unresolved" in tie
+
+
+def test_table2_order_follows_the_distances(folders):
+    _, yes = _report(folders, "a", _record(order=True))
+    _, no = _report(folders, "b", _record(order=False))
+    assert "| Table 2 order | I > II > III | I > II > III | reproduced:" in yes
+    assert "| Table 2 order | I > II > III | II > I > III | NOT reproduced:" in no
+
+
+def test_trend_toward_the_limit_follows_the_series(folders):
+    # the lowest-I n̄ nearer the paper than the main run's: the gap narrows; farther: widens
+    s_up, up = _report(folders, "a", _record(low_n=3.225))
+    s_dn, dn = _report(folders, "b", _record(low_n=3.05))
+    assert "the gap narrows from -0.120 to -0.005" in up
+    assert "the gap widens from -0.120 to -0.180" in dn
+    assert s_up["lowest_inertial"]["mean_coordination"] == 3.225
+    assert s_dn["lowest_inertial"]["inertial_number"] == 1e-4
+    # every fit range of >= 3 contiguous runs is refitted: 3 + 2 + 1 ranges for five runs
+    assert s_up["mean_coordination_limit_spread"] > 0
+    assert s_dn["mean_coordination_limit_spread"] != s_up["mean_coordination_limit_spread"]
+
+
+def test_friction_crossing_follows_the_sweep(folders):
+    _, cross = _report(folders, "a", _record(crossing=True))
+    _, none = _report(folders, "b", _record(crossing=False))
+    assert "Model II above the DEM at μ = 0.3, 0.5, 0.7, 0.9; below at 0.1" in cross
+    assert "Model II above the DEM at μ = 0.1, 0.3, 0.5, 0.7, 0.9; below at none" in none
+
+
+def test_bounds_and_identities_are_computed(folders):
+    s, text = _report(folders, "a", _record())
+    assert s["journal_seed_spread_p5"] == 0.2
+    assert "above the paper's bound (2.2× it)" in text  # P5: 0.2 against 9 %
+    assert "below the paper's bound (0.8× it)" in text  # H_l: 0.4 % against 0.5 %
+    assert "= 2n̄/(n̄ − 2) of the reported n̄" in text
+    a = _record()
+    a["pooled"]["mean_valence"] += 1e-3
+    _, text = _report(folders, "b", a)
+    assert "not one pooled sum" in text
+
+
+def test_report_names_no_machine_path_or_build_story(folders):
+    a = _record()
+    a["plan_record"]["main_run"] = "/some/machine/folder"
+    _, text = _report(folders, "a", a)
+    assert "/some/machine" not in text and "--main-run RUN" in text
+    assert "We believe" not in text and "session" not in text.lower()
