@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -43,17 +44,22 @@ def _python(code: str, repeat: int) -> float:
     return best
 
 
-def _command(folder: str, figures: int, journal: str, repeat: int) -> float:
-    """Best wall (s) of ``granjax analyze`` on ``folder`` in a fresh interpreter."""
+def _command(folder: str, figures: int, journal: str, repeat: int) -> tuple[float, float]:
+    """Best wall (s) of ``granjax analyze`` on ``folder`` in a fresh interpreter, and the CPU
+    time (user + system, s) of that run (the two differ when the cores are shared)."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    best = float("inf")
+    best = (float("inf"), float("inf"))
     with tempfile.TemporaryDirectory() as out:
         cmd = [sys.executable, "-m", "granjax.cli", "analyze", folder, "--out", out]
         cmd += ["--figures", str(figures), "--journal", journal]
         for _ in range(repeat):
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
             t0 = time.perf_counter()
             subprocess.run(cmd, check=True, env=env, cwd=ROOT, stdout=subprocess.DEVNULL)
-            best = min(best, time.perf_counter() - t0)
+            wall = time.perf_counter() - t0
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu = after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
+            best = min(best, (wall, cpu))
     return best
 
 
@@ -85,8 +91,8 @@ def _stages(folder: str, figures: int, journal: str) -> tuple[int, dict[str, flo
         j = topology.journal(faces, reading=journal) if faces.cellular else None
         t = clock(f"journal ({journal})", t)
         entry = {"source": snap.source, **analyze._statistics_json(stats)}
-        texts.append(analyze._graph_text(entry, analyze._journal_text(j, journal)))
-        t = clock("graph JSON text", t)
+        texts.append(analyze._graph_json(entry, analyze._journal_json(j, journal)))
+        t = clock("graph JSON", t)
         per_graph.append(stats)
         journals += [j] if j is not None else []
         results.append((snap, graph, faces))
@@ -109,8 +115,10 @@ def _stages(folder: str, figures: int, journal: str) -> tuple[int, dict[str, flo
             plotting.plot_particle_graph(snap, graph, faces, path=out / f"graph_{k:03d}.png")
         plotting.plot_histograms(pooled, jstats, path=out / "histograms.png")
         t = clock(f"figures ({figures} graph(s) + histograms)", t)
-        text = f'{{"graphs": [{", ".join(texts)}], "pooled": {analyze.json.dumps(pooled_json)}}}\n'
-        gio.atomic_write_text(out / "analysis.json", text)
+        pooled_bytes = analyze.json.dumps(pooled_json).encode()
+        graphs = b", ".join(texts)
+        text = b"".join([b'{"graphs": [', graphs, b'], "pooled": ', pooled_bytes, b"}\n"])
+        gio.atomic_write_bytes(out / "analysis.json", text)
         t = clock(f"write analysis.json ({len(text) / 1e6:.0f} MB)", t)
     return len(snapshots), wall
 
@@ -124,7 +132,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
 
     load0 = f"{os.getloadavg()[0]:.2f}"
-    command = _command(args.folder, args.figures, args.journal, args.repeat)
+    command, command_cpu = _command(args.folder, args.figures, args.journal, args.repeat)
     bare = _python("pass", 3)
     startup = _python("from granjax import cli; cli._build_parser()", 3)
     imports = _python(
@@ -149,7 +157,7 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"granjax analyze {args.folder} --figures {args.figures} --journal {args.journal}: "
         f"{graphs} graphs, {command:.2f} s wall ({1e3 * command / graphs:.2f} ms per graph, "
-        f"best of {args.repeat})"
+        f"best of {args.repeat}; that run's CPU time {command_cpu:.2f} s)"
     )
     print(f"load average before/after: {load0} / {os.getloadavg()[0]:.2f}")
     print("| stage | wall s | ms per graph |")

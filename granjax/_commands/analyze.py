@@ -68,57 +68,55 @@ def _histogram(probabilities, counts) -> dict[str, float]:
     return {str(k): float(probabilities[k]) for k in range(len(counts)) if counts[k] > 0}
 
 
-def _list_text(items: list[str], index) -> str:
-    """``"[" + ", ".join(items[k] for k in index) + "]"`` for ASCII ``items`` and a (K,) int
-    array ``index``, made with one gather of fixed-width bytes."""
+def _list_json(items: list[str], index) -> bytes:
+    """``"[" + ", ".join(items[k] for k in index) + "]"`` as bytes, for ASCII ``items`` and a
+    (K,) int array ``index``, made with one gather of fixed-width bytes."""
     import numpy as np
 
     if len(index) == 0:
-        return "[]"
+        return b"[]"
     words = np.array([f"{item}, ".encode() for item in items])  # NUL-padded to one width
-    joined = words[index].tobytes().translate(None, b"\x00")
-    return "[" + joined[:-2].decode("ascii") + "]"
+    return b"[" + words[index].tobytes().translate(None, b"\x00")[:-2] + b"]"
 
 
-def _bools_text(flags) -> str:
-    """JSON text of a (K,) bool array, as ``json.dumps(flags.tolist())`` writes it."""
+def _bools_json(flags) -> bytes:
+    """JSON of a (K,) bool array, the bytes of ``json.dumps(flags.tolist())``."""
     import numpy as np
 
-    return _list_text(["false", "true"], np.asarray(flags, dtype=bool).view(np.uint8))
+    return _list_json(["false", "true"], np.asarray(flags, dtype=bool).view(np.uint8))
 
 
-def _pairs_text(pairs) -> str:
-    """JSON text of a (K, 2) int array, as ``json.dumps(pairs.tolist())`` writes it: each
-    distinct pair is formatted once."""
+def _pairs_json(pairs) -> bytes:
+    """JSON of a (K, 2) int array, the bytes of ``json.dumps(pairs.tolist())``: each distinct
+    pair is formatted once."""
     import numpy as np
 
     pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
     if pairs.shape[0] == 0:
-        return "[]"
+        return b"[]"
     first, second = pairs[:, 0], pairs[:, 1]
     low0, low1 = int(first.min()), int(second.min())
     span = int(second.max()) - low1 + 1
     code = (first - low0) * span + (second - low1)
     present = np.bincount(code) > 0
     items = [f"[{c // span + low0}, {c % span + low1}]" for c in np.flatnonzero(present).tolist()]
-    return _list_text(items, (np.cumsum(present) - 1)[code])
+    return _list_json(items, (np.cumsum(present) - 1)[code])
 
 
-def _journal_text(journal, reading: str) -> str:
-    """JSON text of a graph's ``"journal"`` object (the same text ``json.dumps`` writes; the
-    long lists are formatted directly)."""
+def _journal_json(journal, reading: str) -> bytes:
+    """JSON of a graph's ``"journal"`` object: the bytes ``json.dumps`` writes (the long lists
+    formatted directly)."""
     if journal is None:  # a non-cellular graph (or a failed journal) has no journal
-        return json.dumps(
-            {
-                "entries": [],
-                "pseudo": [],
-                "forced": [],
-                "forced_walks": [],
-                "reading": reading,
-                "terminus": None,
-                "entropy": None,
-            }
-        )
+        empty = {
+            "entries": [],
+            "pseudo": [],
+            "forced": [],
+            "forced_walks": [],
+            "reading": reading,
+            "terminus": None,
+            "entropy": None,
+        }
+        return json.dumps(empty).encode()
     from granjax import topology
 
     rest = {
@@ -127,15 +125,23 @@ def _journal_text(journal, reading: str) -> str:
         "terminus": journal.terminus,
         "entropy": _num(topology.journal_statistics(journal).entropy),
     }
-    return (
-        f'{{"entries": {_pairs_text(journal.entries)}, "pseudo": {_bools_text(journal.pseudo)}, '
-        f'"forced": {_bools_text(journal.forced)}, {json.dumps(rest)[1:]}'
+    return b"".join(
+        [
+            b'{"entries": ',
+            _pairs_json(journal.entries),
+            b', "pseudo": ',
+            _bools_json(journal.pseudo),
+            b', "forced": ',
+            _bools_json(journal.forced),
+            b", ",
+            json.dumps(rest)[1:].encode(),
+        ]
     )
 
 
-def _graph_text(entry: dict[str, Any], journal_text: str) -> str:
-    """JSON text of one graph's object: ``entry`` followed by its ``"journal"``."""
-    return f'{json.dumps(entry)[:-1]}, "journal": {journal_text}}}'
+def _graph_json(entry: dict[str, Any], journal_json: bytes) -> bytes:
+    """JSON of one graph's object: ``entry`` followed by its ``"journal"``."""
+    return b"".join([json.dumps(entry)[:-1].encode(), b', "journal": ', journal_json, b"}"])
 
 
 def _statistics_json(s) -> dict[str, Any]:
@@ -175,7 +181,7 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         return fail(str(exc))
 
-    graph_texts, per_graph, journals = [], [], []
+    graph_objects, per_graph, journals = [], [], []
     results = []
     for snap in snapshots:
         graph = topology.load_bearing_graph(snap, force_tol=args.force_tol)
@@ -193,7 +199,7 @@ def run(args: argparse.Namespace) -> int:
         if journal is not None:
             journals.append(journal)
         entry = {"source": snap.source, **_statistics_json(stats)}
-        graph_texts.append(_graph_text(entry, _journal_text(journal, args.journal)))
+        graph_objects.append(_graph_json(entry, _journal_json(journal, args.journal)))
         per_graph.append(stats)
         results.append((snap, graph, faces))
 
@@ -235,10 +241,12 @@ def run(args: argparse.Namespace) -> int:
     for k, (snap, graph, faces) in enumerate(results[: args.figures]):
         plotting.plot_particle_graph(snap, graph, faces, path=out / f"graph_{k:03d}.png")
     plotting.plot_histograms(pooled, jstats, path=out / "histograms.png")
-    # compact JSON (json.dumps(..., indent=None) of {"graphs": [...], "pooled": {...}}), each
-    # graph's text made as it was analysed
-    text = f'{{"graphs": [{", ".join(graph_texts)}], "pooled": {json.dumps(pooled_json)}}}\n'
-    gio.atomic_write_text(out / "analysis.json", text)
+    # compact JSON, the bytes of json.dumps({"graphs": [...], "pooled": {...}}) (indent=None),
+    # each graph's made as it was analysed
+    pooled_bytes = json.dumps(pooled_json).encode()
+    graphs = b", ".join(graph_objects)
+    text = b"".join([b'{"graphs": [', graphs, b'], "pooled": ', pooled_bytes, b"}\n"])
+    gio.atomic_write_bytes(out / "analysis.json", text)
     print(
         f"granjax analyze: {len(snapshots)} snapshot(s), n̄ = {pooled.mean_coordination:.4f}, "
         f"l̄ = {pooled.mean_valence:.4f}, rattlers {pooled.rattler_fraction:.1%} -> "
