@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import io
 import json
 import math
 import os
@@ -98,35 +97,58 @@ _NPY_HEADER = re.compile(
 )
 
 
+def _zip_members(buf: bytes) -> list[tuple[str, int, int, int, int, int, int]] | None:
+    """(name, flags, method, CRC, compressed size, size, local header offset) of each member
+    of a plain zip archive (no comment, no zip64 records, nothing before or after the
+    archive), from its central directory; None for any other file."""
+    if len(buf) < 22 or buf[-22:-18] != b"PK\x05\x06":
+        return None
+    _, disk, cd_disk, on_disk, count, cd_size, cd_offset, comment = struct.unpack_from(
+        "<4s4H2LH", buf, len(buf) - 22
+    )
+    if disk or cd_disk or on_disk != count or comment or cd_offset + cd_size != len(buf) - 22:
+        return None
+    members = []
+    at = cd_offset
+    for _ in range(count):
+        if buf[at : at + 4] != b"PK\x01\x02":
+            return None
+        fields = struct.unpack_from("<4H3L3H", buf, at + 8)
+        flags, method, _, _, crc, packed, size, name_len, extra_len, note_len = fields
+        (offset,) = struct.unpack_from("<L", buf, at + 42)
+        if 0xFFFFFFFF in (packed, size, offset):
+            return None
+        raw = buf[at + 46 : at + 46 + name_len]
+        name = raw.decode("utf-8" if flags & 0x800 else "cp437")
+        members.append((name, flags, method, crc, packed, size, offset))
+        at += 46 + name_len + extra_len + note_len
+    return members if at == cd_offset + cd_size else None
+
+
 def _read_npz(path: Path) -> dict[str, np.ndarray] | None:
     """The arrays of an uncompressed ``.npz`` (as ``numpy.savez`` writes it), from one read of
     the file; None for anything else (compressed or encrypted members, other member names,
-    object or structured dtypes, a bad CRC, an unreadable file), which ``numpy.load`` reads
-    (or rejects) instead. The arrays are read-only views of the file's bytes."""
+    object or structured dtypes, a bad CRC, an unreadable file, a zip that is not plain),
+    which ``numpy.load`` reads (or rejects) instead. The arrays are read-only views of the
+    file's bytes."""
     try:
         buf = path.read_bytes()
-        with zipfile.ZipFile(io.BytesIO(buf)) as z:
-            infos = z.infolist()
-    except (OSError, zipfile.BadZipFile, ValueError):
+    except OSError:
+        return None
+    members = _zip_members(buf)
+    if members is None:
         return None
     view = memoryview(buf)
     out: dict[str, np.ndarray] = {}
-    for info in infos:
-        name = info.filename
-        if (
-            info.compress_type != zipfile.ZIP_STORED
-            or info.flag_bits & 0x1
-            or not name.endswith(".npy")
-            or name[:-4] in out
-        ):
+    for name, flags, method, crc, packed, size, start in members:
+        if method != zipfile.ZIP_STORED or flags & 0x1 or not name.endswith(".npy"):
             return None
-        start = info.header_offset
-        if buf[start : start + 4] != b"PK\x03\x04":
+        if name[:-4] in out or packed != size or buf[start : start + 4] != b"PK\x03\x04":
             return None
         name_len, extra_len = struct.unpack_from("<HH", buf, start + 26)
         begin = start + 30 + name_len + extra_len
-        data = view[begin : begin + info.compress_size]
-        if len(data) != info.file_size or zlib.crc32(data) != info.CRC:
+        data = view[begin : begin + size]
+        if len(data) != size or zlib.crc32(data) != crc:
             return None
         if bytes(data[:6]) != b"\x93NUMPY" or data[6] not in (1, 2, 3):
             return None
