@@ -105,6 +105,21 @@ def test_analyze_writes_the_contract(tmp_path, main, capsys):
     study = pooled["seed_study"]
     assert len(study["seeds"]) == len(study["entropy"]) == len(study["failed"]) == 3
     assert str(out / "analysis.json") in capsys.readouterr().out
+    # the file is json.dumps(...) of its content, byte for byte (compact, default separators)
+    text = (out / "analysis.json").read_text()
+    assert text == json.dumps(result) + "\n"
+
+
+@pytest.mark.parametrize(
+    "pairs",
+    [np.zeros((0, 2), np.int64), np.array([[3, 0]]), np.array([[-5, 7], [100, -3], [0, 0]])],
+)
+def test_analyze_json_lists_as_json_dumps_writes_them(pairs):
+    from granjax._commands import analyze
+
+    assert analyze._pairs_json(pairs) == json.dumps(pairs.tolist()).encode()
+    for flags in (pairs[:, 0] > 0, np.ones(1, bool), np.zeros(0, bool)):
+        assert analyze._bools_json(flags) == json.dumps(flags.tolist()).encode()
 
 
 @pytest.mark.parametrize(

@@ -324,3 +324,45 @@ def test_no_contacts_at_all():
     assert graph.rattler_fraction == 1.0 and graph.rattlers.all()
     stats = topology.graph_statistics(graph, faces)
     assert stats.load_bearing == 0 and np.isnan(stats.mean_coordination)
+
+
+@pytest.mark.parametrize("compressed", [False, True])
+def test_read_snapshot_npz_reader_matches_numpy_load(tmp_path, compressed):
+    """The one-pass reader of plain .npz files gives numpy.load's arrays; other archives
+    (compressed, a corrupted member) go to numpy.load and read or fail as before."""
+    from pathlib import Path
+
+    from granjax.topology._snapshot import _read_npz
+
+    d = _good()
+    arrays = {
+        **d,
+        "positions": np.asfortranarray(d["positions"]),  # Fortran order
+        "shifts": d["shifts"].astype(">i4"),  # another integer width and byte order
+        "meta": np.array('{"strain": 0.25}'),  # 0-d unicode
+    }
+    path = tmp_path / "s.npz"
+    (np.savez_compressed if compressed else np.savez)(path, **arrays)
+    fast = _read_npz(Path(path))
+    with np.load(path) as z:
+        ref = {k: z[k] for k in z.files}
+    if compressed:
+        assert fast is None
+    else:
+        assert fast is not None and fast.keys() == ref.keys()
+        for k, v in ref.items():
+            assert fast[k].dtype == v.dtype and fast[k].shape == v.shape
+            np.testing.assert_array_equal(fast[k], v)
+    snap = topology.read_snapshot(path)
+    assert snap.meta == {"strain": 0.25}
+    np.testing.assert_array_equal(snap.positions, d["positions"])
+    np.testing.assert_array_equal(snap.shifts, d["shifts"])
+    if not compressed:  # a flipped byte in a member's data or in its local header's name
+        raw = path.read_bytes()
+        data_at = raw.index(b"\x93NUMPY", raw.index(b"positions.npy")) + 140
+        for at in (data_at, raw.index(b"positions.npy")):
+            broken = tmp_path / "broken.npz"
+            broken.write_bytes(raw[:at] + bytes([raw[at] ^ 0x01]) + raw[at + 1 :])
+            assert _read_npz(broken) is None
+            with pytest.raises(ValueError, match="cannot read"):
+                topology.read_snapshot(broken)

@@ -97,8 +97,9 @@ _NPY_HEADER = re.compile(
 )
 
 
-def _zip_members(buf: bytes) -> list[tuple[str, int, int, int, int, int, int]] | None:
-    """(name, flags, method, CRC, compressed size, size, local header offset) of each member
+def _zip_members(buf: bytes) -> list[tuple] | None:
+    """(name, its bytes, flags, method, CRC, compressed size, size, local header offset) of
+    each member
     of a plain zip archive (no comment, no zip64 records, nothing before or after the
     archive), from its central directory; None for any other file."""
     if len(buf) < 22 or buf[-22:-18] != b"PK\x05\x06":
@@ -120,7 +121,7 @@ def _zip_members(buf: bytes) -> list[tuple[str, int, int, int, int, int, int]] |
             return None
         raw = buf[at + 46 : at + 46 + name_len]
         name = raw.decode("utf-8" if flags & 0x800 else "cp437")
-        members.append((name, flags, method, crc, packed, size, offset))
+        members.append((name, raw, flags, method, crc, packed, size, offset))
         at += 46 + name_len + extra_len + note_len
     return members if at == cd_offset + cd_size else None
 
@@ -140,12 +141,14 @@ def _read_npz(path: Path) -> dict[str, np.ndarray] | None:
         return None
     view = memoryview(buf)
     out: dict[str, np.ndarray] = {}
-    for name, flags, method, crc, packed, size, start in members:
+    for name, raw, flags, method, crc, packed, size, start in members:
         if method != zipfile.ZIP_STORED or flags & 0x1 or not name.endswith(".npy"):
             return None
         if name[:-4] in out or packed != size or buf[start : start + 4] != b"PK\x03\x04":
             return None
         name_len, extra_len = struct.unpack_from("<HH", buf, start + 26)
+        if buf[start + 30 : start + 30 + name_len] != raw:  # as zipfile checks
+            return None
         begin = start + 30 + name_len + extra_len
         data = view[begin : begin + size]
         if len(data) != size or zlib.crc32(data) != crc:
@@ -212,7 +215,7 @@ def read_snapshot(
             try:
                 with np.load(path, allow_pickle=False) as z:
                     data = {k: z[k] for k in z.files}
-            except (OSError, ValueError) as exc:
+            except (OSError, ValueError, zipfile.BadZipFile) as exc:
                 raise ValueError(f"{label}: cannot read as .npz ({exc})") from exc
     try:
         return _validate(data, label)
