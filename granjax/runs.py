@@ -25,10 +25,13 @@ No JAX here.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import re
 import shutil
+import tempfile
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -46,6 +49,7 @@ HISTORY_COLUMNS: tuple[str, ...] = ("assembly", "strain", "s11", "s22", "p", "q_
 HISTORY = "history.csv"
 SNAPSHOTS = "snapshots"
 CHECKPOINT = "checkpoint.npz"
+CHECKPOINT_PREVIOUS = "checkpoint.prev.npz"
 RUN_RECORD = "run.json"
 COMPACTION = "compaction.json"
 MERGED = "merged.json"
@@ -350,15 +354,115 @@ def snapshot_files(run: str | os.PathLike) -> list[Path]:
 
 # --- run metadata ------------------------------------------------------------------------------
 
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be trusted: unreadable, truncated, its checksum wrong, or of
+    another scene; ``path`` names the file."""
+
+    def __init__(self, message: str, path: str | os.PathLike | None = None):
+        super().__init__(message)
+        self.path = None if path is None else Path(path)
+
+
+def checkpoint_checksum(arrays) -> str:
+    """SHA-256 (hex) over a checkpoint's arrays: names in sorted order, each with its dtype,
+    shape and bytes (the entry ``checksum`` itself left out)."""
+    h = hashlib.sha256()
+    for name in sorted(k for k in arrays if k != "checksum"):
+        a = np.ascontiguousarray(np.asarray(arrays[name]))
+        h.update(name.encode())
+        h.update(str(a.dtype).encode())
+        h.update(str(a.shape).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def save_checkpoint(path: str | os.PathLike, arrays) -> Path:
+    """Write a checkpoint (``.npz``) with its :func:`checkpoint_checksum`, keeping the one it
+    replaces as :data:`CHECKPOINT_PREVIOUS` beside it: a temporary file is written and forced
+    to disk, the present checkpoint renamed to the previous, the temporary file renamed to
+    ``path``. A kill at any moment leaves a complete checkpoint under one of the two names.
+    Returns ``path``."""
+    path = Path(path)
+    arrays = {k: np.asarray(v) for k, v in arrays.items()}
+    arrays["checksum"] = np.asarray(checkpoint_checksum(arrays))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".npz")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez(f, **arrays)
+            f.flush()
+            os.fsync(f.fileno())
+        if path.exists():
+            os.replace(path, path.parent / CHECKPOINT_PREVIOUS)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+def load_checkpoint(path: str | os.PathLike) -> dict[str, np.ndarray]:
+    """The arrays of a checkpoint, verified against its checksum (a checkpoint written before
+    checksums were kept is read as it is).
+
+    Raises:
+      FileNotFoundError: no such file.
+      CheckpointError: unreadable or truncated, or its checksum does not match (naming it).
+    """
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no checkpoint")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            data = {k: z[k] for k in z.files}
+    except Exception as e:  # zipfile, EOF and format errors of a damaged file
+        raise CheckpointError(f"{path}: unreadable checkpoint ({type(e).__name__}: {e})",
+                              path) from e
+    if "info" not in data:
+        raise CheckpointError(f"{path}: not a granjax checkpoint (no 'info')", path)
+    if "checksum" in data and str(data["checksum"]) != checkpoint_checksum(data):
+        raise CheckpointError(f"{path}: checksum mismatch (the file is corrupted)", path)
+    return data
+
+
+def latest_checkpoint(run: str | os.PathLike) -> Path:
+    """The newest trustworthy checkpoint of a run folder: :data:`CHECKPOINT`, or, when that
+    is missing or damaged, :data:`CHECKPOINT_PREVIOUS` (with a warning naming the bad file).
+
+    Raises:
+      FileNotFoundError: the folder holds neither.
+      CheckpointError: both are damaged (naming both).
+    """
+    run = Path(run)
+    errors = []
+    for name in (CHECKPOINT, CHECKPOINT_PREVIOUS):
+        path = run / name
+        if not path.exists():
+            continue
+        try:
+            load_checkpoint(path)
+        except CheckpointError as e:
+            errors.append(str(e))
+            continue
+        if errors:
+            warnings.warn(f"{errors[0]}; using the previous checkpoint {path}", stacklevel=2)
+        return path
+    if errors:
+        raise CheckpointError("; ".join(errors) + " (no trustworthy checkpoint left)",
+                              run / CHECKPOINT)
+    raise FileNotFoundError(f"{run}: no {CHECKPOINT} (nor {CHECKPOINT_PREVIOUS})")
+
+
 def checkpoint_info(run: str | os.PathLike) -> dict:
-    """The JSON record (``info``) of ``run/checkpoint.npz``: the scene (``Scene.to_json``
-    text), seeds, friction, stiffnesses, compaction steps and step of the run.
+    """The JSON record (``info``) of the run's :func:`latest_checkpoint`: the scene
+    (``Scene.to_json`` text), seeds, friction, stiffnesses, compaction steps and step of the
+    run.
 
     Raises:
       FileNotFoundError: no checkpoint.
+      CheckpointError: no trustworthy checkpoint.
     """
-    with np.load(Path(run, CHECKPOINT), allow_pickle=False) as z:
-        return json.loads(str(z["info"]))
+    return json.loads(str(load_checkpoint(latest_checkpoint(run))["info"]))
 
 
 def _read_json(path: Path) -> dict | None:

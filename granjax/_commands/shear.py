@@ -110,7 +110,8 @@ def _validate(args) -> int:
         return _fail("--indentation", "applies to a new run, not to --resume")
     if args.devices is not None and args.devices < 1:
         return _fail("--devices", f"{args.devices} must be >= 1")
-    if args.resume and not (args.out / runs.CHECKPOINT).exists():
+    if args.resume and not any((args.out / name).exists()
+                               for name in (runs.CHECKPOINT, runs.CHECKPOINT_PREVIOUS)):
         return _fail("--resume", f"no checkpoint in {args.out}")
     return 0
 
@@ -130,7 +131,11 @@ def run(args) -> int:
     if args.no_compile_cache:
         os.environ["GRANJAX_COMPILE_CACHE"] = "0"
     if args.resume:
-        saved = Scene.from_json(runs.checkpoint_info(args.out)["scene"])
+        try:
+            saved = Scene.from_json(runs.checkpoint_info(args.out)["scene"])
+        except runs.CheckpointError as e:
+            print(f"granjax shear: failed: {e}", file=sys.stderr)
+            return 1
         snaps = saved.snapshot_strains if args.snapshots is None else tuple(args.snapshots)
         snaps = tuple(s for s in snaps if s <= args.strain + 1e-12)
         scene = dataclasses.replace(saved, strain=args.strain, snapshot_strains=snaps)
@@ -181,7 +186,7 @@ def run(args) -> int:
             result = shear(scene, packed, out=args.out, progress=not args.quiet,
                            devices=args.devices)
             wall["shear"] = time.perf_counter() - t0
-    except DEMError as e:
+    except (DEMError, runs.CheckpointError) as e:
         print(f"granjax shear: failed: {e}", file=sys.stderr)
         return 1
     hist = result.history

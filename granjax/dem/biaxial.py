@@ -21,6 +21,7 @@ definition of DESIGN.md, I = (increment / dt) d_mean sqrt(rho / p), constant ove
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -197,9 +198,10 @@ def shear(scene: Scene, state: Assemblies | None, *, strain: float | None = None
     out = None if out is None else Path(out)
     if resume and out is None:
         raise ValueError("shear: resume=True needs out (the folder with checkpoint.npz)")
-    if resume and not (out / CHECKPOINT).exists():
-        raise ValueError(f"shear: resume=True but {out / CHECKPOINT} does not exist")
     if resume:
+        if not ((out / CHECKPOINT).exists() or (out / runs.CHECKPOINT_PREVIOUS).exists()):
+            raise ValueError(f"shear: resume=True but {out / CHECKPOINT} does not exist")
+        ckpt = runs.latest_checkpoint(out)
         friction = runs.checkpoint_info(out)["friction"]
     else:
         friction = None if state is None else state.friction
@@ -214,11 +216,13 @@ def shear(scene: Scene, state: Assemblies | None, *, strain: float | None = None
     record_every = max(1, int(round(record_strain / inc)))
 
     if resume:
-        ckpt = out / CHECKPOINT
         st, params, info, extra = driver.read_checkpoint(ckpt, eng)
         saved = Scene.from_json(info["scene"])
-        if saved.increment != scene.increment or saved.n_disks != scene.n_disks:
-            raise ValueError("shear: the scene differs from the checkpoint's (increment/disks)")
+        if dataclasses.replace(saved, strain=scene.strain,
+                               snapshot_strains=scene.snapshot_strains) != scene:
+            raise runs.CheckpointError(
+                f"{ckpt}: the checkpoint belongs to another scene (it holds "
+                f"{saved.to_json()}; the run asks for {scene.to_json()})", ckpt)
         asm = Assemblies(scene, tuple(info["seeds"]), st, np.asarray(info["friction"]),
                          np.asarray(info["normal_stiffness"]), np.asarray(info["stiffness_ratio"]),
                          np.asarray(info["compaction_steps"]))

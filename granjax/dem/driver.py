@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-from granjax import compile_cache, io
+from granjax import compile_cache, runs
 from granjax.dem import integrator, neighbors
 from granjax.dem.contact import ContactLaw
 from granjax.dem.integrator import DEMState, Params
@@ -562,12 +562,14 @@ def checkpoint_arrays(state: DEMState, params: Params) -> dict[str, np.ndarray]:
 
 def write_checkpoint(path, state: DEMState, params: Params, info: dict,
                      extra: dict[str, np.ndarray] | None = None):
-    """Atomic checkpoint: state, params, neighbor list and its spec, ``info`` (JSON)."""
+    """Atomic checkpoint: state, params, neighbor list and its spec, ``info`` (JSON), with a
+    checksum; the checkpoint it replaces is kept beside it
+    (:func:`granjax.runs.save_checkpoint`)."""
     arrays = checkpoint_arrays(state, params)
     arrays["info"] = np.asarray(json.dumps(info))
     for k, v in (extra or {}).items():
         arrays[f"extra.{k}"] = np.asarray(v)
-    return io.atomic_savez(path, arrays)
+    return runs.save_checkpoint(path, arrays)
 
 
 #: Params fields that older checkpoints lack, and their values then (no drag, no free rate).
@@ -576,9 +578,13 @@ _PARAM_DEFAULTS = {"drag": lambda dt: jnp.ones_like(jnp.asarray(dt)),
 
 
 def read_checkpoint(path, eng: Engine):
-    """Inverse of :func:`write_checkpoint`: (state, params, info, extra)."""
-    with np.load(path, allow_pickle=False) as z:
-        data = {k: z[k] for k in z.files}
+    """Inverse of :func:`write_checkpoint`: (state, params, info, extra), the checksum
+    verified.
+
+    Raises:
+      granjax.runs.CheckpointError: a damaged file (naming it).
+    """
+    data = runs.load_checkpoint(path)
     spec = neighbors.NeighborSpec(**json.loads(str(data["nbrs.spec"])))
     law = ContactLaw(**{f: jnp.asarray(data[f"law.{f}"]) for f in ContactLaw._fields})
     params = Params(law=law, **{f: jnp.asarray(data[f"params.{f}"]) if f"params.{f}" in data

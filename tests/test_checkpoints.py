@@ -1,0 +1,81 @@
+"""Checkpoints are verified, not trusted: a checksum and the scene are checked on resume, a
+damaged latest checkpoint falls back to the previous one (the last two are kept), and a
+foreign or fully damaged one stops the run with an error naming the file."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from granjax import runs
+from granjax.dem import Scene, compact, shear
+
+SCENE = Scene(n_small=28, n_large=12, increment=1e-4, strain=0.01, snapshot_strains=(0.01,))
+
+
+@pytest.fixture(scope="module")
+def packed():
+    return compact(SCENE, [3, 4], progress=False)
+
+
+@pytest.fixture(scope="module")
+def reference(packed, tmp_path_factory):
+    out = tmp_path_factory.mktemp("full")
+    shear(SCENE, packed, out=out, progress=False)
+    with np.load(out / runs.SNAPSHOTS / runs.snapshot_name(1, 0.01)) as z:
+        return {k: z[k] for k in ("positions", "normal_force")}
+
+
+def _interrupted(packed, out):
+    """A run stopped twice, so that a checkpoint and its previous one are on disk."""
+    shear(SCENE, packed, out=out, progress=False, stop_after_steps=30)
+    shear(SCENE, None, out=out, resume=True, progress=False, stop_after_steps=30)
+    assert (out / runs.CHECKPOINT).exists() and (out / runs.CHECKPOINT_PREVIOUS).exists()
+
+
+def _finished_equals(out, reference):
+    with np.load(out / runs.SNAPSHOTS / runs.snapshot_name(1, 0.01)) as z:
+        for k, v in reference.items():
+            np.testing.assert_array_equal(z[k], v)
+
+
+@pytest.mark.parametrize("damage", ["truncate", "flip"])
+def test_a_damaged_checkpoint_falls_back_to_the_previous_one(packed, reference, tmp_path,
+                                                              damage):
+    _interrupted(packed, tmp_path)
+    path = tmp_path / runs.CHECKPOINT
+    data = bytearray(path.read_bytes())
+    if damage == "truncate":
+        path.write_bytes(bytes(data[: len(data) // 2]))
+    else:  # one byte inside an array's data: only the checksum sees it
+        data[len(data) // 2] ^= 0xFF
+        path.write_bytes(bytes(data))
+    with pytest.raises(runs.CheckpointError, match=str(path)):
+        runs.load_checkpoint(path)
+    with pytest.warns(UserWarning, match="using the previous checkpoint"):
+        shear(SCENE, None, out=tmp_path, resume=True, progress=False)
+    _finished_equals(tmp_path, reference)  # resumed from the previous: the same run
+
+
+def test_no_trustworthy_checkpoint_is_a_clear_error(packed, tmp_path):
+    _interrupted(packed, tmp_path)
+    for name in (runs.CHECKPOINT, runs.CHECKPOINT_PREVIOUS):
+        p = tmp_path / name
+        p.write_bytes(p.read_bytes()[:100])
+    with pytest.raises(runs.CheckpointError, match="no trustworthy checkpoint"):
+        shear(SCENE, None, out=tmp_path, resume=True, progress=False)
+
+
+def test_a_foreign_checkpoint_is_refused(packed, tmp_path):
+    _interrupted(packed, tmp_path)
+    other = dataclasses.replace(SCENE, damping_ratio=0.2)
+    with pytest.raises(runs.CheckpointError, match="another scene"):
+        shear(other, None, out=tmp_path, resume=True, progress=False)
+
+
+def test_the_checksum_covers_every_array():
+    arrays = {"info": np.asarray("{}"), "x": np.arange(4.0)}
+    base = runs.checkpoint_checksum(arrays)
+    assert runs.checkpoint_checksum({**arrays, "x": np.arange(4.0) + 1}) != base
+    assert runs.checkpoint_checksum({**arrays, "x": np.arange(4, dtype=np.float32)}) != base
+    assert runs.checkpoint_checksum({**arrays, "checksum": np.asarray("any")}) == base
