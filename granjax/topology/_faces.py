@@ -171,6 +171,12 @@ def _cycles(perm: np.ndarray, shift: np.ndarray):
 
 
 def _assemble(box, node_positions, origin, twin, nxt, rotation, shift, real=None) -> Faces:
+    return _assemble_with_vertices(box, node_positions, origin, twin, nxt, rotation, shift, real)[0]
+
+
+def _assemble_with_vertices(box, node_positions, origin, twin, nxt, rotation, shift, real=None):
+    """The :class:`Faces` of a rotation system, and (2M, 2) float, the position of each
+    half-edge's tail in its face's reference copy."""
     face, face_ptr, order, offset = _cycles(nxt, shift)
     num_faces = face_ptr.shape[0] - 1
     if num_faces:
@@ -198,7 +204,7 @@ def _assemble(box, node_positions, origin, twin, nxt, rotation, shift, real=None
         shift_sum=shift_sum,
         centroid=centroid,
         real=~wrapping if real is None else real & ~wrapping,
-    )
+    ), vertex
 
 
 def faces(graph: ContactGraph) -> Faces:
@@ -239,11 +245,14 @@ def faces(graph: ContactGraph) -> Faces:
     inverse = np.empty_like(rotation)
     inverse[rotation] = np.arange(2 * m)
     nxt = inverse[twin]
-    result = _assemble(graph.box, graph.positions, origin, twin, nxt, rotation, shift)
+    result, tail = _assemble_with_vertices(
+        graph.box, graph.positions, origin, twin, nxt, rotation, shift
+    )
     # A face walked with zero shift sum is a disk iff it is walked counter-clockwise (positive
-    # area); the outside of a cluster that does not span the cell is walked clockwise.
-    tail = graph.positions[origin] + result.offset @ graph.box.T
-    head = graph.positions[origin[twin]] + (result.offset + shift) @ graph.box.T
+    # area); the outside of a cluster that does not span the cell is walked clockwise. On such
+    # a face the head of each half-edge is the tail of the next one in the same copy (on a
+    # wrapping face the last one's is not, but its area is not used).
+    head = tail[nxt]
     cross = tail[:, 0] * head[:, 1] - tail[:, 1] * head[:, 0]
     area = 0.5 * np.bincount(result.face, cross, minlength=result.num_faces)
     outside = (area <= 0) & ~np.any(result.shift_sum != 0, axis=1)
