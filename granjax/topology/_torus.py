@@ -181,13 +181,8 @@ def torus_journal(
     place_arr = np.empty(count, dtype=np.int64)
     place_arr[order_arr] = np.arange(order_arr.shape[0]) - first
     place = place_arr.tolist()
-    # per face: its nodes in clockwise order, twice over (a clockwise window from any corner is
-    # one slice of it), and whether its walk visits a node twice
-    size = np.repeat(valences, 2 * valences)
-    k = np.arange(2 * count) - np.repeat(2 * ptr_arr[:-1], 2 * valences)
-    twice = origin[order_arr[np.repeat(ptr_arr[:-1], 2 * valences) + size - 1 - k % size]]
-    twice = twice.tolist()
-    cw_nodes = [twice[2 * a : 2 * b] for a, b in zip(ptr[:-1], ptr[1:], strict=True)]
+    walk_nodes = origin[order_arr].tolist()  # each face's nodes, counter-clockwise
+    # per face: whether its walk visits a node twice
     keys = np.sort(faces.face.astype(np.int64) * num_nodes + origin)
     distinct = np.bincount(
         keys[np.concatenate([keys[:1] >= 0, keys[1:] != keys[:-1]])] // num_nodes, minlength=nf
@@ -287,9 +282,11 @@ def torus_journal(
                 reason = BEHIND  # condition 1: a shared edge outside the run in front of t
             else:
                 # condition 2: clockwise from t: t, t+1, then tails of e[l-1] .. e[2]
-                valence = ptr[f + 1] - ptr[f]
-                s = (valence - 2 - place[tb]) % valence
-                cw = cw_nodes[f][s : s + valence]
+                a = ptr[f]
+                b = ptr[f + 1]
+                i = a + (place[tb] + 1) % (b - a)  # t's corner, then clockwise round f
+                cw = walk_nodes[i : a - 1 : -1] if a else walk_nodes[i::-1]
+                cw += walk_nodes[b - 1 : i : -1]
                 seen_new = False
                 old_nodes = 0
                 for v in cw:
