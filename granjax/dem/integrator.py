@@ -253,18 +253,20 @@ def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None,
         res = pair_law(bx, by, rate_x, rate_y, take(state.spin, i), take(state.spin, j),
                        radius_i, radius_j, None, None, state.history, cache.valid, params.law,
                        dt, damping=(cache.damping_n, cache.damping_t))
-    # One scatter per component, pairs in canonical (i, j) order; padding goes to slot n.
-    # Each particle's sum then adds its contacts in the same order whatever non-touching
-    # pairs the list holds (they add exact zeros).
-    def scatter(on_j, on_i):
-        # the j ends, then the i ends, added in place into one buffer
-        total = jnp.zeros((n + 1,), on_j.dtype)
-        return total.at[j].add(on_j, mode="promise_in_bounds").at[i].add(
-            on_i, mode="promise_in_bounds")[:n]
-
+    # One scatter of rows (fx, fy, torque) per end of the pairs, the j ends then the i ends
+    # into one buffer, pairs in canonical (i, j) order; padding goes to slot n. Each
+    # particle's sum then adds its contacts in the same order whatever non-touching pairs
+    # the list holds (they add exact zeros); two row scatters cost less than six scalar ones.
     fx, fy, ft = res.force_x, res.force_y, res.tangential_force
-    force = jnp.stack([scatter(fx, -fx), scatter(fy, -fy)], axis=-1)
-    torque = state.torque if frictionless else scatter(-radius_j * ft, -radius_i * ft)
+    on_j, on_i = [fx, fy], [-fx, -fy]
+    if not frictionless:
+        on_j.append(-radius_j * ft)
+        on_i.append(-radius_i * ft)
+    total = jnp.zeros((n + 1, len(on_j)), fx.dtype)
+    total = total.at[j].add(jnp.stack(on_j, axis=-1), mode="promise_in_bounds").at[i].add(
+        jnp.stack(on_i, axis=-1), mode="promise_in_bounds")[:n]
+    force = total[:, :2]
+    torque = state.torque if frictionless else total[:, 2]
     # sigma = sum_c f (x) l / A, a plain sum over the pair slots (zeros off contact), the
     # four components in one reduction
     moment = jnp.sum(jnp.stack([fx * bx, fx * by, fy * bx, fy * by]), axis=1)
