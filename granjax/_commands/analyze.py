@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 import sys
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -236,17 +237,32 @@ def run(args: argparse.Namespace) -> int:
         }
 
     out = Path(args.out)
-    from granjax import plotting
-
-    for k, (snap, graph, faces) in enumerate(results[: args.figures]):
-        plotting.plot_particle_graph(snap, graph, faces, path=out / f"graph_{k:03d}.png")
-    plotting.plot_histograms(pooled, jstats, path=out / "histograms.png")
     # compact JSON, the bytes of json.dumps({"graphs": [...], "pooled": {...}}) (indent=None),
-    # each graph's made as it was analysed
+    # each graph's made as it was analysed; written (the file system's work, without the GIL)
+    # while the figures are drawn
     pooled_bytes = json.dumps(pooled_json).encode()
     graphs = b", ".join(graph_objects)
     text = b"".join([b'{"graphs": [', graphs, b'], "pooled": ', pooled_bytes, b"}\n"])
-    gio.atomic_write_bytes(out / "analysis.json", text)
+    failures: list[BaseException] = []
+
+    def write_json() -> None:
+        try:
+            gio.atomic_write_bytes(out / "analysis.json", text)
+        except BaseException as exc:  # re-raised in the main thread
+            failures.append(exc)
+
+    writer = threading.Thread(target=write_json)
+    writer.start()
+    try:
+        from granjax import plotting
+
+        for k, (snap, graph, faces) in enumerate(results[: args.figures]):
+            plotting.plot_particle_graph(snap, graph, faces, path=out / f"graph_{k:03d}.png")
+        plotting.plot_histograms(pooled, jstats, path=out / "histograms.png")
+    finally:
+        writer.join()
+    if failures:
+        raise failures[0]
     print(
         f"granjax analyze: {len(snapshots)} snapshot(s), n̄ = {pooled.mean_coordination:.4f}, "
         f"l̄ = {pooled.mean_valence:.4f}, rattlers {pooled.rattler_fraction:.1%} -> "

@@ -192,7 +192,7 @@ def torus_journal(
     shared = [0] * nf  # half-edges of each face whose twin lies in the patch
     # A candidate's check reads only the faces around its nodes: a rejection at a perimeter
     # half-edge stays valid until a face touching one of those nodes is added (stamp).
-    # near[f]: the faces sharing a node with face f (f included), each once
+    # the faces sharing a node with face f (f included), each once
     by_node = np.argsort(origin)
     degree = np.bincount(origin, minlength=num_nodes)
     node_start = np.cumsum(degree) - degree
@@ -205,8 +205,7 @@ def torus_journal(
     pair = np.sort(pair_face * nf + pair_other)
     pair = pair[np.concatenate([pair[:1] >= 0, pair[1:] != pair[:-1]])]
     near_ptr = np.searchsorted(pair, np.arange(nf + 1) * nf).tolist()
-    near_all = (pair % nf).tolist()
-    near = [near_all[a:b] for a, b in zip(near_ptr[:-1], near_ptr[1:], strict=True)]
+    near = (pair % nf).tolist()  # near[near_ptr[f] : near_ptr[f + 1]]
     stamp = [0] * nf  # n_real when a face sharing a node with this one was last added
     checked = [-1] * count  # n_real when the candidate at this half-edge was rejected
     verdict = [REAL] * count
@@ -352,7 +351,7 @@ def torus_journal(
         new += inner // 2
         inp[f] = True
         mark = n_real + 1
-        for g in near[f]:
+        for g in near[near_ptr[f] : near_ptr[f + 1]]:
             stamp[g] = mark
         add_reason(FORCED if force else REAL)
         real_rows += (valence, new, f, tb)
