@@ -288,12 +288,15 @@ def torus_journal(
                 cw += walk_nodes[b - 1 : i : -1]
                 seen_new = False
                 old_nodes = 0
+                old_count = 0  # their boundary half-edges
                 for v in cw:
-                    if pc[v]:
+                    count_v = pc[v]
+                    if count_v:
                         if seen_new:
                             reason = FACE_ORDER
                             break
                         old_nodes += 1
+                        old_count += count_v
                     else:
                         seen_new = True
                 if reason == REAL and repeats[f]:
@@ -311,7 +314,7 @@ def torus_journal(
                             r = turn[r]
                         if r == front:
                             break
-                    if prefix != sum([pc[v] for v in mine]):
+                    if prefix != old_count:
                         reason = PERIMETER_ORDER
                     elif old_nodes != run + 1:
                         reason = PARALLEL
@@ -335,14 +338,15 @@ def torus_journal(
         for x in e:
             g = across[x]
             shared[g] += 1
-            across_in[twin[x]] = True
+            opposite = twin[x]
+            across_in[opposite] = True
             if g == f:
                 inner += 1  # an edge with f on both sides: one new edge, two half-edges
-                if born[twin[x]] < 0:
+                if born[opposite] < 0:
                     born[x] = len(born_order)
                     born_order.append(x)
             elif inp[g]:
-                pc[org[twin[x]]] -= 1
+                pc[org[opposite]] -= 1
             else:
                 new += 1
                 pc[org[x]] += 1
