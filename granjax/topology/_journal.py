@@ -144,7 +144,12 @@ def default_seed(faces: Faces) -> tuple[int, int]:
     Raises:
       ValueError: if the map has no real face.
     """
-    real = _seed_faces(faces)
+    return _default_seed(faces, _distinct_nodes(faces))
+
+
+def _default_seed(faces: Faces, distinct: np.ndarray) -> tuple[int, int]:
+    """:func:`default_seed` given ``distinct`` (:func:`_distinct_nodes`)."""
+    real = _seed_faces(faces, distinct)
     if real.size == 0:
         raise ValueError("default_seed: the map has no real (non-wrapping) face")
     box = faces.box
@@ -155,13 +160,21 @@ def default_seed(faces: Faces) -> tuple[int, int]:
     return f, _first_ccw_vertex(faces, f)
 
 
-def _seed_faces(faces: Faces) -> np.ndarray:
+def _distinct_nodes(faces: Faces) -> np.ndarray:
+    """(L,) int, the distinct nodes on each face's walk (its valence unless the walk visits a
+    node twice)."""
+    size = max(faces.num_nodes, 1)
+    keys = np.sort(faces.face.astype(np.int64) * size + faces.origin)
+    keys = keys[np.concatenate([keys[:1] >= 0, keys[1:] != keys[:-1]])]  # unique (sorted)
+    return np.bincount(keys // size, minlength=faces.num_faces)
+
+
+def _seed_faces(faces: Faces, distinct: np.ndarray | None = None) -> np.ndarray:
     """Indices of the real faces a seed is drawn from: those whose walk visits no node twice
     (a seed (l, l) has l distinct nodes), or all real faces if none is."""
     real = faces.real.copy()
-    keys = np.sort(faces.face.astype(np.int64) * max(faces.num_nodes, 1) + faces.origin)
-    keys = keys[np.concatenate([keys[:1] >= 0, keys[1:] != keys[:-1]])]  # unique (sorted)
-    distinct = np.bincount(keys // max(faces.num_nodes, 1), minlength=faces.num_faces)
+    if distinct is None:
+        distinct = _distinct_nodes(faces)
     simple = real & (distinct == faces.valence)
     return np.flatnonzero(simple if simple.any() else real)
 

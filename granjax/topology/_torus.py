@@ -29,7 +29,8 @@ from granjax.topology._journal import (
     TERMINI,
     Journal,
     JournalError,
-    default_seed,
+    _default_seed,
+    _distinct_nodes,
     lifted_journal,
 )
 
@@ -152,8 +153,9 @@ def torus_journal(
             "not disks (they wrap the torus or are not real); the torus reading needs a "
             "cellular map"
         )
+    distinct = _distinct_nodes(faces)
     if seed is None:
-        seed = default_seed(faces)
+        seed = _default_seed(faces, distinct)
     seed_face, seed_vertex = int(seed[0]), int(seed[1])
     if not (0 <= seed_face < nf):
         raise ValueError(f"seed: face {seed_face} is not a face of the map")
@@ -182,12 +184,7 @@ def torus_journal(
     place_arr[order_arr] = np.arange(order_arr.shape[0]) - first
     place = place_arr.tolist()
     walk_nodes = origin[order_arr].tolist()  # each face's nodes, counter-clockwise
-    # per face: whether its walk visits a node twice
-    keys = np.sort(faces.face.astype(np.int64) * num_nodes + origin)
-    distinct = np.bincount(
-        keys[np.concatenate([keys[:1] >= 0, keys[1:] != keys[:-1]])] // num_nodes, minlength=nf
-    )
-    repeats = (distinct != valences).tolist()
+    repeats = (distinct != valences).tolist()  # per face: its walk visits a node twice
     inp = [False] * nf  # face in the patch
     shared = [0] * nf  # half-edges of each face whose twin lies in the patch
     # A candidate's check reads only the faces around its nodes: a rejection at a perimeter
