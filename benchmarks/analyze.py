@@ -12,7 +12,9 @@ Times, on the snapshots found under DIR (as the command finds them):
   text; pooling; the figures; writing ``analysis.json``.
 
 The stages add up to the command's wall up to what is left over (argument parsing, the
-walk of DIR, freeing memory at exit), printed as ``rest``.
+walk of DIR, freeing memory at exit, less the time the command saves by writing
+``analysis.json`` while it draws the figures, which this process does one after the
+other), printed as ``rest``.
 
 Usage::
 
@@ -164,7 +166,8 @@ def main(argv: list[str] | None = None) -> int:
     print("|---|---|---|")
     for name, value in rows:
         print(f"| {name} | {value:.3f} | {1e3 * value / graphs:.2f} |")
-    print(f"| rest | {command - accounted:.3f} | {1e3 * (command - accounted) / graphs:.2f} |")
+    rest = command - accounted  # negative where the overlap below outweighs the rest
+    print(f"| rest | {rest:.3f} | {1e3 * rest / graphs:.2f} |")
     per_graph = sum(wall.values()) - sum(v for k, v in wall.items() if k.startswith("figures"))
     print(
         f"fixed (start-up, imports, figures): {sum(fixed.values()) + command - accounted:.2f} s "
