@@ -49,7 +49,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import functools
 import gzip
 import math
 import os
@@ -287,20 +286,13 @@ def assemblies_from_lammps(scene: Scene, state: LammpsState, *, seed: int = -1,
         neighbors = driver.init_batch(eng, state.position[None], state.velocity[None],
                                       state.spin[None], state.box[None], params).neighbors
     at = state.box if force_box is None else force_box
-    st = _batched_init(eng)(
+    st = eng.init(
         jnp.asarray(state.position[None], dtype), jnp.asarray(state.velocity[None], dtype),
         jnp.asarray(state.spin[None], dtype), jnp.asarray(np.asarray(at)[None], dtype),
         neighbors, params)
     cell = jnp.asarray(np.asarray(state.box, np.float64)[None], dtype)
     st = st.set(box=cell, box0=cell, reference_box=cell)
     return Assemblies(scene, (int(seed),), st, mu, kn, ratio, np.array([-1]))
-
-
-@functools.lru_cache(maxsize=8)
-def _batched_init(eng):
-    import jax
-
-    return jax.jit(jax.vmap(eng.simulator.init))
 
 
 class PairLocal(NamedTuple):
