@@ -310,8 +310,9 @@ def _validate(data: dict[str, Any], label: str) -> Snapshot:
         source=label,
     )
     if m:
-        length = np.linalg.norm(snap.branch, axis=1)
-        if np.any(length == 0):
-            k = int(np.argmax(length == 0))
+        branch = snap.branch
+        zero = np.add.reduce(branch * branch, axis=1) == 0  # the squared norm numpy's norm takes
+        if zero.any():
+            k = int(np.argmax(zero))
             raise ValueError(f"contacts: zero-length branch vector at contact {k}")
     return snap

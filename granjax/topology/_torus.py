@@ -378,7 +378,7 @@ def torus_journal(
         add_front(front)
 
     size = len(reasons)
-    reason_arr = np.fromiter(reasons, dtype=np.int8, count=size)
+    reason_arr = np.frombuffer(bytearray(reasons), dtype=np.int8)  # reasons are 0 .. 6
     pseudo = (reason_arr != REAL) & (reason_arr != FORCED)
     forced = reason_arr == FORCED
     rows = np.fromiter(real_rows, dtype=np.int64, count=len(real_rows)).reshape(-1, 4)
