@@ -393,7 +393,7 @@ def torus_journal(
     starts[real] = rows[:, 3]
     front_arr = np.fromiter(fronts, dtype=np.int64, count=size)
     termini = np.where(front_arr >= 0, origin[np.maximum(front_arr, 0)], -1).astype(np.int64)
-    walks = _forced_walks(faces, rows[:, 2], rows[:, 3], forced[real], place_arr)
+    walks = _forced_walks(faces, rows[:, 2], rows[:, 3], forced[real], place_arr, born, twin)
     return Journal(
         entries=entries,
         pseudo=pseudo,
@@ -412,14 +412,15 @@ def torus_journal(
     )
 
 
-def _forced_walks(faces, real_faces, real_starts, real_forced, place) -> tuple:
+def _forced_walks(faces, real_faces, real_starts, real_forced, place, born, twin) -> tuple:
     """The corner records of the forced entries: the real entries' walks replayed in order,
     nodes and half-edges numbered as the decoder creates them.
 
     Every face is entered at most once, so each half-edge occurs at most once in the replay: a
     node's id is the rank of its first occurrence, -1 at that occurrence; a corner's edge
-    reference is the id of its twin when the twin came earlier (2 x the rank of the edge's
-    first occurrence), -1 otherwise.
+    reference is the id of its twin when the twin came earlier, 2 x the rank of the edge's
+    first occurrence: ``2 * born[twin]``, as the journal numbered the edges it made (-1 where
+    the twin has no number: it came later, or never).
     """
     if not real_forced.any():
         return ()
@@ -431,8 +432,6 @@ def _forced_walks(faces, real_faces, real_starts, real_forced, place) -> tuple:
     first = np.repeat(ptr[real_faces], length)
     size = np.repeat(length, length)
     walk = faces.face_halfedges[first + (np.repeat(place[real_starts], length) + k) % size]
-    position = np.full(faces.origin.shape[0], total, dtype=np.int64)
-    position[walk] = np.arange(total)
     # nodes: -1 at the first occurrence, else the rank of that first occurrence
     node = faces.origin[walk]
     seen = np.full(max(faces.num_nodes, 1), total, dtype=np.int64)
@@ -440,18 +439,12 @@ def _forced_walks(faces, real_faces, real_starts, real_forced, place) -> tuple:
     node_rank = np.cumsum(np.bincount(seen[seen < total], minlength=total + 1)) - 1
     first_seen = seen[node]
     node_ref = np.where(first_seen == np.arange(total), -1, node_rank[first_seen])
-    # edges: numbered by the position of their first half-edge
-    twin_pos = position[faces.twin[walk]]
-    is_first = np.arange(total) < twin_pos
-    edge_rank = np.cumsum(is_first) - 1
-    edge_ref = np.where(is_first, -1, 2 * edge_rank[np.minimum(twin_pos, total - 1)])
-    rec = np.stack([node_ref, edge_ref], axis=1)
-    return tuple(
-        rec[a : a + n].copy()
-        for a, n in zip(
-            entry_start[real_forced].tolist(), length[real_forced].tolist(), strict=True
-        )
-    )
+    out = []
+    for a, n in zip(entry_start[real_forced].tolist(), length[real_forced].tolist(), strict=True):
+        made = [born[twin[x]] for x in walk[a : a + n].tolist()]
+        edge_ref = np.asarray([2 * b if b >= 0 else -1 for b in made], dtype=np.int64)
+        out.append(np.stack([node_ref[a : a + n], edge_ref], axis=1))
+    return tuple(out)
 
 
 def decoder_numbering(j: Journal, faces: Faces) -> np.ndarray:
