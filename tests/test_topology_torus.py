@@ -264,3 +264,110 @@ def test_seed_study_both_readings():
         f, v = s.seeds[2]
         h = topology.journal_statistics(topology.journal(faces, seed=(f, v), reading=reading))
         assert s.entropy[2] == h.entropy
+
+
+def _plain_torus_journal(faces: topology.Faces, seed, terminus):
+    """The spiral of :func:`topology.torus_journal` written plainly, as its docstring reads:
+    every candidate checked afresh (no cached rejections), perimeter successors and the
+    oldest perimeter edge found by search. Returns (reason, entries, faces) per entry."""
+    twin, nxt = faces.twin.tolist(), faces.next.tolist()
+    fc, org = faces.face.tolist(), faces.origin.tolist()
+    order, ptr = faces.face_halfedges.tolist(), faces.face_ptr.tolist()
+    inp, pc = [False] * faces.num_faces, [0] * faces.num_nodes
+    born, made = [-1] * len(twin), 0
+
+    def walk_from(h):
+        w = order[ptr[fc[h]] : ptr[fc[h] + 1]]
+        return w[w.index(h) :] + w[: w.index(h)]
+
+    def succ(q):
+        x = nxt[q]
+        while inp[fc[twin[x]]]:
+            x = nxt[twin[x]]
+        return x
+
+    front = next(h for h in faces.face_walk(seed[0]).tolist() if org[h] == seed[1])
+    e = walk_from(front)
+    for x in e:
+        pc[org[x]] += fc[twin[x]] != seed[0]
+        if born[twin[x]] < 0:
+            born[x], made = made, made + 1
+    inp[seed[0]] = True
+    rows = [(topology.REAL, len(e), len(e), seed[0])]
+    lap_start, force = -1, False
+    while sum(inp) < faces.num_faces:
+        f = fc[twin[front]]
+        e = walk_from(twin[front])
+        run, q = 0, front
+        while fc[twin[q]] == f:
+            run, q = run + 1, succ(q)
+            if q == front:
+                break
+        reason = topology.REAL
+        cw = [org[e[1]], org[e[0]]] + [org[x] for x in e[:1:-1]]
+        old = [v for v in cw if pc[v]]
+        if force:
+            pass
+        elif sum(inp[fc[twin[x]]] for x in e) != run:
+            reason = topology.BEHIND
+        elif cw[: len(old)] != old:
+            reason = topology.FACE_ORDER
+        elif len(set(cw)) != len(cw):
+            reason = topology.PARALLEL
+        else:
+            prefix, r = 0, front
+            while org[r] in old:
+                prefix, r = prefix + 1, succ(r)
+                if r == front:
+                    break
+            if prefix != sum(pc[v] for v in old):
+                reason = topology.PERIMETER_ORDER
+            elif len(old) != run + 1:
+                reason = topology.PARALLEL
+        if reason != topology.REAL:
+            rows.append((reason, 2, 1, -1))
+            lap_start = front if lap_start < 0 else lap_start
+            front = succ(front)
+            force = front == lap_start
+            continue
+        new = 0
+        for x in e:
+            g = fc[twin[x]]
+            if g == f and born[twin[x]] < 0 or g != f and not inp[g]:
+                born[x], made, new = made, made + 1, new + 1
+            if g != f and inp[g]:
+                pc[org[twin[x]]] -= 1
+            elif g != f:
+                pc[org[x]] += 1
+        inp[f] = True
+        rows.append((topology.FORCED if force else topology.REAL, len(e), new, f))
+        lap_start, force = -1, False
+        last = e[(len(e) - run) % len(e)]
+        if terminus == topology.LAST_NEW and not inp[fc[twin[last]]]:
+            front = last
+        elif fc[twin[q]] != f and not inp[fc[twin[q]]]:
+            front = q
+        elif sum(inp) < faces.num_faces:
+            left = [h for h in range(len(twin)) if inp[fc[h]] and not inp[fc[twin[h]]]]
+            front = min(left, key=born.__getitem__)
+    table = np.asarray(rows, dtype=np.int64)
+    return table[:, 0], table[:, 1:3], table[:, 3]
+
+
+@pytest.mark.parametrize("terminus", topology.TERMINI)
+@pytest.mark.parametrize("name,case", MAPS, ids=[m[0] for m in MAPS])
+def test_torus_journal_against_plain_construction(name, case, terminus):
+    """Entry for entry up to the first forced entry. After it the two may part: the journal
+    counts a full lap of pseudo-faces from the first candidate it checks afresh, so a lap that
+    begins with rejections still valid from before the last face starts later than in the
+    plain construction (on "random 80/2" with the last-new terminus; on none of 640 journals
+    of critical-state packings)."""
+    _, faces = case
+    for seed in [topology.default_seed(faces), *topology.random_seeds(faces, 2, rng_seed=5)]:
+        j = topology.torus_journal(faces, seed=seed, terminus=terminus)
+        reason, entries, added = _plain_torus_journal(faces, seed, terminus)
+        forced = np.flatnonzero(reason == topology.FORCED).tolist() + [len(reason)]
+        k = min(forced[0], int(np.argmax(j.forced)) if j.forced.any() else len(j.forced))
+        np.testing.assert_array_equal(j.reason[:k], reason[:k])
+        np.testing.assert_array_equal(j.entries[:k], entries[:k])
+        np.testing.assert_array_equal(j.faces[:k], added[:k])
