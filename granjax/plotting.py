@@ -118,12 +118,13 @@ LARGE_VOIDS = 6
 """Valences from this one up are drawn green ("large voids")."""
 
 
-def save_png(fig, path: str | os.PathLike, dpi: int = 150) -> None:
-    """Writes ``fig`` as a PNG atomically (temporary file, then rename)."""
+def save_png(fig, path: str | os.PathLike, dpi: int = 150, tight: bool = True) -> None:
+    """Writes ``fig`` as a PNG atomically (temporary file, then rename); ``tight``: the
+    bounding box fitted to the drawing (one more draw), else the figure's own margins."""
     from granjax import io as gio
 
     buf = _io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
+    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight" if tight else None)
     gio.atomic_write_bytes(path, buf.getvalue())
 
 
@@ -274,6 +275,7 @@ def plot_histograms(
 
     panels = 3 if journal_stats is not None and journal_stats.total else 2
     fig = Figure(figsize=(4.0 * panels, 3.2))
+    fig.subplots_adjust(left=0.08, right=0.97, bottom=0.16, top=0.9, wspace=0.3)
     ax = fig.add_subplot(1, panels, 1)
     pn = stats.coordination_probabilities
     ax.bar(np.arange(pn.size), pn, color="0.35")
@@ -298,9 +300,8 @@ def plot_histograms(
         ax.set_xlabel("l")
         ax.set_ylabel("ΔM")
         ax.set_title(f"H_l = {journal_stats.entropy:.3f}", fontsize=9)
-    fig.tight_layout()
     if path is not None:
-        save_png(fig, path)
+        save_png(fig, path, dpi=120, tight=False)
     return fig
 
 
