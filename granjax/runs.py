@@ -425,9 +425,10 @@ def load_checkpoint(path: str | os.PathLike) -> dict[str, np.ndarray]:
     return data
 
 
-def latest_checkpoint(run: str | os.PathLike) -> Path:
-    """The newest trustworthy checkpoint of a run folder: :data:`CHECKPOINT`, or, when that
-    is missing or damaged, :data:`CHECKPOINT_PREVIOUS` (with a warning naming the bad file).
+def load_latest_checkpoint(run: str | os.PathLike) -> tuple[Path, dict[str, np.ndarray]]:
+    """The newest trustworthy checkpoint of a run folder and its verified arrays:
+    :data:`CHECKPOINT`, or, when that is missing or damaged, :data:`CHECKPOINT_PREVIOUS`
+    (with a warning naming the bad file).
 
     Raises:
       FileNotFoundError: the folder holds neither.
@@ -440,17 +441,22 @@ def latest_checkpoint(run: str | os.PathLike) -> Path:
         if not path.exists():
             continue
         try:
-            load_checkpoint(path)
+            data = load_checkpoint(path)
         except CheckpointError as e:
             errors.append(str(e))
             continue
         if errors:
             warnings.warn(f"{errors[0]}; using the previous checkpoint {path}", stacklevel=2)
-        return path
+        return path, data
     if errors:
         raise CheckpointError("; ".join(errors) + " (no trustworthy checkpoint left)",
                               run / CHECKPOINT)
     raise FileNotFoundError(f"{run}: no {CHECKPOINT} (nor {CHECKPOINT_PREVIOUS})")
+
+
+def latest_checkpoint(run: str | os.PathLike) -> Path:
+    """The path of :func:`load_latest_checkpoint`."""
+    return load_latest_checkpoint(run)[0]
 
 
 def checkpoint_info(run: str | os.PathLike) -> dict:
@@ -462,7 +468,7 @@ def checkpoint_info(run: str | os.PathLike) -> dict:
       FileNotFoundError: no checkpoint.
       CheckpointError: no trustworthy checkpoint.
     """
-    return json.loads(str(load_checkpoint(latest_checkpoint(run))["info"]))
+    return json.loads(str(load_latest_checkpoint(run)[1]["info"]))
 
 
 def _read_json(path: Path) -> dict | None:

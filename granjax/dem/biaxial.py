@@ -22,6 +22,7 @@ definition of DESIGN.md, I = (increment / dt) d_mean sqrt(rho / p), constant ove
 from __future__ import annotations
 
 import dataclasses
+import json
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -201,8 +202,8 @@ def shear(scene: Scene, state: Assemblies | None, *, strain: float | None = None
     if resume:
         if not ((out / CHECKPOINT).exists() or (out / runs.CHECKPOINT_PREVIOUS).exists()):
             raise ValueError(f"shear: resume=True but {out / CHECKPOINT} does not exist")
-        ckpt = runs.latest_checkpoint(out)
-        friction = runs.checkpoint_info(out)["friction"]
+        ckpt, arrays = runs.load_latest_checkpoint(out)
+        friction = json.loads(str(arrays["info"]))["friction"]
     else:
         friction = None if state is None else state.friction
     frictionless = friction is not None and bool(np.all(np.asarray(friction) == 0))
@@ -216,7 +217,7 @@ def shear(scene: Scene, state: Assemblies | None, *, strain: float | None = None
     record_every = max(1, int(round(record_strain / inc)))
 
     if resume:
-        st, params, info, extra = driver.read_checkpoint(ckpt, eng)
+        st, params, info, extra = driver.read_checkpoint(ckpt, eng, arrays)
         saved = Scene.from_json(info["scene"])
         if dataclasses.replace(saved, strain=scene.strain,
                                snapshot_strains=scene.snapshot_strains) != scene:
@@ -226,7 +227,10 @@ def shear(scene: Scene, state: Assemblies | None, *, strain: float | None = None
         asm = Assemblies(scene, tuple(info["seeds"]), st, np.asarray(info["friction"]),
                          np.asarray(info["normal_stiffness"]), np.asarray(info["stiffness_ratio"]),
                          np.asarray(info["compaction_steps"]))
-        history = extra.get("history", np.zeros((0, len(HISTORY_COLUMNS))))
+        if "history" in extra:  # a checkpoint that carried the rows itself
+            history = extra["history"]
+        else:  # history.csv holds them: the first history_rows (forced to disk before)
+            history = runs.read_history(out / runs.HISTORY)[:int(info["history_rows"])]
     else:
         if state is None:
             raise ValueError("shear: state is None (give compacted Assemblies, or resume=True)")
@@ -263,11 +267,10 @@ def shear(scene: Scene, state: Assemblies | None, *, strain: float | None = None
 
     def checkpoint(state_now):
         if out is not None:
-            hist = np.concatenate(rows)
             writer.sync()  # the rows the checkpoint counts are on disk before it
             driver.write_checkpoint(out / CHECKPOINT, state_now, params,
-                                    dict(info, step=int(np.asarray(state_now.step)[0])),
-                                    extra={"history": hist})
+                                    dict(info, step=int(np.asarray(state_now.step)[0]),
+                                         history_rows=sum(r.shape[0] for r in rows)))
 
     def record(k, summary):
         if k % record_every == 0 or k == final_step:

@@ -383,24 +383,34 @@ def _pad(tree, pad: int, frozen: bool = False):
     return out
 
 
+def place(eng: Engine, tree, b: int):
+    """``tree`` (batched arrays, leading axis ``b``) placed as the compiled chunk takes it: on
+    several devices split over them, or (a batch to be padded inside the chunk) replicated on
+    all, one placement per batch shape so that the chunk compiles once. Arrays already placed
+    so are kept; host arrays and single-device arrays move from the host (no compiled
+    slicing); others are resharded on the devices."""
+    if len(eng.devices) == 1:
+        return tree
+    spec = jax.sharding.PartitionSpec("assembly" if b % len(eng.devices) == 0 else None)
+    where = jax.sharding.NamedSharding(eng.sharding.mesh, spec)
+
+    def put(x):
+        if isinstance(x, jax.Array):
+            if x.sharding == where:
+                return x
+            if len(x.sharding.device_set) > 1:
+                return jax.device_put(x, where)
+        return jax.device_put(np.asarray(x), where)
+
+    return jax.tree_util.tree_map(put, tree)
+
+
 def run_chunk(eng: Engine, state: DEMState, params: Params, n_steps: int) -> DEMState:
     """One compiled chunk (``n_steps`` <= ``eng.chunk_length``) on the batch, sharded over
-    ``eng.devices``: a batch that does not divide is padded with frozen copies of assembly 0
-    inside the compiled chunk, dropped again before it returns (they never reach any
-    output)."""
-    b = state.position.shape[0]
-    if len(eng.devices) > 1:
-        # one placement per batch shape, so that the chunk compiles once: split over the
-        # devices, or (a batch to be padded inside the chunk) replicated on all of them
-        spec = jax.sharding.PartitionSpec("assembly" if b % len(eng.devices) == 0 else None)
-        place = jax.sharding.NamedSharding(eng.sharding.mesh, spec)
-
-        def put(x):  # placed from the host where it must move (no compiled slicing)
-            if isinstance(x, jax.Array) and x.sharding == place:
-                return x
-            return jax.device_put(np.asarray(x), place)
-
-        state, params = jax.tree_util.tree_map(put, (state, params))
+    ``eng.devices`` (:func:`place`): a batch that does not divide is padded with frozen
+    copies of assembly 0 inside the compiled chunk, dropped again before it returns (they
+    never reach any output)."""
+    state, params = place(eng, (state, params), state.position.shape[0])
     new = eng.chunk(state, params, jnp.asarray(n_steps, jnp.int32))
     if jax.process_count() > 1:  # several hosts: every host's loop reads the whole batch
         from jax.experimental import multihost_utils
@@ -522,6 +532,7 @@ def run_until(eng: Engine, state: DEMState, params: Params, stop: int, *, stage:
     k = int(start)
     if k >= stop:
         return state, k
+    params = place(eng, params, state.position.shape[0])  # once, not every chunk
     end = next_end(k)
     pending = run_chunk(eng, state, params, end - k)
     while True:
@@ -573,18 +584,18 @@ def write_checkpoint(path, state: DEMState, params: Params, info: dict,
 
 
 #: Params fields that older checkpoints lack, and their values then (no drag, no free rate).
-_PARAM_DEFAULTS = {"drag": lambda dt: jnp.ones_like(jnp.asarray(dt)),
-                   "free_rate": lambda dt: jnp.zeros_like(jnp.asarray(dt))}
+_PARAM_DEFAULTS = {"drag": np.ones_like, "free_rate": np.zeros_like}
 
 
-def read_checkpoint(path, eng: Engine):
+def read_checkpoint(path, eng: Engine, arrays: dict | None = None):
     """Inverse of :func:`write_checkpoint`: (state, params, info, extra), the checksum
-    verified.
+    verified; ``arrays``: the file's arrays if already loaded by
+    :func:`granjax.runs.load_latest_checkpoint` (not read again).
 
     Raises:
       granjax.runs.CheckpointError: a damaged file (naming it).
     """
-    data = runs.load_checkpoint(path)
+    data = runs.load_checkpoint(path) if arrays is None else arrays
     spec = neighbors.NeighborSpec(**json.loads(str(data["nbrs.spec"])))
     law = ContactLaw(**{f: jnp.asarray(data[f"law.{f}"]) for f in ContactLaw._fields})
     params = Params(law=law, **{f: jnp.asarray(data[f"params.{f}"]) if f"params.{f}" in data
