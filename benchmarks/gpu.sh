@@ -2,8 +2,8 @@
 # DEM throughput on one GPU: benchmarks/dem.py on distinct packings (one compaction per seed,
 # so that their neighbor lists rebuild at different steps, as in a real batch) over 20,000
 # steps per setting, batch 32, 168 and 512, float32 and float64. The JSON is written after
-# each setting ($OUT/dem_gpu.json), so a run cut short keeps what it measured. Prepared for a
-# session that is lent a GPU machine: about 5 minutes on one H100, compiles included (one
+# each setting ($OUT/dem_gpu.json), so a run cut short keeps what it measured. For a machine
+# with one GPU: about 5 minutes estimated on one H100, compiles included (one
 # compaction of 512 packings, then 6 timed settings).
 #
 #   benchmarks/gpu.sh                  # PYTHON=... to choose the interpreter (needs jax[cuda])

@@ -37,7 +37,7 @@ tangent plane every step, granjax turns it), and BENCHMARKS.md for the numbers.
 Run (about 1.5 minutes per case on two loaded cores; the three cases of the test data):
 
     S=experiments/dem_crosscheck.py
-    A="--lammps /work/lammps-venv --mpi --work /tmp/dem_crosscheck --out results/dem_crosscheck"
+    A="--lammps LAMMPS_VENV --mpi --work WORKDIR --out results/dem_crosscheck"
     PYTHONPATH=. python $S $A --write-data --friction 0   --increment 1e-5
     PYTHONPATH=. python $S $A --write-data --friction 0.5 --increment 1e-6 --reuse
     PYTHONPATH=. python $S $A --write-data --friction 0.5 --increment 1e-5 --reuse --stress-only
@@ -76,8 +76,6 @@ from granjax.dem import lammps as glmp  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data" / "lammps_xcheck"
 PEER = Path(os.environ.get("GRANJAX_PEER", ROOT.parent / "shared" / "peers" / "lammps"))
-if not PEER.exists():
-    PEER = Path("/work/shared/peers/lammps")
 
 
 def crosscheck_scene(start: glmp.LammpsState, increment: float, friction: float = 0.5) -> Scene:
@@ -408,9 +406,9 @@ def fmt(x: float) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--lammps", type=Path, default=Path("/work/lammps-venv"),
+    ap.add_argument("--lammps", type=Path, default=Path("lammps-venv"),
                     help="venv with bin/lmp, bin/mpirun and lib/ (the PyPI lammps[mpi] wheel)")
-    ap.add_argument("--work", type=Path, default=Path("/tmp/dem_crosscheck"))
+    ap.add_argument("--work", type=Path, default=Path("runs") / "dem_crosscheck")
     ap.add_argument("--data", type=Path, default=DATA)
     ap.add_argument("--out", type=Path, default=ROOT / "results" / "dem_crosscheck")
     ap.add_argument("--seed", type=int, default=1, help="the peer's gen_init.py seed")

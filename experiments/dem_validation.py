@@ -29,7 +29,7 @@ the B assemblies:
   (n̄ = 2 ΣM / ΣN_lb), and pooled over all (the paper's ergodic average);
 - the inertial number (history column) and, if present, the compacted state.
 
-Run:  python experiments/dem_validation.py --run /work/runs/paper8 --out results/dem_validation
+Run:  python experiments/dem_validation.py --run runs/paper8 --out results/dem_validation
 """
 
 from __future__ import annotations

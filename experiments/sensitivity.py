@@ -42,7 +42,7 @@ from granjax.dem import Scene, driver  # noqa: E402
 sys.path.insert(0, str(Path(__file__).parent))
 import sensitivity_models  # noqa: E402
 
-REFERENCE = "/work/runs/paper8"
+REFERENCE = "runs/paper8"
 LABELS = {"q_over_p": "q/p", "q": "q/p0", "solid_fraction": "solid fraction"}
 
 

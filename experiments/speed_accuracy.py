@@ -36,7 +36,7 @@ import numpy as np
 
 #: The packings every setting shears: the paper-increment validation run (8 x 676, seeds 0-7,
 #: BENCHMARKS.md "DEM validation"), its strain-0 snapshots.
-PACKINGS = "/work/runs/paper8"
+PACKINGS = "runs/paper8"
 SNAPSHOTS = (0.16, 0.18, 0.20, 0.225, 0.25)
 COLUMNS = ("setting", "increment", "dt_ratio", "inertial_number", "dtype", "assemblies",
            "wall_seconds", "error_nbar", "error_rattler", "error_q_over_p", "kl_pn", "pareto",

@@ -42,7 +42,7 @@ from granjax.dem import DEMError, Scene, driver  # noqa: E402
 sys.path.insert(0, str(Path(__file__).parent))
 import stability_map  # noqa: E402
 
-REFERENCE = "/work/runs/paper8"
+REFERENCE = "runs/paper8"
 
 
 @dataclasses.dataclass(frozen=True)

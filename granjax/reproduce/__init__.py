@@ -9,7 +9,7 @@ sweep, the inertial-number series, every figure and Table 2, ``summary.json`` an
 
     print(plan(SCALES["quick"]).estimate())          # particle-steps and wall time
     summary = reproduce("quick", "results/reproduce-quick")          # resume=True continues
-    reproduce("quick", "results/reproduce", main_run="/work/runs/paper8")  # an existing run
+    reproduce("quick", "results/reproduce", main_run="runs/paper8")  # an existing run
 
 The DEM stages are in :mod:`granjax.reproduce._chain`, the figures in
 :mod:`granjax.reproduce._results` (``experiments/fig*.py`` are thin CLIs over them), the
@@ -179,12 +179,12 @@ def render_report(out: str | os.PathLike, *, sections_root: str | os.PathLike = 
     return write_report(out / "report.md", summary, a, sections_root=sections_root)
 
 
-def _wall(out: Path, session: float) -> tuple[float, str, list]:
+def _wall(out: Path, this_call: float) -> tuple[float, str, list]:
     """Total wall seconds over every call into ``out`` (this one included), its note, and the
     list of calls to record in ``out/wall.json`` once the report is written."""
     f = out / "wall.json"
     calls = json.loads(f.read_text())["calls"] if f.exists() else []
-    calls.append(session)
+    calls.append(this_call)
     note = f"{len(calls)} call(s): " + ", ".join(f"{c:.0f} s" for c in calls)
     return float(sum(calls)), note, calls
 
@@ -233,9 +233,9 @@ def analyse(p: Plan, out: str | os.PathLike, *, progress: bool = True, log=print
                   "increment": info["increment"], "strain": float(max(
                       main.stats.curves.strain)), "dt": info["dt"],
                   "inertial_number": main.inertial_number}
-    session = time.monotonic() - t0
-    r["wall_seconds"], r["wall_note"], calls = _wall(out, session)
-    r["session_seconds"] = dict(session_seconds or {}, total=session)
+    this_call = time.monotonic() - t0
+    r["wall_seconds"], r["wall_note"], calls = _wall(out, this_call)
+    r["session_seconds"] = dict(session_seconds or {}, total=this_call)
     a = json_ready({k: v for k, v in r.items() if k not in ("main", "plan")})
     io.atomic_write_json(out / "analysis.json", a)
     a["plan_record"] = json.loads((out / "plan.json").read_text())
