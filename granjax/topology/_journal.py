@@ -454,8 +454,28 @@ def lifted_journal(
     )
 
 
+class HalfEdgeFaces:
+    """Counts of a map stored as half-edges (``tail``) and faces (``face_ptr``): what
+    :class:`Patch` and the torus decoder's map share."""
+
+    tail: np.ndarray
+    face_ptr: np.ndarray
+
+    @property
+    def num_faces(self) -> int:
+        return int(self.face_ptr.shape[0] - 1)
+
+    @property
+    def num_edges(self) -> int:
+        return int(self.tail.shape[0] // 2)
+
+    @property
+    def valence(self) -> np.ndarray:
+        return np.diff(self.face_ptr)
+
+
 @dataclass(frozen=True)
-class Patch:
+class Patch(HalfEdgeFaces):
     """A combinatorial patch (topological disk) rebuilt from a journal by :func:`decode_journal`.
 
     Half-edges come in pairs (``2e``, ``2e + 1``) per edge. Face 0 is the seed, with the seed
@@ -476,18 +496,6 @@ class Patch:
     face_ptr: np.ndarray
     face_halfedges: np.ndarray
     perimeter: np.ndarray
-
-    @property
-    def num_faces(self) -> int:
-        return int(self.face_ptr.shape[0] - 1)
-
-    @property
-    def num_edges(self) -> int:
-        return int(self.tail.shape[0] // 2)
-
-    @property
-    def valence(self) -> np.ndarray:
-        return np.diff(self.face_ptr)
 
 
 def decode_journal(

@@ -27,6 +27,7 @@ from granjax.topology._journal import (
     REAL,
     RUN_END,
     TERMINI,
+    HalfEdgeFaces,
     Journal,
     JournalError,
     _default_seed,
@@ -472,7 +473,7 @@ def decoder_numbering(j: Journal, faces: Faces) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class TorusMap:
+class TorusMap(HalfEdgeFaces):
     """A combinatorial map rebuilt from a torus journal by :func:`decode_torus_journal`.
 
     Half-edges come in pairs (``2e``, ``2e + 1``) per edge; face 0 is the seed, with the seed
@@ -494,18 +495,6 @@ class TorusMap:
     next: np.ndarray
     face_ptr: np.ndarray
     face_halfedges: np.ndarray
-
-    @property
-    def num_faces(self) -> int:
-        return int(self.face_ptr.shape[0] - 1)
-
-    @property
-    def num_edges(self) -> int:
-        return int(self.tail.shape[0] // 2)
-
-    @property
-    def valence(self) -> np.ndarray:
-        return np.diff(self.face_ptr)
 
     @property
     def closed(self) -> bool:
