@@ -2,8 +2,8 @@
 n̄, rattler fraction, q/p and porosity of each (:func:`granjax.analysis.run_statistics`,
 mean ± standard error over assemblies) and their paired differences (A - B), with each run's
 compaction steps per packing and what its packings reach by the paper's measure of
-compaction, the mean contact indentation over the mean radius (the overlaps of the touching
-pairs in the strain-0 snapshot, not force / kn).
+compaction, the mean contact indentation over the mean radius (the geometric overlaps of
+the touching pairs, not force / kn, from the run's compaction.json).
 
 Used for the decisions that must leave the critical state alone: the fast compaction
 protocol against the LAMMPS peer's (``benchmarks/end_to_end.sh ... --peer-compaction``
@@ -29,23 +29,6 @@ from granjax.analysis import mean_sem, run_statistics
 STATISTICS = ("mean_coordination", "rattler_fraction", "q_over_p", "porosity")
 
 
-def indentation(run: Path) -> np.ndarray:
-    """(B,) mean contact indentation / mean radius of each strain-0 snapshot."""
-    out = []
-    for path in runs.snapshot_files(run):
-        a, strain = runs.parse_snapshot_name(path.name)
-        if strain != 0.0:
-            continue
-        with np.load(path) as snap:
-            snap = {k: snap[k] for k in ("radii", "contacts", "positions", "shifts", "box")}
-        r = snap["radii"]
-        i, j = snap["contacts"][:, 0], snap["contacts"][:, 1]
-        lever = snap["positions"][j] - snap["positions"][i] + snap["shifts"] @ snap["box"].T
-        overlap = r[i] + r[j] - np.linalg.norm(lever, axis=1)
-        out.append(float(overlap.mean() / r.mean()))
-    return np.asarray(out)
-
-
 def compare(a: Path, b: Path, labels: tuple[str, str] = ("a", "b")) -> dict:
     """The numbers printed by :func:`main` (JSON-ready)."""
     pairs = tuple(zip(labels, (a, b), strict=True))
@@ -55,11 +38,13 @@ def compare(a: Path, b: Path, labels: tuple[str, str] = ("a", "b")) -> dict:
     doc: dict = {"labels": list(labels), "runs": [str(a), str(b)]}
     for name, run in pairs:
         st = stats[name]
-        steps = [d["steps"] for d in json.loads((run / runs.COMPACTION).read_text())]
+        packings = json.loads((run / runs.COMPACTION).read_text())  # Assemblies.summary()
+        steps = [d["steps"] for d in packings]
         doc[name] = {s: mean_sem(getattr(st, s)) for s in STATISTICS}
         doc[name]["compaction_steps"] = [int(min(steps)), int(max(steps)),
                                          float(np.mean(steps))]
-        doc[name]["indentation_over_mean_radius"] = mean_sem(indentation(run))
+        doc[name]["indentation_over_mean_radius"] = mean_sem(
+            [d.get("mean_indentation_over_mean_radius", np.nan) for d in packings])
         doc[name]["inertial_number"] = float(np.mean(st.inertial_number))
     doc["difference"] = {s: mean_sem(getattr(stats[labels[0]], s)
                                      - getattr(stats[labels[1]], s)) for s in STATISTICS}
