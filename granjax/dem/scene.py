@@ -56,6 +56,8 @@ class Scene:
       tangential_damping: tangential damping ratio as a fraction of zeta_n (0.5 = the peer's
         gamma_t = gamma_n / 2).
       compaction_friction: mu during isotropic compaction (0: the peer's frictionless stage).
+      inertia_factor: rotational inertia of each disk in units of the solid disk's m r^2 / 2
+        (1.0; the paper and the peer model solid disks).
       initial_packing_fraction: area fraction of the random sparse mixture (0.45, the peer's).
       compaction_gain: isotropic servo gain, dL/L per t_c per unit relative stress error
         (the peer's kc = 2 /(time pressure) at p = 2e-4 kn is 3.5e-4 per t_c).
@@ -108,6 +110,7 @@ class Scene:
     damping_ratio: float = 0.37
     tangential_damping: float = 0.5
     compaction_friction: float = 0.0
+    inertia_factor: float = 1.0
     initial_packing_fraction: float = 0.45
     compaction_gain: float = 3.5e-4
     compaction_max_rate: float = 2e-5
@@ -148,6 +151,7 @@ class Scene:
                    f"0 <= s <= strain ({self.strain})")
         _check(self.dt_ratio > 0, "dt_ratio", self.dt_ratio, "> 0")
         _check(self.damping_ratio >= 0, "damping_ratio", self.damping_ratio, ">= 0")
+        _check(self.inertia_factor > 0, "inertia_factor", self.inertia_factor, "> 0")
         _check(self.tangential_damping >= 0, "tangential_damping", self.tangential_damping, ">= 0")
         _check(0.05 <= self.initial_packing_fraction <= 0.52, "initial_packing_fraction",
                self.initial_packing_fraction,
