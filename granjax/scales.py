@@ -28,6 +28,7 @@ class Scale:
         paper's, :attr:`Scene.snapshot_strains`).
       friction_sweep: friction coefficients of the sweep (one batch, one mu per assembly).
       sweep_assemblies: assemblies per friction coefficient.
+      sweep_increment: strain per step of the sweep (None: the main run's).
       limit_increments: increments of the inertial-number series (>= 4, spanning >= a decade
         of I; the main run's increment is one of them and is not rerun).
       limit_assemblies: assemblies per extra run of the series.
@@ -43,6 +44,7 @@ class Scale:
     snapshots: tuple[float, ...] = (0.0, *Scene().snapshot_strains)
     friction_sweep: tuple[float, ...] = (0.1, 0.3, 0.5, 0.7, 0.9)
     sweep_assemblies: int = 2
+    sweep_increment: float | None = None
     limit_increments: tuple[float, ...] = ()
     limit_assemblies: int = 4
     journal_seeds: int = 50
@@ -52,22 +54,27 @@ class Scale:
             raise ValueError(f"Scale: assemblies = {self.assemblies} must be >= 1")
         if not self.increment > 0:
             raise ValueError(f"Scale: increment = {self.increment} must be > 0")
+        if self.sweep_increment is not None and not self.sweep_increment > 0:
+            raise ValueError(f"Scale: sweep_increment = {self.sweep_increment} must be > 0")
+        if not 0 < self.dt_ratio:
+            raise ValueError(f"Scale: dt_ratio = {self.dt_ratio} must be > 0")
         if self.limit_increments and len(self.limit_increments) < 4:
             raise ValueError("Scale: limit_increments needs >= 4 increments (or none)")
 
 
 SCALES: dict[str, Scale] = {
-    # quick: the I series reaches down to the paper's increment (I = 9.2e-4, the decade below
-    # the main run's 9.2e-3) with 2 assemblies per extra run; a series at increments above the
-    # main's (I 1e-2 .. 1e-1: 30-94 % rattlers, measured) extrapolated to I -> 0 meaninglessly.
+    # quick: dt 0.2 t_c (paired against 0.1 at this I and at 2.3e-4: no bias, BENCHMARKS.md);
+    # the main run at I = 1.2e-4, below the paper's 9.2e-4, because every critical-state
+    # statistic still moves above it (n-bar 3.12 at 9.2e-4, 3.18 at 2.3e-4); the sweep at
+    # 2.3e-4; the I series a decade up from the main run (1.2e-4 .. 1.2e-3), 2 assemblies each.
     "quick": Scale(
-        name="quick", assemblies=8, increment=1e-5, sweep_assemblies=2,
-        limit_increments=(1e-6, 2.5e-6, 5e-6, 1e-5), limit_assemblies=2),
-    # paper: the I series goes BELOW the paper's increment (I 9.2e-5 .. 1.8e-3, 20x), where
-    # the statistics still move (n-bar 3.12 at I = 9.2e-4, the quick scale's limit fit 3.28):
-    # an extrapolation from above the main run's I would rest on the least quasi-static points.
-    # 8 assemblies per extra run: 1e-7 alone is 2.5e6 steps (1.35e10 particle-steps).
+        name="quick", assemblies=8, increment=2.5e-7, dt_ratio=0.2, sweep_assemblies=2,
+        sweep_increment=5e-7, limit_increments=(2.5e-7, 5e-7, 1e-6, 2.5e-6),
+        limit_assemblies=2),
+    # paper: the paper's 168 assemblies at its I (9.2e-4: increment 2e-6 at dt 0.2 t_c); the
+    # I series goes a decade BELOW it (9.2e-5 .. 1.8e-3), where the statistics still move: an
+    # extrapolation from above the main run's I would rest on the least quasi-static points.
     "paper": Scale(
-        name="paper", assemblies=168, increment=1e-6, sweep_assemblies=8,
-        limit_increments=(1e-7, 2.5e-7, 5e-7, 1e-6, 2e-6), limit_assemblies=8),
+        name="paper", assemblies=168, increment=2e-6, dt_ratio=0.2, sweep_assemblies=8,
+        limit_increments=(2e-7, 5e-7, 1e-6, 2e-6, 4e-6), limit_assemblies=8),
 }

@@ -190,7 +190,9 @@ def plan(scale: Scale, *, main_run: str | os.PathLike | None = None, disks: int 
     mus = tuple(float(m) for m in scale.friction_sweep)
     if mus:
         runs.append(RunSpec("sweep", tuple(k for _ in mus for k in range(sb)),
-                            tuple(m for m in mus for _ in range(sb)), scale.increment, window))
+                            tuple(m for m in mus for _ in range(sb)),
+                            scale.increment if scale.sweep_increment is None
+                            else scale.sweep_increment, window))
     for inc in scale.limit_increments:
         if np.isclose(inc, main_inc, rtol=1e-9):
             continue
