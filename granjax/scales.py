@@ -64,12 +64,13 @@ class Scale:
 
 SCALES: dict[str, Scale] = {
     # quick: dt 0.2 t_c (paired against 0.1 at this I and at 2.3e-4: no bias, BENCHMARKS.md);
-    # the main run at I = 1.2e-4, below the paper's 9.2e-4, because every critical-state
-    # statistic still moves above it (n-bar 3.12 at 9.2e-4, 3.18 at 2.3e-4); the sweep at
-    # 2.3e-4; the I series a decade up from the main run (1.2e-4 .. 1.2e-3), 2 assemblies each.
+    # the main run at I = 9.2e-5, a tenth of the paper's 9.2e-4 (the paper scale's lowest-I
+    # run, the same packings), because every critical-state statistic still moves above it
+    # (n-bar 3.12 at 9.2e-4, 3.18 at 2.3e-4, 3.21 at 1.2e-4); the sweep at 2.3e-4; the I
+    # series a decade up from the main run (9.2e-5 .. 1.2e-3), 2 assemblies each.
     "quick": Scale(
-        name="quick", assemblies=8, increment=2.5e-7, dt_ratio=0.2, sweep_assemblies=2,
-        sweep_increment=5e-7, limit_increments=(2.5e-7, 5e-7, 1e-6, 2.5e-6),
+        name="quick", assemblies=8, increment=2e-7, dt_ratio=0.2, sweep_assemblies=2,
+        sweep_increment=5e-7, limit_increments=(2e-7, 5e-7, 1e-6, 2.5e-6),
         limit_assemblies=2),
     # paper: the paper's 168 assemblies at its I (9.2e-4: increment 2e-6 at dt 0.2 t_c); the
     # I series goes a decade BELOW it (9.2e-5 .. 1.8e-3), where the statistics still move: an
