@@ -205,12 +205,28 @@ def _scan(d: dict, h: float, horizon: int) -> str:
     return "rel. error " + ", ".join(f"{LABELS[q]} {row[q][k]:.0e}" for q in row)
 
 
-def write_section(doc: dict, path: Path) -> None:
-    """results/sensitivity/section.md (markdown, relative links to the PNGs)."""
+def _agreeing_steps(d: dict) -> dict[int, list[float]]:
+    """Per horizon of the FD-step scan (compacted start), the steps h whose finite difference
+    agrees with the jvp within the meaningful-horizon tolerance for every quantity."""
+    sc = d["fd_step_scan_compacted"]
+    tol = d["meaningful_horizon_tolerance"]
+    out = {}
+    for k, hz in enumerate(sc["horizons"]):
+        out[int(hz)] = sorted(float(h) for h, row in sc["rel_error"].items()
+                              if all(row[q][k] <= tol for q in row))
+    return out
+
+
+def write_section(doc: dict, path: Path) -> str:
+    """results/sensitivity/section.md (markdown, relative links to the PNGs), from the
+    stored numbers of summary.json alone (``doc``). Returns the text."""
+    from granjax import paper
+
     d = doc["details"]
     cfg = d["config"]
     cal = doc["calibration"]
     dc = d["calibration"]
+    mcfg = sensitivity_models.Config()
     lines = [
         "## Sensitivity: exact derivatives through the models and the DEM",
         "",
@@ -220,8 +236,9 @@ def write_section(doc: dict, path: Path) -> None:
         "",
         "### Through the models (implicit differentiation of every Newton solve)",
         "",
-        "Float64, against central differences of two solves (step 1e-6), at μ = 0.5, "
-        "n̄ = 3.23, size ratio 1.5 (`experiments/sensitivity_models.py`); rel. error = "
+        f"Float64, against central differences of two solves (step {mcfg.fd_step:g}), at "
+        f"μ = {mcfg.friction:g}, n̄ = {mcfg.mean_coordination:g}, size ratio "
+        f"{paper.DIAMETER_RATIO:g} (`experiments/sensitivity_models.py`); rel. error = "
         "max |autodiff − FD| / max |FD|:",
         "",
         "| derivative | rel. error |",
@@ -238,7 +255,8 @@ def write_section(doc: dict, path: Path) -> None:
         "### Through the DEM (forward mode, `jax.jvp` along μ)",
         "",
         f"`granjax.sensitivity`: the jvp of the shear stage of the paper's scene "
-        f"({cfg['assemblies']} of the reference run's packings, 676 disks, increment 1e-6, "
+        f"({cfg['assemblies']} of the reference run's packings, "
+        f"{paper.DISKS_SMALL + paper.DISKS_LARGE} disks, increment {paper.INCREMENT:g}, "
         "dt 0.1 t_c, float64) with respect to each assembly's μ = 0.5, carried chunk by chunk "
         "with the state's tangent, against central differences of two runs at μ ± h, "
         f"h = {cfg['step']:g}. Outputs: q/p, q/p0 (deviatoric stress over the target p) and "
@@ -270,7 +288,8 @@ def write_section(doc: dict, path: Path) -> None:
         "to which every quantity's jvp agrees with the finite difference within "
         f"{d['meaningful_horizon_tolerance']:.0%} (`summary.json`: "
         "`meaningful_horizon_steps`, the compacted start). At the paper's increment that is "
-        f"{doc['meaningful_horizon_steps'] * 1e-6:.0e} of strain. Beyond it the two disagree "
+        f"{doc['meaningful_horizon_steps'] * paper.INCREMENT:.0e} of strain. Beyond it the two "
+        "disagree "
         "because the flow map is only piecewise smooth: contacts open, close, start and stop "
         "sliding (and a closing contact's normal force jumps from 0 to its dashpot's c_n|v_n|, "
         "a discontinuity, not only a kink), and a difference of width 2h averages over every "
@@ -279,22 +298,9 @@ def write_section(doc: dict, path: Path) -> None:
         "the flow's chaos. A derivative of a critical-state statistic with respect to μ must "
         "come from a sweep (one batch, one μ per assembly), not from autodiff through the run.",
         "",
-        "Choice of h: the difference's error is rounding, ~eps·|f|·G/h (G the flow's "
-        "amplification of a rounding error), plus truncation ~h²·|f⁽³⁾|/6, plus the events "
-        "inside ±h (their number grows with h and with the horizon). The scan below "
-        f"(compacted start, horizons up to {cfg['scan_max_horizon']}) shows both ends: at 10 "
-        "steps every h from 1e-4 down agrees and the smallest h are rounding-limited (the "
-        "solid fraction moves by ~1e-10 per unit μ in the first steps); by 300 steps only "
-        "h ≤ 1e-6 agrees; at 1000 steps only h = 1e-8 does "
-        f"({_scan(d, 1e-8, 1000)}). h = {cfg['step']:g} (near eps^(1/3)·μ ≈ 3e-6) is the "
-        "largest step that works to 300 steps, and the reported horizon is for it.",
+        _choice_of_h(doc),
         "",
-        "So the jvp itself stays the exact derivative of the branch the run is on for at "
-        "least 1000 steps; what shrinks with the horizon is the range of μ over which that "
-        "derivative predicts the response: ~1e-4 at 100 steps, ~1e-6 at 300, ~1e-8 at 1000. "
-        "By 10,000 steps the tangent itself has grown ~1e15-fold past the finite difference "
-        "(the flow's instability compounded over the events). The meaningful horizon is "
-        "therefore stated with its h: 300 steps for perturbations of 1e-6 in μ.",
+        _horizon_paragraph(doc),
         "",
         "![FD step scan](fd_step.png)",
         "",
@@ -302,21 +308,14 @@ def write_section(doc: dict, path: Path) -> None:
         "",
         "`granjax.entropy.fit_friction`: the effective friction of Model II's squirt limit "
         "(α = 4 arctan μ for n = 2) fitted, by adam on μ = softplus(θ), to the reference run's "
-        f"critical-state P_n (I = {dc['inertial_number']:.1e}, 40 graphs pooled), minimising "
+        f"critical-state P_n (I = {dc['inertial_number']:.1e}, its graphs pooled), minimising "
         f"Table 2's distance Σ P_model ln(P_model / P_DEM): **μ_eff = {cal['value']:.3f}**, "
         f"loss {cal['loss_initial']:.4f} → {cal['loss_final']:.4f} nats in {cal['steps']} "
         f"steps (converged: {dc['converged']}). Model II's n̄ moves from "
         f"{dc['nbar_model_at_mu_0.5']:.3f} at μ = 0.5 to {dc['nbar_model_at_fit']:.3f} at "
         f"μ_eff; the DEM's is {dc['nbar_dem']:.3f}.",
         "",
-        "Plausible? The value is a possible friction coefficient (between 0 and 1, near the "
-        "DEM's 0.5), but the fit barely helps: the loss falls by "
-        f"{100 * (1 - cal['loss_final'] / cal['loss_initial']):.0f} %, and Model II's n̄ stays "
-        f"{dc['nbar_model_at_fit'] - dc['nbar_dem']:.2f} above the DEM's. Friction enters "
-        "Model II only through the n = 2 weight, so one friction cannot bend its P_n to this "
-        "DEM histogram, which is itself not at the quasi-static limit (n̄ 3.12 at I = 9e-4 "
-        "against the paper's 3.23; see the speed–accuracy section). Read μ_eff as the "
-        "distance-optimal squirt gap, not as a measurement of μ.",
+        _plausible(doc),
         "",
         "![calibration](calibration.png)",
         "",
@@ -326,7 +325,108 @@ def write_section(doc: dict, path: Path) -> None:
               f"{d['load_average_end']:.0f}): " + "; ".join(
                   f"{k} start: jvp {v['tangent']:.0f} s, two FD runs {v['fd']:.0f} s"
                   for k, v in secs.items()) + ".", ""]
-    io.atomic_write_text(path, "\n".join(lines) + "\n")
+    text = "\n".join(lines) + "\n"
+    io.atomic_write_text(path, text)
+    return text
+
+
+def _choice_of_h(doc: dict) -> str:
+    """The FD-step paragraph, from the step scan."""
+    d = doc["details"]
+    cfg = d["config"]
+    agree = _agreeing_steps(d)
+    hs = sorted(agree)
+    eps = float(np.finfo(np.float64).eps)
+    sf = [abs(x) for r in doc["dem_gradients"] if r["name"].startswith("d solid_fraction")
+          and "compacted" in r["name"] and r["horizon_steps"] == min(hs)
+          for x in r["finite_difference"]]
+
+    every = sorted(float(h) for h in d["fd_step_scan_compacted"]["rel_error"])
+
+    def which(hz):
+        a = agree[hz]
+        if not a:
+            return "no h agrees"
+        if a == every:
+            return "every h scanned agrees"
+        if len(a) == 1:
+            return f"only h = {a[0]:.0e} agrees"
+        if a == [h for h in every if h <= max(a)]:
+            return f"only h ≤ {max(a):.0e} agrees"
+        if a == [h for h in every if h >= min(a)]:
+            return f"only h ≥ {min(a):.0e} agrees (the smaller ones rounding-limited)"
+        return "h = " + ", ".join(f"{x:.0e}" for x in a) + " agree"
+
+    parts = [f"at {hz} steps {which(hz)}" for hz in hs]
+    mh = doc["meaningful_horizon_steps"]
+    works = [h for h in agree.get(mh, [])]
+    text = ("Choice of h: the difference's error is rounding, ~eps·|f|·G/h (G the flow's "
+            "amplification of a rounding error), plus truncation ~h²·|f⁽³⁾|/6, plus the events "
+            "inside ±h (their number grows with h and with the horizon). The scan (compacted "
+            f"start, horizons up to {cfg['scan_max_horizon']}; agreement within "
+            f"{d['meaningful_horizon_tolerance']:.0%} in every quantity): " + "; ".join(parts))
+    if agree.get(max(hs)):
+        text += f" ({_scan(d, min(agree[max(hs)]), max(hs))} at h = {min(agree[max(hs)]):g})"
+    text += "."
+    if sf and min(every) not in agree[min(hs)]:
+        text += (f" In the first {min(hs)} steps the solid fraction moves by "
+                 f"~{np.median(sf):.0e} per unit μ, so the smallest h are rounding-limited.")
+    text += (f" h = {cfg['step']:g} (eps^(1/3)·μ = {eps ** (1 / 3) * 0.5:.0e}) is "
+             + (f"the largest step that works to {mh} steps" if works and cfg["step"] == max(
+                 works) else f"the step used; the steps that work to {mh} steps are "
+                 + (", ".join(f"{x:g}" for x in works) or "none"))
+             + ", and the reported horizon is for it.")
+    return text
+
+
+def _horizon_paragraph(doc: dict) -> str:
+    """What the jvp means past the meaningful horizon, from the scan and the long runs."""
+    d = doc["details"]
+    cfg = d["config"]
+    agree = _agreeing_steps(d)
+    ok = [hz for hz, a in sorted(agree.items()) if a]
+    ranges = ", ".join(f"~{max(agree[hz]):.0e} at {hz} steps" for hz in ok)
+    comp = [r for r in doc["dem_gradients"] if "compacted" in r["name"]]
+    far = max(r["horizon_steps"] for r in comp) if comp else None
+    worst = max((r["rel_error"] for r in comp if r["horizon_steps"] == far), default=None)
+    text = ""
+    if ok:
+        text += (f"So the jvp itself stays the exact derivative of the branch the run is on for "
+                 f"at least {max(ok)} steps (some h agrees there); what shrinks with the "
+                 "horizon is the range of μ over which that derivative predicts the response "
+                 f"(the largest agreeing h): {ranges}.")
+    if worst is not None and worst > 1:
+        text += (f" By {far:,} steps the tangent differs from the finite difference by "
+                 f"~{worst:.0e} times the difference's size (the flow's instability compounded "
+                 "over the events).")
+    text += (f" The meaningful horizon is therefore stated with its h: "
+             f"{doc['meaningful_horizon_steps']} steps for perturbations of {cfg['step']:g} "
+             "in μ.")
+    return text
+
+
+def _plausible(doc: dict) -> str:
+    """The reading of the fitted friction, from the calibration's numbers."""
+    from granjax import paper
+
+    cal, dc = doc["calibration"], doc["details"]["calibration"]
+    drop = 1 - cal["loss_final"] / cal["loss_initial"]
+    mu = cal["value"]
+    gap = dc["nbar_model_at_fit"] - dc["nbar_dem"]
+    text = ("Plausible? The value is "
+            + (f"a possible friction coefficient (between 0 and 1; the DEM's is "
+               f"{paper.FRICTION})" if 0 < mu < 1 else "outside (0, 1), not a friction "
+               "coefficient a disk could have")
+            + f"; the fit {'barely helps' if drop < 0.1 else 'helps'}: the loss falls by "
+            f"{100 * drop:.0f} %, and Model II's n̄ ends {gap:+.2f} from the DEM's. Friction "
+            "enters Model II only through the n = 2 weight, so one friction "
+            + ("cannot bend its P_n to this DEM histogram" if drop < 0.1 else
+               "moves its P_n this far")
+            + f", which is itself at I = {dc['inertial_number']:.1e} (n̄ "
+            f"{dc['nbar_dem']:.2f} against the paper's {paper.MEAN_COORDINATION}; see the "
+            "speed–accuracy section). Read μ_eff as the distance-optimal squirt gap, not as a "
+            "measurement of μ.")
+    return text
 
 
 def main(argv=None):

@@ -16,6 +16,7 @@ is skipped):
 
   python experiments/speed_accuracy.py run [--settings NAME ...]   # shear, runs/<setting>/
   python experiments/speed_accuracy.py analyze                      # table, chart, section
+  python experiments/speed_accuracy.py section                      # section.md from summary.json
 
 Writes ``results/speed_accuracy/``: ``table.csv`` (one row per setting, the columns of
 :data:`COLUMNS`), ``speed_accuracy.png``, ``limit.png`` (I -> 0), ``summary.json``,
@@ -148,6 +149,8 @@ def main(argv=None):
     r = sub.add_parser("run", help="shear the settings (skips finished ones)")
     r.add_argument("--settings", nargs="*", choices=sorted(SETTINGS))
     a = sub.add_parser("analyze", help="table, chart and section from the runs")
+    sec = sub.add_parser("section", help="rewrite section.md from summary.json alone (no run)")
+    sec.add_argument("--out", default="results")
     for p in (r, a):
         p.add_argument("--runs", default="results/speed_accuracy/runs")
         p.add_argument("--packings", default=PACKINGS,
@@ -156,7 +159,10 @@ def main(argv=None):
     a.add_argument("--reference-run", type=Path, default=None,
                    help="a shear folder at the reference setting (default: runs/<reference>)")
     args = ap.parse_args(argv)
-    if args.phase == "run":
+    if args.phase == "section":
+        section_from_summary(Path(args.out))
+        print(f"wrote {args.out}/speed_accuracy/section.md")
+    elif args.phase == "run":
         from granjax.cli import use_host_devices
 
         use_host_devices()  # as granjax shear: one CPU device per core, before JAX starts
@@ -476,10 +482,13 @@ def _fmt(x, digits=3):
     return "—" if x is None or not np.isfinite(x) else f"{x:.{digits}g}"
 
 
-def write_section(rows: list[dict], fits: dict, path: Path, stats_by: dict | None = None
-                  ) -> None:
-    """results/speed_accuracy/section.md: the report's section (markdown, relative links)."""
-    from granjax import io
+def write_section(rows: list[dict], fits: dict, path: Path, comparisons: dict | None = None,
+                  stability: dict | None = None) -> str:
+    """results/speed_accuracy/section.md, the report's section (markdown, relative links),
+    from the stored numbers alone: the table's ``rows``, the I -> 0 ``fits``, the paired
+    same-I ``comparisons`` (:func:`same_i_comparisons`) and the stability study's
+    ``dem_time_step`` record (its boundary; ``None``: not stated). Returns the text."""
+    from granjax import io, paper
 
     ok = [r for r in rows if "error" not in r]
     by = {r["setting"]: r for r in ok}
@@ -493,22 +502,26 @@ def write_section(rows: list[dict], fits: dict, path: Path, stats_by: dict | Non
         "python experiments/speed_accuracy.py run       # shears every setting (resumable)",
         "python experiments/speed_accuracy.py analyze   # table.csv, speed_accuracy.png, "
         "limit.png, section.md",
+        "python experiments/speed_accuracy.py section   # section.md again from summary.json",
         "```",
         "",
-        "Every setting shears the same eight packings (seeds 0–7 of the paper-increment "
+        f"Every setting shears the same {ref['assemblies']} packings (seeds 0–"
+        f"{ref['assemblies'] - 1} of the paper-increment "
         "validation run, rebuilt from its strain-0 snapshots by "
         "`granjax.packings.from_snapshots`, so no setting pays for or differs by compaction) "
-        "to 25 % strain, with snapshots at the paper's five strains in 16–25 %. Statistics are "
+        f"to {100 * REFERENCE_SETTING.scene().strain:.0f} % strain, with snapshots at the "
+        f"paper's {len(SNAPSHOTS)} strains in {100 * min(SNAPSHOTS):.0f}–"
+        f"{100 * max(SNAPSHOTS):.0f} %. Statistics are "
         "`granjax.analysis.run_statistics` (the reproduction's code); errors are differences "
         "against the reference setting "
         f"(`{REFERENCE_SETTING.name}`: increment {REFERENCE_SETTING.increment:g}, dt 0.1 t_c, "
-        f"float64, I = {ref['inertial_number']:.2g}, 8 assemblies, "
+        f"float64, I = {ref['inertial_number']:.2g}, {ref['assemblies']} assemblies, "
         f"{round(REFERENCE_SETTING.scene().strain / REFERENCE_SETTING.increment):,} steps each: "
         "the finest run affordable here"
         + ("; the same packings, so the differences are paired, assembly by assembly"
            if all(r.get("paired", True) for r in ok) else
-           "; run by `granjax reproduce --scale paper` on its own packings (seeds 0–7 of that "
-           "compaction), so the differences are of the means with both standard errors "
+           "; run by `granjax reproduce --scale paper` on its own packings (the same seeds, "
+           "another compaction), so the differences are of the means with both standard errors "
            "combined, not paired; the other settings' differences among themselves (the "
            "same-I comparisons below) are paired")
         + "), mean ± standard error; KL is KL(P_n ‖ P_n of the reference), jackknife s.e. The "
@@ -518,7 +531,7 @@ def write_section(rows: list[dict], fits: dict, path: Path, stats_by: dict | Non
         "",
         "Cost is the wall time of the shear stage on two CPU cores (2 host devices, the "
         "default engine; compile included; packings reused), the runs one after the other "
-        "with nothing else on the machine (load average during the runs "
+        "(load average during the runs "
         + (f"{min(loads):.1f}–{max(loads):.1f}" if loads else "not recorded")
         + "; the load of a 2-device run itself is about 2). The table's `particle_steps` "
         "(assemblies × disks × steps) is the machine-independent cost. The cost of a run is "
@@ -547,8 +560,8 @@ def write_section(rows: list[dict], fits: dict, path: Path, stats_by: dict | Non
                          f"{r['wall_seconds']:.0f} | | failed: {r['error']} | | | | |")
     lines += ["", "Pareto: not dominated in (wall seconds, |Δn̄|) among the settings at a "
               f"resolved time step (dt not in {list(BIASED_DT_RATIOS)}, see below); n̄ is the "
-              "statistic the paper is about and the one that moves most with I.", ""]
-    lines += _findings(by, ref, quick, stats_by or {})
+              "statistic the paper is about.", ""]
+    lines += _findings(by, ref, quick, comparisons or {}, stability)
     lines += ["", "### The quasi-static limit I → 0", "",
               "`granjax.analysis.quasistatic_limit` (x0 + a I^b, weighted least squares, "
               "bootstrap over assemblies; the reproduction's implementation):", "",
@@ -596,11 +609,14 @@ def write_section(rows: list[dict], fits: dict, path: Path, stats_by: dict | Non
                "within 2 s.e." if robust and len(robust) < 3 else
                "All three agree between the two within 2 s.e." if robust else
                "None agrees between the two within 2 s.e.")
-            + f" The paper's n̄ = 3.23 (at its unstated I) is {3.23 - ref_nbar(fits, series):+.2f}"
+            + f" The paper's n̄ = {paper.MEAN_COORDINATION} (at its unstated I) is "
+            f"{paper.MEAN_COORDINATION - ref_nbar(fits, series):+.2f}"
             f" from the reference (I = {lo_i:.1e}). The reproduction's own I → 0 series "
             "(`granjax.scales`, `granjax reproduce`) uses the same fit.",
             ""]
-    io.atomic_write_text(path, "\n".join(lines) + "\n")
+    text = "\n".join(lines) + "\n"
+    io.atomic_write_text(path, text)
+    return text
 
 
 def ref_nbar(fits: dict, series: dict) -> float:
@@ -615,109 +631,225 @@ def _row(r: dict | None, m: str = "error_nbar", digits: int = 3) -> str:
     return f"{r[m]:+.{digits}f} ± {r[m + '_sem']:.{digits}f}"
 
 
-def _same_i(stats_by: dict, a: str, b: str, attr: str) -> str:
-    """Paired difference a - b of one statistic (same packings), mean ± s.e., as text."""
-    if a not in stats_by or b not in stats_by:
+#: The paired same-I comparisons the section states: (setting a, setting b), a - b.
+COMPARISONS = (
+    ("inc4e-06_dt0.4_float64_b8", "inc1e-06_dt0.1_float64_b8"),
+    ("inc2e-06_dt0.2_float64_b4", "inc1e-06_dt0.1_float64_b8"),
+    ("inc1e-05_dt0.1_float32_b8", "inc1e-05_dt0.1_float64_b8"),
+    ("inc1e-06_dt0.1_float32_b8", "inc1e-06_dt0.1_float64_b8"),
+)
+_STATS = (("nbar", "mean_coordination"), ("rattler_fraction", "rattler_fraction"),
+          ("q_over_p", "q_over_p"))
+
+
+def same_i_comparisons(stats_by: dict) -> dict:
+    """Paired differences a - b (the same packings, assembly by assembly; b cut to a's
+    assemblies) of :data:`COMPARISONS` that were run: ``{"a - b": {"nbar": [mean, sem],
+    "rattler_fraction": [...], "q_over_p": [...]}}`` (summary.json's ``comparisons``)."""
+    out = {}
+    for a, b in COMPARISONS:
+        if a in stats_by and b in stats_by:
+            out[f"{a} - {b}"] = {
+                key: list(_paired(getattr(stats_by[a], attr),
+                                  getattr(stats_by[b], attr)[: len(getattr(stats_by[a], attr))]))
+                for key, attr in _STATS}
+    return out
+
+
+def _cmp(comparisons: dict, a: str, b: str) -> dict | None:
+    return comparisons.get(f"{a} - {b}")
+
+
+def _same_i3(comparisons: dict, a: str, b: str, sep: str = " = ") -> str:
+    """The stored paired difference a - b of n̄, the rattler fraction and q/p, as one phrase."""
+    c = _cmp(comparisons, a, b)
+    if c is None:
         return "(not run)"
-    x, y = getattr(stats_by[a], attr), getattr(stats_by[b], attr)
-    m, e = _paired(x, y[: len(x)])
-    return f"{m:+.3f} ± {e:.3f}"
+    return ", ".join(f"{label}{sep}{c[key][0]:+.3f} ± {c[key][1]:.3f}" for label, key in (
+        ("Δn̄", "nbar"), ("Δrattlers", "rattler_fraction"), ("Δq/p", "q_over_p")))
 
 
-def _same_i3(stats_by: dict, a: str, b: str, sep: str = " = ") -> str:
-    """:func:`_same_i` of n̄, the rattler fraction and q/p, as one phrase."""
-    return ", ".join(f"{label}{sep}{_same_i(stats_by, a, b, attr)}" for label, attr in (
-        ("Δn̄", "mean_coordination"), ("Δrattlers", "rattler_fraction"), ("Δq/p", "q_over_p")))
+def _resolved(m: float, se: float, k: float = 2.0) -> bool:
+    """|m| above k standard errors."""
+    return bool(np.isfinite(se) and abs(m) > k * se)
 
 
-def _findings(by: dict, ref: dict, quick: dict | None, stats_by: dict) -> list[str]:
+def _same_within(a: dict, b: dict, key: str, sem: str) -> bool:
+    """Whether two rows' values of ``key`` agree within 2 combined standard errors (each row's
+    ``sem`` column: its error's s.e., which includes the reference's)."""
+    return abs(a[key] - b[key]) <= 2 * float(np.hypot(a[sem], b[sem]))
+
+
+def _findings(by: dict, ref: dict, quick: dict | None, comparisons: dict,
+              stability: dict | None = None) -> list[str]:
+    """The bullet points under the table, each sentence from the stored rows and
+    comparisons (``stability``: results/stability/summary.json's ``dem_time_step``)."""
     out = ["### What the chart says", ""]
     paper = by.get(PAPER_SETTING.name)
+    biased = max(BIASED_DT_RATIOS)
+    bound = (stability or {}).get("boundary") or {}
+    limit, blow = bound.get("stability_limit_checked"), bound.get("dt_ratio_blows_up")
     a = by.get("inc1e-05_dt0.05_float64_b8")
     b = by.get("inc2e-05_dt0.1_float64_b8")
     if a and b:
+        same = all(_same_within(a, b, k, s) for k, s in (
+            ("nbar", "error_nbar_sem"), ("rattler_fraction", "error_rattler_sem"),
+            ("q_over_p", "error_q_over_p_sem")))
+        steps = b["increment"] / a["increment"]  # steps = strain / increment
         out.append(
-            f"- **At dt ≤ 0.1 t_c the statistics collapse on I.** At I = "
-            f"{a['inertial_number']:.2g}, increment 1e-5 with dt 0.05 and increment 2e-5 with "
-            f"dt 0.1 give n̄ {a['nbar']:.3f} and {b['nbar']:.3f}, rattlers "
+            f"- **At dt ≤ 0.1 t_c the statistics {'collapse' if same else 'do not collapse'} "
+            f"on I.** At I = {a['inertial_number']:.2g}, increment 1e-5 with dt 0.05 and "
+            f"increment 2e-5 with dt 0.1 give n̄ {a['nbar']:.3f} and {b['nbar']:.3f}, rattlers "
             f"{a['rattler_fraction']:.3f} and {b['rattler_fraction']:.3f}, q/p "
-            f"{a['q_over_p']:.4f} and {b['q_over_p']:.4f}: the same within their errors, "
-            "while the first costs twice the steps.")
+            f"{a['q_over_p']:.4f} and {b['q_over_p']:.4f}: "
+            + ("the same within 2 s.e." if same else "different by more than 2 s.e. in at "
+               "least one")
+            + f", while the first costs {steps:.0f}× the steps.")
     d = by.get("inc4e-06_dt0.4_float64_b8")
     c = by.get("inc1e-05_dt0.4_float64_b8")
-    if d and paper:
+    dc = _cmp(comparisons, "inc4e-06_dt0.4_float64_b8", PAPER_SETTING.name)
+    if d and paper and dc:
         pn = PAPER_SETTING.name
+        bias = _resolved(*dc["nbar"])
+        stab = ""
+        if limit:
+            stab = (f", though dt {d['dt_ratio']:g} is "
+                    f"{'below' if d['dt_ratio'] < limit else 'above'} the enforced stability "
+                    f"limit ({limit:.3f})"
+                    + (f" and the measured blow-up ({blow:.2f}, results/stability)" if blow
+                       else ""))
+        # the contact oscillation of two small disks (m_eff = m/2) and the rotational mode of
+        # a small disk with six contacts (the stability limit's mode), in units of t_c
+        t_pair = 2 * np.pi / np.sqrt(2.0)
+        t_rot = np.pi * limit if limit else None
         out.append(
-            f"- **At dt 0.4 t_c they do not.** At the paper increment's I "
-            f"({d['inertial_number']:.2g}), increment 4e-6 with dt 0.4 (a quarter of the steps) "
-            f"differs from increment 1e-6 at dt 0.1 by {_same_i3(stats_by, d['setting'], pn)}"
-            ": a time-step "
-            "error, not an inertial one, though dt 0.4 is below the enforced stability limit "
-            "(0.577) and the measured blow-up (0.61, results/stability). Likely cause, not "
-            "checked here: the contact oscillation (period 2π√(m_eff/kn) = 4.4 t_c for two "
-            "small disks; the rotational mode 1.8 t_c) is sampled by 11 and 4.5 steps, which "
-            "changes what the discrete dashpots dissipate per collision. Settings at dt 0.4 are "
-            "therefore kept out of the Pareto front and the I → 0 fits (`BIASED_DT_RATIOS`)."
-            + (f" At the quick scale's increment, dt 0.4 looks better than dt 0.1 (Δn̄ = "
-               f"{_row(c)} at I = {c['inertial_number']:.2g}) only because the dt bias (+0.2) "
-               "cancels part of the I bias." if c else ""))
+            f"- **At dt {d['dt_ratio']:g} t_c they "
+            f"{'do not' if bias else 'do too, within the errors'}.** At the paper increment's "
+            f"I ({d['inertial_number']:.2g}), increment 4e-6 with dt {d['dt_ratio']:g} "
+            f"({paper['increment'] / d['increment']:.2g}× the steps of increment 1e-6) "
+            "differs from increment 1e-6 at dt 0.1 by "
+            f"{_same_i3(comparisons, d['setting'], pn)}"
+            + ((": a time-step error, not an inertial one" + stab + ". Likely cause, not "
+                f"checked here: the contact oscillation (period 2π√(m_eff/kn) = {t_pair:.1f} "
+                "t_c for two small disks"
+                + (f"; the rotational mode {t_rot:.1f} t_c" if t_rot else "")
+                + f") is sampled by {t_pair / d['dt_ratio']:.0f}"
+                + (f" and {t_rot / d['dt_ratio']:.1f}" if t_rot else "")
+                + " steps, which changes what the discrete dashpots dissipate per collision. "
+                f"Settings at dt {biased:g} are therefore kept out of the Pareto front and the "
+                "I → 0 fits (`BIASED_DT_RATIOS`).") if bias else
+               f": no time-step error resolved{stab}."))
+        if bias and c and quick and abs(c["error_nbar"]) < abs(quick["error_nbar"]):
+            out[-1] += (f" At the quick scale's increment, dt {c['dt_ratio']:g} looks better "
+                        f"than dt 0.1 (Δn̄ = {_row(c)} at I = {c['inertial_number']:.2g} against "
+                        f"{_row(quick)} at I = {quick['inertial_number']:.2g}) only because the "
+                        "dt bias "
+                        f"({dc['nbar'][0]:+.2f}) cancels part of the I bias.")
     e = by.get("inc2e-06_dt0.2_float64_b4")
+    ec = _cmp(comparisons, "inc2e-06_dt0.2_float64_b4", PAPER_SETTING.name)
     g = by.get("inc1e-05_dt0.2_float64_b8")
-    if e and paper:
-        pn = PAPER_SETTING.name
+    if e and paper and ec:
+        resolved = [lab for lab, k in (("n̄", "nbar"), ("rattlers", "rattler_fraction"),
+                                       ("q/p", "q_over_p")) if _resolved(*ec[k])]
         out.append(
-            f"- dt 0.2 t_c at the paper increment's I (increment 2e-6, half the steps, 4 "
-            f"assemblies) against increment 1e-6 at dt 0.1: "
-            f"{_same_i3(stats_by, e['setting'], pn)}.")
+            f"- dt {e['dt_ratio']:g} t_c at the paper increment's I (increment 2e-6, half the "
+            f"steps, {e['assemblies']} assemblies) against increment 1e-6 at dt 0.1: "
+            f"{_same_i3(comparisons, e['setting'], PAPER_SETTING.name)}: "
+            + (("a difference beyond 2 s.e. in " + ", ".join(resolved) + ".") if resolved
+               else "no difference beyond 2 s.e."))
     elif g:
-        out.append("- dt 0.2 t_c was not checked at the paper increment's I; at I = 4.6e-3 it "
-                   "lies close to the dt 0.1 curve (limit.png).")
+        out.append(f"- dt 0.2 t_c was not checked at the paper increment's I; at I = "
+                   f"{g['inertial_number']:.2g} it is plotted beside the dt 0.1 curve "
+                   "(limit.png).")
     f32 = by.get("inc1e-05_dt0.1_float32_b8")
     f32p = by.get("inc1e-06_dt0.1_float32_b8")
     if f32 and quick:
+        eps32 = float(np.finfo(np.float32).eps)
         out.append(
             f"- **float32** at the quick scale gives Δn̄ = {f32['error_nbar']:+.3f} against "
             f"{quick['error_nbar']:+.3f} in float64 (paired float32 − float64: "
-            f"{_same_i3(stats_by, f32['setting'], quick['setting'], ' ')}) and "
+            f"{_same_i3(comparisons, f32['setting'], quick['setting'], ' ')}) and "
             f"cost {f32['wall_seconds']:.0f} s against {quick['wall_seconds']:.0f} s."
-            + (f" At the paper's increment 1e-6 (where a step moves a disk ~1e-6 d, near "
-               f"float32's resolution of fractional positions in a 28-d cell, ~2e-6 d): paired "
+            + (f" At the paper's increment {paper['increment']:g} (a step's strain "
+               f"{paper['increment'] / eps32:.0f}× float32's relative resolution {eps32:.1e} "
+               f"of fractional positions): paired "
                f"float32 − float64 "
-               f"{_same_i3(stats_by, f32p['setting'], PAPER_SETTING.name, ' ')}; "
+               f"{_same_i3(comparisons, f32p['setting'], PAPER_SETTING.name, ' ')}; "
                f"cost {f32p['wall_seconds']:.0f} s against "
                f"{paper['wall_seconds']:.0f} s in float64." if f32p and paper else ""))
     b4 = by.get("inc1e-05_dt0.1_float64_b4")
     b2 = by.get("inc1e-05_dt0.1_float64_b2")
     if quick and b4:
+        small = [r for r in (b4, b2) if r]
+        same_bias = all(_same_within(r, quick, "error_nbar", "error_nbar_sem") for r in small)
+        noise = abs(quick["error_nbar"]) > 5 * quick["error_nbar_sem"]
+        sub = b4["wall_seconds"] / quick["wall_seconds"] > b4["assemblies"] / quick["assemblies"]
         out.append(
-            f"- **Fewer assemblies** cost less and leave the bias where it is (Δn̄ "
-            f"{quick['error_nbar']:+.3f} at 8, {b4['error_nbar']:+.3f} at 4"
-            + (f", {b2['error_nbar']:+.3f} at 2" if b2 else "")
-            + " assemblies) while the standard error grows as 1/√B; at I ≈ 1e-2 the error is "
-            "bias, not noise. Wall time falls with B less than proportionally ("
-            + (f"{b2['wall_seconds']:.0f} s for 2, " if b2 else "")
-            + f"{b4['wall_seconds']:.0f} s for 4, {quick['wall_seconds']:.0f} s for 8: "
-            "compilation and the per-chunk host work do not shrink with B).")
+            "- **Fewer assemblies** cost less and "
+            + ("leave the bias where it is" if same_bias else "move the bias beyond 2 s.e.")
+            + f" (Δn̄ {quick['error_nbar']:+.3f} ± {quick['error_nbar_sem']:.3f} at "
+            f"{quick['assemblies']}, {b4['error_nbar']:+.3f} ± {b4['error_nbar_sem']:.3f} at "
+            f"{b4['assemblies']}"
+            + (f", {b2['error_nbar']:+.3f} ± {b2['error_nbar_sem']:.3f} at {b2['assemblies']}"
+               if b2 else "")
+            + " assemblies)"
+            + (f"; at I ≈ {quick['inertial_number']:.0e} the error is bias, not noise "
+               "(> 5 s.e.)" if noise else "")
+            + ". Wall time falls with B "
+            + ("less than proportionally" if sub else "at least proportionally") + " ("
+            + (f"{b2['wall_seconds']:.0f} s for {b2['assemblies']}, " if b2 else "")
+            + f"{b4['wall_seconds']:.0f} s for {b4['assemblies']}, {quick['wall_seconds']:.0f} "
+            f"s for {quick['assemblies']}"
+            + ("; compilation and the per-chunk host work do not shrink with B)." if sub
+               else ")."))
     if quick:
+        resolved = _resolved(quick["error_nbar"], quick["error_nbar_sem"])
+        same_i = [r for r in by.values() if paper and r["dt_ratio"] not in BIASED_DT_RATIOS
+                  and abs(r["inertial_number"] / paper["inertial_number"] - 1) < 1e-3]
+        cheapest = min(same_i, key=lambda r: r["wall_seconds"]) if same_i else None
         out.append(
-            f"- **The quick scale** (`SCALES['quick']`: 8 assemblies, increment 1e-5, dt 0.1, "
-            f"float64; ringed) costs {quick['wall_seconds']:.0f} s of shearing here and is off "
-            f"by Δn̄ = {_row(quick)}, Δrattlers = {_row(quick, 'error_rattler')}, Δq/p = "
-            f"{_row(quick, 'error_q_over_p', 4)} at I = {quick['inertial_number']:.1e}. It was "
-            "chosen to run the whole pipeline in minutes on two cores, which it does, with "
-            "every statistic labelled by its I; it is not a quasi-static measurement, and no "
-            "setting of this cost is: the errors are set by I, which only more steps (a "
-            "smaller increment at a resolved dt) lower. It is "
-            + ("on the front. " if quick.get("pareto") else
-               "not on the front (fewer assemblies at the same increment are cheaper with the "
-               "same bias). ")
-            + "8 assemblies are kept so that its standard errors (±0.01 in n̄) stay below the "
-            "differences the report discusses."
-            + (f" Even the paper's increment (I = {paper['inertial_number']:.1e}) is Δn̄ = "
+            f"- **The quick scale** (`SCALES['quick']`: {quick['assemblies']} assemblies, "
+            f"increment {quick['increment']:g}, dt {quick['dt_ratio']:g}, {quick['dtype']}; "
+            f"ringed) costs {quick['wall_seconds']:.0f} s of shearing here and is off by "
+            f"Δn̄ = {_row(quick)}, Δrattlers = {_row(quick, 'error_rattler')}, Δq/p = "
+            f"{_row(quick, 'error_q_over_p', 4)} at I = {quick['inertial_number']:.1e}. "
+            + ("It is not a quasi-static measurement (its n̄ error is beyond 2 s.e.): the "
+               "errors are set by I, which only more steps (a smaller increment at a resolved "
+               "dt) lower. " if resolved else "Its n̄ error is within 2 s.e. of zero. ")
+            + "It is "
+            + ("on the front. " if quick.get("pareto") else "not on the front. ")
+            + f"Its standard error (±{quick['error_nbar_sem']:.3f} in n̄, with the "
+            "reference's) is what its batch size buys."
+            + (f" The paper's increment (I = {paper['inertial_number']:.1e}) is Δn̄ = "
                f"{_row(paper)}, Δrattlers = {_row(paper, 'error_rattler')} from the reference "
-               f"at I = {ref['inertial_number']:.1e}; the cheapest setting at the paper "
-               "increment's I is increment 2e-6 at dt 0.2 (half the steps)." if paper else ""))
+               f"at I = {ref['inertial_number']:.1e}" if paper else "")
+            + (f"; the cheapest setting at the paper increment's I is `{cheapest['setting']}` "
+               f"({cheapest['wall_seconds']:.0f} s)." if cheapest else "."
+               if paper else ""))
     return out
+
+
+def _stability(results: Path) -> dict | None:
+    """The stability study's DEM time-step record (results/stability/summary.json), if any."""
+    f = results / "stability" / "summary.json"
+    return json.loads(f.read_text()).get("dem_time_step") if f.exists() else None
+
+
+def section_from_summary(results: Path) -> str:
+    """Rewrite ``results/speed_accuracy/section.md`` from its ``summary.json`` (and the
+    stability study's) alone: no run is read. Returns the text.
+
+    Raises:
+      FileNotFoundError: the study has no summary.json.
+    """
+    out = Path(results) / "speed_accuracy"
+    f = out / "summary.json"
+    if not f.exists():
+        raise FileNotFoundError(f"section_from_summary: {f} does not exist (run the analyze "
+                                "phase first)")
+    doc = json.loads(f.read_text())
+    return write_section(doc["rows"], doc["limit"], out / "section.md",
+                         doc.get("comparisons") or {}, _stability(Path(results)))
 
 
 def main_analyze(args) -> None:
@@ -729,11 +861,12 @@ def main_analyze(args) -> None:
     fits = limit_fits(rows, stats_by)
     plot_chart(rows, out / "speed_accuracy.png")
     plot_limit(fits, rows, out / "limit.png")
-    write_section(rows, fits, out / "section.md", stats_by)
-    io.atomic_write_json(out / "summary.json", {"rows": rows, "limit": fits,
-                                                "reference": REFERENCE_SETTING.name,
-                                                "reference_run": str(args.reference_run or ""),
-                                                "packings": args.packings})
+    comparisons = same_i_comparisons(stats_by)
+    doc = {"rows": rows, "limit": fits, "comparisons": comparisons,
+           "reference": REFERENCE_SETTING.name,
+           "reference_run": str(args.reference_run or ""), "packings": args.packings}
+    io.atomic_write_json(out / "summary.json", doc)
+    write_section(rows, fits, out / "section.md", comparisons, _stability(Path(args.out)))
     for r in rows:
         if "error" in r:
             print(f"{r['setting']:28s} FAILED {r['error']}")

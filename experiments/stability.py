@@ -43,6 +43,9 @@ sys.path.insert(0, str(Path(__file__).parent))
 import stability_map  # noqa: E402
 
 REFERENCE = "runs/paper8"
+#: Newton sweep: n̄ values over the feasible range, start directions per distance |λ0|.
+NEWTON_POINTS = 60
+NEWTON_DIRECTIONS = 8
 
 
 @dataclasses.dataclass(frozen=True)
@@ -160,11 +163,13 @@ def newton(cfg: Config) -> dict:
         for method in ("newton", "newton-undamped"):
             row = {"l_max": bound, "method": method, "radius": [], "converged_fraction": [],
                    "iterations_max": []}
-            c = stability_map.Config(points=60, radii=cfg.radii, directions=8)
+            c = stability_map.Config(points=NEWTON_POINTS, radii=cfg.radii,
+                                     directions=NEWTON_DIRECTIONS)
             ns, lam0, conv, its, res, kinds = stability_map.sweep("voids", bound, method, c)
-            for k, r in enumerate(cfg.radii):  # starts: the default, then 8 per radius
-                far = conv[:, 1 + 8 * k: 1 + 8 * (k + 1)]
-                far_its = its[:, 1 + 8 * k: 1 + 8 * (k + 1)]
+            nd = NEWTON_DIRECTIONS
+            for k, r in enumerate(cfg.radii):  # starts: the default, then nd per radius
+                far = conv[:, 1 + nd * k: 1 + nd * (k + 1)]
+                far_its = its[:, 1 + nd * k: 1 + nd * (k + 1)]
                 row["radius"].append(r)
                 row["converged_fraction"].append(float(far.mean()))
                 row["iterations_max"].append(int(far_its[far].max()) if far.any() else None)
@@ -203,14 +208,17 @@ def newton(cfg: Config) -> dict:
 
 # -- 3. Model II transfer operator -----------------------------------------------------------
 
+#: The transfer study's mixtures: name -> (diameters, number fractions).
+MIXTURES = {
+    "paper mixture (1.0, 1.5)": (np.array([1.0, 1.5]), np.array([468, 208]) / 676),
+    "three sizes (1.0, 1.25, 1.5)": (np.array([1.0, 1.25, 1.5]), np.ones(3) / 3),
+    "equal disks (six around a seventh)": (np.array([1.0]), np.array([1.0])),
+}
+
+
 def transfer(cfg: Config) -> dict:
-    mixtures = {
-        "paper mixture (1.0, 1.5)": (np.array([1.0, 1.5]), np.array([468, 208]) / 676),
-        "three sizes (1.0, 1.25, 1.5)": (np.array([1.0, 1.25, 1.5]), np.ones(3) / 3),
-        "equal disks (six around a seventh)": (np.array([1.0]), np.array([1.0])),
-    }
     rows = []
-    for name, (d, f) in mixtures.items():
+    for name, (d, f) in MIXTURES.items():
         exact = np.asarray(entropy.packing_prior(d, f, 0.5, method="exact").marginal)
         errs = []
         for b in cfg.bins:
@@ -367,8 +375,26 @@ def _plot(doc: dict, out: Path):
     plt.close(fig)
 
 
-def write_section(doc: dict, path: Path) -> None:
-    """results/stability/section.md (markdown, relative links)."""
+def _observed_order(bins, errors) -> float:
+    """The convergence order -d log(error) / d log(bins) over the two finest grids."""
+    return float(-np.log(errors[-1] / errors[-2]) / np.log(bins[-1] / bins[-2]))
+
+
+def _closing_set_probability(fractions) -> np.ndarray:
+    """P_D^7 per size: the probability of a disk of each size with six neighbours of its own
+    size (the neighbour set that closes exactly), for independent sizes drawn by number."""
+    return np.asarray(fractions, float) ** 7
+
+
+def write_section(doc: dict, path: Path, speed_accuracy: dict | None = None) -> str:
+    """results/stability/section.md (markdown, relative links), from the stored numbers
+    alone: this study's ``doc`` (summary.json) and, for the accuracy remarks, the
+    speed–accuracy study's summary.json (``None``: not stated). Returns the text."""
+    sa_rows = {r["setting"]: r for r in (speed_accuracy or {}).get("rows", [])
+               if "error" not in r}
+    dt_bias = ((speed_accuracy or {}).get("comparisons") or {}).get(
+        "inc4e-06_dt0.4_float64_b8 - inc1e-06_dt0.1_float64_b8")
+    sa_dts = sorted({r["dt_ratio"] for r in sa_rows.values()})
     lines = ["## Where methods fail (stability map)", "", "```sh",
              "python experiments/stability.py   # writes results/stability/", "```", "",
              "![stability map](stability.png)", ""]
@@ -379,8 +405,10 @@ def write_section(doc: dict, path: Path) -> None:
             "### DEM time step against the critical one",
             "",
             f"`make_params` refuses dt above `Scene.stability_limit()` = "
-            f"{b['stability_limit_checked']:.4f} t_c (2/√12: the rotational mode of a small "
-            "disk with six contacts, the strictest plausible bound), before any step:",
+            f"{b['stability_limit_checked']:.4f} t_c"
+            + (" (2/√12: the rotational mode of a small disk with six contacts, the strictest "
+               "plausible bound)" if abs(b["stability_limit_checked"] - 2 / np.sqrt(12)) < 1e-9
+               else "") + ", before any step:",
             "",
             f"> {d['check_error']}",
             "",
@@ -408,22 +436,42 @@ def write_section(doc: dict, path: Path) -> None:
         hi = max(safe, key=lambda x: x["dt_ratio"])
         ratio = (b["dt_ratio_blows_up"] / b["stability_limit_checked"]
                  if b["dt_ratio_blows_up"] else float("nan"))
-        lines += [
-            "",
-            f"The measured boundary lies only {100 * (ratio - 1):.0f} % above the enforced "
-            "limit: the 2/√12 bound of the rotational mode is close to the real one, and the "
-            f"energy already rises as dt approaches it (max kinetic energy per disk "
-            f"{max(lo['kinetic_per_disk']):.1e} at dt {lo['dt_ratio']:g}, "
-            f"{max(hi['kinetic_per_disk']):.1e} at {hi['dt_ratio']:g}). Above the boundary the "
-            "overlap check stops the run within tens of steps, before anything is non-finite; "
-            "the error names the assembly, the step and the quantity. The time steps of the "
-            "speed–accuracy study (0.05–0.4 t_c) lie below both; at 0.4 the energy is that of "
-            "0.2. Stable is not accurate, though: at dt 0.4 the critical-state statistics are "
-            "biased at equal inertial number (n̄ +0.22 at I = 9.2e-4, see the speed–accuracy "
-            "section). Close to the boundary the growth is slow, so the boundary is for this "
-            "many steps (a longer run could fail slightly lower).",
-            "",
-        ]
+        failed = [x for x in d["runs"] if x["error"]]
+        ke = {x["dt_ratio"]: max(x["kinetic_per_disk"]) for x in safe}
+        rises = max(ke[hi["dt_ratio"]], 1e-300) > 10 * ke[lo["dt_ratio"]]
+        text = ""
+        if np.isfinite(ratio):
+            text = (f"The measured boundary lies {100 * (ratio - 1):+.0f} % from the enforced "
+                    "limit" + (": the enforced bound is close to the real one" if
+                               abs(ratio - 1) < 0.1 else "") + ". ")
+        text += (f"The energy {'rises' if rises else 'does not rise tenfold'} as dt approaches "
+                 f"the boundary (max kinetic energy per disk {ke[lo['dt_ratio']]:.1e} at dt "
+                 f"{lo['dt_ratio']:g}, {ke[hi['dt_ratio']]:.1e} at {hi['dt_ratio']:g}). ")
+        if failed:
+            kinds = sorted({x["error"]["quantity"] for x in failed})
+            text += (f"Above the boundary the {' / '.join(kinds)} check stops every run within "
+                     f"{max(x['error']['step'] for x in failed)} steps; the error names the "
+                     "assembly, the step and the quantity. ")
+        if sa_dts:
+            below = max(sa_dts) < (b["dt_ratio_blows_up"] or np.inf) and max(
+                sa_dts) < b["stability_limit_checked"]
+            text += (f"The time steps of the speed–accuracy study ({min(sa_dts):g}–"
+                     f"{max(sa_dts):g} t_c) lie {'below both' if below else 'not all below'}")
+            top = max(sa_dts)
+            if top in ke and 0.2 in ke:
+                text += (f"; the max kinetic energy at {top:g} is {ke[top] / ke[0.2]:.1f}× that "
+                         "at 0.2")
+            text += ". "
+        if dt_bias:
+            m, se = dt_bias["nbar"]
+            i_paper = sa_rows.get("inc1e-06_dt0.1_float64_b8", {}).get("inertial_number")
+            text += ("Stable is not accurate: at dt 0.4 the critical-state n̄ differs by "
+                     f"{m:+.3f} ± {se:.3f} at equal inertial number"
+                     + (f" (I = {i_paper:.1e})" if i_paper else "")
+                     + " (the speed–accuracy section). ")
+        text += ("Close to the boundary the growth is slow, so the boundary is for this many "
+                 "steps (a longer run could fail slightly lower).")
+        lines += ["", text, ""]
         acc = d.get("accuracy")
         if acc:
             lines += [
@@ -437,8 +485,9 @@ def write_section(doc: dict, path: Path) -> None:
             ]
     n = doc["newton"]
     lines += ["### Newton on the dual, damped and undamped", "",
-              "Model I voids, n̄ over the whole feasible range (60 values), starts at "
-              "distance |λ0| from the origin in eight directions (`experiments/"
+              f"Model I voids, n̄ over the whole feasible range ({NEWTON_POINTS} values), "
+              f"starts at distance |λ0| from the origin in {NEWTON_DIRECTIONS} directions "
+              "(`experiments/"
               "stability_map.py` holds the full sweep over starts and methods):", "",
               "| method | l_max | " + " | ".join(
                   f"|λ0| = {r:g}" for r in n["cases"][0]["radius"]) + " |",
@@ -462,15 +511,38 @@ def write_section(doc: dict, path: Path) -> None:
     for c in t["cases"]:
         lines.append(f"| {c['case']} | " + " | ".join(f"{e:.1e}" for e in c["max_abs_error"])
                      + f" | {c['bins_for_tolerance'] or 'not reached'} |")
-    lines += ["", "The error falls as 1/bins (first order) in every case once the grid is "
-              "fine, because every mixture contains a neighbour set that closes exactly: six "
-              "disks of the inner disk's own size around it (Σθ = 2π), whose zero gap the "
-              "transfer operator smears over one grid cell. Its constant scales with that "
-              "set's probability, P_D^7: 0.076 for the paper's small disks (fraction 0.69), "
-              "4.6e-4 for three equal fractions, 1 for equal disks. So on the paper's own "
-              "mixture the transfer method is off by ~1e-5 at the default 2048 bins and "
-              "needs ~2e4 bins for 1e-6; the ~1e-7 at 2048 bins in BENCHMARKS (entropy "
-              "section) holds where that set is rare (three sizes here: 2.1e-7). "
+    import inspect
+
+    default_bins = inspect.signature(entropy.packing_prior).parameters["bins"].default
+    orders = {c["case"]: _observed_order(c["bins"], c["max_abs_error"]) for c in t["cases"]}
+    first = all(abs(o - 1) < 0.2 for o in orders.values())
+    at_default = {c["case"]: dict(zip(c["bins"], c["max_abs_error"], strict=True)).get(
+        default_bins) for c in t["cases"]}
+    probs = []
+    for name, (_, f) in MIXTURES.items():
+        if name in orders:
+            probs.append(f"{np.max(_closing_set_probability(f)):.2g} for {name} (its "
+                         f"commonest size, fraction {np.max(f):.2f})")
+    paper_case = next((c for c in t["cases"] if c["case"].startswith("paper")), None)
+    rare = min(at_default, key=lambda k: at_default[k] if at_default[k] is not None else np.inf)
+    para = ("The error falls as 1/bins (first order) in every case once the grid is fine "
+            if first else "The observed order over the two finest grids is " + ", ".join(
+                f"{o:.2f} ({k})" for k, o in orders.items()) + "; ")
+    para += ("(observed order over the two finest grids " + ", ".join(
+        f"{o:.2f}" for o in orders.values()) + "), " if first else "")
+    para += ("because every mixture contains a neighbour set that closes exactly: six disks of "
+             "the inner disk's own size around it (Σθ = 2π), whose zero gap the transfer "
+             "operator smears over one grid cell. Its constant scales with that set's "
+             "probability, P_D^7: " + ", ".join(probs) + ".")
+    if paper_case and at_default.get(paper_case["case"]) is not None:
+        b_last, e_last = paper_case["bins"][-1], paper_case["max_abs_error"][-1]
+        need = b_last * e_last / t["tolerance"]  # first order: error ∝ 1/bins
+        para += (f" So on the paper's own mixture the transfer method is off by "
+                 f"{at_default[paper_case['case']]:.1e} at the default {default_bins} bins and "
+                 f"needs ~{need:.0e} bins for {t['tolerance']:g} (first order from the finest "
+                 f"grid); the error at the default grid is smallest where that set is rare "
+                 f"({rare}: {at_default[rare]:.1e}).")
+    lines += ["", para + " "
               "`method='auto'` keeps exact enumeration for up to four sizes at the default "
               "n_cap, which avoids the issue for the paper's scene. The toolkit does not "
               "detect the smearing at run time (no error is raised: a stated, measured error "
@@ -489,18 +561,42 @@ def write_section(doc: dict, path: Path) -> None:
             out = f"{out}: {c.get('error', '')}"
         lines.append(f"| {c['case']} | {c['particles']} | {c['contacts']} | "
                      f"{c.get('faces', '—')} ({c.get('wrapping_faces', '—')}) | {out} |")
-    lines += ["", "Tiny cells down to 2 × 2 work: a pair that touches through two images is "
-              "two contacts with different shifts, and the lifted graph is a proper tiling. "
-              "A 1 × 1 cell (a disk touching only its own images) has no contact i < j in the "
-              "snapshot format, hence no edges and no real face; a ring that wraps the torus "
-              "has only wrapping faces. Both are reported by `faces` (`wrapping_faces`, "
-              "`cellular`) and refused by `journal` and `dual_faces` with the messages above; "
-              "none hangs.", ""]
-    io.atomic_write_text(path, "\n".join(lines) + "\n")
+    works = [c for c in j["cases"] if c.get("outcome") == "journal"]
+    fails = [c for c in j["cases"] if c.get("outcome") != "journal"]
+    smallest = min(works, key=lambda c: c["particles"]) if works else None
+    para = (f"The smallest cell that works is {smallest['case']} ({smallest['particles']} "
+            "particles): a pair that touches through two images is two contacts with "
+            "different shifts, and the lifted graph is a proper tiling. " if smallest else
+            "No cell gave a journal. ")
+    if fails:
+        para += ("Refused, with the messages above: " + "; ".join(
+            f"{c['case']} ({c.get('faces', 0)} faces, {c.get('wrapping_faces', 0)} wrapping)"
+            for c in fails) + ".")
+        names = {c["case"] for c in fails}
+        if "square 1x1" in names:
+            para += (" A 1 × 1 cell (a disk touching only its own images) has no contact "
+                     "i < j in the snapshot format, hence no edges and no real face.")
+        if any(c.get("wrapping_faces") and c.get("faces") == c.get("wrapping_faces")
+               for c in fails):
+            para += " A ring that wraps the torus has only wrapping faces."
+        para += (" `faces` reports them (`wrapping_faces`, `cellular`); every case of the "
+                 "table returned.")
+    lines += ["", para, ""]
+    text = "\n".join(lines) + "\n"
+    io.atomic_write_text(path, text)
+    return text
 
 
 def _f(x):
     return "—" if x is None else f"{x:.4f}"
+
+
+def _speed_accuracy(results: Path) -> dict | None:
+    """results/speed_accuracy/summary.json, if the study has been analysed."""
+    import json
+
+    f = results / "speed_accuracy" / "summary.json"
+    return json.loads(f.read_text()) if f.exists() else None
 
 
 def main(argv=None):
@@ -522,7 +618,7 @@ def main(argv=None):
             doc["dem_time_step"]["accuracy"] = accuracy_check()
             io.atomic_write_json(out / "summary.json", doc)
         _plot(doc, out)
-        write_section(doc, out / "section.md")
+        write_section(doc, out / "section.md", _speed_accuracy(Path(args.out)))
         return
     cfg = Config(reference=args.reference, steps=args.steps, out=args.out)
     out = Path(cfg.out) / "stability"
@@ -535,7 +631,7 @@ def main(argv=None):
     io.atomic_write_json(out / "summary.json", doc)
     if "dem_time_step" in doc:
         _plot(doc, out)
-    write_section(doc, out / "section.md")
+    write_section(doc, out / "section.md", _speed_accuracy(Path(cfg.out)))
     print(f"wrote {out}/summary.json")
 
 

@@ -137,3 +137,90 @@ def test_report_names_no_machine_path_or_build_story(folders):
     _, text = _report(folders, "a", a)
     assert "/some/machine" not in text and "--main-run RUN" in text
     assert "We believe" not in text and "session" not in text.lower()
+
+
+# -- the study sections (experiments/{speed_accuracy,stability,sensitivity}.py) ---------------
+# Each writer rewrites its section from stored numbers alone; two contrasting records must give
+# opposite sentences. The committed summaries are the base records; each test changes one number.
+
+def _study(name: str):
+    import importlib
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).parents[1]
+    sys.path.insert(0, str(root / "experiments"))
+    try:
+        return importlib.import_module(name)
+    finally:
+        sys.path.remove(str(root / "experiments"))
+
+
+def _stored(study: str) -> dict:
+    import json
+    from pathlib import Path
+
+    return json.loads((Path(__file__).parents[1] / "results" / study / "summary.json")
+                      .read_text())
+
+
+def test_speed_accuracy_section_follows_the_stored_comparisons(tmp_path):
+    sa = _study("speed_accuracy")
+    doc = _stored("speed_accuracy")
+    key = "inc4e-06_dt0.4_float64_b8 - inc1e-06_dt0.1_float64_b8"
+    biased = sa.write_section(doc["rows"], doc["limit"], tmp_path / "a.md",
+                              doc["comparisons"], None)
+    flat = copy.deepcopy(doc["comparisons"])
+    flat[key]["nbar"] = [0.01, 0.013]  # within 2 s.e. of zero
+    unbiased = sa.write_section(doc["rows"], doc["limit"], tmp_path / "b.md", flat, None)
+    assert "they do not.**" in biased and "a time-step error, not an inertial one" in biased
+    assert "do too, within the errors" in unbiased and "no time-step error resolved" in unbiased
+    assert "time-step error, not" not in unbiased
+    # the stability limit is quoted only from the stability study's record
+    stab = {"boundary": {"stability_limit_checked": 0.5, "dt_ratio_blows_up": 0.7}}
+    text = sa.write_section(doc["rows"], doc["limit"], tmp_path / "c.md", doc["comparisons"],
+                            stab)
+    assert "below the enforced stability limit (0.500)" in text and "(0.70, results" in text
+    assert "stability limit" not in biased
+    assert (tmp_path / "c.md").read_text() == text
+
+
+def test_stability_section_follows_the_stored_scan(tmp_path):
+    st = _study("stability")
+    doc = _stored("stability")
+    first = st.write_section(doc, tmp_path / "a.md")
+    d2 = copy.deepcopy(doc)
+    for c in d2["model2_transfer"]["cases"]:  # second order instead of first
+        c["max_abs_error"] = [1.0 / b ** 2 for b in c["bins"]]
+    b = d2["dem_time_step"]["boundary"]
+    b["dt_ratio_blows_up"] = 2.0 * b["stability_limit_checked"]
+    second = st.write_section(d2, tmp_path / "b.md")
+    assert "falls as 1/bins (first order) in every case" in first
+    assert "observed order over the two finest grids is 2.00" in second
+    assert "+6 % from the enforced limit: the enforced bound is close" in first
+    assert "+100 % from the enforced limit." in second and "is close" not in second
+    sa = _stored("speed_accuracy")
+    with_sa = st.write_section(doc, tmp_path / "c.md", sa)
+    assert "Stable is not accurate" in with_sa and "Stable is not accurate" not in first
+
+
+def test_sensitivity_section_follows_the_stored_fit(tmp_path):
+    se = _study("sensitivity")
+    doc = _stored("sensitivity")
+    barely = se.write_section(doc, tmp_path / "a.md")
+    d2 = copy.deepcopy(doc)
+    d2["calibration"]["loss_final"] = 0.5 * d2["calibration"]["loss_initial"]
+    d2["calibration"]["value"] = 1.7
+    helps = se.write_section(d2, tmp_path / "b.md")
+    assert "the fit barely helps: the loss falls by 5 %" in barely
+    assert "the fit helps: the loss falls by 50 %" in helps
+    assert "outside (0, 1)" in helps and "a possible friction coefficient" in barely
+    # the horizon paragraph follows the FD-step scan
+    d3 = copy.deepcopy(doc)
+    sc = d3["details"]["fd_step_scan_compacted"]
+    for row in sc["rel_error"].values():
+        for q in row:
+            row[q][-1] = 1.0  # no h agrees at the longest scanned horizon
+    text = se.write_section(d3, tmp_path / "c.md")
+    assert f"at {sc['horizons'][-1]} steps no h agrees" in text
+    assert f"at least {sc['horizons'][-2]} steps" in text
