@@ -224,3 +224,35 @@ def test_sensitivity_section_follows_the_stored_fit(tmp_path):
     text = se.write_section(d3, tmp_path / "c.md")
     assert f"at {sc['horizons'][-1]} steps no h agrees" in text
     assert f"at least {sc['horizons'][-2]} steps" in text
+
+
+def test_crossing_indentation_lammps_and_lowest_rows(folders):
+    a = _record(crossing=True)
+    a["compaction"] = {"mean_indentation_over_mean_radius": 4e-4,
+                       "mean_indentation_over_mean_radius_sem": 1e-6, "packings": 8}
+    a["lammps"] = {"source": "test", "granjax": {"inertial_number": 1e-3, "q_over_p": 0.284,
+                                                 "q_over_p_sem": 0.003},
+                   "lammps": [{"inertial_number": 5e-4, "q_over_p": 0.27, "q_over_p_sem": 0.004},
+                              {"inertial_number": 2e-3, "q_over_p": 0.26, "q_over_p_sem": 0.004}]}
+    a["lowest"] = {"inertial_number": 1e-4, "mean_coordination": 3.225,
+                   "mean_coordination_sem": 0.002,
+                   "distances": {"model1": 0.20, "model2": 0.12, "model3": 0.015},
+                   "distances_sem": {"model1": 0.002, "model2": 0.002, "model3": 0.002},
+                   "deficit_small_deg": 165.0, "deficit_small_deg_sem": 0.1,
+                   "deficit_large_deg": 183.0, "deficit_large_deg_sem": 0.1}
+    s, text = _report(folders, "a", a)
+    assert s["friction_crossing"]["paper_statement_holds"]
+    assert "the paper's statement holds: Model II above the DEM at μ = 0.3" in text
+    assert "| 0.0002 | 0.0004 ± 1e-06 | 2.00× the paper's target" in text
+    # LAMMPS at I = 1e-3: halfway in log I between 5e-4 and 2e-3 -> 0.265
+    assert s["q_over_p_lammps"]["lammps"] == pytest.approx(0.265)
+    assert "0.284 ± 0.003 against 0.265 ± 0.004" in text and "3.8 s.e. apart" in text
+    # the lowest-I table: n̄ moved toward the paper, Model II's distance did not move
+    assert "| n̄ | 3.23 | 3.110 ± 0.002 | 3.225 ± 0.002 | +0.115 (+40.7 s.e.) | yes |" in text
+    assert "| Table 2: distance of Model II | 0.077 | 0.1200 ± 0.0020 | 0.1200 ± 0.0020 |" in text
+    b = _record(crossing=False)
+    s2, text2 = _report(folders, "b", b)
+    assert not s2["friction_crossing"]["paper_statement_holds"]
+    assert "the paper's statement does not hold" in text2
+    assert "no compaction markers" in text2 and "not compared" in text2
+    assert "Census variants: not run. Physics variants: not run" in text2

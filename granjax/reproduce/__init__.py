@@ -49,6 +49,8 @@ from granjax.reproduce._results import figure10 as figure10
 from granjax.reproduce._results import json_ready as json_ready
 from granjax.reproduce._results import limit_figure as limit_figure
 from granjax.reproduce._results import table2 as table2
+from granjax.reproduce._variants import attach as attach
+from granjax.reproduce._variants import compaction_numbers as compaction_numbers
 from granjax.runs import read_run_info as read_run_info
 
 
@@ -167,7 +169,13 @@ def render_report(out: str | os.PathLike, *, sections_root: str | os.PathLike = 
             raise FileNotFoundError(f"render_report: {f} does not exist (run granjax reproduce "
                                     "into this folder first)")
     a = json.loads(need[0].read_text())
+    if not a.get("compaction"):  # the markers are not committed: keep their numbers
+        comp = compaction_numbers(out)
+        if comp:
+            a["compaction"] = comp
+            io.atomic_write_json(need[0], a)
     a["plan_record"] = json.loads(need[1].read_text())
+    attach(a, out, sections_root)
     if "peak_plateau" not in a["fig3"]:
         plateau = _peak_plateau_from_csv(out)
         if plateau is not None:
@@ -212,6 +220,7 @@ def analyse(p: Plan, out: str | os.PathLike, *, progress: bool = True, log=print
     r["table2"] = table2(main, figs)
     r["deficits"] = deficit_figure(main, figs)
     sweep = next((x for x in p.runs if x.name == "sweep"), None)
+    r["compaction"] = compaction_numbers(out)
     r["sweep_failed"] = run_failed(out, sweep) if sweep else None
     if sweep is not None and r["sweep_failed"] is None:
         r["fig9"] = figure9(analyse_run(run_folder(out, sweep)), figs)
@@ -239,6 +248,7 @@ def analyse(p: Plan, out: str | os.PathLike, *, progress: bool = True, log=print
     a = json_ready({k: v for k, v in r.items() if k not in ("main", "plan")})
     io.atomic_write_json(out / "analysis.json", a)
     a["plan_record"] = json.loads((out / "plan.json").read_text())
+    attach(a, out, sections_root)
     summary = build_summary(a)
     io.atomic_write_json(out / "summary.json", summary)
     write_report(out / "report.md", summary, a, sections_root=sections_root)

@@ -13,7 +13,7 @@ import os
 from pathlib import Path
 
 from granjax import paper
-from granjax.reproduce import _notes
+from granjax.reproduce import _notes, _variants
 from granjax.reproduce._notes import fmt, pm
 from granjax.reproduce._results import LIMIT_STATISTICS, json_ready
 
@@ -26,7 +26,9 @@ SUMMARY_KEYS = (
     "distances", "model3_reading", "scale", "mean_coordination_limit",
     "mean_coordination_limit_spread", "rattler_fraction_limit", "rattler_fraction_limit_spread",
     "journal_entropy_limit", "journal_entropy_limit_spread", "lowest_inertial",
-    "deficit_small_deg", "deficit_large_deg", "wall_seconds", "version",
+    "deficit_small_deg", "deficit_large_deg", "compaction_indentation", "q_over_p_lammps",
+    "friction_crossing", "rattler_variants", "physics_variants", "deficit_variants",
+    "wall_seconds", "version",
 )
 #: DEM statistics, each with a ``<key>_sem`` beside it.
 SEM_KEYS = (
@@ -149,6 +151,7 @@ def build_summary(a: dict) -> dict:
     d = a["deficits"]
     for key in ("deficit_small_deg", "deficit_large_deg"):
         s[key], s[key + "_sem"] = d[key], d[key + "_sem"]
+    s.update(_variants.summary_extras(a))
     s["wall_seconds"] = a["wall_seconds"]
     s["version"] = a.get("version", __version__)
     return json_ready(s)
@@ -197,6 +200,7 @@ def _table(s: dict, a: dict) -> list[str]:
          f"{It}; {_notes.critical_note(s, a)}"),
         ("q/p at the critical state", "—", pm(s["q_over_p_critical"],
                                               s["q_over_p_critical_sem"]), It),
+        _variants.lammps_row(s),
         ("porosity at the critical state", "—", pm(s["porosity_critical"],
                                                    s["porosity_critical_sem"], 4), It),
         ("H_l measured (journals pooled)", fmt(paper.JOURNAL_ENTROPY),
@@ -226,6 +230,9 @@ def _table(s: dict, a: dict) -> list[str]:
          pm(s["model2_mean_coordination"], None), "the model alone (no DEM input)"),
         ("n̄(μ)", f"falls with μ; Model II above the DEM except at μ ≈ "
          f"{paper.MODEL2_CROSSING_FRICTION}", *_notes.friction_cells(a.get("fig9"))),
+        ("the μ ≈ 0.1 crossing", f"Model II below or at the DEM only near μ ≈ "
+         f"{paper.MODEL2_CROSSING_FRICTION}", "—", _variants.crossing_sentence(s)),
+        _variants.indentation_row(s),
         ("deficit angle, small particles", f"{paper.DEFICIT_SMALL_DEG:.0f}°",
          pm(s["deficit_small_deg"], s["deficit_small_deg_sem"], 1) + "°",
          f"{It}; n ≥ 3 only: {a['deficits']['small_n_ge_3']:.1f}°"),
@@ -280,6 +287,10 @@ def write_report(path: str | os.PathLike, s: dict, a: dict, *, sections_root="re
               _notes.ESTIMATORS, "", *_table(s, a)]
     lines += ["", "## Where we differ from the paper", ""]
     lines += _notes.differences(s, a, _lowest(a))
+    lines += ["", "## Table 2 and the deficits at the lowest I", ""]
+    lines += _variants.lowest_table(s, a)
+    lines += ["", "## The rattler gap by experiment", ""] + _variants.variants_section(s, a)
+    lines += ["", "## Deficit-angle variants", ""] + _variants.deficit_variants_section(a)
     lines += ["", "## Scale", ""] + _notes.scale_notes(s, a, rec, _lowest(a))
     fig = "figures"
     f9 = a.get("fig9")
