@@ -28,6 +28,7 @@ from granjax.topology._faces import dual_faces as dual_faces
 from granjax.topology._faces import faces as faces
 from granjax.topology._graph import ContactGraph as ContactGraph
 from granjax.topology._graph import load_bearing_graph as load_bearing_graph
+from granjax.topology._graph import with_near_pairs as with_near_pairs
 from granjax.topology._journal import BEHIND as BEHIND
 from granjax.topology._journal import FACE_ORDER as FACE_ORDER
 from granjax.topology._journal import FORCED as FORCED
