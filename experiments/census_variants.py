@@ -16,9 +16,9 @@ particles count as 2π − 2θ (default), as the squirt gap 4 arctan μ, or are 
 over the default census's load-bearing particles.
 
 Writes ``DIR/rattler_variants.json`` ({"variants": [{"variant", "rattler_fraction", "sem",
-"d_rattler_fraction", "d_rattler_fraction_sem", "default"}], "run", "inertial_number",
-"assemblies", "snapshots"}) and ``DIR/deficit_variants.json`` ({"variants": [{"variant",
-"small_deg", "large_deg", "default"}], "default_reason", ...}).
+"d_rattler_fraction", "d_rattler_fraction_sem", "default", "part_of_default"}], "run",
+"inertial_number", "assemblies", "snapshots"}) and ``DIR/deficit_variants.json``
+({"variants": [{"variant", "small_deg", "large_deg", "default"}], "default_reason", ...}).
 
 Run:  python experiments/census_variants.py DIR [--run NAME]
 """
@@ -39,6 +39,8 @@ GAPS = (1e-4, 1e-3)
 #: The gap of the near-neighbour deficit variant, in mean diameters.
 DEFICIT_GAP = 1e-3
 DEFAULT_CENSUS = "iterated, island rule (default)"
+#: Rows that split the default census (rattlers and islands apart), not alternatives to it.
+PARTS = ("rattlers only (of the default)", "islands only (of the default)")
 DEFAULT_DEFICIT = "load-bearing contacts, n = 2 as 2π − 2θ"
 DEFAULT_REASON = ("the neighbour set of the load-bearing graph whose n̄ and P_n the report "
                   "measures, and the deficit 2π − Σθ that Model II's geometry assigns to that "
@@ -188,7 +190,8 @@ def main(argv=None) -> None:
         m, s = mean_sem(v)
         dm, ds = mean_sem(v - base)
         rows.append({"variant": k, "rattler_fraction": m, "sem": s, "d_rattler_fraction": dm,
-                     "d_rattler_fraction_sem": ds, "default": k == DEFAULT_CENSUS})
+                     "d_rattler_fraction_sem": ds, "default": k == DEFAULT_CENSUS,
+                     "part_of_default": k in PARTS})
     meta = {"run": name, "inertial_number": inertial, "assemblies": b, "snapshots": n,
             "window": list(WINDOW)}
     io.atomic_write_json(out / "rattler_variants.json", {"variants": rows, **meta})

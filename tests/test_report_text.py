@@ -256,3 +256,68 @@ def test_crossing_indentation_lammps_and_lowest_rows(folders):
     assert "the paper's statement does not hold" in text2
     assert "no compaction markers" in text2 and "not compared" in text2
     assert "Census variants: not run. Physics variants: not run" in text2
+
+
+def _variant_files(closing: bool) -> tuple[dict, dict]:
+    """A census file (the default at 14.5 %, paper ≈ 11 %) and a physics file in which one
+    variant closes the gap (``closing``) or none does."""
+    census = {"run": "limit_1e-07", "inertial_number": 9.2e-5, "variants": [
+        {"variant": "iterated, island rule (default)", "rattler_fraction": 0.145, "sem": 0.003,
+         "d_rattler_fraction": 0.0, "d_rattler_fraction_sem": 0.0, "default": True},
+        {"variant": "single pass", "rattler_fraction": 0.140, "sem": 0.003,
+         "d_rattler_fraction": -0.005, "d_rattler_fraction_sem": 0.0005}]}
+    physics = {"inertial_number": 9.2e-5, "assemblies": 8, "increment": 2e-7, "dt_ratio": 0.2,
+               "baseline": {"rattler_fraction": 0.145, "rattler_fraction_sem": 0.003,
+                            "mean_coordination": 3.22, "mean_coordination_sem": 0.002},
+               "variants": [
+                   {"variant": "damping_ratio=0.05", "d_rattler_fraction": 0.002,
+                    "d_rattler_fraction_sem": 0.002, "d_mean_coordination": -0.003,
+                    "d_mean_coordination_sem": 0.003},
+                   {"variant": "inertia_factor=4",
+                    "d_rattler_fraction": -0.030 if closing else -0.009,
+                    "d_rattler_fraction_sem": 0.003, "d_mean_coordination": 0.02,
+                    "d_mean_coordination_sem": 0.003}]}
+    return census, physics
+
+
+@pytest.mark.parametrize("closing", [True, False])
+def test_variant_files_decide_which_candidates_remain(tmp_path, closing):
+    import json
+
+    from granjax.reproduce import render_report
+
+    out = tmp_path / "rep"
+    out.mkdir()
+    a = _record()
+    plan = a.pop("plan_record")
+    (out / "analysis.json").write_text(json.dumps(a))
+    (out / "plan.json").write_text(json.dumps(plan))
+    if closing:  # absent files: the rows say so
+        absent = render_report(out, sections_root=tmp_path / "none")
+        assert "Census variants: not run. Physics variants: not run" in absent
+        assert "Deficit-angle variants: not run" in absent
+    census, physics = _variant_files(closing)
+    (out / "rattler_variants.json").write_text(json.dumps(census))
+    (out / "physics_variants.json").write_text(json.dumps(physics))
+    (out / "deficit_variants.json").write_text(json.dumps({"variants": [
+        {"variant": "load-bearing, 2π − 2θ", "small_deg": 168.0, "large_deg": 183.0,
+         "default": True},
+        {"variant": "load-bearing, n = 2 excluded", "small_deg": 143.0, "large_deg": 170.0}],
+        "default_reason": "the measured graph's neighbour sets"}))
+    text = render_report(out, sections_root=tmp_path / "none")
+    s = json.loads((out / "summary.json").read_text())
+    assert [v["variant"] for v in s["physics_variants"]] == ["damping_ratio=0.05",
+                                                             "inertia_factor=4"]
+    assert s["rattler_variants"][0] == {"variant": "iterated, island rule (default)",
+                                        "rattler_fraction": 0.145, "sem": 0.003}
+    assert s["deficit_variants"][1]["small_deg"] == 143.0
+    assert "| physics | damping_ratio=0.05 |" in text and "excluded: within 1.0 s.e. of 0" in text
+    assert "excluded: 0.5 points, under a fifth of the 3.5-point gap" in text  # single pass
+    assert "Default: `load-bearing, 2π − 2θ` (the measured graph's neighbour sets)" in text
+    if closing:
+        assert "| inertia_factor=4 | 11.5 % | -3.0 ± 0.3 % |" in text
+        assert "remains: closes at least half the gap" in text
+        assert "Remaining: `inertia_factor=4`." in text
+    else:
+        assert "closes at least half" not in text and "Remaining: `inertia_factor=4`" in text
+        assert "remains: resolved, part of the gap" in text

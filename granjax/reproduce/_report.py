@@ -54,12 +54,12 @@ def limit_record(a: dict, name: str) -> dict | None:
     est = rec.get("estimator", "mean over assemblies")
     if name != "mean_coordination" and est != LIMIT_ESTIMATORS[name]:
         return None
-    out = dict(rec, estimator=est)
-    if out.get("spread") is None and len(out.get("mean") or []) >= 3:
+    if rec.get("spread") is None and len(rec.get("mean") or []) >= 3:
         from granjax.analysis import limit_spread
 
-        out["spread"] = limit_spread(a["limit"]["inertial_number"], out["mean"], out["sem"])
-    return out
+        # kept in the record: the refits over every fit range are done once per analysis
+        rec["spread"] = limit_spread(a["limit"]["inertial_number"], rec["mean"], rec["sem"])
+    return dict(rec, estimator=est)
 
 
 def _main_numbers(a: dict) -> dict:

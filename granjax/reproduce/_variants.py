@@ -245,7 +245,9 @@ def _variant_rows(a: dict) -> tuple[list[tuple], dict | None]:
         # paired difference from the default census where the file has it
         d = v.get("d_rattler_fraction",
                   v["rattler_fraction"] - ref if ref is not None else None)
-        rows.append(("census", v["variant"], v["rattler_fraction"], v.get("sem"), d,
+        kind = ("census (reference)" if v.get("default") else
+                "census (part of the reference)" if v.get("part_of_default") else "census")
+        rows.append((kind, v["variant"], v["rattler_fraction"], v.get("sem"), d,
                      v.get("d_rattler_fraction_sem", v.get("sem")), None, None))
     for v in pv.get("variants", []) if pv else []:
         f = base.get("rattler_fraction")
@@ -285,7 +287,10 @@ def variants_section(s: dict, a: dict) -> list[str]:
            "|---|---|---|---|---|---|"]
     excluded, remain = [], []
     for kind, name, f, fs, d, ds, dn, dns in rows:
-        if d is None or not _ok(d):
+        if kind != "census" and kind != "physics":
+            verdict = "the census the report uses" if kind.endswith("(reference)") else (
+                "a part of it, not a candidate")
+        elif d is None or not _ok(d):
             verdict = "—"
         else:
             z = abs(d) / ds if _ok(ds) and ds > 0 else None
@@ -309,7 +314,10 @@ def variants_section(s: dict, a: dict) -> list[str]:
                    f"{pm(d, ds, 1, True) if _ok(d) else '—'} | "
                    f"{pm(dn, dns, 3) if _ok(dn) else '—'} | {verdict} |")
     out += ["", "Excluded: " + (", ".join(f"`{x}`" for x in excluded) or "none") + ". "
-            "Remaining: " + (", ".join(f"`{x}`" for x in remain) or "none") + "."]
+            "Remaining: " + (", ".join(f"`{x}`" for x in remain) or "none") + ". "
+            "Nothing here is tuned to the paper: the report keeps its census and its physics; a "
+            "candidate that remains is a difference of protocol the paper's text would have to "
+            "state before it is adopted."]
     if not pv:
         out += ["", "Physics variants: not run."]
     if not rv:
