@@ -170,7 +170,7 @@ def render_report(out: str | os.PathLike, *, sections_root: str | os.PathLike = 
                                     "into this folder first)")
     a = json.loads(need[0].read_text())
     if not a.get("compaction"):  # the markers are not committed: keep their numbers
-        comp = compaction_numbers(out)
+        comp = compaction_numbers(out, json.loads(need[1].read_text()).get("main_run"))
         if comp:
             a["compaction"] = comp
             io.atomic_write_json(need[0], a)
@@ -220,7 +220,7 @@ def analyse(p: Plan, out: str | os.PathLike, *, progress: bool = True, log=print
     r["table2"] = table2(main, figs)
     r["deficits"] = deficit_figure(main, figs)
     sweep = next((x for x in p.runs if x.name == "sweep"), None)
-    r["compaction"] = compaction_numbers(out)
+    r["compaction"] = compaction_numbers(out, main.path)
     r["sweep_failed"] = run_failed(out, sweep) if sweep else None
     if sweep is not None and r["sweep_failed"] is None:
         r["fig9"] = figure9(analyse_run(run_folder(out, sweep)), figs)

@@ -26,7 +26,8 @@ SUMMARY_KEYS = (
     "distances", "model3_reading", "scale", "mean_coordination_limit",
     "mean_coordination_limit_spread", "rattler_fraction_limit", "rattler_fraction_limit_spread",
     "journal_entropy_limit", "journal_entropy_limit_spread", "lowest_inertial",
-    "deficit_small_deg", "deficit_large_deg", "compaction_indentation", "q_over_p_lammps",
+    "deficit_small_deg", "deficit_large_deg", "compaction_indentation", "compaction_packings",
+    "q_over_p_lammps",
     "friction_crossing", "rattler_variants", "physics_variants", "deficit_variants",
     "wall_seconds", "version",
 )

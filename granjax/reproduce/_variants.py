@@ -29,23 +29,29 @@ LAMMPS_FILE = "lammps_q_over_p.json"
 VARIANT_FILES = ("rattler_variants", "deficit_variants", "physics_variants")
 
 
-def compaction_numbers(out: str | os.PathLike) -> dict | None:
-    """Mean ± s.e. over the packings of ``mean_indentation_over_mean_radius`` in the
-    compaction markers ``out/compaction/chunk_*.json`` (None without markers or without that
-    field)."""
+def compaction_numbers(out: str | os.PathLike, main_run: str | os.PathLike | None = None
+                       ) -> dict | None:
+    """Mean ± s.e. over the packings of ``mean_indentation_over_mean_radius``: from the
+    compaction markers ``out/compaction/chunk_*.json`` or, without them, from the
+    ``compaction.json`` of the main run's folder ``main_run`` (a ``granjax shear`` folder).
+    None when neither holds the field."""
     from granjax.analysis import mean_sem
 
     vals = []
     for f in sorted(Path(out).glob("compaction/chunk_*.json")):
-        for pk in json.loads(f.read_text()).get("packings", []):
-            x = pk.get("mean_indentation_over_mean_radius")
-            if x is not None:
-                vals.append(float(x))
+        vals += [pk.get("mean_indentation_over_mean_radius")
+                 for pk in json.loads(f.read_text()).get("packings", [])]
+    source = "compaction markers"
+    if not vals and main_run is not None and (Path(main_run) / "compaction.json").exists():
+        vals = [pk.get("mean_indentation_over_mean_radius") for pk in json.loads(
+            (Path(main_run) / "compaction.json").read_text())]
+        source = "the main run's compaction.json"
+    vals = [float(x) for x in vals if x is not None]
     if not vals:
         return None
     m, s = mean_sem(np.asarray(vals))
     return {"mean_indentation_over_mean_radius": m, "mean_indentation_over_mean_radius_sem": s,
-            "packings": len(vals)}
+            "packings": len(vals), "source": source}
 
 
 def attach(a: dict, out: str | os.PathLike, sections_root: str | os.PathLike = "results"
@@ -56,7 +62,7 @@ def attach(a: dict, out: str | os.PathLike, sections_root: str | os.PathLike = "
     variant tables of ``out``. Absent files leave their keys out."""
     out = Path(out)
     if not a.get("compaction"):
-        comp = compaction_numbers(out)
+        comp = compaction_numbers(out, (a.get("plan_record") or {}).get("main_run"))
         if comp:
             a["compaction"] = comp
     for f in (out / LAMMPS_FILE, Path(sections_root) / "reproduce" / LAMMPS_FILE):
@@ -126,6 +132,7 @@ def summary_extras(a: dict) -> dict:
     comp = a.get("compaction") or {}
     s = {"compaction_indentation": comp.get("mean_indentation_over_mean_radius"),
          "compaction_indentation_sem": comp.get("mean_indentation_over_mean_radius_sem"),
+         "compaction_packings": comp.get("packings"),
          "q_over_p_lammps": lammps_comparison(a),
          "friction_crossing": friction_crossing(a.get("fig9"))}
     rv = a.get("rattler_variants") or {}
@@ -154,8 +161,8 @@ def indentation_row(s: dict) -> tuple[str, str, str, str]:
     cell = f"{x:.3g}" + (f" ± {se:.1g}" if _ok(se) else "")
     return (name, f"{target:g}", cell,
             f"{x / target:.2f}× the paper's target (the geometric measure, over the "
-            f"packings); `granjax shear --indentation {target:g}` compacts to the pressure "
-            "that reaches it")
+            f"{s.get('compaction_packings') or ''} packings); `granjax shear --indentation "
+            f"{target:g}` compacts to the pressure that reaches it")
 
 
 def lammps_row(s: dict) -> tuple[str, str, str, str]:
