@@ -14,11 +14,12 @@ through the DEM against finite differences, and an optax calibration; one summar
    Model II's P_n is closest (Table 2's distance) to the reference run's critical-state P_n,
    with optax's adam.
 
-Writes ``results/sensitivity/``: ``summary.json`` (the issue's keys: ``model_gradients``,
+Writes ``results/sensitivity/``: ``summary.json`` (``model_gradients``,
 ``dem_gradients``, ``meaningful_horizon_steps``, ``calibration``; more detail beside them),
 ``dem_gradients.png``, ``fd_step.png``, ``calibration.png``, ``section.md``.
 
 Run:  python experiments/sensitivity.py [--assemblies 4] [--max-horizon 10000]
+      python experiments/sensitivity.py --section-only   # section.md from summary.json alone
 """
 
 from __future__ import annotations

@@ -19,6 +19,7 @@ Writes ``results/stability/``: ``summary.json`` (per method: the boundary found 
 message the toolkit raised there), ``stability.png``, ``section.md``.
 
 Run:  python experiments/stability.py [--steps 3000]
+      python experiments/stability.py --section-only   # section.md from summary.json alone
 """
 
 from __future__ import annotations
