@@ -137,3 +137,187 @@ def test_report_names_no_machine_path_or_build_story(folders):
     _, text = _report(folders, "a", a)
     assert "/some/machine" not in text and "--main-run RUN" in text
     assert "We believe" not in text and "session" not in text.lower()
+
+
+# -- the study sections (experiments/{speed_accuracy,stability,sensitivity}.py) ---------------
+# Each writer rewrites its section from stored numbers alone; two contrasting records must give
+# opposite sentences. The committed summaries are the base records; each test changes one number.
+
+def _study(name: str):
+    import importlib
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).parents[1]
+    sys.path.insert(0, str(root / "experiments"))
+    try:
+        return importlib.import_module(name)
+    finally:
+        sys.path.remove(str(root / "experiments"))
+
+
+def _stored(study: str) -> dict:
+    import json
+    from pathlib import Path
+
+    return json.loads((Path(__file__).parents[1] / "results" / study / "summary.json")
+                      .read_text())
+
+
+def test_speed_accuracy_section_follows_the_stored_comparisons(tmp_path):
+    sa = _study("speed_accuracy")
+    doc = _stored("speed_accuracy")
+    key = "inc4e-06_dt0.4_float64_b8 - inc1e-06_dt0.1_float64_b8"
+    biased = sa.write_section(doc["rows"], doc["limit"], tmp_path / "a.md",
+                              doc["comparisons"], None)
+    flat = copy.deepcopy(doc["comparisons"])
+    flat[key]["nbar"] = [0.01, 0.013]  # within 2 s.e. of zero
+    unbiased = sa.write_section(doc["rows"], doc["limit"], tmp_path / "b.md", flat, None)
+    assert "they do not.**" in biased and "a time-step error, not an inertial one" in biased
+    assert "do too, within the errors" in unbiased and "no time-step error resolved" in unbiased
+    assert "time-step error, not" not in unbiased
+    # the stability limit is quoted only from the stability study's record
+    stab = {"boundary": {"stability_limit_checked": 0.5, "dt_ratio_blows_up": 0.7}}
+    text = sa.write_section(doc["rows"], doc["limit"], tmp_path / "c.md", doc["comparisons"],
+                            stab)
+    assert "below the enforced stability limit (0.500)" in text and "(0.70, results" in text
+    assert "stability limit" not in biased
+    assert (tmp_path / "c.md").read_text() == text
+
+
+def test_stability_section_follows_the_stored_scan(tmp_path):
+    st = _study("stability")
+    doc = _stored("stability")
+    first = st.write_section(doc, tmp_path / "a.md")
+    d2 = copy.deepcopy(doc)
+    for c in d2["model2_transfer"]["cases"]:  # second order instead of first
+        c["max_abs_error"] = [1.0 / b ** 2 for b in c["bins"]]
+    b = d2["dem_time_step"]["boundary"]
+    b["dt_ratio_blows_up"] = 2.0 * b["stability_limit_checked"]
+    second = st.write_section(d2, tmp_path / "b.md")
+    assert "falls as 1/bins (first order) in every case" in first
+    assert "observed order over the two finest grids is 2.00" in second
+    assert "+6 % from the enforced limit: the enforced bound is close" in first
+    assert "+100 % from the enforced limit." in second and "is close" not in second
+    sa = _stored("speed_accuracy")
+    with_sa = st.write_section(doc, tmp_path / "c.md", sa)
+    assert "Stable is not accurate" in with_sa and "Stable is not accurate" not in first
+
+
+def test_sensitivity_section_follows_the_stored_fit(tmp_path):
+    se = _study("sensitivity")
+    doc = _stored("sensitivity")
+    barely = se.write_section(doc, tmp_path / "a.md")
+    d2 = copy.deepcopy(doc)
+    d2["calibration"]["loss_final"] = 0.5 * d2["calibration"]["loss_initial"]
+    d2["calibration"]["value"] = 1.7
+    helps = se.write_section(d2, tmp_path / "b.md")
+    assert "the fit barely helps: the loss falls by 5 %" in barely
+    assert "the fit helps: the loss falls by 50 %" in helps
+    assert "outside (0, 1)" in helps and "a possible friction coefficient" in barely
+    # the horizon paragraph follows the FD-step scan
+    d3 = copy.deepcopy(doc)
+    sc = d3["details"]["fd_step_scan_compacted"]
+    for row in sc["rel_error"].values():
+        for q in row:
+            row[q][-1] = 1.0  # no h agrees at the longest scanned horizon
+    text = se.write_section(d3, tmp_path / "c.md")
+    assert f"at {sc['horizons'][-1]} steps no h agrees" in text
+    assert f"at least {sc['horizons'][-2]} steps" in text
+
+
+def test_crossing_indentation_lammps_and_lowest_rows(folders):
+    a = _record(crossing=True)
+    a["compaction"] = {"mean_indentation_over_mean_radius": 4e-4,
+                       "mean_indentation_over_mean_radius_sem": 1e-6, "packings": 8}
+    a["lammps"] = {"source": "test", "granjax": {"inertial_number": 1e-3, "q_over_p": 0.284,
+                                                 "q_over_p_sem": 0.003},
+                   "lammps": [{"inertial_number": 5e-4, "q_over_p": 0.27, "q_over_p_sem": 0.004},
+                              {"inertial_number": 2e-3, "q_over_p": 0.26, "q_over_p_sem": 0.004}]}
+    a["lowest"] = {"inertial_number": 1e-4, "mean_coordination": 3.225,
+                   "mean_coordination_sem": 0.002,
+                   "distances": {"model1": 0.20, "model2": 0.12, "model3": 0.015},
+                   "distances_sem": {"model1": 0.002, "model2": 0.002, "model3": 0.002},
+                   "deficit_small_deg": 165.0, "deficit_small_deg_sem": 0.1,
+                   "deficit_large_deg": 183.0, "deficit_large_deg_sem": 0.1}
+    s, text = _report(folders, "a", a)
+    assert s["friction_crossing"]["paper_statement_holds"]
+    assert "the paper's statement holds: Model II above the DEM at μ = 0.3" in text
+    assert "| 0.0002 | 0.0004 ± 1e-06 | 2.00× the paper's target" in text
+    # LAMMPS at I = 1e-3: halfway in log I between 5e-4 and 2e-3 -> 0.265
+    assert s["q_over_p_lammps"]["lammps"] == pytest.approx(0.265)
+    assert "0.284 ± 0.003 against 0.265 ± 0.004" in text and "3.8 s.e. apart" in text
+    # the lowest-I table: n̄ moved toward the paper, Model II's distance did not move
+    assert "| n̄ | 3.23 | 3.110 ± 0.002 | 3.225 ± 0.002 | +0.115 (+40.7 s.e.) | yes |" in text
+    assert "| Table 2: distance of Model II | 0.077 | 0.1200 ± 0.0020 | 0.1200 ± 0.0020 |" in text
+    b = _record(crossing=False)
+    s2, text2 = _report(folders, "b", b)
+    assert not s2["friction_crossing"]["paper_statement_holds"]
+    assert "the paper's statement does not hold" in text2
+    assert "no compaction markers" in text2 and "not compared" in text2
+    assert "Census variants: not run. Physics variants: not run" in text2
+
+
+def _variant_files(closing: bool) -> tuple[dict, dict]:
+    """A census file (the default at 14.5 %, paper ≈ 11 %) and a physics file in which one
+    variant closes the gap (``closing``) or none does."""
+    census = {"run": "limit_1e-07", "inertial_number": 9.2e-5, "variants": [
+        {"variant": "iterated, island rule (default)", "rattler_fraction": 0.145, "sem": 0.003,
+         "d_rattler_fraction": 0.0, "d_rattler_fraction_sem": 0.0, "default": True},
+        {"variant": "single pass", "rattler_fraction": 0.140, "sem": 0.003,
+         "d_rattler_fraction": -0.005, "d_rattler_fraction_sem": 0.0005}]}
+    physics = {"inertial_number": 9.2e-5, "assemblies": 8, "increment": 2e-7, "dt_ratio": 0.2,
+               "baseline": {"rattler_fraction": 0.145, "rattler_fraction_sem": 0.003,
+                            "mean_coordination": 3.22, "mean_coordination_sem": 0.002},
+               "variants": [
+                   {"variant": "damping_ratio=0.05", "d_rattler_fraction": 0.002,
+                    "d_rattler_fraction_sem": 0.002, "d_mean_coordination": -0.003,
+                    "d_mean_coordination_sem": 0.003},
+                   {"variant": "inertia_factor=4",
+                    "d_rattler_fraction": -0.030 if closing else -0.009,
+                    "d_rattler_fraction_sem": 0.003, "d_mean_coordination": 0.02,
+                    "d_mean_coordination_sem": 0.003}]}
+    return census, physics
+
+
+@pytest.mark.parametrize("closing", [True, False])
+def test_variant_files_decide_which_candidates_remain(tmp_path, closing):
+    import json
+
+    from granjax.reproduce import render_report
+
+    out = tmp_path / "rep"
+    out.mkdir()
+    a = _record()
+    plan = a.pop("plan_record")
+    (out / "analysis.json").write_text(json.dumps(a))
+    (out / "plan.json").write_text(json.dumps(plan))
+    if closing:  # absent files: the rows say so
+        absent = render_report(out, sections_root=tmp_path / "none")
+        assert "Census variants: not run. Physics variants: not run" in absent
+        assert "Deficit-angle variants: not run" in absent
+    census, physics = _variant_files(closing)
+    (out / "rattler_variants.json").write_text(json.dumps(census))
+    (out / "physics_variants.json").write_text(json.dumps(physics))
+    (out / "deficit_variants.json").write_text(json.dumps({"variants": [
+        {"variant": "load-bearing, 2π − 2θ", "small_deg": 168.0, "large_deg": 183.0,
+         "default": True},
+        {"variant": "load-bearing, n = 2 excluded", "small_deg": 143.0, "large_deg": 170.0}],
+        "default_reason": "the measured graph's neighbour sets"}))
+    text = render_report(out, sections_root=tmp_path / "none")
+    s = json.loads((out / "summary.json").read_text())
+    assert [v["variant"] for v in s["physics_variants"]] == ["damping_ratio=0.05",
+                                                             "inertia_factor=4"]
+    assert s["rattler_variants"][0] == {"variant": "iterated, island rule (default)",
+                                        "rattler_fraction": 0.145, "sem": 0.003}
+    assert s["deficit_variants"][1]["small_deg"] == 143.0
+    assert "| physics | damping_ratio=0.05 |" in text and "excluded: within 1.0 s.e. of 0" in text
+    assert "excluded: 0.5 points, under a fifth of the 3.5-point gap" in text  # single pass
+    assert "Default: `load-bearing, 2π − 2θ` (the measured graph's neighbour sets)" in text
+    if closing:
+        assert "| inertia_factor=4 | 11.5 % | -3.0 ± 0.3 % |" in text
+        assert "remains: closes at least half the gap" in text
+        assert "Remaining: `inertia_factor=4`." in text
+    else:
+        assert "closes at least half" not in text and "Remaining: `inertia_factor=4`" in text
+        assert "remains: resolved, part of the gap" in text
