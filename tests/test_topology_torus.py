@@ -357,17 +357,15 @@ def _plain_torus_journal(faces: topology.Faces, seed, terminus):
 @pytest.mark.parametrize("terminus", topology.TERMINI)
 @pytest.mark.parametrize("name,case", MAPS, ids=[m[0] for m in MAPS])
 def test_torus_journal_against_plain_construction(name, case, terminus):
-    """Entry for entry up to the first forced entry. After it the two may part: the journal
-    counts a full lap of pseudo-faces from the first candidate it checks afresh, so a lap that
-    begins with rejections still valid from before the last face starts later than in the
-    plain construction (on "random 80/2" with the last-new terminus; on none of 640 journals
-    of critical-state packings)."""
+    """Entry for entry, forced entries included: the cached rejections of the journal change
+    nothing, and its full lap of pseudo-faces is counted from the first pseudo-face after the
+    last entry added, as in the plain construction (a lap counted from the first candidate
+    checked afresh instead starts later when it begins with rejections still valid, and parts
+    from it on "random 80/2" with the last-new terminus)."""
     _, faces = case
     for seed in [topology.default_seed(faces), *topology.random_seeds(faces, 2, rng_seed=5)]:
         j = topology.torus_journal(faces, seed=seed, terminus=terminus)
         reason, entries, added = _plain_torus_journal(faces, seed, terminus)
-        forced = np.flatnonzero(reason == topology.FORCED).tolist() + [len(reason)]
-        k = min(forced[0], int(np.argmax(j.forced)) if j.forced.any() else len(j.forced))
-        np.testing.assert_array_equal(j.reason[:k], reason[:k])
-        np.testing.assert_array_equal(j.entries[:k], entries[:k])
-        np.testing.assert_array_equal(j.faces[:k], added[:k])
+        np.testing.assert_array_equal(j.reason, reason)
+        np.testing.assert_array_equal(j.entries, entries)
+        np.testing.assert_array_equal(j.faces, added)

@@ -111,7 +111,8 @@ def torus_journal(
     Closing rule: once the patch has grown round the torus and meets itself, the faces left
     form bands one face wide along the periodic directions, each touching the patch on both
     sides, and no candidate meets the conditions: a full lap of pseudo-faces (the terminus
-    back at the perimeter edge where the lap began, with no face added) follows. Then the face
+    back at the perimeter edge where the lap began, with no face added; the lap begins at the
+    first pseudo-face after the last entry added) follows. Then the face
     at the terminus is added anyway, flagged ``forced`` (reason ``FORCED``): ΔM = the edges it
     adds, whatever they are (ΔM = 0 for the last face, which shares its whole walk), and the
     terminus goes on by the same terminus rule from the first run it shares (in front of t).
@@ -250,6 +251,8 @@ def torus_journal(
         if not force:
             # rejections still valid (no face added near the candidate since): pseudo-faces
             while checked[front] >= stamp[across[front]]:
+                if lap_start < 0:
+                    lap_start = front
                 add_reason(verdict[front])
                 front = nxt[front]
                 while across_in[front]:
