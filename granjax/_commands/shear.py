@@ -31,7 +31,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--friction", type=float, nargs="+", default=[0.5], metavar="MU",
                         help="friction coefficient(s), cycled over the assemblies")
     parser.add_argument("--disks", type=int, default=676,
-                        help="disks per assembly (small:large = 468:208 kept)")
+                        help="disks per assembly (small:large = 468:208 kept, or the number "
+                        "fractions of --diameters)")
+    parser.add_argument("--diameters", type=float, nargs="+", default=None, metavar="D",
+                        help="disk diameters of any size distribution (default: the paper's "
+                        "1.0 and 1.5); with --size-distribution uniform or lognormal, the range "
+                        "D_MIN D_MAX")
+    parser.add_argument("--fractions", type=float, nargs="+", default=None, metavar="F",
+                        help="number fractions of --diameters (summing to 1)")
+    parser.add_argument("--size-distribution", choices=("discrete", "uniform", "lognormal"),
+                        default="discrete", help="discrete sizes (--diameters, --fractions) or "
+                        "a continuous distribution on --diameters D_MIN D_MAX, sampled once "
+                        "(seed 0) for every assembly")
+    parser.add_argument("--size-spread", type=float, default=0.0, metavar="S",
+                        help="lognormal: standard deviation of ln d (median sqrt(D_MIN D_MAX))")
     parser.add_argument("--increment", type=float, default=1e-6,
                         help="compressive engineering strain per step")
     parser.add_argument("--strain", type=float, default=0.25, help="final strain")
@@ -88,6 +101,23 @@ def _validate(args) -> int:
         return _fail("--friction", f"{args.friction} must all be >= 0")
     if args.disks < 2:
         return _fail("--disks", f"{args.disks} must be >= 2")
+    sizes = (args.diameters, args.fractions, args.size_distribution != "discrete",
+             args.size_spread != 0)
+    if any(sizes) and args.resume:
+        return _fail("--diameters", "the size distribution applies to a new run, not to --resume")
+    if any(sizes[1:]) and args.diameters is None:
+        return _fail("--diameters", "is needed with --fractions, --size-distribution and "
+                     "--size-spread")
+    if args.diameters is not None:
+        from granjax.dem.scene import Scene
+
+        try:
+            Scene(diameters=args.diameters, fractions=args.fractions, disks=args.disks,
+                  size_distribution=args.size_distribution, size_spread=args.size_spread)
+        except ValueError as e:
+            flag = next((f for f in ("fractions", "diameters", "size_spread", "disks")
+                         if f"Scene: {f} " in str(e)), "diameters")
+            return _fail("--" + flag.replace("_", "-"), str(e).removeprefix("Scene: "))
     if not args.increment > 0:
         return _fail("--increment", f"{args.increment} must be > 0")
     if not 0 < args.strain < 0.9:
@@ -141,10 +171,15 @@ def run(args) -> int:
         scene = dataclasses.replace(saved, strain=args.strain, snapshot_strains=snaps)
     else:
         snaps = Scene().snapshot_strains if args.snapshots is None else tuple(args.snapshots)
+        sizes = {} if args.diameters is None else {
+            "diameters": tuple(args.diameters), "size_distribution": args.size_distribution,
+            "fractions": None if args.fractions is None else tuple(args.fractions),
+            "size_spread": args.size_spread}
         try:
             scene = Scene(friction=args.friction[0], increment=args.increment,
                           strain=args.strain, snapshot_strains=snaps, dt_ratio=args.dt_ratio,
-                          damping_ratio=args.damping, dtype=args.dtype).with_disks(args.disks)
+                          damping_ratio=args.damping, dtype=args.dtype,
+                          **sizes).with_disks(args.disks)
             scene = scene.with_compaction(args.compaction)
         except ValueError as e:
             return _fail("arguments", str(e))

@@ -34,11 +34,33 @@ class TimeStepBiasWarning(UserWarning):
 class Scene:
     """A DEM scene: disks, contact law, stress level, protocol. Defaults = the paper.
 
+    The disks are given in one of two forms. The bidisperse form (the paper's):
+    ``n_small`` disks of diameter ``d_small`` and ``n_large`` of ``d_large``. The size
+    distribution form: ``diameters`` with ``size_distribution`` "discrete" (any number of
+    sizes, ``fractions`` their number fractions, ``disks`` disks in all) or a continuous
+    distribution ("uniform" in diameter between ``diameters = (d_min, d_max)``, or
+    "lognormal" with median sqrt(d_min d_max) and spread ``size_spread`` truncated to
+    that range), sampled once from ``size_seed`` (every assembly of a batch holds the same
+    diameters, in its own random arrangement). In the second form ``n_small`` / ``d_small``
+    become the count and diameter of the smallest size, ``n_large`` the rest and ``d_large``
+    the largest diameter (read-only: set ``diameters``). :meth:`radii` orders the disks by
+    diameter, smallest first, in both forms.
+
     Attributes:
       n_small: number of small disks (468 in the paper).
       n_large: number of large disks (208).
       d_small: small diameter (1.0, the length unit).
       d_large: large diameter (1.5).
+      diameters: the sizes of the size distribution form, length units (None: the bidisperse
+        form); for "discrete" distinct sizes > 0 in any order, for "uniform" and
+        "lognormal" the range (d_min, d_max).
+      fractions: number fractions of ``diameters`` ("discrete"; each > 0, summing to 1
+        within 1e-6); None for a continuous distribution.
+      disks: disks per assembly in the size distribution form (None there: 676, the
+        paper's); None in the bidisperse form (``n_small + n_large``).
+      size_distribution: "discrete", "uniform" or "lognormal" (size distribution form).
+      size_spread: the lognormal's standard deviation of ln d (> 0; "lognormal" only).
+      size_seed: the seed of a continuous distribution's sample.
       friction: Coulomb coefficient mu during shearing (0.5).
       normal_stiffness: kn, force per length (1.0; the stress unit).
       stiffness_ratio: kt / kn (1.0).
@@ -98,6 +120,12 @@ class Scene:
     n_large: int = 208
     d_small: float = 1.0
     d_large: float = 1.5
+    diameters: tuple[float, ...] | None = None
+    fractions: tuple[float, ...] | None = None
+    disks: int | None = None
+    size_distribution: str = "discrete"
+    size_spread: float = 0.0
+    size_seed: int = 0
     friction: float = 0.5
     normal_stiffness: float = 1.0
     stiffness_ratio: float = 1.0
@@ -132,11 +160,10 @@ class Scene:
     def __post_init__(self):
         snaps = tuple(float(s) for s in self.snapshot_strains)
         object.__setattr__(self, "snapshot_strains", snaps)
-        _check(self.n_small >= 0 and self.n_large >= 0, "n_small/n_large",
-               (self.n_small, self.n_large), ">= 0")
-        _check(self.n_disks >= 2, "disks", self.n_disks, ">= 2")
-        _check(0 < self.d_small <= self.d_large, "d_small/d_large", (self.d_small, self.d_large),
-               "0 < d_small <= d_large")
+        if self.diameters is None:
+            self._check_bidisperse()
+        else:
+            self._check_distribution()
         _check(self.friction >= 0, "friction", self.friction, ">= 0")
         _check(self.compaction_friction >= 0, "compaction_friction", self.compaction_friction,
                ">= 0")
@@ -168,6 +195,67 @@ class Scene:
         _check(self.compaction_preload >= 1, "compaction_preload", self.compaction_preload,
                ">= 1")
 
+    def _check_bidisperse(self) -> None:
+        _check(self.fractions is None, "fractions", self.fractions,
+               "None without diameters (give diameters and fractions together)")
+        _check(self.size_distribution == "discrete", "size_distribution",
+               self.size_distribution, "'discrete' without diameters")
+        _check(self.n_small >= 0 and self.n_large >= 0, "n_small/n_large",
+               (self.n_small, self.n_large), ">= 0")
+        _check(self.n_disks >= 2, "disks", self.n_disks, ">= 2")
+        _check(0 < self.d_small <= self.d_large, "d_small/d_large", (self.d_small, self.d_large),
+               "0 < d_small <= d_large")
+        _check(self.disks is None, "disks", self.disks,
+               "None without diameters (the bidisperse form counts n_small + n_large)")
+
+    def _check_distribution(self) -> None:
+        kind = self.size_distribution
+        _check(kind in SIZE_DISTRIBUTIONS, "size_distribution", kind,
+               " or ".join(map(repr, SIZE_DISTRIBUTIONS)))
+        d = _floats(self.diameters, "diameters")
+        object.__setattr__(self, "diameters", d)
+        _check(len(d) >= 1 and all(math.isfinite(x) and x > 0 for x in d), "diameters", d,
+               "one or more finite diameters > 0")
+        disks = 676 if self.disks is None else self.disks
+        _check(isinstance(disks, (int, np.integer)) and disks >= 2, "disks", disks,
+               "an integer >= 2")
+        object.__setattr__(self, "disks", int(disks))
+        if kind == "discrete":
+            _check(self.fractions is not None, "fractions", None,
+                   f"{len(d)} number fractions, one per diameter")
+            f = _floats(self.fractions, "fractions")
+            object.__setattr__(self, "fractions", f)
+            _check(len(f) == len(d), "fractions", f, f"{len(d)} values, one per diameter")
+            _check(len(set(d)) == len(d), "diameters", d, "distinct sizes")
+            _check(all(math.isfinite(x) and 0 < x <= 1 for x in f), "fractions", f,
+                   "each in (0, 1]")
+            _check(abs(sum(f) - 1) <= 1e-6, "fractions", f, "summing to 1 within 1e-6")
+            counts = _class_counts(f, self.disks)
+            empty = [x for x, c in zip(d, counts) if c == 0]
+            _check(not empty, "fractions", f, f"enough for one of {self.disks} disks of each "
+                   f"size (diameter {empty[0] if empty else ''} gets none)")
+            _check(self.size_spread == 0, "size_spread", self.size_spread,
+                   "0 for a discrete distribution")
+        else:
+            _check(self.fractions is None, "fractions", self.fractions,
+                   f"None for a {kind} distribution")
+            _check(len(d) == 2 and d[0] < d[1], "diameters", d,
+                   f"(d_min, d_max) with d_min < d_max for a {kind} distribution")
+            if kind == "lognormal":
+                _check(math.isfinite(self.size_spread) and self.size_spread > 0, "size_spread",
+                       self.size_spread, "> 0 for a lognormal distribution")
+            else:
+                _check(self.size_spread == 0, "size_spread", self.size_spread,
+                       "0 for a uniform distribution")
+        _check(isinstance(self.size_seed, (int, np.integer)) and self.size_seed >= 0,
+               "size_seed", self.size_seed, "an integer >= 0")
+        radius = self.radii()
+        small = int(np.sum(radius == radius[0]))
+        object.__setattr__(self, "n_small", small)
+        object.__setattr__(self, "n_large", self.disks - small)
+        object.__setattr__(self, "d_small", float(2 * radius[0]))
+        object.__setattr__(self, "d_large", float(2 * radius[-1]))
+
     def with_compaction(self, protocol: str) -> Scene:
         """The same scene with the compaction protocol ``protocol`` of
         :data:`COMPACTION_PROTOCOLS` ("fast": the default; "peer": the LAMMPS peer's, dt
@@ -184,29 +272,84 @@ class Scene:
     # -- derived quantities -------------------------------------------------------------------
     @property
     def n_disks(self) -> int:
-        return self.n_small + self.n_large
+        """Disks per assembly."""
+        return self.n_small + self.n_large if self.diameters is None else self.disks
+
+    @property
+    def polydisperse(self) -> bool:
+        """True for the size distribution form (``diameters`` given)."""
+        return self.diameters is not None
 
     def with_disks(self, n: int) -> Scene:
-        """The same scene with ``n`` disks, the small:large number fractions kept (468:208)."""
+        """The same scene with ``n`` disks, the number fractions kept (468:208 in the paper's
+        bidisperse form; ``fractions`` or the continuous distribution in the other)."""
         _check(int(n) >= 2, "disks", n, ">= 2")
+        if self.polydisperse:
+            return dataclasses.replace(self, disks=int(n))
         total = self.n_small + self.n_large
         n_small = int(round(n * self.n_small / total)) if total else int(n)
         n_small = min(max(n_small, 0), int(n))
         return dataclasses.replace(self, n_small=n_small, n_large=int(n) - n_small)
 
     def radii(self) -> np.ndarray:
-        """(N,) float64 radii: the small disks first, then the large."""
-        return np.concatenate([np.full(self.n_small, 0.5 * self.d_small),
-                               np.full(self.n_large, 0.5 * self.d_large)])
+        """(N,) float64 radii, length units, ordered by size: the smallest disks first.
+
+        Bidisperse: the small disks, then the large. Discrete: ``round(fraction * disks)``
+        disks of each diameter (largest remainders take the rest). Continuous: ``disks``
+        diameters drawn from the distribution with ``size_seed``, sorted.
+        """
+        if not self.polydisperse:
+            return np.concatenate([np.full(self.n_small, 0.5 * self.d_small),
+                                   np.full(self.n_large, 0.5 * self.d_large)])
+        if self.size_distribution == "discrete":
+            order = np.argsort(self.diameters, kind="stable")
+            d = np.asarray(self.diameters, np.float64)[order]
+            counts = np.asarray(_class_counts(self.fractions, self.disks))[order]
+            return 0.5 * np.repeat(d, counts)
+        return 0.5 * np.sort(_sample_diameters(self.size_distribution, self.diameters,
+                                               self.size_spread, self.disks, self.size_seed))
+
+    def size_classes(self, bins: int = 8) -> tuple[np.ndarray, np.ndarray]:
+        """The disks' size distribution as classes for the entropy models
+        (:func:`granjax.entropy.packing_prior`).
+
+        Args:
+          bins: number of equal-width diameter classes a continuous sample is binned into
+            (>= 1; the discrete forms ignore it).
+
+        Returns:
+          (k,) float diameters (length units; a class's mean diameter for a continuous
+          sample) and (k,) float number fractions of the disks (summing to 1), ascending
+          in diameter; the empty classes are left out.
+        """
+        _check(isinstance(bins, (int, np.integer)) and bins >= 1, "bins", bins,
+               "an integer >= 1")
+        d = 2 * self.radii()
+        if self.polydisperse and self.size_distribution != "discrete":
+            edges = np.linspace(d[0], d[-1], int(bins) + 1)
+            cls = np.clip(np.searchsorted(edges, d, side="right") - 1, 0, int(bins) - 1)
+            counts = np.bincount(cls, minlength=int(bins))
+            sums = np.bincount(cls, weights=d, minlength=int(bins))
+            keep = counts > 0
+            return sums[keep] / counts[keep], counts[keep] / d.size
+        sizes, counts = np.unique(d, return_counts=True)
+        return sizes, counts / d.size
 
     @property
     def cutoff(self) -> float:
-        """Largest contact distance (sum of the two largest radii)."""
+        """Largest contact distance: the sum of the two largest radii (a continuous
+        distribution: d_max, the largest its sample can hold)."""
+        if self.polydisperse:
+            if self.size_distribution != "discrete":
+                return self.diameters[1]
+            r = self.radii()
+            return float(r[-1] + r[-2])
         return self.d_large if self.n_large >= 2 else (
             0.5 * (self.d_small + self.d_large) if self.n_large == 1 else self.d_small)
 
     @property
     def min_mass(self) -> float:
+        """Mass of the smallest disk (sets the time unit t_c)."""
         d = self.d_small if self.n_small else self.d_large
         return self.density * math.pi * d * d / 4.0
 
@@ -222,6 +365,8 @@ class Scene:
     @property
     def mean_diameter(self) -> float:
         """Number-mean diameter (1.154 for the paper's mixture)."""
+        if self.polydisperse:
+            return float(2 * np.mean(self.radii()))
         return (self.n_small * self.d_small + self.n_large * self.d_large) / self.n_disks
 
     def inertial_number(self, normal_stiffness: float | None = None) -> float:
@@ -236,12 +381,25 @@ class Scene:
         return STABILITY_LIMIT / math.sqrt(max(1.0, ratio))
 
     def to_json(self) -> str:
-        return json.dumps(dataclasses.asdict(self), sort_keys=True)
+        """The scene as JSON: the fields of its form (the bidisperse form's JSON holds no
+        size distribution field, so that it reads as before they existed)."""
+        d = dataclasses.asdict(self)
+        if self.polydisperse:
+            for k in _BIDISPERSE_FIELDS:
+                del d[k]
+        else:
+            for k in _DISTRIBUTION_FIELDS:
+                if d[k] == getattr(Scene, k):
+                    del d[k]
+        return json.dumps(d, sort_keys=True)
 
     @classmethod
     def from_json(cls, text: str) -> Scene:
         d = json.loads(text)
         d["snapshot_strains"] = tuple(d["snapshot_strains"])
+        if d.get("diameters") is not None:  # the bidisperse fields follow from diameters
+            for k in _BIDISPERSE_FIELDS:
+                d.pop(k, None)
         return cls(**d)
 
 
@@ -254,6 +412,45 @@ COMPACTION_PROTOCOLS = {
     "peer": {"compaction_dt_ratio": None, "compaction_drag": 0.0, "compaction_free_rate": 0.0,
              "compaction_preload": 1.0},
 }
+
+
+#: The size distributions of the size distribution form (``Scene.size_distribution``).
+SIZE_DISTRIBUTIONS = ("discrete", "uniform", "lognormal")
+_BIDISPERSE_FIELDS = ("n_small", "n_large", "d_small", "d_large")
+_DISTRIBUTION_FIELDS = ("diameters", "fractions", "disks", "size_distribution", "size_spread",
+                        "size_seed")
+
+
+def _floats(values, name: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(x) for x in np.atleast_1d(np.asarray(values, dtype=float)))
+    except (TypeError, ValueError):
+        raise ValueError(f"Scene: {name} = {values!r} is out of range (allowed: a sequence "
+                         "of numbers)") from None
+
+
+def _class_counts(fractions, disks: int) -> list[int]:
+    """Disks per size class: floor(f * disks), the rest to the largest remainders (the first
+    class first among equal remainders)."""
+    exact = np.asarray(fractions, np.float64) * disks
+    counts = np.floor(exact + 1e-9).astype(int)
+    rest = disks - int(counts.sum())
+    if rest > 0:
+        counts[np.argsort(-(exact - counts), kind="stable")[:rest]] += 1
+    return counts.tolist()
+
+
+def _sample_diameters(kind: str, bounds, spread: float, n: int, seed: int) -> np.ndarray:
+    """(n,) diameters of a continuous distribution within ``bounds`` (unsorted)."""
+    rng = np.random.default_rng(seed)
+    lo, hi = bounds
+    if kind == "uniform":
+        return rng.uniform(lo, hi, n)
+    median, out = math.sqrt(lo * hi), np.empty(0)
+    while out.size < n:  # the truncated lognormal by rejection
+        d = median * np.exp(spread * rng.standard_normal(2 * n))
+        out = np.concatenate([out, d[(d >= lo) & (d <= hi)]])
+    return out[:n]
 
 
 def _check(ok: bool, name: str, value, allowed: str) -> None:
