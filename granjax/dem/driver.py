@@ -230,6 +230,9 @@ def make_params(scene: Scene, *, friction, normal_stiffness, stiffness_ratio,
                 stage: str) -> Params:
     """Batched :class:`Params` (leading assembly axis) for a stage ("compaction" or "shear").
 
+    The disks' radii, masses and inertias are those of :meth:`Scene.radii` (any size
+    distribution); the time unit t_c = sqrt(m_min / kn) is the smallest disk's.
+
     Args:
       scene: the scene.
       friction, normal_stiffness, stiffness_ratio: (B,) per assembly.

@@ -200,6 +200,7 @@ class Scene:
                "None without diameters (give diameters and fractions together)")
         _check(self.size_distribution == "discrete", "size_distribution",
                self.size_distribution, "'discrete' without diameters")
+        _check(self.size_spread == 0, "size_spread", self.size_spread, "0 without diameters")
         _check(self.n_small >= 0 and self.n_large >= 0, "n_small/n_large",
                (self.n_small, self.n_large), ">= 0")
         _check(self.n_disks >= 2, "disks", self.n_disks, ">= 2")
@@ -231,7 +232,7 @@ class Scene:
                    "each in (0, 1]")
             _check(abs(sum(f) - 1) <= 1e-6, "fractions", f, "summing to 1 within 1e-6")
             counts = _class_counts(f, self.disks)
-            empty = [x for x, c in zip(d, counts) if c == 0]
+            empty = [x for x, c in zip(d, counts, strict=True) if c == 0]
             _check(not empty, "fractions", f, f"enough for one of {self.disks} disks of each "
                    f"size (diameter {empty[0] if empty else ''} gets none)")
             _check(self.size_spread == 0, "size_spread", self.size_spread,
@@ -294,9 +295,9 @@ class Scene:
     def radii(self) -> np.ndarray:
         """(N,) float64 radii, length units, ordered by size: the smallest disks first.
 
-        Bidisperse: the small disks, then the large. Discrete: ``round(fraction * disks)``
-        disks of each diameter (largest remainders take the rest). Continuous: ``disks``
-        diameters drawn from the distribution with ``size_seed``, sorted.
+        Bidisperse: the small disks, then the large. Discrete: floor(fraction x disks) disks
+        of each diameter, one more for the largest remainders up to ``disks``. Continuous:
+        ``disks`` diameters drawn from the distribution with ``size_seed``, sorted.
         """
         if not self.polydisperse:
             return np.concatenate([np.full(self.n_small, 0.5 * self.d_small),
