@@ -552,3 +552,130 @@ def plot_deficits(groups: Sequence[tuple], paper: Sequence[float] | None = None)
     ax.set_title("Deficit angles at the critical state", fontsize=9)
     ax.legend(fontsize=7)
     return fig
+
+
+# --- fabric and force networks ----------------------------------------------------------------
+
+
+def plot_fabric(
+    stats: topology.FabricStatistics,
+    *,
+    bins: int = 36,
+    bin_width: float = 0.1,
+    path: str | os.PathLike | None = None,
+) -> Figure:
+    """Rose diagram of the contact directions and P(f/⟨f⟩) of the normal forces.
+
+    Left: the histogram of the load-bearing contact directions on [0, 2π) (each contact counted
+    at θ and θ + π; density per radian) with the fitted
+    :math:`E(θ) = (1 + a_c \\cos 2(θ − θ_c)) / 2π`. Right: the normal-force density on log
+    axes (log P against f/⟨f⟩, where an exponential is a line) with the tail fit
+    :math:`P \\propto e^{-β f/⟨f⟩}` over f > ⟨f⟩.
+
+    Args:
+      stats: :class:`~granjax.topology.FabricStatistics` of a graph or pooled.
+      bins: > 0, direction bins on [0, π) (mirrored onto [π, 2π)).
+      bin_width: > 0, force bin width in units of ⟨f_n⟩.
+      path: if given, the figure is also written there as a PNG (atomically).
+
+    Returns:
+      The matplotlib ``Figure``.
+
+    Raises:
+      ValueError: for ``bins`` < 1 or a ``bin_width`` that is not finite and > 0.
+    """
+    from matplotlib.figure import Figure
+
+    from granjax import topology as _topology
+
+    if int(bins) != bins or bins < 1:
+        raise ValueError(f"bins: {bins!r}, expected an integer >= 1")
+    edges_f, density_f = _topology.force_distribution(stats, bin_width)
+    fig = Figure(figsize=(8.4, 3.6))
+    fig.subplots_adjust(left=0.03, right=0.98, bottom=0.14, top=0.9, wspace=0.15)
+    ax = fig.add_subplot(1, 2, 1)  # the rose on plain axes: a polygon, no polar projection
+    theta = stats.contact_directions
+    counts = np.bincount(
+        np.minimum((theta / np.pi * bins).astype(np.int64), bins - 1), minlength=bins
+    )
+    width = np.pi / bins
+    density = np.tile(counts / max(theta.size, 1) / (2.0 * width), 2)  # per radian, [0, 2π)
+    ends = width * np.arange(2 * bins + 1)
+    arc = np.stack([ends[:-1], ends[1:]], axis=1).ravel()  # each bin's arc at its density
+    radius = np.repeat(density, 2)
+    ax.fill(radius * np.cos(arc), radius * np.sin(arc), color="0.75", ec="0.4", lw=0.5,
+            label="contacts")
+    phi = np.linspace(0.0, 2.0 * np.pi, 361)
+    top = float(density.max()) if density.size else 1.0 / np.pi
+    for r in (0.5 / (2.0 * np.pi), 1.0 / (2.0 * np.pi), 1.5 / (2.0 * np.pi)):
+        ax.plot(r * np.cos(phi), r * np.sin(phi), color="0.85", lw=0.5, zorder=0)
+    a_c, theta_c = stats.fabric_anisotropy, stats.fabric_direction
+    if np.isfinite(a_c):
+        fit = (1.0 + a_c * np.cos(2.0 * (phi - theta_c))) / (2.0 * np.pi)
+        label = "(1 + a_c cos 2(θ − θ_c))/2π"
+        ax.plot(fit * np.cos(phi), fit * np.sin(phi), "tab:red", label=label)
+        top = max(top, float(fit.max()))
+    ax.set_xlim(-1.15 * top, 1.15 * top)
+    ax.set_ylim(-1.15 * top, 1.15 * top)
+    ax.set_aspect("equal")
+    ax.set_axis_off()
+    ax.set_title(f"contact directions: a_c = {a_c:.3f}, θ_c = {np.degrees(theta_c):.1f}°",
+                 fontsize=9)
+    ax.legend(loc="lower left", fontsize=7, frameon=False)
+    ax = fig.add_subplot(1, 2, 2)
+    if density_f.size:
+        x = 0.5 * (edges_f[1:] + edges_f[:-1])
+        seen = density_f > 0
+        ax.semilogy(x[seen], density_f[seen], "o", ms=3, color="0.3", label="DEM")
+        beta = stats.force_tail_exponent
+        if np.isfinite(beta) and stats.contacts:
+            share = stats.tail_contacts / stats.contacts
+            xs = np.linspace(1.0, float(edges_f[-1]), 50)
+            ax.semilogy(xs, share * beta * np.exp(-beta * (xs - 1.0)), "tab:red",
+                        label=f"exp(−β f/⟨f⟩), β = {beta:.2f}")
+        ax.legend(fontsize=7)
+    ax.axvline(1.0, color="0.6", lw=0.6, ls=":")
+    ax.minorticks_off()  # the log axis's minor ticks are most of the drawing's time
+    ax.set_xlabel("f_n / ⟨f_n⟩")
+    ax.set_ylabel("P(f_n / ⟨f_n⟩)")
+    ax.set_title(
+        f"a_n = {stats.force_anisotropy_normal:.3f}, a_t = "
+        f"{stats.force_anisotropy_tangential:.3f}; q/p = {stats.stress_ratio:.3f} vs "
+        f"(a_c + a_n + a_t)/2 = {stats.stress_ratio_reconstructed:.3f}",
+        fontsize=8,
+    )
+    if path is not None:
+        save_png(fig, path, dpi=120, tight=False)
+    return fig
+
+
+def fabric_figure(
+    items: Sequence,
+    *,
+    friction: float | None = None,
+    path: str | os.PathLike | None = None,
+) -> tuple[topology.FabricStatistics, Figure]:
+    """The pooled fabric and force statistics of many snapshots and their figure.
+
+    Args:
+      items: :class:`~granjax.topology.Snapshot` objects, snapshot paths, or
+        ``(snapshot, graph)`` pairs (graph: its load-bearing graph), at least one.
+      friction: μ for the sliding test (default: each snapshot's ``meta["friction"]``).
+      path: if given, the figure is also written there as a PNG.
+
+    Returns:
+      ``(pooled, figure)``: the pooled :class:`~granjax.topology.FabricStatistics`
+      (``pooled.as_dict()`` for JSON) and the :func:`plot_fabric` figure.
+
+    Raises:
+      ValueError: as :func:`granjax.topology.fabric_summary` and
+        :func:`granjax.topology.read_snapshot`.
+    """
+    from granjax import topology as _topology
+
+    resolved = [
+        _topology.read_snapshot(item) if isinstance(item, (str, os.PathLike)) else item
+        for item in items
+    ]
+    _, pooled = _topology.fabric_summary(resolved, friction=friction)
+    return pooled, plot_fabric(pooled, path=path)

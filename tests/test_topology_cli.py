@@ -24,8 +24,16 @@ GRAPH_KEYS = {
     "valence_histogram",
     "journal",
 }
+GRAPH_KEYS |= {  # the fabric and force statistics (their values: test_topology_fabric.py)
+    *("fabric_anisotropy", "fabric_direction", "force_anisotropy_normal", "branch_anisotropy"),
+    *("force_anisotropy_tangential", "stress_ratio", "stress_ratio_reconstructed"),
+    *("mean_normal_force", "strong_contact_fraction", "strong_stress_share", "sliding_fraction"),
+    *("strong_deviator_share", "force_tail_exponent", "force_tail_exponent_error"),
+}
 JOURNAL_KEYS = {"entries", "pseudo", "forced", "forced_walks", "reading", "terminus", "entropy"}
-POOLED_KEYS = (GRAPH_KEYS - {"source", "journal"}) | {"journal_histogram", "journal_entropy"}
+POOLED_KEYS = (GRAPH_KEYS - {"source", "journal"}) | {
+    *("journal_histogram", "journal_entropy", "force_distribution"),
+}
 
 
 @pytest.fixture

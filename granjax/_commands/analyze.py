@@ -14,9 +14,11 @@ HELP = "topology of snapshots: load-bearing graph, voids, valences, journals -> 
 DESCRIPTION = (
     "Analyse snapshots (.npz, the DESIGN.md format): load-bearing graph, rattlers, voids on "
     "the torus, coordination and valence histograms, and the (l, ΔM) journal of each graph; "
+    "the fabric and force anisotropies, strong/weak split, sliding contacts and P(f/<f>); "
     "pooled statistics over all of them (--journal: torus, every face once, or lifted). "
     "Writes OUT/analysis.json, OUT/graph_000.png, ... "
-    "(the first --figures snapshots) and OUT/histograms.png. Every snapshot is read and "
+    "(the first --figures snapshots), OUT/histograms.png and OUT/fabric.png. Every snapshot "
+    "is read and "
     "checked before anything is written; a defective one stops the command (exit status 2)."
 )
 
@@ -160,6 +162,18 @@ def _statistics_json(s) -> dict[str, Any]:
     }
 
 
+def _fabric_json(f) -> dict[str, Any]:
+    """The fabric and force statistics of a graph (or pooled), ``contacts`` left out (the
+    graph's own ``contacts`` is the same count)."""
+    out = f.as_dict()
+    del out["contacts"]
+    return out
+
+
+FORCE_BIN_WIDTH = 0.1
+"""Bin width of the pooled P(f/<f>) in analysis.json, in units of the mean normal force."""
+
+
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -182,7 +196,7 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         return fail(str(exc))
 
-    graph_objects, per_graph, journals = [], [], []
+    graph_objects, per_graph, journals, fabrics = [], [], [], []
     results = []
     for snap in snapshots:
         graph = topology.load_bearing_graph(snap, force_tol=args.force_tol)
@@ -199,17 +213,23 @@ def run(args: argparse.Namespace) -> int:
                 print(f"granjax analyze: warning: {snap.source}: {exc}", file=sys.stderr)
         if journal is not None:
             journals.append(journal)
-        entry = {"source": snap.source, **_statistics_json(stats)}
+        fabric = topology.fabric_statistics(snap, graph)
+        fabrics.append(fabric)
+        entry = {"source": snap.source, **_statistics_json(stats), **_fabric_json(fabric)}
         graph_objects.append(_graph_json(entry, _journal_json(journal, args.journal)))
         per_graph.append(stats)
         results.append((snap, graph, faces))
 
     pooled = topology.pool_statistics(per_graph)
     jstats = topology.journal_statistics(journals)
+    fabric = topology.pool_fabric(fabrics)
+    _, density = topology.force_distribution(fabric, FORCE_BIN_WIDTH)
     pooled_json = {
         **_statistics_json(pooled),
         "journal_histogram": jstats.as_dict(),
         "journal_entropy": _num(jstats.entropy),
+        **_fabric_json(fabric),
+        "force_distribution": {"bin_width": FORCE_BIN_WIDTH, "density": density.tolist()},
     }
     if args.seeds:
         first = next(((s, f) for s, _, f in results if f.cellular and f.num_faces), None)
@@ -259,6 +279,7 @@ def run(args: argparse.Namespace) -> int:
         for k, (snap, graph, faces) in enumerate(results[: args.figures]):
             plotting.plot_particle_graph(snap, graph, faces, path=out / f"graph_{k:03d}.png")
         plotting.plot_histograms(pooled, jstats, path=out / "histograms.png")
+        plotting.plot_fabric(fabric, path=out / "fabric.png")
     finally:
         writer.join()
     if failures:

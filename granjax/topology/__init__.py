@@ -23,6 +23,12 @@ No JAX and no matplotlib here (figures: :mod:`granjax.plotting`; CLI: ``granjax 
 
 from granjax.topology._deficit import Deficits as Deficits
 from granjax.topology._deficit import deficit_angles as deficit_angles
+from granjax.topology._fabric import SLIDING_TOL as SLIDING_TOL
+from granjax.topology._fabric import FabricStatistics as FabricStatistics
+from granjax.topology._fabric import fabric_statistics as fabric_statistics
+from granjax.topology._fabric import fabric_summary as fabric_summary
+from granjax.topology._fabric import force_distribution as force_distribution
+from granjax.topology._fabric import pool_fabric as pool_fabric
 from granjax.topology._faces import Faces as Faces
 from granjax.topology._faces import dual_faces as dual_faces
 from granjax.topology._faces import faces as faces
