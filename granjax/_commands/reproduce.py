@@ -22,6 +22,9 @@ DESCRIPTION = (
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from granjax.config import add_config_argument
+
+    add_config_argument(parser)  # --config FILE; run() writes DIR/run.toml
     from granjax.scales import SCALES
 
     parser.add_argument("--scale", default="quick", choices=sorted(SCALES),
@@ -95,6 +98,9 @@ def run(args) -> int:
     status = _validate(args)
     if status:
         return status
+    from granjax.config import write_run_config
+
+    write_run_config(args, args.out, "reproduce", update=() if args.resume else None)
     import jax
 
     jax.config.update("jax_enable_x64", True)

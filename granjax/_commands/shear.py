@@ -27,6 +27,9 @@ HOST_DEVICES = True
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from granjax.config import add_config_argument
+
+    add_config_argument(parser)  # --config FILE; run() writes DIR/run.toml
     parser.add_argument("--assemblies", type=int, default=8, help="assemblies in the batch")
     parser.add_argument("--friction", type=float, nargs="+", default=[0.5], metavar="MU",
                         help="friction coefficient(s), cycled over the assemblies")
@@ -120,6 +123,10 @@ def run(args) -> int:
     status = _validate(args)
     if status:
         return status
+    from granjax.config import write_run_config
+
+    write_run_config(args, args.out, "shear", update=("strain", "snapshots") if args.resume
+                     else None)
     import dataclasses
     import os
 
