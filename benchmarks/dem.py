@@ -37,9 +37,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import re
 import shutil
-import subprocess
 import sys
 import tempfile
 import time
@@ -49,6 +47,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from granjax import lammps  # noqa: E402  (numpy only: JAX is configured in main)
 
 PEER = ROOT.parent / "shared" / "peers" / "lammps"
 
@@ -330,17 +330,11 @@ def plot_scaling(rows: list[dict], path: Path) -> None:
 
 def _lammps_data(path: Path, scene, packed) -> None:
     st = packed.state
-    # Python floats: with numpy 2, repr() of a numpy scalar is "np.float64(…)", not a number
-    box = np.asarray(st.box[0], np.float64).tolist()
-    x = (np.asarray(st.position[0], np.float64) * np.asarray(box)).tolist()
-    r = np.asarray(scene.radii(), np.float64).tolist()
-    lines = ["granjax packing", "", f"{scene.n_disks} atoms", "2 atom types", "",
-             f"0 {box[0]!r} xlo xhi", f"0 {box[1]!r} ylo yhi", "-0.5 0.5 zlo zhi", "",
-             "Atoms # sphere", ""]
-    for k in range(scene.n_disks):
-        t = 1 if r[k] == 0.5 * scene.d_small else 2
-        lines.append(f"{k + 1} {t} {2 * r[k]!r} 1.0 {x[k][0]!r} {x[k][1]!r} 0.0")
-    path.write_text("\n".join(lines) + "\n")
+    box = np.asarray(st.box[0], np.float64)
+    r = np.asarray(scene.radii(), np.float64)
+    lammps.write_data_file(path, box=box, positions=np.asarray(st.position[0], np.float64) * box,
+                           diameters=2 * r, types=np.where(r == 0.5 * scene.d_small, 1, 2),
+                           title="granjax packing", n_types=2)
 
 
 _INPUT = """units lj
@@ -374,19 +368,14 @@ def bench_lammps(args, scene, packed, steps: int) -> list[dict]:
         (tmp / "bench.in").write_text(_INPUT.format(
             data=tmp / "init.data", common=PEER / "common.in", dtfac=args.dt_ratio,
             increment=args.increment, steps=steps))
-        env = dict(os.environ, OMP_NUM_THREADS="1")
-        lib = Path(args.lmp).resolve().parent.parent / "lib"
-        env["LD_LIBRARY_PATH"] = f"{lib}:{env.get('LD_LIBRARY_PATH', '')}"
-        modes = [("serial", 1, [args.lmp])]
+        modes = [("serial", 1)]
         mpirun = args.mpirun or shutil.which("mpirun", path=str(Path(args.lmp).parent))
         if mpirun:
-            modes.append(("mpi2", 2, [mpirun, "-np", "2", args.lmp]))
-        for mode, ranks, cmd in modes:
-            log = tmp / f"{mode}.log"
-            subprocess.run(cmd + ["-in", str(tmp / "bench.in"), "-log", str(log),
-                                  "-screen", "none"], check=True, env=env, cwd=tmp)
-            m = re.search(r"Loop time of ([0-9.eE+-]+)", log.read_text())
-            loop = float(m.group(1))
+            modes.append(("mpi2", 2))
+        for mode, ranks in modes:
+            run = lammps.run_lammps(["-in", str(tmp / "bench.in")], lmp=args.lmp, cwd=tmp,
+                                    ranks=ranks, mpirun=mpirun, log=str(tmp / f"{mode}.log"))
+            loop = run.loop_times()[0]
             out.append({"mode": mode, "ranks": ranks, "wall_s": loop,
                         "particle_steps_per_s": scene.n_disks * steps / loop})
     return out

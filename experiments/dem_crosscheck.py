@@ -69,7 +69,7 @@ import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
-from granjax import io  # noqa: E402
+from granjax import io, lammps  # noqa: E402
 from granjax.dem import Scene, cell, driver  # noqa: E402
 from granjax.dem import lammps as glmp  # noqa: E402
 
@@ -111,13 +111,9 @@ def lammps_vars(params: dict) -> list[str]:
 
 
 def run_lammps(venv: Path, work: Path, args: list[str], ranks: int = 1, log: str = "log"):
-    env = dict(os.environ, LD_LIBRARY_PATH=str(venv / "lib"), OMP_NUM_THREADS="1")
-    cmd = [str(venv / "bin" / "lmp"), "-log", log, "-screen", "none", *args]
-    if ranks > 1:
-        cmd = [str(venv / "bin" / "mpirun"), "-np", str(ranks), *cmd]
-    t0 = time.perf_counter()
-    subprocess.run(cmd, cwd=work, env=env, check=True)
-    return time.perf_counter() - t0
+    """Wall seconds of ``venv/bin/lmp ARGS`` in ``work`` (:func:`granjax.lammps.run_lammps`)."""
+    return lammps.run_lammps(args, lmp=venv / "bin" / "lmp", cwd=work, ranks=ranks,
+                             log=log).wall_s
 
 
 def prepare_start(venv: Path, work: Path, seed: int, reuse: bool = False) -> Path:
@@ -285,7 +281,7 @@ def interior_pairs(atoms_dump: Path, ids: np.ndarray, step: int):
     boundary mix two boxes and are not a state of either code. On one rank a pair is between
     owned atoms when the direct vector between LAMMPS's (unwrapped since the last reneighbor)
     positions is the minimum image; only these pairs are compared contact by contact."""
-    bounds, columns, data = glmp.dump_blocks(atoms_dump, "ATOMS")[step]
+    bounds, columns, data = lammps.read_dump(atoms_dump, "ATOMS")[step][1:]
     col = {c: k for k, c in enumerate(columns)}
     index = {int(a): k for k, a in enumerate(data[:, col["id"]].astype(np.int64))}
     x = data[[index[int(a)] for a in ids]][:, [col["x"], col["y"]]]
@@ -379,7 +375,8 @@ def projection_prediction(scene: Scene, start: glmp.LammpsState, params: dict, s
              ("position", "velocity", "spin", "box", "history")}
     state["pairs"] = np.asarray(st.neighbors.idx[0]).T
     mine = granjax_pair_local(scene, state, params, prm, steps)
-    theirs = glmp.read_pair_local(lmp_dir / "pairs.dump", start.ids, steps)
+    theirs = glmp.read_pair_local(lmp_dir / "pairs.dump", start.ids, steps,
+                                  columns=glmp.PEER_PAIR_COLUMNS)
     x, box = interior_pairs(lmp_dir / "atoms.dump", start.ids, steps)
     ka = {tuple(p): k for k, p in enumerate(mine.pairs.tolist())}
     kb = {tuple(p): k for k, p in enumerate(theirs.pairs.tolist())}
@@ -506,7 +503,7 @@ def main(argv=None) -> int:
                     position=other["position"], velocity=other["velocity"],
                     spin=other["spin"], force=other["force"], torque=other["torque"]), mean_fn)
         ref = granjax_pair_local(scene, states[k], params, prm, k)
-        lpl = glmp.read_pair_local(pairs_dump, start.ids, k)
+        lpl = glmp.read_pair_local(pairs_dump, start.ids, k, columns=glmp.PEER_PAIR_COLUMNS)
         inner = interior_pairs(atoms_dump, start.ids, k)
         row["contacts_granjax_lammps"] = contact_differences(ref, lpl, mean_fn, inner)
         ulp = granjax_pair_local(scene, states_ulp[k], params, prm, k)

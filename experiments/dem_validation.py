@@ -43,7 +43,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from granjax import io, runs  # noqa: E402
+from granjax import io, lammps, runs  # noqa: E402
 from granjax.dem.scene import Scene  # noqa: E402
 from granjax.runs import WINDOW  # noqa: E402
 
@@ -308,7 +308,9 @@ def lammps_shear_input(rate: float, targets: list[tuple[float, int]], record: in
             "dump_modify       atoms sort id format float %.17g",
             f"dump              pairs all local 1 pairs_{tag}.dump c_pid[1] c_pid[2] "
             "c_pf[1] c_pf[2] c_pf[3] c_pf[4] c_pf[5] c_pf[6] c_pf[7]",
-            "dump_modify       pairs format float %.17g",
+            "dump_modify       pairs format float %.17g colname 1 patom1 colname 2 patom2 "
+            "colname 3 fx colname 4 fy colname 5 fz colname 6 p1 colname 7 p2 colname 8 p3 "
+            "colname 9 p4",
             "run               0",
             "undump            atoms",
             "undump            pairs",
@@ -334,12 +336,11 @@ def run_lammps(
     steps is 1 - exp(-rate n), so snapshot steps are round(-ln(1 - s) / rate) and the history
     grid is every round(record_strain / rate) steps (the same steps for every assembly)."""
     import math
-    import os
     import shutil
     import subprocess
     import time
 
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "LD_LIBRARY_PATH": str(lmp.parent.parent / "lib")}
+    env = lammps.lammps_env(lmp)
     targets = sorted(
         {(s, int(round(-math.log1p(-s) / rate))) for s in snapshots if s <= strain + 1e-12},
         key=lambda t: t[1],
@@ -366,47 +367,11 @@ def run_lammps(
             check=True,
             env=env,
         )
-        subprocess.run(
-            [
-                str(lmp),
-                "-in",
-                "prep.in",
-                "-log",
-                "prep.log",
-                "-screen",
-                "none",
-                "-var",
-                "dtfac",
-                str(dtfac),
-            ],
-            cwd=d,
-            check=True,
-            env=env,
-        )
+        lammps.run_lammps(["-in", "prep.in"], lmp=lmp, cwd=d, log="prep.log",
+                          variables={"dtfac": dtfac})
         t1 = time.time()
-        subprocess.run(
-            [
-                str(lmp),
-                "-in",
-                "shear_val.in",
-                "-log",
-                "shear.log",
-                "-screen",
-                "none",
-                "-var",
-                "dtfac",
-                str(dtfac),
-                "-var",
-                "nsteps",
-                "0",
-                "-var",
-                "erate_step",
-                str(rate),
-            ],
-            cwd=d,
-            check=True,
-            env=env,
-        )
+        lammps.run_lammps(["-in", "shear_val.in"], lmp=lmp, cwd=d, log="shear.log",
+                          variables={"dtfac": dtfac, "nsteps": 0, "erate_step": rate})
         t2 = time.time()
         cost.append(
             {"assembly": k, "seed": int(seed), "prep_wall_s": t1 - t0, "shear_wall_s": t2 - t1}

@@ -51,6 +51,7 @@ import pytest
 
 from granjax.dem import Scene, driver
 from granjax.dem import lammps as glmp
+from granjax.lammps import read_dump
 
 DATA = Path(__file__).parent / "data" / "lammps_xcheck"
 CHUNK = 100  # steps per compiled chunk; the stress is compared every CHUNK steps
@@ -123,15 +124,16 @@ def _compare_last_step(start, scene, v, final, prm, name, steps):
         np.asarray(prm.radius[0]), np.asarray(prm.mass[0]), pairs[valid],
         final["history"][valid], normal_stiffness=v["kn"], tangential_stiffness=v["kt"],
         friction=v["mu"], damping=glmp.matched_damping(scene))
-    theirs = glmp.read_pair_local(DATA / name / "pairs.dump.gz", start.ids, steps)
+    theirs = glmp.read_pair_local(DATA / name / "pairs.dump.gz", start.ids, steps,
+                                  columns=glmp.PEER_PAIR_COLUMNS)
     # pair/local mixes two boxes for pairs with a periodic image (ghost atoms are not remapped
     # until the next step): compare pairs whose direct vector in LAMMPS's positions is the
     # minimum image, i.e. between owned atoms (about 90 % of the contacts)
-    x = glmp.dump_blocks(DATA / name / "atoms.dump.gz")[steps]
-    col = {c: k for k, c in enumerate(x[1])}
-    where = {int(a): k for k, a in enumerate(x[2][:, col["id"]].astype(int))}
-    xy = x[2][[where[int(a)] for a in start.ids]][:, [col["x"], col["y"]]]
-    lbox = x[0][:2, 1] - x[0][:2, 0]
+    x = read_dump(DATA / name / "atoms.dump.gz")[steps]
+    col = {c: k for k, c in enumerate(x.columns)}
+    where = {int(a): k for k, a in enumerate(x.data[:, col["id"]].astype(int))}
+    xy = x.data[[where[int(a)] for a in start.ids]][:, [col["x"], col["y"]]]
+    lbox = x.bounds[:2, 1] - x.bounds[:2, 0]
 
     def inside(pl):
         d = np.abs(xy[pl.pairs[:, 1]] - xy[pl.pairs[:, 0]])

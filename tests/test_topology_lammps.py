@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from granjax import io, topology
+from granjax.lammps import compute_columns
 
 DATA = Path(__file__).parent / "data" / "lammps"
 
@@ -124,7 +125,8 @@ def test_from_lammps_tilted_box_and_diameter_column(tmp_path):
         + "\n".join(pairs)
         + "\n"
     )
-    (snap,) = io.from_lammps(atoms, local)
+    names = {**compute_columns("1", "patom1 patom2"), **compute_columns("2", "fx fy fz p1 p2 p3 p4")}
+    (snap,) = io.from_lammps(atoms, local, columns=names)
     snap = topology.read_snapshot(snap)
     np.testing.assert_allclose(snap.box, box, atol=1e-12)
     assert snap.num_contacts == 2 * nx * ny  # the four bonds of each site, counted once

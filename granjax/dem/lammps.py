@@ -47,43 +47,23 @@ quantities on a granjax state, so that the two codes can be compared contact by 
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
-import gzip
 import math
-import os
-import tempfile
 from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 
-from granjax import io
+from granjax import lammps as lmp_format
 from granjax.dem.scene import Scene
 
-
-@contextlib.contextmanager
-def _plain(path):
-    """The path of a plain-text copy of ``path`` (decompressed to a temporary file if it ends
-    in ``.gz``), for :func:`granjax.io._lammps_blocks`."""
-    path = Path(path)
-    if path.suffix != ".gz":
-        yield path
-        return
-    fd, name = tempfile.mkstemp(suffix=".dump")
-    try:
-        with os.fdopen(fd, "wb") as f, gzip.open(path, "rb") as g:
-            f.write(g.read())
-        yield Path(name)
-    finally:
-        os.unlink(name)
-
-
-def dump_blocks(path, item: str = "ATOMS") -> dict:
-    """{timestep: (box bounds, column names, data)} of a LAMMPS text dump (``.gz`` too)."""
-    with _plain(path) as plain:
-        blocks = io._lammps_blocks(plain, item)
-    return blocks
+#: Header names -> quantities of the peer's local dumps (``shared/peers/lammps``,
+#: ``tests/data/lammps_xcheck/xcheck.in``): ``compute pid all property/local patom1 patom2`` and
+#: ``compute pf all pair/local fx fy fz p1 p2 p3 p4``, dumped as ``c_pid[k]`` and ``c_pf[k]``.
+PEER_PAIR_COLUMNS: dict[str, str] = {
+    **lmp_format.compute_columns("pid", "patom1 patom2"),
+    **lmp_format.compute_columns("pf", "fx fy fz p1 p2 p3 p4"),
+}
 
 
 class LammpsState(NamedTuple):
@@ -131,7 +111,8 @@ def read_states(path, ids: np.ndarray | None = None) -> list[LammpsState]:
       ValueError: a missing column, a tilted box, or ids that do not match.
     """
     out = []
-    for step, (bounds, columns, data) in sorted(dump_blocks(path, "ATOMS").items()):
+    for step, block in sorted(lmp_format.read_dump(path, "ATOMS").items()):
+        bounds, columns, data = block.bounds, block.columns, block.data
         col = {name: k for k, name in enumerate(columns)}
         if bounds.shape[1] > 2 and np.any(bounds[:, 2] != 0):
             raise ValueError(f"{path}: timestep {step}: tilted box (granjax's cell is diagonal)")
@@ -150,7 +131,7 @@ def read_states(path, ids: np.ndarray | None = None) -> list[LammpsState]:
             if radius is None:
                 raise ValueError(f"{path}: timestep {step}: no 'radius' or 'diameter' column "
                                  "(give ids)")
-            order = np.lexsort((atom_id, radius))
+            order = lmp_format.atom_order(atom_id, radius, "size")
         else:
             where = {int(a): k for k, a in enumerate(atom_id)}
             missing = [int(a) for a in ids if int(a) not in where]
@@ -310,27 +291,34 @@ class PairLocal(NamedTuple):
     shear: np.ndarray
 
 
-def read_pair_local(path, ids: np.ndarray, timestep: int) -> PairLocal:
-    """A ``dump local`` of ``patom1 patom2 fx fy p1 p2`` (``compute pair/local fx fy fz p1 p2
-    ...``: normal and shear force on atom 1) as forces on j from i in granjax's indices.
+def read_pair_local(path, ids: np.ndarray, timestep: int,
+                    columns: dict[str, str] | None = None) -> PairLocal:
+    """A ``dump local`` of ``patom1 patom2 fx fy [fz] p1 p2 [p3]`` (``compute pair/local fx fy
+    fz p1 p2 ...``: normal and shear force on atom 1), columns found by name
+    (:func:`granjax.lammps.pair_local`), as forces on j from i in granjax's indices.
 
     Args:
-      path: the dump; ids: (N,) LAMMPS id of each granjax disk; timestep: which block.
+      path: the dump (text or ``.gz``); ids: (N,) LAMMPS id of each granjax disk; timestep:
+        which block; columns: header name -> quantity for a header that names the computes
+        (:func:`granjax.lammps.compute_columns`).
+
+    Raises:
+      ValueError: no such timestep, a missing column (named), or an unknown atom id.
     """
-    blocks = dump_blocks(path, "ENTRIES")
+    blocks = lmp_format.read_dump(path, "ENTRIES")
     if timestep not in blocks:
         raise ValueError(f"{path}: no timestep {timestep}")
-    data = blocks[timestep][2]
-    index = np.full(int(ids.max()) + 1, -1)
+    rows = lmp_format.pair_local(blocks[timestep], columns, where=f"{path}: timestep {timestep}: ")
+    index = np.full(int(max(ids.max(), rows.ids.max(initial=0))) + 1, -1)
     index[ids] = np.arange(ids.size)
-    a, b = index[data[:, 0].astype(np.int64)], index[data[:, 1].astype(np.int64)]
+    a, b = index[rows.ids[:, 0]], index[rows.ids[:, 1]]
     if np.any(a < 0) or np.any(b < 0):
         raise ValueError(f"{path}: timestep {timestep}: unknown atom id")
     swap = a > b
     sign = np.where(swap, 1.0, -1.0)[:, None]  # on atom 1 -> on j from i
     pairs = np.stack([np.minimum(a, b), np.maximum(a, b)], axis=1)
     order = np.lexsort((pairs[:, 1], pairs[:, 0]))
-    return PairLocal(pairs[order], (sign * data[:, 2:4])[order], (sign * data[:, 4:6])[order])
+    return PairLocal(pairs[order], (sign * rows.normal)[order], (sign * rows.shear)[order])
 
 
 def pair_local_forces(position, box_force, box_output, velocity, spin, radius, mass, pairs,
@@ -402,23 +390,14 @@ def pair_local_forces(position, box_force, box_output, velocity, spin, radius, m
 
 def write_data_file(path, state: LammpsState, *, density: float = 1.0,
                     title: str = "granjax") -> Path:
-    """A LAMMPS data file (atom_style sphere, with Velocities) of ``state``, box origin at 0.
+    """A LAMMPS data file (atom_style sphere, with Velocities) of ``state``, box origin at 0
+    (:func:`granjax.lammps.write_data_file`): type 1 the smallest disks, type 2 the others.
 
     Every number is written with 17 significant digits, so LAMMPS reads the very doubles that
     granjax holds (x = s L with s, L as given).
     """
-    r = repr
-    lines = [f"# {title}", "", f"{state.ids.size} atoms", "2 atom types", "",
-             f"0.0 {r(float(state.box[0]))} xlo xhi", f"0.0 {r(float(state.box[1]))} ylo yhi",
-             "-0.5 0.5 zlo zhi", "", "Atoms # sphere", ""]
     small = state.radius.min()
-    x = state.position * state.box
-    for k in range(state.ids.size):
-        kind = 1 if state.radius[k] == small else 2
-        lines.append(f"{state.ids[k]} {kind} {r(float(2 * state.radius[k]))} {r(density)} "
-                     f"{r(float(x[k, 0]))} {r(float(x[k, 1]))} 0.0")
-    lines += ["", "Velocities", ""]
-    for k in range(state.ids.size):
-        lines.append(f"{state.ids[k]} {r(float(state.velocity[k, 0]))} "
-                     f"{r(float(state.velocity[k, 1]))} 0.0 0.0 0.0 {r(float(state.spin[k]))}")
-    return io.atomic_write_text(path, "\n".join(lines) + "\n")
+    return lmp_format.write_data_file(
+        path, box=np.asarray(state.box, np.float64), positions=state.position * state.box,
+        diameters=2 * state.radius, types=np.where(state.radius == small, 1, 2), ids=state.ids,
+        density=density, velocities=state.velocity, spins=state.spin, title=title, n_types=2)

@@ -1,0 +1,597 @@
+"""LAMMPS files and the LAMMPS binary, on the host (numpy only, no JAX).
+
+One owner for what granjax reads from and writes for LAMMPS:
+
+- :func:`read_dump`: the blocks of a text dump (``dump custom`` or ``dump local``; plain or
+  gzipped), one :class:`DumpBlock` per timestep;
+- :func:`cell_from_bounds` / :func:`bounds_from_cell`: the 2D cell matrix of an orthogonal or
+  tilted (``xy``) LAMMPS box and back;
+- :func:`atom_order`: the disks in id order or in size order (small first, stable in the id);
+- :func:`pair_local`: the columns of a ``dump local`` of ``compute property/local patom1
+  patom2`` and ``compute pair/local fx fy [fz] p1 p2 [p3]``, selected by the names in its
+  ``ITEM: ENTRIES`` header (``dump_modify colname`` gives the names; for a header that names
+  the computes, ``c_pf[1]``, map them with :func:`compute_columns`);
+- :func:`from_lammps` (also ``granjax.io.from_lammps``): dumps of disks and pair forces as
+  snapshots of the DESIGN.md format;
+- :func:`format_dump` / :func:`write_dump`: text dumps, every float with 17 significant digits;
+- :func:`write_data_file`: a ``read_data`` file (atom_style sphere);
+- :func:`run_lammps`: ``lmp`` (or ``mpirun -np R lmp``) as a subprocess, with the library path
+  of its installation, and :func:`loop_times` from its log.
+
+The engine-coupled parts (a LAMMPS state as a granjax batch, the matched damping, LAMMPS's
+``pair/local`` evaluated on a granjax state) are in :mod:`granjax.dem.lammps`.
+"""
+
+from __future__ import annotations
+
+import gzip
+import os
+import re
+import subprocess
+import time
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+#: Columns of a pair-local dump that :func:`pair_local` needs: the two atom ids (``compute
+#: property/local patom1 patom2``), the normal force on atom 1 (``fx fy``) and the shear force
+#: on atom 1 (``p1 p2``) of ``compute pair/local``. ``fz`` and ``p3`` may be present (and are
+#: zero in 2D); they are never needed.
+PAIR_LOCAL_COLUMNS: tuple[str, ...] = ("patom1", "patom2", "fx", "fy", "p1", "p2")
+
+#: Column names written as integers by :func:`format_dump`.
+INTEGER_COLUMNS: frozenset[str] = frozenset({"id", "type", "mol", "patom1", "patom2"})
+
+
+class DumpBlock(NamedTuple):
+    """One timestep of a LAMMPS text dump.
+
+    Attributes:
+      timestep: the LAMMPS timestep.
+      bounds: (3, 2) or (3, 3) float, the ``ITEM: BOX BOUNDS`` rows (lo, hi[, tilt]).
+      columns: the names of the ``ITEM: ATOMS`` / ``ITEM: ENTRIES`` header.
+      data: (rows, len(columns)) float, the rows.
+    """
+
+    timestep: int
+    bounds: np.ndarray
+    columns: tuple[str, ...]
+    data: np.ndarray
+
+
+def _read_text(path: str | os.PathLike) -> str:
+    path = Path(path)
+    if path.suffix == ".gz":
+        with gzip.open(path, "rt") as f:
+            return f.read()
+    return path.read_text()
+
+
+def read_dump(path: str | os.PathLike, item: str = "ATOMS") -> dict[int, DumpBlock]:
+    """Every timestep of a LAMMPS text dump (gzipped if ``path`` ends in ``.gz``).
+
+    Args:
+      path: the dump file.
+      item: ``"ATOMS"`` for ``dump custom``/``atom``, ``"ENTRIES"`` for ``dump local``.
+
+    Returns:
+      {timestep: :class:`DumpBlock`}, in file order.
+
+    Raises:
+      ValueError: no ``ITEM: TIMESTEP``, a block without ``ITEM: BOX BOUNDS`` or
+        ``ITEM: {item}``, tilted bounds without tilt factors, a non-numeric entry, or fewer or
+        more rows than the block's ``NUMBER OF`` line says.
+    """
+    text = _read_text(path)
+    out: dict[int, DumpBlock] = {}
+    for block in text.split("ITEM: TIMESTEP")[1:]:
+        lines = block.strip().splitlines()
+        step = int(lines[0].split()[0])
+        head = next((k for k, ln in enumerate(lines) if ln.startswith(f"ITEM: {item}")), None)
+        at = next((k for k, ln in enumerate(lines) if ln.startswith("ITEM: BOX BOUNDS")), None)
+        if head is None or at is None:
+            raise ValueError(f"{path}: timestep {step} has no 'ITEM: {item}' or 'ITEM: BOX BOUNDS'")
+        bounds = np.array([[float(v) for v in lines[at + k].split()] for k in (1, 2, 3)])
+        if "xy" in lines[at].split() and bounds.shape[1] < 3:
+            raise ValueError(f"{path}: timestep {step}: triclinic box bounds without tilt factors")
+        count = next((int(lines[k + 1]) for k, ln in enumerate(lines)
+                      if ln.startswith("ITEM: NUMBER OF")), None)
+        columns = tuple(lines[head].split()[2:])
+        body = lines[head + 1:]
+        try:
+            values = np.array(" ".join(body).split(), dtype=np.float64)
+        except ValueError as exc:
+            raise ValueError(f"{path}: timestep {step}: a non-numeric entry ({exc})") from None
+        rows = sum(1 for ln in body if ln.strip())
+        if values.size != rows * len(columns) or (count is not None and rows != count):
+            raise ValueError(f"{path}: timestep {step}: {rows} rows of {values.size} values for "
+                             f"{len(columns)} columns {list(columns)} (header says {count} rows)")
+        out[step] = DumpBlock(step, bounds, columns, values.reshape(rows, len(columns)))
+    if not out:
+        raise ValueError(f"{path}: no 'ITEM: TIMESTEP' block (not a LAMMPS text dump?)")
+    return out
+
+
+def cell_from_bounds(bounds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The 2D cell of LAMMPS box bounds (orthogonal, or tilted by ``xy``).
+
+    Args:
+      bounds: (3, 2) or (3, 3), :attr:`DumpBlock.bounds` (LAMMPS's ``xlo_bound xhi_bound xy``
+        rows for a tilted box).
+
+    Returns:
+      (H, origin): H (2, 2) the cell matrix (columns a = (Lx, 0), b = (xy, Ly)), origin (2,)
+      the corner (xlo, ylo).
+    """
+    bounds = np.asarray(bounds, np.float64)
+    xy = bounds[0, 2] if bounds.shape[1] > 2 else 0.0
+    xlo = bounds[0, 0] - min(0.0, xy)
+    xhi = bounds[0, 1] - max(0.0, xy)
+    ylo, yhi = bounds[1, 0], bounds[1, 1]
+    return np.array([[xhi - xlo, xy], [0.0, yhi - ylo]]), np.array([xlo, ylo])
+
+
+def bounds_from_cell(box: Any, origin: Any = (0.0, 0.0), z: tuple[float, float] = (-0.5, 0.5)
+                     ) -> tuple[str, np.ndarray]:
+    """The ``ITEM: BOX BOUNDS`` header and rows of a 2D cell (inverse of
+    :func:`cell_from_bounds`).
+
+    Args:
+      box: (2, 2) cell matrix H, upper triangular (H[1, 0] = 0: LAMMPS's restricted
+        triclinic cell), or (2,) side lengths.
+      origin: (2,) the corner (xlo, ylo).
+      z: the z bounds.
+
+    Returns:
+      (header, bounds): ``"BOX BOUNDS pp pp pp"`` and (3, 2) rows for an orthogonal cell,
+      ``"BOX BOUNDS xy xz yz pp pp pp"`` and (3, 3) rows (tilt ``xy``) for a tilted one.
+
+    Raises:
+      ValueError: a cell with H[1, 0] != 0 or non-positive side lengths.
+    """
+    h = np.asarray(box, np.float64)
+    h = np.diag(h) if h.shape == (2,) else h
+    if h.shape != (2, 2):
+        raise ValueError(f"bounds_from_cell: box has shape {h.shape}, expected (2, 2) or (2,)")
+    if h[1, 0] != 0.0:
+        raise ValueError(f"bounds_from_cell: box[1, 0] = {h[1, 0]!r}; LAMMPS's cell needs its "
+                         "first vector along x (box[1, 0] = 0)")
+    if not (h[0, 0] > 0 and h[1, 1] > 0):
+        raise ValueError(f"bounds_from_cell: side lengths {h[0, 0]!r}, {h[1, 1]!r} must be > 0")
+    xlo, ylo = (float(v) for v in origin)
+    xy = float(h[0, 1])
+    if xy == 0.0:
+        rows = np.array([[xlo, xlo + h[0, 0]], [ylo, ylo + h[1, 1]], list(z)])
+        return "BOX BOUNDS pp pp pp", rows
+    rows = np.array([[xlo + min(0.0, xy), xlo + h[0, 0] + max(0.0, xy), xy],
+                     [ylo, ylo + h[1, 1], 0.0], [z[0], z[1], 0.0]])
+    return "BOX BOUNDS xy xz yz pp pp pp", rows
+
+
+def atom_order(ids: Any, radius: Any = None, order: str = "id") -> np.ndarray:
+    """The permutation that puts dumped atoms in granjax's order.
+
+    Args:
+      ids: (N,) int, LAMMPS atom ids.
+      radius: (N,) float, needed for ``order="size"``.
+      order: ``"id"`` (ascending id) or ``"size"`` (ascending radius, stable in the id: the
+        order of :meth:`granjax.dem.Scene.radii`, small disks first).
+
+    Returns:
+      (N,) int indices into the dumped rows.
+
+    Raises:
+      ValueError: another ``order``, or ``"size"`` without radii.
+    """
+    ids = np.asarray(ids)
+    if order == "id":
+        return np.argsort(ids, kind="stable")
+    if order == "size":
+        if radius is None:
+            raise ValueError("atom_order: order='size' needs the radii (a 'radius' or "
+                             "'diameter' column)")
+        return np.lexsort((ids, np.asarray(radius)))
+    raise ValueError(f"atom_order: order = {order!r} must be 'id' or 'size'")
+
+
+def compute_columns(compute_id: str, keywords: Sequence[str] | str) -> dict[str, str]:
+    """The header names a ``dump local`` gives the columns of one compute, mapped to the
+    compute's keywords: ``compute_columns("pf", "fx fy fz p1 p2 p3 p4")`` is
+    ``{"c_pf[1]": "fx", "c_pf[2]": "fy", ...}`` (pass it, merged with the ids', as
+    ``columns`` to :func:`pair_local` or :func:`from_lammps`)."""
+    words = keywords.split() if isinstance(keywords, str) else list(keywords)
+    return {f"c_{compute_id}[{k + 1}]": w for k, w in enumerate(words)}
+
+
+def column_indices(columns: Sequence[str], names: Sequence[str], *,
+                   rename: Mapping[str, str] | None = None, where: str = "") -> list[int]:
+    """The positions of ``names`` among a dump's ``columns`` (header names, each renamed by
+    ``rename`` when it is a key there).
+
+    Raises:
+      ValueError: naming the first missing column and listing the header, or a name given
+        twice.
+    """
+    named = [dict(rename or {}).get(c, c) for c in columns]
+    index: dict[str, int] = {}
+    for k, c in enumerate(named):
+        if c in index and c in names:
+            raise ValueError(f"{where}column {c!r} appears twice in {list(columns)}")
+        index.setdefault(c, k)
+    for n in names:
+        if n not in index:
+            hint = ""
+            if any(c.startswith("c_") for c in columns):
+                hint = (" (a header that names computes: pass columns=, e.g. "
+                        "{**compute_columns('pid', 'patom1 patom2'), "
+                        "**compute_columns('pf', 'fx fy fz p1 p2 p3 p4')})")
+            raise ValueError(f"{where}no column {n!r} in {list(named)}{hint}")
+    return [index[n] for n in names]
+
+
+class PairLocalRows(NamedTuple):
+    """The rows of a pair-local dump, by name.
+
+    Attributes:
+      ids: (M, 2) int, the LAMMPS ids of atom 1 and atom 2.
+      normal: (M, 2) float, the normal force on atom 1 from atom 2 (``fx fy``).
+      shear: (M, 2) float, the shear force on atom 1 from atom 2 (``p1 p2``).
+    """
+
+    ids: np.ndarray
+    normal: np.ndarray
+    shear: np.ndarray
+
+
+def pair_local(block: DumpBlock, columns: Mapping[str, str] | None = None,
+               where: str = "") -> PairLocalRows:
+    """The ids and forces of a ``dump local`` block, selected by the names of
+    :data:`PAIR_LOCAL_COLUMNS` (never by position).
+
+    Args:
+      block: from :func:`read_dump` with ``item="ENTRIES"``.
+      columns: header name -> quantity, for headers that do not use the quantities' names
+        (:func:`compute_columns`).
+      where: a prefix for error messages (the file and timestep).
+
+    Raises:
+      ValueError: a column of :data:`PAIR_LOCAL_COLUMNS` is missing (named in the message).
+    """
+    k = column_indices(block.columns, PAIR_LOCAL_COLUMNS, rename=columns, where=where)
+    d = block.data
+    return PairLocalRows(d[:, k[0:2]].astype(np.int64).reshape(-1, 2),
+                         d[:, k[2:4]].reshape(-1, 2), d[:, k[4:6]].reshape(-1, 2))
+
+
+def _radii(block: DumpBlock, where: str) -> np.ndarray | None:
+    col = {name: k for k, name in enumerate(block.columns)}
+    if "radius" in col:
+        return block.data[:, col["radius"]]
+    if "diameter" in col:
+        return 0.5 * block.data[:, col["diameter"]]
+    return None
+
+
+def from_lammps(
+    atoms: str | os.PathLike,
+    pairs: str | os.PathLike,
+    *,
+    columns: Mapping[str, str] | None = None,
+    order: str = "id",
+    meta: Mapping[str, Any] | None = None,
+) -> list[dict[str, Any]]:
+    """Converts LAMMPS dumps of a 2D disk simulation into snapshots (DESIGN.md format).
+
+    Inputs, for every dumped timestep (matched by timestep), plain text or gzipped (``.gz``):
+
+    * ``atoms``: a ``dump custom`` with columns ``id``, ``radius`` (or ``diameter``), ``x``,
+      ``y`` (any others are ignored), periodic orthogonal or tilted (``xy``) 2D box;
+    * ``pairs``: a ``dump local`` with, per overlapping pair, the two atom ids ``patom1
+      patom2`` (``compute property/local patom1 patom2 cutoff radius``) and the force on atom 1
+      from atom 2 split as LAMMPS's granular ``pair/local`` gives it: the normal part ``fx fy``
+      and the shear part ``p1 p2`` (``compute pair/local fx fy fz p1 p2 p3 cutoff radius``; both
+      computes with the same ``cutoff`` so that their rows match). The columns are found by
+      their names in the ``ITEM: ENTRIES`` header (``dump_modify colname``); ``fz`` and ``p3``
+      may be there or not.
+
+    The contact force on j from i is f = -(F_normal + F_shear) on atom 1, and with the branch
+    unit vector n (i -> j, minimum image) and t = (-n_y, n_x)::
+
+        normal_force = f . n   (>= 0; tiny negative round-off is clamped to 0)
+        tangential_force = f . t
+
+    so that sigma = (1/A) sum l f matches LAMMPS's virial (Pxy = (1/A) sum l_x f_y). Note that
+    ``pair/local`` recomputes the pair forces when the dump is written (damping from the
+    end-of-step velocities, positions after any box remap), so in a moving packing they differ
+    from the forces LAMMPS integrated by the damping terms; at rest they agree (tests/data).
+
+    Args:
+      atoms: path of the per-atom dump.
+      pairs: path of the local dump.
+      columns: header name -> quantity of :data:`PAIR_LOCAL_COLUMNS`, for a local dump whose
+        header names the computes (``c_pid[1]``): see :func:`compute_columns`.
+      order: the particle order, ``"id"`` or ``"size"`` (:func:`atom_order`).
+      meta: extra metadata merged into each snapshot's ``meta``.
+
+    Returns:
+      One mapping per timestep present in both dumps, with the keys of
+      ``granjax.io.SNAPSHOT_KEYS`` (``meta`` a dict with ``source``, ``timestep`` and the dump
+      paths, then ``meta``); pass it to ``granjax.io.write_snapshot`` or to
+      ``granjax.topology.read_snapshot``.
+
+    Raises:
+      ValueError: if a dump cannot be parsed, a column is missing (named), an id is unknown,
+        the timesteps do not match, or a normal force is clearly negative.
+    """
+    atom_blocks = read_dump(atoms, "ATOMS")
+    pair_blocks = read_dump(pairs, "ENTRIES")
+    steps = sorted(set(atom_blocks) & set(pair_blocks))
+    if not steps:
+        raise ValueError(f"{atoms} and {pairs} share no timestep")
+    snapshots = []
+    for step in steps:
+        block = atom_blocks[step]
+        k_id, k_x, k_y = column_indices(block.columns, ("id", "x", "y"),
+                                        where=f"{atoms}: timestep {step}: ")
+        radii = _radii(block, "")
+        if radii is None:
+            raise ValueError(f"{atoms}: timestep {step}: no column 'radius' or 'diameter'")
+        box, origin = cell_from_bounds(block.bounds)
+        ids = block.data[:, k_id].astype(np.int64)
+        perm = atom_order(ids, radii, order)
+        ids, radii = ids[perm], radii[perm]
+        pos = block.data[perm][:, [k_x, k_y]] - origin
+        inv = np.linalg.inv(box)
+        frac = pos @ inv.T
+        pos = (frac - np.floor(frac)) @ box.T
+        rows = pair_local(pair_blocks[step], columns, where=f"{pairs}: timestep {step}: ")
+        index = {int(a): k for k, a in enumerate(ids)}
+        try:
+            where = np.array([index[int(a)] for a in rows.ids.ravel()],
+                             np.int64).reshape(-1, 2)
+        except KeyError as exc:
+            raise ValueError(f"{pairs}: timestep {step}: atom id {exc.args[0]} not in "
+                             f"{atoms}") from None
+        force_on_1 = rows.normal + rows.shear
+        i, j = where[:, 0], where[:, 1]
+        swap = i > j
+        i, j = np.where(swap, j, i), np.where(swap, i, j)
+        f = np.where(swap[:, None], force_on_1, -force_on_1)  # force on j from i
+        d = pos[j] - pos[i]
+        shift = -np.round(d @ inv.T).astype(np.int64)
+        # minimum image: the rounded fractional shift, or one of its neighbours in a tilted cell
+        trial = np.array([(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1)])
+        cand = shift[:, None, :] + trial[None, :, :]
+        length = np.linalg.norm(d[:, None, :] + cand @ box.T, axis=2)
+        shift = cand[np.arange(len(d)), np.argmin(length, axis=1)] if len(d) else shift
+        branch = d + shift @ box.T
+        n = branch / np.linalg.norm(branch, axis=1, keepdims=True)
+        t = np.stack([-n[:, 1], n[:, 0]], axis=1)
+        fn = np.einsum("ij,ij->i", f, n)
+        scale = max(float(np.abs(f).max()) if f.size else 0.0, 1e-300)
+        if np.any(fn < -1e-9 * scale):
+            k = int(np.argmin(fn))
+            raise ValueError(
+                f"{pairs}: timestep {step}: attractive normal force {fn[k]:.3g} at row {k}"
+            )
+        snapshots.append(
+            {
+                "box": box,
+                "positions": pos,
+                "radii": radii,
+                "contacts": np.stack([i, j], axis=1).astype(np.int64),
+                "shifts": shift,
+                "normal_force": np.clip(fn, 0.0, None),
+                "tangential_force": np.einsum("ij,ij->i", f, t),
+                "meta": {
+                    "source": "lammps",
+                    "timestep": step,
+                    "atoms": str(atoms),
+                    "pairs": str(pairs),
+                    **dict(meta or {}),
+                },
+            }
+        )
+    return snapshots
+
+
+# --- writers -------------------------------------------------------------------------------
+
+
+def format_dump(timestep: int, box: Any, columns: Sequence[str], data: Any, *,
+                item: str = "ATOMS", origin: Any = (0.0, 0.0)) -> str:
+    """One block of a LAMMPS text dump: ``dump custom`` (``item="ATOMS"``) or ``dump local``
+    (``item="ENTRIES"``).
+
+    Args:
+      timestep: the block's timestep.
+      box: (2, 2) cell matrix H (upper triangular) or (2,) side lengths; see
+        :func:`bounds_from_cell`.
+      columns: the header names.
+      data: (rows, len(columns)); columns named in :data:`INTEGER_COLUMNS` are written as
+        integers, every other with ``%.17g`` (the doubles read back exactly).
+      item: ``"ATOMS"`` or ``"ENTRIES"``.
+      origin: (2,) the cell's corner.
+
+    Returns:
+      The block's text, ending in a newline.
+
+    Raises:
+      ValueError: ``data`` not of shape (rows, len(columns)), another ``item``, or a cell
+        LAMMPS cannot hold (:func:`bounds_from_cell`).
+    """
+    if item not in ("ATOMS", "ENTRIES"):
+        raise ValueError(f"format_dump: item = {item!r} must be 'ATOMS' or 'ENTRIES'")
+    data = np.asarray(data, np.float64).reshape(-1, len(columns))
+    header, bounds = bounds_from_cell(box, origin)
+    fmt = " ".join("%d" if c in INTEGER_COLUMNS else "%.17g" for c in columns)
+    lines = [
+        "ITEM: TIMESTEP", str(int(timestep)),
+        f"ITEM: NUMBER OF {item}", str(data.shape[0]),
+        f"ITEM: {header}",
+        *(" ".join(f"{v:.17g}" for v in row) for row in bounds),
+        f"ITEM: {item} " + " ".join(columns),
+    ]
+    ints = [k for k, c in enumerate(columns) if c in INTEGER_COLUMNS]
+    values = data.astype(object)
+    if ints:
+        values[:, ints] = data[:, ints].astype(np.int64)
+    body = "\n".join(fmt % tuple(row) for row in values.tolist())
+    return "\n".join(lines) + "\n" + (body + "\n" if body else "")
+
+
+def write_dump(path: str | os.PathLike, blocks: Iterable[str]) -> Path:
+    """Write the blocks of :func:`format_dump` to ``path``, atomically (gzipped if the name
+    ends in ``.gz``). Returns the path."""
+    from granjax import io
+
+    text = "".join(blocks)
+    if Path(path).suffix == ".gz":
+        return io.atomic_write_bytes(path, gzip.compress(text.encode("utf-8"), mtime=0))
+    return io.atomic_write_text(path, text)
+
+
+def write_data_file(path: str | os.PathLike, *, box: Any, positions: Any, diameters: Any,
+                    types: Any, ids: Any = None, density: float = 1.0, velocities: Any = None,
+                    spins: Any = None, title: str = "granjax", n_types: int | None = None
+                    ) -> Path:
+    """A LAMMPS data file (``atom_style sphere``, 2D), box corner at the origin, atomically.
+
+    Every number is written with Python's ``repr`` (the shortest string that reads back as
+    the same double), so LAMMPS reads the very doubles given.
+
+    Args:
+      path: destination.
+      box: (2,) side lengths, or (2, 2) upper-triangular cell matrix (tilt ``xy`` = box[0, 1]).
+      positions: (N, 2) Cartesian.
+      diameters: (N,); types: (N,) int >= 1; ids: (N,) int (default 1..N).
+      density: per-atom density column (with ``set ... density/disc`` LAMMPS overrides it).
+      velocities: (N, 2), written in a ``Velocities`` section with ``spins`` (N,) as omega_z
+        (zeros where not given); no section when both are None.
+      title: the first line.
+      n_types: the number of atom types (default: the largest type).
+
+    Returns:
+      The path written.
+
+    Raises:
+      ValueError: shapes that do not match N, a type < 1, or a cell LAMMPS cannot hold.
+    """
+    from granjax import io
+
+    h = np.asarray(box, np.float64)
+    h = np.diag(h) if h.shape == (2,) else h
+    bounds_from_cell(h)  # validates the cell
+    x = np.asarray(positions, np.float64).reshape(-1, 2)
+    n = x.shape[0]
+    d = np.asarray(diameters, np.float64).reshape(-1)
+    kinds = np.asarray(types, np.int64).reshape(-1)
+    ids = np.arange(1, n + 1) if ids is None else np.asarray(ids, np.int64).reshape(-1)
+    for name, a in (("diameters", d), ("types", kinds), ("ids", ids)):
+        if a.shape != (n,):
+            raise ValueError(f"write_data_file: {name} has shape {a.shape}, expected ({n},)")
+    if n and kinds.min() < 1:
+        raise ValueError(f"write_data_file: types must be >= 1 (got {int(kinds.min())})")
+    r = repr
+    lines = [f"# {title}", "", f"{n} atoms",
+             f"{n_types if n_types is not None else int(kinds.max(initial=1))} atom types", "",
+             f"0.0 {r(float(h[0, 0]))} xlo xhi", f"0.0 {r(float(h[1, 1]))} ylo yhi",
+             "-0.5 0.5 zlo zhi"]
+    if h[0, 1] != 0.0:
+        lines.append(f"{r(float(h[0, 1]))} 0.0 0.0 xy xz yz")
+    lines += ["", "Atoms # sphere", ""]
+    xs, ds, ks, ii = x.tolist(), d.tolist(), kinds.tolist(), ids.tolist()
+    lines += [f"{ii[k]} {ks[k]} {r(ds[k])} {r(float(density))} {r(xs[k][0])} {r(xs[k][1])} 0.0"
+              for k in range(n)]
+    if velocities is not None or spins is not None:
+        v = np.zeros((n, 2)) if velocities is None else np.asarray(velocities, np.float64)
+        w = np.zeros(n) if spins is None else np.asarray(spins, np.float64).reshape(-1)
+        if v.shape != (n, 2) or w.shape != (n,):
+            raise ValueError(f"write_data_file: velocities {v.shape} / spins {w.shape} do not "
+                             f"match N={n}")
+        vs, ws = v.tolist(), w.tolist()
+        lines += ["", "Velocities", ""]
+        lines += [f"{ii[k]} {r(vs[k][0])} {r(vs[k][1])} 0.0 0.0 0.0 {r(ws[k])}"
+                  for k in range(n)]
+    return io.atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+# --- running LAMMPS --------------------------------------------------------------------------
+
+
+class LammpsRun(NamedTuple):
+    """A finished LAMMPS run.
+
+    Attributes:
+      command: the command line run.
+      wall_s: wall-clock seconds of the subprocess.
+      log: the path of its log file.
+    """
+
+    command: tuple[str, ...]
+    wall_s: float
+    log: Path
+
+    def loop_times(self) -> list[float]:
+        """The ``Loop time of`` seconds of every ``run`` in the log (:func:`loop_times`)."""
+        return loop_times(self.log.read_text())
+
+
+def lammps_env(lmp: str | os.PathLike, threads: int = 1,
+               base: Mapping[str, str] | None = None) -> dict[str, str]:
+    """The environment for ``lmp``: ``base`` (default ``os.environ``) with the ``lib`` folder
+    beside the binary's ``bin`` folder (a PyPI ``lammps`` wheel's venv) put first on
+    ``LD_LIBRARY_PATH`` and ``OMP_NUM_THREADS=threads``."""
+    env = dict(os.environ if base is None else base)
+    lib = Path(lmp).parent.parent / "lib"
+    old = env.get("LD_LIBRARY_PATH", "")
+    env["LD_LIBRARY_PATH"] = f"{lib}:{old}" if old else str(lib)
+    env["OMP_NUM_THREADS"] = str(int(threads))
+    return env
+
+
+def run_lammps(args: Sequence[str], *, lmp: str | os.PathLike, cwd: str | os.PathLike,
+               ranks: int = 1, mpirun: str | os.PathLike | None = None,
+               log: str | os.PathLike = "log.lammps", threads: int = 1,
+               variables: Mapping[str, Any] | None = None) -> LammpsRun:
+    """Run ``lmp -log LOG -screen none ARGS -var K V ...`` in ``cwd`` (``mpirun -np ranks``
+    first when ``ranks > 1``); raises on a non-zero exit.
+
+    Args:
+      args: the command-line arguments, e.g. ``["-in", "shear.in"]``.
+      lmp: the LAMMPS binary.
+      cwd: the working folder (input files, dumps and the log are relative to it).
+      ranks: MPI ranks; ``mpirun`` defaults to the ``mpirun`` beside ``lmp``.
+      log: the log file (relative to ``cwd``).
+      threads: ``OMP_NUM_THREADS``.
+      variables: ``-var`` name -> value (floats with ``repr``: LAMMPS gets the very doubles).
+
+    Returns:
+      :class:`LammpsRun`.
+
+    Raises:
+      ValueError: ``ranks < 1``.
+      subprocess.CalledProcessError: LAMMPS failed (its log says why).
+    """
+    if int(ranks) < 1:
+        raise ValueError(f"run_lammps: ranks = {ranks!r} must be >= 1")
+    cmd = [str(lmp), "-log", str(log), "-screen", "none", *map(str, args)]
+    for k, v in (variables or {}).items():
+        cmd += ["-var", str(k), repr(v) if isinstance(v, float) else str(v)]
+    if ranks > 1:
+        runner = Path(lmp).parent / "mpirun" if mpirun is None else Path(mpirun)
+        cmd = [str(runner), "-np", str(int(ranks)), *cmd]
+    t0 = time.perf_counter()
+    subprocess.run(cmd, cwd=cwd, env=lammps_env(lmp, threads), check=True,
+                   stdout=subprocess.DEVNULL)
+    return LammpsRun(tuple(cmd), time.perf_counter() - t0, Path(cwd, log))
+
+
+_LOOP = re.compile(r"Loop time of ([0-9.eE+-]+)")
+
+
+def loop_times(log: str) -> list[float]:
+    """The seconds of every ``Loop time of`` line of a LAMMPS log text, in order."""
+    return [float(m.group(1)) for m in _LOOP.finditer(log)]
