@@ -125,7 +125,8 @@ def test_from_lammps_tilted_box_and_diameter_column(tmp_path):
         + "\n".join(pairs)
         + "\n"
     )
-    names = {**compute_columns("1", "patom1 patom2"), **compute_columns("2", "fx fy fz p1 p2 p3 p4")}
+    names = {**compute_columns("1", "patom1 patom2"),
+             **compute_columns("2", "fx fy fz p1 p2 p3 p4")}
     (snap,) = io.from_lammps(atoms, local, columns=names)
     snap = topology.read_snapshot(snap)
     np.testing.assert_allclose(snap.box, box, atol=1e-12)
@@ -136,3 +137,86 @@ def test_from_lammps_tilted_box_and_diameter_column(tmp_path):
     np.testing.assert_allclose(snap.radii, 0.505)
     faces = topology.faces(topology.load_bearing_graph(snap))
     assert faces.cellular and np.all(faces.valence == 4)
+
+
+def _local_dump_with(tmp_path, names, name="pairs.dump"):
+    """tests/data's local dump with only the columns ``names``, in that order."""
+    text = (DATA / "pairs.dump").read_text()
+    header = "ITEM: ENTRIES patom1 patom2 fx fy fz p1 p2 p3 p4"
+    full = header.split()[2:]
+    keep = [full.index(n) for n in names]
+    out, take = [], False
+    for line in text.splitlines():
+        if line.startswith("ITEM: ENTRIES"):
+            out.append("ITEM: ENTRIES " + " ".join(names))
+            take = True
+        elif line.startswith("ITEM:"):
+            out.append(line)
+            take = False
+        elif take and line.strip():
+            row = line.split()
+            out.append(" ".join(row[k] for k in keep))
+        else:
+            out.append(line)
+    path = tmp_path / name
+    path.write_text("\n".join(out) + "\n")
+    return path
+
+
+def _same(a, b):
+    # the same numbers read from the same strings: identical to the last bit
+    for s, t in zip(a, b, strict=True):
+        for key in io.SNAPSHOT_KEYS[:-1]:
+            np.testing.assert_array_equal(s[key], t[key], err_msg=key)
+
+
+def test_pair_columns_are_found_by_name_with_or_without_fz(tmp_path):
+    ref = _load()
+    # 2D without fz and p3, and in another order: position-based reading would take the
+    # shear force from the wrong columns
+    no_fz = _local_dump_with(tmp_path, ["p2", "p1", "patom2", "fy", "patom1", "fx"], "a.dump")
+    _same(io.from_lammps(DATA / "atoms.dump", no_fz), ref)
+    with_fz = _local_dump_with(tmp_path, ["patom1", "patom2", "fx", "fy", "fz", "p1", "p2"],
+                               "b.dump")
+    _same(io.from_lammps(DATA / "atoms.dump", with_fz), ref)
+
+
+def test_missing_pair_column_is_named(tmp_path):
+    no_p2 = _local_dump_with(tmp_path, ["patom1", "patom2", "fx", "fy", "fz", "p1"])
+    with pytest.raises(ValueError, match=r"timestep 59000: no column 'p2'"):
+        io.from_lammps(DATA / "atoms.dump", no_p2)
+    # a header that names computes: the message says how to map them
+    computes = tmp_path / "c.dump"
+    computes.write_text((DATA / "pairs.dump").read_text().replace(
+        "ITEM: ENTRIES patom1 patom2 fx fy fz p1 p2 p3 p4",
+        "ITEM: ENTRIES c_pid[1] c_pid[2] c_pf[1] c_pf[2] c_pf[3] c_pf[4] c_pf[5] c_pf[6] c_pf[7]"))
+    with pytest.raises(ValueError, match=r"no column 'patom1'.*compute_columns"):
+        io.from_lammps(DATA / "atoms.dump", computes)
+    names = {**compute_columns("pid", "patom1 patom2"),
+             **compute_columns("pf", "fx fy fz p1 p2 p3 p4")}
+    _same(io.from_lammps(DATA / "atoms.dump", computes, columns=names), _load())
+
+
+def test_from_lammps_reads_gzipped_dumps(tmp_path):
+    import gzip
+
+    for name in ("atoms.dump", "pairs.dump"):
+        (tmp_path / f"{name}.gz").write_bytes(gzip.compress((DATA / name).read_bytes()))
+    _same(io.from_lammps(tmp_path / "atoms.dump.gz", tmp_path / "pairs.dump.gz"), _load())
+
+
+def test_size_order_and_truncated_dump(tmp_path):
+    ref, by_size = _load()[0], io.from_lammps(DATA / "atoms.dump", DATA / "pairs.dump",
+                                               order="size")[0]
+    assert np.all(np.diff(by_size["radii"]) >= 0)
+    # the same contacts and forces, relabelled
+    key = lambda s: sorted(  # noqa: E731
+        (round(float(np.linalg.norm(s["positions"][j] - s["positions"][i])), 9), fn)
+        for (i, j), fn in zip(s["contacts"], s["normal_force"].round(15), strict=True))
+    assert key(ref) == key(by_size)
+    with pytest.raises(ValueError, match="order"):
+        io.from_lammps(DATA / "atoms.dump", DATA / "pairs.dump", order="type")
+    cut = tmp_path / "atoms.dump"
+    cut.write_text("\n".join((DATA / "atoms.dump").read_text().splitlines()[:-1]) + "\n")
+    with pytest.raises(ValueError, match="header says 40 rows"):
+        io.from_lammps(cut, DATA / "pairs.dump")
