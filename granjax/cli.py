@@ -36,6 +36,7 @@ _COMMANDS: dict[str, str] = {
     "shear": "granjax._commands.shear",
     "analyze": "granjax._commands.analyze",
     "reproduce": "granjax._commands.reproduce",
+    "export": "granjax._commands.export",
 }
 
 

@@ -14,6 +14,9 @@ One owner for what granjax reads from and writes for LAMMPS:
 - :func:`from_lammps` (also ``granjax.io.from_lammps``): dumps of disks and pair forces as
   snapshots of the DESIGN.md format;
 - :func:`format_dump` / :func:`write_dump`: text dumps, every float with 17 significant digits;
+- :func:`format_snapshot_dumps` / :func:`write_snapshot_dumps`: a granjax snapshot as a
+  per-atom dump and a contact ``dump local`` (what OVITO opens; :func:`from_lammps` reads it
+  back);
 - :func:`write_data_file`: a ``read_data`` file (atom_style sphere);
 - :func:`run_lammps`: ``lmp`` (or ``mpirun -np R lmp``) as a subprocess, with the library path
   of its installation, and :func:`loop_times` from its log.
@@ -344,8 +347,8 @@ def from_lammps(
         ids, radii = ids[perm], radii[perm]
         pos = block.data[perm][:, [k_x, k_y]] - origin
         inv = np.linalg.inv(box)
-        frac = pos @ inv.T
-        pos = (frac - np.floor(frac)) @ box.T
+        # wrap into the cell; a position already inside is kept bit for bit
+        pos = pos - np.floor(pos @ inv.T) @ box.T
         rows = pair_local(pair_blocks[step], columns, where=f"{pairs}: timestep {step}: ")
         index = {int(a): k for k, a in enumerate(ids)}
         try:
@@ -451,6 +454,73 @@ def write_dump(path: str | os.PathLike, blocks: Iterable[str]) -> Path:
     if Path(path).suffix == ".gz":
         return io.atomic_write_bytes(path, gzip.compress(text.encode("utf-8"), mtime=0))
     return io.atomic_write_text(path, text)
+
+
+#: Columns of the per-atom dump that :func:`format_snapshot_dumps` writes.
+SNAPSHOT_ATOM_COLUMNS: tuple[str, ...] = ("id", "type", "radius", "x", "y", "vx", "vy", "fx", "fy")
+#: Columns of the contact (``dump local``) file that :func:`format_snapshot_dumps` writes.
+SNAPSHOT_PAIR_COLUMNS: tuple[str, ...] = ("patom1", "patom2", "fx", "fy", "fz", "p1", "p2", "p3")
+
+
+def format_snapshot_dumps(snapshot: Any, timestep: int | None = None) -> tuple[str, str]:
+    """A granjax snapshot as a LAMMPS per-atom dump and a contact ``dump local``, the pair
+    that :func:`from_lammps` reads back.
+
+    Atoms (:data:`SNAPSHOT_ATOM_COLUMNS`): id = index + 1, type from
+    ``granjax.io.particle_types`` (1 the smallest radius), radius, x, y (the snapshot's
+    positions, cell corner at the origin), vx, vy (the snapshot's ``velocities`` when it has
+    them, else 0), fx, fy (the net contact force on the disk). Contacts
+    (:data:`SNAPSHOT_PAIR_COLUMNS`), one row per contact i < j: the ids of i (atom 1) and j, the
+    normal part ``fx fy fz`` and the shear part ``p1 p2 p3`` of the force on atom 1 from atom 2
+    (as LAMMPS's ``compute pair/local`` reports them; z parts 0). The box is the snapshot's
+    cell, tilted (``xy``) if H[0, 1] != 0. Every float with 17 significant digits.
+
+    Args:
+      snapshot: a mapping of ``granjax.io.SNAPSHOT_KEYS`` or a ``granjax.topology.Snapshot``.
+      timestep: the dumps' timestep (default: ``meta["step"]`` when it is an integer, else 0).
+
+    Returns:
+      (atoms text, contacts text).
+
+    Raises:
+      ValueError: a cell LAMMPS cannot hold (H[1, 0] != 0).
+    """
+    from granjax import io
+
+    def get(key):
+        return snapshot[key] if isinstance(snapshot, Mapping) else getattr(snapshot, key)
+
+    meta = io.snapshot_meta(snapshot)
+    if timestep is None:
+        step = meta.get("step", 0)
+        timestep = step if isinstance(step, int) and not isinstance(step, bool) else 0
+    box = np.asarray(get("box"), np.float64)
+    pos = np.asarray(get("positions"), np.float64)
+    radii = np.asarray(get("radii"), np.float64)
+    n = radii.size
+    try:
+        vel = np.asarray(get("velocities"), np.float64).reshape(n, 2)
+    except (KeyError, AttributeError):
+        vel = np.zeros((n, 2))
+    branch, force, net = io.snapshot_forces(snapshot)
+    pairs = np.asarray(get("contacts"), np.int64).reshape(-1, 2)
+    unit = branch / np.linalg.norm(branch, axis=1, keepdims=True)
+    fn = np.asarray(get("normal_force"), np.float64).reshape(-1)
+    normal = fn[:, None] * unit  # the normal part of the force on j from i
+    shear = force - normal
+    atoms = np.column_stack([np.arange(1, n + 1), io.particle_types(radii), radii, pos, vel, net])
+    zero = np.zeros(pairs.shape[0])
+    local = np.column_stack([pairs + 1, -normal, zero, -(shear), zero])  # on atom 1 = i
+    return (format_dump(timestep, box, SNAPSHOT_ATOM_COLUMNS, atoms),
+            format_dump(timestep, box, SNAPSHOT_PAIR_COLUMNS, local, item="ENTRIES"))
+
+
+def write_snapshot_dumps(snapshot: Any, atoms: str | os.PathLike, pairs: str | os.PathLike,
+                         timestep: int | None = None) -> tuple[Path, Path]:
+    """Write :func:`format_snapshot_dumps` of ``snapshot`` to ``atoms`` and ``pairs``,
+    atomically (gzipped where a name ends in ``.gz``). Returns the two paths."""
+    a, p = format_snapshot_dumps(snapshot, timestep)
+    return write_dump(atoms, [a]), write_dump(pairs, [p])
 
 
 def write_data_file(path: str | os.PathLike, *, box: Any, positions: Any, diameters: Any,

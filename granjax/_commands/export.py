@@ -1,0 +1,96 @@
+"""``granjax export``: snapshots or a run folder as LAMMPS dumps or extended XYZ (OVITO, ASE)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+HELP = "snapshots or a run folder as LAMMPS dumps (atoms + contacts) or extended XYZ"
+DESCRIPTION = (
+    "Write every snapshot (.npz, the DESIGN.md format) of the run folders (their snapshots/) "
+    "or files given for other tools. --format lammps: OUT/NAME.dump, a per-atom dump (id type "
+    "radius x y vx vy fx fy, the snapshot's cell as the box, tilted if sheared) and "
+    "OUT/NAME.contacts.dump, a dump local of the contacts (patom1 patom2, the normal part fx fy "
+    "fz and the shear part p1 p2 p3 of the force on atom 1), which granjax.io.from_lammps reads "
+    "back. --format extxyz: OUT/NAME.extxyz (Lattice and pbc in the header, radius a "
+    "per-particle column). NAME is the snapshot file's name without .npz. Every snapshot is "
+    "read and checked before anything is written; a defective one stops the command (exit "
+    "status 2)."
+)
+
+FORMATS = ("lammps", "extxyz")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("inputs", nargs="+", metavar="SRC",
+                        help="run folders (their snapshots/), folders of .npz, or .npz files")
+    parser.add_argument("--format", choices=FORMATS, required=True, help="output format")
+    parser.add_argument("--out", required=True, help="output folder")
+
+
+def snapshot_paths(inputs: list[str]) -> list[Path]:
+    """The snapshot files of ``inputs``: a run folder's ``snapshots/`` (in (assembly, strain)
+    order), the ``.npz`` files below another folder (sorted), or the files themselves.
+
+    Raises:
+      ValueError: a missing input, no snapshot at all, or two snapshots of the same name.
+    """
+    from granjax import runs
+
+    paths: list[Path] = []
+    for item in inputs:
+        p = Path(item)
+        if p.is_dir():
+            found = runs.snapshot_files(p) or sorted(q for q in p.rglob("*.npz") if q.is_file())
+            paths.extend(found)
+        elif p.is_file():
+            paths.append(p)
+        else:
+            raise ValueError(f"{item}: no such file or folder")
+    if not paths:
+        raise ValueError(f"no .npz snapshot found in {' '.join(inputs)}")
+    seen: dict[str, Path] = {}
+    for p in paths:
+        if p.stem in seen and seen[p.stem] != p:
+            raise ValueError(f"two snapshots named {p.stem!r}: {seen[p.stem]} and {p}")
+        seen[p.stem] = p
+    return paths
+
+
+def export(inputs: list[str], fmt: str, out: str | Path) -> list[Path]:
+    """Export the snapshots of ``inputs`` (see :func:`snapshot_paths`) to ``out`` in ``fmt``
+    (``"lammps"`` or ``"extxyz"``); returns the files written.
+
+    Raises:
+      ValueError: a bad ``fmt``, a bad input, or a defective snapshot (before anything is
+        written).
+    """
+    from granjax import io, lammps, topology
+
+    if fmt not in FORMATS:
+        raise ValueError(f"export: format = {fmt!r} must be one of {FORMATS}")
+    paths = snapshot_paths(inputs)
+    snapshots = [(p.stem, topology.read_snapshot(p)) for p in paths]  # all checked first
+    out = Path(out)
+    written: list[Path] = []
+    for name, snap in snapshots:
+        if fmt == "lammps":
+            written.extend(lammps.write_snapshot_dumps(
+                snap, out / f"{name}.dump", out / f"{name}.contacts.dump"))
+        else:
+            written.append(io.write_extxyz(out / f"{name}.extxyz", snap))
+    return written
+
+
+def run(args: argparse.Namespace) -> int:
+    t0 = time.perf_counter()
+    try:
+        written = export(args.inputs, args.format, args.out)
+    except ValueError as exc:
+        print(f"granjax export: {exc}", file=sys.stderr)
+        return 2
+    print(f"granjax export: {len(written)} files ({args.format}) in {args.out} "
+          f"({time.perf_counter() - t0:.1f} s)")
+    return 0
