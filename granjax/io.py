@@ -49,11 +49,13 @@ SNAPSHOT_KEYS: tuple[str, ...] = (
 
 
 @contextlib.contextmanager
-def _atomic_open(path: str | os.PathLike, suffix: str):
+def _atomic_open(path: str | os.PathLike, suffix: str, sync: bool = True):
     """Open a temporary file beside ``path``; on success rename it over ``path``.
 
     The file gets the mode a plain ``open`` would give (0666 less the umask), not
     ``mkstemp``'s 0600. On any error the temporary file is removed and ``path`` is untouched.
+    ``sync``: flush the data to the disk (``fsync``) before the rename, so that the new file
+    survives a power loss, not only a killed process.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -66,23 +68,26 @@ def _atomic_open(path: str | os.PathLike, suffix: str):
         with os.fdopen(fd, "wb") as f:
             yield f
             f.flush()
-            os.fsync(f.fileno())
+            if sync:
+                os.fsync(f.fileno())
         os.replace(tmp, path)
     finally:
         if tmp.exists():
             tmp.unlink()
 
 
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically (temporary file + rename). Returns the path."""
-    with _atomic_open(path, ".tmp") as f:
+def atomic_write_bytes(path: str | os.PathLike, data: bytes, sync: bool = True) -> Path:
+    """Write ``data`` to ``path`` atomically (temporary file + rename; ``sync``: fsync before
+    the rename). Returns the path."""
+    with _atomic_open(path, ".tmp", sync) as f:
         f.write(data)
     return Path(path)
 
 
-def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
-    """Write ``text`` (UTF-8) to ``path`` atomically. Returns the path."""
-    return atomic_write_bytes(path, text.encode("utf-8"))
+def atomic_write_text(path: str | os.PathLike, text: str, sync: bool = True) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically (``sync``: fsync before the rename).
+    Returns the path."""
+    return atomic_write_bytes(path, text.encode("utf-8"), sync)
 
 
 def atomic_write_json(path: str | os.PathLike, obj: Any, indent: int | None = 2) -> Path:
@@ -262,9 +267,10 @@ def format_extxyz(snapshot: Any, thickness: float | None = None) -> str:
     return "\n".join([str(radii.size), " ".join(head), *rows]) + "\n"
 
 
-def write_extxyz(path: str | os.PathLike, snapshot: Any) -> Path:
-    """Write :func:`format_extxyz` of ``snapshot`` to ``path``, atomically. Returns the path."""
-    return atomic_write_text(path, format_extxyz(snapshot))
+def write_extxyz(path: str | os.PathLike, snapshot: Any, sync: bool = True) -> Path:
+    """Write :func:`format_extxyz` of ``snapshot`` to ``path``, atomically (``sync``: fsync
+    before the rename). Returns the path."""
+    return atomic_write_text(path, format_extxyz(snapshot), sync)
 
 
 def read_extxyz(path: str | os.PathLike) -> dict[str, Any]:

@@ -445,15 +445,15 @@ def format_dump(timestep: int, box: Any, columns: Sequence[str], data: Any, *,
     return "\n".join(lines) + "\n" + (body + "\n" if body else "")
 
 
-def write_dump(path: str | os.PathLike, blocks: Iterable[str]) -> Path:
+def write_dump(path: str | os.PathLike, blocks: Iterable[str], sync: bool = True) -> Path:
     """Write the blocks of :func:`format_dump` to ``path``, atomically (gzipped if the name
-    ends in ``.gz``). Returns the path."""
+    ends in ``.gz``; ``sync``: fsync before the rename). Returns the path."""
     from granjax import io
 
     text = "".join(blocks)
     if Path(path).suffix == ".gz":
-        return io.atomic_write_bytes(path, gzip.compress(text.encode("utf-8"), mtime=0))
-    return io.atomic_write_text(path, text)
+        return io.atomic_write_bytes(path, gzip.compress(text.encode("utf-8"), mtime=0), sync)
+    return io.atomic_write_text(path, text, sync)
 
 
 #: Columns of the per-atom dump that :func:`format_snapshot_dumps` writes.
@@ -516,11 +516,12 @@ def format_snapshot_dumps(snapshot: Any, timestep: int | None = None) -> tuple[s
 
 
 def write_snapshot_dumps(snapshot: Any, atoms: str | os.PathLike, pairs: str | os.PathLike,
-                         timestep: int | None = None) -> tuple[Path, Path]:
+                         timestep: int | None = None, sync: bool = True) -> tuple[Path, Path]:
     """Write :func:`format_snapshot_dumps` of ``snapshot`` to ``atoms`` and ``pairs``,
-    atomically (gzipped where a name ends in ``.gz``). Returns the two paths."""
+    atomically (gzipped where a name ends in ``.gz``; ``sync``: fsync before the rename).
+    Returns the two paths."""
     a, p = format_snapshot_dumps(snapshot, timestep)
-    return write_dump(atoms, [a]), write_dump(pairs, [p])
+    return write_dump(atoms, [a], sync), write_dump(pairs, [p], sync)
 
 
 def write_data_file(path: str | os.PathLike, *, box: Any, positions: Any, diameters: Any,

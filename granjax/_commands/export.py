@@ -61,7 +61,8 @@ def snapshot_paths(inputs: list[str]) -> list[Path]:
 
 def export(inputs: list[str], fmt: str, out: str | Path) -> list[Path]:
     """Export the snapshots of ``inputs`` (see :func:`snapshot_paths`) to ``out`` in ``fmt``
-    (``"lammps"`` or ``"extxyz"``); returns the files written.
+    (``"lammps"`` or ``"extxyz"``); returns the files written. Each file is written atomically
+    (temporary file + rename) but not fsynced: a copy for other tools, made again at will.
 
     Raises:
       ValueError: a bad ``fmt``, a bad input, or a defective snapshot (before anything is
@@ -78,9 +79,9 @@ def export(inputs: list[str], fmt: str, out: str | Path) -> list[Path]:
     for name, snap in snapshots:
         if fmt == "lammps":
             written.extend(lammps.write_snapshot_dumps(
-                snap, out / f"{name}.dump", out / f"{name}.contacts.dump"))
+                snap, out / f"{name}.dump", out / f"{name}.contacts.dump", sync=False))
         else:
-            written.append(io.write_extxyz(out / f"{name}.extxyz", snap))
+            written.append(io.write_extxyz(out / f"{name}.extxyz", snap, sync=False))
     return written
 
 
