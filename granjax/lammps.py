@@ -268,7 +268,9 @@ def pair_local(block: DumpBlock, columns: Mapping[str, str] | None = None,
                          d[:, k[2:4]].reshape(-1, 2), d[:, k[4:6]].reshape(-1, 2))
 
 
-def _radii(block: DumpBlock, where: str) -> np.ndarray | None:
+def atom_radii(block: DumpBlock) -> np.ndarray | None:
+    """(rows,) the radii of an atoms block: its ``radius`` column, or half its ``diameter``
+    column; None when it has neither."""
     col = {name: k for k, name in enumerate(block.columns)}
     if "radius" in col:
         return block.data[:, col["radius"]]
@@ -338,7 +340,7 @@ def from_lammps(
         block = atom_blocks[step]
         k_id, k_x, k_y = column_indices(block.columns, ("id", "x", "y"),
                                         where=f"{atoms}: timestep {step}: ")
-        radii = _radii(block, "")
+        radii = atom_radii(block)
         if radii is None:
             raise ValueError(f"{atoms}: timestep {step}: no column 'radius' or 'diameter'")
         box, origin = cell_from_bounds(block.bounds)

@@ -1,4 +1,4 @@
-"""``granjax export``: snapshots or a run folder as LAMMPS dumps or extended XYZ (OVITO, ASE)."""
+"""``granjax export``: snapshots or a run folder as LAMMPS dumps or extended XYZ (OVITO)."""
 
 from __future__ import annotations
 

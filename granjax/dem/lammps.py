@@ -121,12 +121,7 @@ def read_states(path, ids: np.ndarray | None = None) -> list[LammpsState]:
         lo, hi = bounds[:2, 0], bounds[:2, 1]
         box = hi - lo
         atom_id = data[:, col["id"]].astype(np.int64)
-        if "radius" in col:
-            radius = data[:, col["radius"]]
-        elif "diameter" in col:
-            radius = 0.5 * data[:, col["diameter"]]
-        else:
-            radius = None
+        radius = lmp_format.atom_radii(block)
         if ids is None:
             if radius is None:
                 raise ValueError(f"{path}: timestep {step}: no 'radius' or 'diameter' column "
