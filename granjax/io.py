@@ -19,7 +19,8 @@ Everything written here goes to a temporary file in the destination folder first
 then renamed over the target (``os.replace``), so a run stopped at any moment never leaves
 a half-written file behind.
 
-:func:`from_lammps` converts LAMMPS dumps (disks + pair forces) into snapshots.
+:func:`from_lammps` (from :mod:`granjax.lammps`) converts LAMMPS dumps (disks + pair forces)
+into snapshots.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import tempfile
 from collections.abc import Mapping
 from pathlib import Path
@@ -47,11 +49,13 @@ SNAPSHOT_KEYS: tuple[str, ...] = (
 
 
 @contextlib.contextmanager
-def _atomic_open(path: str | os.PathLike, suffix: str):
+def _atomic_open(path: str | os.PathLike, suffix: str, sync: bool = True):
     """Open a temporary file beside ``path``; on success rename it over ``path``.
 
     The file gets the mode a plain ``open`` would give (0666 less the umask), not
     ``mkstemp``'s 0600. On any error the temporary file is removed and ``path`` is untouched.
+    ``sync``: flush the data to the disk (``fsync``) before the rename, so that the new file
+    survives a power loss, not only a killed process.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -64,23 +68,26 @@ def _atomic_open(path: str | os.PathLike, suffix: str):
         with os.fdopen(fd, "wb") as f:
             yield f
             f.flush()
-            os.fsync(f.fileno())
+            if sync:
+                os.fsync(f.fileno())
         os.replace(tmp, path)
     finally:
         if tmp.exists():
             tmp.unlink()
 
 
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically (temporary file + rename). Returns the path."""
-    with _atomic_open(path, ".tmp") as f:
+def atomic_write_bytes(path: str | os.PathLike, data: bytes, sync: bool = True) -> Path:
+    """Write ``data`` to ``path`` atomically (temporary file + rename; ``sync``: fsync before
+    the rename). Returns the path."""
+    with _atomic_open(path, ".tmp", sync) as f:
         f.write(data)
     return Path(path)
 
 
-def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
-    """Write ``text`` (UTF-8) to ``path`` atomically. Returns the path."""
-    return atomic_write_bytes(path, text.encode("utf-8"))
+def atomic_write_text(path: str | os.PathLike, text: str, sync: bool = True) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically (``sync``: fsync before the rename).
+    Returns the path."""
+    return atomic_write_bytes(path, text.encode("utf-8"), sync)
 
 
 def atomic_write_json(path: str | os.PathLike, obj: Any, indent: int | None = 2) -> Path:
@@ -159,165 +166,192 @@ def write_snapshot(
     return atomic_savez(path, arrays)
 
 
-# --- LAMMPS interop -------------------------------------------------------------------------
+# --- snapshots for other tools -----------------------------------------------------------
 
 
-def _lammps_blocks(path: str | os.PathLike, item: str) -> dict[int, tuple]:
-    """Parses a LAMMPS text dump into {timestep: (box bounds rows, column names, data)}."""
-    text = Path(path).read_text()
-    out: dict[int, tuple[np.ndarray, list, np.ndarray]] = {}
-    for block in text.split("ITEM: TIMESTEP")[1:]:
-        lines = block.strip().splitlines()
-        step = int(lines[0].split()[0])
-        head = next((k for k, ln in enumerate(lines) if ln.startswith(f"ITEM: {item}")), None)
-        bounds_at = next(
-            (k for k, ln in enumerate(lines) if ln.startswith("ITEM: BOX BOUNDS")), None
-        )
-        if head is None or bounds_at is None:
-            raise ValueError(f"{path}: timestep {step} has no 'ITEM: {item}' or 'ITEM: BOX BOUNDS'")
-        bounds = np.array([[float(v) for v in lines[bounds_at + k].split()] for k in (1, 2)])
-        if "xy" in lines[bounds_at].split() and bounds.shape[1] < 3:
-            raise ValueError(f"{path}: triclinic box bounds without tilt factors")
-        columns = lines[head].split()[2:]
-        rows = [ln.split() for ln in lines[head + 1 :] if ln.strip()]
-        data = np.array(rows, dtype=float).reshape(len(rows), len(columns))
-        out[step] = (bounds, columns, data)
-    if not out:
-        raise ValueError(f"{path}: no 'ITEM: TIMESTEP' block (not a LAMMPS text dump?)")
+def _field(snapshot: Any, key: str) -> Any:
+    """``snapshot[key]`` of a mapping, or the attribute of a ``granjax.topology.Snapshot``."""
+    return snapshot[key] if isinstance(snapshot, Mapping) else getattr(snapshot, key)
+
+
+def snapshot_meta(snapshot: Any) -> dict[str, Any]:
+    """The ``meta`` of a snapshot as a dict (decoded if it is a JSON string; {} if absent)."""
+    try:
+        meta = _field(snapshot, "meta")
+    except (KeyError, AttributeError):
+        return {}
+    if isinstance(meta, np.ndarray):
+        meta = meta.item()
+    if isinstance(meta, (str, bytes)):
+        meta = json.loads(meta) if meta else {}
+    return dict(meta or {})
+
+
+def snapshot_forces(snapshot: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The contact vectors of a snapshot (a mapping of :data:`SNAPSHOT_KEYS` or a
+    ``granjax.topology.Snapshot``).
+
+    Returns:
+      (branch, force, net): branch (M, 2) l = x[j] + H @ shift - x[i]; force (M, 2) the force
+      on j from i, normal_force n + tangential_force t with n = l / |l|, t = (-n_y, n_x);
+      net (N, 2) the sum of the contact forces on each particle.
+    """
+    box = np.asarray(_field(snapshot, "box"), np.float64)
+    pos = np.asarray(_field(snapshot, "positions"), np.float64)
+    pairs = np.asarray(_field(snapshot, "contacts"), np.int64).reshape(-1, 2)
+    shifts = np.asarray(_field(snapshot, "shifts"), np.int64).reshape(-1, 2)
+    fn = np.asarray(_field(snapshot, "normal_force"), np.float64).reshape(-1)
+    ft = np.asarray(_field(snapshot, "tangential_force"), np.float64).reshape(-1)
+    i, j = pairs[:, 0], pairs[:, 1]
+    branch = pos[j] + shifts @ box.T - pos[i]
+    n = branch / np.linalg.norm(branch, axis=1, keepdims=True)
+    t = np.stack([-n[:, 1], n[:, 0]], axis=1)
+    force = fn[:, None] * n + ft[:, None] * t
+    net = np.zeros_like(pos)
+    np.add.at(net, j, force)
+    np.add.at(net, i, -force)
+    return branch, force, net
+
+
+def particle_types(radii: Any, max_types: int = 16) -> np.ndarray:
+    """(N,) int >= 1: the rank of each radius among the distinct radii (1 the smallest), or all
+    1 when there are more than ``max_types`` distinct radii (a continuous distribution)."""
+    sizes, rank = np.unique(np.asarray(radii), return_inverse=True)
+    return rank.reshape(-1) + 1 if sizes.size <= max_types else np.ones(rank.size, np.int64)
+
+
+_EXTXYZ_WORD = re.compile(r"[A-Za-z0-9_.+-]+")
+_EXTXYZ_PAIR = re.compile(r'(\w+)=("(?:[^"\\]|\\.)*"|\S+)')
+
+
+def format_extxyz(snapshot: Any, thickness: float | None = None) -> str:
+    """A snapshot as one extended-XYZ frame.
+
+    Header (the extxyz comment line): ``Lattice`` with the cell vectors a = (H00, H10, 0),
+    b = (H01, H11, 0) and c = (0, 0, ``thickness``, default twice the largest radius),
+    ``Properties=species:S:1:pos:R:3:radius:R:1:id:I:1:forces:R:3`` (species ``T1``, ``T2``,
+    ... from :func:`particle_types`; z = 0; forces the net contact forces of
+    :func:`snapshot_forces`), ``pbc="T T F"``, then the scalar entries of ``meta`` whose keys and
+    values are plain words (numbers, short strings). Floats with 17 significant digits.
+
+    Returns:
+      The frame's text: the count line, the header, one line per particle.
+    """
+    box = np.asarray(_field(snapshot, "box"), np.float64)
+    pos = np.asarray(_field(snapshot, "positions"), np.float64)
+    radii = np.asarray(_field(snapshot, "radii"), np.float64)
+    _, _, net = snapshot_forces(snapshot)
+    types = particle_types(radii)
+    lz = 2.0 * float(radii.max(initial=0.5)) if thickness is None else float(thickness)
+    cell = [box[0, 0], box[1, 0], 0.0, box[0, 1], box[1, 1], 0.0, 0.0, 0.0, lz]
+    head = [
+        'Lattice="' + " ".join(f"{v:.17g}" for v in cell) + '"',
+        "Properties=species:S:1:pos:R:3:radius:R:1:id:I:1:forces:R:3",
+        'pbc="T T F"',
+    ]
+    for key, value in snapshot_meta(snapshot).items():
+        if key.lower() in ("lattice", "properties", "pbc") or not _EXTXYZ_WORD.fullmatch(key):
+            continue
+        if isinstance(value, bool):
+            head.append(f"{key}={'T' if value else 'F'}")
+        elif isinstance(value, (int, float)):
+            head.append(f"{key}={value!r}")
+        elif isinstance(value, str) and _EXTXYZ_WORD.fullmatch(value):
+            head.append(f"{key}={value}")
+    rows = [
+        f"T{k} {x:.17g} {y:.17g} 0 {r:.17g} {a} {fx:.17g} {fy:.17g} 0"
+        for k, (x, y), r, a, (fx, fy) in zip(
+            types.tolist(), pos.tolist(), radii.tolist(), range(1, radii.size + 1),
+            net.tolist(), strict=True)
+    ]
+    return "\n".join([str(radii.size), " ".join(head), *rows]) + "\n"
+
+
+def write_extxyz(path: str | os.PathLike, snapshot: Any, sync: bool = True) -> Path:
+    """Write :func:`format_extxyz` of ``snapshot`` to ``path``, atomically (``sync``: fsync
+    before the rename). Returns the path."""
+    return atomic_write_text(path, format_extxyz(snapshot), sync)
+
+
+def read_extxyz(path: str | os.PathLike) -> dict[str, Any]:
+    """The first frame of an extended-XYZ file as written by :func:`write_extxyz`.
+
+    Returns:
+      {"box": (2, 2) H, "positions": (N, 2), "radii": (N,), "forces": (N, 2) (if present),
+      "ids": (N,) int (if present), "species": list of str, "info": the other header entries
+      (numbers as int/float, T/F as bool, else str)}.
+
+    Raises:
+      ValueError: no ``Lattice`` or ``Properties`` entry, a column the frame lacks (``pos`` or
+        ``radius``), or rows that do not match the count.
+    """
+    lines = Path(path).read_text().splitlines()
+    try:
+        n = int(lines[0].split()[0])
+    except (IndexError, ValueError):
+        raise ValueError(f"{path}: the first line is not a particle count") from None
+    info: dict[str, Any] = {}
+    for key, value in _EXTXYZ_PAIR.findall(lines[1]):
+        info[key] = value[1:-1] if value.startswith('"') else value
+    if "Lattice" not in info or "Properties" not in info:
+        raise ValueError(f"{path}: no Lattice or Properties in the header")
+    cell = np.array(info.pop("Lattice").split(), np.float64).reshape(3, 3)
+    spec = info.pop("Properties").split(":")
+    rows = [ln.split() for ln in lines[2:2 + n]]
+    if len(rows) != n:
+        raise ValueError(f"{path}: {len(rows)} rows for {n} particles")
+    columns: dict[str, list[int]] = {}
+    at = 0
+    for name, _kind, width in zip(spec[0::3], spec[1::3], spec[2::3], strict=True):
+        columns[name] = list(range(at, at + int(width)))
+        at += int(width)
+    for need in ("pos", "radius"):
+        if need not in columns:
+            raise ValueError(f"{path}: no column {need!r} in Properties {spec[0::3]}")
+
+    def numbers(name, dtype=np.float64):
+        return np.array([[r[k] for k in columns[name]] for r in rows], dtype).reshape(n, -1)
+
+    for key, value in list(info.items()):
+        if value in ("T", "F"):
+            info[key] = value == "T"
+            continue
+        for kind in (int, float):
+            try:
+                info[key] = kind(value)
+                break
+            except ValueError:
+                continue
+    out: dict[str, Any] = {
+        "box": cell[:2, :2].T.copy(),
+        "positions": numbers("pos")[:, :2],
+        "radii": numbers("radius")[:, 0],
+        "species": [r[columns["species"][0]] for r in rows] if "species" in columns else [],
+        "info": info,
+    }
+    if "forces" in columns:
+        out["forces"] = numbers("forces")[:, :2]
+    if "id" in columns:
+        out["ids"] = numbers("id", np.int64)[:, 0]
     return out
 
 
-def _lammps_box(bounds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Cell matrix H (columns a, b) and origin from 2D LAMMPS box bounds (orthogonal or tilted)."""
-    xy = bounds[0, 2] if bounds.shape[1] > 2 else 0.0
-    xlo = bounds[0, 0] - min(0.0, xy)
-    xhi = bounds[0, 1] - max(0.0, xy)
-    ylo, yhi = bounds[1, 0], bounds[1, 1]
-    return np.array([[xhi - xlo, xy], [0.0, yhi - ylo]]), np.array([xlo, ylo])
+# --- LAMMPS interop: the reader lives in granjax.lammps (one owner of the LAMMPS formats) ---
 
+from granjax.lammps import from_lammps  # noqa: E402  (re-exported; granjax.lammps imports io lazily)
 
-def from_lammps(
-    atoms: str | os.PathLike,
-    pairs: str | os.PathLike,
-    *,
-    pair_columns: tuple[int, int, int, int, int, int] = (0, 1, 2, 3, 5, 6),
-    meta: Mapping[str, Any] | None = None,
-) -> list[dict[str, Any]]:
-    """Converts LAMMPS dumps of a 2D disk simulation into snapshots (DESIGN.md format).
-
-    Inputs, for every dumped timestep (matched by timestep):
-
-    * ``atoms``: a ``dump custom`` with columns ``id``, ``radius`` (or ``diameter``), ``x``,
-      ``y`` (any others are ignored), periodic orthogonal or tilted (``xy``) 2D box;
-    * ``pairs``: a ``dump local`` with, per overlapping pair, the two atom ids
-      (``compute property/local patom1 patom2 cutoff radius``) and the force on atom 1 from
-      atom 2 split as LAMMPS's granular ``pair/local`` gives it: the normal part ``fx fy`` and
-      the shear part ``p1 p2`` (``compute pair/local fx fy fz p1 p2 p3 p4 cutoff radius``; both
-      computes must use the same ``cutoff`` so that their rows match).
-
-    The contact force on j from i is f = -(F_normal + F_shear) on atom 1, and with the branch
-    unit vector n (i -> j, minimum image) and t = (-n_y, n_x)::
-
-        normal_force = f . n   (>= 0; tiny negative round-off is clamped to 0)
-        tangential_force = f . t
-
-    so that sigma = (1/A) sum l f matches LAMMPS's virial (Pxy = (1/A) sum l_x f_y). Note that
-    ``pair/local`` recomputes the pair forces when the dump is written (damping from the
-    end-of-step velocities, positions after any box remap), so in a moving packing they differ
-    from the forces LAMMPS integrated by the damping terms; at rest they agree (tests/data).
-
-    Args:
-      atoms: path of the per-atom dump.
-      pairs: path of the local dump.
-      pair_columns: column indices in the local dump of (id 1, id 2, normal fx, normal fy,
-        shear fx, shear fy); the default fits the column order above.
-      meta: extra metadata merged into each snapshot's ``meta``.
-
-    Returns:
-      One mapping per timestep present in both dumps, with the keys of :data:`SNAPSHOT_KEYS`
-      (``meta`` a dict with ``source``, ``timestep`` and the dump paths); pass it to
-      :func:`write_snapshot` or to ``granjax.topology.read_snapshot``.
-
-    Raises:
-      ValueError: if a dump cannot be parsed, a column is missing, an id is unknown, the
-        timesteps do not match, or a normal force is clearly negative.
-    """
-    atom_blocks = _lammps_blocks(atoms, "ATOMS")
-    pair_blocks = _lammps_blocks(pairs, "ENTRIES")
-    steps = sorted(set(atom_blocks) & set(pair_blocks))
-    if not steps:
-        raise ValueError(f"{atoms} and {pairs} share no timestep")
-    snapshots = []
-    for step in steps:
-        bounds, columns, data = atom_blocks[step]
-        col = {name: k for k, name in enumerate(columns)}
-        for need in ("id", "x", "y"):
-            if need not in col:
-                raise ValueError(f"{atoms}: timestep {step}: no column {need!r} in {columns}")
-        if "radius" in col:
-            radii = data[:, col["radius"]]
-        elif "diameter" in col:
-            radii = 0.5 * data[:, col["diameter"]]
-        else:
-            raise ValueError(f"{atoms}: timestep {step}: no column 'radius' or 'diameter'")
-        box, origin = _lammps_box(bounds)
-        ids = data[:, col["id"]].astype(np.int64)
-        order = np.argsort(ids)
-        ids, radii = ids[order], radii[order]
-        pos = data[order][:, [col["x"], col["y"]]] - origin
-        inv = np.linalg.inv(box)
-        frac = pos @ inv.T
-        pos = (frac - np.floor(frac)) @ box.T
-        _, pcols, pdata = pair_blocks[step]
-        if pdata.shape[0] and pdata.shape[1] <= max(pair_columns):
-            raise ValueError(
-                f"{pairs}: timestep {step}: {pdata.shape[1]} columns, pair_columns needs "
-                f"{max(pair_columns) + 1}"
-            )
-        pid = pdata[:, list(pair_columns[:2])].astype(np.int64).reshape(-1, 2)
-        where = np.searchsorted(ids, pid)
-        where = np.clip(where, 0, max(ids.size - 1, 0))
-        if pid.size and not np.all(ids[where] == pid):
-            bad = pid[ids[where] != pid][0]
-            raise ValueError(f"{pairs}: timestep {step}: atom id {bad} not in {atoms}")
-        force_on_1 = pdata[:, list(pair_columns[2:4])] + pdata[:, list(pair_columns[4:6])]
-        i, j = where[:, 0], where[:, 1]
-        swap = i > j
-        i, j = np.where(swap, j, i), np.where(swap, i, j)
-        f = np.where(swap[:, None], force_on_1, -force_on_1)  # force on j from i
-        d = pos[j] - pos[i]
-        shift = -np.round(d @ inv.T).astype(np.int64)
-        # minimum image: the rounded fractional shift, or one of its neighbours in a tilted cell
-        trial = np.array([(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1)])
-        cand = shift[:, None, :] + trial[None, :, :]
-        length = np.linalg.norm(d[:, None, :] + cand @ box.T, axis=2)
-        shift = cand[np.arange(len(d)), np.argmin(length, axis=1)] if len(d) else shift
-        branch = d + shift @ box.T
-        n = branch / np.linalg.norm(branch, axis=1, keepdims=True)
-        t = np.stack([-n[:, 1], n[:, 0]], axis=1)
-        fn = np.einsum("ij,ij->i", f, n)
-        scale = max(float(np.abs(f).max()) if f.size else 0.0, 1e-300)
-        if np.any(fn < -1e-9 * scale):
-            k = int(np.argmin(fn))
-            raise ValueError(
-                f"{pairs}: timestep {step}: attractive normal force {fn[k]:.3g} at row {k}"
-            )
-        snapshots.append(
-            {
-                "box": box,
-                "positions": pos,
-                "radii": radii,
-                "contacts": np.stack([i, j], axis=1).astype(np.int64),
-                "shifts": shift,
-                "normal_force": np.clip(fn, 0.0, None),
-                "tangential_force": np.einsum("ij,ij->i", f, t),
-                "meta": {
-                    "source": "lammps",
-                    "timestep": step,
-                    "atoms": str(atoms),
-                    "pairs": str(pairs),
-                    **dict(meta or {}),
-                },
-            }
-        )
-    return snapshots
+__all__ = [
+    "SNAPSHOT_KEYS",
+    "atomic_savez",
+    "atomic_write_bytes",
+    "atomic_write_json",
+    "atomic_write_text",
+    "format_extxyz",
+    "from_lammps",
+    "particle_types",
+    "read_extxyz",
+    "snapshot_forces",
+    "snapshot_meta",
+    "write_extxyz",
+    "write_snapshot",
+]
