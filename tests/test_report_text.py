@@ -321,3 +321,31 @@ def test_variant_files_decide_which_candidates_remain(tmp_path, closing):
     else:
         assert "closes at least half" not in text and "Remaining: `inertia_factor=4`" in text
         assert "remains: resolved, part of the gap" in text
+
+
+def _fabric_record(reconstructed, deviator_share):
+    return {"fabric": {
+        "graphs": 40, "assemblies": 8, "inertial_number": 9.2e-5, "contacts": 36000,
+        "fabric_anisotropy": 0.25, "fabric_anisotropy_sem": 0.01,
+        "force_anisotropy_normal": 0.24, "force_anisotropy_tangential": 0.06,
+        "branch_anisotropy": 0.012, "stress_ratio": 0.286, "stress_ratio_sem": 0.007,
+        "stress_ratio_reconstructed": reconstructed, "strong_contact_fraction": 0.42,
+        "strong_stress_share": 0.71, "strong_deviator_share": deviator_share,
+        "sliding_fraction": 0.065, "force_tail_exponent": 1.5, "q_over_p_history": 0.283}}
+
+
+def test_fabric_section_follows_the_numbers():
+    from granjax.reproduce._report import fabric_section
+
+    low = "\n".join(fabric_section(_fabric_record(0.278, 0.94)))
+    high = "\n".join(fabric_section(_fabric_record(0.300, 1.08)))
+    assert "0.278 against the contacts' own 0.286 (2.8 % low" in low
+    assert "0.300 against the contacts' own 0.286 (4.9 % high" in high
+    # the weak network's share of q is what the strong one leaves, negative where it exceeds 1
+    assert "the weak network the other 29 % of p and 6 % of q" in low
+    assert "and -8 % of q" in high
+    assert "| fabric anisotropy a_c (load-bearing contacts) | 0.250 ± 0.010 |" in low
+    # no pipe inside a cell: every table row has exactly three
+    rows = [ln for ln in low.splitlines() if ln.startswith("| ")]
+    assert rows and all(ln.count("|") == 3 for ln in rows)
+    assert fabric_section({}) == ["Not computed for this analysis (older analysis.json)."]

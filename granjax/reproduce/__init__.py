@@ -39,6 +39,7 @@ from granjax.reproduce._report import write_report as write_report
 from granjax.reproduce._results import AnalysedRun as AnalysedRun
 from granjax.reproduce._results import analyse_run as analyse_run
 from granjax.reproduce._results import deficit_figure as deficit_figure
+from granjax.reproduce._results import fabric_figure as fabric_figure
 from granjax.reproduce._results import figure1 as figure1
 from granjax.reproduce._results import figure3 as figure3
 from granjax.reproduce._results import figure4 as figure4
@@ -219,6 +220,7 @@ def analyse(p: Plan, out: str | os.PathLike, *, progress: bool = True, log=print
     r["fig10"] = figure10(main, figs)
     r["table2"] = table2(main, figs)
     r["deficits"] = deficit_figure(main, figs)
+    r["fabric"] = fabric_figure(main, figs)
     sweep = next((x for x in p.runs if x.name == "sweep"), None)
     r["compaction"] = compaction_numbers(out, main.path)
     r["sweep_failed"] = run_failed(out, sweep) if sweep else None

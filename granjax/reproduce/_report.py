@@ -152,6 +152,15 @@ def build_summary(a: dict) -> dict:
     d = a["deficits"]
     for key in ("deficit_small_deg", "deficit_large_deg"):
         s[key], s[key + "_sem"] = d[key], d[key + "_sem"]
+    fab = a.get("fabric")
+    s["fabric"] = None if not fab else {
+        k: fab.get(k) for k in ("fabric_anisotropy", "fabric_direction",
+                                "force_anisotropy_normal", "force_anisotropy_tangential",
+                                "branch_anisotropy", "stress_ratio",
+                                "stress_ratio_reconstructed", "strong_contact_fraction",
+                                "strong_stress_share", "strong_deviator_share",
+                                "sliding_fraction", "force_tail_exponent", "q_over_p_history",
+                                "contacts", "graphs")}
     s.update(_variants.summary_extras(a))
     s["wall_seconds"] = a["wall_seconds"]
     s["version"] = a.get("version", __version__)
@@ -263,6 +272,67 @@ def _table(s: dict, a: dict) -> list[str]:
         "| " + " | ".join(row) + " |" for row in rows]
 
 
+_FABRIC_ROWS = (
+    ("fabric_anisotropy", "fabric anisotropy a_c (load-bearing contacts)", 3),
+    ("force_anisotropy_normal", "normal-force anisotropy a_n", 3),
+    ("force_anisotropy_tangential", "tangential-force anisotropy a_t", 3),
+    ("branch_anisotropy", "branch-length anisotropy a_l", 3),
+    ("stress_ratio", "q/p of the load-bearing contacts", 3),
+    ("stress_ratio_reconstructed", "(a_c + a_n + a_t)/2", 3),
+    ("strong_contact_fraction", "strong contacts (f_n > ⟨f_n⟩), fraction", 3),
+    ("strong_stress_share", "their share of p", 3),
+    ("strong_deviator_share", "their share of q", 3),
+    ("sliding_fraction", "sliding contacts (f_t at the Coulomb limit μ f_n)", 3),
+    ("force_tail_exponent", "β of P(f/⟨f⟩) ∝ exp(−β f/⟨f⟩) above the mean", 2),
+)
+
+
+def fabric_section(a: dict) -> list[str]:
+    """The report's fabric and force-network section: a table of the pooled statistics with
+    their jackknife errors, and sentences that follow the numbers (the stress-force-fabric
+    check, the strong network's share, sliding)."""
+    f = a.get("fabric")
+    if not f:
+        return ["Not computed for this analysis (older analysis.json)."]
+
+    def cell(key, digits):
+        v, e = f.get(key), f.get(key + "_sem")
+        if v is None:
+            return "—"
+        return f"{v:.{digits}f}" + (f" ± {e:.{digits}f}" if e is not None else "")
+
+    lines = [f"All {f['graphs']} critical-state graphs of the main run pooled as ratios of "
+             f"sums over the load-bearing contacts (rattlers out), at I = "
+             f"{f['inertial_number']:.2g}; standard errors: the jackknife over its "
+             f"{f['assemblies']} assemblies.", "", "| statistic | value |", "|---|---|"]
+    lines += [f"| {label} | {cell(key, d)} |" for key, label, d in _FABRIC_ROWS]
+    lines.append("")
+    rec, qp, qh = (f.get("stress_ratio_reconstructed"), f.get("stress_ratio"),
+                   f.get("q_over_p_history"))
+    if rec is not None and qp:
+        ratio = rec / qp
+        off = abs(1 - ratio)
+        lines.append(
+            f"The stress–force–fabric relation q/p ≈ (a_c + a_n + a_t)/2 gives {rec:.3f} "
+            f"against the contacts' own {qp:.3f} ({100 * off:.1f} % "
+            f"{'low' if ratio < 1 else 'high'}"
+            + (f"; the history's q/p over the window: {qh:.3f}" if qh is not None else "")
+            + f"): the relation leaves out the branch-length anisotropy (a_l = "
+            f"{f['branch_anisotropy']:.3f} here) and the correlation of forces with lengths.")
+    if f.get("strong_contact_fraction") is not None:
+        frac, sp, sq = (f["strong_contact_fraction"], f["strong_stress_share"],
+                        f.get("strong_deviator_share"))
+        lines.append(
+            f"The strong network ({100 * frac:.0f} % of the contacts) carries "
+            f"{100 * sp:.0f} % of p" + (f" and {100 * sq:.0f} % of q" if sq is not None else "")
+            + f", the weak network the other {100 * (1 - sp):.0f} % of p"
+            + (f" and {100 * (1 - sq):.0f} % of q." if sq is not None else "."))
+    if f.get("sliding_fraction") is not None:
+        lines.append(f"{100 * f['sliding_fraction']:.1f} % of the load-bearing contacts are "
+                     "at the Coulomb limit.")
+    return lines
+
+
 def write_report(path: str | os.PathLike, s: dict, a: dict, *, sections_root="results") -> str:
     """Writes report.md from the summary ``s`` and the analysis record ``a``: the command,
     scale and cost; the quantity | paper | granjax | note table; the differences from the
@@ -292,6 +362,7 @@ def write_report(path: str | os.PathLike, s: dict, a: dict, *, sections_root="re
     lines += _variants.lowest_table(s, a)
     lines += ["", "## The rattler gap by experiment", ""] + _variants.variants_section(s, a)
     lines += ["", "## Deficit-angle variants", ""] + _variants.deficit_variants_section(a)
+    lines += ["", "## Fabric and force network at the critical state", ""] + fabric_section(a)
     lines += ["", "## Scale", ""] + _notes.scale_notes(s, a, rec, _lowest(a))
     fig = "figures"
     f9 = a.get("fig9")
@@ -315,6 +386,10 @@ def write_report(path: str | os.PathLike, s: dict, a: dict, *, sections_root="re
               "### Fig. 10: Model III against the DEM, both readings", "",
               f"![Fig. 10]({fig}/fig10_model3.png)", "",
               "### Deficit angles", "", f"![deficits]({fig}/deficit_angles.png)", "",
+              *(["### Fabric and force network", "",
+                 "Contact directions with the fit (1 + a_c cos 2(θ − θ_c))/2π; P(f/⟨f⟩) "
+                 "with its exponential tail.", "", f"![fabric]({fig}/fabric.png)", ""]
+                if a.get("fabric") else []),
               "### The quasi-static limit", ""]
     lines += _notes.limit_notes(s, a, {n: limit_record(a, n) for n in LIMIT_ESTIMATORS})
     if lim.get("inertial_number"):

@@ -44,6 +44,8 @@ class AnalysedRun:
       friction: (B,) μ per assembly (from the checkpoint/merge record; NaN if unknown).
       inertial_number: mean I of the run.
       journal_failures: journals that raised :class:`~granjax.topology.JournalError`.
+      fabric: per assembly, the :class:`~granjax.topology.FabricStatistics` of its window
+        snapshots (empty tuples when not computed).
     """
 
     path: Path
@@ -53,6 +55,7 @@ class AnalysedRun:
     friction: np.ndarray
     inertial_number: float
     journal_failures: int
+    fabric: tuple[tuple, ...] = ()
 
     @property
     def assemblies(self) -> int:
@@ -81,6 +84,7 @@ def analyse_run(run: str | os.PathLike, *, journals: bool = True,
     row = {int(a): k for k, a in enumerate(stats.assemblies)}
     js: list[list] = [[] for _ in row]
     ds: list[list] = [[] for _ in row]
+    fs: list[list] = [[] for _ in row]
     failures = 0
     for a, _s, path in analysis.snapshot_files(run, window):
         if a not in row:
@@ -88,6 +92,7 @@ def analyse_run(run: str | os.PathLike, *, journals: bool = True,
         snap = topology.read_snapshot(path)
         graph = topology.load_bearing_graph(snap)
         ds[row[a]].append(topology.deficit_angles(snap, graph))
+        fs[row[a]].append(topology.fabric_statistics(snap, graph))
         if journals:
             try:
                 js[row[a]].append(topology.journal(topology.faces(graph), reading=reading))
@@ -95,7 +100,8 @@ def analyse_run(run: str | os.PathLike, *, journals: bool = True,
                 failures += 1
     b = stats.assemblies.size
     return AnalysedRun(run, stats, tuple(tuple(j) for j in js), tuple(tuple(d) for d in ds),
-                       _friction_of(run, b), float(np.mean(stats.inertial_number)), failures)
+                       _friction_of(run, b), float(np.mean(stats.inertial_number)), failures,
+                       tuple(tuple(f) for f in fs))
 
 
 def journal_counts(r: AnalysedRun) -> np.ndarray:
@@ -507,6 +513,44 @@ def figure10(r: AnalysedRun, out: str | os.PathLike) -> dict:
            "model3_cell": np.asarray(models["model3_cell"].marginal)[: nv.size],
            "model3_spread": np.asarray(models["model3_spread"].marginal)[: nv.size]}
     _json(out / "fig10.json", doc)
+    return doc
+
+
+#: The fabric and force-network statistics of the report, with a standard error each.
+FABRIC_KEYS = ("fabric_anisotropy", "force_anisotropy_normal", "force_anisotropy_tangential",
+               "branch_anisotropy", "stress_ratio", "stress_ratio_reconstructed",
+               "strong_contact_fraction", "strong_stress_share", "strong_deviator_share",
+               "sliding_fraction", "force_tail_exponent")
+
+
+def fabric_figure(r: AnalysedRun, out: str | os.PathLike) -> dict | None:
+    """The critical-state fabric and force network of a run (:mod:`granjax.topology`'s
+    fabric statistics): every window graph pooled as ratios of sums, each statistic's
+    standard error from the delete-a-group jackknife over assemblies, the reconstruction
+    (a_c + a_n + a_t)/2 beside the contacts' own q/p and the run's q/p from its history.
+    Writes ``out/fabric.png`` and ``out/fabric.json``; None when no fabric was computed."""
+    from granjax.plotting import plot_fabric
+
+    per = [list(f) for f in r.fabric]
+    if not per or not any(per):
+        return None
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    pooled = topology.pool_fabric([x for f in per for x in f])
+    b = len(per)
+    doc: dict = dict(pooled.as_dict())
+    for key in FABRIC_KEYS:
+        doc[key + "_sem"] = analysis.jackknife_sem(
+            lambda keep, key=key: getattr(topology.pool_fabric(
+                [x for k in np.flatnonzero(keep) for x in per[k]]), key), b) if b > 1 else None
+    q, qs = analysis.mean_sem(r.stats.q_over_p)
+    doc.update({"q_over_p_history": q, "q_over_p_history_sem": qs, "assemblies": b,
+                "graphs": sum(len(f) for f in per), "inertial_number": r.inertial_number})
+    fig = plot_fabric(pooled, path=out / "fabric.png")
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    _json(out / "fabric.json", doc)
     return doc
 
 
