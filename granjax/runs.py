@@ -13,6 +13,9 @@ A run folder (written by :func:`granjax.dem.shear`, joined from parts by :func:`
 - :data:`CHECKPOINT` (``checkpoint.npz``): the state of a run
   (:func:`granjax.dem.driver.write_checkpoint`); :func:`checkpoint_info` reads its JSON record
   without JAX.
+- :data:`LOCK` (``run.lock``): held (``flock``) by the one process writing the folder
+  (:class:`RunLock`), naming its pid and host; left behind when the run ends or dies, where
+  it marks the folder as a run's without blocking the next one.
 - :data:`RUN_RECORD` (``run.json``, ``granjax shear``), :data:`COMPACTION`
   (``compaction.json``), :data:`MERGED` (``merged.json``, :func:`merge`): JSON records;
   :func:`read_run_info` reads the run's scene and friction from whichever is there.
@@ -25,14 +28,17 @@ No JAX here.
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import hashlib
 import json
 import os
 import re
 import shutil
+import socket
 import tempfile
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -53,6 +59,7 @@ CHECKPOINT_PREVIOUS = "checkpoint.prev.npz"
 RUN_RECORD = "run.json"
 COMPACTION = "compaction.json"
 MERGED = "merged.json"
+LOCK = "run.lock"
 #: The paper's critical-state window of strain (snapshots and history rows in it are analysed).
 WINDOW: tuple[float, float] = (0.16, 0.25)
 #: Snapshot file names (:func:`snapshot_name`): group 1 the assembly, group 2 the strain.
@@ -522,6 +529,140 @@ def read_run_info(run: str | os.PathLike) -> dict:
     return {"assemblies": b, "disks": scene.n_disks, "increment": scene.increment,
             "friction": friction or [scene.friction] * b, "dt": scene.dt(),
             "inertial_number": float(np.mean(inertial)), "scene": scene}
+
+
+# --- the folder's writer: its lock, its temporary files, a full disk ---------------------------
+
+class RunLockedError(RuntimeError):
+    """The run folder is held by a live run (``holder``: its pid and host, as it wrote
+    them)."""
+
+    def __init__(self, message: str, holder: dict | None = None):
+        super().__init__(message)
+        self.holder = holder or {}
+
+
+class RunLock:
+    """The exclusive hold of one process on a run folder: ``folder/run.lock``, locked with
+    ``fcntl.flock`` and holding ``{"pid", "host"}`` of its holder.
+
+    The operating system releases the lock when its holder exits or is killed, so the file a
+    dead run leaves (a stale lock) blocks nothing; it stays as the mark of a run folder.
+    Acquiring also removes the temporary files (``.NAME.*.tmp`` / ``.npz``) of atomic
+    writes a killed run left in the folder and in ``snapshots/``. Use :func:`hold`.
+
+    Raises (``acquire``):
+      RunLockedError: another live process holds the folder (naming its pid and host).
+    """
+
+    def __init__(self, folder: str | os.PathLike):
+        self.folder = Path(folder)
+        self.path = self.folder / LOCK
+        self._fd: int | None = None
+
+    def acquire(self) -> RunLock:
+        import fcntl
+
+        self.folder.mkdir(parents=True, exist_ok=True)
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            try:
+                holder = json.loads(os.pread(fd, 4096, 0).decode() or "{}")
+            except ValueError:
+                holder = {}
+            os.close(fd)
+            raise RunLockedError(
+                f"{self.folder}: the folder is held by a live run (pid "
+                f"{holder.get('pid', '?')} on host {holder.get('host', '?')}, lock file "
+                f"{self.path}); wait for it to end, or choose another folder", holder) from None
+        except OSError as e:  # a file system without flock: no hold, said aloud
+            warnings.warn(f"{self.path}: cannot lock the run folder ({e}); two runs into it "
+                          "would not be refused", stacklevel=3)
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, json.dumps({"pid": os.getpid(), "host": socket.gethostname()}).encode(),
+                  0)
+        self._fd = fd
+        remove_temporaries(self.folder)
+        return self
+
+    def release(self) -> None:
+        """Let go of the folder (the file stays; again: nothing)."""
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
+
+_HELD: dict[Path, list] = {}
+
+
+@contextlib.contextmanager
+def hold(folder: str | os.PathLike) -> Iterator[RunLock]:
+    """Hold ``folder`` (:class:`RunLock`) for the ``with`` block; nested holds of one folder
+    by one process share the lock.
+
+    Raises:
+      RunLockedError: another live process holds it.
+    """
+    key = Path(folder).resolve()
+    entry = _HELD.get(key)
+    if entry is None:
+        entry = _HELD[key] = [RunLock(folder).acquire(), 0]
+    entry[1] += 1
+    try:
+        yield entry[0]
+    finally:
+        entry[1] -= 1
+        if entry[1] == 0:
+            del _HELD[key]
+            entry[0].release()
+
+
+_TEMPORARY = re.compile(r"\..+\.[A-Za-z0-9_]+\.(tmp|npz)$")
+
+
+def remove_temporaries(folder: str | os.PathLike) -> list[Path]:
+    """Remove the temporary files of atomic writes (``.NAME.XXXX.tmp`` / ``.npz``, never
+    renamed: their writer was killed) from ``folder`` and ``folder/snapshots``; returns
+    them. Call only while holding the folder."""
+    removed = []
+    for where in (Path(folder), Path(folder, SNAPSHOTS)):
+        if not where.is_dir():
+            continue
+        for path in where.iterdir():
+            if _TEMPORARY.fullmatch(path.name) and path.is_file():
+                path.unlink(missing_ok=True)
+                removed.append(path)
+    return removed
+
+
+#: The errors of a full device (or quota).
+DISK_FULL = frozenset({errno.ENOSPC, errno.EDQUOT})
+
+
+class DiskFullError(OSError):
+    """A run stopped because its folder's device is full; what it wrote before (the last
+    good checkpoint among it) is intact."""
+
+
+@contextlib.contextmanager
+def stop_when_full(folder: str | os.PathLike, what: str) -> Iterator[None]:
+    """Turn a full disk (ENOSPC, EDQUOT) while writing ``what`` into the run ``folder`` into
+    :class:`DiskFullError` with a message naming the folder and the checkpoint to resume
+    from."""
+    try:
+        yield
+    except OSError as e:
+        if e.errno not in DISK_FULL or isinstance(e, DiskFullError):
+            raise
+        folder = Path(folder)
+        last = [folder / n for n in (CHECKPOINT, CHECKPOINT_PREVIOUS) if (folder / n).exists()]
+        kept = (f"its last good checkpoint {last[0]} is intact: free space, then resume "
+                "(--resume)" if last else "no checkpoint was written yet")
+        raise DiskFullError(e.errno, f"{folder}: no space left on the device while writing "
+                            f"{what} ({e.strerror}); the run stopped, {kept}",
+                            e.filename) from e
 
 
 # --- merged runs -------------------------------------------------------------------------------

@@ -19,7 +19,10 @@ DESCRIPTION = (
     "--increment of strain per step up to --strain while a servo on the height holds p. "
     "Snapshots at --snapshots strains (0 = the compacted state) go to DIR/snapshots, one row "
     "per assembly per 1e-3 of strain to DIR/history.csv, checkpoints to DIR/checkpoint.npz "
-    "(--resume continues from it, bit-identically). Units: small diameter 1, kn 1, density 1."
+    "(--resume continues from it, bit-identically; on a folder whose run died before its "
+    "first checkpoint it starts that run afresh). Several processes (--num-processes, "
+    "the same command on each): the batch is sharded over all of them, process 0 alone "
+    "writes DIR. Units: small diameter 1, kn 1, density 1."
 )
 
 #: granjax.cli gives this command one CPU device per core before JAX starts (XLA_FLAGS).
@@ -70,6 +73,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "under $XDG_CACHE_HOME/granjax/jax; GRANJAX_COMPILE_CACHE=0 does the "
                         "same)")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    add_process_arguments(parser)
+
+
+def add_process_arguments(parser: argparse.ArgumentParser) -> None:
+    """--coordinator, --num-processes, --process-id (:mod:`granjax.distributed`)."""
+    parser.add_argument("--coordinator", default=None, metavar="HOST:PORT",
+                        help="address of process 0 for a run over several processes (default: "
+                        "$JAX_COORDINATOR_ADDRESS; under SLURM, JAX's choice)")
+    parser.add_argument("--num-processes", type=int, default=None, metavar="N",
+                        help="processes of the run, each started with the same command "
+                        "(default: $JAX_NUM_PROCESSES, else $SLURM_NTASKS, else 1)")
+    parser.add_argument("--process-id", type=int, default=None, metavar="K",
+                        help="this process, 0 .. N-1; process 0 alone writes --out (default: "
+                        "$JAX_PROCESS_ID, else $SLURM_PROCID)")
 
 
 def _fail(name: str, message: str) -> int:
@@ -110,32 +127,78 @@ def _validate(args) -> int:
         return _fail("--indentation", "applies to a new run, not to --resume")
     if args.devices is not None and args.devices < 1:
         return _fail("--devices", f"{args.devices} must be >= 1")
-    if args.resume and not any((args.out / name).exists()
-                               for name in (runs.CHECKPOINT, runs.CHECKPOINT_PREVIOUS)):
-        return _fail("--resume", f"no checkpoint in {args.out}")
+    from granjax import distributed
+
+    try:
+        args.cluster = distributed.resolve(args.coordinator, args.num_processes,
+                                           args.process_id)
+    except ValueError as e:
+        return _fail("--num-processes", str(e))
+    if args.resume and args.cluster.process_id == 0 and not any(
+            (args.out / name).exists()
+            for name in (runs.CHECKPOINT, runs.CHECKPOINT_PREVIOUS, runs.LOCK)):
+        return _fail("--resume", f"no checkpoint in {args.out} (and no run was started there)")
     return 0
+
+
+def _resume_scene(out: Path):
+    """The checkpointed scene of ``out``, or None for a folder whose run died before its
+    first checkpoint (started afresh). Raises CheckpointError."""
+    from granjax import runs
+    from granjax.dem.scene import Scene
+
+    if not any((out / n).exists() for n in (runs.CHECKPOINT, runs.CHECKPOINT_PREVIOUS)):
+        return None
+    return Scene.from_json(runs.checkpoint_info(out)["scene"])
 
 
 def run(args) -> int:
     status = _validate(args)
     if status:
         return status
-    import dataclasses
+    import contextlib
     import os
 
-    import numpy as np
-
-    from granjax import runs
-    from granjax.dem.scene import Scene
+    from granjax import distributed, runs
 
     if args.no_compile_cache:
         os.environ["GRANJAX_COMPILE_CACHE"] = "0"
+
+    distributed.initialize(args.cluster)
+    writes = distributed.is_writer()
+    quiet = args.quiet or not writes
+    stack = contextlib.ExitStack()
+    try:
+        distributed.from_writer(lambda: stack.enter_context(runs.hold(args.out)) and None)
+        with stack:
+            return _run(args, writes, quiet)
+    except (runs.RunLockedError, runs.DiskFullError) as e:
+        print(f"granjax shear: failed: {e}", file=sys.stderr)
+        return 1
+
+
+def _run(args, writes: bool, quiet: bool) -> int:
+    import dataclasses
+
+    import jax
+    import numpy as np
+
+    from granjax import distributed, runs
+    from granjax.dem.scene import Scene
+
+    saved = None
     if args.resume:
         try:
-            saved = Scene.from_json(runs.checkpoint_info(args.out)["scene"])
+            saved = distributed.from_writer(lambda: _resume_scene(args.out))
         except runs.CheckpointError as e:
             print(f"granjax shear: failed: {e}", file=sys.stderr)
             return 1
+        if saved is None:
+            args.resume = False
+            if not quiet:
+                print(f"granjax shear: no checkpoint in {args.out}: its run died before its "
+                      "first one, started afresh", file=sys.stderr)
+    if saved is not None:
         snaps = saved.snapshot_strains if args.snapshots is None else tuple(args.snapshots)
         snaps = tuple(s for s in snaps if s <= args.strain + 1e-12)
         scene = dataclasses.replace(saved, strain=args.strain, snapshot_strains=snaps)
@@ -149,24 +212,22 @@ def run(args) -> int:
         except ValueError as e:
             return _fail("arguments", str(e))
 
-    import jax
-
     if scene.dtype == "float64":
         jax.config.update("jax_enable_x64", True)
     from granjax import io
     from granjax.dem import DEMError, compact, pressure_for_indentation, shear
     from granjax.runs import HISTORY_COLUMNS
 
-    if args.devices is not None and args.devices > len(jax.devices()):
-        return _fail("--devices", f"{args.devices} is more than the {len(jax.devices())} "
-                     "devices JAX sees")
+    if args.devices is not None and args.devices > len(jax.local_devices()):
+        return _fail("--devices", f"{args.devices} is more than the "
+                     f"{len(jax.local_devices())} devices JAX sees (in this process)")
     import time
 
     wall = {}
     try:
         if args.resume:
             t0 = time.perf_counter()
-            result = shear(scene, None, out=args.out, resume=True, progress=not args.quiet,
+            result = shear(scene, None, out=args.out, resume=True, progress=not quiet,
                            devices=args.devices)
             wall["shear"] = time.perf_counter() - t0
         else:
@@ -174,16 +235,18 @@ def run(args) -> int:
             mus = [args.friction[k % len(args.friction)] for k in range(args.assemblies)]
             t0 = time.perf_counter()
             if args.indentation is None:
-                packed = compact(scene, seeds, friction=mus, progress=not args.quiet,
+                packed = compact(scene, seeds, friction=mus, progress=not quiet,
                                  devices=args.devices)
             else:
                 scene, packed = pressure_for_indentation(
-                    scene, seeds, args.indentation, friction=mus, progress=not args.quiet,
+                    scene, seeds, args.indentation, friction=mus, progress=not quiet,
                     devices=args.devices)
             wall["compaction"] = time.perf_counter() - t0
-            io.atomic_write_json(args.out / runs.COMPACTION, packed.summary())
+            if writes:
+                with runs.stop_when_full(args.out, runs.COMPACTION):
+                    io.atomic_write_json(args.out / runs.COMPACTION, packed.summary())
             t0 = time.perf_counter()
-            result = shear(scene, packed, out=args.out, progress=not args.quiet,
+            result = shear(scene, packed, out=args.out, progress=not quiet,
                            devices=args.devices)
             wall["shear"] = time.perf_counter() - t0
     except (DEMError, runs.CheckpointError) as e:
@@ -199,9 +262,13 @@ def run(args) -> int:
         "final": [row.tolist() for row in hist[-result.assemblies.size:]],
         "history_columns": list(HISTORY_COLUMNS),
         "wall_seconds": wall,
+        "processes": jax.process_count(),
     }
-    io.atomic_write_json(args.out / runs.RUN_RECORD, report)
-    if not args.quiet:
+    if not writes:
+        return 0
+    with runs.stop_when_full(args.out, runs.RUN_RECORD):
+        io.atomic_write_json(args.out / runs.RUN_RECORD, report)
+    if not quiet:
         print(f"granjax shear: {result.assemblies.size} assemblies to strain {scene.strain}, "
               f"I = {result.inertial_number[0]:.3g}, servo error mean "
               f"{report['servo_error_mean']:+.2%} (max {report['servo_error_max']:.2%}); "

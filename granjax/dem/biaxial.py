@@ -15,12 +15,18 @@ Files written under ``out`` (snapshots and checkpoints atomically):
   (the neighbor lists are kept in canonical (i, j) order, so neither the rebuild cadence nor a
   reallocation changes a bit of the dynamics; tested).
 
+With several processes (:mod:`granjax.distributed`) process 0 alone reads and writes ``out``
+(the others receive the checkpoint from it); the writing process holds ``out``
+(:func:`granjax.runs.hold`) and removes the temporary files of a killed run; a full disk stops
+the run with :class:`granjax.runs.DiskFullError`, the last good checkpoint intact.
+
 History rows are written every ``record_strain`` (1e-3) of strain; the inertial number is the
 definition of DESIGN.md, I = (increment / dt) d_mean sqrt(rho / p), constant over a run.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import time
@@ -31,7 +37,7 @@ from typing import NamedTuple
 import jax
 import numpy as np
 
-from granjax import __version__, io, runs
+from granjax import __version__, distributed, io, runs
 from granjax.dem import driver, neighbors
 from granjax.dem.compaction import Assemblies, progress_bar
 from granjax.dem.integrator import DEMState
@@ -177,8 +183,8 @@ def shear(scene: Scene, state: Assemblies | None, *, strain: float | None = None
       stop_after_steps: stop (with a checkpoint) after this many steps of this call, as if
         interrupted (tests of resume).
       devices: shard the batch over the first ``devices`` JAX devices (None: all that JAX
-        sees). Outputs and checkpoints do not depend on it (a run may resume on another
-        layout).
+        sees; with several processes, of each process). Outputs and checkpoints do not
+        depend on it (a run may resume on another layout, or another number of processes).
 
     Returns:
       :class:`ShearResult`.
@@ -186,7 +192,35 @@ def shear(scene: Scene, state: Assemblies | None, *, strain: float | None = None
     Raises:
       ValueError: bad arguments (before anything is compiled).
       DEMError: a loud failure (what was written before stays valid).
+      granjax.runs.RunLockedError: ``out`` is held by another live run.
+      granjax.runs.DiskFullError: ``out``'s device is full (the last good checkpoint
+        intact).
     """
+    writes = out is not None and distributed.is_writer()
+    with contextlib.ExitStack() as stack:
+        distributed.from_writer(lambda: stack.enter_context(runs.hold(out)) and None
+                                if writes else None)
+        return _shear(scene, state, strain=strain, snapshots=snapshots, out=out,
+                      resume=resume, progress=progress, record_strain=record_strain,
+                      checkpoint_seconds=checkpoint_seconds, chunk_length=chunk_length,
+                      force_rebuild=force_rebuild, stop_after_steps=stop_after_steps,
+                      devices=devices, writes=writes)
+
+
+def _resume_arrays(out: Path):
+    """(checkpoint path, its arrays, the history rows it counts) of a run folder."""
+    ckpt, arrays = runs.load_latest_checkpoint(out)
+    info = json.loads(str(arrays["info"]))
+    if "extra.history" in arrays:  # a checkpoint that carried the rows itself
+        history = arrays["extra.history"]
+    else:  # history.csv holds them: the first history_rows (forced to disk before)
+        history = runs.read_history(out / runs.HISTORY)[:int(info["history_rows"])]
+    return ckpt, arrays, history
+
+
+def _shear(scene, state, *, strain, snapshots, out, resume, progress, record_strain,
+           checkpoint_seconds, chunk_length, force_rebuild, stop_after_steps, devices,
+           writes):
     strain = scene.strain if strain is None else float(strain)
     snaps = scene.snapshot_strains if snapshots is None else tuple(float(s) for s in snapshots)
     if not strain > 0:
@@ -200,9 +234,12 @@ def shear(scene: Scene, state: Assemblies | None, *, strain: float | None = None
     if resume and out is None:
         raise ValueError("shear: resume=True needs out (the folder with checkpoint.npz)")
     if resume:
-        if not ((out / CHECKPOINT).exists() or (out / runs.CHECKPOINT_PREVIOUS).exists()):
-            raise ValueError(f"shear: resume=True but {out / CHECKPOINT} does not exist")
-        ckpt, arrays = runs.load_latest_checkpoint(out)
+        def read():
+            if not ((out / CHECKPOINT).exists() or (out / runs.CHECKPOINT_PREVIOUS).exists()):
+                raise ValueError(f"shear: resume=True but {out / CHECKPOINT} does not exist")
+            return _resume_arrays(out)
+
+        ckpt, arrays, history = distributed.from_writer(read)
         friction = json.loads(str(arrays["info"]))["friction"]
     else:
         friction = None if state is None else state.friction
@@ -227,10 +264,6 @@ def shear(scene: Scene, state: Assemblies | None, *, strain: float | None = None
         asm = Assemblies(scene, tuple(info["seeds"]), st, np.asarray(info["friction"]),
                          np.asarray(info["normal_stiffness"]), np.asarray(info["stiffness_ratio"]),
                          np.asarray(info["compaction_steps"]))
-        if "history" in extra:  # a checkpoint that carried the rows itself
-            history = extra["history"]
-        else:  # history.csv holds them: the first history_rows (forced to disk before)
-            history = runs.read_history(out / runs.HISTORY)[:int(info["history_rows"])]
     else:
         if state is None:
             raise ValueError("shear: state is None (give compacted Assemblies, or resume=True)")
@@ -257,7 +290,7 @@ def shear(scene: Scene, state: Assemblies | None, *, strain: float | None = None
         "version": __version__,
     }
     writer = None
-    if out is not None:
+    if writes:
         if resume:  # rows appended after the checkpoint are dropped: they come again
             writer = runs.HistoryWriter(out / runs.HISTORY)
             writer.truncate(history.shape[0])
@@ -266,11 +299,12 @@ def shear(scene: Scene, state: Assemblies | None, *, strain: float | None = None
     rows = [history]
 
     def checkpoint(state_now):
-        if out is not None:
-            writer.sync()  # the rows the checkpoint counts are on disk before it
-            driver.write_checkpoint(out / CHECKPOINT, state_now, params,
-                                    dict(info, step=int(np.asarray(state_now.step)[0]),
-                                         history_rows=sum(r.shape[0] for r in rows)))
+        if writes:
+            with runs.stop_when_full(out, "the checkpoint"):
+                writer.sync()  # the rows the checkpoint counts are on disk before it
+                driver.write_checkpoint(out / CHECKPOINT, state_now, params,
+                                        dict(info, step=int(np.asarray(state_now.step)[0]),
+                                             history_rows=sum(r.shape[0] for r in rows)))
 
     def record(k, summary):
         if k % record_every == 0 or k == final_step:
@@ -279,16 +313,18 @@ def shear(scene: Scene, state: Assemblies | None, *, strain: float | None = None
                 new_rows = history_rows(scene, summary, inertial)
                 rows.append(new_rows)
                 if writer is not None:
-                    writer.append(new_rows)
+                    with runs.stop_when_full(out, f"{runs.HISTORY}"):
+                        writer.append(new_rows)
 
     def snapshots_at(k, state_now):
         host = host_state(state_now)
         for a in range(asm.size):
             snap = snapshot(scene, asm, params, host, a, asm.seeds[a], inertial[a])
             taken[(a, snap_strain[k])] = snap
-            if out is not None:
-                io.write_snapshot(out / runs.SNAPSHOTS / runs.snapshot_name(a, snap_strain[k]),
-                                  **snap)
+            if writes:
+                name = runs.snapshot_name(a, snap_strain[k])
+                with runs.stop_when_full(out, f"the snapshot {name}"):
+                    io.write_snapshot(out / runs.SNAPSHOTS / name, **snap)
 
     last_ckpt = [time.monotonic()]
 

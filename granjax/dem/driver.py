@@ -89,19 +89,31 @@ LAYOUTS = ("auto", "map", "vmap")
 
 
 def default_devices(devices: int | None = None) -> tuple:
-    """The first ``devices`` of ``jax.devices()`` (all of them if None).
+    """The first ``devices`` of ``jax.devices()`` (all of them if None); with several
+    processes (:mod:`granjax.distributed`), the first ``devices`` local devices of every
+    process, in the order of the processes.
 
     On CPU, JAX sees one device unless ``XLA_FLAGS`` holds
     ``--xla_force_host_platform_device_count=N`` before JAX starts (``granjax shear`` sets it
-    to the number of cores); with several hosts, ``jax.distributed.initialize()`` first.
+    to the number of cores); with several processes, ``jax.distributed.initialize()`` first.
     """
     every = tuple(jax.devices())
-    if devices is None:
-        return every
-    if not 1 <= int(devices) <= len(every):
-        raise ValueError(f"devices = {devices} is out of range (allowed: 1 .. {len(every)}, "
-                         f"the devices JAX sees)")
-    return every[:int(devices)]
+    if jax.process_count() == 1:
+        if devices is None:
+            return every
+        if not 1 <= int(devices) <= len(every):
+            raise ValueError(f"devices = {devices} is out of range (allowed: 1 .. "
+                             f"{len(every)}, the devices JAX sees)")
+        return every[:int(devices)]
+    by_process: dict[int, list] = {}
+    for d in every:
+        by_process.setdefault(d.process_index, []).append(d)
+    fewest = min(len(v) for v in by_process.values())
+    n = fewest if devices is None else int(devices)
+    if not 1 <= n <= fewest:
+        raise ValueError(f"devices = {devices} is out of range (allowed: 1 .. {fewest}, the "
+                         "devices of each process)")
+    return tuple(d for p in sorted(by_process) for d in by_process[p][:n])
 
 
 @functools.lru_cache(maxsize=32)
@@ -412,7 +424,7 @@ def run_chunk(eng: Engine, state: DEMState, params: Params, n_steps: int) -> DEM
     never reach any output)."""
     state, params = place(eng, (state, params), state.position.shape[0])
     new = eng.chunk(state, params, jnp.asarray(n_steps, jnp.int32))
-    if jax.process_count() > 1:  # several hosts: every host's loop reads the whole batch
+    if jax.process_count() > 1:  # several processes: every one's loop reads the whole batch
         from jax.experimental import multihost_utils
 
         new = jax.tree_util.tree_map(
@@ -441,10 +453,12 @@ def summary_of(state: DEMState) -> ChunkSummary:
 
 
 def _checked(eng: Engine, state: DEMState, new: DEMState, params: Params, n_steps: int,
-             stage: str, max_reallocations: int, growth_factor: float):
+             stage: str, max_reallocations: int, growth_factor: float, radius=None):
     """``new`` (the chunk run from ``state``) once its error bits are read: an overflow is
-    fixed by regrowing the lists from ``state`` and running the chunk again; any other
-    error raises. Returns (new, its summary)."""
+    fixed by regrowing the lists from ``state`` (pairs filtered by ``radius``, default
+    ``params.radius``) and running the chunk again; any other error raises. Returns (new,
+    its summary)."""
+    radius = params.radius if radius is None else radius
     growth = 1.0
     for attempt in range(max_reallocations + 1):
         summary = summary_of(new)
@@ -466,7 +480,7 @@ def _checked(eng: Engine, state: DEMState, new: DEMState, params: Params, n_step
         if not code & 4 and old.cell_size > 0:  # else the same cells
             min_side = (round(1.0 / old.cell_size) + 0.5) * eng.list_radius
         state = reallocate(eng, state, growth, margin=min(0.5, 0.1 * (attempt + 1)),
-                           radius=params.radius, least=old, min_side=min_side)
+                           radius=radius, least=old, min_side=min_side)
         new = run_chunk(eng, state, params, n_steps)
     a = int(np.nonzero(overflow)[0][0])
     step = int(np.asarray(new.error_step)[a])
@@ -532,12 +546,13 @@ def run_until(eng: Engine, state: DEMState, params: Params, stop: int, *, stage:
     k = int(start)
     if k >= stop:
         return state, k
+    radius = params.radius  # as given: host-readable on every process (reallocations)
     params = place(eng, params, state.position.shape[0])  # once, not every chunk
     end = next_end(k)
     pending = run_chunk(eng, state, params, end - k)
     while True:
         new, summary = _checked(eng, state, pending, params, end - k, stage,
-                                max_reallocations, growth_factor)
+                                max_reallocations, growth_factor, radius)
         n_done, k, state = end - k, end, new
         if k < stop:  # the next chunk runs while the host writes this one's outputs
             end = next_end(k)
