@@ -3,6 +3,8 @@ damaged latest checkpoint falls back to the previous one (the last two are kept)
 foreign or fully damaged one stops the run with an error naming the file."""
 
 import dataclasses
+import errno
+import os
 
 import numpy as np
 import pytest
@@ -79,3 +81,32 @@ def test_the_checksum_covers_every_array():
     assert runs.checkpoint_checksum({**arrays, "x": np.arange(4.0) + 1}) != base
     assert runs.checkpoint_checksum({**arrays, "x": np.arange(4, dtype=np.float32)}) != base
     assert runs.checkpoint_checksum({**arrays, "checksum": np.asarray("any")}) == base
+
+
+def test_a_full_disk_stops_the_run_and_keeps_the_last_checkpoint(packed, reference, tmp_path,
+                                                                 monkeypatch):
+    """ENOSPC from the 5th fsync of the resumed run on (where a full disk shows itself to an
+    atomic write): the history's truncation, the two snapshots and the history's sync pass,
+    the checkpoint's write fails."""
+    shear(SCENE, packed, out=tmp_path, progress=False, stop_after_steps=40)
+    good = runs.load_checkpoint(tmp_path / runs.CHECKPOINT)
+    real, calls = os.fsync, [0]
+
+    def full(fd):
+        calls[0] += 1
+        if calls[0] >= 5:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return real(fd)
+
+    monkeypatch.setattr(os, "fsync", full)
+    with pytest.raises(runs.DiskFullError,
+                       match="no space left.*the checkpoint.*checkpoint.npz is intact"):
+        shear(SCENE, None, out=tmp_path, resume=True, progress=False)
+    monkeypatch.setattr(os, "fsync", real)
+    assert calls[0] == 5
+    kept = runs.load_checkpoint(tmp_path / runs.CHECKPOINT)
+    assert kept.keys() == good.keys()
+    assert all(np.array_equal(kept[k], good[k]) for k in good)
+    assert not list(tmp_path.rglob(".*"))  # the failed write's temporary file is gone
+    shear(SCENE, None, out=tmp_path, resume=True, progress=False)  # space freed: it finishes
+    _finished_equals(tmp_path, reference)

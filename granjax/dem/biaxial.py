@@ -291,11 +291,12 @@ def _shear(scene, state, *, strain, snapshots, out, resume, progress, record_str
     }
     writer = None
     if writes:
-        if resume:  # rows appended after the checkpoint are dropped: they come again
-            writer = runs.HistoryWriter(out / runs.HISTORY)
-            writer.truncate(history.shape[0])
-        else:
-            writer = runs.HistoryWriter(out / runs.HISTORY, new=True)
+        with runs.stop_when_full(out, runs.HISTORY):
+            if resume:  # rows appended after the checkpoint are dropped: they come again
+                writer = runs.HistoryWriter(out / runs.HISTORY)
+                writer.truncate(history.shape[0])
+            else:
+                writer = runs.HistoryWriter(out / runs.HISTORY, new=True)
     rows = [history]
 
     def checkpoint(state_now):

@@ -1,0 +1,183 @@
+"""Faults a long run meets: SIGKILL at any moment, two runs into one folder (a full disk:
+test_checkpoints).
+
+The kill test runs ``granjax shear`` in a subprocess and SIGKILLs it at least
+:data:`KILLS` times (real ``SIGKILL``, never a clean exit), continuing with ``--resume``
+after each. The moments are drawn from a seeded RNG in two ways:
+
+- at the N-th write of one kind, by a hook installed in the subprocess before the command
+  runs (:data:`HOOK`, steered by ``GRANJAX_TEST_FAULT=kind:N``): ``snapshot`` and
+  ``checkpoint`` kill after the temporary file is written and before it is renamed,
+  ``swap`` between the checkpoint's two renames (only ``checkpoint.prev.npz`` then exists),
+  ``history`` after half of an append's bytes (a torn last line);
+- at a random time over the measured length of an uninterrupted run (mid-chunk, or during
+  start-up and compilation).
+
+The first attempt is killed at its first snapshot, before its first checkpoint, so the
+``--resume`` after it starts the run afresh. After every kill each visible file of the
+folder is complete (snapshots and history read, a trustworthy checkpoint); at the end the
+snapshots and the history are bit-identical to those of one uninterrupted run, and no
+temporary file is left. The compile cache is the session's (conftest), warmed by the
+uninterrupted run.
+"""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from granjax import runs
+
+ROOT = Path(__file__).resolve().parents[1]
+KILLS = int(os.environ.get("GRANJAX_TEST_KILLS", "20"))
+FLAGS = ["--assemblies", "2", "--disks", "40", "--increment", "1e-4", "--strain", "0.006",
+         "--snapshots", "0", "0.001", "0.002", "0.003", "0.004", "0.005", "0.006",
+         "--quiet", "--devices", "1"]
+
+HOOK = r"""
+import os, signal, sys
+kind, _, n = os.environ.get("GRANJAX_TEST_FAULT", ":0").partition(":")
+n, seen = int(n or 0), [0]
+
+def name_of(fd):
+    try:
+        return os.readlink(f"/proc/self/fd/{fd}")
+    except OSError:
+        return ""
+
+def hit():
+    seen[0] += 1
+    return seen[0] == n
+
+def die():
+    os.kill(os.getpid(), signal.SIGKILL)
+
+fsync, write, replace = os.fsync, os.write, os.replace
+
+def hooked_fsync(fd):
+    base = os.path.basename(name_of(fd))
+    if ((kind == "snapshot" and base.startswith(".a")) or
+            (kind == "checkpoint" and base.startswith(".checkpoint.npz."))) and hit():
+        die()
+    return fsync(fd)
+
+def hooked_write(fd, data):
+    if kind == "history" and name_of(fd).endswith("history.csv") and hit():
+        write(fd, bytes(data)[: max(1, len(data) // 2)])
+        die()
+    return write(fd, data)
+
+def hooked_replace(src, dst, *a, **k):
+    out = replace(src, dst, *a, **k)
+    if kind == "swap" and str(dst).endswith("checkpoint.prev.npz") and hit():
+        die()
+    return out
+
+os.fsync, os.write, os.replace = hooked_fsync, hooked_write, hooked_replace
+from granjax.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def _shear(out: Path, *extra: str, fault: str = "", kill_after: float | None = None):
+    """Run ``granjax shear`` (with the hook); returns (exit status, seconds)."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT), JAX_PLATFORMS="cpu",
+               XLA_FLAGS="--xla_force_host_platform_device_count=1",
+               GRANJAX_TEST_FAULT=fault)
+    argv = [sys.executable, "-c", HOOK, "shear", "--out", str(out), *FLAGS, *extra]
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(argv, cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        _, err = proc.communicate(timeout=kill_after)
+    except subprocess.TimeoutExpired:
+        proc.send_signal(signal.SIGKILL)
+        _, err = proc.communicate()
+    assert proc.returncode in (0, -signal.SIGKILL), err[-3000:]
+    return proc.returncode, time.perf_counter() - t0
+
+
+def _contents(folder: Path) -> dict[str, bytes]:
+    out = {runs.HISTORY: (folder / runs.HISTORY).read_bytes()}
+    for path in runs.snapshot_files(folder):
+        with np.load(path) as z:
+            out[path.name] = b"".join(k.encode() + z[k].tobytes() for k in sorted(z.files))
+    return out
+
+
+def _all_complete(folder: Path) -> None:
+    """Every visible file of the folder reads whole (what a user or ``--resume`` sees)."""
+    for path in runs.snapshot_files(folder):
+        with np.load(path) as z:
+            [z[k] for k in z.files]
+    if (folder / runs.HISTORY).exists():
+        runs.read_history(folder / runs.HISTORY)
+    if any((folder / n).exists() for n in (runs.CHECKPOINT, runs.CHECKPOINT_PREVIOUS)):
+        runs.load_latest_checkpoint(folder)
+
+
+def test_sigkill_anywhere_then_resume_is_bit_identical(tmp_path):
+    reference = tmp_path / "reference"
+    status, seconds = _shear(reference)
+    assert status == 0
+    out = tmp_path / "killed"
+    rng = np.random.default_rng(17)
+    kills = {"snapshot": 0, "checkpoint": 0, "swap": 0, "history": 0, "time": 0}
+    status, _ = _shear(out, fault="snapshot:1")  # before the first checkpoint
+    assert status == -signal.SIGKILL and not (out / runs.CHECKPOINT).exists()
+    kills["snapshot"] += 1
+    for _ in range(4 * KILLS):
+        if sum(kills.values()) >= KILLS:
+            break
+        kind = rng.choice(["snapshot", "checkpoint", "swap", "history", "time"])
+        if kind == "time":
+            status, _ = _shear(out, "--resume", kill_after=rng.uniform(0.1, 1.0) * seconds)
+        else:
+            status, _ = _shear(out, "--resume", fault=f"{kind}:{rng.integers(1, 4)}")
+        kills[kind] += status == -signal.SIGKILL
+        _all_complete(out)
+    assert sum(kills.values()) >= KILLS, kills
+    assert _shear(out, "--resume")[0] == 0
+    assert _contents(out) == _contents(reference)
+    hidden = [p for p in out.rglob(".*")]
+    assert not hidden, hidden
+    print(f"kills survived: {kills}")
+
+
+LIVE = r"""
+import sys, time
+from granjax import runs
+with runs.hold(sys.argv[1]):
+    print("held", flush=True)
+    time.sleep(600)
+"""
+
+
+def test_a_live_run_holds_its_folder_and_a_dead_one_does_not(tmp_path):
+    from granjax._commands import shear as command
+
+    folder = tmp_path / "run"
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    live = subprocess.Popen([sys.executable, "-c", LIVE, str(folder)], env=env,
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        assert live.stdout.readline().strip() == "held"
+        with pytest.raises(runs.RunLockedError, match=f"pid {live.pid} on host"):
+            runs.RunLock(folder).acquire()
+        argv = ["--out", str(folder), "--assemblies", "1", "--disks", "40", "--quiet"]
+        assert command.main(argv) == 1  # refused before anything is compiled
+        assert sorted(p.name for p in folder.iterdir()) == [runs.LOCK]
+    finally:
+        live.send_signal(signal.SIGKILL)
+        live.wait()
+    (folder / ".checkpoint.npz.ab12cd.npz").write_bytes(b"partial")
+    with runs.hold(folder) as lock:  # the dead holder's lock file blocks nothing
+        assert f'"pid": {os.getpid()}' in lock.path.read_text()
+        with runs.hold(folder):  # nested in one process: shared
+            pass
+    assert not (folder / ".checkpoint.npz.ab12cd.npz").exists()
