@@ -84,6 +84,7 @@ def continued(tmp_path_factory):
     return tmp
 
 
+@pytest.mark.slow
 def test_two_processes_write_what_one_writes(continued):
     two, one = continued / "p0" / "run", continued / "one" / "run"
     assert not (continued / "p1" / "run").exists()  # process 1 wrote nothing
@@ -97,6 +98,7 @@ def test_two_processes_write_what_one_writes(continued):
     assert runs.read_history(two / runs.HISTORY)[-1, 1] == pytest.approx(STRAINS[1])
 
 
+@pytest.mark.slow
 def test_a_two_process_run_resumes_in_one(continued):
     two, one = continued / "p0" / "run", continued / "one" / "run"
     scene = dataclasses.replace(SCENE, strain=STRAINS[2], snapshot_strains=(STRAINS[2],))

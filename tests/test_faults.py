@@ -121,6 +121,7 @@ def _all_complete(folder: Path) -> None:
         runs.load_latest_checkpoint(folder)
 
 
+@pytest.mark.slow
 def test_sigkill_anywhere_then_resume_is_bit_identical(tmp_path):
     reference = tmp_path / "reference"
     status, seconds = _shear(reference)
@@ -128,7 +129,8 @@ def test_sigkill_anywhere_then_resume_is_bit_identical(tmp_path):
     out = tmp_path / "killed"
     rng = np.random.default_rng(17)
     kills = {"snapshot": 0, "checkpoint": 0, "swap": 0, "history": 0, "time": 0}
-    status, _ = _shear(out, fault="snapshot:1")  # before the first checkpoint
+    attempts = [_shear(out, fault="snapshot:1")]  # before the first checkpoint
+    status = attempts[0][0]
     assert status == -signal.SIGKILL and not (out / runs.CHECKPOINT).exists()
     kills["snapshot"] += 1
     for _ in range(4 * KILLS):
@@ -136,17 +138,19 @@ def test_sigkill_anywhere_then_resume_is_bit_identical(tmp_path):
             break
         kind = rng.choice(["snapshot", "checkpoint", "swap", "history", "time"])
         if kind == "time":
-            status, _ = _shear(out, "--resume", kill_after=rng.uniform(0.1, 1.0) * seconds)
+            attempts.append(_shear(out, "--resume",
+                                   kill_after=rng.uniform(0.1, 1.0) * seconds))
         else:
-            status, _ = _shear(out, "--resume", fault=f"{kind}:{rng.integers(1, 4)}")
-        kills[kind] += status == -signal.SIGKILL
+            attempts.append(_shear(out, "--resume", fault=f"{kind}:{rng.integers(1, 4)}"))
+        kills[kind] += attempts[-1][0] == -signal.SIGKILL
         _all_complete(out)
     assert sum(kills.values()) >= KILLS, kills
     assert _shear(out, "--resume")[0] == 0
     assert _contents(out) == _contents(reference)
     hidden = [p for p in out.rglob(".*")]
     assert not hidden, hidden
-    print(f"kills survived: {kills}")
+    print(f"kills survived: {kills} in {len(attempts)} attempts, "
+          f"{sum(t for _, t in attempts):.1f} s (the uninterrupted run: {seconds:.1f} s)")
 
 
 LIVE = r"""
