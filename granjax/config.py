@@ -30,7 +30,8 @@ RUN_CONFIG = "run.toml"
 """File name of the configuration in a run folder."""
 
 NOT_CONFIGURATION: frozenset[str] = frozenset(
-    {"config", "out", "resume", "devices", "quiet", "no_compile_cache", "report_only", "help"}
+    {"config", "out", "resume", "devices", "quiet", "no_compile_cache", "report_only", "help",
+     "coordinator", "num_processes", "process_id"}
 )
 """Argument destinations never written to, nor read from, a configuration file."""
 
