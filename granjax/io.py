@@ -116,6 +116,7 @@ def write_snapshot(
     normal_force: Any,
     tangential_force: Any,
     meta: Mapping[str, Any] | str,
+    velocities: Any = None,
 ) -> Path:
     """Write one snapshot in the DESIGN.md format, atomically.
 
@@ -129,6 +130,7 @@ def write_snapshot(
       normal_force: (M,) float, >= 0, force units.
       tangential_force: (M,) float, signed.
       meta: JSON-serialisable mapping (or an already encoded JSON string).
+      velocities: optional (N, 2) float, the disks' velocities (stored as ``velocities``).
 
     Returns:
       The path written.
@@ -155,6 +157,9 @@ def write_snapshot(
         "normal_force": arrays["normal_force"].shape == (m,),
         "tangential_force": arrays["tangential_force"].shape == (m,),
     }
+    if velocities is not None:
+        arrays["velocities"] = np.asarray(velocities, dtype=np.float64)
+        checks["velocities"] = arrays["velocities"].shape == (n, 2)
     for key, ok in checks.items():
         if not ok:
             raise ValueError(

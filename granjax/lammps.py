@@ -501,9 +501,10 @@ def format_snapshot_dumps(snapshot: Any, timestep: int | None = None) -> tuple[s
     radii = np.asarray(get("radii"), np.float64)
     n = radii.size
     try:
-        vel = np.asarray(get("velocities"), np.float64).reshape(n, 2)
+        raw_vel = get("velocities")
     except (KeyError, AttributeError):
-        vel = np.zeros((n, 2))
+        raw_vel = None
+    vel = np.zeros((n, 2)) if raw_vel is None else np.asarray(raw_vel, np.float64).reshape(n, 2)
     branch, force, net = io.snapshot_forces(snapshot)
     pairs = np.asarray(get("contacts"), np.int64).reshape(-1, 2)
     unit = branch / np.linalg.norm(branch, axis=1, keepdims=True)

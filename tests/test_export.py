@@ -167,3 +167,28 @@ def test_ovito_opens_the_exports(run_folder, tmp_path):
     topo = np.sort(np.asarray(data.particles.bonds["Topology"]), axis=1)
     mine = snap.contacts
     np.testing.assert_array_equal(topo[np.lexsort(topo.T[::-1])], mine[np.lexsort(mine.T[::-1])])
+
+
+def test_velocities_of_a_snapshot_are_the_dumps_vx_vy(tmp_path):
+    # a snapshot with velocities (the DEM writes them) exports them as vx vy, printed with 17
+    # significant digits, so they read back exactly; one without gets zeros
+    snap = _tilted()
+    vel = np.random.default_rng(1).normal(size=(len(snap["radii"]), 2)) * 1e-3
+    path = io.write_snapshot(tmp_path / "v.npz", **snap, velocities=vel)
+    back = topology.read_snapshot(path)
+    np.testing.assert_array_equal(back.velocities, vel)
+    atoms, _ = lammps.format_snapshot_dumps(back)
+    rows = atoms.splitlines()
+    start = next(k for k, ln in enumerate(rows) if ln.startswith("ITEM: ATOMS")) + 1
+    table = np.array([[float(x) for x in ln.split()] for ln in rows[start:]])
+    cols = rows[start - 1].split()[2:]
+    order = np.argsort(table[:, cols.index("id")])
+    np.testing.assert_array_equal(table[order][:, [cols.index("vx"), cols.index("vy")]], vel)
+    atoms0, _ = lammps.format_snapshot_dumps(topology.read_snapshot(
+        io.write_snapshot(tmp_path / "n.npz", **snap)))
+    assert topology.read_snapshot(tmp_path / "n.npz").velocities is None
+    rows0 = atoms0.splitlines()
+    table0 = np.array([[float(x) for x in ln.split()] for ln in rows0[start:]])
+    assert np.all(table0[:, [cols.index("vx"), cols.index("vy")]] == 0)
+    with pytest.raises(ValueError, match="velocities"):
+        io.write_snapshot(tmp_path / "bad.npz", **snap, velocities=vel[:-1])

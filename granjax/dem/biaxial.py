@@ -75,8 +75,8 @@ def _inertial_numbers(scene: Scene, kn: np.ndarray) -> np.ndarray:
 
 
 #: The state fields a snapshot reads (host copies, :func:`host_state`).
-SNAPSHOT_FIELDS = ("position", "box", "stress", "step", "porosity", "normal_force",
-                   "tangential_force")
+SNAPSHOT_FIELDS = ("position", "velocity", "box", "stress", "step", "porosity",
+                   "normal_force", "tangential_force")
 
 
 def host_state(state: DEMState, fields: Sequence[str] = SNAPSHOT_FIELDS) -> dict:
@@ -137,6 +137,7 @@ def snapshot(scene: Scene, asm: Assemblies, params, state, a: int, seed: int,
         "normal_force": fn,
         "tangential_force": np.asarray(host["tangential_force"][a], np.float64)[touching],
         "meta": meta,
+        "velocities": np.asarray(host["velocity"][a], np.float64),
     }
 
 

@@ -38,6 +38,8 @@ class Snapshot:
       tangential_force: (M,) float, signed along t = (-n_y, n_x).
       meta: the decoded JSON metadata (empty when absent).
       source: where the snapshot came from (a path, or ``"<mapping>"``).
+      velocities: (N, 2) float, the disks' velocities (length per time unit), or None where
+        the file has none (the key is optional).
     """
 
     box: np.ndarray
@@ -49,6 +51,7 @@ class Snapshot:
     tangential_force: np.ndarray
     meta: dict = field(default_factory=dict)
     source: str = "<mapping>"
+    velocities: np.ndarray | None = None
 
     @property
     def num_particles(self) -> int:
@@ -308,6 +311,8 @@ def _validate(data: dict[str, Any], label: str) -> Snapshot:
         tangential_force=tangential,
         meta=snap_meta,
         source=label,
+        velocities=None if data.get("velocities") is None else _array(
+            "velocities", data["velocities"], 2, "f", (n, 2)),
     )
     if m:
         branch = snap.branch
