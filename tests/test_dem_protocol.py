@@ -366,27 +366,32 @@ def test_a_failure_leaves_what_was_written_valid(packed, tmp_path):
 def test_short_horizon_gradients_match_finite_differences(packed):
     """d(s11 - s22)/d(mu) and d(s11)/d(kn) through 3 steps of shearing, against central
     differences (h = 1e-4, converged to 1e-9 relative between h = 1e-3 and 1e-6): the contact
-    geometry uses jax-md's raw transforms, whose derivatives are exact (see pair_geometry)."""
+    geometry uses jax-md's raw transforms, whose derivatives are exact (see pair_geometry).
+
+    Reverse mode (``jax.jacrev``) through a ``fori_loop`` of steps: the step is compiled once
+    (not unrolled), and one compiled function gives both outputs (its aux) and their
+    Jacobian in (mu, kn), so the finite differences reuse it."""
     scene = dataclasses.replace(SCENE, increment=1e-4)
     params = driver.make_params(scene, friction=packed.friction,
                                 normal_stiffness=packed.normal_stiffness,
                                 stiffness_ratio=packed.stiffness_ratio, stage="shear")
     eng = driver.engine_for(scene, "biaxial")
 
-    def deviator(mu, kn):
-        law = params.law._replace(friction=jnp.full((3,), mu),
-                                  normal_stiffness=jnp.full((3,), kn))
-        state = packed.state
-        for _ in range(3):
-            state = eng.simulator.step(state, params._replace(law=law))
-        return state.stress[0, 0, 0] - state.stress[0, 1, 1], state.stress[0, 0, 0]
+    def outputs(x):
+        law = params.law._replace(friction=jnp.full((3,), x[0]),
+                                  normal_stiffness=jnp.full((3,), x[1]))
+        p = params._replace(law=law)
+        state = jax.lax.fori_loop(0, 3, lambda k, s: eng.simulator.step(s, p), packed.state)
+        out = jnp.stack([state.stress[0, 0, 0] - state.stress[0, 1, 1], state.stress[0, 0, 0]])
+        return out, out
 
-    f = jax.jit(deviator)
-    d_mu = jax.jit(jax.grad(lambda mu: deviator(mu, 1.0)[0]))(0.5)
-    d_kn = jax.jit(jax.grad(lambda kn: deviator(0.5, kn)[1]))(1.0)
+    jac_and_value = jax.jit(jax.jacrev(outputs, has_aux=True))
+    x = jnp.array([0.5, 1.0])  # (mu, kn)
+    jac, _ = jac_and_value(x)
     h = 1e-4
-    fd_mu = (f(0.5 + h, 1.0)[0] - f(0.5 - h, 1.0)[0]) / (2 * h)
-    fd_kn = (f(0.5, 1.0 + h)[1] - f(0.5, 1.0 - h)[1]) / (2 * h)
+    fd_mu = (jac_and_value(x.at[0].add(h))[1][0] - jac_and_value(x.at[0].add(-h))[1][0]) / (2 * h)
+    fd_kn = (jac_and_value(x.at[1].add(h))[1][1] - jac_and_value(x.at[1].add(-h))[1][1]) / (2 * h)
+    d_mu, d_kn = jac[0, 0], jac[1, 1]
     assert abs(float(d_mu)) > 0
     np.testing.assert_allclose(float(d_mu), float(fd_mu), rtol=1e-6)
     np.testing.assert_allclose(float(d_kn), float(fd_kn), rtol=1e-6)
