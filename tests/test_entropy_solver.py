@@ -197,7 +197,7 @@ def test_grad_wrt_prior_is_implicit_and_exact():
     def p3(prior):
         return entropy.minxent_particles(3.23, prior).marginal
 
-    jac = np.asarray(jax.jacrev(p3)(jnp.asarray(q)))
+    jac = np.asarray(jax.jit(jax.jacrev(p3))(jnp.asarray(q)))
     for i in range(q.size):
         e = np.zeros_like(q)
         e[i] = FD_H
@@ -287,7 +287,10 @@ def test_not_converged_raises_with_targets_named():
 
 @pytest.mark.parametrize("method", ["newton", "newton-undamped", "gradient"])
 def test_every_method_reaches_the_same_solution(method):
-    s = entropy.maxent_particles(3.23, method=method, max_iter=20000)
+    # gradient descent is linear and needs thousands of iterations; the Newton methods
+    # converge within the default bound (max_iter is static: each value compiles anew)
+    s = entropy.maxent_particles(3.23, method=method,
+                                 max_iter=20000 if method == "gradient" else 100)
     ref = entropy.maxent_particles(3.23)
     assert bool(s.converged)
     np.testing.assert_allclose(s.marginal, ref.marginal, rtol=1e-10)
@@ -331,13 +334,19 @@ def test_column_sums_equal_the_cell_sum(k_min, k_max):
     log_w = jnp.asarray(np.log(rng.uniform(0.1, 1.0, k_max - k_min + 1)))
     t = jnp.asarray([(k_min + k_max) / 2, (k_min + k_max) / 4])
     lams = [(0.3, 0.0), (-1.0, 0.0), (2.0, -3.0), (-10.0, 5.0), (192658.3, -232.1), (5.0, 300.0)]
+    args = (log_w, t, ks, dms, cells)
+
+    def value_and_derivatives(f):
+        # f, its gradient and its Hessian in λ, compiled once for the six λ below
+        return jax.jit(lambda lam: (f(lam, *args), jax.jacfwd(f)(lam, *args),
+                                    jax.jacfwd(jax.jacfwd(f))(lam, *args)))
+
+    by_cells = value_and_derivatives(_solver._dual)
+    by_columns = value_and_derivatives(_solver._dual_by_columns)
     for lam in map(jnp.asarray, lams):
-        args = (log_w, t, ks, dms, cells)
-        a, b = _solver._dual(lam, *args), _solver._dual_by_columns(lam, *args)
+        (a, *da), (b, *db) = by_cells(lam), by_columns(lam)
         # both are a logsumexp of O(|λ|·k) terms: agreement to a few ulps of |f|
         assert float(b) == pytest.approx(float(a), rel=1e-14, abs=1e-14)
-        for deriv in (jax.jacfwd, lambda f: jax.jacfwd(jax.jacfwd(f))):
-            da = deriv(_solver._dual)(lam, *args)
-            db = deriv(_solver._dual_by_columns)(lam, *args)
+        for x, y in zip(da, db, strict=True):
             # moments of k ≤ 20: sums of ≤ 210 terms of size ≤ 400, ~1e-13 absolute
-            np.testing.assert_allclose(db, da, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(y, x, rtol=1e-12, atol=1e-12)
