@@ -15,8 +15,9 @@ DESCRIPTION = (
     "friction sweep (one batch, one μ per assembly), the inertial-number series for the "
     "quasi-static limit, then every figure, Table 2, the deficit angles, DIR/summary.json and "
     "DIR/report.md (the paper's numbers beside ours). Prints the cost estimate first. "
-    "--scale quick (default) finishes in about 3 minutes on two CPU cores; "
-    "--scale paper is the paper's 168 assemblies at increment 1e-6 (hours; resumable chunks). "
+    "--scale quick (default: 8 assemblies at I = 9.2e-5, a tenth of the paper's) takes about "
+    "13 minutes on two CPU cores; --scale paper is the paper's 168 assemblies at its I "
+    "(9.2e-4) with an I series down to 9.2e-5 (about 35 minutes; resumable chunks). "
     "--resume continues an interrupted call into the same DIR."
 )
 
@@ -28,7 +29,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     from granjax.scales import SCALES
 
     parser.add_argument("--scale", default="quick", choices=sorted(SCALES),
-                        help="quick: 8 assemblies at increment 1e-5; paper: 168 at 1e-6")
+                        help="quick: 8 assemblies at increment 2e-7, dt 0.2 t_c (I = 9.2e-5); "
+                        "paper: 168 at 2e-6 (I = 9.2e-4)")
     parser.add_argument("--out", type=Path, default=None,
                         help="output folder (default reproduce-<scale>)")
     parser.add_argument("--resume", action="store_true",

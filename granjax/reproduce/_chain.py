@@ -42,10 +42,11 @@ from granjax.scales import Scale
 #: sets it (the fast protocol, 8 x 676 disks, seeds 0-7: 16,880-28,243 steps per packing;
 #: larger batches wait longer).
 COMPACTION_STEPS = 40_000
-#: Particle-steps per second assumed by the estimate: ``granjax shear`` at batch 8 on two host
-#: devices of a 2-core machine, snapshots and records included (BENCHMARKS.md); a little below
-#: it, for rebuilds and the analysis. Override with ``rate=`` (``--rate``).
-RATE = 1.2e7
+#: Particle-steps per second assumed by the estimate: ``granjax shear`` at batch 8 or more on
+#: two host devices of a 2-core machine, snapshots and records included (1.6-1.7e7 measured in
+#: both scales' shear stages, BENCHMARKS.md); a little below it, for the batches of 2 and the
+#: analysis. Override with ``rate=`` (``--rate``).
+RATE = 1.5e7
 DISKS = 676
 
 
