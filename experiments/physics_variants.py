@@ -7,6 +7,7 @@ increment and time step): the normal damping ratio ζn, the rotational inertia
 (``Scene.inertia_factor``), the compaction friction, or the compaction target (the paper's
 mean contact indentation over the mean radius, :func:`granjax.dem.pressure_for_indentation`,
 which lowers p and so raises I at the same strain rate: its own I is written beside it).
+A variant may change the time step too (with the increment scaled to keep I).
 Every run is compacted from the same seeds and sheared to the final strain; the statistics
 are :func:`granjax.analysis.run_statistics` over the critical-state window, and each
 difference variant − baseline is taken per assembly (the pairing) and reported as mean ±
@@ -41,6 +42,11 @@ VARIANTS: dict[str, dict] = {
     "damping_ratio=0.7": {"damping_ratio": 0.7},
     "inertia_factor=0.25": {"inertia_factor": 0.25},
     "inertia_factor=4": {"inertia_factor": 4.0},
+    # the rotational frequency doubles at a quarter of the inertia: omega dt reaches the range
+    # where dt 0.4 t_c biased the translational dynamics, so the same variant again at half
+    # the time step and half the increment (the same I)
+    "inertia_factor=0.25,dt_ratio=0.1": {"inertia_factor": 0.25, "dt_ratio": 0.1,
+                                          "increment": None},
     "compaction_friction=0.5": {"compaction_friction": 0.5},
     "indentation=2e-4": {"indentation": 2e-4},
 }
@@ -57,6 +63,8 @@ def run_variant(out: Path, name: str, base, seeds: list[int], progress: bool) ->
         return folder
     fields = dict(VARIANTS[name])
     indentation = fields.pop("indentation", None)
+    if "increment" in fields:  # None: the baseline's I at this variant's time step
+        fields["increment"] = base.increment * fields["dt_ratio"] / base.dt_ratio
     scene = dataclasses.replace(base, **fields)
     mus = [scene.friction] * len(seeds)
     if (folder / runs.CHECKPOINT).exists():
@@ -129,7 +137,7 @@ def main(argv=None) -> int:
         if not args.quiet:
             print(f"physics_variants: {name}", flush=True)
         run_variant(args.out, name, base, seeds, progress=not args.quiet)
-        doc = summarize(args.out, names, args.increment, args.dt_ratio)
+        doc = summarize(args.out, list(VARIANTS), args.increment, args.dt_ratio)
         (args.out / "physics_variants.json").write_text(json.dumps(doc, indent=1) + "\n")
     for rec in doc["variants"]:
         print(f"{rec['variant']:24s} I {rec['inertial_number']:.2g}  Δrattlers "

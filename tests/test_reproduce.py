@@ -28,7 +28,9 @@ from granjax.scales import SCALES, Scale
 def test_paper_plan_cost_chunks_and_reuse():
     p = plan(SCALES["paper"])
     main, sweep = p.runs[0], p.runs[1]
-    assert (main.assemblies, main.increment) == (168, 1e-6)
+    # the paper's I (9.2e-4) at dt 0.2 t_c: twice the paper's 1e-6 per step, half the steps
+    assert (main.assemblies, main.increment) == (168, 2e-6)
+    assert SCALES["paper"].dt_ratio == 0.2
     assert [len(x) for x in p.parts(main)] == [32] * 5 + [8]
     # one batch for the sweep, the packings of the main run reused, one μ per assembly
     assert sweep.assemblies == 5 * SCALES["paper"].sweep_assemblies
@@ -36,9 +38,9 @@ def test_paper_plan_cost_chunks_and_reuse():
     assert sorted(set(sweep.friction)) == [0.1, 0.3, 0.5, 0.7, 0.9]
     assert max(sweep.packings) < SCALES["paper"].sweep_assemblies
     limits = [r for r in p.runs if r.name.startswith("limit_")]
-    assert [r.increment for r in limits] == [1e-7, 2.5e-7, 5e-7, 2e-6]  # the main's 1e-6 not rerun
+    assert [r.increment for r in limits] == [2e-7, 5e-7, 1e-6, 4e-6]  # the main's 2e-6 not rerun
     cost = p.cost()
-    assert cost["main"] == pytest.approx(168 * 676 * 250_000)
+    assert cost["main"] == pytest.approx(168 * 676 * 125_000)
     # compaction of 168 packings in chunks of 32 at the estimate's steps per batch
     assert cost["compaction"] == pytest.approx(6 * COMPACTION_STEPS * 32 * 676)
     text = p.estimate(rate=3e6)
