@@ -276,7 +276,10 @@ def _variant_files(closing: bool) -> tuple[dict, dict]:
                    {"variant": "inertia_factor=4",
                     "d_rattler_fraction": -0.030 if closing else -0.009,
                     "d_rattler_fraction_sem": 0.003, "d_mean_coordination": 0.02,
-                    "d_mean_coordination_sem": 0.003}]}
+                    "d_mean_coordination_sem": 0.003},
+                   {"variant": "damping_ratio=0.15", "d_rattler_fraction": 0.013,
+                    "d_rattler_fraction_sem": 0.003, "d_mean_coordination": 0.0,
+                    "d_mean_coordination_sem": 0.005}]}
     return census, physics
 
 
@@ -307,7 +310,10 @@ def test_variant_files_decide_which_candidates_remain(tmp_path, closing):
     text = render_report(out, sections_root=tmp_path / "none")
     s = json.loads((out / "summary.json").read_text())
     assert [v["variant"] for v in s["physics_variants"]] == ["damping_ratio=0.05",
-                                                             "inertia_factor=4"]
+                                                             "inertia_factor=4",
+                                                             "damping_ratio=0.15"]
+    # resolved but away from the paper (more rattlers): it cannot close the gap
+    assert "| damping_ratio=0.15 |" in text and "excluded: resolved, but it widens the gap" in text
     assert s["rattler_variants"][0] == {"variant": "iterated, island rule (default)",
                                         "rattler_fraction": 0.145, "sem": 0.003}
     assert s["deficit_variants"][1]["small_deg"] == 143.0

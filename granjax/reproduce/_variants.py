@@ -289,7 +289,8 @@ def variants_section(s: dict, a: dict) -> list[str]:
            "variants are recounts of the same snapshots (Δ against the default census, paired "
            "over the assemblies); physics variants are paired reruns of the same packings"
            + (f" ({pv.get('assemblies')} assemblies, increment {pv.get('increment'):g}, dt "
-              f"{pv.get('dt_ratio'):g} t_c)" if pv else "") + ".", "",
+              f"{pv.get('dt_ratio'):g} t_c: I = {fmt(pv.get('inertial_number'), 6)})"
+              if pv else "") + ".", "",
            "| kind | variant | rattler fraction | Δrattlers | Δn̄ | verdict |",
            "|---|---|---|---|---|---|"]
     excluded, remain = [], []
@@ -313,9 +314,11 @@ def variants_section(s: dict, a: dict) -> list[str]:
             elif closes:
                 verdict = "remains: closes at least half the gap"
                 remain.append(name)
+            elif gap is not None and d * gap > 0:
+                verdict = "excluded: resolved, but it widens the gap"
+                excluded.append(name)
             else:
-                verdict = ("remains: resolved, moves away from the paper" if gap is not None
-                           and d * gap > 0 else "remains: resolved, part of the gap")
+                verdict = "remains: resolved, part of the gap"
                 remain.append(name)
         out.append(f"| {kind} | {name} | {pm(f, fs, 1, True)} | "
                    f"{pm(d, ds, 1, True) if _ok(d) else '—'} | "
