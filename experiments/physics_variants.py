@@ -106,6 +106,13 @@ def summarize(out: Path, names: list[str], increment: float, dt_ratio: float) ->
             m, s = mean_sem(getattr(st, stat) - getattr(base, stat))
             rec["d_" + stat], rec["d_" + stat + "_sem"] = m, s
         doc["variants"].append(rec)
+    # a variant rerun at a smaller time step supersedes the one at the baseline's: where the
+    # two differ, the larger step was the cause
+    done = {r["variant"] for r in doc["variants"]}
+    for rec in doc["variants"]:
+        finer = [n for n in done if n.startswith(rec["variant"] + ",dt_ratio=")]
+        if finer:
+            rec["superseded_by"] = finer[0]
     return doc
 
 

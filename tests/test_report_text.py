@@ -279,7 +279,14 @@ def _variant_files(closing: bool) -> tuple[dict, dict]:
                     "d_mean_coordination_sem": 0.003},
                    {"variant": "damping_ratio=0.15", "d_rattler_fraction": 0.013,
                     "d_rattler_fraction_sem": 0.003, "d_mean_coordination": 0.0,
-                    "d_mean_coordination_sem": 0.005}]}
+                    "d_mean_coordination_sem": 0.005},
+                   {"variant": "inertia_factor=0.25", "d_rattler_fraction": -0.084,
+                    "d_rattler_fraction_sem": 0.003, "d_mean_coordination": 0.66,
+                    "d_mean_coordination_sem": 0.008,
+                    "superseded_by": "inertia_factor=0.25,dt_ratio=0.1"},
+                   {"variant": "inertia_factor=0.25,dt_ratio=0.1", "d_rattler_fraction": 0.003,
+                    "d_rattler_fraction_sem": 0.002, "d_mean_coordination": 0.007,
+                    "d_mean_coordination_sem": 0.007}]}
     return census, physics
 
 
@@ -311,7 +318,13 @@ def test_variant_files_decide_which_candidates_remain(tmp_path, closing):
     s = json.loads((out / "summary.json").read_text())
     assert [v["variant"] for v in s["physics_variants"]] == ["damping_ratio=0.05",
                                                              "inertia_factor=4",
-                                                             "damping_ratio=0.15"]
+                                                             "damping_ratio=0.15",
+                                                             "inertia_factor=0.25",
+                                                             "inertia_factor=0.25,dt_ratio=0.1"]
+    # a variant whose smaller-step rerun removes the effect is not a candidate
+    assert ("excluded: a time-step effect, gone at the smaller step of "
+            "`inertia_factor=0.25,dt_ratio=0.1`") in text
+    assert "closes at least half the gap" not in text.split("inertia_factor=0.25 |")[1][:200]
     # resolved but away from the paper (more rattlers): it cannot close the gap
     assert "| damping_ratio=0.15 |" in text and "excluded: resolved, but it widens the gap" in text
     assert s["rattler_variants"][0] == {"variant": "iterated, island rule (default)",

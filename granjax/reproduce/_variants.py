@@ -258,7 +258,8 @@ def _variant_rows(a: dict) -> tuple[list[tuple], dict | None]:
                      v.get("d_rattler_fraction_sem", v.get("sem")), None, None))
     for v in pv.get("variants", []) if pv else []:
         f = base.get("rattler_fraction")
-        rows.append(("physics", v["variant"],
+        rows.append(("physics (superseded: " + v["superseded_by"] + ")"
+                     if v.get("superseded_by") else "physics", v["variant"],
                      f + v["d_rattler_fraction"] if _ok(f) else None, None,
                      v["d_rattler_fraction"], v.get("d_rattler_fraction_sem"),
                      v.get("d_mean_coordination"), v.get("d_mean_coordination_sem")))
@@ -295,7 +296,12 @@ def variants_section(s: dict, a: dict) -> list[str]:
            "|---|---|---|---|---|---|"]
     excluded, remain = [], []
     for kind, name, f, fs, d, ds, dn, dns in rows:
-        if kind != "census" and kind != "physics":
+        if kind.startswith("physics (superseded"):
+            verdict = ("excluded: a time-step effect, gone at the smaller step of "
+                       f"`{kind[len('physics (superseded: '):-1]}`")
+            excluded.append(name)
+            kind = "physics"
+        elif kind != "census" and kind != "physics":
             verdict = "the census the report uses" if kind.endswith("(reference)") else (
                 "a part of it, not a candidate")
         elif d is None or not _ok(d):
