@@ -344,6 +344,27 @@ def parse_snapshot_name(name: str | os.PathLike) -> tuple[int, float]:
                      "(a{assembly:03d}_strain{strain:.5f}.npz)")
 
 
+def snapshot_inputs(inputs) -> list[Path]:
+    """The snapshot files named by command-line ``inputs``: a run folder gives its
+    :func:`snapshot_files`, another folder every ``.npz`` below it (sorted), a file itself.
+
+    Raises:
+      ValueError: an input that does not exist, or no snapshot at all.
+    """
+    paths: list[Path] = []
+    for item in inputs:
+        p = Path(item)
+        if p.is_dir():
+            paths.extend(snapshot_files(p) or sorted(q for q in p.rglob("*.npz") if q.is_file()))
+        elif p.is_file():
+            paths.append(p)
+        else:
+            raise ValueError(f"{item}: no such file or folder")
+    if not paths:
+        raise ValueError(f"no .npz snapshot found in {' '.join(map(str, inputs))}")
+    return paths
+
+
 def snapshot_files(run: str | os.PathLike) -> list[Path]:
     """The snapshot files of a run folder (``run/snapshots``), sorted by (assembly, strain);
     files with other names are left out ([] without the folder)."""

@@ -48,18 +48,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _snapshot_paths(inputs: list[str]) -> list[Path]:
-    paths: list[Path] = []
-    for item in inputs:
-        p = Path(item)
-        if p.is_dir():
-            paths.extend(sorted(q for q in p.rglob("*.npz") if q.is_file()))
-        elif p.exists():
-            paths.append(p)
-        else:
-            raise ValueError(f"{item}: no such file or folder")
-    if not paths:
-        raise ValueError(f"no .npz snapshot found in {' '.join(inputs)}")
-    return paths
+    from granjax import runs
+
+    return runs.snapshot_inputs(inputs)
 
 
 def _num(x: float) -> float | None:

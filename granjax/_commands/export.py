@@ -39,18 +39,7 @@ def snapshot_paths(inputs: list[str]) -> list[Path]:
     """
     from granjax import runs
 
-    paths: list[Path] = []
-    for item in inputs:
-        p = Path(item)
-        if p.is_dir():
-            found = runs.snapshot_files(p) or sorted(q for q in p.rglob("*.npz") if q.is_file())
-            paths.extend(found)
-        elif p.is_file():
-            paths.append(p)
-        else:
-            raise ValueError(f"{item}: no such file or folder")
-    if not paths:
-        raise ValueError(f"no .npz snapshot found in {' '.join(inputs)}")
+    paths = runs.snapshot_inputs(inputs)
     seen: dict[str, Path] = {}
     for p in paths:
         if p.stem in seen and seen[p.stem] != p:

@@ -539,10 +539,18 @@ def fabric_figure(r: AnalysedRun, out: str | os.PathLike) -> dict | None:
     pooled = topology.pool_fabric([x for f in per for x in f])
     b = len(per)
     doc: dict = dict(pooled.as_dict())
+    pooled_without: dict[bytes, topology.FabricStatistics] = {}  # one pooling per group
+
+    def pooled_of(keep):
+        key = np.asarray(keep).tobytes()
+        if key not in pooled_without:
+            pooled_without[key] = topology.pool_fabric(
+                [x for k in np.flatnonzero(keep) for x in per[k]])
+        return pooled_without[key]
+
     for key in FABRIC_KEYS:
         doc[key + "_sem"] = analysis.jackknife_sem(
-            lambda keep, key=key: getattr(topology.pool_fabric(
-                [x for k in np.flatnonzero(keep) for x in per[k]]), key), b) if b > 1 else None
+            lambda keep, key=key: getattr(pooled_of(keep), key), b) if b > 1 else None
     q, qs = analysis.mean_sem(r.stats.q_over_p)
     doc.update({"q_over_p_history": q, "q_over_p_history_sem": qs, "assemblies": b,
                 "graphs": sum(len(f) for f in per), "inertial_number": r.inertial_number})
