@@ -29,6 +29,21 @@ from granjax.analysis import mean_sem, run_statistics
 STATISTICS = ("mean_coordination", "rattler_fraction", "q_over_p", "porosity")
 
 
+def _packings(run: Path) -> list[dict]:
+    """The run's packings (:meth:`granjax.dem.Assemblies.summary` rows): ``compaction.json``
+    of a ``granjax shear`` folder, or the compaction markers of the reproduction that holds
+    the run (``REPRO/runs/NAME`` with ``REPRO/compaction/chunk_*.json``), by seed."""
+    if (run / runs.COMPACTION).exists():
+        return json.loads((run / runs.COMPACTION).read_text())
+    markers = sorted((run.parent.parent / "compaction").glob("chunk_*.json"))
+    if not markers:
+        raise FileNotFoundError(f"{run}: no {runs.COMPACTION} and no reproduction compaction "
+                                "markers beside it")
+    by_seed = {d["seed"]: d for m in markers for d in json.loads(m.read_text())["packings"]}
+    seeds = json.loads((run / runs.MERGED).read_text())["packings"]
+    return [by_seed[int(s)] for s in seeds]
+
+
 def compare(a: Path, b: Path, labels: tuple[str, str] = ("a", "b")) -> dict:
     """The numbers printed by :func:`main` (JSON-ready)."""
     pairs = tuple(zip(labels, (a, b), strict=True))
@@ -38,7 +53,7 @@ def compare(a: Path, b: Path, labels: tuple[str, str] = ("a", "b")) -> dict:
     doc: dict = {"labels": list(labels), "runs": [str(a), str(b)]}
     for name, run in pairs:
         st = stats[name]
-        packings = json.loads((run / runs.COMPACTION).read_text())  # Assemblies.summary()
+        packings = _packings(run)
         steps = [d["steps"] for d in packings]
         doc[name] = {s: mean_sem(getattr(st, s)) for s in STATISTICS}
         doc[name]["compaction_steps"] = [int(min(steps)), int(max(steps)),
