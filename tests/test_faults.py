@@ -1,12 +1,13 @@
 """Faults a long run meets: SIGKILL at any moment, two runs into one folder (a full disk:
 test_checkpoints).
 
-The kill test runs ``granjax shear`` in a subprocess and SIGKILLs it at least
-:data:`KILLS` times (real ``SIGKILL``, never a clean exit), continuing with ``--resume``
-after each. The moments are drawn from a seeded RNG in two ways:
+The kill test runs ``granjax shear`` in a child process (forked by :class:`Zygote`, which
+has imported granjax once) and SIGKILLs it at least :data:`KILLS` times (real ``SIGKILL``,
+never a clean exit), continuing with ``--resume`` after each. The moments are drawn from a
+seeded RNG in two ways:
 
-- at the N-th write of one kind, by a hook installed in the subprocess before the command
-  runs (:data:`HOOK`, steered by ``GRANJAX_TEST_FAULT=kind:N``): ``snapshot`` and
+- at the N-th write of one kind, by a hook installed in the child before the command
+  runs (:data:`ZYGOTE`'s ``install_hook``, given ``kind:N``): ``snapshot`` and
   ``checkpoint`` kill after the temporary file is written and before it is renamed,
   ``swap`` between the checkpoint's two renames (only ``checkpoint.prev.npz`` then exists),
   ``history`` after half of an append's bytes (a torn last line);
@@ -21,7 +22,9 @@ temporary file is left. The compile cache is the session's (conftest), warmed by
 uninterrupted run.
 """
 
+import json
 import os
+import select
 import signal
 import subprocess
 import sys
@@ -39,67 +42,135 @@ FLAGS = ["--assemblies", "2", "--disks", "40", "--increment", "1e-4", "--strain"
          "--snapshots", "0", "0.001", "0.002", "0.003", "0.004", "0.005", "0.006",
          "--quiet", "--devices", "1"]
 
-HOOK = r"""
-import os, signal, sys
-kind, _, n = os.environ.get("GRANJAX_TEST_FAULT", ":0").partition(":")
-n, seen = int(n or 0), [0]
+ZYGOTE = r"""
+import json, os, signal, sys, threading, traceback
 
-def name_of(fd):
-    try:
-        return os.readlink(f"/proc/self/fd/{fd}")
-    except OSError:
-        return ""
-
-def hit():
-    seen[0] += 1
-    return seen[0] == n
-
-def die():
-    os.kill(os.getpid(), signal.SIGKILL)
-
-fsync, write, replace = os.fsync, os.write, os.replace
-
-def hooked_fsync(fd):
-    base = os.path.basename(name_of(fd))
-    if ((kind == "snapshot" and base.startswith(".a")) or
-            (kind == "checkpoint" and base.startswith(".checkpoint.npz."))) and hit():
-        die()
-    return fsync(fd)
-
-def hooked_write(fd, data):
-    if kind == "history" and name_of(fd).endswith("history.csv") and hit():
-        write(fd, bytes(data)[: max(1, len(data) // 2)])
-        die()
-    return write(fd, data)
-
-def hooked_replace(src, dst, *a, **k):
-    out = replace(src, dst, *a, **k)
-    if kind == "swap" and str(dst).endswith("checkpoint.prev.npz") and hit():
-        die()
-    return out
-
-os.fsync, os.write, os.replace = hooked_fsync, hooked_write, hooked_replace
+# The imports every attempt needs, once; no JAX backend is started before a fork (the child
+# starts its own), and no thread runs here, so each forked child is a clean process.
+import numpy
+import jax
 from granjax.cli import main
-sys.exit(main(sys.argv[1:]))
+from granjax._commands import shear
+from granjax.dem import biaxial, compaction, driver
+from jax._src import xla_bridge
+
+assert not xla_bridge._backends and threading.active_count() == 1
+
+
+def install_hook(kind, n):
+    seen = [0]
+
+    def name_of(fd):
+        try:
+            return os.readlink(f"/proc/self/fd/{fd}")
+        except OSError:
+            return ""
+
+    def hit():
+        seen[0] += 1
+        return seen[0] == n
+
+    def die():
+        os.kill(os.getpid(), signal.SIGKILL)
+
+    fsync, write, replace = os.fsync, os.write, os.replace
+
+    def hooked_fsync(fd):
+        base = os.path.basename(name_of(fd))
+        if ((kind == "snapshot" and base.startswith(".a")) or
+                (kind == "checkpoint" and base.startswith(".checkpoint.npz."))) and hit():
+            die()
+        return fsync(fd)
+
+    def hooked_write(fd, data):
+        if kind == "history" and name_of(fd).endswith("history.csv") and hit():
+            write(fd, bytes(data)[: max(1, len(data) // 2)])
+            die()
+        return write(fd, data)
+
+    def hooked_replace(src, dst, *a, **k):
+        out = replace(src, dst, *a, **k)
+        if kind == "swap" and str(dst).endswith("checkpoint.prev.npz") and hit():
+            die()
+        return out
+
+    os.fsync, os.write, os.replace = hooked_fsync, hooked_write, hooked_replace
+
+
+print("ready", flush=True)
+for line in sys.stdin:
+    request = json.loads(line)
+    pid = os.fork()
+    if pid == 0:
+        err = os.open(request["stderr"], os.O_WRONLY | os.O_CREAT | os.O_TRUNC)
+        os.dup2(err, 2)
+        os.dup2(os.open(os.devnull, os.O_WRONLY), 1)
+        kind, _, n = request["fault"].partition(":")
+        install_hook(kind, int(n or 0))
+        try:
+            code = main(request["argv"])
+        except SystemExit as e:
+            code = e.code if isinstance(e.code, int) else 1
+        except BaseException:
+            traceback.print_exc()
+            code = 1
+        sys.stderr.flush()
+        os._exit(code or 0)
+    print(pid, flush=True)
+    print(os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1]), flush=True)
 """
 
 
-def _shear(out: Path, *extra: str, fault: str = "", kill_after: float | None = None):
+class Zygote:
+    """A process that imports granjax once and forks one ``granjax shear`` per attempt.
+
+    Each attempt is the CLI's ``main`` in a forked child with the fault hook installed
+    (``kind:N``); the child is a separate process, killed with a real SIGKILL, and its exit
+    status is read back through the zygote. Forking skips the ~2 s of imports an attempt
+    would otherwise pay again, and nothing else: JAX starts in the child (the persistent
+    compile cache is the session's).
+    """
+
+    def __init__(self):
+        env = dict(os.environ, PYTHONPATH=str(ROOT), JAX_PLATFORMS="cpu",
+                   XLA_FLAGS="--xla_force_host_platform_device_count=1")
+        self.proc = subprocess.Popen([sys.executable, "-c", ZYGOTE], cwd=ROOT, env=env,
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        assert self.proc.stdout.readline().strip() == "ready"
+
+    def run(self, argv, stderr: Path, fault: str = "", kill_after: float | None = None):
+        """(exit status, seconds); the child is SIGKILLed after ``kill_after`` seconds."""
+        t0 = time.perf_counter()
+        request = {"argv": argv, "stderr": str(stderr), "fault": fault}
+        self.proc.stdin.write(json.dumps(request) + "\n")
+        self.proc.stdin.flush()
+        pid = int(self.proc.stdout.readline())
+        ready, _, _ = select.select([self.proc.stdout], [], [], kill_after)
+        if not ready:
+            os.kill(pid, signal.SIGKILL)
+        status = int(self.proc.stdout.readline())
+        return status, time.perf_counter() - t0
+
+    def close(self):
+        self.proc.stdin.close()
+        self.proc.wait(timeout=60)
+
+
+@pytest.fixture
+def zygote():
+    z = Zygote()
+    yield z
+    z.close()
+
+
+def _shear(zygote: Zygote, out: Path, *extra: str, fault: str = "",
+           kill_after: float | None = None):
     """Run ``granjax shear`` (with the hook); returns (exit status, seconds)."""
-    env = dict(os.environ, PYTHONPATH=str(ROOT), JAX_PLATFORMS="cpu",
-               XLA_FLAGS="--xla_force_host_platform_device_count=1",
-               GRANJAX_TEST_FAULT=fault)
-    argv = [sys.executable, "-c", HOOK, "shear", "--out", str(out), *FLAGS, *extra]
-    t0 = time.perf_counter()
-    proc = subprocess.Popen(argv, cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True)
-    try:
-        _, err = proc.communicate(timeout=kill_after)
-    except subprocess.TimeoutExpired:
-        proc.send_signal(signal.SIGKILL)
-        _, err = proc.communicate()
-    assert proc.returncode in (0, -signal.SIGKILL), err[-3000:]
-    return proc.returncode, time.perf_counter() - t0
+    err = out.parent / f"{out.name}.stderr"
+    status, seconds = zygote.run(["shear", "--out", str(out), *FLAGS, *extra], err,
+                                 fault=fault, kill_after=kill_after)
+    assert status in (0, -signal.SIGKILL), err.read_text()[-3000:]
+    return status, seconds
 
 
 def _contents(folder: Path) -> dict[str, bytes]:
@@ -122,14 +193,14 @@ def _all_complete(folder: Path) -> None:
 
 
 @pytest.mark.slow
-def test_sigkill_anywhere_then_resume_is_bit_identical(tmp_path):
+def test_sigkill_anywhere_then_resume_is_bit_identical(tmp_path, zygote):
     reference = tmp_path / "reference"
-    status, seconds = _shear(reference)
+    status, seconds = _shear(zygote, reference)
     assert status == 0
     out = tmp_path / "killed"
     rng = np.random.default_rng(17)
     kills = {"snapshot": 0, "checkpoint": 0, "swap": 0, "history": 0, "time": 0}
-    attempts = [_shear(out, fault="snapshot:1")]  # before the first checkpoint
+    attempts = [_shear(zygote, out, fault="snapshot:1")]  # before the first checkpoint
     status = attempts[0][0]
     assert status == -signal.SIGKILL and not (out / runs.CHECKPOINT).exists()
     kills["snapshot"] += 1
@@ -138,14 +209,14 @@ def test_sigkill_anywhere_then_resume_is_bit_identical(tmp_path):
             break
         kind = rng.choice(["snapshot", "checkpoint", "swap", "history", "time"])
         if kind == "time":
-            attempts.append(_shear(out, "--resume",
+            attempts.append(_shear(zygote, out, "--resume",
                                    kill_after=rng.uniform(0.1, 1.0) * seconds))
         else:
-            attempts.append(_shear(out, "--resume", fault=f"{kind}:{rng.integers(1, 4)}"))
+            attempts.append(_shear(zygote, out, "--resume", fault=f"{kind}:{rng.integers(1, 4)}"))
         kills[kind] += attempts[-1][0] == -signal.SIGKILL
         _all_complete(out)
     assert sum(kills.values()) >= KILLS, kills
-    assert _shear(out, "--resume")[0] == 0
+    assert _shear(zygote, out, "--resume")[0] == 0
     assert _contents(out) == _contents(reference)
     hidden = [p for p in out.rglob(".*")]
     assert not hidden, hidden
