@@ -359,7 +359,7 @@ def snapshot_files(run, window: tuple[float, float] = WINDOW) -> list[tuple[int,
 
 
 def run_statistics(run, window: tuple[float, float] = WINDOW, points: int = 11,
-                   snapshots: bool = True) -> RunStatistics:
+                   snapshots: bool = True, graph_statistics=None) -> RunStatistics:
     """Statistics of the run folder ``run`` (see the module docstring for definitions).
 
     Args:
@@ -367,6 +367,10 @@ def run_statistics(run, window: tuple[float, float] = WINDOW, points: int = 11,
       window: critical-state strain window.
       points: running-mean width (history rows).
       snapshots: analyse the snapshots' topology (False: NaN topology, faster).
+      graph_statistics: the :class:`~granjax.topology.GraphStatistics` of the window
+        snapshots, keyed by (assembly, strain) as :func:`snapshot_files` gives them, for a
+        caller that analyses each snapshot once for more than these counts (None: the
+        snapshots are read and analysed here).
 
     Raises:
       ValueError: no history, or a snapshot with a defect (from :func:`read_snapshot`).
@@ -389,8 +393,11 @@ def run_statistics(run, window: tuple[float, float] = WINDOW, points: int = 11,
         for a, s, path in snapshot_files(run, window):
             if a not in row:
                 continue
-            graph = topology.load_bearing_graph(topology.read_snapshot(path))
-            per[row[a]].append(topology.graph_statistics(graph, topology.faces(graph)))
+            if graph_statistics is None:
+                graph = topology.load_bearing_graph(topology.read_snapshot(path))
+                per[row[a]].append(topology.graph_statistics(graph, topology.faces(graph)))
+            else:
+                per[row[a]].append(graph_statistics[(a, s)])
             strains.add(s)
     nbar = np.full(b, np.nan)
     ratt = np.full(b, np.nan)

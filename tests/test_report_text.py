@@ -8,7 +8,7 @@ import copy
 import pytest
 
 from granjax import paper
-from granjax.reproduce import build_summary, write_report
+from granjax.reproduce import Attached, Fabric, Reproduction, build_summary, write_report
 
 
 def _record(*, entropy_gap=0.1, order=True, low_n=3.225, crossing=True) -> dict:
@@ -69,9 +69,16 @@ def _record(*, entropy_gap=0.1, order=True, low_n=3.225, crossing=True) -> dict:
     }
 
 
+def _results(a: dict) -> Reproduction:
+    """The typed results of a record (its ``plan_record`` and ``lammps`` beside it)."""
+    a = copy.deepcopy(a)
+    return Reproduction.from_json(a, a.get("plan_record"), Attached(lammps=a.get("lammps")))
+
+
 def _report(tmp_path, name, a) -> tuple[dict, str]:
-    s = build_summary(copy.deepcopy(a))
-    text = write_report(tmp_path / name / "report.md", s, a, sections_root=tmp_path / "none")
+    r = _results(a)
+    s = build_summary(r)
+    text = write_report(tmp_path / name / "report.md", s, r, sections_root=tmp_path / "none")
     return s, text
 
 
@@ -343,14 +350,14 @@ def test_variant_files_decide_which_candidates_remain(tmp_path, closing):
 
 
 def _fabric_record(reconstructed, deviator_share):
-    return {"fabric": {
+    return Fabric.from_json({
         "graphs": 40, "assemblies": 8, "inertial_number": 9.2e-5, "contacts": 36000,
         "fabric_anisotropy": 0.25, "fabric_anisotropy_sem": 0.01,
         "force_anisotropy_normal": 0.24, "force_anisotropy_tangential": 0.06,
         "branch_anisotropy": 0.012, "stress_ratio": 0.286, "stress_ratio_sem": 0.007,
         "stress_ratio_reconstructed": reconstructed, "strong_contact_fraction": 0.42,
         "strong_stress_share": 0.71, "strong_deviator_share": deviator_share,
-        "sliding_fraction": 0.065, "force_tail_exponent": 1.5, "q_over_p_history": 0.283}}
+        "sliding_fraction": 0.065, "force_tail_exponent": 1.5, "q_over_p_history": 0.283})
 
 
 def test_fabric_section_follows_the_numbers():
@@ -367,4 +374,30 @@ def test_fabric_section_follows_the_numbers():
     # no pipe inside a cell: every table row has exactly three
     rows = [ln for ln in low.splitlines() if ln.startswith("| ")]
     assert rows and all(ln.count("|") == 3 for ln in rows)
-    assert fabric_section({}) == ["Not computed for this analysis (older analysis.json)."]
+    assert fabric_section(None) == ["Not computed for this analysis (older analysis.json)."]
+
+
+@pytest.mark.parametrize("folder", ["reproduce-quick", "reproduce"])
+def test_report_only_rebuilds_the_committed_summary_and_report(tmp_path, folder):
+    # the typed results hold every number of analysis.json, and summary.json and report.md
+    # are functions of them alone: --report-only on a copy gives the committed files again
+    import json
+    import shutil
+    from pathlib import Path
+
+    from granjax.reproduce import render_report
+
+    results = Path(__file__).parents[1] / "results"
+    out = tmp_path / "results" / folder
+    shutil.copytree(results / folder, out)
+    a = json.loads((out / "analysis.json").read_text())
+    assert Reproduction.from_json(a).to_json() == a
+    (out / "summary.json").unlink()
+    text = render_report(out, sections_root=results)
+    assert json.loads((out / "summary.json").read_text()) == json.loads(
+        (results / folder / "summary.json").read_text())
+    # the study sections' figure links are relative to the copy; every other line is the same
+    committed = (results / folder / "report.md").read_text().splitlines()
+    same = [(x, y) for x, y in zip(text.splitlines(), committed, strict=True)
+            if not (x.startswith("![") and "results/" in x)]
+    assert all(x == y for x, y in same) and len(same) > 200

@@ -11,14 +11,21 @@ sweep, the inertial-number series, every figure and Table 2, ``summary.json`` an
     summary = reproduce("quick", "results/reproduce-quick")          # resume=True continues
     reproduce("quick", "results/reproduce", main_run="runs/paper8")  # an existing run
 
-The DEM stages are in :mod:`granjax.reproduce._chain`, the figures in
-:mod:`granjax.reproduce._results` (``experiments/fig*.py`` are thin CLIs over them), the
-summary and report in :mod:`granjax.reproduce._report`. JAX is imported when a stage needs it;
-the caller enables float64 (``jax_enable_x64``) for the models and the float64 DEM.
+The DEM stages are in :mod:`granjax.reproduce._chain`. The analysis is three layers:
+compute (:mod:`granjax.reproduce._results`: each window snapshot analysed once, every figure
+and table a typed result of :mod:`granjax.reproduce._records`, together a
+:class:`Reproduction` written as ``DIR/analysis.json``), summary (:func:`build_summary`, a
+function of the results) and rendering (:mod:`granjax.reproduce._figures` draws the figures
+from the computed results, ``experiments/fig*.py`` are thin CLIs over it;
+:func:`write_report` writes report.md from the summary and the results). ``--report-only``
+(:func:`render_report`) reads the results back from analysis.json and runs the last two.
+JAX is imported when a stage needs it; the caller enables float64 (``jax_enable_x64``) for
+the models and the float64 DEM.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import time
@@ -32,24 +39,42 @@ from granjax.reproduce._chain import plan as plan
 from granjax.reproduce._chain import run_failed as run_failed
 from granjax.reproduce._chain import run_folder as run_folder
 from granjax.reproduce._chain import simulate as simulate
+from granjax.reproduce._figures import deficit_figure as deficit_figure
+from granjax.reproduce._figures import draw_all as draw_all
+from granjax.reproduce._figures import fabric_figure as fabric_figure
+from granjax.reproduce._figures import figure1 as figure1
+from granjax.reproduce._figures import figure3 as figure3
+from granjax.reproduce._figures import figure4 as figure4
+from granjax.reproduce._figures import figure5 as figure5
+from granjax.reproduce._figures import figure8 as figure8
+from granjax.reproduce._figures import figure9 as figure9
+from granjax.reproduce._figures import figure10 as figure10
+from granjax.reproduce._figures import limit_figure as limit_figure
+from granjax.reproduce._figures import table2 as table2
+from granjax.reproduce._records import Attached as Attached
+from granjax.reproduce._records import DeficitAngles as DeficitAngles
+from granjax.reproduce._records import Fabric as Fabric
+from granjax.reproduce._records import FrictionSweep as FrictionSweep
+from granjax.reproduce._records import JournalStats as JournalStats
+from granjax.reproduce._records import LimitStatistic as LimitStatistic
+from granjax.reproduce._records import ModelOne as ModelOne
+from granjax.reproduce._records import ModelThree as ModelThree
+from granjax.reproduce._records import ModelTwo as ModelTwo
+from granjax.reproduce._records import ParticleGraphs as ParticleGraphs
+from granjax.reproduce._records import PooledMeans as PooledMeans
+from granjax.reproduce._records import QuasistaticLimit as QuasistaticLimit
+from granjax.reproduce._records import Reproduction as Reproduction
+from granjax.reproduce._records import RunNumbers as RunNumbers
+from granjax.reproduce._records import ScaleRecord as ScaleRecord
+from granjax.reproduce._records import StressPorosity as StressPorosity
+from granjax.reproduce._records import Table2 as Table2
+from granjax.reproduce._records import json_ready as json_ready
 from granjax.reproduce._report import SEM_KEYS as SEM_KEYS
 from granjax.reproduce._report import SUMMARY_KEYS as SUMMARY_KEYS
 from granjax.reproduce._report import build_summary as build_summary
 from granjax.reproduce._report import write_report as write_report
 from granjax.reproduce._results import AnalysedRun as AnalysedRun
 from granjax.reproduce._results import analyse_run as analyse_run
-from granjax.reproduce._results import deficit_figure as deficit_figure
-from granjax.reproduce._results import fabric_figure as fabric_figure
-from granjax.reproduce._results import figure1 as figure1
-from granjax.reproduce._results import figure3 as figure3
-from granjax.reproduce._results import figure4 as figure4
-from granjax.reproduce._results import figure5 as figure5
-from granjax.reproduce._results import figure8 as figure8
-from granjax.reproduce._results import figure9 as figure9
-from granjax.reproduce._results import figure10 as figure10
-from granjax.reproduce._results import json_ready as json_ready
-from granjax.reproduce._results import limit_figure as limit_figure
-from granjax.reproduce._results import table2 as table2
 from granjax.reproduce._variants import attach as attach
 from granjax.reproduce._variants import compaction_numbers as compaction_numbers
 from granjax.runs import read_run_info as read_run_info
@@ -130,30 +155,34 @@ def reproduce(scale: str = "quick", out: str | os.PathLike | None = None, *,
     return summary
 
 
-def _peak_plateau_from_csv(out: Path) -> dict | None:
-    """:func:`granjax.analysis.peak_plateau` of the assembly-mean q/p stored in
-    ``out/figures/fig3_stress_porosity.csv`` (for an analysis record that predates it)."""
-    import csv
+def _read(out: Path, sections_root: str | os.PathLike) -> Reproduction:
+    """The results of ``out`` read back: ``analysis.json``, ``plan.json`` and the committed
+    files beside them (:func:`granjax.reproduce._variants.attach`)."""
+    need = [out / n for n in ("analysis.json", "plan.json")]
+    for f in need:
+        if not f.exists():
+            raise FileNotFoundError(f"render_report: {f} does not exist (run granjax reproduce "
+                                    "into this folder first)")
+    plan_record = json.loads(need[1].read_text())
+    return Reproduction.from_json(json.loads(need[0].read_text()), plan_record,
+                                  attach(out, sections_root))
 
-    import numpy as np
 
-    from granjax.analysis import peak_plateau
+def _write_summary_and_report(out: Path, r: Reproduction, sections_root) -> tuple[dict, str]:
+    from granjax import io
 
-    f = out / "figures" / "fig3_stress_porosity.csv"
-    if not f.exists():
-        return None
-    with open(f, newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    strain = np.array([float(r["strain"]) for r in rows])
-    qp = np.array([float(r["q_over_p_mean"]) for r in rows])
-    return peak_plateau(strain, qp)
+    summary = build_summary(r)
+    io.atomic_write_json(out / "summary.json", summary)
+    return summary, write_report(out / "report.md", summary, r, sections_root=sections_root)
 
 
 def render_report(out: str | os.PathLike, *, sections_root: str | os.PathLike = "results"
                   ) -> str:
-    """Write ``out/summary.json`` and ``out/report.md`` again from ``out/analysis.json`` and
-    ``out/plan.json`` alone (nothing simulated or analysed): e.g. after the report's writer
-    changed, or with the study sections of ``sections_root``.
+    """Write ``out/summary.json`` and ``out/report.md`` again from the results stored in
+    ``out/analysis.json`` and ``out/plan.json`` (nothing simulated or analysed): e.g. after
+    the report's writer changed, or with the study sections of ``sections_root``. An
+    analysis without the compaction's numbers gets them from the compaction markers (kept
+    in analysis.json: the markers are not committed).
 
     Returns:
       the report's text.
@@ -164,28 +193,13 @@ def render_report(out: str | os.PathLike, *, sections_root: str | os.PathLike = 
     from granjax import io
 
     out = Path(out)
-    need = [out / n for n in ("analysis.json", "plan.json")]
-    for f in need:
-        if not f.exists():
-            raise FileNotFoundError(f"render_report: {f} does not exist (run granjax reproduce "
-                                    "into this folder first)")
-    a = json.loads(need[0].read_text())
-    if not a.get("compaction"):  # the markers are not committed: keep their numbers
-        comp = compaction_numbers(out, json.loads(need[1].read_text()).get("main_run"))
+    r = _read(out, sections_root)
+    if not r.compaction:
+        comp = compaction_numbers(out, r.plan.get("main_run"))
         if comp:
-            a["compaction"] = comp
-            io.atomic_write_json(need[0], a)
-    a["plan_record"] = json.loads(need[1].read_text())
-    attach(a, out, sections_root)
-    if "peak_plateau" not in a["fig3"]:
-        plateau = _peak_plateau_from_csv(out)
-        if plateau is not None:
-            a["fig3"]["peak_plateau_mean_curve"] = plateau
-    summary = build_summary(a)
-    if summary.get("peak_plateau") is None:
-        summary["peak_plateau"] = a["fig3"].get("peak_plateau_mean_curve")
-    io.atomic_write_json(out / "summary.json", summary)
-    return write_report(out / "report.md", summary, a, sections_root=sections_root)
+            r = dataclasses.replace(r, compaction=comp)
+            io.atomic_write_json(out / "analysis.json", r.to_json())
+    return _write_summary_and_report(out, r, sections_root)[1]
 
 
 def _wall(out: Path, this_call: float) -> tuple[float, str, list]:
@@ -201,31 +215,20 @@ def _wall(out: Path, this_call: float) -> tuple[float, str, list]:
 def analyse(p: Plan, out: str | os.PathLike, *, progress: bool = True, log=print,
             sections_root="results", session_seconds: dict | None = None,
             t_start: float | None = None) -> dict:
-    """The analysis stage: figures into ``out/figures``, summary.json and report.md."""
+    """The analysis stage: every run analysed once into typed results (``out/analysis.json``),
+    their figures into ``out/figures``, then summary.json and report.md from the results as
+    stored (what ``--report-only`` reads)."""
     from granjax import __version__, io
-    from granjax.reproduce._results import json_ready, pooled_means, run_numbers
+    from granjax.reproduce import _results as res
 
     out = Path(out)
-    figs = out / "figures"
     t0 = time.monotonic() if t_start is None else t_start
     main = analyse_run(run_folder(out, p.main))
     log(f"analysed main run: {main.assemblies} assemblies, I = {main.inertial_number:.3g}")
-    r: dict = {"main": main, "scale_name": p.scale.name, "plan": p, "version": __version__}
-    r["pooled"] = pooled_means(main)
-    r["fig1"] = figure1(main.path, figs)
-    r["fig3"] = figure3(main, figs)
-    r["fig4"] = figure4(main, figs, seeds=p.scale.journal_seeds)
-    r["fig5"] = figure5(main, figs)
-    r["fig8"] = figure8(main, figs)
-    r["fig10"] = figure10(main, figs)
-    r["table2"] = table2(main, figs)
-    r["deficits"] = deficit_figure(main, figs)
-    r["fabric"] = fabric_figure(main, figs)
-    sweep = next((x for x in p.runs if x.name == "sweep"), None)
-    r["compaction"] = compaction_numbers(out, main.path)
-    r["sweep_failed"] = run_failed(out, sweep) if sweep else None
-    if sweep is not None and r["sweep_failed"] is None:
-        r["fig9"] = figure9(analyse_run(run_folder(out, sweep)), figs)
+    sweep_spec = next((x for x in p.runs if x.name == "sweep"), None)
+    sweep_failed = run_failed(out, sweep_spec) if sweep_spec else None
+    sweep = (res.friction_sweep(analyse_run(run_folder(out, sweep_spec)))
+             if sweep_spec is not None and sweep_failed is None else None)
     series, failed = [main], {}
     for spec in p.runs:
         if not spec.name.startswith("limit_"):
@@ -235,25 +238,29 @@ def analyse(p: Plan, out: str | os.PathLike, *, progress: bool = True, log=print
             failed[spec.name] = err
             continue
         series.append(analyse_run(run_folder(out, spec)))
-    r["limit_failed"] = failed
-    r["limit"] = limit_figure(series, figs) if len(series) > 1 else None
     lowest = min(series, key=lambda x: x.inertial_number)
-    r["lowest"] = run_numbers(lowest) if lowest is not main else None
     info = read_run_info(main.path)
-    r["scale"] = {"assemblies": main.assemblies, "disks": info["disks"],
-                  "increment": info["increment"], "strain": float(max(
-                      main.stats.curves.strain)), "dt": info["dt"],
-                  "inertial_number": main.inertial_number}
+    r = Reproduction(
+        scale_name=p.scale.name, version=__version__, pooled=res.pooled_means(main),
+        graphs=res.particle_graphs(main), stress=res.stress_porosity(main),
+        journals=res.journal_stats(main, seeds=p.scale.journal_seeds),
+        model1=res.model_one(main), model2=res.model_two(main), model3=res.model_three(main),
+        table2=res.table2_numbers(main), deficits=res.deficit_angles(main),
+        fabric=res.fabric(main), compaction=compaction_numbers(out, main.path),
+        sweep_failed=sweep_failed, sweep=sweep, limit_failed=failed,
+        limit=res.quasistatic_limit(series) if len(series) > 1 else None,
+        lowest=res.run_numbers(lowest) if lowest is not main else None,
+        scale=ScaleRecord(main.assemblies, info["disks"], info["increment"],
+                          float(max(main.stats.curves.strain)), info["dt"],
+                          main.inertial_number),
+        wall_seconds=None, wall_note=None, session_seconds=None)
+    draw_all(r, out / "figures")
     this_call = time.monotonic() - t0
-    r["wall_seconds"], r["wall_note"], calls = _wall(out, this_call)
-    r["session_seconds"] = dict(session_seconds or {}, total=this_call)
-    a = json_ready({k: v for k, v in r.items() if k not in ("main", "plan")})
-    io.atomic_write_json(out / "analysis.json", a)
-    a["plan_record"] = json.loads((out / "plan.json").read_text())
-    attach(a, out, sections_root)
-    summary = build_summary(a)
-    io.atomic_write_json(out / "summary.json", summary)
-    write_report(out / "report.md", summary, a, sections_root=sections_root)
+    wall, note, calls = _wall(out, this_call)
+    r = dataclasses.replace(r, wall_seconds=wall, wall_note=note, session_seconds=dict(
+        session_seconds or {}, total=this_call))
+    io.atomic_write_json(out / "analysis.json", r.to_json())
+    _write_summary_and_report(out, _read(out, sections_root), sections_root)
     io.atomic_write_json(out / "wall.json", {"calls": calls})
-    log(f"wrote {out}/report.md and summary.json ({r['wall_seconds']:.0f} s in all)")
-    return summary
+    log(f"wrote {out}/report.md and summary.json ({wall:.0f} s in all)")
+    return json.loads((out / "summary.json").read_text())

@@ -1,4 +1,5 @@
-"""The prose of report.md: every sentence a function of the summary and the analysis record.
+"""The prose of report.md: every sentence a function of the summary and the typed results
+(:class:`~granjax.reproduce._records.Reproduction`).
 
 Each statement is phrased from the sign and the size of a computed difference and quotes its
 standard error (a difference within :data:`RESOLVED` standard errors is called unresolved);
@@ -104,21 +105,23 @@ def _range_side(x, lo, hi) -> str:
     return "within"
 
 
-def critical_note(s: dict, a: dict) -> str:
+def critical_note(s: dict, r) -> str:
     """The critical strain's rule, how many assemblies settle, the mean-curve rule beside it,
     and the comparison with the paper's range."""
-    f3 = a["fig3"]
+    f3 = r.stress
     lo, hi = paper.CRITICAL_STRAIN
     rng = f"{100 * lo:.0f}–{100 * hi:.0f} %"
     txt = ("per assembly: the later strain from which the running mean (0.02 of strain) of q/p "
            "(from its peak) and of the porosity stay within max(2 std, 5 % of the change) of "
            "their tail (≥ 20 %) means")
-    if f3.get("critical_strain_settled") is not None:
-        txt += f"; {f3['critical_strain_settled']} of {f3['assemblies']} assemblies settle"
+    if f3.critical_strain_settled is not None:
+        txt += f"; {f3.critical_strain_settled} of {f3.assemblies} assemblies settle"
     c = s.get("critical_strain")
     if _ok(c):
         txt += f"; {_range_side(c, lo, hi)} the paper's {rng}"
-    mc = f3.get("critical_strain_mean_curve", f3.get("critical_strain") if not _ok(c) else None)
+    mc = f3.critical_strain_mean_curve
+    if mc is None and not _ok(c):  # older analyses: the mean-curve rule's strain only
+        mc = f3.critical_strain
     if _ok(mc):
         txt += (f"; the mean-curve rule (q/p within ±10 %, solid fraction within ±0.002 of the "
                 f"16–25 % means): {100 * mc:.1f} %, {_range_side(mc, lo, hi)} it")
@@ -159,24 +162,24 @@ def below_bound(x, bound: float, what: str) -> str:
             f"({x / bound:.1f}× it)")
 
 
-def friction_cells(f9: dict | None) -> tuple[str, str]:
+def friction_cells(f9) -> tuple[str, str]:
     """(granjax cell, note) of the n̄(μ) row: slopes, monotonicity and where Model II lies
     above the DEM."""
     if not f9:
         return "—", "no sweep"
-    mu, dem, sem, m2 = f9["friction"], f9["dem"], f9["dem_sem"], f9["model2"]
+    mu, dem, sem, m2 = f9.friction, f9.dem, f9.dem_sem, f9.model2
     above, below, tie = [], [], []
     for m, d, se, p in zip(mu, dem, sem, m2, strict=True):
         z = _sig(p - d, se)
         (tie if z is not None and z < RESOLVED else above if p > d else below).append(m)
     falls = all(b < a for a, b in zip(dem, dem[1:], strict=False))
-    cell = (f"DEM slope {f9['dem_slope']:.3f}, Model II {f9['model2_slope']:.3f} per unit μ; "
+    cell = (f"DEM slope {f9.dem_slope:.3f}, Model II {f9.model2_slope:.3f} per unit μ; "
             f"DEM {'falls' if falls else 'does not fall'} monotonically")
 
     def lst(x):
         return ", ".join(f"{v:g}" for v in x) if x else "none"
 
-    note = (f"I = {f9['inertial_number']:.2g}, {f9['assemblies_per_friction']} assemblies per "
+    note = (f"I = {f9.inertial_number:.2g}, {f9.assemblies_per_friction} assemblies per "
             f"μ; Model II above the DEM at μ = {lst(above)}; below at {lst(below)}; within "
             f"{RESOLVED:.0f} s.e. at {lst(tie)}")
     return cell, note
@@ -202,9 +205,9 @@ def order_cells(s: dict) -> tuple[str, str]:
             ("reproduced" if ok else "NOT reproduced") + ": " + "; ".join(steps))
 
 
-def build_lines(s: dict, a: dict, rec: dict) -> list[str]:
+def build_lines(s: dict, r, rec: dict) -> list[str]:
     """The command, the main run's origin and the wall time."""
-    cmd = f"granjax reproduce --scale {a['scale_name']}"
+    cmd = f"granjax reproduce --scale {r.scale_name}"
     ext = bool(rec.get("main_run"))
     if ext:
         cmd += " --main-run RUN"
@@ -216,13 +219,13 @@ def build_lines(s: dict, a: dict, rec: dict) -> list[str]:
     if cost:
         lines[-1] += (f" Cost: {sum(cost.values()):.2e} particle-steps, "
                       f"{s['wall_seconds']:.0f} s of wall time in "
-                      f"{a.get('wall_note', '').split(':')[0] or 'one call'}.")
+                      f"{(r.wall_note or '').split(':')[0] or 'one call'}.")
     else:
         lines[-1] += f" Wall time {s['wall_seconds']:.0f} s."
     return lines
 
 
-def _gap_sentence(name: str, label: str, s: dict, a: dict, low: dict | None, ref: float,
+def _gap_sentence(name: str, label: str, s: dict, r, low: dict | None, ref: float,
                   pct: bool = False) -> str:
     """How the gap to the paper moves from the main run to the lowest I and the limit, and
     whether the limit closes it."""
@@ -244,8 +247,8 @@ def _gap_sentence(name: str, label: str, s: dict, a: dict, low: dict | None, ref
                 f"{pm(low[name], low.get(name + '_sem'), d, pct)}: the gap {move} from "
                 f"{k * g_main:+.{d}f} to {k * g_low:+.{d}f}{unit}.")
     x0 = s.get(name + "_limit")
-    rec = limit_record(a, name) or {}
-    sp = rec.get("spread") or {}
+    rec = limit_record(r, name)
+    sp = (rec.spread if rec else None) or {}
     if _ok(x0):
         err = math.hypot(s.get(name + "_limit_sem") or 0.0, 0.5 * (sp.get("spread") or 0.0))
         gap = x0 - ref
@@ -261,13 +264,13 @@ def _gap_sentence(name: str, label: str, s: dict, a: dict, low: dict | None, ref
     return txt
 
 
-def differences(s: dict, a: dict, low: dict | None) -> list[str]:
+def differences(s: dict, r, low: dict | None) -> list[str]:
     """The "where we differ" list."""
     out = [
-        "- **n̄**: " + _gap_sentence("mean_coordination", "n̄", s, a, low,
+        "- **n̄**: " + _gap_sentence("mean_coordination", "n̄", s, r, low,
                                     paper.MEAN_COORDINATION),
         "- **Rattler fraction**: " + _gap_sentence("rattler_fraction", "the rattler fraction",
-                                                   s, a, low, paper.RATTLER_FRACTION, True),
+                                                   s, r, low, paper.RATTLER_FRACTION, True),
     ]
     h, hs = s.get("journal_entropy"), s.get("journal_entropy_sem")
     if _ok(h):
@@ -293,8 +296,8 @@ def differences(s: dict, a: dict, low: dict | None) -> list[str]:
             + " > ".join({"model1": "I", "model2": "II", "model3": "III"}[k]
                          for k in sorted(ld, key=ld.get, reverse=True)) + ".")
     out.append(txt)
-    df = a["deficits"]
-    by = df.get("by_coordination") or {}
+    df = r.deficits
+    by = df.by_coordination or {}
     ns = sorted(int(n) for n in by if "small" in by[n])
     trend = ""
     if len(ns) >= 2:
@@ -307,8 +310,8 @@ def differences(s: dict, a: dict, low: dict | None) -> list[str]:
         f"and {pm(s['deficit_large_deg'], s['deficit_large_deg_sem'], 1)}° (large), "
         f"{versus(s['deficit_large_deg'], s['deficit_large_deg_sem'], paper.DEFICIT_LARGE_DEG, 1)}; "  # noqa: E501
         "over every load-bearing particle, n = 2 included as 2π − 2θ (this project's "
-        f"convention; the paper does not state one); over n ≥ 3 only: {df['small_n_ge_3']:.1f}° "
-        f"and {df['large_n_ge_3']:.1f}°." + trend
+        f"convention; the paper does not state one); over n ≥ 3 only: {df.small_n_ge_3:.1f}° "
+        f"and {df.large_n_ge_3:.1f}°." + trend
         + (f" At the lowest I ({low['inertial_number']:.2g}): "
            f"{fmt(low['deficit_small_deg'], 1)}° and {fmt(low['deficit_large_deg'], 1)}°."
            if low and _ok(low.get("deficit_small_deg")) else ""))
@@ -316,15 +319,15 @@ def differences(s: dict, a: dict, low: dict | None) -> list[str]:
                f" against the paper's {100 * paper.PEAK_STRAIN:.0f} %: {peak_note(s)}.")
     out.append(f"- **Critical strain**: "
                f"{pm(s.get('critical_strain'), s.get('critical_strain_sem'), 1, True)}: "
-               f"{critical_note(s, a)}.")
-    f9 = a.get("fig9")
+               f"{critical_note(s, r)}.")
+    f9 = r.sweep
     if f9:
         cell, note = friction_cells(f9)
         out.append(f"- **n̄(μ)**: {cell}; {note}. The paper: Model II above the DEM except at "
                    f"μ ≈ {paper.MODEL2_CROSSING_FRICTION}. The sweep carries its own I "
-                   f"({f9['inertial_number']:.2g}); Model II has none.")
-    elif a.get("sweep_failed"):
-        out.append(f"- **n̄(μ)**: the friction sweep failed: {a['sweep_failed']}")
+                   f"({f9.inertial_number:.2g}); Model II has none.")
+    elif r.sweep_failed:
+        out.append(f"- **n̄(μ)**: the friction sweep failed: {r.sweep_failed}")
     return out
 
 
@@ -332,7 +335,7 @@ def _notes_gap(s: dict) -> str:
     return entropy_gap_note(s) + "."
 
 
-def scale_notes(s: dict, a: dict, rec: dict, low: dict | None) -> list[str]:
+def scale_notes(s: dict, r, rec: dict, low: dict | None) -> list[str]:
     """What this scale is against the paper's, and what it costs in accuracy."""
     from granjax.reproduce._chain import RATE, plan
     from granjax.scales import SCALES
@@ -342,7 +345,7 @@ def scale_notes(s: dict, a: dict, rec: dict, low: dict | None) -> list[str]:
     cost_paper = sum(pp.cost().values())
     cost_here = sum((rec.get("cost_particle_steps") or {}).values())
     notes = [
-        f"This report: scale `{a['scale_name']}`, main run {sc['assemblies']} assemblies at "
+        f"This report: scale `{r.scale_name}`, main run {sc['assemblies']} assemblies at "
         f"increment {sc['increment']:g} (I = {sc['inertial_number']:.2g}); the paper: "
         f"{paper.ASSEMBLIES} assemblies at {paper.INCREMENT:g} (granjax's I = "
         f"{pp.scene().inertial_number():.2g} there).", "",
@@ -364,28 +367,29 @@ def scale_notes(s: dict, a: dict, rec: dict, low: dict | None) -> list[str]:
             f"{fmt(low.get('journal_entropy'))}, against the main run's "
             f"{fmt(s['mean_coordination'])}, {pm(s['rattler_fraction'], None, 1, True)} and "
             f"{fmt(s['journal_entropy'])} at I = {sc['inertial_number']:.2g}.")
-    lim = a.get("limit") or {}
-    if lim.get("assemblies"):
-        others = [b for b, i in zip(lim["assemblies"], lim["inertial_number"], strict=True)
+    lim = r.limit
+    if lim and lim.assemblies:
+        others = [b for b, i in zip(lim.assemblies, lim.inertial_number, strict=True)
                   if abs(i - sc["inertial_number"]) > 1e-9 * sc["inertial_number"]]
         if others:
             span = (f"{min(others)}" if min(others) == max(others)
                     else f"{min(others)}–{max(others)}")
             notes.append(f"The I series' other runs have {span} assemblies each.")
-    for k, v in (a.get("limit_failed") or {}).items():
+    for k, v in (r.limit_failed or {}).items():
         notes.append(f"- run `{k}` failed loudly and is left out of the fits: {v}")
     return notes
 
 
-def limit_notes(s: dict, a: dict, recs: dict) -> list[str]:
-    """The I series table: per statistic the fit, its range over fit ranges and the data."""
-    lim = a.get("limit") or {}
+def limit_notes(s: dict, r, recs: dict) -> list[str]:
+    """The I series table: per statistic the fit, its range over fit ranges and the data
+    (``recs``: the :class:`~granjax.reproduce._records.LimitStatistic` per statistic)."""
+    lim = r.limit
     if not lim:
         return ["No inertial-number series in this plan."]
-    inertial = lim["inertial_number"]
+    inertial = lim.inertial_number
     ln = [f"Runs at {len(inertial)} inertial numbers "
-          f"({', '.join(f'{i:.2g}' for i in inertial)}; span {lim['span_decades']:.1f} decades; "
-          f"assemblies {', '.join(str(b) for b in lim['assemblies'])}), each statistic fitted "
+          f"({', '.join(f'{i:.2g}' for i in inertial)}; span {lim.span_decades:.1f} decades; "
+          f"assemblies {', '.join(str(b) for b in lim.assemblies)}), each statistic fitted "
           "by least squares of x(I) = x0 + a·I^b weighted by 1/s.e.², b in [0.1, 3]; x0 ± its "
           "jackknife s.e. over the assemblies of every run; *over fit ranges*: x0 refitted on "
           "every range of ≥ 3 contiguous runs.", "",
@@ -398,23 +402,23 @@ def limit_notes(s: dict, a: dict, recs: dict) -> list[str]:
                       "| | | | | |")
             continue
         data = ", ".join(f"{i:.2g}: {fmt(m, 4)} ± {fmt(sd, 4)}" for i, m, sd in zip(
-            inertial, e.get("mean", []), e.get("sem", []), strict=False))
-        fitd = e.get("fit")
-        sp = e.get("spread")
+            inertial, e.mean or [], e.sem or [], strict=False))
+        fitd = e.fit
+        sp = e.spread
         sp_txt = (f"{sp['lo']:.4f}–{sp['hi']:.4f} ({len(sp['x0'])} ranges)"
                   if sp and sp.get("x0") else "—")
         if fitd:
-            ln.append(f"| {name} ({e['estimator']}) | {pm(fitd['x0'], fitd['x0_sem'], 4)} | "
+            ln.append(f"| {name} ({e.estimator}) | {pm(fitd['x0'], fitd['x0_sem'], 4)} | "
                       f"{sp_txt} | {fitd['a']:.3g} | {fitd['b']:.2f} | {fitd['residual']:.2g} "
                       f"| {data} |")
         else:
-            ln.append(f"| {name} ({e['estimator']}) | — ({e.get('error')}) | {sp_txt} | | | | "
+            ln.append(f"| {name} ({e.estimator}) | — ({e.error}) | {sp_txt} | | | | "
                       f"{data} |")
     refs = {"mean_coordination": paper.MEAN_COORDINATION,
             "rattler_fraction": paper.RATTLER_FRACTION, "journal_entropy": paper.JOURNAL_ENTROPY}
     cross = []
     for name, ref in refs.items():
-        fitd = (recs.get(name) or {}).get("fit")
+        fitd = recs[name].fit if recs.get(name) else None
         if not fitd or fitd["a"] == 0:
             continue
         ratio = (ref - fitd["x0"]) / fitd["a"]
@@ -425,7 +429,7 @@ def limit_notes(s: dict, a: dict, recs: dict) -> list[str]:
         ln += ["", "Read the other way, the fitted curves reach the paper's values at a finite "
                "inertial number: " + "; ".join(cross) + "."]
     for name in refs:
-        fitd = (recs.get(name) or {}).get("fit")
+        fitd = recs[name].fit if recs.get(name) else None
         if fitd and (fitd["b"] < 0.1 + 1e-3 or fitd["b"] > 3.0 - 1e-3):
             ln += ["", f"The fit of {name} put b at the edge of its range ({fitd['b']:.2f}): "
                    "the data do not constrain the power law, and its x0 is not a measurement."]

@@ -1,21 +1,29 @@
 """``DIR/summary.json`` (the numbers for machines) and ``DIR/report.md`` (for people).
 
-Both are pure functions of the analysis record (``DIR/analysis.json``, the JSON-ready numbers
-of every figure, with ``plan_record`` = ``DIR/plan.json``): :func:`build_summary` and
-:func:`write_report`, so that ``granjax reproduce --report-only`` rebuilds both from the
-committed files alone. Every sentence is computed from those numbers
-(:mod:`granjax.reproduce._notes`); the paper's values come from :mod:`granjax.paper`.
+Both are pure functions of the typed results (:class:`~granjax.reproduce._records.
+Reproduction`): :func:`build_summary` of the results, :func:`write_report` of the summary and
+the results, so that ``granjax reproduce --report-only`` rebuilds both from the committed
+``DIR/analysis.json`` alone (:meth:`~granjax.reproduce._records.Reproduction.from_json`).
+Every sentence is computed from those numbers (:mod:`granjax.reproduce._notes`); the paper's
+values come from :mod:`granjax.paper`.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from pathlib import Path
 
 from granjax import paper
 from granjax.reproduce import _notes, _variants
 from granjax.reproduce._notes import fmt, pm
-from granjax.reproduce._results import LIMIT_STATISTICS, json_ready
+from granjax.reproduce._records import (
+    LIMIT_ESTIMATORS,
+    Fabric,
+    LimitStatistic,
+    Reproduction,
+    json_ready,
+)
 
 #: The keys of summary.json, besides the ``_sem`` companions.
 SUMMARY_KEYS = (
@@ -41,118 +49,91 @@ SEM_KEYS = (
 #: Sections another study may leave for the report: (folder under results/, heading).
 SECTIONS = (("speed_accuracy", "Speed and accuracy"), ("sensitivity", "Sensitivities"),
             ("stability", "Solver stability"))
-#: The estimator of each I-series statistic (the main run's: one estimator per statistic).
-LIMIT_ESTIMATORS = {name: est for name, est, _, _ in LIMIT_STATISTICS}
 
 
-def limit_record(a: dict, name: str) -> dict | None:
+def limit_record(r: Reproduction, name: str) -> LimitStatistic | None:
     """The I-series record of statistic ``name`` if it uses the main run's estimator
-    (:data:`LIMIT_ESTIMATORS`); an analysis without an estimator field averaged per-assembly
-    values, which for H_l is another estimator and is not used."""
-    rec = (a.get("limit") or {}).get(name)
-    if not rec:
+    (:data:`~granjax.reproduce._records.LIMIT_ESTIMATORS`); a record without an estimator
+    averaged per-assembly values, which for H_l is another estimator and is not used."""
+    rec = r.limit.statistic(name) if r.limit else None
+    if rec is None:
         return None
-    est = rec.get("estimator", "mean over assemblies")
+    est = rec.estimator or "mean over assemblies"
     if name != "mean_coordination" and est != LIMIT_ESTIMATORS[name]:
         return None
-    if rec.get("spread") is None and len(rec.get("mean") or []) >= 3:
-        from granjax.analysis import limit_spread
-
-        # kept in the record: the refits over every fit range are done once per analysis
-        rec["spread"] = limit_spread(a["limit"]["inertial_number"], rec["mean"], rec["sem"])
-    return dict(rec, estimator=est)
+    return dataclasses.replace(rec, estimator=est)
 
 
-def _main_numbers(a: dict) -> dict:
-    """The main run's pooled n̄, l̄ and rattler fraction (``a["pooled"]``); an analysis without
-    it gives the pooled n̄ and l̄ of Fig. 5 (no s.e.) and the main run's rattler fraction from
-    its I series."""
-    if a.get("pooled"):
-        return a["pooled"]
-    f5 = a.get("fig5") or {}
-    out = {"mean_coordination": f5.get("mean_coordination_pooled"),
-           "mean_valence": f5.get("mean_valence_pooled")}
-    lim = a.get("limit") or {}
-    inertial = (a.get("scale") or {}).get("inertial_number")
-    rf = lim.get("rattler_fraction") or {}
-    for k, i in enumerate(lim.get("inertial_number") or []):
-        if inertial and abs(i - inertial) <= 1e-9 * inertial:
-            out["rattler_fraction"] = rf.get("mean", [None] * (k + 1))[k]
-            out["rattler_fraction_sem"] = rf.get("sem", [None] * (k + 1))[k]
-    return out
-
-
-def _lowest(a: dict) -> dict | None:
-    """The run of the I series with the lowest I: ``a["lowest"]`` (every number of
-    :func:`granjax.reproduce._results.run_numbers`) or, without it, what the I series holds."""
-    lim = a.get("limit") or {}
-    inertial = lim.get("inertial_number") or []
+def lowest(r: Reproduction) -> dict | None:
+    """The run of the I series with the lowest I: what the I series holds for it, updated by
+    ``r.lowest`` (every number of :class:`~granjax.reproduce._records.RunNumbers`) when that
+    is the run."""
+    inertial = (r.limit.inertial_number if r.limit else None) or []
     if not inertial:
         return None
     k = min(range(len(inertial)), key=lambda j: inertial[j])
-    out = {"inertial_number": inertial[k], "assemblies": lim["assemblies"][k],
+    out = {"inertial_number": inertial[k], "assemblies": r.limit.assemblies[k],
            "distances": None, "deficit_small_deg": None, "deficit_large_deg": None}
-    for name in ("mean_coordination", "rattler_fraction", "journal_entropy"):
-        rec = limit_record(a, name)
-        out[name] = rec["mean"][k] if rec else None
-        out[name + "_sem"] = rec["sem"][k] if rec else None
-    low = a.get("lowest")
-    if low and abs(low["inertial_number"] - inertial[k]) <= 1e-9 * inertial[k]:
-        out.update(low)
+    for name in LIMIT_ESTIMATORS:
+        rec = limit_record(r, name)
+        out[name] = rec.mean[k] if rec else None
+        out[name + "_sem"] = rec.sem[k] if rec else None
+    low = r.lowest
+    if low and abs(low.inertial_number - inertial[k]) <= 1e-9 * inertial[k]:
+        out.update(low.to_json())
     return out
 
 
-def build_summary(a: dict) -> dict:
-    """summary.json from the analysis record ``a`` (see the module docstring)."""
+def build_summary(r: Reproduction) -> dict:
+    """summary.json from the results ``r``: the keys of :data:`SUMMARY_KEYS` with the
+    ``_sem`` of :data:`SEM_KEYS` (JSON-ready)."""
     from granjax import __version__
 
     s: dict = {}
-    main = _main_numbers(a)
+    main = r.pooled
     for key in ("mean_coordination", "rattler_fraction", "mean_valence"):
-        s[key], s[key + "_sem"] = main.get(key), main.get(key + "_sem")
-    f3 = a["fig3"]
-    per_assembly = "peak_plateau" in f3  # older analyses read the strains off the mean curve
+        s[key], s[key + "_sem"] = getattr(main, key), getattr(main, key + "_sem")
+    f3 = r.stress
+    per_assembly = f3.peak_plateau is not None  # older analyses read them off the mean curve
     for key in ("peak_strain", "critical_strain"):
-        s[key] = f3[key] if per_assembly else None
-        s[key + "_sem"] = f3[key + "_sem"] if per_assembly else None
-    s["peak_plateau"] = f3.get("peak_plateau")
+        s[key] = getattr(f3, key) if per_assembly else None
+        s[key + "_sem"] = getattr(f3, key + "_sem") if per_assembly else None
+    s["peak_plateau"] = f3.peak_plateau
     for key in ("q_over_p_critical", "porosity_critical"):
-        s[key], s[key + "_sem"] = f3[key], f3[key + "_sem"]
-    f4 = a["fig4"]
-    s["journal_entropy"], s["journal_entropy_sem"] = f4["journal_entropy"], f4[
-        "journal_entropy_sem"]
-    seed = f4["seed_study"]
+        s[key], s[key + "_sem"] = getattr(f3, key), getattr(f3, key + "_sem")
+    f4 = r.journals
+    s["journal_entropy"], s["journal_entropy_sem"] = f4.journal_entropy, f4.journal_entropy_sem
+    seed = f4.seed_study
     s["journal_entropy_seed_spread"] = seed["relative_spread"]
     p5 = [x for x in seed.get("l5_relative_std_of_probabilities") or [] if x is not None]
     s["journal_seed_spread_p5"] = max(p5) if p5 else None
     for key in ("journal_mean_l", "journal_mean_dm"):
-        s[key], s[key + "_sem"] = f4.get(key), f4.get(key + "_sem")
-    s["model1_entropy"] = f4["model1_entropy"]
-    s["model2_mean_coordination"] = a["fig8"]["model2_mean_coordination"]
-    f9 = a.get("fig9")
-    s["friction_sweep"] = ({"friction": f9["friction"], "dem": f9["dem"],
-                            "dem_sem": f9["dem_sem"], "model2": f9["model2"],
-                            "inertial_number": f9["inertial_number"]} if f9 else
-                           {"friction": [], "dem": [], "dem_sem": [], "model2": []})
-    t2 = a["table2"]
-    s["distances"], s["distances_sem"] = t2["distances"], t2["distances_sem"]
-    s["model3_reading"] = t2["model3_reading"]
-    s["scale"] = a["scale"]
-    for name in ("mean_coordination", "rattler_fraction", "journal_entropy"):
-        rec = limit_record(a, name) or {}
-        fit, spread = rec.get("fit"), rec.get("spread")
+        s[key], s[key + "_sem"] = getattr(f4, key), getattr(f4, key + "_sem")
+    s["model1_entropy"] = f4.model1_entropy
+    s["model2_mean_coordination"] = r.model2.model2_mean_coordination
+    f9 = r.sweep
+    s["friction_sweep"] = ({"friction": f9.friction, "dem": f9.dem, "dem_sem": f9.dem_sem,
+                            "model2": f9.model2, "inertial_number": f9.inertial_number}
+                           if f9 else {"friction": [], "dem": [], "dem_sem": [], "model2": []})
+    t2 = r.table2
+    s["distances"], s["distances_sem"] = t2.distances, t2.distances_sem
+    s["model3_reading"] = t2.model3_reading
+    s["scale"] = r.scale
+    for name in LIMIT_ESTIMATORS:
+        rec = limit_record(r, name)
+        fit, spread = (rec.fit, rec.spread) if rec else (None, None)
         s[name + "_limit"] = fit["x0"] if fit else None
         s[name + "_limit_sem"] = fit["x0_sem"] if fit else None
         s[name + "_limit_spread"] = spread["spread"] if spread else None
-    low = _lowest(a)
+    low = lowest(r)
     s["lowest_inertial"] = None if low is None else {
         k: low.get(k) for k in ("inertial_number", "mean_coordination", "rattler_fraction",
                                 "journal_entropy", "distances", "deficit_small_deg",
                                 "deficit_large_deg")}
-    d = a["deficits"]
+    d = r.deficits
     for key in ("deficit_small_deg", "deficit_large_deg"):
-        s[key], s[key + "_sem"] = d[key], d[key + "_sem"]
-    fab = a.get("fabric")
+        s[key], s[key + "_sem"] = getattr(d, key), getattr(d, key + "_sem")
+    fab = r.fabric
     s["fabric"] = None if not fab else {
         k: fab.get(k) for k in ("fabric_anisotropy", "fabric_direction",
                                 "force_anisotropy_normal", "force_anisotropy_tangential",
@@ -161,53 +142,53 @@ def build_summary(a: dict) -> dict:
                                 "strong_stress_share", "strong_deviator_share",
                                 "sliding_fraction", "force_tail_exponent", "q_over_p_history",
                                 "contacts", "graphs")}
-    s.update(_variants.summary_extras(a))
-    s["wall_seconds"] = a["wall_seconds"]
-    s["version"] = a.get("version", __version__)
+    s.update(_variants.summary_extras(r))
+    s["wall_seconds"] = r.wall_seconds
+    s["version"] = r.version or __version__
     return json_ready(s)
 
 
-def _limit_cell(s: dict, a: dict, name: str, pct: bool = False) -> str:
+def _limit_cell(s: dict, r: Reproduction, name: str, pct: bool = False) -> str:
     x0 = s.get(name + "_limit")
     if x0 is None:
         return "limit I → 0: not in this analysis"
-    rec = limit_record(a, name)
+    rec = limit_record(r, name)
     k = 100.0 if pct else 1.0
     d = 1 if pct else 3
     unit = " %" if pct else ""
-    spread = (rec or {}).get("spread") or {}
+    spread = (rec.spread if rec else None) or {}
     txt = f"limit I → 0: {pm(x0, s.get(name + '_limit_sem'), d, pct)}"
     if spread.get("x0"):
         txt += (f", {k * spread['lo']:.{d}f}–{k * spread['hi']:.{d}f}{unit} over "
                 f"{len(spread['x0'])} fit ranges")
-    low = _lowest(a) or {}
+    low = lowest(r) or {}
     if low.get(name) is not None:
         txt += (f"; lowest measured I = {low['inertial_number']:.2g}: "
                 f"{pm(low[name], low.get(name + '_sem'), d, pct)}")
     return txt
 
 
-def _table(s: dict, a: dict) -> list[str]:
+def _table(s: dict, r: Reproduction) -> list[str]:
     sc = s["scale"]
     It = f"I = {sc['inertial_number']:.2g}"
-    f4 = a["fig4"]
-    seed = f4["seed_study"]
+    f4 = r.journals
+    seed = f4.seed_study
     nb, lb = s["mean_coordination"], s["mean_valence"]
     rows = [
         ("load-bearing n̄", fmt(paper.MEAN_COORDINATION, 2),
          pm(nb, s["mean_coordination_sem"]),
          f"{It}; {_notes.versus(nb, s['mean_coordination_sem'], paper.MEAN_COORDINATION)}; "
-         f"{_limit_cell(s, a, 'mean_coordination')}"),
+         f"{_limit_cell(s, r, 'mean_coordination')}"),
         ("mean valence l̄", fmt(paper.MEAN_VALENCE, 2), pm(lb, s["mean_valence_sem"]),
          f"{It}; {_notes.valence_identity(nb, lb)}"),
         ("rattler fraction", f"≈ {100 * paper.RATTLER_FRACTION:.0f} %",
          pm(s["rattler_fraction"], s["rattler_fraction_sem"], 1, True),
-         f"{It}; {_limit_cell(s, a, 'rattler_fraction', pct=True)}"),
+         f"{It}; {_limit_cell(s, r, 'rattler_fraction', pct=True)}"),
         ("peak strain", f"{100 * paper.PEAK_STRAIN:.0f} %",
          pm(s["peak_strain"], s["peak_strain_sem"], 1, True), f"{It}; {_notes.peak_note(s)}"),
         ("critical strain", "–".join(f"{100 * x:.0f}" for x in paper.CRITICAL_STRAIN) + " %",
          pm(s["critical_strain"], s["critical_strain_sem"], 1, True),
-         f"{It}; {_notes.critical_note(s, a)}"),
+         f"{It}; {_notes.critical_note(s, r)}"),
         ("q/p at the critical state", "—", pm(s["q_over_p_critical"],
                                               s["q_over_p_critical_sem"]), It),
         _variants.lammps_row(s),
@@ -215,7 +196,7 @@ def _table(s: dict, a: dict) -> list[str]:
                                                    s["porosity_critical_sem"], 4), It),
         ("H_l measured (journals pooled)", fmt(paper.JOURNAL_ENTROPY),
          pm(s["journal_entropy"], s["journal_entropy_sem"]),
-         f"{It}; {f4['journals']} journals; {_limit_cell(s, a, 'journal_entropy')}"),
+         f"{It}; {f4.journals} journals; {_limit_cell(s, r, 'journal_entropy')}"),
         ("H_l predicted (Model I at the reported n̄)",
          f"{fmt(paper.MODEL1_ENTROPY)} (at n̄ {paper.MEAN_COORDINATION})",
          pm(s["model1_entropy"], None), _notes.entropy_gap_note(s)),
@@ -239,26 +220,26 @@ def _table(s: dict, a: dict) -> list[str]:
         (f"Model II n̄ at μ = {paper.FRICTION}", fmt(paper.MODEL2_MEAN_COORDINATION, 2),
          pm(s["model2_mean_coordination"], None), "the model alone (no DEM input)"),
         ("n̄(μ)", f"falls with μ; Model II above the DEM except at μ ≈ "
-         f"{paper.MODEL2_CROSSING_FRICTION}", *_notes.friction_cells(a.get("fig9"))),
+         f"{paper.MODEL2_CROSSING_FRICTION}", *_notes.friction_cells(r.sweep)),
         ("the μ ≈ 0.1 crossing", f"Model II below or at the DEM only near μ ≈ "
          f"{paper.MODEL2_CROSSING_FRICTION}", "—", _variants.crossing_sentence(s)),
         _variants.indentation_row(s),
         ("deficit angle, small particles", f"{paper.DEFICIT_SMALL_DEG:.0f}°",
          pm(s["deficit_small_deg"], s["deficit_small_deg_sem"], 1) + "°",
-         f"{It}; n ≥ 3 only: {a['deficits']['small_n_ge_3']:.1f}°"),
+         f"{It}; n ≥ 3 only: {r.deficits.small_n_ge_3:.1f}°"),
         ("deficit angle, large particles", f"{paper.DEFICIT_LARGE_DEG:.0f}°",
          pm(s["deficit_large_deg"], s["deficit_large_deg_sem"], 1) + "°",
-         f"{It}; n ≥ 3 only: {a['deficits']['large_n_ge_3']:.1f}°"),
+         f"{It}; n ≥ 3 only: {r.deficits.large_n_ge_3:.1f}°"),
     ]
-    t2 = a["table2"]
-    low = _lowest(a) or {}
+    t2 = r.table2
+    low = lowest(r) or {}
     for k, name in (("model1", "Model I"), ("model2", "Model II"), ("model3", "Model III")):
         note = It
         if k == "model3":
             other = "spread" if s["model3_reading"] == "cell" else "cell"
             note += (f"; reading `{s['model3_reading']}` (Eq. PlDeltaMIII as written); "
-                     f"`{other}`: {pm(t2['all']['model3_' + other], None, 4)}")
-        ex = t2["excluded_mass"][k]
+                     f"`{other}`: {pm(t2.all['model3_' + other], None, 4)}")
+        ex = t2.excluded_mass[k]
         if ex and ex > 0:
             note += (f"; the DEM has no particle where the model puts {100 * ex:.2f} % of its "
                      "mass (left out of the sum, which is otherwise infinite)")
@@ -287,11 +268,10 @@ _FABRIC_ROWS = (
 )
 
 
-def fabric_section(a: dict) -> list[str]:
+def fabric_section(f: Fabric | None) -> list[str]:
     """The report's fabric and force-network section: a table of the pooled statistics with
     their jackknife errors, and sentences that follow the numbers (the stress-force-fabric
     check, the strong network's share, sliding)."""
-    f = a.get("fabric")
     if not f:
         return ["Not computed for this analysis (older analysis.json)."]
 
@@ -301,10 +281,10 @@ def fabric_section(a: dict) -> list[str]:
             return "—"
         return f"{v:.{digits}f}" + (f" ± {e:.{digits}f}" if e is not None else "")
 
-    lines = [f"All {f['graphs']} critical-state graphs of the main run pooled as ratios of "
+    lines = [f"All {f.graphs} critical-state graphs of the main run pooled as ratios of "
              f"sums over the load-bearing contacts (rattlers out), at I = "
-             f"{f['inertial_number']:.2g}; standard errors: the jackknife over its "
-             f"{f['assemblies']} assemblies.", "", "| statistic | value |", "|---|---|"]
+             f"{f.inertial_number:.2g}; standard errors: the jackknife over its "
+             f"{f.assemblies} assemblies.", "", "| statistic | value |", "|---|---|"]
     lines += [f"| {label} | {cell(key, d)} |" for key, label, d in _FABRIC_ROWS]
     lines.append("")
     rec, qp, qh = (f.get("stress_ratio_reconstructed"), f.get("stress_ratio"),
@@ -318,9 +298,9 @@ def fabric_section(a: dict) -> list[str]:
             f"{'low' if ratio < 1 else 'high'}"
             + (f"; the history's q/p over the window: {qh:.3f}" if qh is not None else "")
             + f"): the relation leaves out the branch-length anisotropy (a_l = "
-            f"{f['branch_anisotropy']:.3f} here) and the correlation of forces with lengths.")
+            f"{f.get('branch_anisotropy'):.3f} here) and the correlation of forces with lengths.")
     if f.get("strong_contact_fraction") is not None:
-        frac, sp, sq = (f["strong_contact_fraction"], f["strong_stress_share"],
+        frac, sp, sq = (f.get("strong_contact_fraction"), f.get("strong_stress_share"),
                         f.get("strong_deviator_share"))
         lines.append(
             f"The strong network ({100 * frac:.0f} % of the contacts) carries "
@@ -328,22 +308,22 @@ def fabric_section(a: dict) -> list[str]:
             + f", the weak network the other {100 * (1 - sp):.0f} % of p"
             + (f" and {100 * (1 - sq):.0f} % of q." if sq is not None else "."))
     if f.get("sliding_fraction") is not None:
-        lines.append(f"{100 * f['sliding_fraction']:.1f} % of the load-bearing contacts are "
+        lines.append(f"{100 * f.get('sliding_fraction'):.1f} % of the load-bearing contacts are "
                      "at the Coulomb limit.")
     return lines
 
 
-def write_report(path: str | os.PathLike, s: dict, a: dict, *, sections_root="results") -> str:
-    """Writes report.md from the summary ``s`` and the analysis record ``a``: the command,
+def write_report(path: str | os.PathLike, s: dict, r: Reproduction, *,
+                 sections_root="results") -> str:
+    """Writes report.md from the summary ``s`` and the results ``r``: the command,
     scale and cost; the quantity | paper | granjax | note table; the differences from the
     paper; every figure; the studies' sections under ``sections_root``."""
     path = Path(path)
     out = path.parent
     sc = s["scale"]
     It = f"I = {sc['inertial_number']:.2g}"
-    lim = a.get("limit") or {}
-    rec = a.get("plan_record") or {}
-    lines = [f"# granjax reproduce — {a['scale_name']} scale", ""]
+    rec = r.plan
+    lines = [f"# granjax reproduce — {r.scale_name} scale", ""]
     lines += [
         f"Kuhn, *Dense granular flow at the critical state: maximum entropy and topological "
         f"disorder*, reproduced by granjax {s['version']}. Main run: {sc['assemblies']} "
@@ -353,19 +333,20 @@ def write_report(path: str | os.PathLike, s: dict, a: dict, *, sections_root="re
         f"step, dt = {sc['dt']:.4g}, to {100 * sc['strain']:.0f} % strain: inertial number "
         f"**{It}**.", "",
     ]
-    lines += _notes.build_lines(s, a, rec)
+    lines += _notes.build_lines(s, r, rec)
     lines += ["", "## Summary: the paper's numbers beside ours", "",
-              _notes.ESTIMATORS, "", *_table(s, a)]
+              _notes.ESTIMATORS, "", *_table(s, r)]
     lines += ["", "## Where we differ from the paper", ""]
-    lines += _notes.differences(s, a, _lowest(a))
+    lines += _notes.differences(s, r, lowest(r))
     lines += ["", "## Table 2 and the deficits at the lowest I", ""]
-    lines += _variants.lowest_table(s, a)
-    lines += ["", "## The rattler gap by experiment", ""] + _variants.variants_section(s, a)
-    lines += ["", "## Deficit-angle variants", ""] + _variants.deficit_variants_section(a)
-    lines += ["", "## Fabric and force network at the critical state", ""] + fabric_section(a)
-    lines += ["", "## Scale", ""] + _notes.scale_notes(s, a, rec, _lowest(a))
+    lines += _variants.lowest_table(s, r)
+    lines += ["", "## The rattler gap by experiment", ""] + _variants.variants_section(s, r)
+    lines += ["", "## Deficit-angle variants", ""] + _variants.deficit_variants_section(r)
+    lines += ["", "## Fabric and force network at the critical state", ""]
+    lines += fabric_section(r.fabric)
+    lines += ["", "## Scale", ""] + _notes.scale_notes(s, r, rec, lowest(r))
     fig = "figures"
-    f9 = a.get("fig9")
+    f9 = r.sweep
     lines += ["", "## Figures", "",
               "### Fig. 1: particle graphs", "",
               "Rattlers red, small voids (l = 3, 4) orange, large voids (l ≥ 6) green.", "",
@@ -375,7 +356,7 @@ def write_report(path: str | os.PathLike, s: dict, a: dict, *, sections_root="re
               f"![Fig. 3]({fig}/fig3_stress_porosity.png)", "",
               "### Fig. 4: journal probabilities P_{l,ΔM} (l = 5, 7) against Model I", "",
               f"Bars: the journals of all critical-state graphs pooled; boxes: one graph, "
-              f"{a['fig4']['seed_study']['seeds']} seeds.", "",
+              f"{r.journals.seed_study['seeds']} seeds.", "",
               f"![Fig. 4]({fig}/fig4_journal.png)", "",
               "### Fig. 5: Model I against the DEM (P_l, P_n)", "",
               f"![Fig. 5]({fig}/fig5_model1.png)", "",
@@ -389,10 +370,10 @@ def write_report(path: str | os.PathLike, s: dict, a: dict, *, sections_root="re
               *(["### Fabric and force network", "",
                  "Contact directions with the fit (1 + a_c cos 2(θ − θ_c))/2π; P(f/⟨f⟩) "
                  "with its exponential tail.", "", f"![fabric]({fig}/fabric.png)", ""]
-                if a.get("fabric") else []),
+                if r.fabric else []),
               "### The quasi-static limit", ""]
-    lines += _notes.limit_notes(s, a, {n: limit_record(a, n) for n in LIMIT_ESTIMATORS})
-    if lim.get("inertial_number"):
+    lines += _notes.limit_notes(s, r, {n: limit_record(r, n) for n in LIMIT_ESTIMATORS})
+    if r.limit and r.limit.inertial_number:
         lines += ["", f"![limit]({fig}/quasistatic_limit.png)"]
     root = Path(sections_root)
     for folder, heading in SECTIONS:

@@ -4,11 +4,10 @@ indentation (``DIR/compaction/chunk_NNN.json``), the q/p comparison with LAMMPS
 (``DIR/rattler_variants.json``, ``DIR/deficit_variants.json``, ``DIR/physics_variants.json``),
 and the n̄(μ) crossing read off the friction sweep.
 
-:func:`attach` puts what exists into the analysis record (``a["compaction"]``,
-``a["lammps"]``, ``a["rattler_variants"]``, ``a["deficit_variants"]``,
-``a["physics_variants"]``); every function after it reads only the record, so that
-``granjax reproduce --report-only`` rebuilds the rows from the committed files alone, and a
-file that is absent gives a row that says "not run".
+:func:`attach` reads what exists (:class:`~granjax.reproduce._records.Attached`); every
+function after it reads only the typed results (:class:`~granjax.reproduce._records.
+Reproduction`), so that ``granjax reproduce --report-only`` rebuilds the rows from the
+committed files alone, and a file that is absent gives a row that says "not run".
 """
 
 from __future__ import annotations
@@ -22,6 +21,7 @@ import numpy as np
 
 from granjax import paper
 from granjax.reproduce._notes import RESOLVED, _ok, fmt, pm
+from granjax.reproduce._records import Attached
 
 #: The committed LAMMPS q/p comparison (a ``results/reproduce`` file, read from ``DIR`` first).
 LAMMPS_FILE = "lammps_q_over_p.json"
@@ -54,53 +54,48 @@ def compaction_numbers(out: str | os.PathLike, main_run: str | os.PathLike | Non
             "packings": len(vals), "source": source}
 
 
-def attach(a: dict, out: str | os.PathLike, sections_root: str | os.PathLike = "results"
-           ) -> dict:
-    """Adds to the analysis record ``a`` (in place, and returns it) what the committed files
-    beside it hold: the compaction's indentation (markers, if ``a`` has none), the LAMMPS q/p
-    comparison (``out/lammps_q_over_p.json``, else ``sections_root/reproduce/…``) and the
-    variant tables of ``out``. Absent files leave their keys out."""
+def attach(out: str | os.PathLike, sections_root: str | os.PathLike = "results"
+           ) -> Attached:
+    """The committed files beside an analysis: the LAMMPS q/p comparison
+    (``out/lammps_q_over_p.json``, else ``sections_root/reproduce/…``) and the variant
+    tables of ``out`` (None where absent)."""
     out = Path(out)
-    if not a.get("compaction"):
-        comp = compaction_numbers(out, (a.get("plan_record") or {}).get("main_run"))
-        if comp:
-            a["compaction"] = comp
+    found = {}
     for f in (out / LAMMPS_FILE, Path(sections_root) / "reproduce" / LAMMPS_FILE):
         if f.exists():
-            a["lammps"] = json.loads(f.read_text())
+            found["lammps"] = json.loads(f.read_text())
             break
     for name in VARIANT_FILES:
         f = out / f"{name}.json"
         if f.exists():
-            a[name] = json.loads(f.read_text())
-    return a
+            found[name] = json.loads(f.read_text())
+    return Attached(**found)
 
 
 # -- summary.json ------------------------------------------------------------------------------
 
-def friction_crossing(f9: dict | None) -> dict | None:
+def friction_crossing(f9) -> dict | None:
     """Where Model II lies against the DEM over the sweep: μ values above, below and within
     :data:`RESOLVED` s.e., and whether the paper's statement (above at every μ except near
     its lowest, ≈ 0.1) holds."""
     if not f9:
         return None
     above, below, tie = [], [], []
-    for m, d, se, p in zip(f9["friction"], f9["dem"], f9["dem_sem"], f9["model2"],
+    for m, d, se, p in zip(f9.friction, f9.dem, f9.dem_sem, f9.model2,
                            strict=True):
         z = abs(p - d) / se if _ok(se) and se > 0 else None
         (tie if z is not None and z < RESOLVED else above if p > d else below).append(m)
-    near = [m for m in f9["friction"]
+    near = [m for m in f9.friction
             if abs(m - paper.MODEL2_CROSSING_FRICTION) <= 0.05 + 1e-12]
-    holds = bool(near) and all(m in above for m in f9["friction"] if m not in near) and all(
+    holds = bool(near) and all(m in above for m in f9.friction if m not in near) and all(
         m not in above for m in near)
     return {"above": above, "below": below, "within": tie, "near_paper_crossing": near,
             "paper_statement_holds": holds}
 
 
-def lammps_comparison(a: dict) -> dict | None:
+def lammps_comparison(lm: dict | None) -> dict | None:
     """granjax's critical-state q/p against LAMMPS's at granjax's I (LAMMPS's series
     interpolated linearly in log I, its s.e. the larger of the two bracketing runs')."""
-    lm = a.get("lammps")
     if not lm:
         return None
     g = lm["granjax"]
@@ -125,24 +120,24 @@ def lammps_comparison(a: dict) -> dict | None:
             "source": lm.get("source", "")}
 
 
-def summary_extras(a: dict) -> dict:
+def summary_extras(r) -> dict:
     """summary.json's keys from :func:`attach`'s files and the sweep: ``compaction_indentation``
     (and ``_sem``), ``q_over_p_lammps``, ``friction_crossing``, ``rattler_variants``,
     ``physics_variants``, ``deficit_variants`` (None where absent)."""
-    comp = a.get("compaction") or {}
+    comp = r.compaction or {}
     s = {"compaction_indentation": comp.get("mean_indentation_over_mean_radius"),
          "compaction_indentation_sem": comp.get("mean_indentation_over_mean_radius_sem"),
          "compaction_packings": comp.get("packings"),
-         "q_over_p_lammps": lammps_comparison(a),
-         "friction_crossing": friction_crossing(a.get("fig9"))}
-    rv = a.get("rattler_variants") or {}
+         "q_over_p_lammps": lammps_comparison(r.attached.lammps),
+         "friction_crossing": friction_crossing(r.sweep)}
+    rv = r.attached.rattler_variants or {}
     s["rattler_variants"] = [{k: v.get(k) for k in ("variant", "rattler_fraction", "sem")}
                              for v in rv.get("variants", [])] or None
-    pv = a.get("physics_variants") or {}
+    pv = r.attached.physics_variants or {}
     s["physics_variants"] = [{k: v.get(k) for k in (
         "variant", "d_rattler_fraction", "d_rattler_fraction_sem", "d_mean_coordination",
         "d_mean_coordination_sem")} for v in pv.get("variants", [])] or None
-    dv = a.get("deficit_variants") or {}
+    dv = r.attached.deficit_variants or {}
     s["deficit_variants"] = [{k: v.get(k) for k in ("variant", "small_deg", "large_deg")}
                              for v in dv.get("variants", [])] or None
     return s
@@ -198,11 +193,11 @@ def crossing_sentence(s: dict) -> str:
             f"{lst(c['below'])}; within {RESOLVED:.0f} s.e. at {lst(c['within'])}")
 
 
-def lowest_table(s: dict, a: dict) -> list[str]:
+def lowest_table(s: dict, r) -> list[str]:
     """Table 2 and the deficits at the main run and at the lowest-I run, side by side, with
     the change from one to the other in s.e. (the rows that move are the ones set by I)."""
     low = s.get("lowest_inertial") or {}
-    lowa = a.get("lowest") or {}
+    lowa = r.lowest.to_json() if r.lowest else {}
     if not low or not low.get("distances"):
         return ["Table 2 and the deficits at the lowest I: the lowest-I run of the series is "
                 "the main run or was not analysed for them."]
@@ -241,9 +236,9 @@ def lowest_table(s: dict, a: dict) -> list[str]:
     return out
 
 
-def _variant_rows(a: dict) -> tuple[list[tuple], dict | None]:
-    rv = (a.get("rattler_variants") or {}).get("variants") or []
-    pv = a.get("physics_variants") or {}
+def _variant_rows(r) -> tuple[list[tuple], dict | None]:
+    rv = (r.attached.rattler_variants or {}).get("variants") or []
+    pv = r.attached.physics_variants or {}
     base = (pv.get("baseline") or {}) if pv else {}
     rows = []
     default = next((v for v in rv if v.get("default")), None)
@@ -266,12 +261,12 @@ def _variant_rows(a: dict) -> tuple[list[tuple], dict | None]:
     return rows, (pv or None)
 
 
-def variants_section(s: dict, a: dict) -> list[str]:
+def variants_section(s: dict, r) -> list[str]:
     """The rattler gap by experiment: one table of the census and the physics variants, then
     which candidates are excluded (Δrattlers within :data:`RESOLVED` s.e. of 0, or less than a
     fifth of the gap to the paper's ≈ 11 %) and which remain."""
-    rows, pv = _variant_rows(a)
-    rv = a.get("rattler_variants") or {}
+    rows, pv = _variant_rows(r)
+    rv = r.attached.rattler_variants or {}
     if not rows:
         return ["Census variants: not run. Physics variants: not run "
                 "(`experiments/census_variants.py DIR` writes the first; the second is "
@@ -341,9 +336,9 @@ def variants_section(s: dict, a: dict) -> list[str]:
     return out
 
 
-def deficit_variants_section(a: dict) -> list[str]:
+def deficit_variants_section(r) -> list[str]:
     """The deficit-angle variants (neighbour sets × n = 2 conventions), the default named."""
-    dv = (a.get("deficit_variants") or {}).get("variants") or []
+    dv = (r.attached.deficit_variants or {}).get("variants") or []
     if not dv:
         return ["Deficit-angle variants: not run (`experiments/census_variants.py DIR`)."]
     out = ["| variant | small (°) | large (°) | against the paper's "
@@ -357,7 +352,7 @@ def deficit_variants_section(a: dict) -> list[str]:
     default = next((v for v in dv if v.get("default")), None)
     nearest = min(dv, key=lambda v: abs(v["small_deg"] - paper.DEFICIT_SMALL_DEG)
                   + abs(v["large_deg"] - paper.DEFICIT_LARGE_DEG))
-    dd = (a.get("deficit_variants") or {}).get("default_reason", "")
+    dd = (r.attached.deficit_variants or {}).get("default_reason", "")
     out += ["", (f"Default: `{default['variant']}`" + (f" ({dd})" if dd else "") + ". "
                  if default else "")
             + f"Nearest the paper's pair: `{nearest['variant']}`"
