@@ -209,81 +209,31 @@ def draw_all(r, out: str | os.PathLike) -> None:
 
 # --- one figure of one run: compute, draw, return its JSON (experiments/fig*.py) ---------------
 
-def figure1(run: str | os.PathLike, out: str | os.PathLike, *, assembly: int = 0) -> dict:
-    """Paper Fig. 1 of a shear folder (:func:`~granjax.reproduce._results.particle_graphs`)."""
-    g = res.particle_graphs(run, assembly=assembly)
-    draw_particle_graphs(g, Path(out))
-    return g.to_json()
+def _one_figure(compute, draw, what: str):
+    def figure(run, out: str | os.PathLike, **options) -> dict | None:
+        result = compute(run, **options)
+        if result is None:
+            return None
+        draw(result, Path(out))
+        return result.to_json()
+
+    figure.__doc__ = (f"{what}: ``{compute.__name__}(run, **options)`` of "
+                      ":mod:`granjax.reproduce._results` drawn into ``out``; returns its JSON "
+                      "(None where nothing was computed).")
+    return figure
 
 
-def figure3(r: res.AnalysedRun, out: str | os.PathLike) -> dict:
-    """Paper Fig. 3 (:func:`~granjax.reproduce._results.stress_porosity`)."""
-    f = res.stress_porosity(r)
-    draw_stress_porosity(f, Path(out))
-    return f.to_json()
-
-
-def figure4(r: res.AnalysedRun, out: str | os.PathLike, *, seeds: int = 50,
-            valences=(5, 7)) -> dict:
-    """Paper Fig. 4 (:func:`~granjax.reproduce._results.journal_stats`)."""
-    j = res.journal_stats(r, seeds=seeds, valences=valences)
-    draw_journal_stats(j, Path(out))
-    return j.to_json()
-
-
-def figure5(r: res.AnalysedRun, out: str | os.PathLike) -> dict:
-    """Paper Fig. 5 (:func:`~granjax.reproduce._results.model_one`)."""
-    m = res.model_one(r)
-    draw_model_one(m, Path(out))
-    return m.to_json()
-
-
-def figure8(r: res.AnalysedRun, out: str | os.PathLike) -> dict:
-    """Paper Fig. 8 (:func:`~granjax.reproduce._results.model_two`)."""
-    m = res.model_two(r)
-    draw_model_two(m, Path(out))
-    return m.to_json()
-
-
-def figure9(sweep: res.AnalysedRun, out: str | os.PathLike) -> dict:
-    """Paper Fig. 9 (:func:`~granjax.reproduce._results.friction_sweep`)."""
-    f = res.friction_sweep(sweep)
-    draw_friction_sweep(f, Path(out))
-    return f.to_json()
-
-
-def figure10(r: res.AnalysedRun, out: str | os.PathLike) -> dict:
-    """Paper Fig. 10 (:func:`~granjax.reproduce._results.model_three`)."""
-    m = res.model_three(r)
-    draw_model_three(m, Path(out))
-    return m.to_json()
-
-
-def table2(r: res.AnalysedRun, out: str | os.PathLike) -> dict:
-    """Table 2 (:func:`~granjax.reproduce._results.table2_numbers`)."""
-    t = res.table2_numbers(r)
-    draw_table2(t, Path(out))
-    return t.to_json()
-
-
-def deficit_figure(r: res.AnalysedRun, out: str | os.PathLike) -> dict:
-    """The deficit angles (:func:`~granjax.reproduce._results.deficit_angles`)."""
-    d = res.deficit_angles(r)
-    draw_deficit_angles(d, Path(out))
-    return d.to_json()
-
-
-def fabric_figure(r: res.AnalysedRun, out: str | os.PathLike) -> dict | None:
-    """The fabric (:func:`~granjax.reproduce._results.fabric`); None when not computed."""
-    f = res.fabric(r)
-    if f is None:
-        return None
-    draw_fabric(f, Path(out))
-    return f.to_json()
-
-
-def limit_figure(series: list[res.AnalysedRun], out: str | os.PathLike) -> dict:
-    """The quasi-static limit (:func:`~granjax.reproduce._results.quasistatic_limit`)."""
-    q = res.quasistatic_limit(series)
-    draw_quasistatic_limit(q, Path(out))
-    return q.to_json()
+figure1 = _one_figure(res.particle_graphs, draw_particle_graphs,
+                      "Paper Fig. 1 of a shear folder (``assembly=``)")
+figure3 = _one_figure(res.stress_porosity, draw_stress_porosity, "Paper Fig. 3")
+figure4 = _one_figure(res.journal_stats, draw_journal_stats,
+                      "Paper Fig. 4 (``seeds=``, ``valences=``)")
+figure5 = _one_figure(res.model_one, draw_model_one, "Paper Fig. 5")
+figure8 = _one_figure(res.model_two, draw_model_two, "Paper Fig. 8")
+figure9 = _one_figure(res.friction_sweep, draw_friction_sweep, "Paper Fig. 9 of a sweep run")
+figure10 = _one_figure(res.model_three, draw_model_three, "Paper Fig. 10")
+table2 = _one_figure(res.table2_numbers, draw_table2, "Table 2")
+deficit_figure = _one_figure(res.deficit_angles, draw_deficit_angles, "The deficit angles")
+fabric_figure = _one_figure(res.fabric, draw_fabric, "The fabric and force network")
+limit_figure = _one_figure(res.quasistatic_limit, draw_quasistatic_limit,
+                           "The quasi-static limit of a list of analysed runs")

@@ -49,8 +49,9 @@ def json_ready(x):
 # --- typed results -----------------------------------------------------------------------------
 
 def figure_only():
-    """A field a figure draws that is not written to JSON (None when read back)."""
-    return dataclasses.field(default=None, repr=False, compare=False,
+    """A field a figure draws that is not written to JSON (None when read back); keyword
+    only."""
+    return dataclasses.field(default=None, repr=False, compare=False, kw_only=True,
                              metadata={"figure": True})
 
 
@@ -119,6 +120,20 @@ class ScaleRecord(Result):
 
 
 @dataclasses.dataclass(frozen=True)
+class _Drawn(Result):
+    """A result drawn as one figure with a title: ``label`` ("B assemblies, I = …")."""
+
+    label: str | None = figure_only()
+
+
+@dataclasses.dataclass(frozen=True)
+class _Panel(_Drawn):
+    """A result drawn as one P_n panel (:func:`granjax.plotting.plot_distribution_panels`)."""
+
+    panel: dict | None = figure_only()
+
+
+@dataclasses.dataclass(frozen=True)
 class ParticleGraphs(Result):
     """Paper Fig. 1: the load-bearing graphs of one assembly at strain 0 and at its last
     window snapshot (n̄ and rattler fraction of each panel: ``fig1a_initial``,
@@ -135,7 +150,7 @@ class ParticleGraphs(Result):
 
 
 @dataclasses.dataclass(frozen=True)
-class StressPorosity(Result):
+class StressPorosity(_Drawn):
     """Paper Fig. 3: per-assembly peak and critical strains (mean ± s.e.; ``critical_strain
     _settled`` assemblies settle), the plateau of the mean curve and its band-rule critical
     strain, q/p and porosity over the window (mean ± s.e.)."""
@@ -155,11 +170,10 @@ class StressPorosity(Result):
     assemblies: int
     curves: analysis.Curves | None = figure_only()
     snapshot_strains: tuple | None = figure_only()
-    label: str | None = figure_only()
 
 
 @dataclasses.dataclass(frozen=True)
-class JournalStats(Result):
+class JournalStats(_Drawn):
     """Paper Fig. 4: the pooled journals' H_l, ⟨l⟩ and ⟨ΔM⟩ (jackknife s.e.), Model I's H_l
     at the pooled n̄, journal counts and costs, and the seed study on one graph
     (``seed_study``: snapshot, seeds, failed, entropy mean and std, their ratio, the
@@ -186,11 +200,10 @@ class JournalStats(Result):
     measured: np.ndarray | None = figure_only()
     model: np.ndarray | None = figure_only()
     seed_probabilities: np.ndarray | None = figure_only()
-    label: str | None = figure_only()
 
 
 @dataclasses.dataclass(frozen=True)
-class ModelOne(Result):
+class ModelOne(_Drawn):
     """Paper Fig. 5: Model I against the DEM at the pooled n̄; ``P_l`` and ``P_n``:
     {"values", "dem", "model1"} over l = 3 … l_max and n = 2 … n_max."""
 
@@ -198,11 +211,10 @@ class ModelOne(Result):
     mean_valence_pooled: float
     P_l: dict
     P_n: dict
-    label: str | None = figure_only()
 
 
 @dataclasses.dataclass(frozen=True)
-class ModelTwo(Result):
+class ModelTwo(_Panel):
     """Paper Fig. 8: Model II (μ = 0.5) beside the DEM's P_n (n = ``values``) and its mean
     deficits (degrees, small and large)."""
 
@@ -212,12 +224,10 @@ class ModelTwo(Result):
     dem: list
     model2: list
     model2_mean_deficit_deg: list
-    panel: dict | None = figure_only()
-    label: str | None = figure_only()
 
 
 @dataclasses.dataclass(frozen=True)
-class ModelThree(Result):
+class ModelThree(_Panel):
     """Paper Fig. 10: Model III in both readings of Eq. (HIII) beside the DEM's P_n."""
 
     dem_mean_coordination: float
@@ -225,12 +235,10 @@ class ModelThree(Result):
     dem: list
     model3_cell: list
     model3_spread: list
-    panel: dict | None = figure_only()
-    label: str | None = figure_only()
 
 
 @dataclasses.dataclass(frozen=True)
-class FrictionSweep(Result):
+class FrictionSweep(_Drawn):
     """Paper Fig. 9: the DEM's n̄ per μ (mean ± s.e. over its assemblies) and Model II's,
     their slopes per unit μ, whether the DEM falls monotonically. Figure-only: Model II on
     a fine μ grid."""
@@ -246,7 +254,6 @@ class FrictionSweep(Result):
     assemblies_per_friction: int
     grid: np.ndarray | None = figure_only()
     curve: list | None = figure_only()
-    label: str | None = figure_only()
 
 
 @dataclasses.dataclass(frozen=True)
