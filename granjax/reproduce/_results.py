@@ -52,14 +52,15 @@ L_MAX, N_MAX = paper.L_MAX, 7
 
 @dataclasses.dataclass(frozen=True)
 class SnapshotTopology:
-    """One snapshot with its load-bearing graph and faces (kept for the figures that draw or
-    re-journal one graph)."""
+    """One snapshot (strain: engineering strain) with its load-bearing graph and its faces
+    (None where only the graph was built), kept for the figures that draw or re-journal one
+    graph."""
 
     path: Path
     strain: float
     snapshot: topology.Snapshot
     graph: topology.ContactGraph
-    faces: topology.Faces
+    faces: topology.Faces | None
 
 
 @dataclasses.dataclass(frozen=True)
