@@ -17,7 +17,8 @@ One owner for what granjax reads from and writes for LAMMPS:
 - :func:`format_snapshot_dumps` / :func:`write_snapshot_dumps`: a granjax snapshot as a
   per-atom dump and a contact ``dump local`` (what OVITO opens; :func:`from_lammps` reads it
   back);
-- :func:`write_data_file`: a ``read_data`` file (atom_style sphere);
+- :func:`write_data_file` / :func:`read_data_file`: a ``read_data`` file (atom_style sphere)
+  and back;
 - :func:`run_lammps`: ``lmp`` (or ``mpirun -np R lmp``) as a subprocess, with the library path
   of its installation, and :func:`loop_times` from its log.
 
@@ -590,6 +591,104 @@ def write_data_file(path: str | os.PathLike, *, box: Any, positions: Any, diamet
         lines += [f"{ii[k]} {r(vs[k][0])} {r(vs[k][1])} 0.0 0.0 0.0 {r(ws[k])}"
                   for k in range(n)]
     return io.atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+class DataFile(NamedTuple):
+    """A LAMMPS data file of ``atom_style sphere`` (2D), in the file's atom order.
+
+    Attributes:
+      box: (2, 2) float, the cell matrix H (columns a = (Lx, 0), b = (xy, Ly)).
+      origin: (2,) float, the corner (xlo, ylo).
+      ids: (N,) int, atom ids.
+      types: (N,) int, atom types.
+      diameters: (N,) float, the per-atom diameters.
+      density: (N,) float, the per-atom density column.
+      positions: (N, 2) float, Cartesian x, y as written (image flags not applied).
+      velocities: (N, 2) float, vx, vy (zeros without a ``Velocities`` section).
+      spins: (N,) float, omega_z (zeros without a ``Velocities`` section).
+    """
+
+    box: np.ndarray
+    origin: np.ndarray
+    ids: np.ndarray
+    types: np.ndarray
+    diameters: np.ndarray
+    density: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    spins: np.ndarray
+
+
+def _is_number(word: str) -> bool:
+    try:
+        float(word)
+    except ValueError:
+        return False
+    return True
+
+
+def read_data_file(path: str | os.PathLike) -> DataFile:
+    """A LAMMPS data file of ``atom_style sphere`` (what :func:`write_data_file` writes, or
+    LAMMPS's ``write_data``; gzipped if ``path`` ends in ``.gz``): the header's counts and box,
+    the ``Atoms`` rows (id type diameter density x y z [ix iy iz]) and the ``Velocities`` rows
+    (id vx vy vz wx wy wz); other sections (``Masses``, ``Pair Coeffs``, ...) are skipped.
+
+    Raises:
+      ValueError: no ``atoms`` count or no ``Atoms`` section, an ``Atoms`` section of
+        another style than sphere, rows that are short or fewer or more than the count, or
+        ``Velocities`` rows whose ids are not the atoms'.
+    """
+    header: list[list[str]] = []
+    sections: dict[str, tuple[str, list[list[str]]]] = {}
+    current = None
+    for raw in _read_text(path).splitlines()[1:]:  # the first line is the title
+        text, _, comment = raw.partition("#")
+        words = text.split()
+        if not words:
+            continue
+        if not _is_number(words[0]):
+            current = " ".join(words)
+            sections[current] = (comment.strip(), [])
+        elif current is None:
+            header.append(words)
+        else:
+            sections[current][1].append(words)
+    count, xy = None, 0.0
+    lo, hi = np.zeros(2), np.zeros(2)
+    for words in header:
+        keys = words[-2:]
+        if keys[-1] == "atoms":
+            count = int(words[0])
+        elif keys == ["xlo", "xhi"]:
+            lo[0], hi[0] = float(words[0]), float(words[1])
+        elif keys == ["ylo", "yhi"]:
+            lo[1], hi[1] = float(words[0]), float(words[1])
+        elif words[-3:] == ["xy", "xz", "yz"]:
+            xy = float(words[0])
+    if count is None or "Atoms" not in sections:
+        raise ValueError(f"{path}: no 'atoms' count or no 'Atoms' section (not a LAMMPS data "
+                         "file?)")
+    style, rows = sections["Atoms"]
+    if style and style != "sphere":
+        raise ValueError(f"{path}: 'Atoms # {style}': only atom_style sphere is read")
+    if len(rows) != count or any(len(r) < 7 for r in rows):
+        raise ValueError(f"{path}: {len(rows)} 'Atoms' rows (header says {count} atoms), each "
+                         "id type diameter density x y z")
+    ids = np.array([int(r[0]) for r in rows], np.int64)
+    types = np.array([int(r[1]) for r in rows], np.int64)
+    values = np.array([r[2:6] for r in rows], np.float64).reshape(count, 4)
+    velocities, spins = np.zeros((count, 2)), np.zeros(count)
+    if "Velocities" in sections:
+        vel = sections["Velocities"][1]
+        where = {int(a): k for k, a in enumerate(ids)}
+        at = [where.get(int(r[0]), -1) for r in vel]
+        if len(vel) != count or min(at, default=0) < 0 or any(len(r) < 7 for r in vel):
+            raise ValueError(f"{path}: the 'Velocities' rows (id vx vy vz wx wy wz) are not "
+                             f"one per atom ({len(vel)} for {count})")
+        v = np.array([r[1:7] for r in vel], np.float64).reshape(-1, 6)
+        velocities[at], spins[at] = v[:, :2], v[:, 5]
+    return DataFile(np.array([[hi[0] - lo[0], xy], [0.0, hi[1] - lo[1]]]), lo, ids, types,
+                    values[:, 0], values[:, 1], values[:, 2:4], velocities, spins)
 
 
 # --- running LAMMPS --------------------------------------------------------------------------

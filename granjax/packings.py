@@ -36,8 +36,8 @@ def from_snapshots(scene, paths: Sequence, *, friction=None, check: float | str 
     """Compacted :class:`granjax.dem.Assemblies` from strain-0 snapshot files.
 
     Args:
-      scene: the :class:`granjax.dem.Scene` to shear with (its dtype and dt_ratio; its disks
-        must be the snapshots' radii).
+      scene: the :class:`granjax.dem.Scene` to shear with (its dtype and dt_ratio; its disks of
+        each snapshot's ``meta.seed`` must be the snapshot's radii).
       paths: snapshot files, one per assembly (the batch order).
       friction: shear-stage μ per assembly (default: each snapshot's ``meta.friction``).
       check: largest allowed |p_rebuilt / p_snapshot - 1| (None: no check; "auto": the
@@ -63,12 +63,12 @@ def from_snapshots(scene, paths: Sequence, *, friction=None, check: float | str 
     if not paths:
         raise ValueError("from_snapshots: no snapshot files")
     pos, boxes, metas = [], [], []
-    radius = scene.radii()
-    for path in paths:
+    for k, path in enumerate(paths):
         with np.load(path, allow_pickle=False) as z:
             box = np.asarray(z["box"], np.float64)
             meta = json.loads(str(z["meta"]))
             radii = np.asarray(z["radii"])
+            radius = scene.radii(int(meta.get("seed", k)))
             if radii.shape != radius.shape or not np.allclose(radii, radius, rtol=0,
                                                               atol=1e-12):
                 raise ValueError(f"from_snapshots: {path}: radii differ from the scene's")
@@ -85,8 +85,9 @@ def from_snapshots(scene, paths: Sequence, *, friction=None, check: float | str 
     kn = np.asarray([m.get("normal_stiffness", scene.normal_stiffness) for m in metas])
     ratio = np.asarray([m.get("tangential_stiffness", kn[k] * scene.stiffness_ratio) / kn[k]
                         for k, m in enumerate(metas)])
+    seeds = tuple(int(m.get("seed", k)) for k, m in enumerate(metas))
     params = driver.make_params(scene, friction=mu, normal_stiffness=kn,
-                                stiffness_ratio=ratio, stage="shear")
+                                stiffness_ratio=ratio, stage="shear", seeds=seeds)
     eng = driver.engine_for(scene, "biaxial")
     position = np.stack(pos)
     state = driver.init_batch(eng, position, np.zeros_like(position),
@@ -101,6 +102,5 @@ def from_snapshots(scene, paths: Sequence, *, friction=None, check: float | str 
             a = int(np.argmax(err))
             raise ValueError(f"from_snapshots: assembly {a}: rebuilt p differs from the "
                              f"snapshot's by {err[a]:.2e} (> {check})")
-    seeds = tuple(int(m.get("seed", k)) for k, m in enumerate(metas))
     state = state.set(step=jnp.zeros_like(state.step))
     return Assemblies(scene, seeds, state, mu, kn, ratio, np.full(b, -1, np.int64))

@@ -210,3 +210,103 @@ def test_spring_rotation_difference(start):
     scene, rec, _, _ = _run(start, v, 500)
     err = _stress_error(rec, name, scene.pressure)
     assert err.max() < 1e-7, err
+
+
+def _lammps_state(scene, seed):
+    """A state of ``scene``'s disks (those of ``seed``) in granjax's order, LAMMPS ids
+    interleaved over the sizes (increasing within a size, as read_states orders them)."""
+    from granjax.dem.lammps import LammpsState
+
+    rng = np.random.default_rng(seed)
+    radius = scene.radii(seed)
+    ids = rng.permutation(radius.size) + 1
+    order = np.lexsort((ids, radius))
+    n = radius.size
+    return LammpsState(ids=ids[order], radius=radius[order], box=np.array([7.3, 6.1]),
+                       position=rng.random((n, 2)), velocity=rng.normal(size=(n, 2)),
+                       spin=rng.normal(size=n), force=np.full((n, 2), np.nan),
+                       torque=np.full(n, np.nan), timestep=0)
+
+
+@pytest.mark.parametrize("kind", ["tri", "uniform"])
+def test_data_file_round_trip_of_any_sizes(kind, tmp_path):
+    """A tri-disperse state and one of a continuous distribution (20 distinct sizes)
+    through a LAMMPS data file and back: the same ids, radii, box, velocities and spins bit
+    for bit (17 digits), positions to the rounding of x = s L then x / L (<= 2 ulp of 1);
+    a type per size up to MAX_SIZE_TYPES; scene_for gives the discrete distribution of the
+    disks, whose radii are the state's."""
+    from granjax.lammps import read_data_file
+
+    scene = {"tri": Scene(diameters=(1.0, 1.25, 1.5), fractions=(0.5, 0.3, 0.2), disks=20),
+             "uniform": Scene(diameters=(0.8, 1.5), size_distribution="uniform",
+                              disks=20)}[kind]
+    state = _lammps_state(scene, 7)
+    path = glmp.write_data_file(tmp_path / "state.data", state)
+    back = glmp.read_data_file(path)
+    for field in ("ids", "radius", "box", "velocity", "spin"):
+        np.testing.assert_array_equal(getattr(back, field), getattr(state, field))
+    np.testing.assert_allclose(back.position, state.position, rtol=0, atol=5e-16)
+    raw = read_data_file(path)
+    sizes = np.unique(state.radius)
+    expected = np.searchsorted(sizes, raw.diameters / 2) + 1 if kind == "tri" else 1
+    np.testing.assert_array_equal(raw.types, expected)
+    found = glmp.scene_for(back)
+    assert (found.size_distribution, found.n_disks) == ("discrete", 20)
+    np.testing.assert_array_equal(found.radii(), state.radius)
+    if kind == "tri":
+        assert glmp.scene_for(back, scene) == scene
+        gamma = glmp.matched_damping(scene)
+        assert sorted(gamma) == [(1, 1), (1, 2), (1, 3), (2, 2), (2, 3), (3, 3)]
+        m1, m3 = np.pi / 4, np.pi * 1.5**2 / 4  # density 1
+        m_eff = m1 * m3 / (m1 + m3)
+        np.testing.assert_allclose(m_eff * gamma[(1, 3)][0], 2 * 0.37 * np.sqrt(m_eff),
+                                   rtol=1e-15)
+    else:
+        with pytest.raises(ValueError, match="^matched_damping: scene.size_distribution"):
+            glmp.matched_damping(scene)
+
+
+def test_read_data_file_of_lammps_write_data(tmp_path):
+    """The layout of LAMMPS's own ``write_data``: a box origin off zero, image flags, a
+    section the reader skips, velocities in another order than the atoms."""
+    text = """LAMMPS data file via write_data, timestep = 100
+
+3 atoms
+2 atom types
+
+-1.0 3.0 xlo xhi
+0.5 2.5 ylo yhi
+-0.5 0.5 zlo zhi
+
+Pair Coeffs # gran/hooke/history
+
+1
+2
+
+Atoms # sphere
+
+3 2 1.5 1.0 2.0 1.5 0.0 0 1 0
+1 1 1.0 1.0 -0.5 1.0 0.0 -1 0 0
+2 1 1.0 1.0 1.0 2.0 0.0 0 0 0
+
+Velocities
+
+2 0.2 0.0 0.0 0.0 0.0 0.5
+1 0.1 0.0 0.0 0.0 0.0 0.25
+3 0.3 0.0 0.0 0.0 0.0 0.75
+"""
+    path = tmp_path / "lammps.data"
+    path.write_text(text)
+    state = glmp.read_data_file(path)
+    np.testing.assert_array_equal(state.ids, [1, 2, 3])  # small first, by id
+    np.testing.assert_array_equal(state.radius, [0.5, 0.5, 0.75])
+    np.testing.assert_array_equal(state.box, [4.0, 2.0])
+    np.testing.assert_array_equal(state.position, [[0.125, 0.25], [0.5, 0.75], [0.75, 0.5]])
+    np.testing.assert_array_equal(state.velocity[:, 0], [0.1, 0.2, 0.3])
+    np.testing.assert_array_equal(state.spin, [0.25, 0.5, 0.75])
+    path.write_text(text.replace("Atoms # sphere", "Atoms # atomic"))
+    with pytest.raises(ValueError, match="only atom_style sphere"):
+        glmp.read_data_file(path)
+    path.write_text(text.replace("3 atoms", "4 atoms"))
+    with pytest.raises(ValueError, match="header says 4 atoms"):
+        glmp.read_data_file(path)

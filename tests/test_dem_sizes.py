@@ -77,8 +77,19 @@ def test_continuous_sizes(kind):
     scene = Scene(diameters=(0.7, 1.6), size_distribution=kind, size_spread=spread, disks=500)
     d = 2 * scene.radii()
     assert d.size == 500 and np.all(np.diff(d) >= 0) and 0.7 <= d[0] and d[-1] <= 1.6
-    np.testing.assert_array_equal(d, 2 * scene.radii())  # one sample per size_seed
+    np.testing.assert_array_equal(d, 2 * scene.radii())  # one nominal sample per size_seed
     assert not np.array_equal(d, 2 * dataclasses.replace(scene, size_seed=1).radii())
+    # per assembly: a sample per seed, the same seed the same sample; size_seed mixed in
+    r5 = scene.radii(5)
+    np.testing.assert_array_equal(r5, scene.radii(np.int64(5)))
+    assert not np.array_equal(r5, scene.radii(6)) and not np.array_equal(r5, d / 2)
+    assert not np.array_equal(r5, dataclasses.replace(scene, size_seed=1).radii(5))
+    np.testing.assert_array_equal(scene.batch_radii([5, 6]), [r5, scene.radii(6)])
+    with pytest.raises(ValueError, match=r"^Scene: seed = -1 is out of range"):
+        scene.radii(-1)
+    with pytest.raises(ValueError, match=r"^make_params: seeds = None is out of range"):
+        driver.make_params(scene, friction=np.ones(2), normal_stiffness=np.ones(2),
+                           stiffness_ratio=np.ones(2), stage="shear")
     # the sample follows the distribution: mean within 4 standard errors of the exact one
     if kind == "uniform":
         mean, sd = 1.15, 0.9 / np.sqrt(12)
@@ -88,11 +99,21 @@ def test_continuous_sizes(kind):
         mean = np.sum(w * x) / np.sum(w)
         sd = np.sqrt(np.sum(w * x * x) / np.sum(w) - mean**2)
     assert abs(d.mean() - mean) < 4 * sd / np.sqrt(500)
-    assert scene.cutoff == 1.6  # d_max bounds every pair
-    assert scene.min_mass == pytest.approx(np.pi * d[0] ** 2 / 4, rel=1e-15)
+    # the range bounds every sample: d_max the cutoff, d_min the time unit
+    assert (scene.cutoff, scene.d_small, scene.d_large, scene.n_small) == (1.6, 0.7, 1.6, 0)
+    assert scene.min_mass == pytest.approx(np.pi * 0.7**2 / 4, rel=1e-15)
+    # the exact mean (closed form) against the trapezoid rule on 20001 points (error ~1e-9)
+    x = np.linspace(0.7, 1.6, 20001)
+    w = np.ones_like(x) if kind == "uniform" else np.exp(
+        -np.log(x / np.sqrt(0.7 * 1.6)) ** 2 / (2 * 0.3**2)) / x
+    assert scene.mean_diameter == pytest.approx(np.trapezoid(w * x, x) / np.trapezoid(w, x),
+                                                rel=1e-8)
     sizes, f = scene.size_classes(bins=6)
     assert sizes.size == 6 and f.sum() == pytest.approx(1, rel=1e-15)
     assert np.sum(sizes * f) == pytest.approx(d.mean(), rel=1e-12)  # class means
+    pooled, g = scene.size_classes(bins=6, seed=[5, 6])  # a batch's disks pooled
+    assert np.sum(pooled * g) == pytest.approx(np.mean(2 * scene.batch_radii([5, 6])),
+                                               rel=1e-12)
     assert Scene.from_json(scene.to_json()) == scene
 
 
@@ -132,11 +153,15 @@ def test_time_step_from_the_smallest_disk(run):
     scene, packed, _ = run
     params = driver.make_params(scene, friction=packed.friction,
                                 normal_stiffness=packed.normal_stiffness,
-                                stiffness_ratio=packed.stiffness_ratio, stage="shear")
-    m_min = np.pi * (2 * scene.radii().min()) ** 2 / 4  # density 1
+                                stiffness_ratio=packed.stiffness_ratio, stage="shear",
+                                seeds=packed.seeds)
+    radius = packed.radii()
+    assert np.all(2 * radius >= scene.d_small)  # the tri-disperse one's d_small, or d_min
+    m_min = np.pi * scene.d_small**2 / 4  # density 1
     np.testing.assert_allclose(np.asarray(params.dt), scene.dt_ratio * np.sqrt(m_min),
                                rtol=1e-15)
-    np.testing.assert_array_equal(np.asarray(params.radius), np.tile(scene.radii(), (2, 1)))
+    np.testing.assert_array_equal(np.asarray(params.radius), radius)
+    np.testing.assert_array_equal(radius, [scene.radii(s) for s in SEEDS])
 
 
 def test_compaction_reaches_the_target_stress_at_rest(run):
@@ -151,11 +176,14 @@ def test_compaction_reaches_the_target_stress_at_rest(run):
 
 def test_shear_obeys_the_coulomb_cap_and_carries_the_radii(run):
     """|ft| <= mu fn on every contact of every snapshot and of the final state (round-off
-    1e-12), some contacts sliding at the cap; the snapshots carry the scene's radii."""
+    1e-12), some contacts sliding at the cap; the snapshots carry each assembly's radii
+    (a continuous distribution: a sample per assembly)."""
     scene, _, res = run
     sliding = 0
     for (a, strain), snap in res.snapshots.items():
-        np.testing.assert_array_equal(snap["radii"], scene.radii())
+        np.testing.assert_array_equal(snap["radii"], scene.radii(SEEDS[a]))
+        other = res.snapshots[(1 - a, strain)]["radii"]
+        assert np.array_equal(snap["radii"], other) == (scene.size_distribution == "discrete")
         fn, ft = snap["normal_force"], np.abs(snap["tangential_force"])
         assert fn.size >= scene.n_disks // 2 and np.all(fn >= 0)
         assert np.all(ft <= FRICTION[a] * fn * (1 + 1e-12))
@@ -171,11 +199,11 @@ def test_shear_obeys_the_coulomb_cap_and_carries_the_radii(run):
 def test_shear_conserves_momentum(run):
     """The assemblies start at rest and every contact force (spring and dashpot) is pairwise
     antisymmetric: sum m v stays zero up to round-off, ~ eps x steps x the disks' momenta."""
-    scene, _, res = run
-    mass = np.pi * scene.radii() ** 2
+    scene, packed, res = run
+    mass = np.pi * packed.radii()[:, :, None] ** 2
     v = np.asarray(res.assemblies.state.velocity)
-    total = np.abs(np.sum(mass[None, :, None] * v, axis=1))
-    scale = np.sum(mass[None, :, None] * np.abs(v), axis=1)
+    total = np.abs(np.sum(mass * v, axis=1))
+    scale = np.sum(mass * np.abs(v), axis=1)
     assert np.all(scale > 0)
     assert np.all(total < 1e-9 * scale)
 
@@ -190,6 +218,24 @@ def test_servo_holds_the_mean_stress(run):
     assert abs(err.mean()) < 0.05
     assert np.max(np.abs(err)) < 0.2
     assert np.all(later[:, 5] > 0)  # compression in x raises s11 above s22
+
+
+def test_resume_keeps_each_assembly_s_radii(run, tmp_path):
+    """A continuous scene's run cut at step 300 and resumed: the checkpoint carries each
+    assembly's radii, so the snapshot at 1 % strain is bit for bit the uninterrupted run's
+    (radii, positions, forces). The bidisperse resume: tests/test_dem_protocol.py."""
+    scene, packed, res = run
+    if scene.size_distribution == "discrete":
+        pytest.skip("every assembly holds the same disks")
+    shear(scene, packed, out=tmp_path, progress=False, stop_after_steps=300)
+    resumed = shear(scene, None, out=tmp_path, strain=0.01, snapshots=(0.01,), resume=True,
+                    progress=False)
+    assert sorted(resumed.snapshots) == [(0, 0.01), (1, 0.01)]
+    for key, snap in resumed.snapshots.items():
+        np.testing.assert_array_equal(snap["radii"], scene.radii(SEEDS[key[0]]))
+        for name, value in snap.items():
+            if name != "meta":
+                np.testing.assert_array_equal(value, res.snapshots[key][name], err_msg=name)
 
 
 class _Stop(Exception):

@@ -47,8 +47,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="number fractions of --diameters (summing to 1)")
     parser.add_argument("--size-distribution", choices=("discrete", "uniform", "lognormal"),
                         default="discrete", help="discrete sizes (--diameters, --fractions) or "
-                        "a continuous distribution on --diameters D_MIN D_MAX, sampled once "
-                        "(seed 0) for every assembly")
+                        "a continuous distribution on --diameters D_MIN D_MAX, sampled per "
+                        "assembly from its seed")
     parser.add_argument("--size-spread", type=float, default=0.0, metavar="S",
                         help="lognormal: standard deviation of ln d (median sqrt(D_MIN D_MAX))")
     parser.add_argument("--increment", type=float, default=1e-6,

@@ -9,7 +9,8 @@ Files written under ``out`` (snapshots and checkpoints atomically):
 - ``history.csv``: one row per assembly per recorded step, columns :data:`HISTORY_COLUMNS`,
   appended by :class:`granjax.runs.HistoryWriter`;
 - ``checkpoint.npz``: everything the next step depends on (positions, velocities, spins,
-  forces, cell, servo state, tangential history and the neighbor list it is aligned with),
+  forces, cell, servo state, tangential history and the neighbor list it is aligned with,
+  the per-assembly parameters with each assembly's radii),
   written at the start, at every snapshot, every ``checkpoint_seconds`` and when the run
   ends. A run resumed from it writes snapshots bit-identical to those of an uninterrupted run
   (the neighbor lists are kept in canonical (i, j) order, so neither the rebuild cadence nor a
@@ -271,7 +272,8 @@ def _shear(scene, state, *, strain, snapshots, out, resume, progress, record_str
         asm = state
         params = driver.make_params(scene, friction=asm.friction,
                                     normal_stiffness=asm.normal_stiffness,
-                                    stiffness_ratio=asm.stiffness_ratio, stage="shear")
+                                    stiffness_ratio=asm.stiffness_ratio, stage="shear",
+                                    seeds=asm.seeds)
         st = asm.state.set(box0=asm.state.box, step=np.zeros(asm.size, np.int32),
                            done=np.zeros(asm.size, bool))
         st = stage_lists(eng, st, params, strain)

@@ -61,6 +61,10 @@ class Assemblies:
     def size(self) -> int:
         return len(self.seeds)
 
+    def radii(self) -> np.ndarray:
+        """(B, N) float64 radii of each assembly (:meth:`Scene.batch_radii` of the seeds)."""
+        return self.scene.batch_radii(self.seeds)
+
     def select(self, assemblies: Sequence[int]) -> Assemblies:
         """The sub-batch of the given assembly indices (in that order)."""
         idx = np.asarray(list(assemblies), dtype=np.int64)
@@ -83,9 +87,10 @@ class Assemblies:
         stresses, boxes, forces, positions, pairs = jax.device_get(
             (self.state.stress, self.state.box, self.state.normal_force, self.state.position,
              self.state.neighbors.idx))
-        radius = self.scene.radii()
+        radii = self.radii()
         out = []
         for a in range(self.size):
+            radius = radii[a]
             stress, box, fn = stresses[a], boxes[a], forces[a]
             branch, _ = neighbors.host_branches(np.asarray(positions[a], np.float64),
                                                 np.asarray(box, np.float64), pairs[a])
@@ -115,12 +120,13 @@ class Assemblies:
 def random_mixture(scene: Scene, seed: int, max_tries: int = 100_000):
     """A random sparse mixture: fractional positions (N, 2) and the square cell side.
 
-    Random sequential addition, large disks first, no overlaps (periodic).
+    Random sequential addition, large disks first, no overlaps (periodic); the disks are
+    :meth:`Scene.radii` of ``seed`` (a continuous distribution's sample of that assembly).
 
     Raises:
       ValueError: if a disk cannot be placed in ``max_tries`` attempts.
     """
-    radius = scene.radii()
+    radius = scene.radii(seed)
     area = np.pi * np.sum(radius**2)
     side = float(np.sqrt(area / scene.initial_packing_fraction))
     rng = np.random.default_rng(seed)
@@ -180,14 +186,14 @@ def compact(scene: Scene, seeds: Sequence[int], *, friction=None, normal_stiffne
     if np.any(kn <= 0) or np.any(ratio <= 0):
         raise ValueError("compact: normal_stiffness and stiffness_ratio must be > 0")
     params = driver.make_params(scene, friction=mu, normal_stiffness=kn, stiffness_ratio=ratio,
-                                stage="compaction")
+                                stage="compaction", seeds=seeds)
     mixtures = [random_mixture(scene, s) for s in seeds]
     position = np.stack([m[0] for m in mixtures])
     box = np.stack([[m[1], m[1]] for m in mixtures])
     eng = driver.engine_for(scene, "isotropic", compaction=True, chunk_length=chunk_length,
                             devices=devices, frictionless=scene.compaction_friction == 0)
     # the lists sized once for the stage's densest state (cells, pair buffers)
-    area = np.pi * np.sum(scene.radii() ** 2)
+    area = np.pi * min(np.sum(r**2) for r in scene.batch_radii(seeds))  # the smallest cell
     min_side = float(np.sqrt(area / DENSEST_PACKING))
     density = float(np.max(box[:, 0] * box[:, 1])) / min_side**2
     state = driver.init_batch(eng, position, np.zeros_like(position),

@@ -239,25 +239,40 @@ def check_time_step(scene: Scene, stiffness_ratio: np.ndarray,
 
 
 def make_params(scene: Scene, *, friction, normal_stiffness, stiffness_ratio,
-                stage: str) -> Params:
+                stage: str, seeds: Sequence[int] | None = None) -> Params:
     """Batched :class:`Params` (leading assembly axis) for a stage ("compaction" or "shear").
 
-    The disks' radii, masses and inertias are those of :meth:`Scene.radii` (any size
-    distribution); the time unit t_c = sqrt(m_min / kn) is the smallest disk's.
+    The disks' radii, masses and inertias are those of :meth:`Scene.radii` of each
+    assembly's seed (any size distribution; a continuous one samples every assembly's
+    sizes from its seed); the time unit t_c = sqrt(m_min / kn) is the smallest disk's
+    (:attr:`Scene.min_mass`).
 
     Args:
       scene: the scene.
       friction, normal_stiffness, stiffness_ratio: (B,) per assembly.
       stage: "compaction" uses the scene's compaction friction, gain and rate cap.
+      seeds: (B,) the assemblies' seeds (needed by a continuous distribution; the other
+        forms give every assembly the same disks and ignore them).
+
+    Raises:
+      ValueError: a stage other than the two, ``seeds`` missing for a continuous
+        distribution or not one per assembly.
     """
     dtype = dtype_of(scene)
     friction = np.asarray(friction, np.float64)
     kn = np.asarray(normal_stiffness, np.float64)
     ratio = np.asarray(stiffness_ratio, np.float64)
     b = friction.shape[0]
+    if scene.polydisperse and scene.size_distribution != "discrete" and seeds is None:
+        raise ValueError(f"make_params: seeds = None is out of range for a "
+                         f"{scene.size_distribution} size distribution (allowed: the {b} "
+                         "assemblies' seeds, which sample their sizes)")
+    if seeds is not None and len(seeds) != b:
+        raise ValueError(f"make_params: seeds = {list(seeds)} is out of range (allowed: one "
+                         f"seed per assembly, {b})")
     check_time_step(scene, ratio, scene.compaction_time_step() if stage == "compaction"
                     else scene.dt_ratio)
-    radius = scene.radii()
+    radius = scene.radii() if seeds is None else scene.batch_radii(seeds)
     mass = scene.density * np.pi * radius**2
     t_c = np.array([scene.time_unit(k) for k in kn])
     dt_ratio, drag, free_rate = scene.dt_ratio, 0.0, 0.0
@@ -274,8 +289,8 @@ def make_params(scene: Scene, *, friction, normal_stiffness, stiffness_ratio,
     def arr(x):
         return jnp.asarray(np.broadcast_to(np.asarray(x, np.float64), (b,)).astype(dtype))
 
-    def per_disk(x):
-        return jnp.asarray(np.broadcast_to(x, (b,) + x.shape).astype(dtype))
+    def per_disk(x):  # (N,) the same for every assembly, or (B, N)
+        return jnp.asarray(np.broadcast_to(x, (b,) + x.shape[-1:]).astype(dtype))
 
     law = ContactLaw(
         friction=arr(mu), normal_stiffness=arr(kn), tangential_stiffness=arr(kn * ratio),

@@ -54,6 +54,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from granjax import io
 from granjax import lammps as lmp_format
 from granjax.dem.scene import Scene
 
@@ -168,22 +169,55 @@ def read_state(path, timestep: int | None = None) -> LammpsState:
 
 
 def scene_for(state: LammpsState, base: Scene | None = None) -> Scene:
-    """``base`` (default: the paper's Scene) with the disk counts and diameters of ``state``.
+    """``base`` (default: the paper's Scene) with the disks of ``state``.
+
+    One or two sizes give the bidisperse form (``n_small`` disks of ``d_small``, the rest of
+    ``d_large``); more sizes, or a ``base`` of the size distribution form, give a discrete
+    size distribution of every distinct diameter of ``state`` in its number fraction
+    (``Scene(diameters=..., fractions=..., disks=N)``). Either way the scene's
+    :meth:`~granjax.dem.Scene.radii` are ``state.radius``, bit for bit (what
+    :func:`assemblies_from_lammps` asks): a state of a continuous distribution (many
+    distinct radii) becomes the discrete distribution of its own sample, not a continuous
+    scene, whose samples are drawn anew per seed.
 
     Raises:
-      ValueError: if the dump holds more than two diameters.
+      ValueError: a state without radii.
     """
     base = Scene() if base is None else base
-    sizes = np.unique(2 * state.radius)
-    if sizes.size > 2:
-        raise ValueError(f"scene_for: {sizes.size} disk sizes, granjax's scene has two")
+    if state.radius is None:
+        raise ValueError("scene_for: the state has no radii (a dump without a 'radius' or "
+                         "'diameter' column)")
+    sizes, counts = np.unique(2 * np.asarray(state.radius, np.float64), return_counts=True)
+    n = int(counts.sum())
+    if sizes.size > 2 or base.polydisperse:
+        return dataclasses.replace(base, diameters=tuple(sizes.tolist()),
+                                   fractions=tuple((counts / n).tolist()), disks=n,
+                                   size_distribution="discrete", size_spread=0.0)
     d_small, d_large = float(sizes[0]), float(sizes[-1])
-    n_small = int(np.sum(2 * state.radius == d_small))
+    n_small = int(counts[0])
     if sizes.size == 1:
         return dataclasses.replace(base, n_small=n_small, n_large=0, d_small=d_small,
                                    d_large=max(d_small, base.d_large))
-    return dataclasses.replace(base, n_small=n_small, n_large=state.radius.size - n_small,
+    return dataclasses.replace(base, n_small=n_small, n_large=n - n_small,
                                d_small=d_small, d_large=d_large)
+
+
+#: The most distinct sizes that get one LAMMPS atom type each (:func:`write_data_file`,
+#: :func:`matched_damping`, as ``granjax.io.particle_types``); more sizes (a continuous
+#: distribution) are all type 1, their diameters per atom.
+MAX_SIZE_TYPES = 16
+
+
+def _scene_sizes(scene: Scene) -> np.ndarray:
+    """(k,) the scene's distinct diameters, ascending (type k + 1 is the k-th)."""
+    if not scene.polydisperse:
+        return np.array([scene.d_small, scene.d_large])
+    if scene.size_distribution != "discrete":
+        raise ValueError(f"matched_damping: scene.size_distribution = "
+                         f"{scene.size_distribution!r} is out of range (allowed: 'discrete' "
+                         "or the bidisperse form: one gamma per type pair matches the damping "
+                         "ratio of a few sizes, not of a continuous distribution)")
+    return np.sort(np.asarray(scene.diameters, np.float64))
 
 
 def matched_damping(scene: Scene) -> dict[tuple[int, int], tuple[float, float]]:
@@ -194,18 +228,29 @@ def matched_damping(scene: Scene) -> dict[tuple[int, int], tuple[float, float]]:
                \\mathrm{tangential\\_damping}
 
     Returns:
-      {(1, 1): (gn, gt), (1, 2): ..., (2, 2): ...}, type 1 = small, type 2 = large disks.
+      {(a, b): (gn, gt)} for every type pair a <= b; type k is the k-th smallest diameter
+      (the bidisperse form: 1 = small, 2 = large disks; a discrete distribution: its sizes).
+
+    Raises:
+      ValueError: a continuous distribution, or a discrete one of more than
+        :data:`MAX_SIZE_TYPES` sizes.
     """
     kn = scene.normal_stiffness
     kt = kn * scene.stiffness_ratio
     zn = scene.damping_ratio
     zt = scene.damping_ratio * scene.tangential_damping
-    mass = {1: scene.density * math.pi * (0.5 * scene.d_small) ** 2,
-            2: scene.density * math.pi * (0.5 * scene.d_large) ** 2}
+    sizes = _scene_sizes(scene)
+    if sizes.size > MAX_SIZE_TYPES:
+        raise ValueError(f"matched_damping: {sizes.size} sizes is out of range (allowed: at "
+                         f"most {MAX_SIZE_TYPES}, one atom type each)")
+    mass = {k + 1: scene.density * math.pi * (0.5 * float(d)) ** 2
+            for k, d in enumerate(sizes)}
     out = {}
-    for a, b in ((1, 1), (1, 2), (2, 2)):
-        m_eff = mass[a] * mass[b] / (mass[a] + mass[b])
-        out[(a, b)] = (2 * zn * math.sqrt(kn / m_eff), 2 * zt * math.sqrt(kt / m_eff))
+    for a in mass:
+        for b in mass:
+            if a <= b:
+                m_eff = mass[a] * mass[b] / (mass[a] + mass[b])
+                out[(a, b)] = (2 * zn * math.sqrt(kn / m_eff), 2 * zt * math.sqrt(kt / m_eff))
     return out
 
 
@@ -339,7 +384,7 @@ def pair_local_forces(position, box_force, box_output, velocity, spin, radius, m
       pairs: (M, 2) int, i < j (granjax's neighbor pairs, e.g. all with non-zero spring or
         overlap); history: (M,) the springs xi of these pairs.
       normal_stiffness, tangential_stiffness, friction: kn, kt, mu.
-      damping: {(type_i, type_j): (gamma_n, gamma_t)} with type 1 for the smallest radius
+      damping: {(type_i, type_j): (gamma_n, gamma_t)}, type k the k-th smallest radius
         (:func:`matched_damping`).
 
     Returns:
@@ -361,8 +406,7 @@ def pair_local_forces(position, box_force, box_output, velocity, spin, radius, m
     i, j, ell, dist = i[keep], j[keep], ell[keep], dist[keep]
     spring = history[keep, None] * t_old[keep]
     n = ell / dist[:, None]
-    small = radius.min()
-    kind = np.where(radius == small, 1, 2)
+    kind = io.particle_types(radius, MAX_SIZE_TYPES)
     gn = np.empty(i.size)
     gt = np.empty(i.size)
     for (a, b), (g_n, g_t) in damping.items():
@@ -386,13 +430,40 @@ def pair_local_forces(position, box_force, box_output, velocity, spin, radius, m
 def write_data_file(path, state: LammpsState, *, density: float = 1.0,
                     title: str = "granjax") -> Path:
     """A LAMMPS data file (atom_style sphere, with Velocities) of ``state``, box origin at 0
-    (:func:`granjax.lammps.write_data_file`): type 1 the smallest disks, type 2 the others.
+    (:func:`granjax.lammps.write_data_file`), any number of sizes: every atom's diameter, and
+    type k the k-th smallest of up to :data:`MAX_SIZE_TYPES` distinct sizes (all type 1
+    beyond: a continuous distribution); at least two types are declared (the peer's input
+    sets both). :func:`read_data_file` reads it back.
 
     Every number is written with 17 significant digits, so LAMMPS reads the very doubles that
     granjax holds (x = s L with s, L as given).
     """
-    small = state.radius.min()
+    types = io.particle_types(state.radius, MAX_SIZE_TYPES)
     return lmp_format.write_data_file(
         path, box=np.asarray(state.box, np.float64), positions=state.position * state.box,
-        diameters=2 * state.radius, types=np.where(state.radius == small, 1, 2), ids=state.ids,
-        density=density, velocities=state.velocity, spins=state.spin, title=title, n_types=2)
+        diameters=2 * state.radius, types=types, ids=state.ids, density=density,
+        velocities=state.velocity, spins=state.spin, title=title,
+        n_types=max(2, int(types.max(initial=1))))
+
+
+def read_data_file(path) -> LammpsState:
+    """The state of a LAMMPS data file (atom_style sphere, an orthogonal periodic box) in
+    granjax's order: the disks sorted by diameter, stable in the id (as :func:`read_states`);
+    positions fractional in [0, 1), velocities and spins from its ``Velocities`` section
+    (zero without one), forces and torques NaN, timestep 0.
+
+    Raises:
+      ValueError: a tilted box, or what :func:`granjax.lammps.read_data_file` refuses.
+    """
+    data = lmp_format.read_data_file(path)
+    if data.box[0, 1] != 0:
+        raise ValueError(f"{path}: tilted box (granjax's cell is diagonal)")
+    radius = 0.5 * data.diameters
+    order = lmp_format.atom_order(data.ids, radius, "size")
+    box = np.diag(data.box).copy()
+    frac = (data.positions[order] - data.origin) / box
+    n = order.size
+    return LammpsState(ids=data.ids[order], radius=radius[order], box=box,
+                       position=frac - np.floor(frac), velocity=data.velocities[order],
+                       spin=data.spins[order], force=np.full((n, 2), np.nan),
+                       torque=np.full(n, np.nan), timestep=0)

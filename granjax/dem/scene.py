@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -40,11 +41,15 @@ class Scene:
     sizes, ``fractions`` their number fractions, ``disks`` disks in all) or a continuous
     distribution ("uniform" in diameter between ``diameters = (d_min, d_max)``, or
     "lognormal" with median sqrt(d_min d_max) and spread ``size_spread`` truncated to
-    that range), sampled once from ``size_seed`` (every assembly of a batch holds the same
-    diameters, in its own random arrangement). In the second form ``n_small`` / ``d_small``
-    become the count and diameter of the smallest size, ``n_large`` the rest and ``d_large``
-    the largest diameter (read-only: set ``diameters``). :meth:`radii` orders the disks by
-    diameter, smallest first, in both forms.
+    that range), sampled per assembly: the assembly of seed s draws its ``disks`` diameters
+    from (``size_seed``, s) (:meth:`radii`), so the assemblies of a batch hold different
+    samples of the one distribution, and the same seed the same sample. In the second form
+    ``n_small`` / ``d_small`` become the count and diameter of the smallest size,
+    ``n_large`` the rest and ``d_large`` the largest diameter (a continuous distribution:
+    ``d_small``, ``d_large`` = (d_min, d_max), the range that sets the time unit and the
+    cutoff for every sample, ``n_small`` 0 and ``n_large`` = ``disks``; read-only: set
+    ``diameters``). :meth:`radii` orders the disks by diameter, smallest first, in both
+    forms.
 
     Attributes:
       n_small: number of small disks (468 in the paper).
@@ -60,11 +65,19 @@ class Scene:
         paper's); None in the bidisperse form (``n_small + n_large``).
       size_distribution: "discrete", "uniform" or "lognormal" (size distribution form).
       size_spread: the lognormal's standard deviation of ln d (> 0; "lognormal" only).
-      size_seed: the seed of a continuous distribution's sample.
+      size_seed: the seed of a continuous distribution's samples (an integer >= 0), mixed
+        with each assembly's seed.
       friction: Coulomb coefficient mu during shearing (0.5).
       normal_stiffness: kn, force per length (1.0; the stress unit).
       stiffness_ratio: kt / kn (1.0).
+      damping_ratio: normal contact damping ratio zeta_n (c_n = 2 zeta_n sqrt(m_eff kn)).
+        Default 0.37: the LAMMPS peer's gamma_n = 1 gives 0.31 (small-small), 0.37 (mixed),
+        0.47 (large-large).
+      tangential_damping: tangential damping ratio as a fraction of zeta_n (0.5 = the peer's
+        gamma_t = gamma_n / 2).
       density: mass per area of the disks (1.0).
+      inertia_factor: rotational inertia of each disk in units of the solid disk's m r^2 / 2
+        (1.0; the paper and the peer model solid disks).
       pressure: target mean stress p / kn (2e-4), held in compaction and in shearing.
       increment: compressive engineering strain -d eps11 per step (1e-6).
       strain: final strain of the biaxial stage (0.25).
@@ -72,21 +85,14 @@ class Scene:
       dt_ratio: time step in t_c = sqrt(m_min / kn). Default 0.1: twice the LAMMPS peer's
         0.05, still 5.8 times below :data:`STABILITY_LIMIT`; at the paper's increment it gives
         the inertial number I = 9e-4 < 1e-3 (DESIGN.md asks for I below 1e-3).
-      damping_ratio: normal contact damping ratio zeta_n (c_n = 2 zeta_n sqrt(m_eff kn)).
-        Default 0.37: the LAMMPS peer's gamma_n = 1 gives 0.31 (small-small), 0.37 (mixed),
-        0.47 (large-large).
-      tangential_damping: tangential damping ratio as a fraction of zeta_n (0.5 = the peer's
-        gamma_t = gamma_n / 2).
+      servo_gain: shear-stage servo on Ly (the peer's ks = 10 gives 1.8e-3 per t_c).
+      servo_max_rate: cap on the servo's |dLy/Ly| per step beyond the isochoric feed-forward.
+      servo_time: time constant of the servos' first-order filter, in t_c (1.0).
       compaction_friction: mu during isotropic compaction (0: the peer's frictionless stage).
-      inertia_factor: rotational inertia of each disk in units of the solid disk's m r^2 / 2
-        (1.0; the paper and the peer model solid disks).
       initial_packing_fraction: area fraction of the random sparse mixture (0.45, the peer's).
       compaction_gain: isotropic servo gain, dL/L per t_c per unit relative stress error
         (the peer's kc = 2 /(time pressure) at p = 2e-4 kn is 3.5e-4 per t_c).
       compaction_max_rate: cap on |dL/L| per step during compaction (2e-5, the peer's).
-      servo_gain: shear-stage servo on Ly (the peer's ks = 10 gives 1.8e-3 per t_c).
-      servo_max_rate: cap on the servo's |dLy/Ly| per step beyond the isochoric feed-forward.
-      servo_time: time constant of the servos' first-order filter, in t_c (1.0).
       pressure_tolerance: compaction stops when |p / p_target - 1| < this ...
       kinetic_tolerance: ... and kinetic energy per disk < this (in kn d_small^2).
       compaction_max_steps: compaction fails loudly past this many steps.
@@ -129,22 +135,22 @@ class Scene:
     friction: float = 0.5
     normal_stiffness: float = 1.0
     stiffness_ratio: float = 1.0
+    damping_ratio: float = 0.37
+    tangential_damping: float = 0.5
     density: float = 1.0
+    inertia_factor: float = 1.0
     pressure: float = 2e-4
     increment: float = 1e-6
     strain: float = 0.25
     snapshot_strains: tuple[float, ...] = (0.16, 0.18, 0.20, 0.225, 0.25)
     dt_ratio: float = 0.1
-    damping_ratio: float = 0.37
-    tangential_damping: float = 0.5
-    compaction_friction: float = 0.0
-    inertia_factor: float = 1.0
-    initial_packing_fraction: float = 0.45
-    compaction_gain: float = 3.5e-4
-    compaction_max_rate: float = 2e-5
     servo_gain: float = 1.8e-3
     servo_max_rate: float = 1e-4
     servo_time: float = 1.0
+    compaction_friction: float = 0.0
+    initial_packing_fraction: float = 0.45
+    compaction_gain: float = 3.5e-4
+    compaction_max_rate: float = 2e-5
     pressure_tolerance: float = 1e-3
     kinetic_tolerance: float = 1e-11
     compaction_max_steps: int = 2_000_000
@@ -250,12 +256,16 @@ class Scene:
                        "0 for a uniform distribution")
         _check(isinstance(self.size_seed, (int, np.integer)) and self.size_seed >= 0,
                "size_seed", self.size_seed, "an integer >= 0")
-        radius = self.radii()
-        small = int(np.sum(radius == radius[0]))
+        if kind == "discrete":
+            radius = self.radii()
+            small = int(np.sum(radius == radius[0]))
+            d_small, d_large = float(2 * radius[0]), float(2 * radius[-1])
+        else:
+            small, (d_small, d_large) = 0, d
         object.__setattr__(self, "n_small", small)
         object.__setattr__(self, "n_large", self.disks - small)
-        object.__setattr__(self, "d_small", float(2 * radius[0]))
-        object.__setattr__(self, "d_large", float(2 * radius[-1]))
+        object.__setattr__(self, "d_small", d_small)
+        object.__setattr__(self, "d_large", d_large)
 
     def with_compaction(self, protocol: str) -> Scene:
         """The same scene with the compaction protocol ``protocol`` of
@@ -292,12 +302,20 @@ class Scene:
         n_small = min(max(n_small, 0), int(n))
         return dataclasses.replace(self, n_small=n_small, n_large=int(n) - n_small)
 
-    def radii(self) -> np.ndarray:
+    def radii(self, seed: int | None = None) -> np.ndarray:
         """(N,) float64 radii, length units, ordered by size: the smallest disks first.
 
         Bidisperse: the small disks, then the large. Discrete: floor(fraction x disks) disks
-        of each diameter, one more for the largest remainders up to ``disks``. Continuous:
-        ``disks`` diameters drawn from the distribution with ``size_seed``, sorted.
+        of each diameter, one more for the largest remainders up to ``disks``. Both are the
+        same for every assembly. Continuous: ``disks`` diameters drawn from the
+        distribution, sorted; the assembly of seed ``seed`` draws them with numpy's
+        generator seeded by the pair (``size_seed``, ``seed``) (a stream apart from the one
+        that places its disks, :func:`granjax.dem.random_mixture`).
+
+        Args:
+          seed: an assembly's seed (an integer >= 0; the bidisperse and discrete forms
+            ignore it), or None: the scene's nominal sample, drawn from ``size_seed`` alone
+            (no assembly holds it; for a look at the distribution).
         """
         if not self.polydisperse:
             return np.concatenate([np.full(self.n_small, 0.5 * self.d_small),
@@ -307,16 +325,28 @@ class Scene:
             d = np.asarray(self.diameters, np.float64)[order]
             counts = np.asarray(_class_counts(self.fractions, self.disks))[order]
             return 0.5 * np.repeat(d, counts)
+        if seed is not None:
+            _check(isinstance(seed, (int, np.integer)) and not isinstance(seed, bool)
+                   and seed >= 0, "seed", seed, "an integer >= 0, or None")
+        entropy = self.size_seed if seed is None else (self.size_seed, int(seed))
         return 0.5 * np.sort(_sample_diameters(self.size_distribution, self.diameters,
-                                               self.size_spread, self.disks, self.size_seed))
+                                               self.size_spread, self.disks, entropy))
 
-    def size_classes(self, bins: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    def batch_radii(self, seeds: Sequence[int]) -> np.ndarray:
+        """(B, N) float64 radii of the assemblies of ``seeds``, each row :meth:`radii` of
+        its seed (every row the same but for a continuous distribution)."""
+        return np.stack([self.radii(int(s)) for s in seeds])
+
+    def size_classes(self, bins: int = 8, seed: int | Sequence[int] | None = None
+                     ) -> tuple[np.ndarray, np.ndarray]:
         """The disks' size distribution as classes for the entropy models
         (:func:`granjax.entropy.packing_prior`).
 
         Args:
           bins: number of equal-width diameter classes a continuous sample is binned into
             (>= 1; the discrete forms ignore it).
+          seed: whose disks: an assembly's seed, a sequence of seeds (their disks pooled:
+            a batch's distribution), or None (:meth:`radii`'s nominal sample).
 
         Returns:
           (k,) float diameters (length units; a class's mean diameter for a continuous
@@ -325,7 +355,10 @@ class Scene:
         """
         _check(isinstance(bins, (int, np.integer)) and bins >= 1, "bins", bins,
                "an integer >= 1")
-        d = 2 * self.radii()
+        if seed is None or isinstance(seed, (int, np.integer)):
+            d = 2 * self.radii(seed)
+        else:
+            d = np.sort(2 * self.batch_radii(seed).reshape(-1))
         if self.polydisperse and self.size_distribution != "discrete":
             edges = np.linspace(d[0], d[-1], int(bins) + 1)
             cls = np.clip(np.searchsorted(edges, d, side="right") - 1, 0, int(bins) - 1)
@@ -350,8 +383,9 @@ class Scene:
 
     @property
     def min_mass(self) -> float:
-        """Mass of the smallest disk (sets the time unit t_c)."""
-        d = self.d_small if self.n_small else self.d_large
+        """Mass of the smallest disk (sets the time unit t_c; a continuous distribution: of
+        d_min, the smallest any assembly's sample can hold)."""
+        d = self.d_small if self.n_small or self.polydisperse else self.d_large
         return self.density * math.pi * d * d / 4.0
 
     def time_unit(self, normal_stiffness: float | None = None) -> float:
@@ -365,7 +399,10 @@ class Scene:
 
     @property
     def mean_diameter(self) -> float:
-        """Number-mean diameter (1.154 for the paper's mixture)."""
+        """Number-mean diameter (1.154 for the paper's mixture; a continuous distribution:
+        its exact mean, that the assemblies' samples scatter about)."""
+        if self.polydisperse and self.size_distribution != "discrete":
+            return _distribution_mean(self.size_distribution, self.diameters, self.size_spread)
         if self.polydisperse:
             return float(2 * np.mean(self.radii()))
         return (self.n_small * self.d_small + self.n_large * self.d_large) / self.n_disks
@@ -441,8 +478,9 @@ def _class_counts(fractions, disks: int) -> list[int]:
     return counts.tolist()
 
 
-def _sample_diameters(kind: str, bounds, spread: float, n: int, seed: int) -> np.ndarray:
-    """(n,) diameters of a continuous distribution within ``bounds`` (unsorted)."""
+def _sample_diameters(kind: str, bounds, spread: float, n: int, seed) -> np.ndarray:
+    """(n,) diameters of a continuous distribution within ``bounds`` (unsorted); ``seed``:
+    numpy's generator seed (an integer or a tuple of integers)."""
     rng = np.random.default_rng(seed)
     lo, hi = bounds
     if kind == "uniform":
@@ -452,6 +490,22 @@ def _sample_diameters(kind: str, bounds, spread: float, n: int, seed: int) -> np
         d = median * np.exp(spread * rng.standard_normal(2 * n))
         out = np.concatenate([out, d[(d >= lo) & (d <= hi)]])
     return out[:n]
+
+
+def _distribution_mean(kind: str, bounds, spread: float) -> float:
+    """The exact mean diameter of a continuous distribution (the lognormal's truncated to
+    ``bounds``: median m, d = m exp(spread z), z standard normal in [a, b])."""
+    lo, hi = bounds
+    if kind == "uniform":
+        return 0.5 * (lo + hi)
+    median = math.sqrt(lo * hi)
+    a, b = math.log(lo / median) / spread, math.log(hi / median) / spread
+
+    def phi(x):
+        return 0.5 * (1 + math.erf(x / math.sqrt(2)))
+
+    return (median * math.exp(0.5 * spread**2) * (phi(b - spread) - phi(a - spread))
+            / (phi(b) - phi(a)))
 
 
 def _check(ok: bool, name: str, value, allowed: str) -> None:
