@@ -70,7 +70,7 @@ def test_analyze_writes_the_contract(tmp_path, main, capsys):
         assert set(g) == GRAPH_KEYS
         assert set(g["journal"]) == JOURNAL_KEYS
     assert set(result["pooled"]) == POOLED_KEYS | {"seed_study"}
-    for png in ("graph_000.png", "graph_001.png", "histograms.png"):
+    for png in ("graph_000.png", "graph_001.png", "histograms.png", "fabric.png"):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert not (out / "graph_002.png").exists()
 
@@ -208,19 +208,26 @@ def test_analyze_reports_a_failed_journal(tmp_path, main, monkeypatch, capsys):
         "entropy": None,
     }
     assert result["graphs"][1]["journal"]["entries"]
-    assert not (out / "graph_000.png").exists() and (out / "histograms.png").exists()
+    # --figures 0 writes analysis.json alone
+    assert sorted(p.name for p in out.iterdir()) == ["analysis.json"]
 
 
-def test_core_modules_import_neither_matplotlib_nor_jax():
+def test_core_modules_import_neither_matplotlib_nor_jax(tmp_path):
     import subprocess
     import sys
+    from pathlib import Path
 
+    # nor does `granjax analyze --figures 0`, from its start to its end
+    snap = Path(__file__).parent / "data" / "critical676" / "a000_strain0.25000.npz"
+    args = ["analyze", str(snap), "--out", str(tmp_path), "--figures", "0"]
     code = (
-        "import sys, granjax.topology, granjax.io, granjax._commands.analyze; "
+        "import sys, granjax.topology, granjax.io, granjax._commands.analyze, granjax.cli; "
+        f"assert granjax.cli.main({args!r}) == 0; "
         "bad = [m for m in ('matplotlib', 'jax') if m in sys.modules]; "
         "assert not bad, bad"
     )
-    subprocess.run([sys.executable, "-c", code], check=True)
+    subprocess.run([sys.executable, "-c", code], check=True, stdout=subprocess.DEVNULL)
+    assert (tmp_path / "analysis.json").exists()
 
 
 def test_plot_journal(tmp_path):
@@ -240,7 +247,8 @@ def test_analyze_journal_reading_flag(tmp_path, main):
     faces = topology.faces(topology.load_bearing_graph(snap))
     for reading in ("torus", "lifted"):
         out = tmp_path / reading
-        assert main(["analyze", str(data), "--out", str(out), "--journal", reading]) == 0
+        args = ["analyze", str(data), "--out", str(out), "--journal", reading, "--figures", "0"]
+        assert main(args) == 0
         g = json.loads((out / "analysis.json").read_text())["graphs"][0]["journal"]
         j = topology.journal(faces, reading=reading)
         assert g["reading"] == reading and g["entries"] == j.entries.tolist()

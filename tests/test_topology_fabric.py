@@ -196,7 +196,7 @@ def test_analyze_writes_fabric_keys_and_figure(tmp_path, monkeypatch, critical):
         assert result["pooled"][key] == getattr(pooled, key)
     dist = result["pooled"]["force_distribution"]
     assert sum(dist["density"]) * dist["bin_width"] == pytest.approx(1.0, rel=EXACT)
-    assert (out / "fabric.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not (out / "fabric.png").exists()  # figures only with --figures > 0
     # the figure function for a list of snapshot paths: the same pooled record
     record, fig = plotting.fabric_figure(CRITICAL)
     assert record.as_dict() == pooled.as_dict() and len(fig.axes) == 2

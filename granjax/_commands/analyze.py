@@ -16,9 +16,8 @@ DESCRIPTION = (
     "the torus, coordination and valence histograms, and the (l, ΔM) journal of each graph; "
     "the fabric and force anisotropies, strong/weak split, sliding contacts and P(f/<f>); "
     "pooled statistics over all of them (--journal: torus, every face once, or lifted). "
-    "Writes OUT/analysis.json, OUT/graph_000.png, ... "
-    "(the first --figures snapshots), OUT/histograms.png and OUT/fabric.png. Every snapshot "
-    "is read and "
+    "Writes OUT/analysis.json and, unless --figures 0, OUT/graph_000.png, ... (the first "
+    "--figures snapshots), OUT/histograms.png and OUT/fabric.png. Every snapshot is read and "
     "checked before anything is written; a defective one stops the command (exit status 2)."
 )
 
@@ -37,7 +36,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--force-tol", type=float, default=0.0, help="normal-force threshold (snapshot units)"
     )
-    parser.add_argument("--figures", type=int, default=1, help="particle-graph figures to draw")
+    parser.add_argument(
+        "--figures",
+        type=int,
+        default=1,
+        help="particle-graph figures to draw; with any, also histograms.png and fabric.png "
+        "(0: analysis.json only)",
+    )
     parser.add_argument(
         "--journal",
         choices=("torus", "lifted"),
@@ -262,17 +267,20 @@ def run(args: argparse.Namespace) -> int:
         except BaseException as exc:  # re-raised in the main thread
             failures.append(exc)
 
-    writer = threading.Thread(target=write_json)
-    writer.start()
-    try:
-        from granjax import plotting
+    if args.figures:  # matplotlib is imported only here
+        writer = threading.Thread(target=write_json)
+        writer.start()
+        try:
+            from granjax import plotting
 
-        for k, (snap, graph, faces) in enumerate(results[: args.figures]):
-            plotting.plot_particle_graph(snap, graph, faces, path=out / f"graph_{k:03d}.png")
-        plotting.plot_histograms(pooled, jstats, path=out / "histograms.png")
-        plotting.plot_fabric(fabric, path=out / "fabric.png")
-    finally:
-        writer.join()
+            for k, (snap, graph, faces) in enumerate(results[: args.figures]):
+                plotting.plot_particle_graph(snap, graph, faces, path=out / f"graph_{k:03d}.png")
+            plotting.plot_histograms(pooled, jstats, path=out / "histograms.png")
+            plotting.plot_fabric(fabric, path=out / "fabric.png")
+        finally:
+            writer.join()
+    else:
+        write_json()
     if failures:
         raise failures[0]
     print(
