@@ -217,17 +217,25 @@ def test_core_modules_import_neither_matplotlib_nor_jax(tmp_path):
     import sys
     from pathlib import Path
 
-    # nor does `granjax analyze --figures 0`, from its start to its end
-    snap = Path(__file__).parent / "data" / "critical676" / "a000_strain0.25000.npz"
-    args = ["analyze", str(snap), "--out", str(tmp_path), "--figures", "0"]
+    # nor does `granjax analyze --figures 0`, from its start to its end, in this process or
+    # in its forked workers (--jobs 2, every input size parallel): the same bytes as --jobs 1
+    snaps = sorted(str(p) for p in (Path(__file__).parent / "data" / "critical676").glob("*.npz"))
+    args = ["analyze", *snaps, "--figures", "0", "--seeds", "2"]
     code = (
-        "import sys, granjax.topology, granjax.io, granjax._commands.analyze, granjax.cli; "
-        f"assert granjax.cli.main({args!r}) == 0; "
+        "import sys, granjax.topology, granjax.io, granjax._commands.analyze as a, granjax.cli; "
+        "a.MIN_PARALLEL = 1; "
+        f"assert granjax.cli.main({args!r} + ['--out', {str(tmp_path / 'one')!r}, '--jobs', '1'])"
+        " == 0; "
+        f"assert granjax.cli.main({args!r} + ['--out', {str(tmp_path / 'two')!r}, '--jobs', '2'])"
+        " == 0; "
+        "assert a._workers(2, 2) == 2; "
         "bad = [m for m in ('matplotlib', 'jax') if m in sys.modules]; "
         "assert not bad, bad"
     )
     subprocess.run([sys.executable, "-c", code], check=True, stdout=subprocess.DEVNULL)
-    assert (tmp_path / "analysis.json").exists()
+    one = (tmp_path / "one" / "analysis.json").read_bytes()
+    assert one == (tmp_path / "two" / "analysis.json").read_bytes()
+    assert len(json.loads(one)["graphs"]) == len(snaps) == 2
 
 
 def test_plot_journal(tmp_path):

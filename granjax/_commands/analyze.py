@@ -50,6 +50,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="journal reading: torus (every face of the periodic graph once; the default) or "
         "lifted (a patch of L faces on the graph lifted to the plane)",
     )
+    parser.add_argument(
+        "--jobs",
+        type=int,
+        default=0,
+        help="worker processes for the per-snapshot analysis (0: one per CPU core this process "
+        "may use; 1: none). The output does not depend on it.",
+    )
 
 
 def _snapshot_paths(inputs: list[str]) -> list[Path]:
@@ -170,6 +177,71 @@ FORCE_BIN_WIDTH = 0.1
 """Bin width of the pooled P(f/<f>) in analysis.json, in units of the mean normal force."""
 
 
+#: Inputs with fewer snapshots than this are analysed in this process whatever --jobs says
+#: (starting workers costs more than it saves).
+MIN_PARALLEL = 32
+
+_WORK: tuple = ()  # (snapshots, force_tol, reading): read by forked workers
+
+
+def _analyse(k: int):
+    """One snapshot's analysis: (graph JSON bytes, statistics, journal or None, fabric,
+    warning or None, whether its graph is cellular with faces), or ("error", message) when
+    its faces cannot be built."""
+    from granjax import topology
+
+    snapshots, force_tol, reading = _WORK
+    snap = snapshots[k]
+    graph = topology.load_bearing_graph(snap, force_tol=force_tol)
+    try:
+        faces = topology.faces(graph)
+    except ValueError as exc:
+        return ("error", f"{snap.source}: {exc}")
+    stats = topology.graph_statistics(graph, faces)
+    journal = warning = None
+    cellular = bool(faces.cellular and faces.num_faces)
+    if cellular:
+        try:
+            journal = topology.journal(faces, reading=reading)
+        except topology.JournalError as exc:
+            warning = f"granjax analyze: warning: {snap.source}: {exc}"
+    fabric = topology.fabric_statistics(snap, graph)
+    entry = {"source": snap.source, **_statistics_json(stats), **_fabric_json(fabric)}
+    return (_graph_json(entry, _journal_json(journal, reading)), stats, journal, fabric, warning,
+            cellular)
+
+
+def _workers(jobs: int, n: int) -> int:
+    """Worker processes for ``n`` snapshots (1: analyse in this process)."""
+    import multiprocessing
+    import os
+
+    if jobs == 1 or n < MIN_PARALLEL or "fork" not in multiprocessing.get_all_start_methods():
+        return 1
+    if "jax" in sys.modules:  # called from a process that runs JAX (threads): no fork
+        return 1
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return max(1, min(jobs or cores or 1, n))
+
+
+def _analyse_all(snapshots, force_tol: float, reading: str, jobs: int) -> list:
+    """:func:`_analyse` of every snapshot, in order, over ``jobs`` forked workers (the
+    snapshots are inherited by the fork, not sent)."""
+    global _WORK
+    _WORK = (snapshots, force_tol, reading)
+    try:
+        workers = _workers(jobs, len(snapshots))
+        if workers == 1:
+            return [_analyse(k) for k in range(len(snapshots))]
+        import multiprocessing
+
+        with multiprocessing.get_context("fork").Pool(workers) as pool:
+            chunk = max(1, len(snapshots) // (4 * workers))
+            return pool.map(_analyse, range(len(snapshots)), chunksize=chunk)
+    finally:
+        _WORK = ()
+
+
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -186,35 +258,32 @@ def run(args: argparse.Namespace) -> int:
         return fail(f"--figures {args.figures}: expected >= 0")
     if not math.isfinite(args.force_tol) or args.force_tol < 0:
         return fail(f"--force-tol {args.force_tol}: expected a finite value >= 0")
+    if args.jobs < 0:
+        return fail(f"--jobs {args.jobs}: expected >= 0 (0: one per core)")
     try:
         paths = _snapshot_paths(args.inputs)
         snapshots = [topology.read_snapshot(p) for p in paths]  # all checked before any work
     except ValueError as exc:
         return fail(str(exc))
 
-    graph_objects, per_graph, journals, fabrics = [], [], [], []
-    results = []
-    for snap in snapshots:
-        graph = topology.load_bearing_graph(snap, force_tol=args.force_tol)
-        try:
-            faces = topology.faces(graph)
-        except ValueError as exc:
-            return fail(f"{snap.source}: {exc}")
-        stats = topology.graph_statistics(graph, faces)
-        journal = None
-        if faces.cellular and faces.num_faces:
-            try:
-                journal = topology.journal(faces, reading=args.journal)
-            except topology.JournalError as exc:
-                print(f"granjax analyze: warning: {snap.source}: {exc}", file=sys.stderr)
+    graph_objects, per_graph, journals, fabrics, cellular = [], [], [], [], []
+    for done in _analyse_all(snapshots, args.force_tol, args.journal, args.jobs):
+        if done[0] == "error":
+            return fail(done[1])
+        graph_json, stats, journal, fabric, warning, has_faces = done
+        if warning is not None:
+            print(warning, file=sys.stderr)
         if journal is not None:
             journals.append(journal)
-        fabric = topology.fabric_statistics(snap, graph)
-        fabrics.append(fabric)
-        entry = {"source": snap.source, **_statistics_json(stats), **_fabric_json(fabric)}
-        graph_objects.append(_graph_json(entry, _journal_json(journal, args.journal)))
+        graph_objects.append(graph_json)
         per_graph.append(stats)
-        results.append((snap, graph, faces))
+        fabrics.append(fabric)
+        cellular.append(has_faces)
+
+    def topology_of(k: int):
+        """(snapshot, graph, faces) of snapshot ``k``, rebuilt for a figure or the seed study."""
+        graph = topology.load_bearing_graph(snapshots[k], force_tol=args.force_tol)
+        return snapshots[k], graph, topology.faces(graph)
 
     pooled = topology.pool_statistics(per_graph)
     jstats = topology.journal_statistics(journals)
@@ -228,10 +297,10 @@ def run(args: argparse.Namespace) -> int:
         "force_distribution": {"bin_width": FORCE_BIN_WIDTH, "density": density.tolist()},
     }
     if args.seeds:
-        first = next(((s, f) for s, _, f in results if f.cellular and f.num_faces), None)
+        first = next((k for k, c in enumerate(cellular) if c), None)
         if first is None:
             return fail("--seeds: no cellular graph to run the seed study on")
-        snap, faces = first
+        snap, _, faces = topology_of(first)
         study = topology.seed_study(faces, args.seeds, rng_seed=0, reading=args.journal)
         if study.failed.any():
             print(
@@ -273,7 +342,8 @@ def run(args: argparse.Namespace) -> int:
         try:
             from granjax import plotting
 
-            for k, (snap, graph, faces) in enumerate(results[: args.figures]):
+            for k in range(min(args.figures, len(snapshots))):
+                snap, graph, faces = topology_of(k)
                 plotting.plot_particle_graph(snap, graph, faces, path=out / f"graph_{k:03d}.png")
             plotting.plot_histograms(pooled, jstats, path=out / "histograms.png")
             plotting.plot_fabric(fabric, path=out / "fabric.png")
