@@ -7,6 +7,11 @@ follow the isotropic stress servo (:mod:`granjax.dem.cell`) with the compaction 
 energy per disk < ``kinetic_tolerance`` kn d^2 (the LAMMPS peer's stopping test). Each
 assembly stops (is frozen) at its own step, so a batch gives the same packings as its
 assemblies compacted one by one.
+
+With compaction friction the kinetic energy includes the spins, and a rattler spinning
+without contacts keeps its spin for ever: the viscous drag (``Scene.compaction_drag``) then
+acts on the spins in every phase (preload included) as well as on the velocities in the
+last, so that the packing can come to rest. A frictionless compaction has no spins.
 """
 
 from __future__ import annotations
@@ -154,7 +159,8 @@ def compact(scene: Scene, seeds: Sequence[int], *, friction=None, normal_stiffne
       seeds: one seed per assembly.
       friction, normal_stiffness, stiffness_ratio: optional per-assembly (B,) values of the
         shear stage's mu, kn and kt/kn (default: the scene's). Compaction uses kn and kt/kn
-        of each assembly and the scene's compaction friction.
+        of each assembly and the scene's compaction friction (with friction, a scene
+        without ``compaction_drag`` may never meet the rest test: rattlers keep spinning).
       progress: show a tqdm bar.
       chunk_length: steps per compiled chunk.
       devices: shard the batch over the first ``devices`` JAX devices (None: all that JAX

@@ -292,7 +292,8 @@ def make_params(scene: Scene, *, friction, normal_stiffness, stiffness_ratio,
         affine=arr(1.0 if scene.affine_contact_velocity else 0.0),
         pressure_tolerance=arr(scene.pressure_tolerance),
         kinetic_tolerance=arr(scene.kinetic_tolerance), length_unit=arr(scene.d_small),
-        drag=arr(np.exp(-drag * dt_ratio)), free_rate=arr(free_rate))
+        drag=arr(np.exp(-drag * dt_ratio)), free_rate=arr(free_rate),
+        spin_drag=arr(np.exp(-drag * dt_ratio)))
 
 
 def init_batch(eng: Engine, position, velocity, spin, box, params: Params, growth: float = 1.0,
@@ -603,7 +604,8 @@ def write_checkpoint(path, state: DEMState, params: Params, info: dict,
 
 
 #: Params fields that older checkpoints lack, and their values then (no drag, no free rate).
-_PARAM_DEFAULTS = {"drag": np.ones_like, "free_rate": np.zeros_like}
+_PARAM_DEFAULTS = {"drag": np.ones_like, "free_rate": np.zeros_like,
+                   "spin_drag": np.ones_like}
 
 
 def read_checkpoint(path, eng: Engine, arrays: dict | None = None):

@@ -77,6 +77,8 @@ class Params(NamedTuple):
       length_unit: d_small (for the kinetic tolerance).
       drag: velocity factor per step exp(-gamma dt) of a viscous drag on every disk, applied
         by compaction kernels only (1: none).
+      spin_drag: the same for the spins, applied by frictional compaction kernels only (1:
+        none): nothing else slows a spinning rattler, whose energy counts in the rest test.
       free_rate: cap on |dL/L| per step of the isotropic servo while p < p0 / 2 (compaction:
         the sparse mixture is compressed fast until a load-bearing network forms).
     """
@@ -99,6 +101,7 @@ class Params(NamedTuple):
     length_unit: jnp.ndarray
     drag: jnp.ndarray
     free_rate: jnp.ndarray
+    spin_drag: jnp.ndarray
 
 
 @dataclasses.dataclass
@@ -302,8 +305,8 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
       control: cell control, one of :data:`granjax.dem.cell.CELL_CONTROLS`.
       force_rebuild: rebuild every list every step (tests).
       compaction: stop (freeze) each assembly when |p/p0 - 1| and the kinetic energy per
-        disk fall below the tolerances of its params; apply its params' ``drag`` and
-        ``free_rate``.
+        disk fall below the tolerances of its params; apply its params' ``drag``,
+        ``spin_drag`` (with friction) and ``free_rate``.
       frictionless: the normal law alone, no rotation (every assembly at mu = 0: spins,
         torques and tangential springs stay zero).
       displacement_fn, neighbor_fns: jax-md objects of the neighbor lists (made here if not
@@ -371,6 +374,8 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
                 velocity = velocity * params.drag
             spin = state.spin if frictionless else (
                 state.spin + 0.5 * dt * torque / params.inertia)
+            if compaction and not frictionless:
+                spin = spin * params.spin_drag
             step = state.step + 1
         else:
             velocity, spin, step = state.velocity, state.spin, state.step

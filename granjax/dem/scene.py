@@ -97,7 +97,8 @@ class Scene:
         the last phase of compaction (after the preload, if any; 0: none, the LAMMPS peer's
         stage): it removes the kinetic energy that contact damping alone leaves (rattlers,
         soft modes), so the packing comes to rest sooner. During the preload it would slow
-        the rearrangements that jam the packing.
+        the rearrangements that jam the packing. With compaction friction it acts on the
+        spins too, in every phase: a rattler's spin has no other damping.
       compaction_free_rate: cap on the isotropic servo's |dL/L| per step while p < p0 / 2
         (0: ``compaction_max_rate`` throughout, the peer's): the sparse mixture is
         compressed fast until a load-bearing network forms.
