@@ -50,6 +50,21 @@ def test_compaction_reaches_the_target_stress_at_rest(packed):
     assert len(set(packed.compaction_steps.tolist())) == 3  # each stopped on its own step
 
 
+def test_frictional_compaction_comes_to_rest(packed):
+    """With friction the rest test counts the spins, and a rattler's spin has no damping but
+    the compaction drag: with it the mixture comes to rest (seed 11: 5,791 steps; without
+    the drag on the spins it still spins, 5.9e-9 kn d^2 per disk, after 100,000 steps), a
+    frictional packing with fewer contacts than the frictionless one of the same mixture."""
+    scene = dataclasses.replace(SCENE, compaction_friction=0.5, compaction_max_steps=20_000)
+    row = compact(scene, SEEDS[:1], friction=FRICTION[:1], progress=False)
+    (got,), (frictionless,) = row.summary(), packed.select([0]).summary()
+    assert abs(got["pressure_over_target"] - 1) < SCENE.pressure_tolerance
+    assert float(row.state.kinetic[0]) / SCENE.n_disks < SCENE.kinetic_tolerance
+    assert np.any(np.asarray(row.state.tangential_force) != 0)  # the frictional law ran
+    assert got["contacts_per_disk"] < frictionless["contacts_per_disk"]
+    assert got["packing_fraction"] < frictionless["packing_fraction"]
+
+
 def test_compaction_not_converged_is_loud():
     scene = dataclasses.replace(SCENE, compaction_max_steps=300)
     with pytest.raises(DEMError, match="assembly 0, step 300: not converged"):
