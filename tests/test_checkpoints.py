@@ -49,8 +49,11 @@ def test_a_damaged_checkpoint_falls_back_to_the_previous_one(packed, reference, 
     data = bytearray(path.read_bytes())
     if damage == "truncate":
         path.write_bytes(bytes(data[: len(data) // 2]))
-    else:  # one byte inside an array's data: only the checksum sees it
-        data[len(data) // 2] ^= 0xFF
+    else:  # one byte inside an array's data (not a zip header field that nothing reads)
+        raw = runs.load_checkpoint(path)["state.position"].tobytes()
+        at = bytes(data).find(raw)
+        assert at > 0
+        data[at + len(raw) // 2] ^= 0xFF
         path.write_bytes(bytes(data))
     with pytest.raises(runs.CheckpointError, match=str(path)):
         runs.load_checkpoint(path)
