@@ -11,22 +11,12 @@ Run:  python experiments/deficit_angles.py --run RUN [--out results]
 
 from __future__ import annotations
 
-import argparse
-import json
-from pathlib import Path
-
 from granjax import reproduce
+from granjax.figure_script import figure_main
 
 
-def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--run", required=True, help="granjax shear folder")
-    ap.add_argument("--out", default="results")
-    args = ap.parse_args(argv)
-    out = Path(args.out) / "deficit_angles"
-    doc = reproduce.deficit_figure(reproduce.analyse_run(args.run, journals=False), out)
-    print(json.dumps(reproduce.json_ready(doc), indent=1))
-    print(f"wrote {out}")
+def main(argv=None) -> dict:
+    return figure_main("deficit_angles", __doc__, reproduce.deficit_figure, argv=argv)
 
 
 if __name__ == "__main__":

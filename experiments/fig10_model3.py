@@ -10,28 +10,22 @@ Run:  python experiments/fig10_model3.py --run RUN [--out results]
 
 from __future__ import annotations
 
-import argparse
-from pathlib import Path
-
-import jax
-
-jax.config.update("jax_enable_x64", True)
-
-from granjax import reproduce  # noqa: E402
+from granjax import reproduce
+from granjax.figure_script import figure_main
 
 
-def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--run", required=True, help="granjax shear folder")
-    ap.add_argument("--out", default="results")
-    args = ap.parse_args(argv)
-    out = Path(args.out) / "fig10_model3"
-    run = reproduce.analyse_run(args.run, journals=False)
+def _draw(run, out) -> dict:
     reproduce.figure10(run, out)
-    t2 = reproduce.table2(run, out)
-    for k in ("model3_cell", "model3_spread"):
-        print(f"{k}: distance {t2['all'][k]:.4f}")
-    print(f"default reading: {t2['model3_reading']}; wrote {out}")
+    return reproduce.table2(run, out)
+
+
+def _summary(t2: dict) -> str:
+    lines = [f"{k}: distance {t2['all'][k]:.4f}" for k in ("model3_cell", "model3_spread")]
+    return "\n".join([*lines, f"default reading: {t2['model3_reading']}"])
+
+
+def main(argv=None) -> dict:
+    return figure_main("fig10_model3", __doc__, _draw, summary=_summary, argv=argv)
 
 
 if __name__ == "__main__":

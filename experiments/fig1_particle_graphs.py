@@ -10,23 +10,13 @@ Run:  python experiments/fig1_particle_graphs.py --run RUN [--assembly 0] [--out
 
 from __future__ import annotations
 
-import argparse
-import json
-from pathlib import Path
-
 from granjax import reproduce
+from granjax.figure_script import figure_main
 
 
-def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--run", required=True, help="granjax shear folder")
-    ap.add_argument("--assembly", type=int, default=0)
-    ap.add_argument("--out", default="results")
-    args = ap.parse_args(argv)
-    out = Path(args.out) / "fig1_particle_graphs"
-    doc = reproduce.figure1(args.run, out, assembly=args.assembly)
-    print(json.dumps(doc, indent=1))
-    print(f"wrote {out}")
+def main(argv=None) -> dict:
+    return figure_main("fig1_particle_graphs", __doc__, reproduce.figure1, analyse=None,
+                       arguments=[("--assembly", {"type": int, "default": 0})], argv=argv)
 
 
 if __name__ == "__main__":

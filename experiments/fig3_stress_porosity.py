@@ -9,23 +9,12 @@ Run:  python experiments/fig3_stress_porosity.py --run RUN [--out results]
 
 from __future__ import annotations
 
-import argparse
-import json
-from pathlib import Path
-
 from granjax import reproduce
+from granjax.figure_script import figure_main
 
 
-def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--run", required=True, help="granjax shear folder")
-    ap.add_argument("--out", default="results")
-    args = ap.parse_args(argv)
-    out = Path(args.out) / "fig3_stress_porosity"
-    run = reproduce.analyse_run(args.run, journals=False)
-    doc = reproduce.figure3(run, out)
-    print(json.dumps(doc, indent=1))
-    print(f"wrote {out}")
+def main(argv=None) -> dict:
+    return figure_main("fig3_stress_porosity", __doc__, reproduce.figure3, argv=argv)
 
 
 if __name__ == "__main__":

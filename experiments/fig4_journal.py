@@ -11,28 +11,24 @@ Run:  python experiments/fig4_journal.py --run RUN [--seeds 50] [--out results]
 from __future__ import annotations
 
 import argparse
-import json
-from pathlib import Path
 
-import jax
-
-jax.config.update("jax_enable_x64", True)
-
-from granjax import reproduce  # noqa: E402
+from granjax import paper, reproduce
+from granjax.figure_script import figure_main
 
 
-def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--run", required=True, help="granjax shear folder")
-    ap.add_argument("--seeds", type=int, default=50, help="journals of the seed study")
-    ap.add_argument("--out", default="results")
-    args = ap.parse_args(argv)
-    if args.seeds < 2:
-        ap.error(f"--seeds {args.seeds}: must be >= 2")
-    out = Path(args.out) / "fig4_journal"
-    doc = reproduce.figure4(reproduce.analyse_run(args.run), out, seeds=args.seeds)
-    print(json.dumps(reproduce.json_ready(doc), indent=1))
-    print(f"wrote {out}")
+def _seed_count(text: str) -> int:
+    seeds = int(text)
+    if seeds < 2:
+        raise argparse.ArgumentTypeError(f"{seeds}: must be >= 2")
+    return seeds
+
+
+def main(argv=None) -> dict:
+    return figure_main(
+        "fig4_journal", __doc__, reproduce.figure4,
+        arguments=[("--seeds", {"type": _seed_count, "default": paper.SEEDS,
+                                "help": "journals of the seed study"})],
+        analyse="journals", argv=argv)
 
 
 if __name__ == "__main__":

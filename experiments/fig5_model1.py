@@ -8,25 +8,16 @@ Run:  python experiments/fig5_model1.py --run RUN [--out results]
 
 from __future__ import annotations
 
-import argparse
-from pathlib import Path
-
-import jax
-
-jax.config.update("jax_enable_x64", True)
-
-from granjax import reproduce  # noqa: E402
+from granjax import reproduce
+from granjax.figure_script import figure_main
 
 
-def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--run", required=True, help="granjax shear folder")
-    ap.add_argument("--out", default="results")
-    args = ap.parse_args(argv)
-    out = Path(args.out) / "fig5_model1"
-    doc = reproduce.figure5(reproduce.analyse_run(args.run, journals=False), out)
-    print(f"n̄ = {doc['mean_coordination_pooled']:.4f}, l̄ = {doc['mean_valence_pooled']:.4f}")
-    print(f"wrote {out}")
+def _summary(doc: dict) -> str:
+    return f"n̄ = {doc['mean_coordination_pooled']:.4f}, l̄ = {doc['mean_valence_pooled']:.4f}"
+
+
+def main(argv=None) -> dict:
+    return figure_main("fig5_model1", __doc__, reproduce.figure5, summary=_summary, argv=argv)
 
 
 if __name__ == "__main__":

@@ -11,33 +11,35 @@ Run:  python experiments/fig8_9_model2_friction.py --run RUN [--sweep SWEEP_RUN]
 
 from __future__ import annotations
 
-import argparse
 import json
-from pathlib import Path
 
-import jax
-
-jax.config.update("jax_enable_x64", True)
-
-from granjax import paper, reproduce  # noqa: E402
+from granjax import paper, reproduce
+from granjax.figure_script import figure_main
 
 
-def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--run", required=True, help="granjax shear folder (μ = 0.5)")
-    ap.add_argument("--sweep", default=None, help="granjax shear folder of the friction sweep")
-    ap.add_argument("--out", default="results")
-    args = ap.parse_args(argv)
-    out = Path(args.out) / "fig8_9_model2_friction"
-    f8 = reproduce.figure8(reproduce.analyse_run(args.run, journals=False), out)
-    print(f"Model II n̄ = {f8['model2_mean_coordination']:.3f} (paper "
-          f"{paper.MODEL2_MEAN_COORDINATION}), DEM "
-          f"{f8['dem_mean_coordination']:.3f}")
-    if args.sweep:
-        f9 = reproduce.figure9(reproduce.analyse_run(args.sweep, journals=False), out)
-        print(json.dumps(reproduce.json_ready(
-            {k: f9[k] for k in ("friction", "dem", "dem_sem", "model2")}), indent=1))
-    print(f"wrote {out}")
+def _draw(run, out, sweep: str | None) -> dict:
+    doc = {"fig8": reproduce.figure8(run, out)}
+    if sweep:
+        f9 = reproduce.figure9(reproduce.analyse_run(sweep, journals=False), out)
+        doc["fig9"] = {k: f9[k] for k in ("friction", "dem", "dem_sem", "model2")}
+    return doc
+
+
+def _summary(doc: dict) -> str:
+    f8 = doc["fig8"]
+    text = (f"Model II n̄ = {f8['model2_mean_coordination']:.3f} (paper "
+            f"{paper.MODEL2_MEAN_COORDINATION}), DEM {f8['dem_mean_coordination']:.3f}")
+    if "fig9" in doc:
+        text += "\n" + json.dumps(reproduce.json_ready(doc["fig9"]), indent=1)
+    return text
+
+
+def main(argv=None) -> dict:
+    return figure_main(
+        "fig8_9_model2_friction", __doc__, _draw, summary=_summary,
+        arguments=[("--sweep", {"default": None,
+                                "help": "granjax shear folder of the friction sweep"})],
+        run_help="granjax shear folder (μ = 0.5)", argv=argv)
 
 
 if __name__ == "__main__":

@@ -13,12 +13,11 @@ pre-knowledge.
 Writes ``results/table2/table2.json``, ``table2.csv`` and ``table2.png``.
 
 Run:  python experiments/table2.py --run RUN [--min-strain 0.16] [--out results]
-      (``--snapshots RUN/snapshots`` is accepted for RUN)
+      (RUN: the shear folder or its ``snapshots/``)
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 from pathlib import Path
 
@@ -29,6 +28,7 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 from granjax import entropy, io, paper, plotting, reproduce, runs  # noqa: E402
+from granjax.figure_script import figure_main  # noqa: E402
 from granjax.reproduce._results import (  # noqa: E402
     DIAMETERS,
     FRACTIONS,
@@ -82,26 +82,32 @@ def run(cfg: Config) -> dict:
     return doc
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    g = ap.add_mutually_exclusive_group(required=True)
-    g.add_argument("--run", help=f"granjax shear folder ({runs.HISTORY}, {runs.SNAPSHOTS}/)")
-    g.add_argument("--snapshots", help=f"RUN/{runs.SNAPSHOTS} (the run folder is its parent)")
-    ap.add_argument("--min-strain", type=float, default=Config.min_strain)
-    ap.add_argument("--out", default=Config.out)
-    args = ap.parse_args(argv)
-    folder = args.run or str(Path(args.snapshots).parent)
-    doc = run(Config(run=folder, min_strain=args.min_strain, out=args.out))
-    print(f"DEM: n̄ = {doc['mean_coordination']:.4f}, rattlers "
-          f"{100 * doc['rattler_fraction']:.1f} %")
+def _summary(doc: dict) -> str:
+    lines = [f"DEM: n̄ = {doc['mean_coordination']:.4f}, rattlers "
+             f"{100 * doc['rattler_fraction']:.1f} %"]
     for name, d in doc["all"].items():
-        paper = PAPER.get(name.split("_")[0])
-        print(f"  {name:22s} {d:.4f} ± {doc['all_sem'][name]:.4f}   (paper {paper})")
-    print(f"  model2_pre_knowledge   {doc['model2_pre_knowledge']:.4f}")
+        lines.append(f"  {name:22s} {d:.4f} ± {doc['all_sem'][name]:.4f}   "
+                     f"(paper {PAPER.get(name.split('_')[0])})")
+    lines.append(f"  model2_pre_knowledge   {doc['model2_pre_knowledge']:.4f}")
     for name, f in doc["fitted_friction"].items():
-        print(f"  fitted μ_eff for {name}: {f['friction']:.3f} (distance {f['distance']:.4f})")
-    print(f"  Model III default reading: {doc['model3_reading']}")
-    print(f"wrote {Path(args.out) / 'table2'}")
+        lines.append(f"  fitted μ_eff for {name}: {f['friction']:.3f} "
+                     f"(distance {f['distance']:.4f})")
+    lines.append(f"  Model III default reading: {doc['model3_reading']}")
+    return "\n".join(lines)
+
+
+def _draw(folder: str, out: Path, min_strain: float) -> dict:
+    if Path(folder).name == runs.SNAPSHOTS and not (Path(folder) / runs.HISTORY).exists():
+        folder = str(Path(folder).parent)
+    return run(Config(run=folder, min_strain=min_strain, out=str(out.parent)))
+
+
+def main(argv=None) -> dict:
+    return figure_main(
+        "table2", __doc__, _draw, summary=_summary, analyse=None,
+        arguments=[("--min-strain", {"type": float, "default": Config.min_strain})],
+        run_help=f"granjax shear folder ({runs.HISTORY}, {runs.SNAPSHOTS}/) or its "
+                 f"{runs.SNAPSHOTS}/", argv=argv)
 
 
 if __name__ == "__main__":

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 
+from granjax import paper
+
 HELP = "print the distributions of Models I, II and III for a scene"
 DESCRIPTION = (
     "Solve Model I (MaxEnt voids and particles), Model II (packing prior) and Model III "
@@ -14,36 +16,24 @@ DESCRIPTION = (
 )
 
 
+#: The flags of ``granjax models``: (flag, type, default, nargs, help); defaults are the paper's.
+_ARGUMENTS = (
+    ("--mean-coordination", float, paper.MEAN_COORDINATION, None,
+     "mean coordination n̄ of load-bearing particles"),
+    ("--diameters", float, [1.0, paper.DIAMETER_RATIO], "+",
+     "particle diameters (length units; only ratios matter)"),
+    ("--fractions", float, [0.6923, 0.3077], "+",
+     "number fractions of the diameters (renormalised if they sum to within 1e-3 of 1)"),
+    ("--friction", float, paper.FRICTION, None, "friction coefficient μ"),
+    ("--l-max", int, paper.L_MAX, None, "largest void valence (Model I)"),
+    ("--n-max", int, 7, None, "largest coordination (Model I)"),
+    ("--n-cap", int, 12, None, "static cap on n for Models II/III (must exceed Model II's n_max)"),
+)  # fmt: skip
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--mean-coordination",
-        type=float,
-        default=3.23,
-        help="mean coordination n̄ of load-bearing particles",
-    )
-    p.add_argument(
-        "--diameters",
-        type=float,
-        nargs="+",
-        default=[1.0, 1.5],
-        help="particle diameters (length units; only ratios matter)",
-    )
-    p.add_argument(
-        "--fractions",
-        type=float,
-        nargs="+",
-        default=[0.6923, 0.3077],
-        help="number fractions of the diameters (renormalised if they sum to within 1e-3 of 1)",
-    )
-    p.add_argument("--friction", type=float, default=0.5, help="friction coefficient μ")
-    p.add_argument("--l-max", type=int, default=14, help="largest void valence (Model I)")
-    p.add_argument("--n-max", type=int, default=7, help="largest coordination (Model I)")
-    p.add_argument(
-        "--n-cap",
-        type=int,
-        default=12,
-        help="static cap on n for Models II/III (must exceed Model II's n_max)",
-    )
+    for flag, kind, default, nargs, text in _ARGUMENTS:
+        p.add_argument(flag, type=kind, default=default, nargs=nargs, help=text)
     p.add_argument("--json", action="store_true", help="print JSON instead of tables")
 
 

@@ -24,15 +24,17 @@ def _check_scalar(name: str, value) -> float:
     return v
 
 
+def _uniform(targets, k_min: int, k_max: int, solver: dict) -> Solution:
+    """Model I's solve: the uniform prior over the cells of k = k_min … k_max."""
+    return solve_exponential_family(
+        jnp.ones(k_max - k_min + 1, targets.dtype), targets, k_min=k_min, k_max=k_max, **solver
+    )
+
+
 def maxent_voids(
     mean_coordination,
     l_max: int = 14,
-    *,
-    throw: bool = True,
-    method: str = "newton",
-    initial=None,
-    max_iter: int = 100,
-    tol: float | None = None,
+    **solver,
 ) -> Solution:
     """Model I for void valences: P_{l,ΔM} of maximum entropy (paper Eqs. Constraint2–PastlDeltaM).
 
@@ -44,7 +46,8 @@ def maxent_voids(
     Args:
       mean_coordination: () float, n̄ of the load-bearing particles (contacts per particle).
       l_max: static upper bound on the valence (paper: 14).
-      throw, method, initial, max_iter, tol: see :func:`solve_exponential_family`.
+      **solver: keyword arguments of :func:`solve_exponential_family` (``throw``, ``method``,
+        ``initial``, ``max_iter``, ``tol``).
 
     Returns:
       :class:`Solution` with ``values`` = l = 3 … l_max.
@@ -68,29 +71,13 @@ def maxent_voids(
                 f"({lo!r}, 6)"
             )
     lbar = mean_valence(nbar)
-    targets = jnp.stack([lbar, lbar / 2])
-    return solve_exponential_family(
-        jnp.ones(l_max - 2, nbar.dtype),
-        targets,
-        k_min=3,
-        k_max=l_max,
-        initial=initial,
-        method=method,
-        max_iter=max_iter,
-        tol=tol,
-        throw=throw,
-    )
+    return _uniform(jnp.stack([lbar, lbar / 2]), 3, l_max, solver)
 
 
 def maxent_particles(
     mean_coordination,
     n_max: int = 7,
-    *,
-    throw: bool = True,
-    method: str = "newton",
-    initial=None,
-    max_iter: int = 100,
-    tol: float | None = None,
+    **solver,
 ) -> Solution:
     """Model I for coordination numbers, via the dual (void) graph (paper Table 1).
 
@@ -100,7 +87,8 @@ def maxent_particles(
     Args:
       mean_coordination: () float, n̄ of the load-bearing particles.
       n_max: static upper bound on n (paper: 7).
-      throw, method, initial, max_iter, tol: see :func:`solve_exponential_family`.
+      **solver: keyword arguments of :func:`solve_exponential_family` (``throw``, ``method``,
+        ``initial``, ``max_iter``, ``tol``).
 
     Returns:
       :class:`Solution` with ``values`` = n = 2 … n_max.
@@ -115,15 +103,4 @@ def maxent_particles(
         v = _check_scalar("mean_coordination", nbar)
         if not (2 < v < n_max):
             raise ValueError(f"mean_coordination must lie in (2, n_max={n_max}), got {v!r}")
-    targets = jnp.stack([nbar, nbar / 2])
-    return solve_exponential_family(
-        jnp.ones(n_max - 1, nbar.dtype),
-        targets,
-        k_min=2,
-        k_max=n_max,
-        initial=initial,
-        method=method,
-        max_iter=max_iter,
-        tol=tol,
-        throw=throw,
-    )
+    return _uniform(jnp.stack([nbar, nbar / 2]), 2, n_max, solver)

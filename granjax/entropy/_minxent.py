@@ -15,12 +15,7 @@ def minxent_particles(
     mean_coordination,
     prior,
     reading: str = "cell",
-    *,
-    throw: bool = True,
-    method: str = "newton",
-    initial=None,
-    max_iter: int = 100,
-    tol: float | None = None,
+    **solver,
 ) -> Solution:
     """Model III: P_{n,ΔM} closest (MinXEnt) to the prior q_n under ⟨n⟩ = n̄, ⟨ΔM⟩ = n̄/2.
 
@@ -34,17 +29,17 @@ def minxent_particles(
       q_n / (n − 1). A prior whose mean is already n̄ is returned unchanged (the text's
       claim that P^III then coincides with P^II).
 
-    The default is the reading the DEM data favour: ``"cell"``. On 8 assemblies × 5
-    critical-state snapshots of the paper's scene (I ≈ 9e-4, n̄ = 3.12), Table 2's distance
-    from the DEM's P_n is 0.018 for "cell" (the paper reports 0.019 for Model III) against
-    0.046 for "spread" (``experiments/table2.py``, BENCHMARKS.md).
+    The default is the reading the DEM data favour, ``"cell"``: the one whose Table 2
+    distance from the DEM's P_n is smaller (``experiments/table2.py``; the reproduction's
+    report, Table 2 row, gives both distances).
 
     Args:
       mean_coordination: () float, n̄ of the load-bearing particles.
       prior: a :class:`PackingPrior` (its ``marginal`` over n = 2 … n_cap), or a (K,) float
         array ≥ 0 over n = 2 … K + 1. Zeros restrict the support.
       reading: "cell" or "spread".
-      throw, method, initial, max_iter, tol: see :func:`solve_exponential_family`.
+      **solver: keyword arguments of :func:`solve_exponential_family` (``throw``, ``method``,
+        ``initial``, ``max_iter``, ``tol``).
 
     Returns:
       :class:`Solution` with ``values`` = n = 2 … K + 1; ``divergence`` is the minimised
@@ -85,9 +80,5 @@ def minxent_particles(
         jnp.stack([nbar, nbar / 2]),
         k_min=2,
         k_max=n_cap,
-        initial=initial,
-        method=method,
-        max_iter=max_iter,
-        tol=tol,
-        throw=throw,
+        **solver,
     )

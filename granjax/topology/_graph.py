@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from granjax.topology._snapshot import Snapshot
+from granjax.topology._snapshot import Snapshot, branch_vectors
 
 
 @dataclass(frozen=True)
@@ -72,8 +72,7 @@ class ContactGraph:
     @property
     def branch(self) -> np.ndarray:
         """(M, 2) float, branch vectors i->j, length units."""
-        i, j = self.edges.T
-        return self.positions[j] + self.shifts @ self.box.T - self.positions[i]
+        return branch_vectors(self.box, self.positions, self.edges, self.shifts)
 
 
 def _components(n: int, edges: np.ndarray) -> np.ndarray:

@@ -64,8 +64,15 @@ class Snapshot:
     @property
     def branch(self) -> np.ndarray:
         """(M, 2) float, branch vectors i->j, length units."""
-        i, j = self.contacts.T
-        return self.positions[j] + self.shifts @ self.box.T - self.positions[i]
+        return branch_vectors(self.box, self.positions, self.contacts, self.shifts)
+
+
+def branch_vectors(box: np.ndarray, positions: np.ndarray, pairs: np.ndarray,
+                   shifts: np.ndarray) -> np.ndarray:
+    """(M, 2) float, branch vectors i->j of the (M, 2) pairs (i, j) with (M, 2) image shifts:
+    positions[j] + H @ shift - positions[i], in the length units of ``positions``."""
+    i, j = pairs.T
+    return positions[j] + shifts @ box.T - positions[i]
 
 
 def _array(name: str, value: Any, ndim: int, kind: str, shape: tuple) -> np.ndarray:

@@ -304,14 +304,7 @@ def seed_study(
     )
 
 
-def dual_journal(
-    faces: Faces,
-    seed: tuple[int, int] | None = None,
-    num_faces: int | None = None,
-    *,
-    reading: str = "torus",
-    terminus: str | None = None,
-) -> Journal:
+def dual_journal(faces: Faces, seed: tuple[int, int] | None = None, **options) -> Journal:
     """The journal {(n, ΔM)} on the void graph (paper Table 1).
 
     Faces of the dual are the load-bearing particles (valence n), nodes are the voids. Its
@@ -323,9 +316,7 @@ def dual_journal(
       faces: the particle graph's :class:`Faces` (must be cellular).
       seed: (particle, void) in the dual's numbering (dual face, dual node); default: the
         particle nearest the cell centre and its void first counter-clockwise from +x.
-      num_faces: real dual faces (particles) to add; default N.
-      reading, terminus: passed to :func:`~granjax.topology.journal`.
+      **options: ``num_faces`` (real dual faces, i.e. particles, to add; default N),
+        ``reading`` and ``terminus``, as in :func:`~granjax.topology.journal`.
     """
-    return journal(
-        dual_faces(faces), seed=seed, num_faces=num_faces, reading=reading, terminus=terminus
-    )
+    return journal(dual_faces(faces), seed=seed, **options)
