@@ -1,4 +1,4 @@
-"""granjax against LAMMPS from one LAMMPS-compacted state (issue 3, "Cross-check from one state").
+"""granjax against LAMMPS from one LAMMPS-compacted state.
 
 Both codes start from the same packing of the paper's scene (676 disks, 468 of d = 1.0 and 208
 of d = 1.5, periodic cell, compacted frictionless by the LAMMPS peer to p = 2e-4 kn) and shear
@@ -57,15 +57,11 @@ import json
 import os
 import shutil
 import subprocess
-import sys
 import time
 from pathlib import Path
 
+import jax
 import numpy as np
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 

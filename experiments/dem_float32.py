@@ -1,6 +1,6 @@
 """float32 against float64: the critical-state statistics of the same packings sheared in each.
 
-The issue-5 test of whether float32 counts: the same compacted packings (float64) are
+The test of whether float32 counts: the same compacted packings (float64) are
 sheared biaxially in float64 and in float32 (positions are fractional in both); the
 load-bearing coordination n̄, the rattler fraction (``granjax.topology`` on the snapshots
 in the critical-state window) and q/p (history, averaged over the window) are compared:
@@ -24,11 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "experiments"))
-
-from granjax.runs import WINDOW  # noqa: E402
+from granjax import analysis
+from granjax.runs import WINDOW
 
 
 def main(argv=None) -> int:
@@ -48,7 +45,7 @@ def main(argv=None) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    import dem_validation
+    import dem_validation  # a sibling script: this script's folder is on sys.path
 
     from granjax import io
     from granjax.dem import Scene, compact, shear
@@ -81,15 +78,8 @@ def main(argv=None) -> int:
         per = s["per_assembly"]
         entries = dem_validation.topology_entries(run, None)
         topo = dem_validation.topology_summary(entries, *args.window)
-        by_a = {}
-        for e in entries:
-            if args.window[0] - 1e-9 <= e["strain"] <= args.window[1] + 1e-9:
-                d = by_a.setdefault(e["assembly"], [0, 0, 0])
-                d[0] += e["particles"]
-                d[1] += e["load_bearing"]
-                d[2] += e["contacts"]
-        nbar = [2 * m / nlb for _, nlb, m in by_a.values()]
-        ratt = [1 - nlb / n for n, nlb, _ in by_a.values()]
+        nbar, ratt = dem_validation.per_assembly_topology(
+            dem_validation.window_entries(entries, *args.window))
         qp = [a["critical_q_over_p"] for a in per]
         out["dtypes"][dtype] = {
             "shear_wall_s": wall,
@@ -103,7 +93,7 @@ def main(argv=None) -> int:
         b = np.asarray(out["dtypes"]["float32"]["per_assembly"][key])
         # spread: the standard deviation over assemblies, pooled over the two dtypes
         spread = float(np.sqrt((a.var(ddof=1) + b.var(ddof=1)) / 2))
-        se = float(np.sqrt(a.var(ddof=1) / a.size + b.var(ddof=1) / b.size))
+        se = float(np.hypot(analysis.mean_sem(a)[1], analysis.mean_sem(b)[1]))
         cmp[key] = {"float64_mean": float(a.mean()), "float32_mean": float(b.mean()),
                     "float64_std": float(a.std(ddof=1)), "float32_std": float(b.std(ddof=1)),
                     "difference": float(b.mean() - a.mean()), "spread": spread,

@@ -1,4 +1,4 @@
-"""DEM validation statistics of a biaxial run (issue 3): a run folder -> summary.json + figure.
+"""DEM validation statistics of a biaxial run: a run folder -> summary.json + figure.
 
 Reads a run folder written by ``granjax shear`` (or a LAMMPS run converted to the same files):
 
@@ -20,10 +20,11 @@ the B assemblies:
   [--tail-lo, end] = [0.20, 0.25]) up to the last strain where the window fits; the band
   is max(--band-std = 2 x the standard deviation of the raw values over the tail,
   --band-frac = 5 % of the change from the start to the tail mean); for q/p from its peak,
-  for porosity from strain 0; the onset is the later of the two. Per assembly (mean ± s.e.)
-  and on the batch-mean curve (jackknife, leave-one-assembly-out, standard error). The
-  onset depends on this criterion (a 1-std band gives later, less stable onsets): quote it
-  with its definition;
+  for porosity from strain 0 (:func:`granjax.analysis.settle_strain`); the onset is the later
+  of the two. Per assembly (mean ± s.e.) and on the batch-mean curve (jackknife standard
+  error, :func:`granjax.analysis.jackknife_sem`: leave-one-assembly-out up to 20
+  assemblies). The onset depends on this criterion (a 1-std band gives later, less stable
+  onsets): quote it with its definition;
 - topology of the snapshots at strains in the window: load-bearing coordination n̄ (rattlers
   and islands removed) and rattler fraction, per assembly pooled over its snapshots
   (n̄ = 2 ΣM / ΣN_lb), and pooled over all (the paper's ergodic average);
@@ -41,59 +42,36 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from granjax import io, lammps, runs  # noqa: E402
-from granjax.dem.scene import Scene  # noqa: E402
-from granjax.runs import WINDOW  # noqa: E402
+from granjax import io, lammps, runs
+from granjax.analysis import jackknife_sem, mean_sem, settle_strain
+from granjax.dem.scene import Scene
+from granjax.runs import WINDOW
 
 
 def mean_se(values) -> dict:
-    v = np.asarray(values, dtype=float)
-    v = v[np.isfinite(v)]
-    if v.size == 0:
-        return {"mean": None, "se": None, "n": 0}
-    se = float(v.std(ddof=1) / np.sqrt(v.size)) if v.size > 1 else None
-    return {"mean": float(v.mean()), "se": se, "n": int(v.size)}
-
-
-def running_mean(y: np.ndarray, strain: np.ndarray, width: float) -> np.ndarray:
-    """Centred running mean over ``width`` of strain; NaN where the window does not fit."""
-    h = max(1, int(round(0.5 * width / np.median(np.diff(strain)))))
-    out = np.full(y.shape, np.nan)
-    c = np.concatenate([[0.0], np.cumsum(y)])
-    for k in range(h, y.size - h):
-        out[k] = (c[k + h + 1] - c[k - h]) / (2 * h + 1)
-    return out
-
-
-def settle_strain(y, strain, start: int, tail_lo: float, width: float, k_std=2.0, frac=0.05):
-    """First strain index >= start from which the running mean of ``y`` stays within
-    max(k_std x tail std, frac x |tail mean - y[start]|) of the tail mean."""
-    tail = strain >= tail_lo - 1e-12
-    mu, sd = y[tail].mean(), y[tail].std(ddof=1)
-    tol = max(k_std * sd, frac * abs(mu - y[start]))
-    rm = running_mean(y, strain, width)
-    ok = np.abs(rm - mu) <= tol
-    valid = np.isfinite(rm)
-    last = np.nonzero(valid)[0].max()
-    k = last
-    while k - 1 >= start and (ok[k - 1] or not valid[k - 1]):
-        k -= 1
-    return float(strain[k]), float(mu), float(sd)
+    """``{"mean", "se", "n"}`` of the finite values (:func:`granjax.analysis.mean_sem`), None
+    where undefined (no value; one value for the standard error)."""
+    v = np.asarray(values, dtype=float).ravel()
+    n = int(np.isfinite(v).sum())
+    mean, se = mean_sem(v)
+    return {"mean": mean if n else None, "se": se if n > 1 else None, "n": n}
 
 
 def onset(qp, por, strain, tail_lo, width, k_std=2.0, frac=0.05):
+    """The critical-state onset of one q/p and porosity curve: :func:`granjax.analysis.
+    settle_strain` of q/p from its peak and of the porosity from strain 0, the later of the
+    two, and the standard deviations of both over the tail (strain >= ``tail_lo``)."""
     peak = int(np.argmax(qp))
-    s_q, _, sd_q = settle_strain(qp, strain, peak, tail_lo, width, k_std, frac)
-    s_p, _, sd_p = settle_strain(por, strain, 0, tail_lo, width, k_std, frac)
+    s_q = settle_strain(qp, strain, peak, tail_lo, width, k_std, frac)
+    s_p = settle_strain(por, strain, 0, tail_lo, width, k_std, frac)
+    tail = strain >= tail_lo - 1e-12
     return {
         "peak_index": peak,
         "onset_q_over_p": s_q,
         "onset_porosity": s_p,
         "onset": max(s_q, s_p),
-        "fluct_q_over_p": sd_q,
-        "fluct_porosity": sd_p,
+        "fluct_q_over_p": float(qp[tail].std(ddof=1)),
+        "fluct_porosity": float(por[tail].std(ddof=1)),
     }
 
 
@@ -143,18 +121,37 @@ def topology_entries(run: Path, analysis: Path | None) -> list[dict]:
     return entries
 
 
-def topology_summary(entries: list[dict], lo: float, hi: float) -> dict:
-    sel = [e for e in entries if lo - 1e-9 <= e["strain"] <= hi + 1e-9]
-    if not sel:
-        return {"snapshots": 0}
-    per_a = {}
-    for e in sel:
+def window_entries(entries: list[dict], lo: float, hi: float) -> list[dict]:
+    """The entries of snapshots at strains in [lo, hi]."""
+    return [e for e in entries if lo - 1e-9 <= e["strain"] <= hi + 1e-9]
+
+
+def pooled_by_assembly(entries: list[dict]) -> dict[int, list[int]]:
+    """Per assembly: [particles, load-bearing particles, load-bearing contacts] summed over
+    its snapshots (the counts behind n̄ = 2 ΣM / ΣN_lb and the rattler fraction)."""
+    per_a: dict[int, list[int]] = {}
+    for e in entries:
         d = per_a.setdefault(e["assembly"], [0, 0, 0])
         d[0] += e["particles"]
         d[1] += e["load_bearing"]
         d[2] += e["contacts"]
+    return per_a
+
+
+def per_assembly_topology(entries: list[dict]) -> tuple[list[float], list[float]]:
+    """(n̄, rattler fraction) of each assembly, pooled over its snapshots in ``entries``."""
+    per_a = pooled_by_assembly(entries)
     nbar = [2 * m / nlb if nlb else np.nan for _, nlb, m in per_a.values()]
     ratt = [1 - nlb / n for n, nlb, _ in per_a.values()]
+    return nbar, ratt
+
+
+def topology_summary(entries: list[dict], lo: float, hi: float) -> dict:
+    sel = window_entries(entries, lo, hi)
+    if not sel:
+        return {"snapshots": 0}
+    per_a = pooled_by_assembly(sel)
+    nbar, ratt = per_assembly_topology(sel)
     tot = np.sum(list(per_a.values()), axis=0)
     return {
         "snapshots": len(sel),
@@ -205,24 +202,20 @@ def summarise(
     )
     jack = None
     if o is not None and ids.size > 2:  # jackknife s.e. of the batch-mean-curve statistics
-        keep = ~np.eye(ids.size, dtype=bool)
-        loo = [
-            onset(qp[k].mean(0), por[k].mean(0), strain, tail_lo, smooth, band_std, band_frac)
-            for k in keep
-        ]
-        loo_peak = [qp[k].mean(0).max() for k in keep]
 
-        def jse(values):
-            v = np.asarray(values, dtype=float)
-            return float(np.sqrt((v.size - 1) / v.size * np.sum((v - v.mean()) ** 2)))
+        def kept(keep):
+            x = onset(qp[keep].mean(0), por[keep].mean(0), strain, tail_lo, smooth, band_std,
+                      band_frac)
+            return {"peak_strain": strain[x["peak_index"]],
+                    "peak_q_over_p": qp[keep].mean(0).max(), "onset_strain": x["onset"],
+                    "onset_q_over_p_strain": x["onset_q_over_p"],
+                    "onset_porosity_strain": x["onset_porosity"]}
 
-        jack = {
-            "peak_strain_se": jse([strain[x["peak_index"]] for x in loo]),
-            "peak_q_over_p_se": jse(loo_peak),
-            "onset_strain_se": jse([x["onset"] for x in loo]),
-            "onset_q_over_p_strain_se": jse([x["onset_q_over_p"] for x in loo]),
-            "onset_porosity_strain_se": jse([x["onset_porosity"] for x in loo]),
-        }
+        names = ("peak_strain", "peak_q_over_p", "onset_strain", "onset_q_over_p_strain",
+                 "onset_porosity_strain")
+        jack = {f"{name}_se": jackknife_sem(lambda k, name=name: kept(k)[name],
+                                                     ids.size)
+                for name in names}
     out = {
         "run": str(run),
         "assemblies": int(ids.size),

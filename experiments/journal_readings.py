@@ -14,7 +14,7 @@ Writes ``OUT/journal_readings/readings.json`` and prints a Markdown table.
 
 Usage::
 
-    PYTHONPATH=.:tests python experiments/journal_readings.py SNAPSHOT_DIR [...] \\
+    python experiments/journal_readings.py SNAPSHOT_DIR [...] \\
         [--seeds 50] [--bootstrap 1000] [--out results]
 """
 
@@ -24,25 +24,14 @@ import argparse
 import json
 from pathlib import Path
 
+import jax
 import numpy as np
 
-from granjax import io, topology
+from granjax import entropy, io, paper, topology
+from granjax.topology import testing
 
 VARIANTS = [("torus", "run-end"), ("torus", "last-new"), ("lifted", "last-new"),
             ("lifted", "run-end")]  # fmt: skip
-
-
-def model_one_entropy(mean_valence: float, l_max: int = 14) -> float:
-    """H_l of Model I at this l̄: P_{l,ΔM} ∝ exp(-λ l) on l = 3..l_max, ΔM = 1..l-1 (λ2 = 0:
-    a uniform ΔM has mean l/2, so <ΔM> = l̄/2 = n̄/(n̄ - 2) holds by itself)."""
-    ls = np.arange(3, l_max + 1)
-    lo, hi = -5.0, 10.0
-    for _ in range(200):  # bisection on λ: the mean valence decreases with λ
-        lam = 0.5 * (lo + hi)
-        w = (ls - 1) * np.exp(-lam * (ls - 3))
-        lo, hi = (lam, hi) if (ls * w).sum() / w.sum() > mean_valence else (lo, lam)
-    p = w / w.sum()
-    return float(-(p * np.log(p / (ls - 1))).sum())
 
 
 def conditional(counts: np.ndarray, l: int) -> np.ndarray:
@@ -84,7 +73,6 @@ def measure(graphs, reading, terminus, seeds, bootstrap) -> dict:
     js = [topology.journal(f, reading=reading, terminus=terminus) for _, _, f in graphs]
     pooled = topology.journal_statistics(js)
     nbar = 2 * sum(g.num_edges for _, g, _ in graphs) / sum(g.num_nodes for _, g, _ in graphs)
-    lbar = 2 * nbar / (nbar - 2)
     dm = [topology.journal_statistics(j).mean_delta_m - g.mean_coordination /
           (g.mean_coordination - 2) for (_, g, _), j in zip(graphs, js, strict=True)]  # fmt: skip
     study = topology.seed_study(graphs[0][2], seeds - 1, rng_seed=0, reading=reading,
@@ -100,7 +88,7 @@ def measure(graphs, reading, terminus, seeds, bootstrap) -> dict:
         "delta_m_excess_mean": float(np.mean(dm)),
         "delta_m_excess_range": [float(np.min(dm)), float(np.max(dm))],
         "shape": shapes(js, rng, bootstrap),
-        "entropy": pooled.entropy, "model1_entropy": model_one_entropy(lbar),
+        "entropy": pooled.entropy, "model1_entropy": float(entropy.maxent_voids(nbar).entropy),
         "mean_coordination": nbar,
         "seed_study": {"graph": graphs[0][0], "seeds": int(study.entropy.size),
                        "p5_relative_std": (p5.std(0, ddof=1) / p5.mean(0)).tolist(),
@@ -109,11 +97,9 @@ def measure(graphs, reading, terminus, seeds, bootstrap) -> dict:
 
 
 def lattices() -> list[dict]:
-    import test_topology_support as sup
-
     rows = []
     for kind, n in [("triangular", 16), ("square", 16), ("honeycomb", 18)]:
-        faces = sup.analysed(sup.lattice(kind, n, n))[2]
+        faces = testing.analysed(testing.lattice(kind, n, n))[2]
         L = faces.num_faces
         for terminus in topology.TERMINI:
             row = {"lattice": f"{kind} {n}x{n}", "terminus": terminus}
@@ -134,10 +120,11 @@ def lattices() -> list[dict]:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("folders", nargs="+", type=Path, help="folders of snapshots (.npz)")
-    ap.add_argument("--seeds", type=int, default=50)
+    ap.add_argument("--seeds", type=int, default=paper.SEEDS)
     ap.add_argument("--bootstrap", type=int, default=1000)
     ap.add_argument("--out", default="results")
     args = ap.parse_args(argv)
+    jax.config.update("jax_enable_x64", True)
     doc = {"lattices": lattices(), "sets": {}}
     for row in doc["lattices"]:
         print(json.dumps(row))

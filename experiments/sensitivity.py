@@ -27,7 +27,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
-import sys
 import time
 from pathlib import Path
 
@@ -36,12 +35,10 @@ import jax
 jax.config.update("jax_enable_x64", True)
 
 import numpy as np  # noqa: E402
+import sensitivity_models  # noqa: E402  (a sibling script: this script's folder is on sys.path)
 
 from granjax import analysis, entropy, io, packings, plotting, sensitivity  # noqa: E402
 from granjax.dem import Scene, driver  # noqa: E402
-
-sys.path.insert(0, str(Path(__file__).parent))
-import sensitivity_models  # noqa: E402
 
 REFERENCE = "runs/paper8"
 LABELS = {"q_over_p": "q/p", "q": "q/p0", "solid_fraction": "solid fraction"}

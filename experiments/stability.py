@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import sys
 import time
 from pathlib import Path
 
@@ -36,12 +35,11 @@ jax.config.update("jax_enable_x64", True)
 
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
+import stability_map  # noqa: E402  (a sibling script: this script's folder is on sys.path)
 
 from granjax import entropy, io, packings, plotting, topology  # noqa: E402
 from granjax.dem import DEMError, Scene, driver  # noqa: E402
-
-sys.path.insert(0, str(Path(__file__).parent))
-import stability_map  # noqa: E402
+from granjax.topology import testing  # noqa: E402
 
 REFERENCE = "runs/paper8"
 #: Newton sweep: n̄ values over the feasible range, start directions per distance |λ0|.
@@ -253,32 +251,6 @@ def transfer(cfg: Config) -> dict:
 
 # -- 4. The journal on wrapping faces and tiny cells ----------------------------------------
 
-def _lattice(kind: str, n: int):
-    """Square or triangular lattice of n x n unit disks (contacts: bonds over 3 x 3 images)."""
-    if kind == "square":
-        box = np.diag([float(n), float(n)])
-        pos = np.array([[i + 0.5, j + 0.5] for j in range(n) for i in range(n)])
-    else:
-        h = np.sqrt(3) / 2
-        box = np.diag([float(n), n * h])
-        pos = np.array([[i + 0.5 * (j % 2) + 0.25, (j + 0.5) * h] for j in range(n)
-                        for i in range(n)])
-    contacts, shifts = [], []
-    for sx in (-1, 0, 1):
-        for sy in (-1, 0, 1):
-            s = np.array([sx, sy])
-            d = pos[None, :, :] + box @ s - pos[:, None, :]
-            i, j = np.nonzero(np.linalg.norm(d, axis=-1) < 1.05)
-            keep = i < j
-            contacts.append(np.stack([i[keep], j[keep]], 1))
-            shifts.append(np.tile(s, (int(keep.sum()), 1)))
-    c, s = np.concatenate(contacts), np.concatenate(shifts)
-    m = c.shape[0]
-    return {"box": box, "positions": pos, "radii": np.full(len(pos), 0.5), "contacts": c,
-            "shifts": s, "normal_force": np.ones(m), "tangential_force": np.zeros(m),
-            "meta": "{}"}
-
-
 def _journal_case(label: str, snap: dict) -> dict:
     out = {"case": label, "particles": int(len(snap["positions"])),
            "contacts": int(len(snap["contacts"]))}
@@ -305,15 +277,16 @@ def journal(cfg: Config) -> dict:
         for n in cfg.cells:
             if kind == "triangular" and n % 2:
                 continue  # the triangular lattice needs an even number of rows
-            rows.append(_journal_case(f"{kind} {n}x{n}", _lattice(kind, n)))
+            rows.append(_journal_case(f"{kind} {n}x{n}",
+                                      testing.lattice(kind, n, n, jitter=0.0, bond=1.05)))
     # one row of touching disks around the torus: both faces wrap
     n = 8
     pos = np.stack([np.arange(n) + 0.5, np.full(n, 2.5)], 1)
     i = np.arange(n)
-    ring = {"box": np.diag([float(n), 5.0]), "positions": pos, "radii": np.full(n, 0.5),
-            "contacts": np.stack([np.minimum(i, (i + 1) % n), np.maximum(i, (i + 1) % n)], 1),
-            "shifts": np.array([[0, 0]] * (n - 1) + [[-1, 0]]), "normal_force": np.ones(n),
-            "tangential_force": np.zeros(n), "meta": "{}"}
+    ring = testing.snapshot_dict(
+        np.diag([float(n), 5.0]), pos, np.full(n, 0.5),
+        np.stack([np.minimum(i, (i + 1) % n), np.maximum(i, (i + 1) % n)], 1),
+        np.array([[0, 0]] * (n - 1) + [[-1, 0]]))
     rows.append(_journal_case("ring of 8 around the torus (wrapping faces)", ring))
     for r in rows:
         print(f"journal {r['case']:45s} {r.get('outcome')}: {r.get('error', '')[:100]}",

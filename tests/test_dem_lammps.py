@@ -175,25 +175,26 @@ def test_read_state_maps_lammps_to_granjax(start):
         glmp.assemblies_from_lammps(Scene(n_small=10, n_large=10), start)
 
 
-def test_frictionless_shear_agrees_with_lammps_to_round_off(start):
-    name, steps = "mu0_inc1e-05", 2000
+def _shear_against_lammps(start, name: str, steps: int):
+    """(stress error per record, last-step differences, final state) of the LAMMPS case
+    ``name`` rerun here for ``steps`` steps."""
     v = _case(name)
     scene, rec, final, prm = _run(start, v, steps)
     err = _stress_error(rec, name, scene.pressure)
+    return err, _compare_last_step(start, scene, v, final, prm, name, steps), final
+
+
+def test_frictionless_shear_agrees_with_lammps_to_round_off(start):
+    err, d, _ = _shear_against_lammps(start, "mu0_inc1e-05", 2000)
     assert err.max() < 1e-9, err  # measured 6.2e-11 (round-off references 5e-12 .. 2e-11)
-    d = _compare_last_step(start, scene, v, final, prm, name, steps)
     assert d["position"] < 1e-9  # in d_small; measured 2.9e-11
     assert d["force"] < 1e-7 and d["contact_normal"] < 1e-7, d  # measured 9.5e-9, 8.9e-9
     assert d["contact_shear"] == 0 and d["torque"] == 0  # mu = 0: no tangential force at all
 
 
 def test_frictional_shear_agrees_with_lammps_to_round_off(start):
-    name, steps = "mu0.5_inc1e-06", 2000
-    v = _case(name)
-    scene, rec, final, prm = _run(start, v, steps)
-    err = _stress_error(rec, name, scene.pressure)
+    err, d, final = _shear_against_lammps(start, "mu0.5_inc1e-06", 2000)
     assert err.max() < 2e-9, err  # measured 1.9e-10 (round-off references 1.4e-11 .. 5.8e-11)
-    d = _compare_last_step(start, scene, v, final, prm, name, steps)
     assert d["position"] < 1e-8  # measured 1.4e-10
     for key in ("force", "torque", "contact_normal", "contact_shear"):
         assert d[key] < 2e-7, d  # measured 8.6e-9, 6.7e-9, 1.6e-8, 9.1e-9

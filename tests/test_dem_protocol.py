@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from dem_support import assert_servo_holds
 
 from granjax import io
 from granjax.dem import (
@@ -109,12 +110,7 @@ def test_servo_holds_the_mean_stress(sheared):
     (gain dt / t_c) = 1e-5 * 0.3 / 1.8e-4 ~ 2 %, 10x smaller at the paper's increment.
     Measured here: mean +3.1 %, worst record 4.4 %; bounds 5 % and 20 %."""
     _, res = sheared
-    hist = res.history
-    later = hist[hist[:, 1] >= 0.001]
-    err = later[:, 4] / (SCENE.pressure * SCENE.normal_stiffness) - 1
-    assert abs(err.mean()) < 0.05
-    assert np.max(np.abs(err)) < 0.2
-    assert np.all(later[:, 5] > 0)  # compression in x raises s11 above s22
+    assert_servo_holds(SCENE, res.history, 0.001)
 
 
 def test_batch_equals_assemblies_one_by_one(packed):

@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 import pytest
+from dem_support import assert_servo_holds
 
 from granjax.dem import Scene, compact, driver, random_mixture, shear
 
@@ -184,12 +185,7 @@ def test_servo_holds_the_mean_stress(run):
     """The bounds of the bidisperse scene's servo test at the same I ~ 9e-3 (its steady error
     ~ increment x dilatancy / (gain dt / t_c) ~ 2 %): mean error < 5 %, worst record < 20 %."""
     scene, _, res = run
-    hist = res.history
-    later = hist[hist[:, 1] >= 0.005]
-    err = later[:, 4] / (scene.pressure * scene.normal_stiffness) - 1
-    assert abs(err.mean()) < 0.05
-    assert np.max(np.abs(err)) < 0.2
-    assert np.all(later[:, 5] > 0)  # compression in x raises s11 above s22
+    assert_servo_holds(scene, res.history, 0.005)
 
 
 class _Stop(Exception):

@@ -341,7 +341,9 @@ def test_column_sums_equal_the_cell_sum(k_min, k_max):
         return jax.jit(lambda lam: (f(lam, *args), jax.jacfwd(f)(lam, *args),
                                     jax.jacfwd(jax.jacfwd(f))(lam, *args)))
 
-    by_cells = value_and_derivatives(_solver._dual)
+    # the per-cell reference: f(λ) = log Σ_cells w exp(−λ·(x − t)), one exponential per cell
+    by_cells = value_and_derivatives(
+        lambda lam, *a: jax.nn.logsumexp(_solver._logits(lam, *a)))
     by_columns = value_and_derivatives(_solver._dual_by_columns)
     for lam in map(jnp.asarray, lams):
         (a, *da), (b, *db) = by_cells(lam), by_columns(lam)

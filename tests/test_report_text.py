@@ -75,6 +75,14 @@ def _report(tmp_path, name, a) -> tuple[dict, str]:
     return s, text
 
 
+def _contrast(tmp_path, **values) -> tuple[tuple[dict, str], tuple[dict, str]]:
+    """(summary, report) of two records that differ only in the one :func:`_record` argument
+    given as ``name=(value_a, value_b)``, written to folders "a" and "b"."""
+    ((name, (a, b)),) = values.items()
+    return (_report(tmp_path, "a", _record(**{name: a})),
+            _report(tmp_path, "b", _record(**{name: b})))
+
+
 @pytest.fixture
 def folders(tmp_path):
     for n in ("a", "b"):
@@ -83,8 +91,7 @@ def folders(tmp_path):
 
 
 def test_entropy_gap_sign_decides_the_sentence(folders):
-    _, pos = _report(folders, "a", _record(entropy_gap=0.1))
-    _, neg = _report(folders, "b", _record(entropy_gap=-0.1))
+    (_, pos), (_, neg) = _contrast(folders, entropy_gap=(0.1, -0.1))
     assert "more ordered than Model I, as in the paper" in pos
     assert "less ordered than Model I, unlike in the paper" in neg
     assert "more ordered" not in neg and "less ordered" not in pos
@@ -93,16 +100,14 @@ def test_entropy_gap_sign_decides_the_sentence(folders):
 
 
 def test_table2_order_follows_the_distances(folders):
-    _, yes = _report(folders, "a", _record(order=True))
-    _, no = _report(folders, "b", _record(order=False))
+    (_, yes), (_, no) = _contrast(folders, order=(True, False))
     assert "| Table 2 order | I > II > III | I > II > III | reproduced:" in yes
     assert "| Table 2 order | I > II > III | II > I > III | NOT reproduced:" in no
 
 
 def test_trend_toward_the_limit_follows_the_series(folders):
     # the lowest-I n̄ nearer the paper than the main run's: the gap narrows; farther: widens
-    s_up, up = _report(folders, "a", _record(low_n=3.225))
-    s_dn, dn = _report(folders, "b", _record(low_n=3.05))
+    (s_up, up), (s_dn, dn) = _contrast(folders, low_n=(3.225, 3.05))
     assert "the gap narrows from -0.120 to -0.005" in up
     assert "the gap widens from -0.120 to -0.180" in dn
     assert s_up["lowest_inertial"]["mean_coordination"] == 3.225
@@ -113,8 +118,7 @@ def test_trend_toward_the_limit_follows_the_series(folders):
 
 
 def test_friction_crossing_follows_the_sweep(folders):
-    _, cross = _report(folders, "a", _record(crossing=True))
-    _, none = _report(folders, "b", _record(crossing=False))
+    (_, cross), (_, none) = _contrast(folders, crossing=(True, False))
     assert "Model II above the DEM at μ = 0.3, 0.5, 0.7, 0.9; below at 0.1" in cross
     assert "Model II above the DEM at μ = 0.1, 0.3, 0.5, 0.7, 0.9; below at none" in none
 

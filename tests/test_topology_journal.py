@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import test_topology_support as sup
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 
 from granjax import topology
@@ -196,23 +196,17 @@ def _lifted_patch_size(faces: topology.Faces, j: topology.Journal) -> tuple[int,
     return len(nodes), len(edges)
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(
-    seed=st.integers(0, 10_000),
-    n=st.integers(16, 48),
-    laps=st.sampled_from([1, 2]),
-    which=st.integers(0, 1000),
-)
-def test_round_trip_random_packings(seed, n, laps, which):
-    # iterations=150: less relaxed packings, so that some graphs have cut vertices and bridges
-    snap, graph, faces = sup.analysed(sup.random_packing(n, seed, iterations=150))
-    if not faces.cellular:
+@sup.slow_examples(60)
+# iterations=150: less relaxed packings, so that some graphs have cut vertices and bridges
+@given(case=sup.packing_maps(48, iterations=(150,)), laps=st.sampled_from([1, 2]))
+def test_round_trip_random_packings(case, laps):
+    faces, seeds = case
+    if faces is None:
         return
     simple = all(
         len(set(faces.origin[faces.face_walk(f)].tolist())) == faces.valence[f]
         for f in range(faces.num_faces)
     )
-    seeds = [topology.default_seed(faces), *topology.random_seeds(faces, 1, rng_seed=which)]
     for s in seeds:
         try:
             j = topology.lifted_journal(faces, seed=s, num_faces=laps * faces.num_faces)
@@ -238,7 +232,7 @@ def test_round_trip_random_packings(seed, n, laps, which):
     if not simple:
         return
     dual = topology.dual_faces(faces)
-    jd = topology.dual_journal(faces, num_faces=laps * graph.num_nodes, reading="lifted")
+    jd = topology.dual_journal(faces, num_faces=laps * faces.num_nodes, reading="lifted")
     assert_same(round_trip(jd), jd)
     assert _lifted_patch_size(dual, jd) == (jd.num_nodes, jd.num_edges)
 

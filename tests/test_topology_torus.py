@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import test_topology_support as sup
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 from test_topology_journal import planar_map
 
@@ -172,21 +172,16 @@ def _round_trip(faces: topology.Faces, j: topology.Journal):
         np.testing.assert_array_equal(a, b)
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(
-    seed=st.integers(0, 10_000),
-    n=st.integers(16, 60),
-    iterations=st.sampled_from([150, 400]),
-    which=st.integers(0, 1000),
-    terminus=st.sampled_from(topology.TERMINI),
-)
-def test_round_trip_random_periodic_graphs(seed, n, iterations, which, terminus):
-    # iterations=150: less relaxed packings, some with cut vertices (faces visiting a node
-    # twice), which the closing rule adds with their records
-    snap, graph, faces = sup.analysed(sup.random_packing(n, seed, iterations=iterations))
-    if not faces.cellular:
+@sup.slow_examples(40)
+# iterations=150: less relaxed packings, some with cut vertices (faces visiting a node
+# twice), which the closing rule adds with their records
+@given(case=sup.packing_maps(60, iterations=(150, 400)),
+       terminus=st.sampled_from(topology.TERMINI))
+def test_round_trip_random_periodic_graphs(case, terminus):
+    faces, seeds = case
+    if faces is None:
         return
-    for s in [topology.default_seed(faces), *topology.random_seeds(faces, 1, rng_seed=which)]:
+    for s in seeds:
         _round_trip(faces, topology.journal(faces, seed=s, terminus=terminus))
     _round_trip(topology.dual_faces(faces), topology.dual_journal(faces, terminus=terminus))
 

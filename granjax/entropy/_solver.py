@@ -148,13 +148,9 @@ def _logits(lam, log_w, targets, ks, dms, cells):
     return jnp.where(jnp.isfinite(lw), a, -jnp.inf)
 
 
-def _dual(lam, log_w, targets, ks, dms, cells):
-    """f(λ) = log Σ w exp(−λ·(x − t)) = log Z(λ) + λ·t."""
-    return jax.nn.logsumexp(_logits(lam, log_w, targets, ks, dms, cells))
-
-
 def _dual_by_columns(lam, log_w, targets, ks, dms, cells):
-    """The same f(λ), summed column by column: fewer exponentials for the Newton loop.
+    """The dual f(λ) = log Σ_cells w exp(−λ·(x − t)) = log Z(λ) + λ·t, summed column by
+    column: fewer exponentials for the Newton loop than a logsumexp of :func:`_logits`.
 
     The prior depends on k only, so Σ_cells = Σ_k w_k e^{−λ1 (k − t1)} S_k with
     S_k = Σ_{ΔM=1}^{k−1} e^{b(ΔM)}, b(ΔM) = −λ2 (ΔM − t2). The exponent is linear in ΔM, so
