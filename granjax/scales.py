@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 
+from granjax import paper
 from granjax.dem.scene import Scene
 
 
@@ -47,7 +48,7 @@ class Scale:
     sweep_increment: float | None = None
     limit_increments: tuple[float, ...] = ()
     limit_assemblies: int = 4
-    journal_seeds: int = 50
+    journal_seeds: int = paper.SEEDS
 
     def __post_init__(self):
         if self.assemblies < 1:

@@ -75,85 +75,57 @@ def test_square_lattice_worked_by_hand():
     assert corner[0] > 0 and corner[1] > 0 and j.seed_vertex in faces.origin[walk]
 
 
-def test_fig2b_condition_2_strands_a_triangle():
-    # Seed square P0 P1 P2 P3; the face F below P0->P1 runs P0, P1, n1, P2, n2, n3 clockwise
-    # from P0: existing, existing, new, existing, new, new (T-T-F-T-...), which would strand the
-    # triangle T = P1 n1 P2. Expected: pseudo-face (condition 2), then the triangle from P1,
-    # then F is behind the new terminus n1 (condition 1), then the face G over the top.
-    pts = {
-        "P0": (0, 0),
-        "P1": (1, 0),
-        "P2": (1, 1),
-        "P3": (0, 1),
-        "n1": (2, 0.5),
-        "n2": (1, 3),
-        "n3": (-1, -0.5),
-    }
-    edges = [
-        ("P0", "P1"),
-        ("P1", "P2"),
-        ("P2", "P3"),
-        ("P3", "P0"),
-        ("P1", "n1"),
-        ("n1", "P2"),
-        ("P2", "n2"),
-        ("n2", "n3"),
-        ("n3", "P0"),
-    ]
-    m = planar_map(pts, edges)
-    names = list(pts)
-    seed = (face_with(m, {0, 1, 2, 3}), names.index("P0"))
-    j = topology.lifted_journal(m, seed=seed, num_faces=3)
-    assert [tuple(e) for e in j.entries.tolist()] == [(4, 4), (2, 1), (3, 2), (2, 1), (5, 3)]
-    assert j.reason.tolist() == [
-        topology.REAL,
-        topology.FACE_ORDER,
-        topology.REAL,
-        topology.BEHIND,
-        topology.REAL,
-    ]
-    assert j.faces[2] == face_with(m, {1, 2, 4})
-    assert_same(round_trip(j), j)
+def _paths(*paths: str) -> list[tuple[str, str]]:
+    """The edges of node paths written as "A B C" (A-B, B-C), in order."""
+    edges = []
+    for path in paths:
+        nodes = path.split()
+        edges += list(zip(nodes[:-1], nodes[1:], strict=True))
+    return edges
 
 
-def test_fig2c_condition_3_strands_a_quadrilateral():
-    # Seed hexagon Q0..Q5; the face F below Q0->Q1 takes the chord Q1-Q4 around Q2, Q3, so the
-    # perimeter from Q0 reads in-F, in-F, not, not, in-F, not (T-T-F-F-T-...): condition 3.
-    # The pseudo-face moves to Q1, from which the quadrilateral Q1 Q2 Q3 Q4 is added (ΔM = 1,
-    # the terminus stays at Q1); F then lies behind Q1 (condition 1); G = Q4 Q5 Q0 m1 follows.
-    # (The hexagon has a notch Q2 Q3 on its right, so that the chord Q1-Q4 is straight.)
-    pts = {
-        "Q0": (0, 0),
-        "Q1": (2, 0),
-        "Q2": (1, 1),
-        "Q3": (1, 2),
-        "Q4": (2, 3),
-        "Q5": (0, 3),
-        "m1": (-1, 4),
-    }
-    edges = [
-        ("Q0", "Q1"),
-        ("Q1", "Q2"),
-        ("Q2", "Q3"),
-        ("Q3", "Q4"),
-        ("Q4", "Q5"),
-        ("Q5", "Q0"),
-        ("Q1", "Q4"),
-        ("Q4", "m1"),
-        ("m1", "Q0"),
-    ]
+# Fig. 2b, condition 2. Seed square P0 P1 P2 P3; the face F below P0->P1 runs P0, P1, n1, P2,
+# n2, n3 clockwise from P0: existing, existing, new, existing, new, new (T-T-F-T-...), which
+# would strand the triangle T = P1 n1 P2. Expected: pseudo-face (condition 2), then the
+# triangle from P1, then F is behind the new terminus n1 (condition 1), then the face G over
+# the top.
+FIG2B = (
+    {"P0": (0, 0), "P1": (1, 0), "P2": (1, 1), "P3": (0, 1), "n1": (2, 0.5), "n2": (1, 3),
+     "n3": (-1, -0.5)},
+    _paths("P0 P1 P2 P3 P0", "P1 n1 P2 n2 n3 P0"),
+    ({0, 1, 2, 3}, "P0"),
+    [(4, 4), (2, 1), (3, 2), (2, 1), (5, 3)],
+    [topology.REAL, topology.FACE_ORDER, topology.REAL, topology.BEHIND, topology.REAL],
+    {1, 2, 4},
+)
+# Fig. 2c, condition 3. Seed hexagon Q0..Q5; the face F below Q0->Q1 takes the chord Q1-Q4
+# around Q2, Q3, so the perimeter from Q0 reads in-F, in-F, not, not, in-F, not
+# (T-T-F-F-T-...): condition 3. The pseudo-face moves to Q1, from which the quadrilateral
+# Q1 Q2 Q3 Q4 is added (ΔM = 1, the terminus stays at Q1); F then lies behind Q1 (condition
+# 1); G = Q4 Q5 Q0 m1 follows. (The hexagon has a notch Q2 Q3 on its right, so that the chord
+# Q1-Q4 is straight.)
+FIG2C = (
+    {"Q0": (0, 0), "Q1": (2, 0), "Q2": (1, 1), "Q3": (1, 2), "Q4": (2, 3), "Q5": (0, 3),
+     "m1": (-1, 4)},
+    _paths("Q0 Q1 Q2 Q3 Q4 Q5 Q0", "Q1 Q4 m1 Q0"),
+    (set(range(6)), "Q0"),
+    [(6, 6), (2, 1), (4, 1), (2, 1), (4, 2)],
+    [topology.REAL, topology.PERIMETER_ORDER, topology.REAL, topology.BEHIND, topology.REAL],
+    {1, 2, 3, 4},
+)
+
+
+@pytest.mark.parametrize(
+    "pts, edges, seed, entries, reasons, third", [FIG2B, FIG2C],
+    ids=["fig2b_condition_2_strands_a_triangle", "fig2c_condition_3_strands_a_quadrilateral"])
+def test_fig2_conditions(pts, edges, seed, entries, reasons, third):
     m = planar_map(pts, edges)
-    seed = (face_with(m, set(range(6))), 0)
-    j = topology.lifted_journal(m, seed=seed, num_faces=3)
-    assert [tuple(e) for e in j.entries.tolist()] == [(6, 6), (2, 1), (4, 1), (2, 1), (4, 2)]
-    assert j.reason.tolist() == [
-        topology.REAL,
-        topology.PERIMETER_ORDER,
-        topology.REAL,
-        topology.BEHIND,
-        topology.REAL,
-    ]
-    assert j.faces[2] == face_with(m, {1, 2, 3, 4})
+    seed_nodes, seed_vertex = seed
+    j = topology.lifted_journal(m, seed=(face_with(m, seed_nodes), list(pts).index(seed_vertex)),
+                                num_faces=3)
+    assert [tuple(e) for e in j.entries.tolist()] == entries
+    assert j.reason.tolist() == reasons
+    assert j.faces[2] == face_with(m, third)
     assert_same(round_trip(j), j)
 
 

@@ -19,6 +19,7 @@ and on its dual, the void graph. Every result is a frozen dataclass of numpy arr
     d = topology.deficit_angles(snap, graph)              # 2π − Σθ per particle
 
 No JAX and no matplotlib here (figures: :mod:`granjax.plotting`; CLI: ``granjax analyze``).
+Small periodic test scenes (lattices, random packings): :mod:`granjax.topology.testing`.
 """
 
 from granjax.topology._deficit import Deficits as Deficits
