@@ -7,6 +7,7 @@ import pytest
 import test_topology_support as sup
 
 from granjax import topology
+from granjax.topology import testing
 
 # (kind, nx, ny, coordination n, valence l): regular lattices on the torus. The jitter
 # (2 % of the spacing) is far below what would change a bond (cut-off 1.2 a, next-nearest
@@ -366,3 +367,12 @@ def test_read_snapshot_npz_reader_matches_numpy_load(tmp_path, compressed):
             assert _read_npz(broken) is None
             with pytest.raises(ValueError, match="cannot read"):
                 topology.read_snapshot(broken)
+
+
+def test_lattice_refuses_sizes_its_kind_cannot_tile():
+    with pytest.raises(ValueError, match="ny = 3 must be even"):
+        testing.lattice("triangular", 4, 3)
+    with pytest.raises(ValueError, match="multiples of 3"):
+        testing.lattice("honeycomb", 6, 4)
+    with pytest.raises(ValueError, match="kind = 'kagome'"):
+        testing.lattice("kagome", 3, 3)

@@ -221,9 +221,8 @@ def _newton_solve(lam0, log_w, targets, ks, dms, cells, *, method: str, max_iter
     One loop, one evaluation of f, ∇f and ∇²f per trip (XLA shares the exponential pass
     between them). A trip tries λ + α d; if the damped method's Armijo test rejects it,
     the next trip halves α along the same direction (backtracking spread over trips, so
-    the common full step costs no inner loop — a nested loop under vmap was measured to
-    cost as much as the Newton step itself). ``iterations`` counts accepted steps (bounded
-    by ``max_iter``), ``evaluations`` counts trips (steps plus halvings).
+    the common full step costs no inner loop under vmap). ``iterations`` counts accepted
+    steps (bounded by ``max_iter``), ``evaluations`` counts trips (steps plus halvings).
     """
     dual = partial(_dual_by_columns, log_w=log_w, targets=targets, ks=ks, dms=dms, cells=cells)
     # Two unknowns: forward mode for both derivatives (measured 4x faster under vmap on
