@@ -148,13 +148,9 @@ def _logits(lam, log_w, targets, ks, dms, cells):
     return jnp.where(jnp.isfinite(lw), a, -jnp.inf)
 
 
-def _dual(lam, log_w, targets, ks, dms, cells):
-    """f(λ) = log Σ w exp(−λ·(x − t)) = log Z(λ) + λ·t."""
-    return jax.nn.logsumexp(_logits(lam, log_w, targets, ks, dms, cells))
-
-
 def _dual_by_columns(lam, log_w, targets, ks, dms, cells):
-    """The same f(λ), summed column by column: fewer exponentials for the Newton loop.
+    """The dual f(λ) = log Σ_cells w exp(−λ·(x − t)) = log Z(λ) + λ·t, summed column by
+    column: fewer exponentials for the Newton loop than a logsumexp of :func:`_logits`.
 
     The prior depends on k only, so Σ_cells = Σ_k w_k e^{−λ1 (k − t1)} S_k with
     S_k = Σ_{ΔM=1}^{k−1} e^{b(ΔM)}, b(ΔM) = −λ2 (ΔM − t2). The exponent is linear in ΔM, so
@@ -225,9 +221,8 @@ def _newton_solve(lam0, log_w, targets, ks, dms, cells, *, method: str, max_iter
     One loop, one evaluation of f, ∇f and ∇²f per trip (XLA shares the exponential pass
     between them). A trip tries λ + α d; if the damped method's Armijo test rejects it,
     the next trip halves α along the same direction (backtracking spread over trips, so
-    the common full step costs no inner loop — a nested loop under vmap was measured to
-    cost as much as the Newton step itself). ``iterations`` counts accepted steps (bounded
-    by ``max_iter``), ``evaluations`` counts trips (steps plus halvings).
+    the common full step costs no inner loop under vmap). ``iterations`` counts accepted
+    steps (bounded by ``max_iter``), ``evaluations`` counts trips (steps plus halvings).
     """
     dual = partial(_dual_by_columns, log_w=log_w, targets=targets, ks=ks, dms=dms, cells=cells)
     # Two unknowns: forward mode for both derivatives (measured 4x faster under vmap on
