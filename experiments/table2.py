@@ -28,14 +28,9 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 from granjax import entropy, io, paper, plotting, reproduce, runs  # noqa: E402
+from granjax.analysis import model_distance  # noqa: E402
 from granjax.figure_script import figure_main  # noqa: E402
-from granjax.reproduce._results import (  # noqa: E402
-    DIAMETERS,
-    FRACTIONS,
-    _distance,
-    models_at,
-    pooled_coordination,
-)
+from granjax.reproduce import DIAMETERS, FRACTIONS, models_at, pooled_coordination  # noqa: E402
 
 PAPER = paper.DISTANCES
 
@@ -56,7 +51,8 @@ def run(cfg: Config) -> dict:
     pre = entropy.packing_prior(DIAMETERS, FRACTIONS, cfg.friction,
                                 mean_deficit=np.radians([paper.DEFICIT_SMALL_DEG,
                                                         paper.DEFICIT_LARGE_DEG]))
-    doc["model2_pre_knowledge"], doc["model2_pre_knowledge_excluded_mass"] = _distance(pre, pn)
+    (doc["model2_pre_knowledge"],
+     doc["model2_pre_knowledge_excluded_mass"]) = model_distance(pre.values, pre.marginal, pn)
     p_dem = pn[2:2 + 11]
     fits = {}
     for model in ("model2", "model3"):

@@ -588,3 +588,29 @@ def kl_divergence(p, q) -> float:
     if np.any(q[m] == 0):
         return float("inf")
     return float(np.sum(p[m] * np.log(p[m] / q[m])))
+
+
+def model_distance(values, marginal, pn) -> tuple[float, float]:
+    """Table 2's distance of a model from the DEM, Σ P ln(P / P_DEM) (Eq. distance2), over
+    the bins the DEM populates, and the model mass left out.
+
+    Eq. (distance2) is infinite when the model puts mass where the DEM has none (a small
+    sample may have no n = 7 particle); the sum is then taken over the bins the DEM populates
+    and the model mass left out is returned beside it (0 when nothing is left out).
+
+    Args:
+      values: (K,) the model's coordination numbers n.
+      marginal: (K,) the model's P_n.
+      pn: (M,) the DEM's P_n indexed by n (``pn[n]``; n outside it has P_DEM = 0).
+
+    Returns:
+      (distance in nats, excluded model mass).
+    """
+    v = np.asarray(values).astype(int)
+    p = np.asarray(marginal, dtype=float)
+    pn = np.asarray(pn, dtype=float)
+    q = np.array([pn[k] if 0 <= k < pn.size else 0.0 for k in v])
+    on = q > 0
+    out = float(p[~on].sum())
+    m = on & (p > 0)
+    return float(np.sum(p[m] * np.log(p[m] / q[m]))), out

@@ -112,8 +112,6 @@ def test_vmap_layout_matches_map_layout():
     and their springs; a regrown list may pad them into more slots). In the vmap layout
     every active assembly adopts the lists rebuilt when any one asks, so it rebuilds at
     least as often."""
-    import jax
-
     from granjax.dem import Scene, driver, random_mixture
 
     scene = Scene(increment=1e-4, initial_packing_fraction=0.5).with_disks(40)

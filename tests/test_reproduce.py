@@ -185,19 +185,16 @@ def test_read_run_info_of_a_merged_run(fake_run, tmp_path):
 
 
 def test_table2_distance_over_the_bins_the_dem_populates():
-    from types import SimpleNamespace
+    from granjax.analysis import model_distance
 
-    from granjax.reproduce._results import _distance
-
-    model = SimpleNamespace(values=np.arange(2, 8), marginal=np.array(
-        [0.1, 0.4, 0.3, 0.1, 0.06, 0.04]))
+    values, model = np.arange(2, 8), np.array([0.1, 0.4, 0.3, 0.1, 0.06, 0.04])
     pn = np.array([0, 0, 0.2, 0.4, 0.3, 0.1, 0.0, 0.0])  # n = 0..7, no n = 6 or 7
-    d, out = _distance(model, pn)
-    p, q = model.marginal[:4], pn[2:6]
+    d, out = model_distance(values, model, pn)
+    p, q = model[:4], pn[2:6]
     assert d == pytest.approx(float(np.sum(p * np.log(p / q))))
     assert out == pytest.approx(0.10)
     full = np.array([0, 0, 0.1, 0.4, 0.3, 0.1, 0.06, 0.04])
-    assert _distance(model, full) == (pytest.approx(0.0), 0.0)
+    assert model_distance(values, model, full) == (pytest.approx(0.0), 0.0)
 
 
 def test_stage_merge_joins_the_parts_of_a_run(tmp_path):

@@ -73,8 +73,12 @@ from granjax.reproduce._report import SEM_KEYS as SEM_KEYS
 from granjax.reproduce._report import SUMMARY_KEYS as SUMMARY_KEYS
 from granjax.reproduce._report import build_summary as build_summary
 from granjax.reproduce._report import write_report as write_report
+from granjax.reproduce._results import DIAMETERS as DIAMETERS
+from granjax.reproduce._results import FRACTIONS as FRACTIONS
 from granjax.reproduce._results import AnalysedRun as AnalysedRun
 from granjax.reproduce._results import analyse_run as analyse_run
+from granjax.reproduce._results import models_at as models_at
+from granjax.reproduce._results import pooled_coordination as pooled_coordination
 from granjax.reproduce._variants import attach as attach
 from granjax.reproduce._variants import compaction_numbers as compaction_numbers
 from granjax.runs import read_run_info as read_run_info

@@ -357,18 +357,8 @@ def models_at(nbar: float, friction: float = 0.5) -> dict:
 
 
 def _distance(model, pn: np.ndarray) -> tuple[float, float]:
-    """(Σ P ln(P / P_DEM), model mass where P_DEM = 0).
-
-    Eq. (distance2) is infinite when the model puts mass where the DEM has none (a small
-    sample may have no n = 7 particle); the sum is then taken over the bins the DEM populates
-    and the model mass left out is returned beside it (0 when nothing is left out)."""
-    v = np.asarray(model.values).astype(int)
-    p = np.asarray(model.marginal, dtype=float)
-    q = np.array([pn[k] if 0 <= k < pn.size else 0.0 for k in v])
-    on = q > 0
-    out = float(p[~on].sum())
-    m = on & (p > 0)
-    return float(np.sum(p[m] * np.log(p[m] / q[m]))), out
+    """:func:`granjax.analysis.model_distance` of a solved model (``values``, ``marginal``)."""
+    return analysis.model_distance(model.values, model.marginal, pn)
 
 
 def table2_numbers(r: AnalysedRun) -> Table2:
