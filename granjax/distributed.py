@@ -161,3 +161,17 @@ def barrier(name: str) -> None:
     from jax.experimental import multihost_utils
 
     multihost_utils.sync_global_devices(name)
+
+
+def finish(name: str) -> bool:
+    """End the run's collaboration: every process waits at the barrier ``name``, then
+    ``jax.distributed`` is shut down (nothing alone). Afterwards each process computes on its
+    own devices only (no collectives, no :func:`from_writer`): e.g. process 0 alone analyses
+    what the run wrote while the others exit. Returns :func:`is_writer` (as it was)."""
+    writes = is_writer()
+    if process_count() > 1:
+        import jax
+
+        barrier(name)
+        jax.distributed.shutdown()
+    return writes

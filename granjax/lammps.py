@@ -83,20 +83,31 @@ def read_dump(path: str | os.PathLike, item: str = "ATOMS") -> dict[int, DumpBlo
       {timestep: :class:`DumpBlock`}, in file order.
 
     Raises:
-      ValueError: no ``ITEM: TIMESTEP``, a block without ``ITEM: BOX BOUNDS`` or
-        ``ITEM: {item}``, tilted bounds without tilt factors, a non-numeric entry, or fewer or
-        more rows than the block's ``NUMBER OF`` line says.
+      ValueError: no ``ITEM: TIMESTEP`` (or one without its number), a block without
+        ``ITEM: BOX BOUNDS`` or ``ITEM: {item}``, bounds that are not finite numbers, tilted
+        bounds without tilt factors, a non-numeric or non-finite entry, or fewer or more rows
+        than the block's ``NUMBER OF`` line says (each naming the file).
     """
     text = _read_text(path)
     out: dict[int, DumpBlock] = {}
     for block in text.split("ITEM: TIMESTEP")[1:]:
         lines = block.strip().splitlines()
-        step = int(lines[0].split()[0])
+        try:
+            step = int(lines[0].split()[0])
+        except (IndexError, ValueError):
+            raise ValueError(f"{path}: 'ITEM: TIMESTEP' without a timestep number") from None
         head = next((k for k, ln in enumerate(lines) if ln.startswith(f"ITEM: {item}")), None)
         at = next((k for k, ln in enumerate(lines) if ln.startswith("ITEM: BOX BOUNDS")), None)
         if head is None or at is None:
             raise ValueError(f"{path}: timestep {step} has no 'ITEM: {item}' or 'ITEM: BOX BOUNDS'")
-        bounds = np.array([[float(v) for v in lines[at + k].split()] for k in (1, 2, 3)])
+        try:
+            bounds = np.array([[float(v) for v in lines[at + k].split()] for k in (1, 2, 3)])
+        except (IndexError, ValueError):
+            raise ValueError(f"{path}: timestep {step}: the box bounds are not numbers "
+                             "(three lines of 2 or 3 numbers)") from None
+        if bounds.ndim != 2 or not np.all(np.isfinite(bounds)):
+            raise ValueError(f"{path}: timestep {step}: the box bounds are not numbers "
+                             "(three lines of 2 or 3 finite numbers)")
         if "xy" in lines[at].split() and bounds.shape[1] < 3:
             raise ValueError(f"{path}: timestep {step}: triclinic box bounds without tilt factors")
         count = next((int(lines[k + 1]) for k, ln in enumerate(lines)
@@ -111,7 +122,13 @@ def read_dump(path: str | os.PathLike, item: str = "ATOMS") -> dict[int, DumpBlo
         if values.size != rows * len(columns) or (count is not None and rows != count):
             raise ValueError(f"{path}: timestep {step}: {rows} rows of {values.size} values for "
                              f"{len(columns)} columns {list(columns)} (header says {count} rows)")
-        out[step] = DumpBlock(step, bounds, columns, values.reshape(rows, len(columns)))
+        values = values.reshape(rows, len(columns))
+        finite = np.isfinite(values)
+        if not finite.all():
+            row, col = np.argwhere(~finite)[0]
+            raise ValueError(f"{path}: timestep {step}: a non-finite value in column "
+                             f"{columns[col]} (row {row + 1} of the block)")
+        out[step] = DumpBlock(step, bounds, columns, values)
     if not out:
         raise ValueError(f"{path}: no 'ITEM: TIMESTEP' block (not a LAMMPS text dump?)")
     return out

@@ -6,9 +6,14 @@ A checkpoint written by this (one-device) process is continued through the CLI b
 processes of one CPU device each (``--coordinator --num-processes --process-id``) and, at the
 same time, by one process with two CPU devices; both continuations are then resumed here, on
 one device. Two devices in two processes run the same compiled program, with the same
-summation order, as two devices in one process, so every comparison is bit for bit."""
+summation order, as two devices in one process, so every comparison is bit for bit.
+
+The same processes then run the DEM stages of ``granjax reproduce``'s chain (a plan of one
+tiny run, compacted here) and end their collaboration as ``reproduce`` does before its
+analysis (:func:`granjax.reproduce._chain.end_processes`)."""
 
 import dataclasses
+import json
 import os
 import shutil
 import socket
@@ -21,11 +26,38 @@ import pytest
 
 from granjax import distributed, runs
 from granjax.dem import Scene, compact, shear
+from granjax.reproduce._chain import plan, stage_compaction, start
+from granjax.scales import Scale
 
 ROOT = Path(__file__).resolve().parents[1]
 # the scene of test_checkpoints (its compiled engines are shared within the session)
 SCENE = Scene(n_small=28, n_large=12, increment=1e-4, strain=0.01, snapshot_strains=(0.01,))
 STRAINS = (0.01, 0.02, 0.03)  # the base run, the CLI continuations, the resumes here
+# the chain's plan: one run of 2 assemblies of SCENE's 40 disks (its engines), 100 steps
+TINY = {"name": "tiny", "assemblies": 2, "increment": 1e-4, "strain": 0.01,
+        "snapshots": (0.0, 0.01), "friction_sweep": (), "limit_increments": ()}
+RECORD = {"scale": "tiny", "main_run": None, "disks": 40}
+# `granjax shear ARGS` (the CLI, which starts jax.distributed), then the chain's DEM stages
+# into ./chain (process 0's folder; process 1 has none) and the end of the collaboration
+PROCESS = f"""
+import json, sys
+from pathlib import Path
+from granjax import cli
+status = cli.main(sys.argv[1:])
+if status:
+    sys.exit(status)
+import jax, numpy as np
+from granjax.reproduce._chain import end_processes, plan, simulate, start
+from granjax.scales import Scale
+p = plan(Scale(**{TINY!r}), disks=40)
+start(p, "chain", {RECORD!r}, resume=True)
+simulate(p, Path("chain"), progress=False, log=lambda *a: None,
+         devices=len(jax.local_devices()))
+writer = end_processes()
+if writer:  # process 0 computes alone afterwards (as reproduce's analysis does)
+    assert float(jax.jit(lambda x: 2 * x)(np.float64(1.5))) == 3.0
+print(json.dumps({{"writer": writer}}))
+"""
 
 
 def _free_port() -> int:
@@ -40,7 +72,7 @@ def _cli(cwd: Path, devices: int, *flags: str) -> subprocess.Popen:
     for name in ("JAX_COORDINATOR_ADDRESS", "JAX_NUM_PROCESSES", "JAX_PROCESS_ID",
                  "SLURM_NTASKS", "SLURM_PROCID"):
         env.pop(name, None)
-    argv = [sys.executable, "-m", "granjax.cli", "shear", "--resume", "--out", "run",
+    argv = [sys.executable, "-c", PROCESS, "shear", "--resume", "--out", "run",
             "--strain", str(STRAINS[1]), "--snapshots", str(STRAINS[1]), "--quiet",
             "--devices", str(devices), *flags]
     return subprocess.Popen(argv, cwd=cwd, env=env, stdout=subprocess.PIPE,
@@ -64,11 +96,16 @@ def continued(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("distributed")
     base = tmp / "base"
     shear(SCENE, compact(SCENE, [3, 4], progress=False), out=base, progress=False)
+    chain = tmp / "chain"
+    tiny = plan(Scale(**TINY), disks=40)
+    start(tiny, chain, RECORD, resume=False)
+    stage_compaction(tiny, chain, progress=False, log=lambda *a: None)
     (tmp / "p0").mkdir()
-    (tmp / "p1").mkdir()  # process 1's working folder: its "run" must never appear
+    (tmp / "p1").mkdir()  # process 1's working folder: its "run", "chain" must never appear
     (tmp / "one").mkdir()
-    shutil.copytree(base, tmp / "p0" / "run")
-    shutil.copytree(base, tmp / "one" / "run")
+    for where in ("p0", "one"):
+        shutil.copytree(base, tmp / where / "run")
+        shutil.copytree(chain, tmp / where / "chain")
     coordinator = ("--coordinator", f"127.0.0.1:{_free_port()}", "--num-processes", "2")
     procs = [_cli(tmp / "p0", 1, *coordinator, "--process-id", "0"),
              _cli(tmp / "p1", 1, *coordinator, "--process-id", "1"),
@@ -79,8 +116,9 @@ def continued(tmp_path_factory):
         for p in procs:
             if p.poll() is None:
                 p.kill()
-    for p, log in zip(procs, logs, strict=True):
+    for p, log, writer in zip(procs, logs, (True, False, True), strict=True):
         assert p.returncode == 0, log[-3000:]
+        assert json.loads(log.strip().splitlines()[-1]) == {"writer": writer}, log[-3000:]
     return tmp
 
 
@@ -109,6 +147,16 @@ def test_a_two_process_run_resumes_in_one(continued):
     assert a == b
 
 
+@pytest.mark.slow
+def test_the_reproduce_chain_over_two_processes_writes_what_one_writes(continued):
+    two, one = (continued / w / "chain" / "runs" / "main" for w in ("p0", "one"))
+    assert not (continued / "p1" / "chain").exists()  # process 1 wrote nothing
+    assert (two / runs.MERGED).exists()  # the merge stage ran, on process 0
+    a, b = _files(two), _files(one)
+    assert runs.snapshot_name(1, 0.01) in a
+    assert a == b
+
+
 def test_cluster_settings_are_checked(monkeypatch):
     for name in ("JAX_COORDINATOR_ADDRESS", "JAX_NUM_PROCESSES", "JAX_PROCESS_ID",
                  "SLURM_NTASKS", "SLURM_PROCID"):
@@ -126,6 +174,4 @@ def test_cluster_settings_are_checked(monkeypatch):
 
 
 def _read_json(path: Path) -> dict:
-    import json
-
     return json.loads(path.read_text())

@@ -120,6 +120,10 @@ def _table(name: str, e: dict, key: str) -> str:
 def run(args: argparse.Namespace) -> int:
     import sys
 
+    from granjax._commands._checks import check_models
+
+    if check_models(args):  # before JAX starts
+        return 2
     try:
         doc = compute(args)
     except (ValueError, RuntimeError) as exc:

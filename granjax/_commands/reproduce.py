@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from granjax._commands._checks import add_process_arguments, check_finite, check_processes, fail
+
 #: ``granjax`` gives this command one CPU device per core before JAX starts (sharding).
 HOST_DEVICES = True
 
@@ -18,7 +20,10 @@ DESCRIPTION = (
     "--scale quick (default: 8 assemblies at I = 9.2e-5, a tenth of the paper's) takes about "
     "13 minutes on two CPU cores; --scale paper is the paper's 168 assemblies at its I "
     "(9.2e-4) with an I series down to 9.2e-5 (about 35 minutes; resumable chunks). "
-    "--resume continues an interrupted call into the same DIR."
+    "--resume continues an interrupted call into the same DIR. Several processes "
+    "(--num-processes, the same command on each, the same --out): the DEM batches are "
+    "sharded over all of them; process 0 alone writes DIR, holds its lock and makes the "
+    "figures and the report."
 )
 
 
@@ -52,14 +57,31 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sections", type=Path, default=Path("results"),
                         help="folder holding the studies' speed_accuracy/, sensitivity/, "
                         "stability/ sections for the report")
+    add_process_arguments(parser)  # --coordinator, --num-processes, --process-id
 
 
 def _fail(name: str, message: str) -> int:
-    print(f"granjax reproduce: {name}: {message}", file=sys.stderr)
-    return 2
+    return fail("reproduce", name, message)
 
 
 def _validate(args) -> int:
+    """Exit status 2 with a message naming the argument; 0 if all is well (no JAX here).
+    The folders (--out, --main-run) are checked by process 0, which alone reads them."""
+    status = check_finite("reproduce", args) or check_processes("reproduce", args)
+    if status:
+        return status
+    if args.chunk is not None and args.chunk < 1:
+        return _fail("--chunk", f"{args.chunk} must be >= 1")
+    if args.devices is not None and args.devices < 1:
+        return _fail("--devices", f"{args.devices} must be >= 1")
+    if args.rate is not None and not args.rate > 0:
+        return _fail("--rate", f"{args.rate} must be > 0")
+    if args.out is None:
+        args.out = Path(f"reproduce-{args.scale}")
+    if args.out.exists() and not args.out.is_dir():
+        return _fail("--out", f"{args.out} is a file, not a folder")
+    if args.cluster.process_id != 0:
+        return 0
     if args.main_run is not None:
         if not args.main_run.is_dir():
             return _fail("--main-run", f"{args.main_run} is not a folder")
@@ -69,19 +91,20 @@ def _validate(args) -> int:
             if not (args.main_run / need).exists():
                 return _fail("--main-run", f"{args.main_run} has no {need} (not a granjax "
                              "shear folder)")
-    if args.chunk is not None and args.chunk < 1:
-        return _fail("--chunk", f"{args.chunk} must be >= 1")
-    if args.devices is not None and args.devices < 1:
-        return _fail("--devices", f"{args.devices} must be >= 1")
-    if args.rate is not None and not args.rate > 0:
-        return _fail("--rate", f"{args.rate} must be > 0")
-    out = args.out if args.out is not None else Path(f"reproduce-{args.scale}")
+    from granjax.reproduce._chain import plan
+    from granjax.scales import SCALES
+
+    try:  # what reproduce() would refuse, refused before anything is written
+        plan(SCALES[args.scale], main_run=args.main_run, chunk=args.chunk)
+    except ValueError as e:
+        flag = "--chunk" if "chunk" in str(e) else "--main-run"
+        return _fail(flag, str(e).removeprefix("plan: "))
+    out = args.out
     if args.resume and not (out / "plan.json").exists():
         return _fail("--resume", f"{out} holds no reproduction to resume (no plan.json)")
     if not args.resume and (out / "plan.json").exists():
         return _fail("--out", f"{out} already holds a reproduction; pass --resume to continue "
                      "it or choose another --out")
-    args.out = out
     return 0
 
 
@@ -100,29 +123,47 @@ def run(args) -> int:
     status = _validate(args)
     if status:
         return status
-    from granjax.config import write_run_config
+    import contextlib
 
-    write_run_config(args, args.out, "reproduce", update=() if args.resume else None)
+    from granjax import distributed, runs
+
+    distributed.initialize(args.cluster)
+    writes = distributed.is_writer()
+    stack = contextlib.ExitStack()
+    try:
+        distributed.from_writer(lambda: stack.enter_context(runs.hold(args.out)) and None)
+        with stack:
+            return _run(args, writes, args.quiet or not writes)
+    except runs.RunLockedError as e:
+        print(f"granjax reproduce: failed: {e}", file=sys.stderr)
+        return 1
+
+
+def _run(args, writes: bool, quiet: bool) -> int:
+    if writes:
+        from granjax.config import write_run_config
+
+        write_run_config(args, args.out, "reproduce", update=() if args.resume else None)
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    if args.devices is not None and args.devices > len(jax.devices()):
-        return _fail("--devices", f"{args.devices} is more than the {len(jax.devices())} "
-                     "devices JAX sees")
+    if args.devices is not None and args.devices > len(jax.local_devices()):
+        return _fail("--devices", f"{args.devices} is more than the "
+                     f"{len(jax.local_devices())} devices JAX sees (in this process)")
     from granjax.dem import DEMError
     from granjax.reproduce import RATE, reproduce
 
-    log = (lambda *a, **k: None) if args.quiet else print
+    log = (lambda *a, **k: None) if quiet else print
     try:
         reproduce(args.scale, args.out, resume=args.resume, main_run=args.main_run,
-                  progress=not args.quiet, rate=args.rate or RATE, chunk=args.chunk, log=log,
+                  progress=not quiet, rate=args.rate or RATE, chunk=args.chunk, log=log,
                   devices=args.devices, sections_root=args.sections)
     except ValueError as e:
         return _fail("arguments", str(e))
     except DEMError as e:
         print(f"granjax reproduce: the main run failed: {e}", file=sys.stderr)
         return 1
-    if not args.quiet:
+    if not quiet:
         print(f"granjax reproduce: open {args.out}/report.md")
     return 0
 

@@ -12,6 +12,14 @@ import json
 import sys
 from pathlib import Path
 
+from granjax._commands._checks import (
+    add_process_arguments,
+    check_finite,
+    check_processes,
+    check_snapshots,
+    fail,
+)
+
 HELP = "compact random mixtures and shear them biaxially at constant mean stress (DEM)"
 DESCRIPTION = (
     "Compact --assemblies random sparse mixtures of --disks disks (the paper's 468:208 "
@@ -89,25 +97,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "under $XDG_CACHE_HOME/granjax/jax; GRANJAX_COMPILE_CACHE=0 does the "
                         "same)")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
-    add_process_arguments(parser)
-
-
-def add_process_arguments(parser: argparse.ArgumentParser) -> None:
-    """--coordinator, --num-processes, --process-id (:mod:`granjax.distributed`)."""
-    parser.add_argument("--coordinator", default=None, metavar="HOST:PORT",
-                        help="address of process 0 for a run over several processes (default: "
-                        "$JAX_COORDINATOR_ADDRESS; under SLURM, JAX's choice)")
-    parser.add_argument("--num-processes", type=int, default=None, metavar="N",
-                        help="processes of the run, each started with the same command "
-                        "(default: $JAX_NUM_PROCESSES, else $SLURM_NTASKS, else 1)")
-    parser.add_argument("--process-id", type=int, default=None, metavar="K",
-                        help="this process, 0 .. N-1; process 0 alone writes --out (default: "
-                        "$JAX_PROCESS_ID, else $SLURM_PROCID)")
+    add_process_arguments(parser)  # --coordinator, --num-processes, --process-id
 
 
 def _fail(name: str, message: str) -> int:
-    print(f"granjax shear: error: {name}: {message}", file=sys.stderr)
-    return 2
+    return fail("shear", name, message)
 
 
 def _validate(args) -> int:
@@ -115,12 +109,19 @@ def _validate(args) -> int:
     from granjax import runs
     from granjax.dem.scene import STABILITY_LIMIT
 
+    status = check_finite("shear", args)
+    if status:
+        return status
     if args.assemblies < 1:
         return _fail("--assemblies", f"{args.assemblies} must be >= 1")
     if any(mu < 0 for mu in args.friction):
         return _fail("--friction", f"{args.friction} must all be >= 0")
     if args.disks < 2:
         return _fail("--disks", f"{args.disks} must be >= 2")
+    if args.seed < 0:
+        return _fail("--seed", f"{args.seed} must be >= 0")
+    if args.out.exists() and not args.out.is_dir():
+        return _fail("--out", f"{args.out} is a file, not a folder")
     sizes = (args.diameters, args.fractions, args.size_distribution != "discrete",
              args.size_spread != 0)
     if any(sizes) and args.resume:
@@ -144,9 +145,9 @@ def _validate(args) -> int:
         return _fail("--strain", f"{args.strain} must be in (0, 0.9)")
     if args.increment > args.strain:
         return _fail("--increment", f"{args.increment} is larger than --strain {args.strain}")
-    for s in args.snapshots or ():
-        if s < 0 or s > args.strain + 1e-12:
-            return _fail("--snapshots", f"strain {s} is outside [0, --strain = {args.strain}]")
+    status = check_snapshots("shear", args.snapshots, args.strain)
+    if status:
+        return status
     if not args.dt_ratio > 0:
         return _fail("--dt-ratio", f"{args.dt_ratio} must be > 0")
     if args.dt_ratio > STABILITY_LIMIT:
@@ -160,13 +161,9 @@ def _validate(args) -> int:
         return _fail("--indentation", "applies to a new run, not to --resume")
     if args.devices is not None and args.devices < 1:
         return _fail("--devices", f"{args.devices} must be >= 1")
-    from granjax import distributed
-
-    try:
-        args.cluster = distributed.resolve(args.coordinator, args.num_processes,
-                                           args.process_id)
-    except ValueError as e:
-        return _fail("--num-processes", str(e))
+    status = check_processes("shear", args)
+    if status:
+        return status
     if args.resume and args.cluster.process_id == 0 and not any(
             (args.out / name).exists()
             for name in (runs.CHECKPOINT, runs.CHECKPOINT_PREVIOUS, runs.LOCK)):

@@ -24,10 +24,12 @@ import os
 import time
 from pathlib import Path
 
+from granjax import distributed
 from granjax.reproduce._chain import COMPACTION_STEPS as COMPACTION_STEPS
 from granjax.reproduce._chain import RATE as RATE
 from granjax.reproduce._chain import Plan as Plan
 from granjax.reproduce._chain import RunSpec as RunSpec
+from granjax.reproduce._chain import end_processes, start
 from granjax.reproduce._chain import plan as plan
 from granjax.reproduce._chain import run_failed as run_failed
 from granjax.reproduce._chain import run_folder as run_folder
@@ -64,8 +66,12 @@ def reproduce(scale: str = "quick", out: str | os.PathLike | None = None, *,
               resume: bool = False, main_run: str | os.PathLike | None = None,
               progress: bool = True, rate: float = RATE, chunk: int | None = None,
               sections_root: str | os.PathLike = "results", log=print,
-              devices: int | None = None) -> dict:
+              devices: int | None = None) -> dict | None:
     """Runs the whole chain at ``scale`` into ``out`` and returns summary.json's dict.
+
+    With several processes (``jax.distributed`` started, :mod:`granjax.distributed`) every
+    process calls it alike: the DEM batches are sharded over all, process 0 alone writes
+    ``out`` and makes the analysis and the report; the others return None after the DEM.
 
     Args:
       scale: a key of :data:`granjax.scales.SCALES` ("quick", "paper"), or a
@@ -100,30 +106,15 @@ def reproduce(scale: str = "quick", out: str | os.PathLike | None = None, *,
     else:
         raise ValueError(f"reproduce: scale = {scale!r} is not one of {sorted(SCALES)}")
     out = Path(_default_out(sc.name) if out is None else out)
-    p = plan(sc, main_run=main_run, chunk=chunk)
+    p = distributed.from_writer(lambda: plan(sc, main_run=main_run, chunk=chunk))
     record = {"scale": sc.name, "main_run": None if main_run is None else str(
         Path(main_run).resolve()), "disks": p.disks}
-    plan_file = out / "plan.json"
-    if plan_file.exists() and not resume:
-        raise ValueError(f"reproduce: {out} already holds a reproduction (plan.json); pass "
-                         "resume=True (--resume) to continue it, or choose another out")
-    if resume:
-        if not plan_file.exists():
-            raise ValueError(f"reproduce: resume=True but {plan_file} does not exist (nothing "
-                             "to resume; run without --resume first)")
-        old = json.loads(plan_file.read_text())
-        if {k: old.get(k) for k in record} != record:
-            raise ValueError(f"reproduce: {out} was started with {old}, not {record}")
-    from granjax import io
-
-    out.mkdir(parents=True, exist_ok=True)
-    io.atomic_write_json(plan_file, dict(record, runs=[
-        {"name": r.name, "assemblies": r.assemblies, "increment": r.increment,
-         "friction": sorted(set(r.friction)), "external": r.external} for r in p.runs],
-        cost_particle_steps=p.cost()))
+    start(p, out, record, resume=resume)
     log(p.estimate(rate))
     t0 = time.monotonic()
     times = simulate(p, out, progress=progress, log=log, devices=devices)
+    if not end_processes():  # several processes: process 0 alone analyses
+        return None
     t1 = time.monotonic()
     summary = analyse(p, out, progress=progress, log=log, sections_root=sections_root,
                       session_seconds={"simulate": t1 - t0, **times}, t_start=t0)

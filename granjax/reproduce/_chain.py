@@ -16,6 +16,12 @@ Stages (each writes under ``DIR`` and is skipped by ``resume=True`` once finishe
    ``DIR/runs/<run>/snapshots/`` (hard links), the layout of one :func:`granjax.dem.shear`
    folder, with assemblies renumbered in plan order (:func:`granjax.runs.merge`).
 
+With several processes (:mod:`granjax.distributed`, started before): every process runs the
+compaction and shear calls (each batch sharded over all of them), process 0 alone reads and
+writes ``DIR`` (markers, checkpoints, snapshots, the merge) and decides which stages are
+finished, for all (:func:`granjax.distributed.from_writer`); :func:`start` records the plan,
+:func:`end_processes` ends the processes' collaboration after the DEM.
+
 Runs: ``main`` (the scale's assemblies at its increment, μ = 0.5; or an existing shear folder
 given as ``main_run``), ``sweep`` (the friction sweep: ONE batch, ``sweep_assemblies``
 packings repeated once per μ of ``Scale.friction_sweep``, via ``Assemblies.select`` and
@@ -35,6 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
+from granjax import distributed
 from granjax.runs import CHECKPOINT, HISTORY, MERGED, SNAPSHOTS, WINDOW, merge, read_run_info
 from granjax.scales import Scale
 
@@ -212,9 +219,16 @@ def _part_dir(out: Path, run: RunSpec, k: int) -> Path:
 
 
 def _write_json(path: Path, doc) -> None:
+    """Write ``doc`` (process 0 alone)."""
     from granjax import io
 
-    io.atomic_write_json(path, doc)
+    if distributed.is_writer():
+        io.atomic_write_json(path, doc)
+
+
+def _on_writer(test):
+    """``test()`` (a check of the folder) as process 0 finds it, on every process."""
+    return distributed.from_writer(test)
 
 
 def run_folder(out: str | os.PathLike, run: RunSpec) -> Path:
@@ -229,7 +243,7 @@ def stage_compaction(p: Plan, out: Path, *, progress: bool, log, devices=None) -
     for c0 in range(0, p.packings, p.chunk):
         c1 = min(p.packings, c0 + p.chunk)
         marker = out / "compaction" / f"chunk_{c0 // p.chunk:03d}.json"
-        if marker.exists():
+        if _on_writer(marker.exists):
             continue
         t0 = time.monotonic()
         scene = p.scene()
@@ -245,9 +259,9 @@ def stage_compaction(p: Plan, out: Path, *, progress: bool, log, devices=None) -
                                          "chunks")
                     continue
                 folder = _part_dir(out, run, k)
-                if (folder / CHECKPOINT).exists():
+                if _on_writer((folder / CHECKPOINT).exists):
                     continue
-                if folder.exists():
+                if distributed.is_writer() and folder.exists():
                     shutil.rmtree(folder)
                 asm = packed.select([q - c0 for q in pk]).with_friction(
                     [run.friction[j] for j in part])
@@ -270,7 +284,8 @@ def stage_shear(p: Plan, out: Path, *, progress: bool, log, devices=None) -> Non
             continue
         for k, _ in enumerate(p.parts(run)):
             folder = _part_dir(out, run, k)
-            if (folder / "done.json").exists() or (folder / "failed.json").exists():
+            if _on_writer(lambda f=folder: (f / "done.json").exists()
+                          or (f / "failed.json").exists()):
                 continue
             t0 = time.monotonic()
             try:
@@ -290,7 +305,10 @@ def stage_shear(p: Plan, out: Path, *, progress: bool, log, devices=None) -> Non
 
 def stage_merge(p: Plan, out: Path, log) -> None:
     """Stage 3: join the parts of each run into one shear-folder layout
-    (:func:`granjax.runs.merge`, ``merged.json`` the plan's record of the run)."""
+    (:func:`granjax.runs.merge`, ``merged.json`` the plan's record of the run); process 0
+    alone."""
+    if not distributed.is_writer():
+        return
     for run in p.runs:
         if run.external:
             continue
@@ -317,6 +335,53 @@ def run_failed(out: str | os.PathLike, run: RunSpec) -> str | None:
     for f in sorted(root.glob("part_*/failed.json")):
         return json.loads(f.read_text())["error"]
     return None
+
+
+def start(p: Plan, out: str | os.PathLike, record: dict, *, resume: bool) -> None:
+    """Check ``out`` against the plan and record it in ``out/plan.json`` (process 0 alone;
+    its error raised on every process).
+
+    Args:
+      p: the plan.
+      out: the reproduction's folder.
+      record: what identifies the reproduction ({"scale", "main_run", "disks"}); a resumed
+        folder must hold the same.
+      resume: continue the reproduction in ``out``.
+
+    Raises:
+      ValueError: ``out`` holding a reproduction without ``resume``, or ``resume`` with none
+        (or another) there.
+    """
+    from granjax import io
+
+    out = Path(out)
+    plan_file = out / "plan.json"
+
+    def write():
+        if plan_file.exists() and not resume:
+            raise ValueError(f"reproduce: {out} already holds a reproduction (plan.json); pass "
+                             "resume=True (--resume) to continue it, or choose another out")
+        if resume:
+            if not plan_file.exists():
+                raise ValueError(f"reproduce: resume=True but {plan_file} does not exist "
+                                 "(nothing to resume; run without --resume first)")
+            old = json.loads(plan_file.read_text())
+            if {k: old.get(k) for k in record} != record:
+                raise ValueError(f"reproduce: {out} was started with {old}, not {record}")
+        out.mkdir(parents=True, exist_ok=True)
+        io.atomic_write_json(plan_file, dict(record, runs=[
+            {"name": r.name, "assemblies": r.assemblies, "increment": r.increment,
+             "friction": sorted(set(r.friction)), "external": r.external} for r in p.runs],
+            cost_particle_steps=p.cost()))
+
+    distributed.from_writer(write)
+
+
+def end_processes() -> bool:
+    """After the DEM stages: with several processes, end their collaboration
+    (:func:`granjax.distributed.finish`); returns whether this process goes on to the
+    analysis (process 0; always true alone)."""
+    return distributed.finish("granjax-reproduce-dem")
 
 
 def simulate(p: Plan, out: str | os.PathLike, *, progress: bool = True, log=print,
