@@ -1,9 +1,7 @@
-"""``granjax shear``: argument checks before JAX starts, a small run, resume, the file contracts."""
+"""``granjax shear``: its help, a small run, resume, the file contracts (its bad arguments:
+tests/test_bad_input.py)."""
 
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,44 +11,6 @@ from granjax._commands import shear as shear_cmd
 from granjax.dem import HISTORY_COLUMNS, read_history
 
 pytestmark = pytest.mark.filterwarnings("ignore::FutureWarning")  # jax-md, all-pairs path
-
-ROOT = Path(__file__).resolve().parents[1]
-
-BAD = [
-    (["--friction", "0.5", "-0.1"], "--friction"),
-    (["--disks", "1"], "--disks"),
-    (["--snapshots", "0.1", "0.3", "--strain", "0.25"], "--snapshots"),
-    (["--increment", "0"], "--increment"),
-    (["--increment=-1e-6"], "--increment"),
-    (["--assemblies", "0"], "--assemblies"),
-    (["--dt-ratio", "0.9"], "--dt-ratio"),
-    (["--damping=-1"], "--damping"),
-    (["--resume"], "--resume"),
-]
-
-
-def test_bad_arguments_fail_before_jax_starts(tmp_path):
-    """Each bad argument exits 2 with a message naming it, and JAX is never imported."""
-    code = (
-        "import sys, json\n"
-        "from granjax._commands.shear import main\n"
-        "out = []\n"
-        f"for argv in {[b[0] for b in BAD]!r}:\n"
-        f"    out.append(main(argv + ['--out', {str(tmp_path / 'x')!r}]))\n"
-        "print(json.dumps([out, 'jax' in sys.modules]))\n"
-    )
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          cwd=ROOT, env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin",
-                                         "HOME": str(tmp_path)})
-    assert proc.returncode == 0, proc.stderr
-    statuses, jax_loaded = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert statuses == [2] * len(BAD)
-    assert not jax_loaded
-    lines = [ln for ln in proc.stderr.splitlines() if ln.startswith("granjax shear: error")]
-    assert len(lines) == len(BAD)
-    for line, (_, name) in zip(lines, BAD, strict=True):
-        assert f"error: {name}:" in line
-    assert not (tmp_path / "x").exists()
 
 
 def test_help_documents_the_defaults(capsys):

@@ -117,28 +117,6 @@ def test_export_extxyz_round_trip(run_folder, tmp_path):
     np.testing.assert_array_equal(back["box"], tilted.box)
 
 
-def test_export_errors(run_folder, tmp_path, capsys):
-    assert main(["export", str(tmp_path / "nothing"), "--format", "lammps",
-                 "--out", str(tmp_path / "o")]) == 2
-    assert "no such file or folder" in capsys.readouterr().err
-    empty = tmp_path / "empty"
-    empty.mkdir()
-    assert main(["export", str(empty), "--format", "extxyz", "--out", str(tmp_path / "o")]) == 2
-    assert "no .npz snapshot" in capsys.readouterr().err
-    first = runs.snapshot_files(run_folder)[0]
-    other = tmp_path / "other" / first.name
-    other.parent.mkdir()
-    other.write_bytes(first.read_bytes())
-    assert main(["export", str(first), str(other), "--format", "lammps",
-                 "--out", str(tmp_path / "o")]) == 2
-    assert "two snapshots named" in capsys.readouterr().err
-    broken = tmp_path / "broken.npz"
-    broken.write_bytes(b"not a zip")
-    assert main(["export", str(first), str(broken), "--format", "lammps",
-                 "--out", str(tmp_path / "o")]) == 2
-    assert not (tmp_path / "o").exists()  # every snapshot is checked before anything is written
-
-
 @pytest.mark.skipif(importlib.util.find_spec("ovito") is None, reason="ovito not installed")
 def test_ovito_opens_the_exports(run_folder, tmp_path):
     from ovito.io import import_file

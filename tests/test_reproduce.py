@@ -12,7 +12,6 @@ import pytest
 from test_topology_support import random_packing
 
 from granjax import io, runs
-from granjax._commands import reproduce as cmd
 from granjax.dem.scene import Scene
 from granjax.reproduce import (
     COMPACTION_STEPS,
@@ -58,34 +57,6 @@ def test_plan_rejects_bad_arguments():
         plan(SCALES["quick"], main_run="/nonexistent/run")
     with pytest.raises(ValueError, match="scale"):
         reproduce("huge", "/tmp/unused")
-
-
-def _cli(argv, capsys):
-    import argparse
-
-    parser = argparse.ArgumentParser()
-    cmd.add_arguments(parser)
-    status = cmd.run(parser.parse_args(argv))
-    return status, capsys.readouterr().err
-
-
-def test_cli_argument_errors(tmp_path, capsys):
-    with pytest.raises(SystemExit) as e:
-        cmd.main(["--scale", "huge"])
-    assert e.value.code == 2
-    status, err = _cli(["--main-run", str(tmp_path / "nope")], capsys)
-    assert status == 2 and "--main-run" in err
-    (tmp_path / "empty").mkdir()
-    status, err = _cli(["--main-run", str(tmp_path / "empty")], capsys)
-    assert status == 2 and "history.csv" in err
-    status, err = _cli(["--out", str(tmp_path / "fresh"), "--resume"], capsys)
-    assert status == 2 and "--resume" in err
-    status, err = _cli(["--chunk", "0", "--out", str(tmp_path / "x")], capsys)
-    assert status == 2 and "--chunk" in err
-    (tmp_path / "used").mkdir()
-    (tmp_path / "used" / "plan.json").write_text("{}")
-    status, err = _cli(["--out", str(tmp_path / "used")], capsys)
-    assert status == 2 and "--resume" in err
 
 
 def _fake_run(folder, assemblies=3, disks=80):

@@ -130,43 +130,6 @@ def test_analyze_json_lists_as_json_dumps_writes_them(pairs):
         assert analyze._bools_json(flags) == json.dumps(flags.tolist()).encode()
 
 
-@pytest.mark.parametrize(
-    "edit,message",
-    [
-        (lambda d: d.pop("shifts"), "missing key 'shifts'"),
-        (lambda d: d["normal_force"].__setitem__(0, -1.0), "normal_force: negative value"),
-        (lambda d: d["contacts"].__setitem__((0, 1), 99), "index 99 out of range"),
-    ],
-)
-def test_analyze_defective_snapshot_writes_nothing(tmp_path, main, capsys, edit, message):
-    data = tmp_path / "snaps"
-    _write(data, "a.npz", sup.random_packing(30, 0))
-    bad = {
-        k: (v.copy() if isinstance(v, np.ndarray) else v)
-        for k, v in sup.lattice("square", 3, 3).items()
-    }
-    edit(bad)
-    data.mkdir(exist_ok=True)
-    np.savez(data / "b.npz", **bad)
-    out = tmp_path / "out"
-    rc = main(["analyze", str(data / "a.npz"), str(data / "b.npz"), "--out", str(out)])
-    err = capsys.readouterr().err
-    assert rc != 0
-    assert str(data / "b.npz") in err and message in err
-    assert not out.exists() or not any(out.iterdir())
-
-
-def test_analyze_argument_errors(tmp_path, main, capsys):
-    assert main(["analyze", str(tmp_path / "nothing-here")]) == 2
-    assert "no such file" in capsys.readouterr().err
-    (tmp_path / "empty").mkdir()
-    assert main(["analyze", str(tmp_path / "empty")]) == 2
-    assert "no .npz snapshot" in capsys.readouterr().err
-    _write(tmp_path, "a.npz", sup.random_packing(30, 1))
-    assert main(["analyze", str(tmp_path / "a.npz"), "--seeds", "-1"]) == 2
-    assert main(["analyze", str(tmp_path / "a.npz"), "--force-tol", "-1"]) == 2
-
-
 def test_plot_particle_graph_tiling(tmp_path):
     from granjax import plotting
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import jax.numpy as jnp
 
 from granjax.entropy._solver import (
@@ -19,7 +21,7 @@ def mean_valence(mean_coordination):
 
 def _check_scalar(name: str, value) -> float:
     v = float(value)
-    if not jnp.isfinite(v):
+    if not math.isfinite(v):  # on the host: a jnp check would compile
         raise ValueError(f"{name} must be finite, got {value!r}")
     return v
 
@@ -55,9 +57,8 @@ def maxent_voids(
     """
     if not isinstance(l_max, int) or l_max < 4:
         raise ValueError(f"l_max must be an integer >= 4, got {l_max!r}")
-    nbar = jnp.asarray(mean_coordination, float_dtype())
-    if is_concrete(nbar):
-        v = _check_scalar("mean_coordination", nbar)
+    if is_concrete(mean_coordination):  # checked before any conversion (it would compile)
+        v = _check_scalar("mean_coordination", mean_coordination)
         lo = 2 * l_max / (l_max - 2)
         if not v > 2:
             raise ValueError(f"mean_coordination must be > 2 (got {v!r})")
@@ -67,6 +68,7 @@ def maxent_voids(
                 f"outside (3, l_max={l_max}); allowed mean_coordination range is "
                 f"({lo!r}, 6)"
             )
+    nbar = jnp.asarray(mean_coordination, float_dtype())
     lbar = mean_valence(nbar)
     targets = jnp.stack([lbar, lbar / 2])
     return solve_exponential_family(
@@ -110,11 +112,11 @@ def maxent_particles(
     """
     if not isinstance(n_max, int) or n_max < 3:
         raise ValueError(f"n_max must be an integer >= 3, got {n_max!r}")
-    nbar = jnp.asarray(mean_coordination, float_dtype())
-    if is_concrete(nbar):
-        v = _check_scalar("mean_coordination", nbar)
+    if is_concrete(mean_coordination):  # checked before any conversion (it would compile)
+        v = _check_scalar("mean_coordination", mean_coordination)
         if not (2 < v < n_max):
             raise ValueError(f"mean_coordination must lie in (2, n_max={n_max}), got {v!r}")
+    nbar = jnp.asarray(mean_coordination, float_dtype())
     targets = jnp.stack([nbar, nbar / 2])
     return solve_exponential_family(
         jnp.ones(n_max - 1, nbar.dtype),
