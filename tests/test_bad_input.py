@@ -193,6 +193,8 @@ TABLE: tuple[Bad, ...] = (
     Bad("n̄ above Model I's range", "models --mean-coordination 6.5 --n-max 8",
         r"--mean-coordination: 6.5 must lie in \(2.333, 6\)"),
     Bad("NaN n̄", "models --mean-coordination nan", "--mean-coordination: nan is not a finite"),
+    Bad("fewer fractions than sizes", "models --diameters 1 2 --fractions 1",
+        r"--fractions: \[1.0\] must be one number >= 0 per diameter \(2\)"),
     Bad("model fractions not summing to one", "models --fractions 0.5 0.4",
         r"--fractions: .* must sum to 1 \(within 1e-3\)"),
     Bad("a negative model size", "models --diameters 1.0 -1.5",

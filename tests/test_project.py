@@ -70,14 +70,10 @@ def test_models_json_keys(capsys):
     assert abs(doc["model1_particles"]["mean"] - 3.23) < 1e-10
 
 
-def test_models_table_and_bad_input(capsys):
+def test_models_table(capsys):  # its bad input: tests/test_bad_input.py
     assert cli.main(["models", "--mean-coordination", "3.0", "--friction", "0.3"]) == 0
     out = capsys.readouterr().out
     assert "Model III, MinXEnt (spread reading)" in out
-    assert cli.main(["models", "--mean-coordination", "1.9"]) == 2
-    assert "mean_coordination must be > 2" in capsys.readouterr().err
-    assert cli.main(["models", "--diameters", "1", "2", "--fractions", "1"]) == 2
-    assert "--fractions needs one value per diameter" in capsys.readouterr().err
 
 
 # The top-level documents are references, not logs: no paths of one machine, no times of day,
