@@ -584,10 +584,8 @@ def kl_divergence(p, q) -> float:
     n = max(p.size, q.size)
     p = np.pad(p, (0, n - p.size)) / p.sum()
     q = np.pad(q, (0, n - q.size)) / q.sum()
-    m = p > 0
-    if np.any(q[m] == 0):
-        return float("inf")
-    return float(np.sum(p[m] * np.log(p[m] / q[m])))
+    d, excluded = model_distance(np.arange(n), p, q)
+    return float("inf") if excluded > 0 else d
 
 
 def model_distance(values, marginal, pn) -> tuple[float, float]:

@@ -2,7 +2,7 @@
 persistent compilation cache for the session, and the heaviest modules scheduled first.
 
 The cache is a fresh folder made by the process that starts pytest and inherited by the
-pytest-xdist workers (``-n``) and by the CLI subprocesses and notebook kernels the tests start:
+pytest-xdist workers (``-n auto``) and by the CLI subprocesses and notebook kernels the tests start:
 a kernel compiles once per session, not once per process, and the user's own cache is neither
 read nor written. Kernels that compile in more than 0.2 s are stored (granjax's own threshold,
 :data:`granjax.compile_cache.MIN_COMPILE_SECONDS`; JAX's default of 1 s would leave most of the
@@ -22,11 +22,13 @@ import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
-#: Modules run first, heaviest first, so that with ``-n N --dist loadfile`` (the README's test
-#: command) the longest modules start at once and the short ones fill in behind them.
-HEAVY_FIRST = ("test_faults", "test_entropy_models", "test_notebooks", "test_dem_protocol",
+#: Modules run first, heaviest first (by their measured wall time), so that with the README's
+#: ``-n auto`` (``--dist loadfile --no-loadscope-reorder`` in pyproject.toml: whole modules,
+#: in this order) the longest modules start at once and the short ones fill in behind them.
+HEAVY_FIRST = ("test_faults", "test_entropy_models", "test_dem_protocol", "test_notebooks",
                "test_entropy_solver", "test_dem_sharding", "test_dem_dynamics",
-               "test_dem_compile")
+               "test_dem_compile", "test_distributed", "test_dem_sizes", "test_reproduce",
+               "test_sensitivity", "test_checkpoints", "test_config")
 
 
 def pytest_collection_modifyitems(session, config, items):

@@ -172,6 +172,8 @@ TABLE: tuple[Bad, ...] = (
         "--force-tol -1.0: expected a finite value >= 0"),
     Bad("negative journal seeds", "analyze GOOD.npz --out OUT --seeds -1",
         "--seeds -1: expected >= 0"),
+    Bad("negative worker count", "analyze GOOD.npz --out OUT --jobs -1",
+        "--jobs -1: expected >= 0, 0 for one per core"),
     # granjax export
     Bad("export of a folder that does not exist", "export MISSING --format lammps --out OUT",
         "MISSING: no such file or folder"),

@@ -259,7 +259,7 @@ def run(args: argparse.Namespace) -> int:
     if not math.isfinite(args.force_tol) or args.force_tol < 0:
         return fail(f"--force-tol {args.force_tol}: expected a finite value >= 0")
     if args.jobs < 0:
-        return fail(f"--jobs {args.jobs}: expected >= 0 (0: one per core)")
+        return fail(f"--jobs {args.jobs}: expected >= 0, 0 for one per core")
     try:
         paths = _snapshot_paths(args.inputs)
         snapshots = [topology.read_snapshot(p) for p in paths]  # all checked before any work
