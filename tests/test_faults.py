@@ -11,8 +11,8 @@ seeded RNG in two ways:
   ``checkpoint`` kill after the temporary file is written and before it is renamed,
   ``swap`` between the checkpoint's two renames (only ``checkpoint.prev.npz`` then exists),
   ``history`` after half of an append's bytes (a torn last line);
-- at a random time over the measured length of an uninterrupted run (mid-chunk, or during
-  start-up and compilation).
+- at a random time over the measured length of an uninterrupted warm run (mid-chunk, or
+  during start-up and the compile cache's loads).
 
 The first attempt is killed at its first snapshot, before its first checkpoint, so the
 ``--resume`` after it starts the run afresh. After every kill each visible file of the
@@ -195,7 +195,10 @@ def _all_complete(folder: Path) -> None:
 @pytest.mark.slow
 def test_sigkill_anywhere_then_resume_is_bit_identical(tmp_path, zygote):
     reference = tmp_path / "reference"
-    status, seconds = _shear(zygote, reference)
+    assert _shear(zygote, reference)[0] == 0  # compiles (into the session's cache)
+    # the length of a warm uninterrupted run, over which the "time" kills are drawn (the
+    # first run's compile would put most of them after the end of a warm attempt)
+    status, seconds = _shear(zygote, tmp_path / "warm")
     assert status == 0
     out = tmp_path / "killed"
     rng = np.random.default_rng(17)
