@@ -320,11 +320,17 @@ def test_resume_is_bit_identical(packed, sheared, tmp_path):
                                   read_history(full_dir / "history.csv"))
 
 
-def test_shear_rejects_bad_arguments(packed):
+def test_shear_rejects_bad_arguments(packed, tmp_path):
+    # refused before the output folder is touched (no folder, no lock file)
     with pytest.raises(ValueError, match="snapshot strain 0.5"):
-        shear(SCENE, packed, snapshots=(0.5,), progress=False)
+        shear(SCENE, packed, snapshots=(0.5,), progress=False, out=tmp_path / "a")
     with pytest.raises(ValueError, match="strain"):
-        shear(SCENE, packed, strain=-1.0, progress=False)
+        shear(SCENE, packed, strain=-1.0, progress=False, out=tmp_path / "b")
+    with pytest.raises(ValueError, match="record_strain"):
+        shear(SCENE, packed, record_strain=0.0, progress=False, out=tmp_path / "c")
+    with pytest.raises(ValueError, match="state is None"):
+        shear(SCENE, None, progress=False, out=tmp_path / "d")
+    assert list(tmp_path.iterdir()) == []
     with pytest.raises(ValueError, match="friction"):
         packed.with_friction([-0.1, 0.2, 0.3])
 

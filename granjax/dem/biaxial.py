@@ -198,6 +198,8 @@ def shear(scene: Scene, state: Assemblies | None, *, strain: float | None = None
       granjax.runs.DiskFullError: ``out``'s device is full (the last good checkpoint
         intact).
     """
+    strain, snapshots, out = _checked(scene, state, strain, snapshots, record_strain, out,
+                                      resume)  # before the folder is touched
     writes = out is not None and distributed.is_writer()
     with contextlib.ExitStack() as stack:
         distributed.from_writer(lambda: stack.enter_context(runs.hold(out)) and None
@@ -220,9 +222,8 @@ def _resume_arrays(out: Path):
     return ckpt, arrays, history
 
 
-def _shear(scene, state, *, strain, snapshots, out, resume, progress, record_strain,
-           checkpoint_seconds, chunk_length, force_rebuild, stop_after_steps, devices,
-           writes):
+def _checked(scene, state, strain, snapshots, record_strain, out, resume):
+    """(strain, snapshot strains, out as a Path or None), or ValueError naming the argument."""
     strain = scene.strain if strain is None else float(strain)
     snaps = scene.snapshot_strains if snapshots is None else tuple(float(s) for s in snapshots)
     if not strain > 0:
@@ -230,11 +231,20 @@ def _shear(scene, state, *, strain, snapshots, out, resume, progress, record_str
     for s in snaps:
         if s < 0 or s > strain + 1e-12:
             raise ValueError(f"shear: snapshot strain {s} is outside [0, strain = {strain}]")
-    if record_strain <= 0:
+    if not record_strain > 0:
         raise ValueError(f"shear: record_strain = {record_strain} must be > 0")
     out = None if out is None else Path(out)
     if resume and out is None:
         raise ValueError("shear: resume=True needs out (the folder with checkpoint.npz)")
+    if not resume and state is None:
+        raise ValueError("shear: state is None (give compacted Assemblies, or resume=True)")
+    return strain, snaps, out
+
+
+def _shear(scene, state, *, strain, snapshots, out, resume, progress, record_strain,
+           checkpoint_seconds, chunk_length, force_rebuild, stop_after_steps, devices,
+           writes):
+    snaps = snapshots
     if resume:
         def read():
             if not ((out / CHECKPOINT).exists() or (out / runs.CHECKPOINT_PREVIOUS).exists()):
@@ -267,8 +277,6 @@ def _shear(scene, state, *, strain, snapshots, out, resume, progress, record_str
                          np.asarray(info["normal_stiffness"]), np.asarray(info["stiffness_ratio"]),
                          np.asarray(info["compaction_steps"]))
     else:
-        if state is None:
-            raise ValueError("shear: state is None (give compacted Assemblies, or resume=True)")
         asm = state
         params = driver.make_params(scene, friction=asm.friction,
                                     normal_stiffness=asm.normal_stiffness,
