@@ -204,7 +204,7 @@ def shear(scene: Scene, state: Assemblies | None, *, strain: float | None = None
     with contextlib.ExitStack() as stack:
         distributed.from_writer(lambda: stack.enter_context(runs.hold(out)) and None
                                 if writes else None)
-        return _shear(scene, state, strain=strain, snapshots=snapshots, out=out,
+        return _shear(scene, state, strain=strain, snaps=snapshots, out=out,
                       resume=resume, progress=progress, record_strain=record_strain,
                       checkpoint_seconds=checkpoint_seconds, chunk_length=chunk_length,
                       force_rebuild=force_rebuild, stop_after_steps=stop_after_steps,
@@ -241,10 +241,9 @@ def _checked(scene, state, strain, snapshots, record_strain, out, resume):
     return strain, snaps, out
 
 
-def _shear(scene, state, *, strain, snapshots, out, resume, progress, record_strain,
+def _shear(scene, state, *, strain, snaps, out, resume, progress, record_strain,
            checkpoint_seconds, chunk_length, force_rebuild, stop_after_steps, devices,
            writes):
-    snaps = snapshots
     if resume:
         def read():
             if not ((out / CHECKPOINT).exists() or (out / runs.CHECKPOINT_PREVIOUS).exists()):

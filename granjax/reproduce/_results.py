@@ -356,21 +356,18 @@ def models_at(nbar: float, friction: float = 0.5) -> dict:
             "model3_spread": entropy.minxent_particles(nbar, prior, reading="spread")}
 
 
-def _distance(model, pn: np.ndarray) -> tuple[float, float]:
-    """:func:`granjax.analysis.model_distance` of a solved model (``values``, ``marginal``)."""
-    return analysis.model_distance(model.values, model.marginal, pn)
-
-
 def table2_numbers(r: AnalysedRun) -> Table2:
     """:class:`Table2` of a run: Models I and III solved at the pooled n̄, jackknife s.e.
     over assemblies. Model III is Eq. (PlDeltaMIII) as written (reading
     :data:`granjax.paper.MODEL3_READING`); the other reading is kept beside it. Where the DEM
     has no particle of some n that a model predicts, the sum runs over the populated bins and
-    ``excluded_mass`` says how much model mass that leaves out (see :func:`_distance`)."""
+    ``excluded_mass`` says how much model mass that leaves out
+    (:func:`granjax.analysis.model_distance`)."""
 
     def distances(keep=None):
         pn, nbar = pooled_coordination(r, keep)
-        return {k: _distance(m, pn) for k, m in models_at(nbar).items()}
+        return {k: analysis.model_distance(m.values, m.marginal, pn)
+                for k, m in models_at(nbar).items()}
 
     full = distances()
     d = {k: v[0] for k, v in full.items()}
