@@ -5,7 +5,7 @@ Stress from the contacts (DESIGN.md), compression positive, force per length:
 .. math::  \\sigma = \\frac{1}{A} \\sum_c f_c \\otimes \\ell_c, \\quad A = L_x L_y, \\quad
            p = (\\sigma_{11} + \\sigma_{22}) / 2, \\quad q = (\\sigma_{11} - \\sigma_{22}) / 2
 
-Cell controls (one assembly; ``stress`` is the one of the previous step):
+Cell controls (one assembly; ``p`` is the pressure of the previous step):
 
 - ``fixed``: H constant (tests).
 - ``isotropic``: both sides follow :math:`dL/L = \\mathrm{clip}(g_c\\,(dt/t_c)(p/p_0 - 1),
@@ -42,7 +42,7 @@ def porosity(box: jnp.ndarray, radius: jnp.ndarray) -> jnp.ndarray:
     return 1 - jnp.pi * jnp.sum(radius * radius) / (box[0] * box[1])
 
 
-def next_box(control: str, box, box0, step, stress, servo_rate, pressure_target, gain,
+def next_box(control: str, box, box0, step, pressure, servo_rate, pressure_target, gain,
              max_rate, smoothing, increment, dt, time_unit):
     """The side lengths (2,) at step ``step + 1`` and the new servo state.
 
@@ -55,7 +55,7 @@ def next_box(control: str, box, box0, step, stress, servo_rate, pressure_target,
       control: one of :data:`CELL_CONTROLS` (static).
       box: (2,) now; box0: (2,) at the start of the stage (biaxial reference).
       step: int, steps done in this stage.
-      stress: (2, 2) stress at this step.
+      pressure: p at this step (force per length).
       servo_rate: (2,) the servo state: relative rate per step of each side.
       pressure_target: p0, force per length.
       gain: servo gain per t_c per unit relative stress error.
@@ -69,7 +69,7 @@ def next_box(control: str, box, box0, step, stress, servo_rate, pressure_target,
     """
     if control == "fixed":
         return box, servo_rate
-    error = mean_stress(stress) / pressure_target - 1
+    error = pressure / pressure_target - 1
     demand = jnp.clip(gain * (dt / time_unit) * error, -max_rate, max_rate)
     rate = servo_rate + smoothing * (demand - servo_rate)
     if control == "isotropic":

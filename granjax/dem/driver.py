@@ -30,7 +30,7 @@ import numpy as np
 from jax import lax
 
 from granjax import compile_cache, runs
-from granjax.dem import integrator, neighbors
+from granjax.dem import cell, integrator, neighbors
 from granjax.dem.contact import ContactLaw
 from granjax.dem.integrator import DEMState, Params
 from granjax.dem.scene import ACCURACY_LIMIT, Scene, TimeStepBiasWarning
@@ -642,8 +642,10 @@ def read_checkpoint(path, eng: Engine, arrays: dict | None = None):
                              data["nbrs.idx"], data["nbrs.reference_position"])
     nbrs = dataclasses.replace(
         nbrs, error=dataclasses.replace(nbrs.error, code=jnp.asarray(data["nbrs.error"])))
-    state = DEMState(neighbors=nbrs, **{f: jnp.asarray(data[f"state.{f}"])
-                                        for f in _STATE_FIELDS})
+    fields = {f: jnp.asarray(data[f"state.{f}"]) for f in _STATE_FIELDS if f"state.{f}" in data}
+    if "pressure" not in fields:  # a checkpoint from before the field: p of its stress
+        fields["pressure"] = cell.mean_stress(fields["stress"])
+    state = DEMState(neighbors=nbrs, **fields)
     info = json.loads(str(data["info"]))
     extra = {k[len("extra."):]: v for k, v in data.items() if k.startswith("extra.")}
     return state, params, info, extra

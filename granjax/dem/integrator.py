@@ -118,7 +118,11 @@ class DEMState:
       neighbors: jax-md OrderedSparse list, pairs sorted by (i, j).
       history: (C,) tangential springs xi, aligned with ``neighbors.idx``.
       normal_force, tangential_force: (C,) fn, ft of this step (zero off contact).
-      stress: (2, 2) contact stress. porosity: 1 - disk area / cell area.
+      stress: (2, 2) contact stress (:meth:`Simulator.run` computes it at its last step
+        only; the steps between need only ``pressure``). porosity: 1 - disk area / cell area.
+      pressure: p = (s11 + s22) / 2 of this step, computed as sum_c fn |l| / (2 A) (the
+        tangential forces do no work on the trace): what the servos and the stopping test
+        read.
       kinetic: kinetic energy (translation + rotation).
       max_overlap: largest overlap / smaller radius. contacts: number of pairs with fn > 0.
       step: steps done in this stage. rebuilds: neighbor-list builds so far.
@@ -141,6 +145,7 @@ class DEMState:
     tangential_force: jnp.ndarray
     stress: jnp.ndarray
     porosity: jnp.ndarray
+    pressure: jnp.ndarray
     kinetic: jnp.ndarray
     max_overlap: jnp.ndarray
     contacts: jnp.ndarray
@@ -219,7 +224,7 @@ def pair_cache(idx, params: Params) -> PairCache:
 
 
 def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None,
-            frictionless: bool = False):
+            frictionless: bool = False, full_stress: bool = True):
     """Contact forces of one assembly at its (predicted) positions and half-step velocities;
     the springs advance by v_t dt (dt = 0: evaluate without advancing).
 
@@ -229,10 +234,12 @@ def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None,
 
     ``frictionless`` (static): the normal law alone (no tangential force, spring or torque:
     the law at mu = 0, where they are zero), for stages run without friction.
+    ``full_stress`` (static): False leaves the (2, 2) stress out (None; one reduction over
+    the pairs instead of four, for the steps where only p is read).
 
     Returns:
-      (PairLaw of the (C,) slots, (N, 2) force, (N,) torque, (2, 2) stress, max overlap /
-      smaller radius).
+      (PairLaw of the (C,) slots, (N, 2) force, (N,) torque, (2, 2) stress or None, pressure
+      p, max overlap / smaller radius).
     """
     n = state.position.shape[0]
     idx = state.neighbors.idx
@@ -270,12 +277,37 @@ def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None,
         jnp.stack(on_i, axis=-1), mode="promise_in_bounds")[:n]
     force = total[:, :2]
     torque = state.torque if frictionless else total[:, 2]
-    # sigma = sum_c f (x) l / A, a plain sum over the pair slots (zeros off contact), the
-    # four components in one reduction
-    moment = jnp.sum(jnp.stack([fx * bx, fx * by, fy * bx, fy * by]), axis=1)
-    stress = moment.reshape(2, 2) / (box[0] * box[1])
+    area = box[0] * box[1]
+    stress = _moment(fx, fy, bx, by) / area if full_stress else None
+    # p = tr(sigma) / 2 = sum_c fn |l| / (2 A): f . l = fn |l| since t is normal to l
+    # (|l| = r_i + r_j - overlap; zeros off contact)
+    pressure = jnp.sum(res.normal_force * (radius_i + radius_j - res.overlap)) / (2 * area)
     ratio = jnp.where(res.touching, res.overlap * cache.inv_small, jnp.zeros_like(fx))
-    return res, force, torque, stress, jnp.max(ratio)
+    return res, force, torque, stress, pressure, jnp.max(ratio)
+
+
+def _moment(fx, fy, bx, by):
+    """sum_c f (x) l over the pair slots, (2, 2) (zeros off contact add nothing; the four
+    components in one reduction)."""
+    return jnp.sum(jnp.stack([fx * bx, fx * by, fy * bx, fy * by]), axis=1).reshape(2, 2)
+
+
+def contact_stress(state: DEMState) -> jnp.ndarray:
+    """The (2, 2) contact stress sum_c f (x) l / A of one assembly from its stored pair forces
+    (``normal_force``, ``tangential_force``) at its positions: the stress of the step that
+    computed them (what :meth:`Simulator.run` sets at its last step)."""
+    idx = state.neighbors.idx
+    take = lambda x, k: jnp.take(x, k, axis=0, mode="clip")  # noqa: E731
+    pos, box = state.position, state.box
+    i, j = idx[0], idx[1]
+    bx = space.periodic_displacement(1.0, take(pos[:, 0], j) - take(pos[:, 0], i)) * box[0]
+    by = space.periodic_displacement(1.0, take(pos[:, 1], j) - take(pos[:, 1], i)) * box[1]
+    d2 = bx * bx + by * by
+    positive = d2 > 0
+    inv = jnp.where(positive, 1 / jnp.sqrt(jnp.where(positive, d2, 1.0)), 0.0)
+    nx, ny = bx * inv, by * inv
+    fn, ft = state.normal_force, state.tangential_force
+    return _moment(fn * nx - ft * ny, fn * ny + ft * nx, bx, by) / (box[0] * box[1])
 
 
 def _counts(state: DEMState, params: Params) -> DEMState:
@@ -285,11 +317,11 @@ def _counts(state: DEMState, params: Params) -> DEMState:
 
 
 def _finite(state: DEMState):
-    """Finite state, from four small reductions: the kinetic energy covers every velocity
-    and spin, the stress every touching pair's force (and so the particles' forces, torques
-    and springs, which come from them or from velocities), the positions' sum (fractional,
-    bounded) every position, and the box itself."""
-    return (jnp.isfinite(state.kinetic) & jnp.all(jnp.isfinite(state.stress))
+    """Finite state, from small reductions: the kinetic energy covers every velocity and
+    spin (and so every force and torque, which it has just been kicked by), the pressure
+    every touching pair's normal force, the positions' sum (fractional, bounded) every
+    position, and the box itself."""
+    return (jnp.isfinite(state.kinetic) & jnp.isfinite(state.pressure)
             & jnp.isfinite(jnp.sum(state.position)) & jnp.all(jnp.isfinite(state.box)))
 
 
@@ -334,7 +366,8 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
             reference_box=box,
             neighbors=nbrs, history=jnp.zeros((c,), dtype),
             normal_force=jnp.zeros((c,), dtype), tangential_force=jnp.zeros((c,), dtype),
-            stress=jnp.zeros((2, 2), dtype), porosity=zero, kinetic=zero, max_overlap=zero,
+            stress=jnp.zeros((2, 2), dtype), porosity=zero, pressure=zero, kinetic=zero,
+            max_overlap=zero,
             contacts=jnp.zeros((), jnp.int32), step=jnp.zeros((), jnp.int32),
             rebuilds=jnp.zeros((), jnp.int32), done=jnp.zeros((), bool),
             error=jnp.zeros((), jnp.int32), error_step=jnp.full((), -1, jnp.int32),
@@ -348,10 +381,10 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
             state.spin + 0.5 * dt * state.torque / params.inertia)
         max_rate = params.max_rate
         if compaction:
-            sparse = cell.mean_stress(state.stress) < 0.5 * params.pressure_target
+            sparse = state.pressure < 0.5 * params.pressure_target
             max_rate = jnp.where(sparse, jnp.maximum(params.free_rate, max_rate), max_rate)
         box, servo_rate = cell.next_box(
-            control, state.box, state.box0, state.step, state.stress, state.servo_rate,
+            control, state.box, state.box0, state.step, state.pressure, state.servo_rate,
             params.pressure_target, params.gain, max_rate, params.smoothing,
             params.increment, dt, params.time_unit)
         position = neighbors.wrap(state.position + velocity * dt / box)
@@ -364,10 +397,12 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
 
     def _correct(state: DEMState, params: Params, advance: bool = True,
                  cache: PairCache | None = None, lean: bool = False) -> DEMState:
-        # lean: leave porosity and the contact count alone (run() sets them once at its end)
+        # lean: leave the stress, porosity and the contact count alone (run() sets them once
+        # at its end)
         dt = params.dt
-        res, force, torque, stress, max_overlap = _forces(
-            state, params, dt if advance else jnp.zeros_like(dt), cache, frictionless)
+        res, force, torque, stress, pressure, max_overlap = _forces(
+            state, params, dt if advance else jnp.zeros_like(dt), cache, frictionless,
+            full_stress=not lean)
         if advance:
             velocity = state.velocity + 0.5 * dt * force / params.mass[:, None]
             if compaction:
@@ -387,7 +422,8 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
         new = state.set(
             velocity=velocity, spin=spin, force=force, torque=torque, history=history,
             normal_force=res.normal_force, tangential_force=res.tangential_force,
-            stress=stress, kinetic=kinetic, max_overlap=max_overlap, step=step)
+            stress=state.stress if lean else stress, pressure=pressure, kinetic=kinetic,
+            max_overlap=max_overlap, step=step)
         if not lean:
             new = _counts(new, params)
         err = jnp.where(_finite(new), 0, NONFINITE)
@@ -400,7 +436,7 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
         new = new.set(error=state.error | err,
                       error_step=jnp.where(first, step, state.error_step))
         if compaction:
-            p = cell.mean_stress(stress)
+            p = pressure
             n = state.position.shape[0]
             ke_unit = params.law.normal_stiffness * params.length_unit**2
             converged = (jnp.abs(p / params.pressure_target - 1) < params.pressure_tolerance) & (
@@ -429,7 +465,7 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
         """Up to ``n_steps`` steps of one assembly, stopping after the step that sets an
         error bit or ``done`` (that state is kept: the freeze of :func:`step`). The pair
         constants (:class:`PairCache`) are computed at the start and after each rebuild
-        only; porosity and the contact count once at the end (the same values)."""
+        only; the stress, porosity and the contact count once at the end (the same values)."""
 
         def going(c):
             k, s, _ = c
@@ -447,7 +483,10 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
             return k + 1, _correct(_with_fields(pred, nb), params, cache=cache, lean=True), cache
 
         start = (jnp.zeros((), jnp.int32), state, pair_cache(state.neighbors.idx, params))
-        return _counts(lax.while_loop(going, body, start)[1], params)
+        k, end, _ = lax.while_loop(going, body, start)
+        # an assembly frozen from the start keeps its stress exactly
+        stress = jnp.where(k > 0, contact_stress(end), end.stress)
+        return _counts(end.set(stress=stress), params)
 
     def step(state: DEMState, params: Params) -> DEMState:
         active = (state.error == 0) & ~state.done

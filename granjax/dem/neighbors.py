@@ -62,10 +62,30 @@ def make_space():
     return space.periodic_general(jnp.eye(2), fractional_coordinates=True)
 
 
+def cell_metric(ra, rb, box=None, **unused):
+    """|l| between fractional points of a diagonal cell ``box`` (2, 2) (identity if None):
+    the minimum image, scaled by the sides, component by component.
+
+    The metric jax-md's cell list is given: from a displacement it would form the distances
+    of its candidates (N x 9 cells x capacity, about 10^5 per rebuild at 676 disks) as a
+    matrix product and a reduction over a trailing axis of 2, which XLA's CPU backend hands
+    to a library kernel that costs about 6 ms per rebuild, against 0.5 ms for this
+    elementwise form (measured)."""
+    if ra.shape[-1] != 2:
+        raise ValueError("cell_metric is two-dimensional")  # jax-md probes other dimensions
+    d = space.periodic_displacement(1.0, ra - rb)
+    lx, ly = (1.0, 1.0) if box is None else (box[0, 0], box[1, 1])
+    dx, dy = d[..., 0] * lx, d[..., 1] * ly
+    return jnp.sqrt(dx * dx + dy * dy)
+
+
 def make_neighbor_fns(displacement_fn, list_radius: float, capacity_multiplier: float = 1.25):
-    """One jax-md ``neighbor_list`` object (OrderedSparse, always-rebuild update)."""
+    """One jax-md ``neighbor_list`` object (OrderedSparse, always-rebuild update), searching
+    with :func:`cell_metric` (``displacement_fn`` is kept for the signature: the cell is
+    diagonal, as everywhere in granjax)."""
+    del displacement_fn
     return partition.neighbor_list(
-        displacement_fn,
+        cell_metric,
         jnp.eye(2),
         list_radius,
         dr_threshold=0.0,
@@ -165,7 +185,9 @@ def pair_filter(idx, position, box, radius, skin):
     take = lambda x, k: jnp.take(x, k, axis=0, mode="clip")  # noqa: E731
     d = space.periodic_displacement(1.0, take(position, j) - take(position, i)) * box
     reach = take(radius, i) + take(radius, j) + skin
-    return (i < n) & (j < n) & (jnp.sum(d * d, axis=-1) < reach * reach)
+    # component by component (a reduction over the trailing axis of 2 is a slow library
+    # kernel on XLA's CPU, see cell_metric)
+    return (i < n) & (j < n) & (d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] < reach * reach)
 
 
 def rebuild(neighbor_fns, nbrs, position, box, n: int, radius=None, skin=None):
