@@ -38,6 +38,7 @@ import argparse
 import json
 import os
 import shutil
+import statistics
 import sys
 import tempfile
 import time
@@ -57,6 +58,9 @@ def _parse(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="1000 steps per setting")
     p.add_argument("--json", action="store_true", help="print one JSON line at the end")
+    p.add_argument("--repeats", type=int, default=1,
+                   help="time every setting and LAMMPS this many times, alternating; the "
+                        "medians are reported (and the median of the per-repeat ratios)")
     p.add_argument("--disks", type=int, default=676)
     p.add_argument("--batches", type=int, nargs="+", default=None)
     p.add_argument("--dtypes", nargs="+", default=["float64", "float32"])
@@ -403,6 +407,78 @@ def main(argv=None) -> int:
     distinct = None
     if args.distinct:
         distinct, compaction_s = _distinct(scene, max(batches), args.seed)
+    if args.repeats < 1:
+        raise SystemExit(f"--repeats {args.repeats} is out of range (allowed: >= 1)")
+    repeats_rows, repeats_lammps = [], []
+    for _ in range(args.repeats):
+        rows, lammps = _one_repeat(args, jax, scene, packed, distinct, batches, steps)
+        repeats_rows.append(rows)
+        repeats_lammps.append(lammps)
+    rows, lammps = _medians(repeats_rows), _medians(repeats_lammps)
+    best_lammps = max((r["particle_steps_per_s"] for r in lammps), default=None)
+
+    def ratio(dtype, rows=rows, best_lammps=best_lammps):
+        best = [r["particle_steps_per_s"] for r in rows
+                if r["dtype"] == dtype and r["batch"] >= 8 and r["kind"] == "batch"]
+        if not best or best_lammps is None:
+            return None
+        return max(best) / best_lammps
+
+    def paired(dtype):
+        each = [ratio(dtype, r, max((x["particle_steps_per_s"] for x in lm), default=None))
+                for r, lm in zip(repeats_rows, repeats_lammps, strict=True)]
+        each = [x for x in each if x is not None]
+        return statistics.median(each) if each else None
+
+    ratios = [{"batch": r["batch"], "dtype": r["dtype"], "kind": r["kind"],
+               "ratio": None if best_lammps is None else r["particle_steps_per_s"] / best_lammps}
+              for r in rows]
+    mem = [memory(scene, packed, dtype, args.memory_budget_gib, layout=args.layout)
+           for dtype in args.dtypes]
+    result = {"granjax": rows, "lammps": lammps,
+              "ratio_batch8_float64": ratio("float64"), "ratio_batch8_float32": ratio("float32"),
+              "ratio_batch8_float64_paired": paired("float64"),
+              "ratio_batch8_float32_paired": paired("float32"), "repeats": args.repeats,
+              "ratios": ratios, "memory": mem,
+              "disks": scene.n_disks, "steps": steps, "increment": args.increment,
+              "dt_ratio": args.dt_ratio, "compaction_s": compaction_s,
+              "device": str(jax.devices()[0]), "device_count": len(jax.devices()),
+              "xla_flags": os.environ.get("XLA_FLAGS", ""),
+              "load_average": os.getloadavg(),
+              "lammps_note": None if args.lmp else "no --lmp given: LAMMPS not measured"}
+    if args.scaling:
+        size_rows = []
+        for dtype in args.dtypes:
+            size_rows += scaling(scene, packed, steps, dtype, args.devices, args.layout)
+        result["scaling"] = size_rows + [r for r in rows if r["disks"] == scene.n_disks]
+        if args.plot:
+            plot_scaling(result["scaling"], args.plot)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(json.dumps(result, indent=2))
+    return 0
+
+
+_MEDIAN_KEYS = ("particle_steps_per_s", "wall_s", "us_per_assembly_step", "over_engine")
+
+
+def _medians(repeats: list[list[dict]]) -> list[dict]:
+    """The rows of the first repeat with the medians over the repeats of their timings (the
+    repeats list the same settings in the same order), each rate's values kept."""
+    out = []
+    for same in zip(*repeats, strict=True):
+        row = dict(same[0])
+        for k in _MEDIAN_KEYS:
+            if k in row:
+                row[k] = statistics.median(r[k] for r in same)
+        row["particle_steps_per_s_repeats"] = [r["particle_steps_per_s"] for r in same]
+        out.append(row)
+    return out
+
+
+def _one_repeat(args, jax, scene, packed, distinct, batches, steps):
+    """Every granjax setting, then LAMMPS: (rows, lammps rows)."""
     rows = []
     for dtype in args.dtypes:
         for b in batches:
@@ -433,41 +509,7 @@ def main(argv=None) -> int:
     for r in lammps:
         print(f"LAMMPS {r['mode']}: {r['particle_steps_per_s']:.3e} particle-steps/s",
               file=sys.stderr)
-    best_lammps = max((r["particle_steps_per_s"] for r in lammps), default=None)
-
-    def ratio(dtype):
-        best = [r["particle_steps_per_s"] for r in rows
-                if r["dtype"] == dtype and r["batch"] >= 8 and r["kind"] == "batch"]
-        if not best or best_lammps is None:
-            return None
-        return max(best) / best_lammps
-
-    ratios = [{"batch": r["batch"], "dtype": r["dtype"], "kind": r["kind"],
-               "ratio": None if best_lammps is None else r["particle_steps_per_s"] / best_lammps}
-              for r in rows]
-    mem = [memory(scene, packed, dtype, args.memory_budget_gib, layout=args.layout)
-           for dtype in args.dtypes]
-    result = {"granjax": rows, "lammps": lammps,
-              "ratio_batch8_float64": ratio("float64"), "ratio_batch8_float32": ratio("float32"),
-              "ratios": ratios, "memory": mem,
-              "disks": scene.n_disks, "steps": steps, "increment": args.increment,
-              "dt_ratio": args.dt_ratio, "compaction_s": compaction_s,
-              "device": str(jax.devices()[0]), "device_count": len(jax.devices()),
-              "xla_flags": os.environ.get("XLA_FLAGS", ""),
-              "load_average": os.getloadavg(),
-              "lammps_note": None if args.lmp else "no --lmp given: LAMMPS not measured"}
-    if args.scaling:
-        size_rows = []
-        for dtype in args.dtypes:
-            size_rows += scaling(scene, packed, steps, dtype, args.devices, args.layout)
-        result["scaling"] = size_rows + [r for r in rows if r["disks"] == scene.n_disks]
-        if args.plot:
-            plot_scaling(result["scaling"], args.plot)
-    if args.json:
-        print(json.dumps(result))
-    else:
-        print(json.dumps(result, indent=2))
-    return 0
+    return rows, lammps
 
 
 if __name__ == "__main__":
