@@ -26,8 +26,8 @@ step to -c_t v_t / kt, the image of the tangential dashpot (about 1e-6 for the v
 1e-5 left at the end of compaction, 1 % of the overlap), not a loaded spring, and it vanishes
 with the velocities (the cross-check sets them to zero).
 
-Two differences of the laws remain (measured in ``experiments/dem_crosscheck.py``, BENCHMARKS.md
-"DEM cross-check with LAMMPS from one state"):
+Two differences of the laws remain (measured in ``experiments/dem_crosscheck.py``,
+results/dem_crosscheck/README.md):
 
 - gran/hooke/history keeps the spring as a vector and projects it onto the new tangent plane
   every step (its length shrinks by cos dtheta, dtheta the contact's rotation in the step);
