@@ -113,3 +113,26 @@ def test_a_full_disk_stops_the_run_and_keeps_the_last_checkpoint(packed, referen
     assert not list(tmp_path.rglob(".*"))  # the failed write's temporary file is gone
     shear(SCENE, None, out=tmp_path, resume=True, progress=False)  # space freed: it finishes
     _finished_equals(tmp_path, reference)
+
+
+def test_a_checkpoint_from_before_the_pressure_field_resumes(packed, reference, tmp_path):
+    """A checkpoint written before DEMState.pressure existed (no ``state.pressure`` array)
+    resumes with p taken from its stored stress: the run finishes and lands on the
+    uninterrupted run's snapshot within round-off grown over the remaining steps (p of the
+    stress and p of sum fn |l| differ in the last bits; 1e-9 of the cell is far above that
+    growth over 70 steps and far below any physical difference)."""
+    from granjax.dem import cell, driver
+
+    out = tmp_path / "old"
+    shear(SCENE, packed, out=out, progress=False, stop_after_steps=30)
+    arrays = runs.load_checkpoint(out / runs.CHECKPOINT)
+    assert "state.pressure" in arrays
+    stress = arrays["state.stress"]
+    old = {k: v for k, v in arrays.items() if k not in ("state.pressure", "checksum")}
+    runs.save_checkpoint(out / runs.CHECKPOINT, old)
+    eng = driver.engine_for(SCENE, "biaxial")
+    state, *_ = driver.read_checkpoint(out / runs.CHECKPOINT, eng)
+    np.testing.assert_array_equal(np.asarray(state.pressure), cell.mean_stress(stress))
+    shear(SCENE, None, out=out, resume=True, progress=False)
+    with np.load(out / runs.SNAPSHOTS / runs.snapshot_name(1, 0.01)) as z:
+        np.testing.assert_allclose(z["positions"], reference["positions"], rtol=0, atol=1e-9)
