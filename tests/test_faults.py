@@ -11,15 +11,17 @@ seeded RNG in two ways:
   ``checkpoint`` kill after the temporary file is written and before it is renamed,
   ``swap`` between the checkpoint's two renames (only ``checkpoint.prev.npz`` then exists),
   ``history`` after half of an append's bytes (a torn last line);
-- at a random time over the measured length of an uninterrupted warm run (mid-chunk, or
-  during start-up and the compile cache's loads).
+- at a random time within the first 70 % of the measured length of an uninterrupted warm run
+  (mid-chunk, or during start-up and the compile cache's loads; a resumed attempt has less
+  left to run, and a later moment would mostly let it finish).
 
 The first attempt is killed at its first snapshot, before its first checkpoint, so the
 ``--resume`` after it starts the run afresh. After every kill each visible file of the
-folder is complete (snapshots and history read, a trustworthy checkpoint); at the end the
-snapshots and the history are bit-identical to those of one uninterrupted run, and no
-temporary file is left. The compile cache is the session's (conftest), warmed by the
-uninterrupted run.
+folder is complete (snapshots and history read, a trustworthy checkpoint); whenever an
+attempt finishes the run, its snapshots and history are bit-identical to those of one
+uninterrupted run and no temporary file is left, and the kills go on in a new folder (a
+``--resume`` of a finished run has nothing left to kill) until every kind has killed at
+least once. The compile cache is the session's (conftest), warmed by the uninterrupted run.
 """
 
 import json
@@ -181,6 +183,14 @@ def _contents(folder: Path) -> dict[str, bytes]:
     return out
 
 
+def _finished_like(folder: Path, reference: Path) -> None:
+    """A finished run: snapshots and history bit-identical to the uninterrupted run's, no
+    temporary file left."""
+    assert _contents(folder) == _contents(reference)
+    hidden = [p for p in folder.rglob(".*")]
+    assert not hidden, hidden
+
+
 def _all_complete(folder: Path) -> None:
     """Every visible file of the folder reads whole (what a user or ``--resume`` sees)."""
     for path in runs.snapshot_files(folder):
@@ -200,30 +210,36 @@ def test_sigkill_anywhere_then_resume_is_bit_identical(tmp_path, zygote):
     # first run's compile would put most of them after the end of a warm attempt)
     status, seconds = _shear(zygote, tmp_path / "warm")
     assert status == 0
-    out = tmp_path / "killed"
+    folders = [tmp_path / "killed_0"]
+    out = folders[0]
     rng = np.random.default_rng(17)
     kills = {"snapshot": 0, "checkpoint": 0, "swap": 0, "history": 0, "time": 0}
     attempts = [_shear(zygote, out, fault="snapshot:1")]  # before the first checkpoint
     status = attempts[0][0]
     assert status == -signal.SIGKILL and not (out / runs.CHECKPOINT).exists()
     kills["snapshot"] += 1
+    resume = ["--resume"]
     for _ in range(4 * KILLS):
-        if sum(kills.values()) >= KILLS:
+        if sum(kills.values()) >= KILLS and min(kills.values()) > 0:
             break
         kind = rng.choice(["snapshot", "checkpoint", "swap", "history", "time"])
         if kind == "time":
-            attempts.append(_shear(zygote, out, "--resume",
-                                   kill_after=rng.uniform(0.1, 1.0) * seconds))
+            attempts.append(_shear(zygote, out, *resume,
+                                   kill_after=rng.uniform(0.1, 0.7) * seconds))
         else:
-            attempts.append(_shear(zygote, out, "--resume", fault=f"{kind}:{rng.integers(1, 4)}"))
-        kills[kind] += attempts[-1][0] == -signal.SIGKILL
+            attempts.append(_shear(zygote, out, *resume, fault=f"{kind}:{rng.integers(1, 4)}"))
+        killed = attempts[-1][0] == -signal.SIGKILL
+        kills[kind] += killed
         _all_complete(out)
-    assert sum(kills.values()) >= KILLS, kills
-    assert _shear(zygote, out, "--resume")[0] == 0
-    assert _contents(out) == _contents(reference)
-    hidden = [p for p in out.rglob(".*")]
-    assert not hidden, hidden
-    print(f"kills survived: {kills} in {len(attempts)} attempts, "
+        resume = ["--resume"]
+        if not killed:  # the run is finished: check it, and go on killing a new one
+            _finished_like(out, reference)
+            folders.append(tmp_path / f"killed_{len(folders)}")
+            out, resume = folders[-1], []
+    assert sum(kills.values()) >= KILLS and min(kills.values()) > 0, kills
+    assert _shear(zygote, out, *resume)[0] == 0
+    _finished_like(out, reference)
+    print(f"kills survived: {kills} in {len(attempts)} attempts over {len(folders)} runs, "
           f"{sum(t for _, t in attempts):.1f} s (the uninterrupted run: {seconds:.1f} s)")
 
 
