@@ -263,20 +263,19 @@ def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None,
         res = pair_law(bx, by, rate_x, rate_y, take(state.spin, i), take(state.spin, j),
                        radius_i, radius_j, None, None, state.history, cache.valid, params.law,
                        dt, damping=(cache.damping_n, cache.damping_t))
-    # One scatter of rows (fx, fy, torque) per end of the pairs, the j ends then the i ends
-    # into one buffer, pairs in canonical (i, j) order; padding goes to slot n. Each
-    # particle's sum then adds its contacts in the same order whatever non-touching pairs
-    # the list holds (they add exact zeros); two row scatters cost less than six scalar ones.
+    # The rows (fx, fy, ft) of the pairs, built once, scattered to their j ends and to their
+    # i ends in two buffers: the force on j is +f, on i -f; the torque on either end is
+    # -r ft with that disk's radius, applied after the sum. Pairs in canonical (i, j) order,
+    # padding to slot n: each particle's sums add its contacts in the same order whatever
+    # non-touching pairs the list holds (they add exact zeros). (One row array and two
+    # buffers cost less than a negated copy of the rows, measured.)
     fx, fy, ft = res.force_x, res.force_y, res.tangential_force
-    on_j, on_i = [fx, fy], [-fx, -fy]
-    if not frictionless:
-        on_j.append(-radius_j * ft)
-        on_i.append(-radius_i * ft)
-    total = jnp.zeros((n + 1, len(on_j)), fx.dtype)
-    total = total.at[j].add(jnp.stack(on_j, axis=-1), mode="promise_in_bounds").at[i].add(
-        jnp.stack(on_i, axis=-1), mode="promise_in_bounds")[:n]
-    force = total[:, :2]
-    torque = state.torque if frictionless else total[:, 2]
+    rows = jnp.stack([fx, fy] if frictionless else [fx, fy, ft], axis=-1)
+    empty = jnp.zeros((n + 1, rows.shape[1]), fx.dtype)
+    on_j = empty.at[j].add(rows, mode="promise_in_bounds")[:n]
+    on_i = empty.at[i].add(rows, mode="promise_in_bounds")[:n]
+    force = on_j[:, :2] - on_i[:, :2]
+    torque = state.torque if frictionless else -params.radius * (on_j[:, 2] + on_i[:, 2])
     area = box[0] * box[1]
     stress = _moment(fx, fy, bx, by) / area if full_stress else None
     # p = tr(sigma) / 2 = sum_c fn |l| / (2 A): f . l = fn |l| since t is normal to l
