@@ -417,15 +417,11 @@ def main(argv=None) -> int:
     rows, lammps = _medians(repeats_rows), _medians(repeats_lammps)
     best_lammps = max((r["particle_steps_per_s"] for r in lammps), default=None)
 
-    def ratio(dtype, rows=rows, best_lammps=best_lammps):
-        best = [r["particle_steps_per_s"] for r in rows
-                if r["dtype"] == dtype and r["batch"] >= 8 and r["kind"] == "batch"]
-        if not best or best_lammps is None:
-            return None
-        return max(best) / best_lammps
+    def ratio(dtype):
+        return _best_ratio(rows, lammps, dtype)
 
     def paired(dtype):
-        each = [ratio(dtype, r, max((x["particle_steps_per_s"] for x in lm), default=None))
+        each = [_best_ratio(r, lm, dtype)
                 for r, lm in zip(repeats_rows, repeats_lammps, strict=True)]
         each = [x for x in each if x is not None]
         return statistics.median(each) if each else None
@@ -458,6 +454,16 @@ def main(argv=None) -> int:
     else:
         print(json.dumps(result, indent=2))
     return 0
+
+
+def _best_ratio(rows: list[dict], lammps: list[dict], dtype: str) -> float | None:
+    """The best granjax rate at batch >= 8 of ``dtype`` over the best LAMMPS rate (None
+    without either)."""
+    best = [r["particle_steps_per_s"] for r in rows
+            if r["dtype"] == dtype and r["batch"] >= 8 and r["kind"] == "batch"]
+    if not best or not lammps:
+        return None
+    return max(best) / max(r["particle_steps_per_s"] for r in lammps)
 
 
 _MEDIAN_KEYS = ("particle_steps_per_s", "wall_s", "us_per_assembly_step", "over_engine")

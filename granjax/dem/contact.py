@@ -205,16 +205,22 @@ def normal_law(branch_x, branch_y, rate_x, rate_y, radius_i, radius_j, valid, la
                    history=zeros, overlap=overlap, touching=touching)
 
 
-def _geometry(branch_x, branch_y, radius_i, radius_j, valid):
-    """(zero, n_x, n_y, overlap, touching) of pairs with branch components (bx, by)."""
+def unit_normal(branch_x, branch_y):
+    """(|l|, n_x, n_y, |l| > 0) of pairs with branch components (bx, by), elementwise;
+    n = 0 and |l| = 1 where l = 0 (gradient-safe: no sqrt or division at zero distance, as
+    for coincident centres and padding slots)."""
     dtype = jnp.result_type(branch_x)
-    zero = jnp.zeros((), dtype)
     d2 = branch_x * branch_x + branch_y * branch_y
     positive = d2 > 0
-    # Gradient-safe: no sqrt or division at zero distance (coincident centres, padding).
     dist = jnp.sqrt(jnp.where(positive, d2, jnp.ones((), dtype)))
-    inv = jnp.where(positive, 1 / dist, zero)
-    nx, ny = branch_x * inv, branch_y * inv  # t = (-ny, nx)
+    inv = jnp.where(positive, 1 / dist, jnp.zeros((), dtype))
+    return dist, branch_x * inv, branch_y * inv, positive  # t = (-ny, nx)
+
+
+def _geometry(branch_x, branch_y, radius_i, radius_j, valid):
+    """(zero, n_x, n_y, overlap, touching) of pairs with branch components (bx, by)."""
+    zero = jnp.zeros((), jnp.result_type(branch_x))
+    dist, nx, ny, positive = unit_normal(branch_x, branch_y)
     overlap = radius_i + radius_j - dist
     touching = valid & positive & (overlap > 0)
     return zero, nx, ny, overlap, touching

@@ -140,7 +140,7 @@ def engine(cutoff: float, skin: float, control: str, compaction: bool = False,
     displacement_fn, neighbor_fns = neighbors.fns_for(list_radius)
     sim = integrator.make_simulator(
         cutoff, skin, control, force_rebuild=force_rebuild, compaction=compaction,
-        frictionless=frictionless, displacement_fn=displacement_fn, neighbor_fns=neighbor_fns)
+        frictionless=frictionless, neighbor_fns=neighbor_fns)
 
     def local(state, params, n_active):
         # the assemblies of one device; n_active <= chunk_length steps each

@@ -42,7 +42,7 @@ from jax import lax
 
 from granjax._jaxmd import dataclasses, partition, space
 from granjax.dem import cell, neighbors
-from granjax.dem.contact import ContactLaw, normal_law, pair_damping, pair_law
+from granjax.dem.contact import ContactLaw, normal_law, pair_damping, pair_law, unit_normal
 
 # Error bits of DEMState.error.
 NONFINITE = 1
@@ -247,10 +247,8 @@ def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None,
     if cache is None:
         cache = pair_cache(idx, params)
     take = lambda x, k: jnp.take(x, k, axis=0, mode="clip")  # noqa: E731
-    pos, vel, box = state.position, state.velocity, state.box
-    wx = space.periodic_displacement(1.0, take(pos[:, 0], j) - take(pos[:, 0], i))
-    wy = space.periodic_displacement(1.0, take(pos[:, 1], j) - take(pos[:, 1], i))
-    bx, by = wx * box[0], wy * box[1]
+    vel, box = state.velocity, state.box
+    bx, by = _branches(state.position, box, i, j)
     # velocity gradient diag(dL/dt / L); affine = 0 drops it (the LAMMPS peer's contacts)
     gradient = params.affine * state.box_rate / box
     rate_x = take(vel[:, 0], j) - take(vel[:, 0], i) + bx * gradient[0]
@@ -291,20 +289,23 @@ def _moment(fx, fy, bx, by):
     return jnp.sum(jnp.stack([fx * bx, fx * by, fy * bx, fy * by]), axis=1).reshape(2, 2)
 
 
+def _branches(position, box, i, j):
+    """Components (bx, by) of the branch vectors l of the (C,) pairs (i, j): the minimum
+    image (jax-md's ``periodic_displacement`` on the fractional difference) times the
+    diagonal cell."""
+    take = lambda x, k: jnp.take(x, k, axis=0, mode="clip")  # noqa: E731
+    wx = space.periodic_displacement(1.0, take(position[:, 0], j) - take(position[:, 0], i))
+    wy = space.periodic_displacement(1.0, take(position[:, 1], j) - take(position[:, 1], i))
+    return wx * box[0], wy * box[1]
+
+
 def contact_stress(state: DEMState) -> jnp.ndarray:
     """The (2, 2) contact stress sum_c f (x) l / A of one assembly from its stored pair forces
     (``normal_force``, ``tangential_force``) at its positions: the stress of the step that
     computed them (what :meth:`Simulator.run` sets at its last step)."""
-    idx = state.neighbors.idx
-    take = lambda x, k: jnp.take(x, k, axis=0, mode="clip")  # noqa: E731
-    pos, box = state.position, state.box
-    i, j = idx[0], idx[1]
-    bx = space.periodic_displacement(1.0, take(pos[:, 0], j) - take(pos[:, 0], i)) * box[0]
-    by = space.periodic_displacement(1.0, take(pos[:, 1], j) - take(pos[:, 1], i)) * box[1]
-    d2 = bx * bx + by * by
-    positive = d2 > 0
-    inv = jnp.where(positive, 1 / jnp.sqrt(jnp.where(positive, d2, 1.0)), 0.0)
-    nx, ny = bx * inv, by * inv
+    idx, box = state.neighbors.idx, state.box
+    bx, by = _branches(state.position, box, idx[0], idx[1])
+    _, nx, ny, _ = unit_normal(bx, by)
     fn, ft = state.normal_force, state.tangential_force
     return _moment(fn * nx - ft * ny, fn * ny + ft * nx, bx, by) / (box[0] * box[1])
 
@@ -326,8 +327,7 @@ def _finite(state: DEMState):
 
 def make_simulator(scene_cutoff: float, skin: float, control: str, *,
                    force_rebuild: bool = False, compaction: bool = False,
-                   frictionless: bool = False, displacement_fn=None,
-                   neighbor_fns=None) -> Simulator:
+                   frictionless: bool = False, neighbor_fns=None) -> Simulator:
     """Build the (init, step) pair.
 
     Args:
@@ -340,19 +340,17 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
         ``spin_drag`` (with friction) and ``free_rate``.
       frictionless: the normal law alone, no rotation (every assembly at mu = 0: spins,
         torques and tangential springs stay zero).
-      displacement_fn, neighbor_fns: jax-md objects of the neighbor lists (made here if not
-        given; pass the ones the lists were allocated with).
+      neighbor_fns: the jax-md object of the neighbor lists (default: the shared one of
+        :func:`granjax.dem.neighbors.fns_for`; pass the one the lists were allocated with).
 
     Returns:
       :class:`Simulator`.
     """
     if control not in cell.CELL_CONTROLS:
         raise ValueError(f"control={control!r} is not one of {cell.CELL_CONTROLS}")
-    if displacement_fn is None:
-        displacement_fn, _ = neighbors.make_space()
     list_radius = scene_cutoff + skin
     if neighbor_fns is None:
-        neighbor_fns = neighbors.make_neighbor_fns(displacement_fn, list_radius)
+        neighbor_fns = neighbors.fns_for(float(list_radius))[1]
 
     def init(position, velocity, spin, box, nbrs, params: Params) -> DEMState:
         dtype = position.dtype

@@ -79,11 +79,9 @@ def cell_metric(ra, rb, box=None, **unused):
     return jnp.sqrt(dx * dx + dy * dy)
 
 
-def make_neighbor_fns(displacement_fn, list_radius: float, capacity_multiplier: float = 1.25):
+def make_neighbor_fns(list_radius: float, capacity_multiplier: float = 1.25):
     """One jax-md ``neighbor_list`` object (OrderedSparse, always-rebuild update), searching
-    with :func:`cell_metric` (``displacement_fn`` is kept for the signature: the cell is
-    diagonal, as everywhere in granjax)."""
-    del displacement_fn
+    with :func:`cell_metric` (the cell is diagonal, as everywhere in granjax)."""
     return partition.neighbor_list(
         cell_metric,
         jnp.eye(2),
@@ -237,7 +235,7 @@ def fns_for(list_radius: float):
     """``(displacement_fn, neighbor_fns)`` shared by every engine of one list radius (a list's
     static update function then matches whichever engine steps it)."""
     displacement_fn, _ = make_space()
-    return displacement_fn, make_neighbor_fns(displacement_fn, float(list_radius))
+    return displacement_fn, make_neighbor_fns(float(list_radius))
 
 
 def _pair_counts(position: np.ndarray, box: np.ndarray, radius: np.ndarray, list_radius: float,
