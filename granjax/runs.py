@@ -46,11 +46,19 @@ import numpy as np
 from granjax import io
 
 #: Columns of ``history.csv``, in the order :class:`HistoryWriter` writes them: the assembly
-#: (integer id), the compressive engineering strain 1 - Lx/Lx0, the stress diagonal s11, s22
-#: (force per length, units of kn), p = (s11 + s22)/2, q/p = (s11 - s22)/(s11 + s22), the
-#: porosity, contacts per disk (2 M / N) and the inertial number.
+#: (integer id), the stage's signed strain (biaxial: the compressive engineering strain
+#: 1 - Lx/Lx0; simple shear: the shear strain gamma), the stress diagonal s11, s22 (force per
+#: length, units of kn), p = (s11 + s22)/2, q/p = (s11 - s22)/(s11 + s22), the porosity,
+#: contacts per disk (2 M / N), the inertial number, then the shear stress s12, the shear
+#: strain (simple shear: gamma; biaxial: the engineering shear strain e_x - e_y =
+#: Ly/Ly0 - Lx/Lx0), tau/p = s12 / p, and the accumulated path strain (the strain of a
+#: monotonic stage; the sum of |d strain| of a cyclic one).
 HISTORY_COLUMNS: tuple[str, ...] = ("assembly", "strain", "s11", "s22", "p", "q_over_p",
-                                    "porosity", "contacts_per_disk", "inertial_number")
+                                    "porosity", "contacts_per_disk", "inertial_number",
+                                    "s12", "shear_strain", "tau_over_p", "path_strain")
+#: The columns of history files written before ``s12`` .. ``path_strain`` (read back with
+#: those as NaN, ``path_strain`` as ``strain``: they were monotonic biaxial runs).
+PAPER_HISTORY_COLUMNS: tuple[str, ...] = HISTORY_COLUMNS[:9]
 #: File names inside a run folder.
 HISTORY = "history.csv"
 SNAPSHOTS = "snapshots"
@@ -130,6 +138,8 @@ def read_history(path: str | os.PathLike,
     Args:
       path: the file.
       columns: the columns to return, in this order (the file may hold more, in any order).
+        A file of :data:`PAPER_HISTORY_COLUMNS` reads its missing new columns as NaN
+        (``path_strain`` as its ``strain``).
 
     Returns:
       (R, len(columns)) float64 array; (0, len(columns)) for a file with only its header.
@@ -147,8 +157,9 @@ def read_history(path: str | os.PathLike,
         raise ValueError(f"{path}: no header line (an empty history)")
     names = [h.strip() for h in lines[0].rstrip("\r").lstrip("#").split(",")]
     where = {c: k for k, c in enumerate(names)}
+    older = set(PAPER_HISTORY_COLUMNS) <= set(names)  # a file from before the new columns
     for c in columns:
-        if c not in where:
+        if c not in where and not (older and c in HISTORY_COLUMNS):
             raise ValueError(f"{path}: no column {c!r} (the header has {', '.join(names)})")
     body = lines[1:]
     width = len(names)
@@ -161,7 +172,15 @@ def read_history(path: str | os.PathLike,
     if not body:
         return np.zeros((0, len(columns)))
     table = np.loadtxt(body, delimiter=",", dtype=np.float64, ndmin=2)
-    return table[:, [where[c] for c in columns]]
+
+    def col(c):
+        if c in where:
+            return table[:, where[c]]
+        if c == "path_strain":
+            return table[:, where["strain"]]
+        return np.full(table.shape[0], np.nan)
+
+    return np.stack([col(c) for c in columns], axis=1)
 
 
 def write_history(path: str | os.PathLike, rows,

@@ -13,7 +13,13 @@ Public API (shared by the CLI, the notebooks, the experiments and the benchmarks
   :func:`reallocate` (states and neighbor lists), :func:`advance` (one chunk, overflows
   fixed), :func:`run_until` (the host loop every stage uses), :class:`ChunkSummary`,
   :func:`write_checkpoint` / :func:`read_checkpoint`;
-- :class:`DEMError` -- a loud failure naming the assembly, the step and the quantity.
+- :class:`DEMError` -- a loud failure naming the assembly, the step and the quantity;
+- stages as values (:mod:`~granjax.dem.stages`): :class:`Compaction`, :class:`Biaxial`,
+  :class:`SimpleShear`, :class:`Isotropic`, :class:`StrainPath` (of :class:`Segment`);
+  :func:`run` -- one loop for all of them, with recorders beside it
+  (:mod:`~granjax.dem.recorders`: :class:`History`, :class:`Snapshots`,
+  :class:`Checkpoints`, :class:`Progress`, :class:`Trajectory`, :class:`Callback`);
+  :class:`Checkpoint` (:mod:`~granjax.dem.checkpoint`, read without an engine).
 
 Modules: :mod:`~granjax.dem.contact` (contact law), :mod:`~granjax.dem.cell` (cell, stress,
 servos), :mod:`~granjax.dem.neighbors` (jax-md space and lists), :mod:`~granjax.dem.integrator`
@@ -37,6 +43,15 @@ _EXPORTS = {
     "read_checkpoint": "driver", "per_assembly": "driver",
     "pressure_for_indentation": "compaction",
     "assemblies_from_lammps": "lammps",
+    "run": "loop", "Run": "loop", "RunResult": "loop", "prepare": "loop",
+    "inertial_numbers": "loop",
+    "Stage": "stages", "Compaction": "stages", "Biaxial": "stages", "SimpleShear": "stages",
+    "Isotropic": "stages", "StrainPath": "stages", "Segment": "stages",
+    "stage_from_json": "stages",
+    "Recorder": "recorders", "History": "recorders", "Snapshots": "recorders",
+    "Checkpoints": "recorders", "Progress": "recorders", "Trajectory": "recorders",
+    "Callback": "recorders", "snapshot": "recorders",
+    "Checkpoint": "checkpoint",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -52,6 +52,9 @@ class Assemblies:
       state: batched :class:`granjax.dem.integrator.DEMState` (leading assembly axis).
       friction, normal_stiffness, stiffness_ratio: (B,) shear-stage mu, kn, kt/kn.
       compaction_steps: (B,) steps each assembly took to compact (-1 if unknown).
+      pressure: (B,) target mean stress p0 / kn of each assembly (None: the scene's).
+      damping, tangential_damping: (B,) normal damping ratio and the tangential one as a
+        fraction of it (None: the scene's).
     """
 
     scene: Scene
@@ -61,6 +64,30 @@ class Assemblies:
     normal_stiffness: np.ndarray
     stiffness_ratio: np.ndarray
     compaction_steps: np.ndarray
+    pressure: np.ndarray | None = None
+    damping: np.ndarray | None = None
+    tangential_damping: np.ndarray | None = None
+
+    def __post_init__(self):
+        b = len(self.seeds)
+        for name, default in (("pressure", self.scene.pressure),
+                              ("damping", self.scene.damping_ratio),
+                              ("tangential_damping", self.scene.tangential_damping)):
+            v = driver.per_assembly(name, getattr(self, name), default, b)
+            low_ok = v > 0 if name == "pressure" else v >= 0
+            if not np.all(np.isfinite(v) & low_ok):
+                raise ValueError(f"Assemblies: {name} = {v.tolist()} is out of range (allowed: "
+                                 f"{'> 0' if name == 'pressure' else '>= 0'})")
+            object.__setattr__(self, name, v)
+
+    def loading(self) -> dict:
+        """The per-assembly keyword arguments of :func:`granjax.dem.make_params` (B,) each:
+        friction, normal_stiffness, stiffness_ratio, seeds, pressure, damping,
+        tangential_damping."""
+        return {"friction": self.friction, "normal_stiffness": self.normal_stiffness,
+                "stiffness_ratio": self.stiffness_ratio, "seeds": self.seeds,
+                "pressure": self.pressure, "damping": self.damping,
+                "tangential_damping": self.tangential_damping}
 
     @property
     def size(self) -> int:
@@ -76,7 +103,8 @@ class Assemblies:
         state = jax.tree_util.tree_map(lambda x: x[idx], self.state)
         return Assemblies(self.scene, tuple(self.seeds[k] for k in idx), state,
                           self.friction[idx], self.normal_stiffness[idx],
-                          self.stiffness_ratio[idx], self.compaction_steps[idx])
+                          self.stiffness_ratio[idx], self.compaction_steps[idx],
+                          self.pressure[idx], self.damping[idx], self.tangential_damping[idx])
 
     def with_friction(self, friction) -> Assemblies:
         """The same packings with new shear-stage friction coefficients (a friction sweep)."""
@@ -105,7 +133,7 @@ class Assemblies:
             overlap = radius[ii] + radius[jj] - np.sqrt(np.sum(branch**2, axis=1))
             overlap = overlap[valid & (overlap > 0)]
             kn = float(self.normal_stiffness[a])
-            p0 = self.scene.pressure * kn
+            p0 = float(self.pressure[a]) * kn
             touching = fn > 0
             out.append({
                 "assembly": a,
@@ -157,7 +185,8 @@ def random_mixture(scene: Scene, seed: int, max_tries: int = 100_000):
 
 def compact(scene: Scene, seeds: Sequence[int], *, friction=None, normal_stiffness=None,
             stiffness_ratio=None, progress: bool = True, chunk_length: int = 256,
-            devices: int | None = None) -> Assemblies:
+            devices: int | None = None, pressure=None, damping=None,
+            tangential_damping=None) -> Assemblies:
     """Compact random sparse mixtures isotropically to the target mean stress.
 
     Args:
@@ -172,6 +201,9 @@ def compact(scene: Scene, seeds: Sequence[int], *, friction=None, normal_stiffne
       devices: shard the batch over the first ``devices`` JAX devices (None: all that JAX
         sees; see :func:`granjax.dem.driver.default_devices`). The result does not depend on
         it.
+      pressure, damping, tangential_damping: optional per-assembly (B,) p0 / kn and damping
+        ratios (default: the scene's); each assembly is compacted to its own p0 with its own
+        damping, and keeps them for the stages after.
 
     Returns:
       :class:`Assemblies` (batched state at p = p0, at rest).
@@ -191,8 +223,10 @@ def compact(scene: Scene, seeds: Sequence[int], *, friction=None, normal_stiffne
         raise ValueError(f"compact: friction must be >= 0, got {mu.tolist()}")
     if np.any(kn <= 0) or np.any(ratio <= 0):
         raise ValueError("compact: normal_stiffness and stiffness_ratio must be > 0")
-    params = driver.make_params(scene, friction=mu, normal_stiffness=kn, stiffness_ratio=ratio,
-                                stage="compaction", seeds=seeds)
+    loading = Assemblies(scene, seeds, None, mu, kn, ratio, np.full(b, -1), pressure, damping,
+                         tangential_damping)
+    params = driver.make_params(scene, **dict(loading.loading(), friction=mu),
+                                stage="compaction")
     mixtures = [random_mixture(scene, s) for s in seeds]
     position = np.stack([m[0] for m in mixtures])
     box = np.stack([[m[1], m[1]] for m in mixtures])
@@ -243,7 +277,7 @@ def compact(scene: Scene, seeds: Sequence[int], *, friction=None, normal_stiffne
             f"per disk = {ke:.3g})", assembly=a, step=steps, quantity="pressure", value=p)
     compaction_steps = np.asarray(state.step).copy()
     state = state.set(box0=state.box, step=np.zeros(b, np.int32), done=np.zeros(b, bool))
-    return Assemblies(scene, seeds, state, mu, kn, ratio, compaction_steps)
+    return dataclasses.replace(loading, state=state, compaction_steps=compaction_steps)
 
 
 def progress_bar(progress: bool, total, desc: str):

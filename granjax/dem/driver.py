@@ -63,6 +63,8 @@ class Engine(NamedTuple):
         together: the accelerator default).
       init: ``jax.jit(jax.vmap(simulator.init))``, compiled once per engine.
       frictionless: the normal law alone (every assembly at mu = 0).
+      tilted: the cell control may tilt the cell (its arithmetic carries the tilt).
+      control: the cell control (:data:`granjax.dem.cell.CELL_CONTROLS`).
     """
 
     cutoff: float
@@ -77,6 +79,8 @@ class Engine(NamedTuple):
     layout: str
     init: object = None
     frictionless: bool = False
+    tilted: bool = False
+    control: str = "biaxial"
 
     @property
     def sharding(self):
@@ -173,7 +177,8 @@ def engine(cutoff: float, skin: float, control: str, compaction: bool = False,
         chunk = jax.jit(padded)
 
     return Engine(cutoff, skin, list_radius, displacement_fn, neighbor_fns, sim, chunk,
-                  chunk_length, devs, layout, jax.jit(jax.vmap(sim.init)), bool(frictionless))
+                  chunk_length, devs, layout, jax.jit(jax.vmap(sim.init)), bool(frictionless),
+                  control in cell.TILTED_CONTROLS, control)
 
 
 def engine_for(scene: Scene, control: str, compaction: bool = False,
@@ -239,7 +244,9 @@ def check_time_step(scene: Scene, stiffness_ratio: np.ndarray,
 
 
 def make_params(scene: Scene, *, friction, normal_stiffness, stiffness_ratio,
-                stage: str, seeds: Sequence[int] | None = None) -> Params:
+                stage: str, seeds: Sequence[int] | None = None, pressure=None,
+                increment=None, damping=None, tangential_damping=None, half_period=None,
+                servo_axes=None, rates=None, final_step=None) -> Params:
     """Batched :class:`Params` (leading assembly axis) for a stage ("compaction" or "shear").
 
     The disks' radii, masses and inertias are those of :meth:`Scene.radii` of each
@@ -253,6 +260,14 @@ def make_params(scene: Scene, *, friction, normal_stiffness, stiffness_ratio,
       stage: "compaction" uses the scene's compaction friction, gain and rate cap.
       seeds: (B,) the assemblies' seeds (needed by a continuous distribution; the other
         forms give every assembly the same disks and ignore them).
+      pressure: (B,) target mean stress p0 / kn of each assembly (default the scene's).
+      increment: (B,) strain per step of each assembly (default the scene's).
+      damping, tangential_damping: (B,) normal damping ratio and the tangential one as a
+        fraction of it (defaults the scene's).
+      half_period: (B,) int steps between strain reversals (0: monotonic).
+      servo_axes: (B, 2) 1 where a side of a tilted cell is servoed (default: y).
+      rates: (B, 3) a strain path's (e_xx, e_yy, g_xy) per step (default 0).
+      final_step: (B,) int, the step at which each assembly stops (default -1: never).
 
     Raises:
       ValueError: a stage other than the two, ``seeds`` missing for a continuous
@@ -292,13 +307,22 @@ def make_params(scene: Scene, *, friction, normal_stiffness, stiffness_ratio,
     def per_disk(x):  # (N,) the same for every assembly, or (B, N)
         return jnp.asarray(np.broadcast_to(x, (b,) + x.shape[-1:]).astype(dtype))
 
+    zeta = per_assembly("damping", damping, scene.damping_ratio, b)
+    zeta_t = per_assembly("tangential_damping", tangential_damping, scene.tangential_damping, b)
+    p0 = per_assembly("pressure", pressure, scene.pressure, b)
+    inc = per_assembly("increment", increment, scene.increment, b)
     law = ContactLaw(
         friction=arr(mu), normal_stiffness=arr(kn), tangential_stiffness=arr(kn * ratio),
-        normal_damping=arr(scene.damping_ratio),
-        tangential_damping=arr(scene.damping_ratio * scene.tangential_damping))
+        normal_damping=arr(zeta), tangential_damping=arr(zeta * zeta_t))
+    axes = np.broadcast_to(np.asarray([0.0, 1.0] if servo_axes is None else servo_axes,
+                                      np.float64), (b, 2))
+    path = np.broadcast_to(np.asarray(np.zeros(3) if rates is None else rates, np.float64),
+                           (b, 3))
+    period = np.broadcast_to(np.asarray(0 if half_period is None else half_period, np.int64),
+                             (b,))
     return Params(
         law=law, dt=arr(dt_ratio * t_c), time_unit=arr(t_c),
-        increment=arr(scene.increment), pressure_target=arr(scene.pressure * kn),
+        increment=arr(inc), pressure_target=arr(p0 * kn),
         gain=arr(gain), max_rate=arr(rate),
         smoothing=arr(min(1.0, dt_ratio / scene.servo_time)),
         radius=per_disk(radius), mass=per_disk(mass),
@@ -308,7 +332,11 @@ def make_params(scene: Scene, *, friction, normal_stiffness, stiffness_ratio,
         pressure_tolerance=arr(scene.pressure_tolerance),
         kinetic_tolerance=arr(scene.kinetic_tolerance), length_unit=arr(scene.d_small),
         drag=arr(np.exp(-drag * dt_ratio)), free_rate=arr(free_rate),
-        spin_drag=arr(np.exp(-drag * dt_ratio)))
+        spin_drag=arr(np.exp(-drag * dt_ratio)),
+        half_period=jnp.asarray(period.astype(np.int32)),
+        servo_axes=jnp.asarray(axes.astype(dtype)), rates=jnp.asarray(path.astype(dtype)),
+        final_step=jnp.asarray(np.broadcast_to(
+            np.asarray(-1 if final_step is None else final_step, np.int64), (b,)).astype(np.int32)))
 
 
 def init_batch(eng: Engine, position, velocity, spin, box, params: Params, growth: float = 1.0,
@@ -343,28 +371,32 @@ def _carry_batch(old_idx, new_idx, values, rebuilds, n: int):
 def reallocate(eng: Engine, state: DEMState, growth: float = 1.0,
                spec: neighbors.NeighborSpec | None = None, margin: float = 0.1, radius=None,
                *, min_side: float | None = None, density: float = 1.0,
-               least: neighbors.NeighborSpec | None = None) -> DEMState:
+               least: neighbors.NeighborSpec | None = None,
+               tilt_ratio: float = 0.0) -> DEMState:
     """New neighbor lists with the per-pair arrays carried over (by (i, j) ids).
 
     The static shape is ``spec``, or one sized by
     :func:`granjax.dem.neighbors.stage_spec` (``growth``, ``margin``, ``min_side``,
     ``density``, ``least``) on the ladder of capacities. With ``radius`` (B, N), only the
     pairs of :func:`granjax.dem.neighbors.pair_filter` are kept (as every step's rebuild
-    does), else every pair within the list radius."""
+    does), else every pair within the list radius. A tilted engine's lists use the states'
+    tilts, the cells sized for ``tilt_ratio`` (the largest |t| / Ly of the stage)."""
+    tilts = state.tilt if eng.tilted else None
     if spec is None:
         spec = neighbors.stage_spec(
             np.asarray(state.position), np.asarray(state.box), eng.list_radius,
             radius=None if radius is None else np.asarray(radius), skin=eng.skin,
-            min_side=min_side, density=density, growth=growth, margin=margin, least=least)
+            min_side=min_side, density=density, growth=growth, margin=margin, least=least,
+            tilts=None if tilts is None else np.asarray(tilts), tilt_ratio=tilt_ratio)
     nbrs, _ = neighbors.allocate_batch(eng.neighbor_fns, state.position, state.box,
                                        eng.list_radius, spec=spec, radius=radius,
-                                       skin=eng.skin)
+                                       skin=eng.skin, tilts=tilts)
     (history, fn, ft), rebuilds = _carry_batch(
         state.neighbors.idx, nbrs.idx, (state.history, state.normal_force,
                                         state.tangential_force), state.rebuilds,
         state.position.shape[1])
     return state.set(neighbors=nbrs, history=history, normal_force=fn, tangential_force=ft,
-                     reference_box=state.box, rebuilds=rebuilds)
+                     reference_box=state.box, rebuilds=rebuilds, reference_tilt=state.tilt)
 
 
 def spec_of_batch(state: DEMState) -> neighbors.NeighborSpec:
@@ -455,7 +487,8 @@ def run_chunk(eng: Engine, state: DEMState, params: Params, n_steps: int) -> DEM
 class ChunkSummary(NamedTuple):
     """Host copies (numpy) of the small per-assembly fields after a chunk, fetched in one
     transfer: ``step``, ``done``, ``error`` (B,), ``stress`` (B, 2, 2), ``porosity``,
-    ``contacts``, ``kinetic`` (B,)."""
+    ``contacts``, ``kinetic`` (B,), the cell ``box``, ``box0`` (B, 2), ``tilt``, ``tilt0``
+    and ``flips`` (B,)."""
 
     step: np.ndarray
     done: np.ndarray
@@ -464,12 +497,19 @@ class ChunkSummary(NamedTuple):
     porosity: np.ndarray
     contacts: np.ndarray
     kinetic: np.ndarray
+    box: np.ndarray
+    box0: np.ndarray
+    tilt: np.ndarray
+    tilt0: np.ndarray
+    flips: np.ndarray
 
 
 def summary_of(state: DEMState) -> ChunkSummary:
     """The :class:`ChunkSummary` of a batched state (one device-to-host transfer)."""
     return ChunkSummary(*jax.device_get((state.step, state.done, state.error, state.stress,
-                                         state.porosity, state.contacts, state.kinetic)))
+                                         state.porosity, state.contacts, state.kinetic,
+                                         state.box, state.box0, state.tilt, state.tilt0,
+                                         state.flips)))
 
 
 def _checked(eng: Engine, state: DEMState, new: DEMState, params: Params, n_steps: int,
@@ -585,67 +625,20 @@ def run_until(eng: Engine, state: DEMState, params: Params, stop: int, *, stage:
             return state, k
 
 
-# -- checkpoints -------------------------------------------------------------------------------
-
-_STATE_FIELDS = tuple(f for f in DEMState.__dataclass_fields__ if f != "neighbors")
-
-
-def checkpoint_arrays(state: DEMState, params: Params) -> dict[str, np.ndarray]:
-    """Everything the next step depends on, as host arrays (names -> arrays)."""
-    out = {f"state.{f}": np.asarray(getattr(state, f)) for f in _STATE_FIELDS}
-    out["nbrs.idx"] = np.asarray(state.neighbors.idx)
-    out["nbrs.reference_position"] = np.asarray(state.neighbors.reference_position)
-    out["nbrs.error"] = np.asarray(state.neighbors.error.code)
-    for f in Params._fields:
-        if f != "law":
-            out[f"params.{f}"] = np.asarray(getattr(params, f))
-    for f in ContactLaw._fields:
-        out[f"law.{f}"] = np.asarray(getattr(params.law, f))
-    spec = neighbors.spec_of(state.neighbors)
-    out["nbrs.spec"] = np.asarray(json.dumps(spec._asdict()))
-    return out
-
+# -- checkpoints: granjax.dem.checkpoint owns them; these names stay for callers -------------
 
 def write_checkpoint(path, state: DEMState, params: Params, info: dict,
                      extra: dict[str, np.ndarray] | None = None):
-    """Atomic checkpoint: state, params, neighbor list and its spec, ``info`` (JSON), with a
-    checksum; the checkpoint it replaces is kept beside it
-    (:func:`granjax.runs.save_checkpoint`)."""
-    arrays = checkpoint_arrays(state, params)
-    arrays["info"] = np.asarray(json.dumps(info))
-    for k, v in (extra or {}).items():
-        arrays[f"extra.{k}"] = np.asarray(v)
-    return runs.save_checkpoint(path, arrays)
+    """:func:`granjax.dem.checkpoint.write`."""
+    from granjax.dem import checkpoint
+
+    return checkpoint.write(path, state, params, info, extra)
 
 
-#: Params fields that older checkpoints lack, and their values then (no drag, no free rate).
-_PARAM_DEFAULTS = {"drag": np.ones_like, "free_rate": np.zeros_like,
-                   "spin_drag": np.ones_like}
+def read_checkpoint(path, eng: Engine | None = None, arrays: dict | None = None):
+    """(state, params, info, extra) of :func:`granjax.dem.checkpoint.read` (``eng`` is not
+    needed: the lists' shape and radius are in the file)."""
+    from granjax.dem import checkpoint
 
-
-def read_checkpoint(path, eng: Engine, arrays: dict | None = None):
-    """Inverse of :func:`write_checkpoint`: (state, params, info, extra), the checksum
-    verified; ``arrays``: the file's arrays if already loaded by
-    :func:`granjax.runs.load_latest_checkpoint` (not read again).
-
-    Raises:
-      granjax.runs.CheckpointError: a damaged file (naming it).
-    """
-    data = runs.load_checkpoint(path) if arrays is None else arrays
-    spec = neighbors.NeighborSpec(**json.loads(str(data["nbrs.spec"])))
-    law = ContactLaw(**{f: jnp.asarray(data[f"law.{f}"]) for f in ContactLaw._fields})
-    params = Params(law=law, **{f: jnp.asarray(data[f"params.{f}"]) if f"params.{f}" in data
-                                else _PARAM_DEFAULTS[f](data["params.dt"])
-                                for f in Params._fields if f != "law"})
-    position = data["state.position"]
-    nbrs = neighbors.restore(eng.neighbor_fns, position, eng.list_radius, spec,
-                             data["nbrs.idx"], data["nbrs.reference_position"])
-    nbrs = dataclasses.replace(
-        nbrs, error=dataclasses.replace(nbrs.error, code=jnp.asarray(data["nbrs.error"])))
-    fields = {f: jnp.asarray(data[f"state.{f}"]) for f in _STATE_FIELDS if f"state.{f}" in data}
-    if "pressure" not in fields:  # a checkpoint from before the field: p of its stress
-        fields["pressure"] = cell.mean_stress(fields["stress"])
-    state = DEMState(neighbors=nbrs, **fields)
-    info = json.loads(str(data["info"]))
-    extra = {k[len("extra."):]: v for k, v in data.items() if k.startswith("extra.")}
-    return state, params, info, extra
+    c = checkpoint.read(path, arrays)
+    return c.state, c.params, c.info, c.extra

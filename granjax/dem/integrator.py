@@ -81,6 +81,11 @@ class Params(NamedTuple):
         none): nothing else slows a spinning rattler, whose energy counts in the rest test.
       free_rate: cap on |dL/L| per step of the isotropic servo while p < p0 / 2 (compaction:
         the sparse mixture is compressed fast until a load-bearing network forms).
+      half_period: int, steps between strain reversals of a cyclic stage (0: monotonic).
+      servo_axes: (2,) 1 where a side of a simple-shear or strain-path cell is servoed.
+      rates: (3,) a strain path's (e_xx, e_yy, g_xy) per step (compression positive).
+      final_step: int, the step at which a loading stage freezes the assembly (sets
+        ``done``; -1: never), so that each assembly of a batch stops at its own strain.
     """
 
     law: ContactLaw
@@ -102,6 +107,10 @@ class Params(NamedTuple):
     drag: jnp.ndarray
     free_rate: jnp.ndarray
     spin_drag: jnp.ndarray
+    half_period: jnp.ndarray
+    servo_axes: jnp.ndarray
+    rates: jnp.ndarray
+    final_step: jnp.ndarray
 
 
 @dataclasses.dataclass
@@ -127,6 +136,9 @@ class DEMState:
       max_overlap: largest overlap / smaller radius. contacts: number of pairs with fn > 0.
       step: steps done in this stage. rebuilds: neighbor-list builds so far.
       done: compaction finished (frozen). error: error bits. error_step: step of the first.
+      tilt: the cell's tilt t (H = [[Lx, t], [0, Ly]]); tilt0: at the stage start;
+      tilt_rate: dt/dt over the last step; flips: whole lattice flips t -> t - Lx (int);
+      reference_tilt: t at the last neighbor-list build. All zero in an untilted stage.
     """
 
     position: jnp.ndarray
@@ -154,6 +166,11 @@ class DEMState:
     done: jnp.ndarray
     error: jnp.ndarray
     error_step: jnp.ndarray
+    tilt: jnp.ndarray
+    tilt0: jnp.ndarray
+    tilt_rate: jnp.ndarray
+    flips: jnp.ndarray
+    reference_tilt: jnp.ndarray
 
 
 class Simulator(NamedTuple):
@@ -224,7 +241,7 @@ def pair_cache(idx, params: Params) -> PairCache:
 
 
 def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None,
-            frictionless: bool = False, full_stress: bool = True):
+            frictionless: bool = False, full_stress: bool = True, tilted: bool = False):
     """Contact forces of one assembly at its (predicted) positions and half-step velocities;
     the springs advance by v_t dt (dt = 0: evaluate without advancing).
 
@@ -236,6 +253,7 @@ def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None,
     the law at mu = 0, where they are zero), for stages run without friction.
     ``full_stress`` (static): False leaves the (2, 2) stress out (None; one reduction over
     the pairs instead of four, for the steps where only p is read).
+    ``tilted`` (static): the cell's tilt enters the branch vectors and the affine velocity.
 
     Returns:
       (PairLaw of the (C,) slots, (N, 2) force, (N,) torque, (2, 2) stress or None, pressure
@@ -248,11 +266,14 @@ def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None,
         cache = pair_cache(idx, params)
     take = lambda x, k: jnp.take(x, k, axis=0, mode="clip")  # noqa: E731
     vel, box = state.velocity, state.box
-    bx, by = _branches(state.position, box, i, j)
+    bx, by = _branches(state.position, box, i, j, state.tilt if tilted else None)
     # velocity gradient diag(dL/dt / L); affine = 0 drops it (the LAMMPS peer's contacts)
     gradient = params.affine * state.box_rate / box
     rate_x = take(vel[:, 0], j) - take(vel[:, 0], i) + bx * gradient[0]
     rate_y = take(vel[:, 1], j) - take(vel[:, 1], i) + by * gradient[1]
+    if tilted:  # L = dH/dt H^-1: its xy entry (dt/dt - t dLx/dt / Lx) / Ly
+        rate_x = rate_x + by * params.affine * (
+            state.tilt_rate - state.tilt * state.box_rate[0] / box[0]) / box[1]
     radius_i, radius_j = cache.radius_i, cache.radius_j
     if frictionless:
         res = normal_law(bx, by, rate_x, rate_y, radius_i, radius_j, cache.valid, params.law,
@@ -289,22 +310,25 @@ def _moment(fx, fy, bx, by):
     return jnp.sum(jnp.stack([fx * bx, fx * by, fy * bx, fy * by]), axis=1).reshape(2, 2)
 
 
-def _branches(position, box, i, j):
+def _branches(position, box, i, j, tilt=None):
     """Components (bx, by) of the branch vectors l of the (C,) pairs (i, j): the minimum
-    image (jax-md's ``periodic_displacement`` on the fractional difference) times the
-    diagonal cell."""
+    image (jax-md's ``periodic_displacement`` on the fractional difference) times the cell
+    (diagonal, or with the tilt t: l = (Lx wx + t wy, Ly wy))."""
     take = lambda x, k: jnp.take(x, k, axis=0, mode="clip")  # noqa: E731
     wx = space.periodic_displacement(1.0, take(position[:, 0], j) - take(position[:, 0], i))
     wy = space.periodic_displacement(1.0, take(position[:, 1], j) - take(position[:, 1], i))
-    return wx * box[0], wy * box[1]
+    if tilt is None:
+        return wx * box[0], wy * box[1]
+    return wx * box[0] + wy * tilt, wy * box[1]
 
 
-def contact_stress(state: DEMState) -> jnp.ndarray:
+def contact_stress(state: DEMState, tilted: bool = False) -> jnp.ndarray:
     """The (2, 2) contact stress sum_c f (x) l / A of one assembly from its stored pair forces
     (``normal_force``, ``tangential_force``) at its positions: the stress of the step that
-    computed them (what :meth:`Simulator.run` sets at its last step)."""
+    computed them (what :meth:`Simulator.run` sets at its last step); ``tilted`` (static):
+    with the cell's tilt."""
     idx, box = state.neighbors.idx, state.box
-    bx, by = _branches(state.position, box, idx[0], idx[1])
+    bx, by = _branches(state.position, box, idx[0], idx[1], state.tilt if tilted else None)
     _, nx, ny, _ = unit_normal(bx, by)
     fn, ft = state.normal_force, state.tangential_force
     return _moment(fn * nx - ft * ny, fn * ny + ft * nx, bx, by) / (box[0] * box[1])
@@ -348,6 +372,9 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
     """
     if control not in cell.CELL_CONTROLS:
         raise ValueError(f"control={control!r} is not one of {cell.CELL_CONTROLS}")
+    tilted = control in cell.TILTED_CONTROLS
+    # the strain path's servo reads sigma_xx and sigma_yy every step
+    axial = control == "path"
     list_radius = scene_cutoff + skin
     if neighbor_fns is None:
         neighbor_fns = neighbors.fns_for(float(list_radius))[1]
@@ -368,6 +395,8 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
             contacts=jnp.zeros((), jnp.int32), step=jnp.zeros((), jnp.int32),
             rebuilds=jnp.zeros((), jnp.int32), done=jnp.zeros((), bool),
             error=jnp.zeros((), jnp.int32), error_step=jnp.full((), -1, jnp.int32),
+            tilt=zero, tilt0=zero, tilt_rate=zero, flips=jnp.zeros((), jnp.int32),
+            reference_tilt=zero,
         )
         return _correct(state, params, advance=False)
 
@@ -380,16 +409,36 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
         if compaction:
             sparse = state.pressure < 0.5 * params.pressure_target
             max_rate = jnp.where(sparse, jnp.maximum(params.free_rate, max_rate), max_rate)
-        box, servo_rate = cell.next_box(
-            control, state.box, state.box0, state.step, state.pressure, state.servo_rate,
-            params.pressure_target, params.gain, max_rate, params.smoothing,
-            params.increment, dt, params.time_unit)
-        position = neighbors.wrap(state.position + velocity * dt / box)
+        if not tilted:
+            box, servo_rate = cell.next_box(
+                control, state.box, state.box0, state.step, state.pressure, state.servo_rate,
+                params.pressure_target, params.gain, max_rate, params.smoothing,
+                params.increment, dt, params.time_unit, params.half_period)
+            position = neighbors.wrap(state.position + velocity * dt / box)
+            new = state.set(position=position, velocity=velocity, spin=spin, box=box,
+                            box_rate=(box - state.box) / dt, servo_rate=servo_rate)
+            need = force_rebuild | neighbors.needs_rebuild(
+                position, box, state.neighbors.reference_position, state.reference_box,
+                scene_cutoff, skin)
+            return new, need
+        box, tilt, flips, servo_rate = cell.next_tilted(
+            control, state.box, state.tilt, state.box0, state.tilt0, state.flips, state.step,
+            state.pressure, state.stress, state.servo_rate, params.pressure_target,
+            params.gain, max_rate, params.smoothing, params.increment, dt, params.time_unit,
+            params.half_period, params.servo_axes, params.rates)
+        # drift s <- s + H^-1 v dt with the new cell, then the flip's s_x <- s_x + k s_y
+        sy = state.position[:, 1] + velocity[:, 1] * dt / box[1]
+        sx = state.position[:, 0] + (velocity[:, 0] - tilt * velocity[:, 1] / box[1]) * dt / box[0]
+        flipped = flips - state.flips
+        sx = sx + flipped.astype(sx.dtype) * sy
+        position = neighbors.wrap(jnp.stack([sx, sy], axis=-1))
         new = state.set(position=position, velocity=velocity, spin=spin, box=box,
-                        box_rate=(box - state.box) / dt, servo_rate=servo_rate)
-        need = force_rebuild | neighbors.needs_rebuild(
+                        box_rate=(box - state.box) / dt, servo_rate=servo_rate, tilt=tilt,
+                        tilt_rate=(tilt + flipped.astype(tilt.dtype) * box[0] - state.tilt) / dt,
+                        flips=flips)
+        need = force_rebuild | (flipped != 0) | neighbors.needs_rebuild(
             position, box, state.neighbors.reference_position, state.reference_box,
-            scene_cutoff, skin)
+            scene_cutoff, skin, tilt, state.reference_tilt)
         return new, need
 
     def _correct(state: DEMState, params: Params, advance: bool = True,
@@ -399,7 +448,7 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
         dt = params.dt
         res, force, torque, stress, pressure, max_overlap = _forces(
             state, params, dt if advance else jnp.zeros_like(dt), cache, frictionless,
-            full_stress=not lean)
+            full_stress=axial or not lean, tilted=tilted)
         if advance:
             velocity = state.velocity + 0.5 * dt * force / params.mass[:, None]
             if compaction:
@@ -419,7 +468,8 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
         new = state.set(
             velocity=velocity, spin=spin, force=force, torque=torque, history=history,
             normal_force=res.normal_force, tangential_force=res.tangential_force,
-            stress=state.stress if lean else stress, pressure=pressure, kinetic=kinetic,
+            stress=state.stress if lean and not axial else stress, pressure=pressure,
+            kinetic=kinetic,
             max_overlap=max_overlap, step=step)
         if not lean:
             new = _counts(new, params)
@@ -427,7 +477,11 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
         err = err | jnp.where(max_overlap > params.overlap_limit, OVERLAP, 0)
         code = new.neighbors.error.code.astype(jnp.int32) & neighbors.OVERFLOW_BITS
         err = err | jnp.where(code != 0, NEIGHBOR_OVERFLOW, 0)
-        err = err | jnp.where(jnp.min(new.box) < 2 * list_radius, CELL_TOO_SMALL, 0)
+        if tilted:  # the nearest image needs Lx / (1 + |t| / Ly) > 2 R as well
+            small = jnp.minimum(new.box[0] / (1 + jnp.abs(new.tilt) / new.box[1]), new.box[1])
+        else:
+            small = jnp.min(new.box)
+        err = err | jnp.where(small < 2 * list_radius, CELL_TOO_SMALL, 0)
         err = err.astype(jnp.int32)
         first = (state.error == 0) & (err != 0)
         new = new.set(error=state.error | err,
@@ -439,24 +493,30 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
             converged = (jnp.abs(p / params.pressure_target - 1) < params.pressure_tolerance) & (
                 kinetic / n < params.kinetic_tolerance * ke_unit)
             new = new.set(done=state.done | (converged & advance))
+        else:  # a loading stage: each assembly stops at its own final step
+            new = new.set(done=state.done | ((params.final_step >= 0)
+                                             & (step >= params.final_step)))
         return new
 
-    def _rebuild_fields(nb, position, box, radius):
+    def _rebuild_fields(nb, position, box, radius, tilt):
         """Rebuild one assembly's list and carry its springs over; ``nb`` = (neighbors,
-        history, reference_box, rebuilds), the only fields a rebuild changes."""
-        nbrs, history, _, rebuilds = nb
+        history, reference_box, rebuilds, reference_tilt), the only fields a rebuild
+        changes."""
+        nbrs, history, _, rebuilds, _ = nb
         n = position.shape[0]
         new = neighbors.rebuild(neighbor_fns, nbrs, position, box, n, radius=radius,
-                                skin=skin)
-        return new, neighbors.carry_history(nbrs.idx, history, new.idx, n), box, rebuilds + 1
+                                skin=skin, tilt=tilt if tilted else None)
+        return (new, neighbors.carry_history(nbrs.idx, history, new.idx, n), box,
+                rebuilds + 1, tilt)
 
     def _fields(state):
-        return (state.neighbors, state.history, state.reference_box, state.rebuilds)
+        return (state.neighbors, state.history, state.reference_box, state.rebuilds,
+                state.reference_tilt)
 
     def _with_fields(state, nb):
-        nbrs, history, reference_box, rebuilds = nb
+        nbrs, history, reference_box, rebuilds, reference_tilt = nb
         return state.set(neighbors=nbrs, history=history, reference_box=reference_box,
-                         rebuilds=rebuilds)
+                         rebuilds=rebuilds, reference_tilt=reference_tilt)
 
     def run(state: DEMState, params: Params, n_steps) -> DEMState:
         """Up to ``n_steps`` steps of one assembly, stopping after the step that sets an
@@ -473,7 +533,7 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
             pred, need = _predict(s, params)
 
             def rebuilt(c):
-                nb = _rebuild_fields(c[0], pred.position, pred.box, params.radius)
+                nb = _rebuild_fields(c[0], pred.position, pred.box, params.radius, pred.tilt)
                 return nb, pair_cache(nb[0].idx, params)
 
             nb, cache = lax.cond(need, rebuilt, lambda c: c, (_fields(pred), cache))
@@ -482,7 +542,7 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
         start = (jnp.zeros((), jnp.int32), state, pair_cache(state.neighbors.idx, params))
         k, end, _ = lax.while_loop(going, body, start)
         # an assembly frozen from the start keeps its stress exactly
-        stress = jnp.where(k > 0, contact_stress(end), end.stress)
+        stress = jnp.where(k > 0, contact_stress(end, tilted), end.stress)
         return _counts(end.set(stress=stress), params)
 
     def step(state: DEMState, params: Params) -> DEMState:
@@ -498,7 +558,7 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
             nb = lax.cond(
                 jnp.any(need),
                 lambda c: jax.vmap(_rebuild_fields)(c, pred.position, pred.box,
-                                                    params.radius),
+                                                    params.radius, pred.tilt),
                 lambda c: c, nb)
             return jax.vmap(_correct)(_with_fields(pred, nb), params)
 

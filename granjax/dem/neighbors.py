@@ -63,19 +63,27 @@ def make_space():
 
 
 def cell_metric(ra, rb, box=None, **unused):
-    """|l| between fractional points of a diagonal cell ``box`` (2, 2) (identity if None):
-    the minimum image, scaled by the sides, component by component.
+    """|l| between fractional points of a cell ``box`` (2, 2) (identity if None), upper
+    triangular H = [[Lx, t], [0, Ly]] (t = 0: the diagonal cell): the fractional minimum
+    image component by component, then l = H d.
 
     The metric jax-md's cell list is given: from a displacement it would form the distances
     of its candidates (N x 9 cells x capacity, about 10^5 per rebuild at 676 disks) as a
     matrix product and a reduction over a trailing axis of 2, which XLA's CPU backend hands
     to a library kernel that costs about 6 ms per rebuild, against 0.5 ms for this
-    elementwise form (measured)."""
+    elementwise form (measured). With a tilt the component-wise image is the nearest one
+    for every pair within the list radius while ``|t| <= Lx / 2`` and
+    ``Lx / (1 + |t| / Ly) > 2 (cutoff + skin)`` (the cell-too-small check), which the
+    simple-shear cell keeps by flipping to the equivalent lattice (jax-md #200 is the
+    general case)."""
     if ra.shape[-1] != 2:
         raise ValueError("cell_metric is two-dimensional")  # jax-md probes other dimensions
     d = space.periodic_displacement(1.0, ra - rb)
-    lx, ly = (1.0, 1.0) if box is None else (box[0, 0], box[1, 1])
-    dx, dy = d[..., 0] * lx, d[..., 1] * ly
+    if box is None:
+        dx, dy = d[..., 0], d[..., 1]
+    else:
+        dx = d[..., 0] * box[0, 0] + d[..., 1] * box[0, 1]
+        dy = d[..., 1] * box[1, 1]
     return jnp.sqrt(dx * dx + dy * dy)
 
 
@@ -93,9 +101,18 @@ def make_neighbor_fns(list_radius: float, capacity_multiplier: float = 1.25):
     )
 
 
-def box_matrix(box: jnp.ndarray) -> jnp.ndarray:
-    """(2,) side lengths -> (2, 2) cell matrix H = diag(Lx, Ly)."""
-    return jnp.diag(box)
+def box_matrix(box: jnp.ndarray, tilt=None) -> jnp.ndarray:
+    """(2,) side lengths (and the tilt t, length) -> (2, 2) cell matrix H = [[Lx, t], [0, Ly]]
+    (diag(Lx, Ly) without a tilt); its columns are the cell vectors."""
+    h = jnp.diag(box)
+    return h if tilt is None else h.at[0, 1].set(tilt)
+
+
+def cartesian(d, box, tilt=None):
+    """(..., 2) fractional differences -> Cartesian (components (dx, dy)): H d."""
+    if tilt is None:
+        return d[..., 0] * box[..., 0], d[..., 1] * box[..., 1]
+    return d[..., 0] * box[..., 0] + d[..., 1] * tilt, d[..., 1] * box[..., 1]
 
 
 def wrap(position: jnp.ndarray) -> jnp.ndarray:
@@ -135,24 +152,33 @@ def carry_history(old_idx, old_values, new_idx, n: int):
     return jnp.where(mask, picked, jnp.zeros_like(picked))
 
 
-def host_branches(position: np.ndarray, box: np.ndarray, idx: np.ndarray):
+def host_branches(position: np.ndarray, box: np.ndarray, idx: np.ndarray, tilt: float = 0.0):
     """Branch vectors (C, 2) and image shifts (C, 2) int of one assembly's (2, C) pairs, on
     the host (numpy): the minimum image of
-    :func:`granjax.dem.integrator.pair_geometry`, padding pairs clipped to particle N - 1."""
+    :func:`granjax.dem.integrator.pair_geometry` (l = H (s_j - s_i + k), H = [[Lx, t],
+    [0, Ly]]), padding pairs clipped to particle N - 1."""
     n = position.shape[0]
     i, j = np.minimum(idx[0], n - 1), np.minimum(idx[1], n - 1)
     raw = position[j] - position[i]
     wrapped = np.mod(raw + 0.5, 1.0) - 0.5
-    return wrapped * box, np.round(wrapped - raw).astype(np.int32)
+    shift = np.round(wrapped - raw).astype(np.int32)
+    if not tilt:
+        return wrapped * box, shift
+    h = np.array([[box[0], tilt], [0.0, box[1]]])
+    return wrapped @ h.T, shift
 
 
-def needs_rebuild(position, box, reference_position, reference_box, cutoff, skin):
+def needs_rebuild(position, box, reference_position, reference_box, cutoff, skin,
+                  tilt=None, reference_tilt=None):
     """Per-assembly rebuild test including the cell strain since the last build.
 
     Args:
       position, reference_position: (N, 2) fractional, now and at the last build.
       box, reference_box: (2,) side lengths now and at the last build.
       cutoff: largest contact distance; skin: list radius minus cutoff.
+      tilt, reference_tilt: the cell's tilt now and at the last build (None: diagonal).
+        The strain term is then a bound on the norm of H H_ref^-1 - I, the largest
+        relative side change plus |t - t_ref Lx / Lx_ref| / Ly_ref.
 
     Returns:
       bool scalar.
@@ -161,13 +187,19 @@ def needs_rebuild(position, box, reference_position, reference_box, cutoff, skin
     ds = ds - jnp.round(ds)
     # component by component: a sum over the trailing axis of 2 becomes a slow library
     # reduction on XLA's CPU (16 us of a grouped step, measured); the same arithmetic
-    dx, dy = ds[..., 0] * box[..., 0:1], ds[..., 1] * box[..., 1:2]
+    if tilt is None:
+        dx, dy = ds[..., 0] * box[..., 0:1], ds[..., 1] * box[..., 1:2]
+    else:
+        dx, dy = ds[..., 0] * box[..., 0:1] + ds[..., 1] * tilt, ds[..., 1] * box[..., 1:2]
     disp = jnp.sqrt(jnp.max(dx * dx + dy * dy, axis=-1))
     strain = jnp.max(jnp.abs(box / reference_box - 1))
+    if tilt is not None:
+        strain = strain + jnp.abs(tilt - reference_tilt * box[0] / reference_box[0]) / (
+            reference_box[1])
     return 2 * disp + strain * (cutoff + skin) > skin
 
 
-def pair_filter(idx, position, box, radius, skin):
+def pair_filter(idx, position, box, radius, skin, tilt=None):
     """(C,) bool: valid pairs closer than their own contact distance plus the skin,
     ``|l| < r_i + r_j + skin``.
 
@@ -181,14 +213,15 @@ def pair_filter(idx, position, box, radius, skin):
     n = position.shape[0]
     i, j = idx[0], idx[1]
     take = lambda x, k: jnp.take(x, k, axis=0, mode="clip")  # noqa: E731
-    d = space.periodic_displacement(1.0, take(position, j) - take(position, i)) * box
+    d = space.periodic_displacement(1.0, take(position, j) - take(position, i))
+    dx, dy = cartesian(d, box, tilt)
     reach = take(radius, i) + take(radius, j) + skin
     # component by component (a reduction over the trailing axis of 2 is a slow library
     # kernel on XLA's CPU, see cell_metric)
-    return (i < n) & (j < n) & (d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] < reach * reach)
+    return (i < n) & (j < n) & (dx * dx + dy * dy < reach * reach)
 
 
-def rebuild(neighbor_fns, nbrs, position, box, n: int, radius=None, skin=None):
+def rebuild(neighbor_fns, nbrs, position, box, n: int, radius=None, skin=None, tilt=None):
     """Rebuild one assembly's list in canonical (i, j) order.
 
     Args:
@@ -198,11 +231,12 @@ def rebuild(neighbor_fns, nbrs, position, box, n: int, radius=None, skin=None):
         :func:`pair_filter`, in the list's own number of slots (``nbrs.idx.shape[1]``, fewer
         than jax-md's); more pairs than slots set jax-md's overflow bit. Without them, every
         pair of jax-md's build is kept.
+      tilt: the cell's tilt (None: the diagonal cell).
     """
-    new = neighbor_fns.update(position, nbrs, box=box_matrix(box))
+    new = neighbor_fns.update(position, nbrs, box=box_matrix(box, tilt))
     if radius is None:
         return dataclasses.replace(new, idx=canonical_order(new.idx, n))
-    keep = pair_filter(new.idx, position, box, radius, skin)
+    keep = pair_filter(new.idx, position, box, radius, skin, tilt)
     slots = nbrs.idx.shape[-1]
     idx = canonical_order(jnp.where(keep[None], new.idx, n), n)
     if idx.shape[-1] < slots:  # more slots than jax-md's buffer (a tight spec in tests)
@@ -239,18 +273,19 @@ def fns_for(list_radius: float):
 
 
 def _pair_counts(position: np.ndarray, box: np.ndarray, radius: np.ndarray, list_radius: float,
-                 skin: float | None, block: int = 512) -> tuple[int, int]:
+                 skin: float | None, block: int = 512, tilt: float = 0.0) -> tuple[int, int]:
     """(pairs within ``list_radius``, pairs within r_i + r_j + skin) of one assembly, on the
     host (minimum image, blocks of rows)."""
     n = position.shape[0]
     x = np.asarray(position, np.float64)
     box = np.asarray(box, np.float64)
+    h = np.array([[box[0], float(tilt)], [0.0, box[1]]])
     r = np.asarray(radius, np.float64)
     within = kept = 0
     for a in range(0, n, block):
         d = x[None, :, :] - x[a:a + block, None, :]
         d -= np.round(d)
-        d *= box
+        d = d * box if not tilt else d @ h.T
         d2 = np.einsum("ijk,ijk->ij", d, d)
         upper = np.arange(n)[None, :] > np.arange(a, min(n, a + block))[:, None]
         within += int(np.count_nonzero(upper & (d2 < list_radius**2)))
@@ -263,7 +298,8 @@ def _pair_counts(position: np.ndarray, box: np.ndarray, radius: np.ndarray, list
 def stage_spec(positions, boxes, list_radius: float, *, radius=None, skin: float | None = None,
                min_side: float | None = None, density: float = 1.0, growth: float = 1.0,
                margin: float = 0.1, least: NeighborSpec | None = None,
-               pairs_per_disk: float = 0.0) -> NeighborSpec:
+               pairs_per_disk: float = 0.0, tilts=None, tilt_ratio: float = 0.0
+               ) -> NeighborSpec:
     """The static list shape for a whole stage, sized on the host from the stage's extreme.
 
     What costs only at a rebuild is sized generously once: the cells for the smallest cell
@@ -284,17 +320,22 @@ def stage_spec(positions, boxes, list_radius: float, *, radius=None, skin: float
       least: a spec whose capacities are kept as lower bounds (a regrown list).
       pairs_per_disk: a floor on the filtered pairs per disk the slots are sized for (a
         stage that ends denser than it starts: compaction).
+      tilts: (B,) the cells' tilts now (None: diagonal cells).
+      tilt_ratio: the largest |t| / Ly the stage reaches: in a tilted cell two points a
+        distance R apart are up to R (1 + |t| / Ly) / Lx apart in the fractional x, so the
+        cells are sized for the list radius times (1 + ``tilt_ratio``).
     """
     pos = np.asarray(positions, np.float64)
     bx = np.asarray(boxes, np.float64)
     b, n = pos.shape[:2]
     side = float(np.min(bx)) * (1.0 - margin) if min_side is None else float(min_side)
-    cells = int(np.floor(side / list_radius))
+    cells = int(np.floor(side / (list_radius * (1.0 + float(tilt_ratio)))))
     within, kept, fill = [], [], []
     rad = None if radius is None else np.broadcast_to(np.asarray(radius, np.float64), (b, n))
     for k in range(b):
         w, c = _pair_counts(pos[k], bx[k], np.zeros(n) if rad is None else rad[k], list_radius,
-                            None if rad is None else skin)
+                            None if rad is None else skin,
+                            tilt=0.0 if tilts is None else float(np.asarray(tilts)[k]))
         within.append(w)
         kept.append(c)
         if cells >= 3:
@@ -360,19 +401,25 @@ def spec_of(nbrs) -> NeighborSpec:
 
 
 @functools.partial(jax.jit, static_argnames=("neighbor_fns", "skin"))
-def _rebuild_batch(neighbor_fns, stacked, positions, boxes, radius, skin):
+def _rebuild_batch(neighbor_fns, stacked, positions, boxes, radius, skin, tilts=None):
     n = positions.shape[1]
     if radius is None:
         return jax.vmap(lambda nb, s, L: rebuild(neighbor_fns, nb, s, L, n))(
             stacked, positions, boxes)
-    return jax.vmap(lambda nb, s, L, r: rebuild(neighbor_fns, nb, s, L, n, radius=r,
-                                                skin=skin))(stacked, positions, boxes, radius)
+    if tilts is None:
+        return jax.vmap(lambda nb, s, L, r: rebuild(neighbor_fns, nb, s, L, n, radius=r,
+                                                    skin=skin))(stacked, positions, boxes,
+                                                                radius)
+    return jax.vmap(lambda nb, s, L, r, t: rebuild(neighbor_fns, nb, s, L, n, radius=r,
+                                                   skin=skin, tilt=t))(
+        stacked, positions, boxes, radius, tilts)
 
 
 def allocate_batch(neighbor_fns, positions, boxes, list_radius: float, growth: float = 1.0,
                    margin: float = 0.1, spec: NeighborSpec | None = None, radius=None,
                    skin: float | None = None, min_side: float | None = None,
-                   density: float = 1.0, pairs_per_disk: float = 0.0):
+                   density: float = 1.0, pairs_per_disk: float = 0.0, tilts=None,
+                   tilt_ratio: float = 0.0):
     """A stacked neighbor list for a batch, built at one static shape shared by the batch.
 
     Args:
@@ -384,6 +431,8 @@ def allocate_batch(neighbor_fns, positions, boxes, list_radius: float, growth: f
       spec: if given, use exactly this static shape (a checkpoint, a stage's spec).
       radius: (B, N) radii and ``skin``: keep only the pairs of :func:`pair_filter` in the
         spec's pair slots; None keeps every pair within ``list_radius``.
+      tilts: (B,) the cells' tilts (None: diagonal cells; needs ``radius``); tilt_ratio:
+        see :func:`stage_spec`.
 
     Returns:
       (stacked NeighborList, NeighborSpec).
@@ -395,12 +444,14 @@ def allocate_batch(neighbor_fns, positions, boxes, list_radius: float, growth: f
         spec = stage_spec(np.asarray(positions), np.asarray(boxes), list_radius,
                           radius=None if radius is None else np.asarray(radius), skin=skin,
                           min_side=min_side, density=density, growth=growth, margin=margin,
-                          pairs_per_disk=pairs_per_disk)
+                          pairs_per_disk=pairs_per_disk, tilts=tilts, tilt_ratio=tilt_ratio)
     stacked = _stack(template(float(list_radius), spec, n, np.dtype(positions.dtype).name), b)
     if radius is not None:
         radius = jnp.broadcast_to(jnp.asarray(radius, positions.dtype), (b, n))
+    if tilts is not None:
+        tilts = jnp.asarray(tilts, positions.dtype)
     rebuilt = _rebuild_batch(neighbor_fns, stacked, positions, boxes, radius,
-                             None if radius is None else float(skin))
+                             None if radius is None else float(skin), tilts)
     return rebuilt, spec
 
 
