@@ -12,7 +12,9 @@ from typing import Any
 
 HELP = "topology of snapshots: load-bearing graph, voids, valences, journals -> analysis.json"
 DESCRIPTION = (
-    "Analyse snapshots (.npz, the DESIGN.md format): load-bearing graph, rattlers, voids on "
+    "Analyse snapshots (.npz, the DESIGN.md format; or every frame of .gsd trajectories, "
+    "given as files or as a folder holding trajectory/*.gsd): load-bearing graph, rattlers, "
+    "voids on "
     "the torus, coordination and valence histograms, and the (l, ΔM) journal of each graph; "
     "the fabric and force anisotropies, strong/weak split, sliding contacts and P(f/<f>); "
     "pooled statistics over all of them (--journal: torus, every face once, or lifted). "
@@ -24,7 +26,9 @@ DESCRIPTION = (
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "inputs", nargs="+", metavar="DIR_OR_FILES", help="snapshot files or folders"
+        "inputs", nargs="+", metavar="DIR_OR_FILES",
+        help="snapshot files or folders (.npz), or trajectories (.gsd, or a folder with "
+        "trajectory/*.gsd: every frame a snapshot)"
     )
     parser.add_argument("--out", default="analysis", help="output folder")
     parser.add_argument(
@@ -59,10 +63,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _snapshot_paths(inputs: list[str]) -> list[Path]:
-    from granjax import runs
+def _snapshot_sources(inputs: list[str]) -> list[tuple]:
+    """(name, label, path or snapshot dict) of each snapshot: .npz files and trajectory
+    frames (:func:`granjax.trajectory.snapshot_sources`)."""
+    from granjax import trajectory
 
-    return runs.snapshot_inputs(inputs)
+    return trajectory.snapshot_sources(inputs)
 
 
 def _num(x: float) -> float | None:
@@ -261,9 +267,9 @@ def run(args: argparse.Namespace) -> int:
     if args.jobs < 0:
         return fail(f"--jobs {args.jobs}: expected >= 0, 0 for one per core")
     try:
-        paths = _snapshot_paths(args.inputs)
-        snapshots = [topology.read_snapshot(p) for p in paths]  # all checked before any work
-    except ValueError as exc:
+        snapshots = [topology.read_snapshot(source, name=label)  # all checked before any work
+                     for _, label, source in _snapshot_sources(args.inputs)]
+    except (ValueError, ImportError) as exc:  # ImportError: a .gsd without the gsd package
         return fail(str(exc))
 
     graph_objects, per_graph, journals, fabrics, cellular = [], [], [], [], []

@@ -17,7 +17,8 @@ DESCRIPTION = (
     "back. --format extxyz: OUT/NAME.extxyz (Lattice and pbc in the header, radius a "
     "per-particle column). NAME is the snapshot file's name without .npz. Every snapshot is "
     "read and checked before anything is written; a defective one stops the command (exit "
-    "status 2)."
+    "status 2). A .gsd trajectory (or a folder holding trajectory/*.gsd) counts as its frames, "
+    "each a snapshot named like one (a000_strain0.10000)."
 )
 
 FORMATS = ("lammps", "extxyz")
@@ -25,7 +26,8 @@ FORMATS = ("lammps", "extxyz")
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("inputs", nargs="+", metavar="SRC",
-                        help="run folders (their snapshots/), folders of .npz, or .npz files")
+                        help="run folders (their snapshots/, else trajectory/*.gsd), folders "
+                        "of .npz, .npz files, or .gsd trajectories")
     parser.add_argument("--format", choices=FORMATS, required=True, help="output format")
     parser.add_argument("--out", required=True, help="output folder")
 
@@ -48,8 +50,28 @@ def snapshot_paths(inputs: list[str]) -> list[Path]:
     return paths
 
 
+def snapshot_sources(inputs: list[str]) -> list[tuple]:
+    """(name, label, path or snapshot dict) of each snapshot of ``inputs``: the files of
+    :func:`snapshot_paths` and the frames of .gsd trajectories
+    (:func:`granjax.trajectory.snapshot_sources`).
+
+    Raises:
+      ValueError: as :func:`snapshot_paths`, or an unreadable trajectory.
+    """
+    from granjax import trajectory
+
+    sources = trajectory.snapshot_sources(inputs)
+    seen: dict[str, str] = {}
+    for name, label, source in sources:
+        where = label or str(source)
+        if name in seen and seen[name] != where:
+            raise ValueError(f"two snapshots named {name!r}: {seen[name]} and {where}")
+        seen[name] = where
+    return sources
+
+
 def export(inputs: list[str], fmt: str, out: str | Path) -> list[Path]:
-    """Export the snapshots of ``inputs`` (see :func:`snapshot_paths`) to ``out`` in ``fmt``
+    """Export the snapshots of ``inputs`` (see :func:`snapshot_sources`) to ``out`` in ``fmt``
     (``"lammps"`` or ``"extxyz"``); returns the files written. Each file is written atomically
     (temporary file + rename) but not fsynced: a copy for other tools, made again at will.
 
@@ -61,8 +83,8 @@ def export(inputs: list[str], fmt: str, out: str | Path) -> list[Path]:
 
     if fmt not in FORMATS:
         raise ValueError(f"export: format = {fmt!r} must be one of {FORMATS}")
-    paths = snapshot_paths(inputs)
-    snapshots = [(p.stem, topology.read_snapshot(p)) for p in paths]  # all checked first
+    snapshots = [(name, topology.read_snapshot(source, name=label))  # all checked first
+                 for name, label, source in snapshot_sources(inputs)]
     out = Path(out)
     written: list[Path] = []
     for name, snap in snapshots:
@@ -78,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     try:
         written = export(args.inputs, args.format, args.out)
-    except ValueError as exc:
+    except (ValueError, ImportError) as exc:  # ImportError: a .gsd without the gsd package
         print(f"granjax export: {exc}", file=sys.stderr)
         return 2
     print(f"granjax export: {len(written)} files ({args.format}) in {args.out} "
