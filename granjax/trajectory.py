@@ -23,7 +23,8 @@ chunk                           shape, dtype meaning
 ``particles/image``             (N, 3) int32 the wraps: floor(s), z = 0
 ``particles/diameter``          (N,) f32     2 r
 ``particles/velocity``          (N, 3) f32   velocities, z = 0 (when given)
-``particles/types``, ``typeid``              T1, T2, ... by radius (:func:`granjax.io.particle_types`)
+``particles/typeid``            (N,) uint32  types T1, T2, ... by radius
+                                             (:func:`granjax.io.particle_types`)
 ``log/particles/spin``          (N,) f64     angular velocity about z, rad per time unit
                                              (when given; OVITO shows it as the property
                                              ``spin``). ``particles/angmom`` is not used: it is
@@ -73,6 +74,7 @@ SUFFIX = ".gsd"
 
 _ARRAY_KEYS = ("box", "positions", "radii", "contacts", "shifts", "normal_force",
                "tangential_force")
+_REQUIRED_LOG = frozenset(LOG + key for key in _ARRAY_KEYS + ("meta",))
 
 
 def _gsd():
@@ -196,7 +198,9 @@ class TrajectoryWriter:
         without a file, a new one is started.
 
     Every :meth:`append` is flushed to the file before it returns, so a checkpoint taken after
-    it finds the frame on disk. Use as a context manager or call :meth:`close`.
+    it finds the frame on disk. Every frame carries the optional quantities of the first
+    (spins, velocities, stress, strain: all or none of each), since GSD readers take a
+    quantity that a frame lacks from frame 0. Use as a context manager or call :meth:`close`.
 
     Raises:
       ValueError: ``resume_step`` negative; a file to resume that is not a GSD file of the
@@ -222,6 +226,13 @@ class TrajectoryWriter:
         self._file = hoomd.open(str(self.path), "r+")
         self._last_step = steps[-1] if steps else None
         self._frames = len(steps)
+        #: the optional quantities (log chunk names) of frame 0, which every frame must carry
+        self._optional: frozenset[str] | None = None
+        if steps:
+            names = self._file.file.find_matching_chunk_names("log/")
+            self._optional = frozenset(
+                name[4:] for name in names if self._file.file.chunk_exists(frame=0, name=name)
+            ) - _REQUIRED_LOG
 
     def __len__(self) -> int:
         """The number of frames in the file."""
@@ -310,6 +321,15 @@ class TrajectoryWriter:
             log[LOG + "strain"] = np.array([float(strain)], np.float64)
         log[LOG + "meta"] = np.frombuffer(str(arrays["meta"]).encode("utf-8"), np.uint8).copy()
 
+        optional = frozenset(log) - _REQUIRED_LOG
+        if self._optional is not None and optional != self._optional:
+            which = sorted(optional ^ self._optional)[0]
+            how = "missing from" if which in self._optional else "new in"
+            raise ValueError(
+                f"TrajectoryWriter.append: {which} is {how} this frame, unlike frame 0 of "
+                f"{self.path}: every frame of a trajectory "
+                "carries the same quantities (spins, velocities, stress, strain), as GSD readers "
+                "take a quantity a frame lacks from frame 0")
         gbox, gpos, images = _centred(box, pos)
         frame = hoomd.Frame()
         frame.configuration.step = step
@@ -331,6 +351,7 @@ class TrajectoryWriter:
         self._file.flush()
         self._last_step = step
         self._frames += 1
+        self._optional = optional
         return self._frames - 1
 
     def flush(self) -> None:
