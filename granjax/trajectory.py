@@ -108,12 +108,19 @@ def trajectory_name(assembly: int) -> str:
 def _normalise(snapshot: Mapping[str, Any]) -> dict[str, np.ndarray]:
     """The snapshot as :func:`granjax.io.write_snapshot` stores it (float64, int64, ``meta`` a
     0-d str array), checked as it checks."""
+    def pairs(key):
+        a = np.asarray(snapshot[key], dtype=np.int64)
+        if a.size % 2:
+            raise ValueError(f"TrajectoryWriter.append: {key} has shape {a.shape}, "
+                             "expected (C, 2)")
+        return a.reshape(-1, 2)
+
     arrays = {
         "box": np.asarray(snapshot["box"], dtype=np.float64),
         "positions": np.asarray(snapshot["positions"], dtype=np.float64),
         "radii": np.asarray(snapshot["radii"], dtype=np.float64),
-        "contacts": np.asarray(snapshot["contacts"], dtype=np.int64).reshape(-1, 2),
-        "shifts": np.asarray(snapshot["shifts"], dtype=np.int64).reshape(-1, 2),
+        "contacts": pairs("contacts"),
+        "shifts": pairs("shifts"),
         "normal_force": np.asarray(snapshot["normal_force"], dtype=np.float64).reshape(-1),
         "tangential_force": np.asarray(snapshot["tangential_force"],
                                        dtype=np.float64).reshape(-1),
@@ -282,7 +289,10 @@ class TrajectoryWriter:
         if missing:
             raise ValueError(f"TrajectoryWriter.append: missing keys {missing}")
         arrays = _normalise(source)
-        meta = io.snapshot_meta(arrays)
+        try:
+            meta = io.snapshot_meta(arrays)
+        except ValueError as exc:
+            raise ValueError(f"TrajectoryWriter.append: meta is not valid JSON ({exc})") from None
         box, pos = arrays["box"], arrays["positions"]
         n = pos.shape[0]
         if box[1, 0] != 0 or not (box[0, 0] > 0 and box[1, 1] > 0):

@@ -240,6 +240,8 @@ def test_keyword_arrays_and_overrides(tmp_path):
     ({"box": np.array([[7.3, 0.0], [0.4, 5.1]])}, "must be upper triangular"),
     ({"meta": {"strain": 0.1}}, "step = None must be an integer >= 0"),
     ({"positions": np.full((12, 2), np.nan)}, "positions has non-finite values"),
+    ({"contacts": np.zeros(3, int)}, r"contacts has shape \(3,\), expected \(C, 2\)"),
+    ({"meta": "{step: 1"}, "meta is not valid JSON"),
 ])
 def test_bad_frames(tmp_path, change, message):
     with trajectory.TrajectoryWriter(tmp_path / "bad.gsd") as w:
