@@ -4,6 +4,7 @@ reads them, resume truncation, and ``granjax analyze`` / ``granjax export`` on t
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import subprocess
@@ -140,6 +141,39 @@ def test_gsd_reads_the_cell_and_positions_as_ovito_would(tmp_path):
     assert frame.particles.types == ["T1", "T2"]
     np.testing.assert_array_equal(frame.particles.typeid, (snap["radii"] > 0.5).astype(int))
     np.testing.assert_array_equal(trajectory.read_trajectory(path)[0].spins, spins)
+
+
+@pytest.mark.skipif(importlib.util.find_spec("ovito") is None, reason="ovito not installed")
+def test_ovito_opens_the_trajectory(tmp_path):
+    """OVITO's GSD reader: the 2D cell H (float32) with its origin at -H (1/2, 1/2), the
+    positions and image flags that give the granjax positions back, radii, velocities, the
+    spin property and the step of each frame."""
+    from ovito.io import import_file
+
+    snaps = [_synthetic(seed=3, n=40, tilt=2.9), _synthetic(seed=4, n=40, tilt=3.3, step=200)]
+    spins = [np.arange(40.0), -np.arange(40.0)]
+    path = tmp_path / "a000.gsd"
+    with trajectory.TrajectoryWriter(path) as w:
+        for snap, spin in zip(snaps, spins, strict=True):
+            w.append(snap, spins=spin)
+    pipeline = import_file(str(path))
+    assert pipeline.num_frames == 2
+    for k, snap in enumerate(snaps):
+        data = pipeline.compute(k)
+        h = snap["box"]
+        cell = np.asarray(data.cell[...])
+        assert data.cell.is2D and tuple(data.cell.pbc[:2]) == (True, True)
+        np.testing.assert_array_equal(cell[:2, :2], h.astype(np.float32))
+        np.testing.assert_allclose(cell[:2, 3], -h @ [0.5, 0.5], rtol=1e-6)
+        pos = np.asarray(data.particles.positions)
+        image = np.asarray(data.particles["Periodic Image"])
+        back = pos[:, :2] + image[:, :2] @ h.T - cell[:2, 3]
+        np.testing.assert_allclose(back, snap["positions"], rtol=0, atol=1e-5)
+        np.testing.assert_allclose(np.asarray(data.particles["Radius"]), snap["radii"])
+        np.testing.assert_allclose(np.asarray(data.particles["Velocity"])[:, :2],
+                                   snap["velocities"], rtol=1e-6)
+        np.testing.assert_array_equal(np.asarray(data.particles["spin"]), spins[k])
+        assert data.attributes["Timestep"] == snap["meta"]["step"]
 
 
 def test_positions_on_the_upper_face_after_rounding(tmp_path):
