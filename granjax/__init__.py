@@ -12,6 +12,8 @@ Subpackages (imported on demand, so that ``import granjax`` does not start JAX):
 - :mod:`granjax.scales` -- the scales of a study (quick, paper).
 - :mod:`granjax.packings` -- compacted packings rebuilt from a run's strain-0 snapshots.
 - :mod:`granjax.sensitivity` -- forward-mode derivatives through the DEM and their check.
+- :mod:`granjax.trajectory` -- snapshots as frames of GSD trajectories (OVITO, HOOMD's ``gsd``;
+  the ``trajectory`` extra), read back exactly.
 """
 
 __version__ = "0.1.0"
