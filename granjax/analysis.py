@@ -73,8 +73,8 @@ class Curves:
 
 
 def read_curves(history) -> Curves:
-    """``history.csv`` (path, read by its header's column names) or its (R, 9) array
-    (columns :data:`granjax.runs.HISTORY_COLUMNS`) -> :class:`Curves`.
+    """``history.csv`` (path, read by its header's column names) or its (R, 13) array
+    (columns :data:`granjax.runs.HISTORY_COLUMNS`; (R, 9): the first nine) -> :class:`Curves`.
 
     A resumed run may repeat a row; the last one per (assembly, strain) is kept.
 
@@ -87,10 +87,14 @@ def read_curves(history) -> Curves:
         hist = np.asarray(history, dtype=float)
     if hist.ndim != 2 or hist.shape[0] == 0:
         raise ValueError("read_curves: the history has no rows")
-    if hist.shape[1] != len(runs.HISTORY_COLUMNS):
+    names = {len(runs.HISTORY_COLUMNS): runs.HISTORY_COLUMNS,
+             len(runs.PAPER_HISTORY_COLUMNS): runs.PAPER_HISTORY_COLUMNS}
+    if hist.shape[1] not in names:
         raise ValueError(f"read_curves: history of shape {hist.shape}, expected (R, "
-                         f"{len(runs.HISTORY_COLUMNS)}) (columns granjax.runs.HISTORY_COLUMNS)")
-    col = {c: runs.column(c) for c in runs.HISTORY_COLUMNS}
+                         f"{len(runs.HISTORY_COLUMNS)}) (columns granjax.runs.HISTORY_COLUMNS)"
+                         f" or (R, {len(runs.PAPER_HISTORY_COLUMNS)}) (their first ones)")
+    columns = names[hist.shape[1]]
+    col = {c: runs.column(c, columns) for c in columns}
     ids = np.unique(hist[:, col["assembly"]]).astype(int)
     grid = None
     rows_by = []

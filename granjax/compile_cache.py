@@ -9,8 +9,9 @@ rather than once per process. Where it lives, first match:
 3. ``~/.cache/granjax/jax``.
 
 ``GRANJAX_COMPILE_CACHE=0`` (or ``granjax shear --no-compile-cache``, which sets it) turns it
-off. :func:`configure` runs when :mod:`granjax.dem.driver` is imported, before any kernel is
-compiled.
+off. :func:`configure` is called by the commands that compile (``granjax shear``, ``reproduce``,
+``models``) before any kernel is compiled; importing granjax never turns it on. In a notebook
+or script, call ``granjax.compile_cache.configure()`` first to share the CLI's cache.
 """
 
 from __future__ import annotations

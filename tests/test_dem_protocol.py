@@ -113,7 +113,7 @@ def test_files_follow_the_snapshot_format(sheared, packed):
     hist = read_history(out / "history.csv")
     header = (out / "history.csv").read_text().splitlines()[0].split(",")
     assert tuple(header) == HISTORY_COLUMNS
-    assert hist.shape == (3 * 5, 9)  # strains 0, 0.001, ..., 0.004
+    assert hist.shape == (3 * 5, len(HISTORY_COLUMNS))  # strains 0, 0.001, ..., 0.004
     np.testing.assert_allclose(hist, res.history, rtol=1e-15)
     assert np.allclose(hist[:, 8], SCENE.inertial_number())
 

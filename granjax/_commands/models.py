@@ -57,6 +57,9 @@ def compute(args: argparse.Namespace) -> dict:
     import jax
 
     jax.config.update("jax_enable_x64", True)
+    from granjax import compile_cache
+
+    compile_cache.configure()  # the persistent compilation cache, unless turned off
     import numpy as np
 
     from granjax import entropy

@@ -217,6 +217,10 @@ def _run(args, writes: bool, quiet: bool) -> int:
                          update=("strain", "snapshots") if args.resume else None)
 
     import jax
+
+    from granjax import compile_cache
+
+    compile_cache.configure()  # the persistent compilation cache, unless turned off
     import numpy as np
 
     from granjax import distributed, runs

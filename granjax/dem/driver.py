@@ -29,13 +29,11 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-from granjax import compile_cache, runs
+from granjax import runs
 from granjax.dem import cell, integrator, neighbors
 from granjax.dem.contact import ContactLaw
 from granjax.dem.integrator import DEMState, Params
 from granjax.dem.scene import ACCURACY_LIMIT, Scene, TimeStepBiasWarning
-
-compile_cache.configure()
 
 
 class DEMError(RuntimeError):

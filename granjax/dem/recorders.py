@@ -469,7 +469,7 @@ class Trajectory(Recorder):
             return
         folder.mkdir(parents=True, exist_ok=True)
         self.writers = [trajectory.TrajectoryWriter(
-            folder / trajectory.file_name(a), resume_step=run.start if run.resume else None)
+            folder / trajectory.trajectory_name(a), resume_step=run.start if run.resume else None)
             for a in range(run.size)]
         if run.resume:
             self._last[:] = run.start
@@ -486,8 +486,7 @@ class Trajectory(Recorder):
         host = host_state(state)
         for a in np.nonzero(due)[0]:
             snap = snapshot(run, host, int(a))
-            snap["spins"] = np.asarray(host["spin"][a], np.float64)
-            self.writers[a].append(snap)
+            self.writers[a].append(snap, spins=np.asarray(host["spin"][a], np.float64))
         self._last = np.where(due, step, self._last)
         return None
 
