@@ -143,7 +143,7 @@ def run_lammps_crosscheck(venv: Path, work: Path, start: glmp.LammpsState, param
                           dump_every: int, ranks: int) -> Path:
     out = work / f"lammps_np{ranks}"
     out.mkdir(parents=True, exist_ok=True)
-    glmp.write_data_file(out / "start.data", start, density=params["rho"],
+    lammps.write_state_data_file(out / "start.data", start, density=params["rho"],
                          title="granjax cross-check start (from start.dump)")
     shutil.copy(DATA / "xcheck.in", out / "xcheck.in")
     wall = run_lammps(venv, out, ["-in", "xcheck.in", "-var", "data", "start.data",

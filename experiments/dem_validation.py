@@ -392,7 +392,7 @@ def run_lammps(
         for s, step in targets:
             if s not in snapshots:
                 continue
-            (snap,) = io.from_lammps(
+            (snap,) = lammps.from_lammps(
                 d / f"atoms_{s:.5f}.dump",
                 d / f"pairs_{s:.5f}.dump",
                 meta={

@@ -11,19 +11,25 @@ One owner for what granjax reads from and writes for LAMMPS:
   patom2`` and ``compute pair/local fx fy [fz] p1 p2 [p3]``, selected by the names in its
   ``ITEM: ENTRIES`` header (``dump_modify colname`` gives the names; for a header that names
   the computes, ``c_pf[1]``, map them with :func:`compute_columns`);
-- :func:`from_lammps` (also ``granjax.io.from_lammps``): dumps of disks and pair forces as
+- :func:`from_lammps`: dumps of disks and pair forces as
   snapshots of the DESIGN.md format;
 - :func:`format_dump` / :func:`write_dump`: text dumps, every float with 17 significant digits;
 - :func:`format_snapshot_dumps` / :func:`write_snapshot_dumps`: a granjax snapshot as a
   per-atom dump and a contact ``dump local`` (what OVITO opens; :func:`from_lammps` reads it
   back);
 - :func:`write_data_file` / :func:`read_data_file`: a ``read_data`` file (atom_style sphere)
-  and back;
+  and back (:class:`DataFile`, in the file's atom order);
+- :class:`LammpsState`: one timestep in granjax's particle order (small disks first,
+  fractional positions), from a dump (:func:`read_states`, :func:`read_state`) or a data file
+  (:func:`read_state_data_file`; :func:`write_state_data_file` writes one), and the peer's
+  pair forces by contact (:func:`read_pair_local`, :class:`PairLocal`,
+  :data:`PEER_PAIR_COLUMNS`);
 - :func:`run_lammps`: ``lmp`` (or ``mpirun -np R lmp``) as a subprocess, with the library path
   of its installation, and :func:`loop_times` from its log.
 
-The engine-coupled parts (a LAMMPS state as a granjax batch, the matched damping, LAMMPS's
-``pair/local`` evaluated on a granjax state) are in :mod:`granjax.dem.lammps`.
+The engine-coupled parts (a LAMMPS state as a granjax batch, the scene of a state, the matched
+damping, LAMMPS's ``pair/local`` evaluated on a granjax state) are in :mod:`granjax.dem.lammps`.
+Snapshots are written and atomic writes made by the data layer, :mod:`granjax.io`.
 """
 
 from __future__ import annotations
@@ -38,6 +44,8 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
+
+from granjax import io
 
 #: Columns of a pair-local dump that :func:`pair_local` needs: the two atom ids (``compute
 #: property/local patom1 patom2``), the normal force on atom 1 (``fx fy``) and the shear force
@@ -468,8 +476,6 @@ def format_dump(timestep: int, box: Any, columns: Sequence[str], data: Any, *,
 def write_dump(path: str | os.PathLike, blocks: Iterable[str], sync: bool = True) -> Path:
     """Write the blocks of :func:`format_dump` to ``path``, atomically (gzipped if the name
     ends in ``.gz``; ``sync``: fsync before the rename). Returns the path."""
-    from granjax import io
-
     text = "".join(blocks)
     if Path(path).suffix == ".gz":
         return io.atomic_write_bytes(path, gzip.compress(text.encode("utf-8"), mtime=0), sync)
@@ -505,8 +511,6 @@ def format_snapshot_dumps(snapshot: Any, timestep: int | None = None) -> tuple[s
     Raises:
       ValueError: a cell LAMMPS cannot hold (H[1, 0] != 0).
     """
-    from granjax import io
-
     def get(key):
         return snapshot[key] if isinstance(snapshot, Mapping) else getattr(snapshot, key)
 
@@ -571,8 +575,6 @@ def write_data_file(path: str | os.PathLike, *, box: Any, positions: Any, diamet
     Raises:
       ValueError: shapes that do not match N, a type < 1, or a cell LAMMPS cannot hold.
     """
-    from granjax import io
-
     h = np.asarray(box, np.float64)
     h = np.diag(h) if h.shape == (2,) else h
     bounds_from_cell(h)  # validates the cell
@@ -706,6 +708,212 @@ def read_data_file(path: str | os.PathLike) -> DataFile:
         velocities[at], spins[at] = v[:, :2], v[:, 5]
     return DataFile(np.array([[hi[0] - lo[0], xy], [0.0, hi[1] - lo[1]]]), lo, ids, types,
                     values[:, 0], values[:, 1], values[:, 2:4], velocities, spins)
+
+
+# --- LAMMPS states in granjax's particle order (numpy; the engine side is granjax.dem.lammps) ---
+
+#: Header names -> quantities of the peer's local dumps (``shared/peers/lammps``,
+#: ``tests/data/lammps_xcheck/xcheck.in``): ``compute pid all property/local patom1 patom2`` and
+#: ``compute pf all pair/local fx fy fz p1 p2 p3 p4``, dumped as ``c_pid[k]`` and ``c_pf[k]``.
+PEER_PAIR_COLUMNS: dict[str, str] = {
+    **compute_columns("pid", "patom1 patom2"),
+    **compute_columns("pf", "fx fy fz p1 p2 p3 p4"),
+}
+
+
+class LammpsState(NamedTuple):
+    """One timestep of a LAMMPS dump in granjax's particle order (small disks first).
+
+    Attributes:
+      ids: (N,) int, the LAMMPS atom id of each granjax disk.
+      radius: (N,) float, disk radii.
+      box: (2,) float, side lengths Lx, Ly (hi - lo).
+      position: (N, 2) float, fractional coordinates in [0, 1).
+      velocity: (N, 2) float, Cartesian (peculiar) velocities (zero if not dumped).
+      spin: (N,) float, angular velocity omega_z (zero if not dumped).
+      force: (N, 2) float, the per-atom force fx, fy (NaN if not dumped).
+      torque: (N,) float, tq_z (NaN if not dumped).
+      timestep: the LAMMPS timestep.
+    """
+
+    ids: np.ndarray
+    radius: np.ndarray
+    box: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+    spin: np.ndarray
+    force: np.ndarray
+    torque: np.ndarray
+    timestep: int
+
+
+def read_states(path: str | os.PathLike, ids: np.ndarray | None = None) -> list[LammpsState]:
+    """Every timestep of a LAMMPS ``dump custom`` of a 2D orthogonal periodic box.
+
+    Columns used: ``id``, ``diameter`` or ``radius`` (or neither, if ``ids`` gives the order and
+    radii come from elsewhere), ``x y`` (or scaled ``xs ys``), optionally ``vx vy``, ``omegaz``,
+    ``fx fy``, ``tqz``.
+
+    Args:
+      path: the dump file (text, or gzipped text ending in ``.gz``).
+      ids: (N,) the id order to use (e.g. from an earlier :func:`read_state`); by default the
+        disks are sorted by radius, stable in the id (granjax's order: small disks first).
+
+    Returns:
+      One :class:`LammpsState` per timestep, in timestep order.
+
+    Raises:
+      ValueError: a missing column, a tilted box, or ids that do not match.
+    """
+    out = []
+    for step, block in sorted(read_dump(path, "ATOMS").items()):
+        bounds, columns, data = block.bounds, block.columns, block.data
+        col = {name: k for k, name in enumerate(columns)}
+        if bounds.shape[1] > 2 and np.any(bounds[:, 2] != 0):
+            raise ValueError(f"{path}: timestep {step}: tilted box (granjax's cell is diagonal)")
+        if "id" not in col:
+            raise ValueError(f"{path}: timestep {step}: no column 'id' in {columns}")
+        lo, hi = bounds[:2, 0], bounds[:2, 1]
+        box = hi - lo
+        atom_id = data[:, col["id"]].astype(np.int64)
+        radius = atom_radii(block)
+        if ids is None:
+            if radius is None:
+                raise ValueError(f"{path}: timestep {step}: no 'radius' or 'diameter' column "
+                                 "(give ids)")
+            order = atom_order(atom_id, radius, "size")
+        else:
+            where = {int(a): k for k, a in enumerate(atom_id)}
+            missing = [int(a) for a in ids if int(a) not in where]
+            if missing or len(ids) != atom_id.size:
+                raise ValueError(f"{path}: timestep {step}: ids do not match the dump's "
+                                 f"({len(ids)} given, {atom_id.size} dumped)")
+            order = np.array([where[int(a)] for a in ids])
+        rows = data[order]
+
+        def take(names, fill, rows=rows, col=col):
+            if all(n in col for n in names):
+                return rows[:, [col[n] for n in names]]
+            return np.full((rows.shape[0], len(names)), fill)
+
+        if "x" in col and "y" in col:
+            frac = (rows[:, [col["x"], col["y"]]] - lo) / box
+        elif "xs" in col and "ys" in col:
+            frac = rows[:, [col["xs"], col["ys"]]]
+        else:
+            raise ValueError(f"{path}: timestep {step}: no columns 'x y' (or 'xs ys')")
+        frac = frac - np.floor(frac)
+        out.append(LammpsState(
+            ids=atom_id[order], radius=None if radius is None else radius[order], box=box,
+            position=frac, velocity=take(("vx", "vy"), 0.0), spin=take(("omegaz",), 0.0)[:, 0],
+            force=take(("fx", "fy"), np.nan), torque=take(("tqz",), np.nan)[:, 0],
+            timestep=int(step)))
+    return out
+
+
+def read_state(path: str | os.PathLike, timestep: int | None = None) -> LammpsState:
+    """One timestep (default: the first) of a dump; see :func:`read_states`."""
+    states = read_states(path)
+    if timestep is None:
+        return states[0]
+    for s in states:
+        if s.timestep == timestep:
+            return s
+    raise ValueError(f"{path}: no timestep {timestep} (has {[s.timestep for s in states]})")
+
+
+class PairLocal(NamedTuple):
+    """Per-contact forces as LAMMPS's ``compute pair/local`` reports them (read by
+    :func:`read_pair_local`, evaluated on a granjax state by
+    :func:`granjax.dem.lammps.pair_local_forces`), for pairs (i, j) in granjax's order, i < j.
+
+    Attributes:
+      pairs: (M, 2) int, granjax indices i < j.
+      normal: (M, 2) float, the normal force on j from i (Cartesian, damping included).
+      shear: (M, 2) float, the tangential (shear) force on j from i (Cartesian).
+    """
+
+    pairs: np.ndarray
+    normal: np.ndarray
+    shear: np.ndarray
+
+
+def read_pair_local(path: str | os.PathLike, ids: np.ndarray, timestep: int,
+                    columns: dict[str, str] | None = None) -> PairLocal:
+    """A ``dump local`` of ``patom1 patom2 fx fy [fz] p1 p2 [p3]`` (``compute pair/local fx fy
+    fz p1 p2 ...``: normal and shear force on atom 1), columns found by name
+    (:func:`pair_local`), as forces on j from i in granjax's indices.
+
+    Args:
+      path: the dump (text or ``.gz``); ids: (N,) LAMMPS id of each granjax disk; timestep:
+        which block; columns: header name -> quantity for a header that names the computes
+        (:func:`compute_columns`).
+
+    Raises:
+      ValueError: no such timestep, a missing column (named), or an unknown atom id.
+    """
+    blocks = read_dump(path, "ENTRIES")
+    if timestep not in blocks:
+        raise ValueError(f"{path}: no timestep {timestep}")
+    rows = pair_local(blocks[timestep], columns, where=f"{path}: timestep {timestep}: ")
+    index = np.full(int(max(ids.max(), rows.ids.max(initial=0))) + 1, -1)
+    index[ids] = np.arange(ids.size)
+    a, b = index[rows.ids[:, 0]], index[rows.ids[:, 1]]
+    if np.any(a < 0) or np.any(b < 0):
+        raise ValueError(f"{path}: timestep {timestep}: unknown atom id")
+    swap = a > b
+    sign = np.where(swap, 1.0, -1.0)[:, None]  # on atom 1 -> on j from i
+    pairs = np.stack([np.minimum(a, b), np.maximum(a, b)], axis=1)
+    order = np.lexsort((pairs[:, 1], pairs[:, 0]))
+    return PairLocal(pairs[order], (sign * rows.normal)[order], (sign * rows.shear)[order])
+
+
+#: The most distinct sizes that get one LAMMPS atom type each (:func:`write_data_file`,
+#: :func:`matched_damping`, as ``granjax.io.particle_types``); more sizes (a continuous
+#: distribution) are all type 1, their diameters per atom.
+MAX_SIZE_TYPES = 16
+
+
+def write_state_data_file(path: str | os.PathLike, state: LammpsState, *,
+                          density: float = 1.0, title: str = "granjax") -> Path:
+    """A LAMMPS data file (atom_style sphere, with Velocities) of ``state``, box origin at 0
+    (:func:`write_data_file`), any number of sizes: every atom's diameter, and
+    type k the k-th smallest of up to :data:`MAX_SIZE_TYPES` distinct sizes (all type 1
+    beyond: a continuous distribution); at least two types are declared (the peer's input
+    sets both). :func:`read_state_data_file` reads it back.
+
+    Every number is written with 17 significant digits, so LAMMPS reads the very doubles that
+    granjax holds (x = s L with s, L as given).
+    """
+    types = io.particle_types(state.radius, MAX_SIZE_TYPES)
+    return write_data_file(
+        path, box=np.asarray(state.box, np.float64), positions=state.position * state.box,
+        diameters=2 * state.radius, types=types, ids=state.ids, density=density,
+        velocities=state.velocity, spins=state.spin, title=title,
+        n_types=max(2, int(types.max(initial=1))))
+
+
+def read_state_data_file(path: str | os.PathLike) -> LammpsState:
+    """The state of a LAMMPS data file (atom_style sphere, an orthogonal periodic box) in
+    granjax's order: the disks sorted by diameter, stable in the id (as :func:`read_states`);
+    positions fractional in [0, 1), velocities and spins from its ``Velocities`` section
+    (zero without one), forces and torques NaN, timestep 0.
+
+    Raises:
+      ValueError: a tilted box, or what :func:`read_data_file` refuses.
+    """
+    data = read_data_file(path)
+    if data.box[0, 1] != 0:
+        raise ValueError(f"{path}: tilted box (granjax's cell is diagonal)")
+    radius = 0.5 * data.diameters
+    order = atom_order(data.ids, radius, "size")
+    box = np.diag(data.box).copy()
+    frac = (data.positions[order] - data.origin) / box
+    n = order.size
+    return LammpsState(ids=data.ids[order], radius=radius[order], box=box,
+                       position=frac - np.floor(frac), velocity=data.velocities[order],
+                       spin=data.spins[order], force=np.full((n, 2), np.nan),
+                       torque=np.full(n, np.nan), timestep=0)
 
 
 # --- running LAMMPS --------------------------------------------------------------------------

@@ -65,10 +65,10 @@ def _read_dump(folder: Path, name: str, edit):
 
 
 def _from_lammps(folder: Path, name: str, edit):
-    from granjax import io
+    from granjax import lammps
 
-    return io.from_lammps(_lammps_dump(folder, name, edit),
-                          ROOT / "tests" / "data" / "lammps" / "pairs.dump")
+    return lammps.from_lammps(_lammps_dump(folder, name, edit),
+                              ROOT / "tests" / "data" / "lammps" / "pairs.dump")
 
 
 def _nan_x(text: str) -> str:
@@ -210,7 +210,7 @@ TABLE: tuple[Bad, ...] = (
         "BOUNDS.dump: timestep 59000: the box bounds are not numbers",
         lambda d: _read_dump(d, "BOUNDS.dump",
                              lambda t: t.replace("1.3083890169899544e+00 8.489", "x 8.489", 1))),
-    Bad("NaN in a LAMMPS dump", "granjax.io.from_lammps(NANX.dump, PAIRS.dump)",
+    Bad("NaN in a LAMMPS dump", "granjax.lammps.from_lammps(NANX.dump, PAIRS.dump)",
         "NANX.dump: timestep 59000: a non-finite value in column x",
         lambda d: _from_lammps(d, "NANX.dump", _nan_x)),
     Bad("NaN n̄ for Model I", "granjax.entropy.maxent_particles(nan)",

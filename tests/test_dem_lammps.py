@@ -49,6 +49,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from granjax import lammps
 from granjax.dem import Scene, driver
 from granjax.dem import lammps as glmp
 from granjax.lammps import read_dump
@@ -242,8 +243,8 @@ def test_data_file_round_trip_of_any_sizes(kind, tmp_path):
              "uniform": Scene(diameters=(0.8, 1.5), size_distribution="uniform",
                               disks=20)}[kind]
     state = _lammps_state(scene, 7)
-    path = glmp.write_data_file(tmp_path / "state.data", state)
-    back = glmp.read_data_file(path)
+    path = lammps.write_state_data_file(tmp_path / "state.data", state)
+    back = lammps.read_state_data_file(path)
     for field in ("ids", "radius", "box", "velocity", "spin"):
         np.testing.assert_array_equal(getattr(back, field), getattr(state, field))
     np.testing.assert_allclose(back.position, state.position, rtol=0, atol=5e-16)
@@ -298,7 +299,7 @@ Velocities
 """
     path = tmp_path / "lammps.data"
     path.write_text(text)
-    state = glmp.read_data_file(path)
+    state = lammps.read_state_data_file(path)
     np.testing.assert_array_equal(state.ids, [1, 2, 3])  # small first, by id
     np.testing.assert_array_equal(state.radius, [0.5, 0.5, 0.75])
     np.testing.assert_array_equal(state.box, [4.0, 2.0])
@@ -307,7 +308,7 @@ Velocities
     np.testing.assert_array_equal(state.spin, [0.25, 0.5, 0.75])
     path.write_text(text.replace("Atoms # sphere", "Atoms # atomic"))
     with pytest.raises(ValueError, match="only atom_style sphere"):
-        glmp.read_data_file(path)
+        lammps.read_state_data_file(path)
     path.write_text(text.replace("3 atoms", "4 atoms"))
     with pytest.raises(ValueError, match="header says 4 atoms"):
-        glmp.read_data_file(path)
+        lammps.read_state_data_file(path)

@@ -1,5 +1,5 @@
-"""``granjax export``: snapshots as LAMMPS dumps (read back by ``granjax.io.from_lammps``) and as
-extended XYZ; OVITO opens both when it is installed."""
+"""``granjax export``: snapshots as LAMMPS dumps (read back by ``granjax.lammps.from_lammps``)
+and as extended XYZ; OVITO opens both when it is installed."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ DATA = Path(__file__).parent / "data" / "lammps"
 def run_folder(tmp_path_factory):
     """A run folder of two 40-disk snapshots (LAMMPS's, tests/data) with a step in meta."""
     root = tmp_path_factory.mktemp("run")
-    for k, snap in enumerate(io.from_lammps(DATA / "atoms.dump", DATA / "pairs.dump")[1:]):
+    for k, snap in enumerate(lammps.from_lammps(DATA / "atoms.dump", DATA / "pairs.dump")[1:]):
         snap["meta"] = {"strain": 0.01 * (k + 1), "step": 1000 * (k + 1), "friction": 0.5}
         io.write_snapshot(root / runs.SNAPSHOTS / runs.snapshot_name(0, 0.01 * (k + 1)), **snap)
     return root
@@ -76,7 +76,7 @@ def test_export_lammps_round_trip(run_folder, tmp_path, capsys):
         assert lines[8] == "ITEM: ATOMS id type radius x y vx vy fx fy"
         assert "ITEM: ENTRIES patom1 patom2 fx fy fz p1 p2 p3" in pairs.read_text()
         snap = topology.read_snapshot(path)
-        (back,) = io.from_lammps(atoms, pairs)
+        (back,) = lammps.from_lammps(atoms, pairs)
         assert back["meta"]["timestep"] == snap.meta["step"]
         _assert_same(back, snap)
         # the per-atom force is the sum of the contact forces (LAMMPS's fx fy at rest)
@@ -90,7 +90,7 @@ def test_export_lammps_tilted_cell(tmp_path):
     snap = topology.read_snapshot(_tilted())
     a, p = lammps.write_snapshot_dumps(snap, tmp_path / "t.dump", tmp_path / "t.contacts.dump.gz")
     assert "ITEM: BOX BOUNDS xy xz yz pp pp pp" in a.read_text()
-    (back,) = io.from_lammps(a, p)
+    (back,) = lammps.from_lammps(a, p)
     assert back["meta"]["timestep"] == 7
     _assert_same(back, snap, box_rtol=np.finfo(float).eps)
     bad = dict(_tilted(), box=np.array([[5.0, 1.3], [0.2, 4.0]]))

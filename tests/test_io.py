@@ -22,7 +22,8 @@ def _tiny():
 def test_write_snapshot_round_trip(tmp_path):
     p = io.write_snapshot(tmp_path / "a" / "s.npz", **_tiny())
     with np.load(p) as z:
-        assert set(z.files) == set(io.SNAPSHOT_KEYS)
+        assert set(z.files) == set(io.SNAPSHOT_KEYS) | {"format_version"}
+        assert z["format_version"].shape == () and int(z["format_version"]) == 1
         assert z["contacts"].dtype == np.int64
         assert json.loads(str(z["meta"]))["version"] == "test"
         np.testing.assert_array_equal(z["positions"], _tiny()["positions"])
@@ -40,7 +41,12 @@ def test_write_snapshot_rejects_bad_shape(tmp_path):
 
 def test_atomic_json(tmp_path):
     p = io.atomic_write_json(tmp_path / "x.json", {"a": 1})
-    assert json.loads(p.read_text()) == {"a": 1}
+    doc = json.loads(p.read_text())
+    assert doc == {"format_version": io.JSON_FORMAT_VERSION, "a": 1}
+    assert list(doc)[0] == "format_version"  # first, where a reader looks
+    with pytest.raises(TypeError, match="mapping"):
+        io.atomic_write_json(tmp_path / "y.json", [1, 2])
+    assert not (tmp_path / "y.json").exists()
 
 
 def test_atomic_files_get_the_umask_mode(tmp_path):

@@ -395,6 +395,7 @@ def test_report_only_rebuilds_the_committed_summary_and_report(tmp_path, folder)
     out = tmp_path / "results" / folder
     shutil.copytree(results / folder, out)
     a = json.loads((out / "analysis.json").read_text())
+    assert a.pop("format_version") == 1  # the file's, not a result's
     assert Reproduction.from_json(a).to_json() == a
     (out / "summary.json").unlink()
     text = render_report(out, sections_root=results)

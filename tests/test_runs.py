@@ -15,6 +15,7 @@ import pytest
 
 from granjax import runs
 from granjax.dem.scene import Scene
+from granjax.io import _runs
 from granjax.runs import HISTORY_COLUMNS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -169,7 +170,7 @@ def test_append_writes_only_its_lines(tmp_path, monkeypatch):
                         real_write(fd, data))
     monkeypatch.setattr(os, "fsync", lambda fd: syncs.append(fd) or real_fsync(fd))
     block = _rows(4)
-    size = len(runs._format_rows(block, HISTORY_COLUMNS, path))
+    size = len(_runs._format_rows(block, HISTORY_COLUMNS, path))
     for _ in range(200):
         w.append(block)
     assert writes == [size] * 200
@@ -249,7 +250,7 @@ def test_merge_renumbers_and_links(tmp_path):
     got = {runs.parse_snapshot_name(p): p.read_bytes() for p in runs.snapshot_files(dest)}
     assert got[(4, 0.16)] == b"2 0.16" and len(got) == 10
     doc = json.loads((dest / runs.MERGED).read_text())
-    assert list(doc)[:3] == ["parts", "assemblies", "friction"]
+    assert list(doc)[:4] == ["format_version", "parts", "assemblies", "friction"]
     assert (doc["parts"], doc["assemblies"]) == (2, 5)
     info = runs.read_run_info(dest)
     assert (info["assemblies"], info["disks"], info["friction"]) == (5, 40, [0.1] * 5)

@@ -64,7 +64,8 @@ def test_analyze_writes_the_contract(tmp_path, main, capsys):
     rc = main(["analyze", str(data), "--out", str(out), "--seeds", "2", "--figures", "2"])
     assert rc == 0
     result = json.loads((out / "analysis.json").read_text())
-    assert set(result) == {"graphs", "pooled"}
+    assert list(result) == ["format_version", "graphs", "pooled"]
+    assert result["format_version"] == 1
     assert len(result["graphs"]) == 4
     for g in result["graphs"]:
         assert set(g) == GRAPH_KEYS

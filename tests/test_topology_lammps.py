@@ -1,4 +1,4 @@
-"""granjax.io.from_lammps on small LAMMPS dumps made once with the peer runner (tests/data)."""
+"""granjax.lammps.from_lammps on small LAMMPS dumps made once with the peer runner (tests/data)."""
 
 from __future__ import annotations
 
@@ -7,14 +7,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from granjax import io, topology
+from granjax import io, lammps, topology
 from granjax.lammps import compute_columns
 
 DATA = Path(__file__).parent / "data" / "lammps"
 
 
 def _load():
-    return io.from_lammps(DATA / "atoms.dump", DATA / "pairs.dump")
+    return lammps.from_lammps(DATA / "atoms.dump", DATA / "pairs.dump")
 
 
 def test_from_lammps_reads_every_timestep():
@@ -69,9 +69,9 @@ def test_from_lammps_errors(tmp_path):
     bad = tmp_path / "atoms.dump"
     bad.write_text((DATA / "atoms.dump").read_text().replace(" radius ", " rad "))
     with pytest.raises(ValueError, match="radius"):
-        io.from_lammps(bad, DATA / "pairs.dump")
+        lammps.from_lammps(bad, DATA / "pairs.dump")
     with pytest.raises(ValueError, match="TIMESTEP"):
-        io.from_lammps(DATA / "README.md", DATA / "pairs.dump")
+        lammps.from_lammps(DATA / "README.md", DATA / "pairs.dump")
     lone = tmp_path / "pairs.dump"
     lone.write_text(
         (DATA / "pairs.dump")
@@ -81,7 +81,7 @@ def test_from_lammps_errors(tmp_path):
         .replace("61000", "3", 1)
     )
     with pytest.raises(ValueError, match="share no timestep"):
-        io.from_lammps(DATA / "atoms.dump", lone)
+        lammps.from_lammps(DATA / "atoms.dump", lone)
 
 
 def test_from_lammps_tilted_box_and_diameter_column(tmp_path):
@@ -127,7 +127,7 @@ def test_from_lammps_tilted_box_and_diameter_column(tmp_path):
     )
     names = {**compute_columns("1", "patom1 patom2"),
              **compute_columns("2", "fx fy fz p1 p2 p3 p4")}
-    (snap,) = io.from_lammps(atoms, local, columns=names)
+    (snap,) = lammps.from_lammps(atoms, local, columns=names)
     snap = topology.read_snapshot(snap)
     np.testing.assert_allclose(snap.box, box, atol=1e-12)
     assert snap.num_contacts == 2 * nx * ny  # the four bonds of each site, counted once
@@ -175,26 +175,26 @@ def test_pair_columns_are_found_by_name_with_or_without_fz(tmp_path):
     # 2D without fz and p3, and in another order: position-based reading would take the
     # shear force from the wrong columns
     no_fz = _local_dump_with(tmp_path, ["p2", "p1", "patom2", "fy", "patom1", "fx"], "a.dump")
-    _same(io.from_lammps(DATA / "atoms.dump", no_fz), ref)
+    _same(lammps.from_lammps(DATA / "atoms.dump", no_fz), ref)
     with_fz = _local_dump_with(tmp_path, ["patom1", "patom2", "fx", "fy", "fz", "p1", "p2"],
                                "b.dump")
-    _same(io.from_lammps(DATA / "atoms.dump", with_fz), ref)
+    _same(lammps.from_lammps(DATA / "atoms.dump", with_fz), ref)
 
 
 def test_missing_pair_column_is_named(tmp_path):
     no_p2 = _local_dump_with(tmp_path, ["patom1", "patom2", "fx", "fy", "fz", "p1"])
     with pytest.raises(ValueError, match=r"timestep 59000: no column 'p2'"):
-        io.from_lammps(DATA / "atoms.dump", no_p2)
+        lammps.from_lammps(DATA / "atoms.dump", no_p2)
     # a header that names computes: the message says how to map them
     computes = tmp_path / "c.dump"
     computes.write_text((DATA / "pairs.dump").read_text().replace(
         "ITEM: ENTRIES patom1 patom2 fx fy fz p1 p2 p3 p4",
         "ITEM: ENTRIES c_pid[1] c_pid[2] c_pf[1] c_pf[2] c_pf[3] c_pf[4] c_pf[5] c_pf[6] c_pf[7]"))
     with pytest.raises(ValueError, match=r"no column 'patom1'.*compute_columns"):
-        io.from_lammps(DATA / "atoms.dump", computes)
+        lammps.from_lammps(DATA / "atoms.dump", computes)
     names = {**compute_columns("pid", "patom1 patom2"),
              **compute_columns("pf", "fx fy fz p1 p2 p3 p4")}
-    _same(io.from_lammps(DATA / "atoms.dump", computes, columns=names), _load())
+    _same(lammps.from_lammps(DATA / "atoms.dump", computes, columns=names), _load())
 
 
 def test_from_lammps_reads_gzipped_dumps(tmp_path):
@@ -202,11 +202,11 @@ def test_from_lammps_reads_gzipped_dumps(tmp_path):
 
     for name in ("atoms.dump", "pairs.dump"):
         (tmp_path / f"{name}.gz").write_bytes(gzip.compress((DATA / name).read_bytes()))
-    _same(io.from_lammps(tmp_path / "atoms.dump.gz", tmp_path / "pairs.dump.gz"), _load())
+    _same(lammps.from_lammps(tmp_path / "atoms.dump.gz", tmp_path / "pairs.dump.gz"), _load())
 
 
 def test_size_order_and_truncated_dump(tmp_path):
-    ref, by_size = _load()[0], io.from_lammps(DATA / "atoms.dump", DATA / "pairs.dump",
+    ref, by_size = _load()[0], lammps.from_lammps(DATA / "atoms.dump", DATA / "pairs.dump",
                                                order="size")[0]
     assert np.all(np.diff(by_size["radii"]) >= 0)
     # the same contacts and forces, relabelled
@@ -215,8 +215,8 @@ def test_size_order_and_truncated_dump(tmp_path):
         for (i, j), fn in zip(s["contacts"], s["normal_force"].round(15), strict=True))
     assert key(ref) == key(by_size)
     with pytest.raises(ValueError, match="order"):
-        io.from_lammps(DATA / "atoms.dump", DATA / "pairs.dump", order="type")
+        lammps.from_lammps(DATA / "atoms.dump", DATA / "pairs.dump", order="type")
     cut = tmp_path / "atoms.dump"
     cut.write_text("\n".join((DATA / "atoms.dump").read_text().splitlines()[:-1]) + "\n")
     with pytest.raises(ValueError, match="header says 40 rows"):
-        io.from_lammps(cut, DATA / "pairs.dump")
+        lammps.from_lammps(cut, DATA / "pairs.dump")

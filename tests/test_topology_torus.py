@@ -11,7 +11,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 from test_topology_journal import planar_map
 
-from granjax import io, topology
+from granjax import lammps, topology
 
 LAMMPS = Path(__file__).parent / "data" / "lammps"
 
@@ -88,7 +88,7 @@ def _maps():
         ("honeycomb", 9, 9)]]  # fmt: skip
     for n, seed in [(40, 0), (60, 1), (80, 2)]:
         out.append((f"random {n}/{seed}", sup.analysed(sup.random_packing(n, seed))[1:]))
-    for k, s in enumerate(io.from_lammps(LAMMPS / "atoms.dump", LAMMPS / "pairs.dump")):
+    for k, s in enumerate(lammps.from_lammps(LAMMPS / "atoms.dump", LAMMPS / "pairs.dump")):
         out.append((f"lammps {k}", sup.analysed(s)[1:]))
     return out
 

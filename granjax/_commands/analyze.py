@@ -322,12 +322,14 @@ def run(args: argparse.Namespace) -> int:
         }
 
     out = Path(args.out)
-    # compact JSON, the bytes of json.dumps({"graphs": [...], "pooled": {...}}) (indent=None),
+    # compact JSON, the bytes of json.dumps({"format_version": 1, "graphs": [...],
+    # "pooled": {...}}) (indent=None),
     # each graph's made as it was analysed; written (the file system's work, without the GIL)
     # while the figures are drawn
     pooled_bytes = json.dumps(pooled_json).encode()
     graphs = b", ".join(graph_objects)
-    text = b"".join([b'{"graphs": [', graphs, b'], "pooled": ', pooled_bytes, b"}\n"])
+    version = b'{"format_version": %d, ' % gio.JSON_FORMAT_VERSION  # as every JSON record
+    text = b"".join([version, b'"graphs": [', graphs, b'], "pooled": ', pooled_bytes, b"}\n"])
     failures: list[BaseException] = []
 
     def write_json() -> None:

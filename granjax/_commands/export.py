@@ -13,11 +13,11 @@ DESCRIPTION = (
     "or files given for other tools. --format lammps: OUT/NAME.dump, a per-atom dump (id type "
     "radius x y vx vy fx fy, the snapshot's cell as the box, tilted if sheared) and "
     "OUT/NAME.contacts.dump, a dump local of the contacts (patom1 patom2, the normal part fx fy "
-    "fz and the shear part p1 p2 p3 of the force on atom 1), which granjax.io.from_lammps reads "
-    "back. --format extxyz: OUT/NAME.extxyz (Lattice and pbc in the header, radius a "
-    "per-particle column). NAME is the snapshot file's name without .npz. Every snapshot is "
-    "read and checked before anything is written; a defective one stops the command (exit "
-    "status 2)."
+    "fz and the shear part p1 p2 p3 of the force on atom 1), which "
+    "granjax.lammps.from_lammps reads back. --format extxyz: OUT/NAME.extxyz (Lattice and pbc "
+    "in the header, radius a per-particle column). NAME is the snapshot file's name without "
+    ".npz. Every snapshot is read and checked before anything is written; a defective one "
+    "stops the command (exit status 2)."
 )
 
 FORMATS = ("lammps", "extxyz")

@@ -1,13 +1,19 @@
 """LAMMPS interop for the DEM engine: a LAMMPS packing as a granjax batch, and the peer's law.
 
+The files (dumps, ``dump local``, data files, :class:`~granjax.lammps.LammpsState` in granjax's
+particle order) are read and written by :mod:`granjax.lammps`; this module holds the parts that
+need the engine: :func:`scene_for`, :func:`matched_damping`, :func:`assemblies_from_lammps` and
+:func:`pair_local_forces`.
+
 The LAMMPS peer (``shared/peers/lammps``) runs the same scene with ``pair_style
 gran/hooke/history`` in units ``lj``, ``dimension 2``, ``atom_style sphere``, ``fix nve/sphere
 disc`` (disk inertia m r^2 / 2, as granjax) and ``set type * density/disc`` (m = rho pi r^2, as
 granjax). Three things differ in how the two codes are parameterised; this module converts:
 
 - **Particle order.** LAMMPS ids are interleaved by type; granjax keeps the small disks first,
-  then the large (:meth:`granjax.dem.Scene.radii`). :func:`read_state` sorts the disks by
-  diameter (stable in the id) and returns the ids, so per-disk arrays can be mapped back.
+  then the large (:meth:`granjax.dem.Scene.radii`). :func:`granjax.lammps.read_state` sorts
+  the disks by diameter (stable in the id) and returns the ids, so per-disk arrays can be
+  mapped back.
 - **Coordinates.** LAMMPS stores Cartesian x in [lo, hi); granjax stores fractional
   s = (x - lo) / L in the diagonal cell (L = hi - lo) and peculiar velocities (``fix deform
   ... remap x`` also leaves the velocities peculiar).
@@ -49,123 +55,21 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from pathlib import Path
-from typing import NamedTuple
 
 import numpy as np
 
 from granjax import io
-from granjax import lammps as lmp_format
 from granjax.dem.scene import Scene
 
-#: Header names -> quantities of the peer's local dumps (``shared/peers/lammps``,
-#: ``tests/data/lammps_xcheck/xcheck.in``): ``compute pid all property/local patom1 patom2`` and
-#: ``compute pf all pair/local fx fy fz p1 p2 p3 p4``, dumped as ``c_pid[k]`` and ``c_pf[k]``.
-PEER_PAIR_COLUMNS: dict[str, str] = {
-    **lmp_format.compute_columns("pid", "patom1 patom2"),
-    **lmp_format.compute_columns("pf", "fx fy fz p1 p2 p3 p4"),
-}
-
-
-class LammpsState(NamedTuple):
-    """One timestep of a LAMMPS dump in granjax's particle order (small disks first).
-
-    Attributes:
-      ids: (N,) int, the LAMMPS atom id of each granjax disk.
-      radius: (N,) float, disk radii.
-      box: (2,) float, side lengths Lx, Ly (hi - lo).
-      position: (N, 2) float, fractional coordinates in [0, 1).
-      velocity: (N, 2) float, Cartesian (peculiar) velocities (zero if not dumped).
-      spin: (N,) float, angular velocity omega_z (zero if not dumped).
-      force: (N, 2) float, the per-atom force fx, fy (NaN if not dumped).
-      torque: (N,) float, tq_z (NaN if not dumped).
-      timestep: the LAMMPS timestep.
-    """
-
-    ids: np.ndarray
-    radius: np.ndarray
-    box: np.ndarray
-    position: np.ndarray
-    velocity: np.ndarray
-    spin: np.ndarray
-    force: np.ndarray
-    torque: np.ndarray
-    timestep: int
-
-
-def read_states(path, ids: np.ndarray | None = None) -> list[LammpsState]:
-    """Every timestep of a LAMMPS ``dump custom`` of a 2D orthogonal periodic box.
-
-    Columns used: ``id``, ``diameter`` or ``radius`` (or neither, if ``ids`` gives the order and
-    radii come from elsewhere), ``x y`` (or scaled ``xs ys``), optionally ``vx vy``, ``omegaz``,
-    ``fx fy``, ``tqz``.
-
-    Args:
-      path: the dump file (text, or gzipped text ending in ``.gz``).
-      ids: (N,) the id order to use (e.g. from an earlier :func:`read_state`); by default the
-        disks are sorted by radius, stable in the id (granjax's order: small disks first).
-
-    Returns:
-      One :class:`LammpsState` per timestep, in timestep order.
-
-    Raises:
-      ValueError: a missing column, a tilted box, or ids that do not match.
-    """
-    out = []
-    for step, block in sorted(lmp_format.read_dump(path, "ATOMS").items()):
-        bounds, columns, data = block.bounds, block.columns, block.data
-        col = {name: k for k, name in enumerate(columns)}
-        if bounds.shape[1] > 2 and np.any(bounds[:, 2] != 0):
-            raise ValueError(f"{path}: timestep {step}: tilted box (granjax's cell is diagonal)")
-        if "id" not in col:
-            raise ValueError(f"{path}: timestep {step}: no column 'id' in {columns}")
-        lo, hi = bounds[:2, 0], bounds[:2, 1]
-        box = hi - lo
-        atom_id = data[:, col["id"]].astype(np.int64)
-        radius = lmp_format.atom_radii(block)
-        if ids is None:
-            if radius is None:
-                raise ValueError(f"{path}: timestep {step}: no 'radius' or 'diameter' column "
-                                 "(give ids)")
-            order = lmp_format.atom_order(atom_id, radius, "size")
-        else:
-            where = {int(a): k for k, a in enumerate(atom_id)}
-            missing = [int(a) for a in ids if int(a) not in where]
-            if missing or len(ids) != atom_id.size:
-                raise ValueError(f"{path}: timestep {step}: ids do not match the dump's "
-                                 f"({len(ids)} given, {atom_id.size} dumped)")
-            order = np.array([where[int(a)] for a in ids])
-        rows = data[order]
-
-        def take(names, fill, rows=rows, col=col):
-            if all(n in col for n in names):
-                return rows[:, [col[n] for n in names]]
-            return np.full((rows.shape[0], len(names)), fill)
-
-        if "x" in col and "y" in col:
-            frac = (rows[:, [col["x"], col["y"]]] - lo) / box
-        elif "xs" in col and "ys" in col:
-            frac = rows[:, [col["xs"], col["ys"]]]
-        else:
-            raise ValueError(f"{path}: timestep {step}: no columns 'x y' (or 'xs ys')")
-        frac = frac - np.floor(frac)
-        out.append(LammpsState(
-            ids=atom_id[order], radius=None if radius is None else radius[order], box=box,
-            position=frac, velocity=take(("vx", "vy"), 0.0), spin=take(("omegaz",), 0.0)[:, 0],
-            force=take(("fx", "fy"), np.nan), torque=take(("tqz",), np.nan)[:, 0],
-            timestep=int(step)))
-    return out
-
-
-def read_state(path, timestep: int | None = None) -> LammpsState:
-    """One timestep (default: the first) of a dump; see :func:`read_states`."""
-    states = read_states(path)
-    if timestep is None:
-        return states[0]
-    for s in states:
-        if s.timestep == timestep:
-            return s
-    raise ValueError(f"{path}: no timestep {timestep} (has {[s.timestep for s in states]})")
+# the LAMMPS formats these functions take and give (granjax.lammps owns them; imported here by
+# the names the engine-side callers used)
+from granjax.lammps import MAX_SIZE_TYPES as MAX_SIZE_TYPES
+from granjax.lammps import PEER_PAIR_COLUMNS as PEER_PAIR_COLUMNS
+from granjax.lammps import LammpsState as LammpsState
+from granjax.lammps import PairLocal as PairLocal
+from granjax.lammps import read_pair_local as read_pair_local
+from granjax.lammps import read_state as read_state
+from granjax.lammps import read_states as read_states
 
 
 def scene_for(state: LammpsState, base: Scene | None = None) -> Scene:
@@ -200,12 +104,6 @@ def scene_for(state: LammpsState, base: Scene | None = None) -> Scene:
                                    d_large=max(d_small, base.d_large))
     return dataclasses.replace(base, n_small=n_small, n_large=n - n_small,
                                d_small=d_small, d_large=d_large)
-
-
-#: The most distinct sizes that get one LAMMPS atom type each (:func:`write_data_file`,
-#: :func:`matched_damping`, as ``granjax.io.particle_types``); more sizes (a continuous
-#: distribution) are all type 1, their diameters per atom.
-MAX_SIZE_TYPES = 16
 
 
 def _scene_sizes(scene: Scene) -> np.ndarray:
@@ -316,51 +214,6 @@ def assemblies_from_lammps(scene: Scene, state: LammpsState, *, seed: int = -1,
     return Assemblies(scene, (int(seed),), st, mu, kn, ratio, np.array([-1]))
 
 
-class PairLocal(NamedTuple):
-    """Per-contact forces as LAMMPS's ``compute pair/local`` reports them (see
-    :func:`pair_local_forces`), for pairs (i, j) in granjax's order, i < j.
-
-    Attributes:
-      pairs: (M, 2) int, granjax indices i < j.
-      normal: (M, 2) float, the normal force on j from i (Cartesian, damping included).
-      shear: (M, 2) float, the tangential (shear) force on j from i (Cartesian).
-    """
-
-    pairs: np.ndarray
-    normal: np.ndarray
-    shear: np.ndarray
-
-
-def read_pair_local(path, ids: np.ndarray, timestep: int,
-                    columns: dict[str, str] | None = None) -> PairLocal:
-    """A ``dump local`` of ``patom1 patom2 fx fy [fz] p1 p2 [p3]`` (``compute pair/local fx fy
-    fz p1 p2 ...``: normal and shear force on atom 1), columns found by name
-    (:func:`granjax.lammps.pair_local`), as forces on j from i in granjax's indices.
-
-    Args:
-      path: the dump (text or ``.gz``); ids: (N,) LAMMPS id of each granjax disk; timestep:
-        which block; columns: header name -> quantity for a header that names the computes
-        (:func:`granjax.lammps.compute_columns`).
-
-    Raises:
-      ValueError: no such timestep, a missing column (named), or an unknown atom id.
-    """
-    blocks = lmp_format.read_dump(path, "ENTRIES")
-    if timestep not in blocks:
-        raise ValueError(f"{path}: no timestep {timestep}")
-    rows = lmp_format.pair_local(blocks[timestep], columns, where=f"{path}: timestep {timestep}: ")
-    index = np.full(int(max(ids.max(), rows.ids.max(initial=0))) + 1, -1)
-    index[ids] = np.arange(ids.size)
-    a, b = index[rows.ids[:, 0]], index[rows.ids[:, 1]]
-    if np.any(a < 0) or np.any(b < 0):
-        raise ValueError(f"{path}: timestep {timestep}: unknown atom id")
-    swap = a > b
-    sign = np.where(swap, 1.0, -1.0)[:, None]  # on atom 1 -> on j from i
-    pairs = np.stack([np.minimum(a, b), np.maximum(a, b)], axis=1)
-    order = np.lexsort((pairs[:, 1], pairs[:, 0]))
-    return PairLocal(pairs[order], (sign * rows.normal)[order], (sign * rows.shear)[order])
-
-
 def pair_local_forces(position, box_force, box_output, velocity, spin, radius, mass, pairs,
                       history, *, normal_stiffness: float, tangential_stiffness: float,
                       friction: float, damping: dict) -> PairLocal:
@@ -427,43 +280,3 @@ def pair_local_forces(position, box_force, box_output, velocity, spin, radius, m
     return PairLocal(np.stack([i, j], axis=1), fn[:, None] * n, fs * scale[:, None])
 
 
-def write_data_file(path, state: LammpsState, *, density: float = 1.0,
-                    title: str = "granjax") -> Path:
-    """A LAMMPS data file (atom_style sphere, with Velocities) of ``state``, box origin at 0
-    (:func:`granjax.lammps.write_data_file`), any number of sizes: every atom's diameter, and
-    type k the k-th smallest of up to :data:`MAX_SIZE_TYPES` distinct sizes (all type 1
-    beyond: a continuous distribution); at least two types are declared (the peer's input
-    sets both). :func:`read_data_file` reads it back.
-
-    Every number is written with 17 significant digits, so LAMMPS reads the very doubles that
-    granjax holds (x = s L with s, L as given).
-    """
-    types = io.particle_types(state.radius, MAX_SIZE_TYPES)
-    return lmp_format.write_data_file(
-        path, box=np.asarray(state.box, np.float64), positions=state.position * state.box,
-        diameters=2 * state.radius, types=types, ids=state.ids, density=density,
-        velocities=state.velocity, spins=state.spin, title=title,
-        n_types=max(2, int(types.max(initial=1))))
-
-
-def read_data_file(path) -> LammpsState:
-    """The state of a LAMMPS data file (atom_style sphere, an orthogonal periodic box) in
-    granjax's order: the disks sorted by diameter, stable in the id (as :func:`read_states`);
-    positions fractional in [0, 1), velocities and spins from its ``Velocities`` section
-    (zero without one), forces and torques NaN, timestep 0.
-
-    Raises:
-      ValueError: a tilted box, or what :func:`granjax.lammps.read_data_file` refuses.
-    """
-    data = lmp_format.read_data_file(path)
-    if data.box[0, 1] != 0:
-        raise ValueError(f"{path}: tilted box (granjax's cell is diagonal)")
-    radius = 0.5 * data.diameters
-    order = lmp_format.atom_order(data.ids, radius, "size")
-    box = np.diag(data.box).copy()
-    frac = (data.positions[order] - data.origin) / box
-    n = order.size
-    return LammpsState(ids=data.ids[order], radius=radius[order], box=box,
-                       position=frac - np.floor(frac), velocity=data.velocities[order],
-                       spin=data.spins[order], force=np.full((n, 2), np.nan),
-                       torque=np.full(n, np.nan), timestep=0)

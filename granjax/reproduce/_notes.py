@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 
 from granjax import paper
+from granjax.reproduce._records import limit_record
 
 #: Differences smaller than this many standard errors are reported as unresolved.
 RESOLVED = 2.0
@@ -229,8 +230,6 @@ def _gap_sentence(name: str, label: str, s: dict, r, low: dict | None, ref: floa
                   pct: bool = False) -> str:
     """How the gap to the paper moves from the main run to the lowest I and the limit, and
     whether the limit closes it."""
-    from granjax.reproduce._report import limit_record
-
     k = 100.0 if pct else 1.0
     d = 1 if pct else 3
     unit = " points" if pct else ""

@@ -480,3 +480,16 @@ class Reproduction:
         parts = {name: (kind.from_json(doc.get(key)) if kind else doc.get(key))
                  for name, key, kind in _PARTS}
         return cls(**parts, plan=plan or {}, attached=attached or Attached())
+
+
+def limit_record(r: Reproduction, name: str) -> LimitStatistic | None:
+    """The I-series record of statistic ``name`` if it uses the main run's estimator
+    (:data:`LIMIT_ESTIMATORS`); a record without an estimator
+    averaged per-assembly values, which for H_l is another estimator and is not used."""
+    rec = r.limit.statistic(name) if r.limit else None
+    if rec is None:
+        return None
+    est = rec.estimator or "mean over assemblies"
+    if name != "mean_coordination" and est != LIMIT_ESTIMATORS[name]:
+        return None
+    return dataclasses.replace(rec, estimator=est)

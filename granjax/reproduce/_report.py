@@ -10,7 +10,6 @@ values come from :mod:`granjax.paper`.
 
 from __future__ import annotations
 
-import dataclasses
 import os
 from pathlib import Path
 
@@ -20,9 +19,9 @@ from granjax.reproduce._notes import fmt, pm
 from granjax.reproduce._records import (
     LIMIT_ESTIMATORS,
     Fabric,
-    LimitStatistic,
     Reproduction,
     json_ready,
+    limit_record,
 )
 
 #: The keys of summary.json, besides the ``_sem`` companions.
@@ -49,19 +48,6 @@ SEM_KEYS = (
 #: Sections another study may leave for the report: (folder under results/, heading).
 SECTIONS = (("speed_accuracy", "Speed and accuracy"), ("sensitivity", "Sensitivities"),
             ("stability", "Solver stability"))
-
-
-def limit_record(r: Reproduction, name: str) -> LimitStatistic | None:
-    """The I-series record of statistic ``name`` if it uses the main run's estimator
-    (:data:`~granjax.reproduce._records.LIMIT_ESTIMATORS`); a record without an estimator
-    averaged per-assembly values, which for H_l is another estimator and is not used."""
-    rec = r.limit.statistic(name) if r.limit else None
-    if rec is None:
-        return None
-    est = rec.estimator or "mean over assemblies"
-    if name != "mean_coordination" and est != LIMIT_ESTIMATORS[name]:
-        return None
-    return dataclasses.replace(rec, estimator=est)
 
 
 def lowest(r: Reproduction) -> dict | None:

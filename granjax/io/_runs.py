@@ -43,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-from granjax import io
+from granjax.io import _files as io
 
 #: Columns of ``history.csv``, in the order :class:`HistoryWriter` writes them: the assembly
 #: (integer id), the compressive engineering strain 1 - Lx/Lx0, the stress diagonal s11, s22
