@@ -145,6 +145,8 @@ def main(argv=None) -> int:
             print(f"physics_variants: {name}", flush=True)
         run_variant(args.out, name, base, seeds, progress=not args.quiet)
         doc = summarize(args.out, list(VARIANTS), args.increment, args.dt_ratio)
+        from granjax import io
+
         io.atomic_write_json(args.out / "physics_variants.json", doc, indent=1)
     for rec in doc["variants"]:
         print(f"{rec['variant']:24s} I {rec['inertial_number']:.2g}  Δrattlers "
