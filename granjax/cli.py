@@ -37,6 +37,7 @@ _COMMANDS: dict[str, str] = {
     "analyze": "granjax._commands.analyze",
     "reproduce": "granjax._commands.reproduce",
     "export": "granjax._commands.export",
+    "validate": "granjax._commands.validate",
 }
 
 

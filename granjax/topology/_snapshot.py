@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from granjax.io import SNAPSHOT_KEYS
+from granjax.io import SNAPSHOT_KEYS, snapshot_format_version
 
 OPTIONAL_KEYS: tuple[str, ...] = ("tangential_force", "meta")
 REQUIRED_KEYS: tuple[str, ...] = tuple(k for k in SNAPSHOT_KEYS if k not in OPTIONAL_KEYS)
@@ -249,6 +249,7 @@ def _has_duplicate_rows(key: np.ndarray, n: int) -> bool:
 
 
 def _validate(data: dict[str, Any], label: str) -> Snapshot:
+    snapshot_format_version(data)  # 0 (no key) or this granjax's; a newer one is refused
     for key in REQUIRED_KEYS:
         if key not in data:
             raise ValueError(f"missing key {key!r}")
