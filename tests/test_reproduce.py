@@ -193,5 +193,5 @@ def test_stage_merge_joins_the_parts_of_a_run(tmp_path):
     info = read_run_info(dest)
     assert (info["assemblies"], info["disks"], info["friction"]) == (3, 80, [0.5] * 3)
     doc = json.loads((dest / runs.MERGED).read_text())
-    assert list(doc) == ["parts", "assemblies", "packings", "friction", "increment",
-                         "inertial_number", "dt", "scene"]
+    assert list(doc) == ["format_version", "parts", "assemblies", "packings", "friction",
+                         "increment", "inertial_number", "dt", "scene"]

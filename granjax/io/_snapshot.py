@@ -48,8 +48,8 @@ class SnapshotField(NamedTuple):
       key: the ``.npz`` member name.
       shape: the shape, each entry an int or a symbol (``"N"`` particles, ``"M"`` contacts).
       dtype: the dtype written (``float64``, ``int64``, ``str`` for a unicode scalar).
-      unit: the unit, in the reduced units of the scene (length: the mean diameter's units of
-        the scene, force: units of kn times length).
+      unit: the unit, in the scene's reduced units (length: the unit of the diameters, 1.0 the
+        small disks' in the paper's scene; force: kn times length, kn the normal stiffness).
       required: whether a reader needs it (an optional key may be absent).
       meaning: one line.
     """
