@@ -254,7 +254,7 @@ def summarise(
             data = json.loads((run / name).read_text())
             if name == runs.COMPACTION:
                 out["compaction"] = {
-                    k: mean_se([d[k] for d in data])
+                    k: mean_se([d[k] for d in runs.compaction_packings(data)])
                     for k in (
                         "packing_fraction",
                         "contacts_per_disk",

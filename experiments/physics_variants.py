@@ -78,7 +78,7 @@ def run_variant(out: Path, name: str, base, seeds: list[int], progress: bool) ->
         else:
             scene, packed = pressure_for_indentation(scene, seeds, indentation, friction=mus,
                                                      progress=progress)
-        io.atomic_write_json(folder / runs.COMPACTION, packed.summary())
+        io.atomic_write_json(folder / runs.COMPACTION, {"packings": packed.summary()})
         shear(scene, packed, out=folder, progress=progress)
     io.atomic_write_json(folder / DONE, {"variant": name, "scene": json.loads(scene.to_json())})
     return folder

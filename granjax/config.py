@@ -117,9 +117,9 @@ def _convert(action: argparse.Action, key: str, value: Any, source: str) -> Any:
         return ValueError(f"{source}: {key} = {value!r}, expected {want}")
 
     many = action.nargs in ("*", "+") or isinstance(action.nargs, int)
-    items = value if many else [value]
-    if many and not isinstance(value, list):
-        raise bad("a list")
+    # one value for a flag of several reads as a list of one (a file written when the flag
+    # took one value, e.g. ``increment`` before it became per assembly)
+    items = (value if isinstance(value, list) else [value]) if many else [value]
     if action.nargs == "+" and not items:
         raise bad("a non-empty list")
     kind = action.type

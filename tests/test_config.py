@@ -72,7 +72,7 @@ def test_flags_override_the_file_before_or_after_it(tmp_path):
         ("asemblies = 3\n", "unknown key 'asemblies'; allowed: .*assemblies"),
         ("out = 'elsewhere'\n", "unknown key 'out'"),  # where a run goes is no configuration
         ("assemblies = 2.5\n", "assemblies = 2.5, expected an integer"),
-        ("friction = 0.5\n", "friction = 0.5, expected a list"),
+        ("friction = '0.5'\n", "friction = '0.5', expected a number"),
         ("friction = []\n", "expected a non-empty list"),
         ("dtype = 'float16'\n", "expected one of float64, float32"),
         ("increment = true\n", "expected a number"),
@@ -89,6 +89,15 @@ def test_a_defective_file_stops_the_parse_naming_file_and_key(tmp_path, capsys, 
     err = capsys.readouterr().err
     assert str(path) in err
     assert __import__("re").search(match, err), err
+
+
+def test_a_single_value_of_a_list_flag_reads_as_one_item(tmp_path):
+    """``increment = 1e-6`` (a run.toml written when --increment took one value) still
+    reads, as the list [1e-6] of today's per-assembly flag."""
+    path = tmp_path / "old.toml"
+    path.write_text("increment = 1e-06\ndamping = 0.37\nfriction = 0.5\n")
+    args = _parser(shear_cmd).parse_args(["--config", str(path), "--out", "x"])
+    assert args.increment == [1e-6] and args.damping == [0.37] and args.friction == [0.5]
 
 
 def test_reproduce_configuration_round_trips(tmp_path):

@@ -27,6 +27,7 @@ from granjax.dem import (
     stage_from_json,
 )
 from granjax.dem import checkpoint as checkpoints
+from granjax.dem import neighbors
 from granjax.dem.scene import Scene
 
 pytestmark = pytest.mark.filterwarnings("ignore::FutureWarning")  # jax-md, all-pairs path
@@ -92,7 +93,8 @@ def test_simple_shear_tilt_is_the_strain_and_contacts_the_nearest_images(packed)
                                         state.tilt0, state.position, state.neighbors.idx,
                                         state.normal_force))))
 
-    res = run(stage, asm, [Callback(look, every_steps=1375)])
+    res = run(stage, asm, [Callback(lambda k, *a: k % 1375 == 0 and look(k, *a),
+                                    every_steps=1375)])
     assert res.step == 11000
     flips = set()
     for k, (tilt, fl, box, box0, tilt0, pos, idx, fn) in seen:
@@ -115,9 +117,18 @@ def test_simple_shear_tilt_is_the_strain_and_contacts_the_nearest_images(packed)
                 best = np.minimum(best, np.hypot(x[:, 0], x[:, 1]))
             for j in np.nonzero(best < r[i] + r[i + 1:])[0]:
                 touching.add((i, i + 1 + int(j)))
+        # the engine's touching pairs: its list's pairs at the branch vectors of its minimum
+        # image (what the force and the snapshot use); those with fn > 0 are among them (a
+        # touching pair that separates fast has fn clipped to 0 by its dashpot)
         pairs = np.asarray(idx[0])
-        engine = {(int(a), int(b)) for a, b, f in zip(pairs[0], pairs[1], fn[0]) if f > 0}
+        branch, _ = neighbors.host_branches(s, np.asarray(box[0]), pairs, float(tilt[0]))
+        valid = pairs[0] < n
+        dist = np.hypot(branch[:, 0], branch[:, 1])
+        near = valid & (dist < r[np.minimum(pairs[0], n - 1)] + r[np.minimum(pairs[1], n - 1)])
+        engine = {(int(a), int(b)) for a, b in zip(pairs[0][near], pairs[1][near])}
         assert engine == touching, k
+        loaded = {(int(a), int(b)) for a, b, f in zip(pairs[0], pairs[1], fn[0]) if f > 0}
+        assert loaded and loaded <= touching
     assert max(flips) >= 2
 
 

@@ -1,8 +1,9 @@
-"""``granjax shear``: compact a batch of random mixtures and shear it biaxially at constant p.
+"""``granjax shear``: compact a batch of random mixtures (or start from given packings) and
+shear it, biaxially or in simple shear, monotonically or in cycles, at each assembly's p.
 
 Writes ``DIR/snapshots/*.npz`` (one per assembly and snapshot strain, the snapshot format of
-DESIGN.md), ``DIR/history.csv``, ``DIR/checkpoint.npz``, ``DIR/compaction.json`` and
-``DIR/run.json``. Arguments are checked before JAX starts; JAX is imported inside ``run``.
+DESIGN.md), ``DIR/history.csv``, ``DIR/checkpoint.npz``, ``DIR/compaction.json``,
+``DIR/run.json`` and, with ``--trajectory``, ``DIR/trajectory/a*.gsd``. Arguments are checked before JAX starts; JAX is imported inside ``run``.
 """
 
 from __future__ import annotations
@@ -20,7 +21,8 @@ from granjax._commands._checks import (
     fail,
 )
 
-HELP = "compact random mixtures and shear them biaxially at constant mean stress (DEM)"
+HELP = ("compact random mixtures (or read packings) and shear them, biaxially or in simple "
+        "shear, at constant mean stress (DEM)")
 DESCRIPTION = (
     "Compact --assemblies random sparse mixtures of --disks disks (the paper's 468:208 "
     "small:large fractions) isotropically to p = 2e-4 kn, then compress the cell width by "
@@ -30,11 +32,26 @@ DESCRIPTION = (
     "(--resume continues from it, bit-identically; on a folder whose run died before its "
     "first checkpoint it starts that run afresh). Several processes (--num-processes, "
     "the same command on each): the batch is sharded over all of them, process 0 alone "
-    "writes DIR. Units: small diameter 1, kn 1, density 1."
+    "writes DIR. --protocol simple-shear tilts the cell instead (--increment and --strain are "
+    "shear strains; the height servo holds p, or --constant-volume); --cycles N --amplitude A "
+    "reverse the strain at +-A for N cycles (no --strain: the snapshots and the history count "
+    "the accumulated path). --pressure, --increment, --damping, --tangential-damping, "
+    "--normal-stiffness and --stiffness-ratio take one value or several, cycled over the "
+    "assemblies like --friction (an inertial-number series in one batch). --initial FILE... "
+    "starts from LAMMPS data files or granjax snapshots, one per assembly, instead of "
+    "compacting. Units: small diameter 1, kn 1, density 1."
 )
 
 #: granjax.cli gives this command one CPU device per core before JAX starts (XLA_FLAGS).
 HOST_DEVICES = True
+
+#: --protocol values and the stage each names.
+PROTOCOLS = ("biaxial", "simple-shear")
+#: The final strain of a monotonic run when --strain is not given.
+DEFAULT_STRAIN = 0.25
+#: The per-assembly flags (cycled over the assemblies) and the Scene field of their first.
+PER_ASSEMBLY = ("friction", "increment", "pressure", "damping", "tangential_damping",
+                "normal_stiffness", "stiffness_ratio")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -59,9 +76,39 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "assembly from its seed")
     parser.add_argument("--size-spread", type=float, default=0.0, metavar="S",
                         help="lognormal: standard deviation of ln d (median sqrt(D_MIN D_MAX))")
-    parser.add_argument("--increment", type=float, default=1e-6,
-                        help="compressive engineering strain per step")
-    parser.add_argument("--strain", type=float, default=0.25, help="final strain")
+    parser.add_argument("--protocol", choices=PROTOCOLS, default="biaxial",
+                        help="biaxial compression (the paper's) or simple shear (the cell tilts; "
+                        "LAMMPS fix deform xy erate)")
+    parser.add_argument("--constant-volume", action="store_true",
+                        help="simple shear at fixed height (no servo) instead of constant p")
+    parser.add_argument("--increment", type=float, nargs="+", default=[1e-6], metavar="X",
+                        help="strain per step (biaxial: compressive engineering strain; simple "
+                        "shear: shear strain), cycled over the assemblies")
+    parser.add_argument("--strain", type=float, default=None,
+                        help="final strain (default 0.25; none with --cycles)")
+    parser.add_argument("--cycles", type=int, default=None, metavar="N",
+                        help="cyclic loading: N cycles 0 -> +A -> -A -> 0 (needs --amplitude)")
+    parser.add_argument("--amplitude", type=float, default=None, metavar="A",
+                        help="strain amplitude of the cycles")
+    parser.add_argument("--pressure", type=float, nargs="+", default=[2e-4], metavar="P",
+                        help="target mean stress p0 / kn, cycled over the assemblies")
+    parser.add_argument("--normal-stiffness", type=float, nargs="+", default=[1.0],
+                        metavar="KN", help="normal contact stiffness kn, cycled over the "
+                        "assemblies (the unit of stress is kn of the scene: 1)")
+    parser.add_argument("--stiffness-ratio", type=float, nargs="+", default=[1.0],
+                        metavar="R", help="kt / kn, cycled over the assemblies")
+    parser.add_argument("--tangential-damping", type=float, nargs="+", default=[0.5],
+                        metavar="F", help="tangential damping ratio as a fraction of the "
+                        "normal one, cycled over the assemblies")
+    parser.add_argument("--density", type=float, default=1.0, help="grain density")
+    parser.add_argument("--inertia-factor", type=float, default=1.0, metavar="F",
+                        help="moment of inertia F m r^2 / 2 (1: a uniform disk)")
+    parser.add_argument("--initial", type=Path, nargs="+", default=None, metavar="FILE",
+                        help="start from these packings, one per assembly (LAMMPS data files, "
+                        "or granjax snapshots .npz) instead of compacting random mixtures")
+    parser.add_argument("--trajectory", type=float, default=None, metavar="DSTRAIN",
+                        help="append a frame every DSTRAIN of strain to DIR/trajectory/a*.gsd "
+                        "(GSD: OVITO and the gsd package read it; needs granjax[trajectory])")
     from granjax.dem.scene import COMPACTION_PROTOCOLS, Scene
 
     parser.add_argument("--snapshots", type=float, nargs="*", default=None, metavar="STRAIN",
@@ -74,8 +121,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dt-ratio", type=float, default=0.1, metavar="R",
                         help="time step dt = R sqrt(m_min / kn) (LAMMPS peer: 0.05; 0.1 gives "
                         "I = 9e-4 at increment 1e-6)")
-    parser.add_argument("--damping", type=float, default=0.37, metavar="Z",
-                        help="normal contact damping ratio (tangential: Z/2); the LAMMPS peer's "
+    parser.add_argument("--damping", type=float, nargs="+", default=[0.37], metavar="Z",
+                        help="normal contact damping ratio, cycled over the assemblies "
+                        "(tangential: Z times --tangential-damping); the LAMMPS peer's "
                         "gamma_n = 1 is 0.31-0.47 depending on the pair")
     parser.add_argument("--dtype", choices=("float64", "float32"), default="float64",
                         help="floating-point type of the simulation")
@@ -139,22 +187,63 @@ def _validate(args) -> int:
             flag = next((f for f in ("fractions", "diameters", "size_spread", "disks")
                          if f"Scene: {f} " in str(e)), "diameters")
             return _fail("--" + flag.replace("_", "-"), str(e).removeprefix("Scene: "))
-    if not args.increment > 0:
-        return _fail("--increment", f"{args.increment} must be > 0")
-    if not 0 < args.strain < 0.9:
-        return _fail("--strain", f"{args.strain} must be in (0, 0.9)")
-    if args.increment > args.strain:
-        return _fail("--increment", f"{args.increment} is larger than --strain {args.strain}")
-    status = check_snapshots("shear", args.snapshots, args.strain)
+    if any(not x > 0 for x in args.increment):
+        return _fail("--increment", f"{args.increment} must all be > 0")
+    if args.cycles is not None or args.amplitude is not None:
+        if args.cycles is None or args.amplitude is None:
+            return _fail("--cycles", "--cycles and --amplitude go together")
+        if args.cycles < 1:
+            return _fail("--cycles", f"{args.cycles} must be >= 1")
+        if not 0 < args.amplitude < 0.5:
+            return _fail("--amplitude", f"{args.amplitude} must be in (0, 0.5)")
+        if args.strain is not None:
+            return _fail("--strain", "is not used with --cycles (the run ends after its cycles)")
+        if max(args.increment) > args.amplitude:
+            return _fail("--increment", f"{args.increment} is larger than --amplitude "
+                         f"{args.amplitude}")
+        reach = 4 * args.cycles * args.amplitude
+    else:
+        strain = DEFAULT_STRAIN if args.strain is None else args.strain
+        top = 10.0 if args.protocol == "simple-shear" else 0.9
+        if not 0 < strain < top:
+            return _fail("--strain", f"{strain} must be in (0, {top})")
+        if max(args.increment) > strain:
+            return _fail("--increment", f"{args.increment} is larger than --strain {strain}")
+        reach = strain
+    if args.constant_volume and args.protocol != "simple-shear":
+        return _fail("--constant-volume", "applies to --protocol simple-shear")
+    status = check_snapshots("shear", args.snapshots, reach)
     if status:
         return status
+    for name in ("pressure", "normal_stiffness", "stiffness_ratio", "density",
+                 "inertia_factor"):
+        values = getattr(args, name)
+        for v in (values if isinstance(values, list) else [values]):
+            if not v > 0:
+                return _fail("--" + name.replace("_", "-"), f"{values} must all be > 0")
+    if any(v < 0 for v in args.tangential_damping):
+        return _fail("--tangential-damping", f"{args.tangential_damping} must all be >= 0")
+    if args.trajectory is not None and not 0 < args.trajectory <= reach:
+        return _fail("--trajectory", f"{args.trajectory} must be in (0, {reach}]")
+    if args.initial is not None:
+        if args.resume:
+            return _fail("--initial", "applies to a new run, not to --resume")
+        if args.indentation is not None:
+            return _fail("--initial", "and --indentation exclude each other (a given packing "
+                         "is not recompacted)")
+        if len(args.initial) != args.assemblies:
+            return _fail("--initial", f"{len(args.initial)} files for --assemblies "
+                         f"{args.assemblies} (allowed: one per assembly)")
+        for path in args.initial:
+            if not path.is_file():
+                return _fail("--initial", f"{path} is not a file")
     if not args.dt_ratio > 0:
         return _fail("--dt-ratio", f"{args.dt_ratio} must be > 0")
     if args.dt_ratio > STABILITY_LIMIT:
         return _fail("--dt-ratio", f"{args.dt_ratio} is above the stability limit "
                      f"{STABILITY_LIMIT:.4f}")
-    if args.damping < 0:
-        return _fail("--damping", f"{args.damping} must be >= 0")
+    if any(z < 0 for z in args.damping):
+        return _fail("--damping", f"{args.damping} must all be >= 0")
     if args.indentation is not None and not 0 < args.indentation < 0.05:
         return _fail("--indentation", f"{args.indentation} must be in (0, 0.05)")
     if args.indentation is not None and args.resume:
@@ -207,6 +296,62 @@ def run(args) -> int:
         return 1
 
 
+def _reach(args) -> float:
+    """The accumulated path strain of the run the flags ask for."""
+    if args.cycles is not None:
+        return 4 * args.cycles * args.amplitude
+    return DEFAULT_STRAIN if args.strain is None else args.strain
+
+
+def _per_assembly(args) -> dict:
+    """{name: (B,) values} of the per-assembly flags (cycled over the assemblies)."""
+    b = args.assemblies
+    out = {}
+    for name in PER_ASSEMBLY:
+        if name == "increment":
+            continue  # the stage's
+        values = getattr(args, name)
+        out[name] = [values[k % len(values)] for k in range(b)]
+    return out
+
+
+def _increments(args):
+    inc = [args.increment[k % len(args.increment)] for k in range(args.assemblies)]
+    return inc[0] if len(set(inc)) == 1 else tuple(inc)
+
+
+def _stage(args):
+    """The stage the flags ask for (:class:`granjax.dem.Biaxial` or
+    :class:`granjax.dem.SimpleShear`)."""
+    from granjax.dem import Biaxial, SimpleShear
+
+    kw = {"increment": _increments(args)}
+    if args.cycles is not None:
+        kw.update(cycles=args.cycles, amplitude=args.amplitude)
+    else:
+        kw["strain"] = DEFAULT_STRAIN if args.strain is None else args.strain
+    if args.protocol == "simple-shear":
+        return SimpleShear(constant_volume=args.constant_volume, **kw)
+    return Biaxial(**kw)
+
+
+def _resumed_stage(args):
+    """The checkpoint's stage, with a new final ``--strain`` where one is given."""
+    import dataclasses
+
+    from granjax import runs
+    from granjax.dem.stages import Biaxial, stage_from_json
+
+    info = runs.checkpoint_info(args.out)
+    if "stage" not in info:  # a checkpoint from before stages: the paper's biaxial run
+        saved = Biaxial(strain=args.strain or DEFAULT_STRAIN)
+    else:
+        saved = stage_from_json(info["stage"])
+    if args.strain is not None and getattr(saved, "cycles", None) is None:
+        saved = dataclasses.replace(saved, strain=args.strain)
+    return saved
+
+
 def _run(args, writes: bool, quiet: bool) -> int:
     import dataclasses
 
@@ -239,20 +384,29 @@ def _run(args, writes: bool, quiet: bool) -> int:
                 print(f"granjax shear: no checkpoint in {args.out}: its run died before its "
                       "first one, started afresh", file=sys.stderr)
     if saved is not None:
+        strain = args.strain if args.strain is not None else None
         snaps = saved.snapshot_strains if args.snapshots is None else tuple(args.snapshots)
-        snaps = tuple(s for s in snaps if s <= args.strain + 1e-12)
-        scene = dataclasses.replace(saved, strain=args.strain, snapshot_strains=snaps)
+        if strain is not None:
+            snaps = tuple(s for s in snaps if s <= strain + 1e-12)
+        scene = dataclasses.replace(saved, strain=strain or saved.strain,
+                                    snapshot_strains=snaps)
     else:
+        reach = _reach(args)
         snaps = Scene().snapshot_strains if args.snapshots is None else tuple(args.snapshots)
+        if args.snapshots is None:
+            snaps = tuple(s for s in snaps if s <= reach + 1e-12)
         sizes = {} if args.diameters is None else {
             "diameters": tuple(args.diameters), "size_distribution": args.size_distribution,
             "fractions": None if args.fractions is None else tuple(args.fractions),
             "size_spread": args.size_spread}
         try:
-            scene = Scene(friction=args.friction[0], increment=args.increment,
-                          strain=args.strain, snapshot_strains=snaps, dt_ratio=args.dt_ratio,
-                          damping_ratio=args.damping, dtype=args.dtype,
-                          **sizes).with_disks(args.disks)
+            scene = Scene(friction=args.friction[0], increment=args.increment[0],
+                          strain=reach, snapshot_strains=snaps, dt_ratio=args.dt_ratio,
+                          damping_ratio=args.damping[0], dtype=args.dtype,
+                          pressure=args.pressure[0], normal_stiffness=args.normal_stiffness[0],
+                          stiffness_ratio=args.stiffness_ratio[0],
+                          tangential_damping=args.tangential_damping[0], density=args.density,
+                          inertia_factor=args.inertia_factor, **sizes).with_disks(args.disks)
             scene = scene.with_compaction(args.compaction)
         except ValueError as e:
             return _fail("arguments", str(e))
@@ -273,32 +427,47 @@ def _run(args, writes: bool, quiet: bool) -> int:
         if args.resume:
             t0 = time.perf_counter()
             result = shear(scene, None, out=args.out, resume=True, progress=not quiet,
-                           devices=args.devices)
+                           devices=args.devices, strain=args.strain,
+                           stage=_resumed_stage(args), trajectory=args.trajectory)
             wall["shear"] = time.perf_counter() - t0
         else:
             seeds = [args.seed + k for k in range(args.assemblies)]
-            mus = [args.friction[k % len(args.friction)] for k in range(args.assemblies)]
+            values = _per_assembly(args)
             t0 = time.perf_counter()
-            if args.indentation is None:
-                packed = compact(scene, seeds, friction=mus, progress=not quiet,
-                                 devices=args.devices)
+            if args.initial is not None:
+                from granjax.dem.assemblies import from_files
+
+                try:
+                    packed = from_files(args.initial, base=scene, **values)
+                except ValueError as e:
+                    return _fail("--initial", str(e))
+                scene = packed.scene
+            elif args.indentation is None:
+                packed = compact(scene, seeds, progress=not quiet, devices=args.devices,
+                                 **values)
             else:
                 scene, packed = pressure_for_indentation(
-                    scene, seeds, args.indentation, friction=mus, progress=not quiet,
-                    devices=args.devices)
+                    scene, seeds, args.indentation, friction=values["friction"],
+                    progress=not quiet, devices=args.devices)
             wall["compaction"] = time.perf_counter() - t0
             if writes:
                 with runs.stop_when_full(args.out, runs.COMPACTION):
-                    io.atomic_write_json(args.out / runs.COMPACTION, packed.summary())
+                    io.atomic_write_json(args.out / runs.COMPACTION,
+                                         {"packings": packed.summary()})
             t0 = time.perf_counter()
             result = shear(scene, packed, out=args.out, progress=not quiet,
-                           devices=args.devices)
+                           devices=args.devices, stage=_stage(args),
+                           trajectory=args.trajectory)
             wall["shear"] = time.perf_counter() - t0
     except (DEMError, runs.CheckpointError) as e:
         print(f"granjax shear: failed: {e}", file=sys.stderr)
         return 1
+    except ValueError as e:  # what the stage refuses of the packings (a tilted cell ...)
+        return _fail("arguments", str(e))
     hist = result.history
-    p0 = scene.pressure * scene.normal_stiffness
+    asm = result.assemblies
+    p0 = (np.asarray(asm.pressure) * np.asarray(asm.normal_stiffness))[
+        hist[:, runs.column("assembly")].astype(int)]
     report = {
         "scene": json.loads(scene.to_json()),
         "inertial_number": result.inertial_number.tolist(),
@@ -314,7 +483,8 @@ def _run(args, writes: bool, quiet: bool) -> int:
     with runs.stop_when_full(args.out, runs.RUN_RECORD):
         io.atomic_write_json(args.out / runs.RUN_RECORD, report)
     if not quiet:
-        print(f"granjax shear: {result.assemblies.size} assemblies to strain {scene.strain}, "
+        print(f"granjax shear: {result.assemblies.size} assemblies, {result.stage.name} to "
+              f"path strain {result.stage.total_path():.4g}, "
               f"I = {result.inertial_number[0]:.3g}, servo error mean "
               f"{report['servo_error_mean']:+.2%} (max {report['servo_error_max']:.2%}); "
               f"wrote {args.out}")

@@ -339,23 +339,38 @@ def make_params(scene: Scene, *, friction, normal_stiffness, stiffness_ratio,
 
 def init_batch(eng: Engine, position, velocity, spin, box, params: Params, growth: float = 1.0,
                *, spec: neighbors.NeighborSpec | None = None, min_side: float | None = None,
-               density: float = 1.0, pairs_per_disk: float = 0.0) -> DEMState:
+               density: float = 1.0, pairs_per_disk: float = 0.0, tilt=None,
+               tilt_ratio: float = 0.0) -> DEMState:
     """A batched :class:`DEMState` from host arrays: (B, N, 2) fractional positions, (B, N, 2)
     velocities, (B, N) spins, (B, 2) sides.
 
     The lists take ``spec``, or one sized by :func:`granjax.dem.neighbors.stage_spec` for
     the stage's smallest side ``min_side``, largest number density ``density`` (x the
     present one) and ``pairs_per_disk``. Every floating array takes the dtype of
-    ``params`` (the scene's)."""
+    ``params`` (the scene's). ``tilt`` (B,): the cells' tilts (a tilted engine only; the
+    cells of its lists sized for ``tilt_ratio``, the largest |t| / Ly)."""
     dtype = params.dt.dtype
     position = jnp.asarray(np.asarray(position).astype(dtype))
     box = jnp.asarray(np.asarray(box).astype(dtype))
     nbrs, _ = neighbors.allocate_batch(eng.neighbor_fns, position, box, eng.list_radius,
                                        growth=growth, radius=params.radius, skin=eng.skin,
                                        spec=spec, min_side=min_side, density=density,
-                                       pairs_per_disk=pairs_per_disk)
-    return eng.init(position, jnp.asarray(np.asarray(velocity).astype(dtype)),
-                    jnp.asarray(np.asarray(spin).astype(dtype)), box, nbrs, params)
+                                       pairs_per_disk=pairs_per_disk,
+                                       tilts=None if tilt is None else np.asarray(tilt),
+                                       tilt_ratio=tilt_ratio)
+    args = (position, jnp.asarray(np.asarray(velocity).astype(dtype)),
+            jnp.asarray(np.asarray(spin).astype(dtype)), box, nbrs, params)
+    if tilt is None:
+        return eng.init(*args)
+    if not eng.tilted:
+        raise ValueError(f"init_batch: tilt for the untilted cell control {eng.control!r}")
+    return _tilted_init(eng.simulator)(*args, jnp.asarray(np.asarray(tilt), dtype))
+
+
+@functools.lru_cache(maxsize=16)
+def _tilted_init(simulator):
+    """``jax.jit(jax.vmap(simulator.init))`` with the tilt argument, once per simulator."""
+    return jax.jit(jax.vmap(simulator.init))
 
 
 @functools.partial(jax.jit, static_argnames=("n",))

@@ -174,7 +174,8 @@ class DEMState:
 
 
 class Simulator(NamedTuple):
-    """``init(position, velocity, spin, box, neighbors, params) -> DEMState`` (one assembly),
+    """``init(position, velocity, spin, box, neighbors, params, tilt=None) -> DEMState`` (one
+    assembly; ``tilt`` for a tilted cell control),
     ``step(state, params) -> state`` (a batch, leading assembly axis; frozen assemblies
     kept) and ``run(state, params, n_steps) -> state`` (one assembly, up to ``n_steps``
     steps, stopping after an error or ``done``)."""
@@ -379,10 +380,13 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
     if neighbor_fns is None:
         neighbor_fns = neighbors.fns_for(float(list_radius))[1]
 
-    def init(position, velocity, spin, box, nbrs, params: Params) -> DEMState:
+    def init(position, velocity, spin, box, nbrs, params: Params, tilt=None) -> DEMState:
         dtype = position.dtype
         c = nbrs.idx.shape[-1]
         zero = jnp.zeros((), dtype)
+        if tilt is not None and not tilted:
+            raise ValueError(f"init: a tilt for the untilted cell control {control!r}")
+        t = zero if tilt is None else jnp.asarray(tilt, dtype)
         state = DEMState(
             position=neighbors.wrap(position), velocity=velocity, spin=spin,
             force=jnp.zeros_like(position), torque=jnp.zeros_like(spin),
@@ -395,8 +399,8 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
             contacts=jnp.zeros((), jnp.int32), step=jnp.zeros((), jnp.int32),
             rebuilds=jnp.zeros((), jnp.int32), done=jnp.zeros((), bool),
             error=jnp.zeros((), jnp.int32), error_step=jnp.full((), -1, jnp.int32),
-            tilt=zero, tilt0=zero, tilt_rate=zero, flips=jnp.zeros((), jnp.int32),
-            reference_tilt=zero,
+            tilt=t, tilt0=t, tilt_rate=zero, flips=jnp.zeros((), jnp.int32),
+            reference_tilt=t,
         )
         return _correct(state, params, advance=False)
 

@@ -114,6 +114,10 @@ def prepare(stage: Stage, asm: Assemblies, *, chunk_length: int = 256,
     The state's cell becomes the stage's reference (box0, tilt0), its steps 0."""
     scene = asm.scene
     b = asm.size
+    if not stage.tilted and np.any(np.asarray(asm.state.tilt) != 0):
+        raise ValueError(f"{stage.name}: the assemblies' cells are tilted (t = "
+                         f"{np.asarray(asm.state.tilt).tolist()}; allowed: untilted cells, or "
+                         "a simple-shear or strain-path stage)")
     kwargs = stage.params(scene, b)
     inc = np.asarray(kwargs["increment"], np.float64)
     final = stage.final_steps(inc)

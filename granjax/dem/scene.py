@@ -179,7 +179,9 @@ class Scene:
         _check(self.density > 0, "density", self.density, "> 0")
         _check(0 < self.pressure < 0.05, "pressure", self.pressure, "0 < p/kn < 0.05")
         _check(self.increment > 0, "increment", self.increment, "> 0")
-        _check(0 < self.strain < 0.9, "strain", self.strain, "0 < strain < 0.9")
+        # a biaxial stage's engineering strain stays below 0.9 (granjax.dem.Biaxial checks);
+        # a shear strain may be any
+        _check(0 < self.strain < 100, "strain", self.strain, "0 < strain < 100")
         for s in self.snapshot_strains:
             _check(0 <= s <= self.strain + 1e-12, "snapshot_strains", s,
                    f"0 <= s <= strain ({self.strain})")

@@ -200,6 +200,13 @@ class Biaxial(_Shearing):
     name = "biaxial"
     control = "biaxial"
 
+    def __post_init__(self):
+        super().__post_init__()
+        for what, v in (("strain", self.strain), ("amplitude", self.amplitude)):
+            if v is not None and not v < 0.9:
+                raise ValueError(f"biaxial: {what} = {v} is out of range (allowed: < 0.9, the "
+                                 "width's engineering strain)")
+
     def list_sizing(self, boxes, increments):
         reach = self.total_path() if not self.cyclic else float(self.amplitude)
         reach = min(reach, 0.9)

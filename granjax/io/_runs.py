@@ -49,7 +49,8 @@ from granjax.io import _files as io
 #: (integer id), the stage's signed strain (biaxial: the compressive engineering strain
 #: 1 - Lx/Lx0; simple shear: the shear strain gamma), the stress diagonal s11, s22 (force per
 #: length, units of kn), p = (s11 + s22)/2, q/p = (s11 - s22)/(s11 + s22), the porosity,
-#: contacts per disk (2 M / N), the inertial number, then the shear stress s12, the shear
+#: contacts per disk (2 M / N), the inertial number, then the shear stress s12 (compression
+#: positive: s12 < 0 where the shear strain is > 0, the top moving towards +x), the shear
 #: strain (simple shear: gamma; biaxial: the engineering shear strain e_x - e_y =
 #: Ly/Ly0 - Lx/Lx0), tau/p = s12 / p, and the accumulated path strain (the strain of a
 #: monotonic stage; the sum of |d strain| of a cyclic one).
@@ -334,6 +335,14 @@ class HistoryWriter:
 
 
 # --- snapshots ---------------------------------------------------------------------------------
+
+def compaction_packings(record) -> list[dict]:
+    """The per-assembly entries of a ``compaction.json`` record: ``{"packings": [...]}``, or
+    the bare list older runs wrote."""
+    if isinstance(record, dict):
+        return list(record.get("packings", []))
+    return list(record)
+
 
 def snapshot_name(assembly: int, strain: float) -> str:
     """The file name of the snapshot of ``assembly`` at ``strain``:

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from granjax import paper
+from granjax import paper, runs
 from granjax.reproduce._notes import RESOLVED, _ok, fmt, pm
 from granjax.reproduce._records import Attached
 
@@ -43,8 +43,8 @@ def compaction_numbers(out: str | os.PathLike, main_run: str | os.PathLike | Non
                  for pk in json.loads(f.read_text()).get("packings", [])]
     source = "compaction markers"
     if not vals and main_run is not None and (Path(main_run) / "compaction.json").exists():
-        vals = [pk.get("mean_indentation_over_mean_radius") for pk in json.loads(
-            (Path(main_run) / "compaction.json").read_text())]
+        vals = [pk.get("mean_indentation_over_mean_radius") for pk in runs.compaction_packings(
+            json.loads((Path(main_run) / "compaction.json").read_text()))]
         source = "the main run's compaction.json"
     vals = [float(x) for x in vals if x is not None]
     if not vals:
