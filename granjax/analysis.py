@@ -612,3 +612,182 @@ def model_distance(values, marginal, pn) -> tuple[float, float]:
     out = float(p[~on].sum())
     m = on & (p > 0)
     return float(np.sum(p[m] * np.log(p[m] / q[m]))), out
+
+
+#: The fixed exponents compared by :func:`limit_estimate` (b = 1/2 and b = 1 of x0 + a I^b).
+LIMIT_EXPONENTS = (0.5, 1.0)
+#: The exponents over which :func:`limit_estimate` profiles b for its uncertainty.
+LIMIT_EXPONENT_RANGE = (0.25, 2.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class LimitEstimate:
+    r"""The I -> 0 limit of a statistic from its runs' values and standard errors.
+
+    Attributes:
+      x0: the limit of the chosen form x0 + a I^b (b fixed: :attr:`exponent`).
+      se: its standard error, the statistical and the exponent's parts in quadrature.
+      stat_se: the statistical part: the linear fit's covariance from each run's own s.e.
+        (weighted), or from the fit's residuals where a run has no s.e. (unweighted); scaled
+        by :attr:`scale` = sqrt(chi^2/dof) where that exceeds 1.
+      exponent_se: the exponent's part: the largest shift of x0 as b runs over the profile
+        interval chi^2(b) <= chi^2_min + scale^2 within :data:`LIMIT_EXPONENT_RANGE`.
+      exponent: the fixed b chosen by the model comparison (the smallest chi^2 among
+        :data:`LIMIT_EXPONENTS`; each has two parameters, so this is also the smallest AIC).
+      exponent_interval: [lo, hi] of the profile interval of b.
+      candidates: {b: {"x0", "stat_se", "chi2"}} of every exponent compared.
+      model_alternative: x0 of the second form x0 / (1 + c I^b) at the same b.
+      model_systematic: |x0 − model_alternative|, the model-form systematic.
+      total_se: se and model_systematic in quadrature (what a verdict uses).
+      dof: degrees of freedom of the chosen fit (runs − 2).
+      chi2: its chi^2 (weighted) or residual sum of squares over the residual variance.
+      weighted: True when every run has a standard error.
+      runs_without_se: how many runs have none (fewer than 3 assemblies).
+      inertial_number, mean, sem: (K,) the data, sorted by I.
+    """
+
+    x0: float
+    se: float
+    stat_se: float
+    exponent_se: float
+    exponent: float
+    exponent_interval: tuple[float, float]
+    candidates: dict
+    model_alternative: float
+    model_systematic: float
+    total_se: float
+    dof: int
+    chi2: float
+    scale: float
+    weighted: bool
+    runs_without_se: int
+    inertial_number: np.ndarray
+    mean: np.ndarray
+    sem: np.ndarray
+
+    def __call__(self, inertial) -> np.ndarray:
+        """The chosen fitted curve x0 + a I^b at ``inertial``."""
+        return _linear_limit(self.inertial_number, self.mean, self._w(), self.exponent,
+                             curve=np.asarray(inertial, dtype=float))
+
+    def _w(self):
+        return 1.0 / self.sem**2 if self.weighted else np.ones_like(self.mean)
+
+    def to_dict(self) -> dict:
+        """JSON-ready dict of every field."""
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        for k in ("inertial_number", "mean", "sem"):
+            out[k] = [None if not np.isfinite(x) else float(x) for x in out[k]]
+        out["exponent_interval"] = list(self.exponent_interval)
+        out["candidates"] = {f"{b:g}": v for b, v in self.candidates.items()}
+        return out
+
+
+def _linear_limit(inertial, y, w, b, curve=None):
+    """Weighted least squares of y = x0 + a I^b at fixed b: (x0, var0 (unit-weight
+    covariance (X^T W X)^-1 [0, 0]), chi^2 = sum w r^2); with ``curve``, the fit at it."""
+    basis = np.stack([np.ones_like(inertial), inertial**b], axis=1)
+    xtwx = basis.T @ (basis * w[:, None])
+    coef = np.linalg.solve(xtwx, basis.T @ (w * y))
+    if curve is not None:
+        return coef[0] + coef[1] * curve**b
+    r = y - basis @ coef
+    return float(coef[0]), float(np.linalg.inv(xtwx)[0, 0]), float(np.sum(w * r**2))
+
+
+def _profile(inertial, y, w, grid):
+    """(x0, chi^2) of the fixed-b fits of :func:`_linear_limit` for every b of ``grid`` at
+    once (the 2 × 2 normal equations in closed form)."""
+    u = inertial[None, :] ** grid[:, None]  # (G, K)
+    s0, s1, s2 = w.sum(), (w * u).sum(1), (w * u * u).sum(1)
+    t0, t1 = (w * y).sum(), (w * u * y).sum(1)
+    det = s0 * s2 - s1 * s1
+    x0 = (s2 * t0 - s1 * t1) / det
+    a = (s0 * t1 - s1 * t0) / det
+    r = y[None, :] - x0[:, None] - a[:, None] * u
+    return x0, (w * r * r).sum(1)
+
+
+def limit_estimate(inertial: Sequence[float], mean: Sequence[float], sem: Sequence, *,
+                   exponents: Sequence[float] = LIMIT_EXPONENTS,
+                   exponent_range: tuple[float, float] = LIMIT_EXPONENT_RANGE
+                   ) -> LimitEstimate:
+    r"""The quasi-static limit x0 of x(I) = x0 + a I^b with two free parameters.
+
+    The exponent is not fitted with x0 and a (three parameters through four or five runs
+    leave one degree of freedom or none, and x0 can then land anywhere): each b of
+    ``exponents`` is fitted as a straight line in I^b, the one with the smallest chi^2 is
+    kept (dof = K − 2), and the exponent's uncertainty is propagated by profiling chi^2(b)
+    over ``exponent_range``. Each run enters with its own standard error
+    (:func:`jackknife_sem` over its assemblies; for fixed b and weights x0 is linear in the
+    runs' values, so the covariance below is the jackknife's variance of x0 exactly). A run
+    without one (fewer than 3 assemblies) makes the fit unweighted, its error taken from
+    the residuals. A second form,
+
+    .. math:: x(I) = \frac{x_0}{1 + c I^b}\quad(1/x \text{ linear in } I^b),
+
+    gives the model-form systematic |x0 − x0'|.
+
+    Args:
+      inertial: (K,) inertial numbers, K >= 4, all > 0.
+      mean: (K,) the runs' statistic.
+      sem: (K,) its standard errors (None or NaN where a run has none).
+      exponents: the fixed exponents compared.
+      exponent_range: the profile range of b.
+
+    Returns:
+      :class:`LimitEstimate`.
+
+    Raises:
+      ValueError: fewer than 4 runs, a non-positive I, or a non-finite value.
+    """
+    inertial = np.asarray(inertial, dtype=float)
+    y = np.asarray(mean, dtype=float)
+    se = np.array([np.nan if v is None else float(v) for v in sem], dtype=float)
+    if not (inertial.ndim == 1 and inertial.size == y.size == se.size):
+        raise ValueError(f"limit_estimate: {inertial.size} inertial numbers, {y.size} values "
+                         f"and {se.size} standard errors")
+    if inertial.size < 4:
+        raise ValueError(f"limit_estimate: {inertial.size} runs, needs >= 4 (two parameters, "
+                         ">= 2 degrees of freedom)")
+    if np.any(inertial <= 0) or not np.all(np.isfinite(y)):
+        raise ValueError("limit_estimate: inertial numbers must be > 0 and values finite")
+    if not exponents or any(b <= 0 for b in exponents):
+        raise ValueError(f"limit_estimate: exponents = {tuple(exponents)} must be > 0")
+    order = np.argsort(inertial)
+    inertial, y, se = inertial[order], y[order], se[order]
+    missing = int(np.sum(~(np.isfinite(se) & (se > 0))))
+    weighted = missing == 0
+    w = 1.0 / se**2 if weighted else np.ones_like(y)
+    dof = inertial.size - 2
+
+    fits = {float(b): _linear_limit(inertial, y, w, float(b)) for b in exponents}
+    b0 = min(fits, key=lambda b: fits[b][2])
+    x0, var0, chi2 = fits[b0]
+    if weighted:
+        scale = max(1.0, float(np.sqrt(chi2 / dof)))
+        unit = 1.0  # chi^2 in units of the runs' own variances
+    else:
+        unit = chi2 / dof  # residual variance of one run
+        scale = 1.0
+    stat_var = var0 * (scale**2 if weighted else unit)
+    # the exponent's profile: chi^2(b) within scale^2 (weighted) or one residual variance
+    grid = np.linspace(exponent_range[0], exponent_range[1], 176)
+    px0, pc2 = _profile(inertial, y, w, grid)
+    c2 = pc2 / unit
+    inside = c2 <= c2.min() + scale**2
+    x0s = px0[inside]
+    exp_se = float(np.max(np.abs(x0s - x0)))
+    bi = grid[inside]
+    # the second form: 1/x = 1/x0 + (c/x0) I^b, weights from se(1/x) = se / x^2
+    alt_inv, _v, _c = _linear_limit(inertial, 1.0 / y, w * y**4, b0)
+    alt = 1.0 / alt_inv
+    sys = abs(alt - x0)
+    stat_se = float(np.sqrt(stat_var))
+    tot = float(np.hypot(stat_se, exp_se))
+    cands = {b: {"x0": f[0], "stat_se": float(np.sqrt(f[1] * (scale**2 if weighted else
+                                                              f[2] / dof))),
+                 "chi2": f[2] / unit} for b, f in fits.items()}
+    return LimitEstimate(x0, tot, stat_se, exp_se, b0, (float(bi.min()), float(bi.max())),
+                         cands, float(alt), float(sys), float(np.hypot(tot, sys)), dof,
+                         float(chi2 / unit), scale, weighted, missing, inertial, y, se)

@@ -128,3 +128,77 @@ def test_kl_divergence():
     assert analysis.kl_divergence([0.5, 0.5], [1.0, 0.0]) == np.inf
     assert analysis.kl_divergence([1, 3], [2, 2]) == pytest.approx(
         0.25 * np.log(0.5) + 0.75 * np.log(1.5))
+
+
+# -- the I -> 0 estimator of the reports (limit_estimate) ---------------------------------------
+_I_SERIES = np.array([9.2e-5, 2.3e-4, 4.6e-4, 9.2e-4, 1.8e-3])  # the paper-scale I series
+_SIGMA = np.array([0.004, 0.003, 0.003, 0.001, 0.003])  # its rattler-fraction s.e. (rounded)
+
+
+@pytest.mark.parametrize(("b_true", "a"), [(0.5, -3.9), (1.0, 11.5), (0.7, 1.5)])
+@pytest.mark.parametrize("with_se", [True, False])
+def test_limit_estimate_covers_the_true_limit(b_true, a, with_se):
+    # a known law x0 + a I^b with noise of known size, 400 times: the stated total error
+    # covers the true x0 at 2 s.e. in at least 95 % of the trials less 3 binomial s.e.
+    # (sqrt(0.95 * 0.05 / 400) = 0.011); b = 0.7 is not one of the compared exponents, so
+    # there the exponent's profile has to carry the difference
+    rng = np.random.default_rng(int(10 * b_true) + with_se)
+    x0, trials, hits = 0.145, 400, 0
+    for _ in range(trials):
+        y = x0 + a * _I_SERIES**b_true + _SIGMA * rng.standard_normal(_I_SERIES.size)
+        e = analysis.limit_estimate(_I_SERIES, y, _SIGMA if with_se else [None] * 5)
+        hits += abs(e.x0 - x0) <= 2 * e.total_se
+        assert e.dof == 3 and e.weighted == with_se
+    assert hits / trials >= 0.95 - 3 * np.sqrt(0.95 * 0.05 / trials)
+
+
+def test_limit_estimate_statistical_error_is_the_scatter_of_x0():
+    # at the true exponent the statistical s.e. (before the sqrt(chi2/dof) inflation) is the
+    # standard deviation of x0 over repeated experiments: 1000 trials measure that std to
+    # 1/sqrt(2 * 999) = 2.2 %, so 8 % is more than 3 s.e.
+    rng = np.random.default_rng(5)
+    x0s, se = [], None
+    for _ in range(1000):
+        y = 3.26 - 3.9 * _I_SERIES**0.5 + _SIGMA * rng.standard_normal(_I_SERIES.size)
+        e = analysis.limit_estimate(_I_SERIES, y, _SIGMA, exponents=(0.5,))
+        x0s.append(e.x0)
+        se = e.stat_se / e.scale
+    assert np.std(x0s, ddof=1) == pytest.approx(se, rel=0.08)
+    assert abs(np.mean(x0s) - 3.26) < 4 * se / np.sqrt(1000)  # unbiased
+
+
+def test_limit_estimate_statistical_error_is_the_jackknife_of_the_refit():
+    # each run's s.e. is its jackknife over assemblies; at fixed b and weights x0 is linear in
+    # the runs' values, so the covariance equals the jackknife variance of the refit (runs'
+    # variances added) to rounding
+    rng = np.random.default_rng(9)
+    runs = [0.145 + 11.5 * i + 0.01 * rng.standard_normal(8) for i in _I_SERIES]
+    mean = np.array([r.mean() for r in runs])
+    sem = np.array([analysis.mean_sem(r)[1] for r in runs])
+    e = analysis.limit_estimate(_I_SERIES, mean, sem, exponents=(1.0,))
+    w = 1 / sem**2
+    var = 0.0
+    for k, r in enumerate(runs):
+        def refit(keep, k=k, r=r):
+            m = mean.copy()
+            m[k] = r[keep].mean()
+            basis = np.stack([np.ones(5), _I_SERIES], 1)
+            return np.linalg.solve(basis.T @ (basis * w[:, None]), basis.T @ (w * m))[0]
+
+        var += analysis.jackknife_sem(refit, r.size) ** 2
+    assert e.stat_se / e.scale == pytest.approx(np.sqrt(var), rel=1e-9)
+
+
+def test_limit_estimate_model_systematic_and_exponent_choice():
+    # data exactly on x0 / (1 + c I): the second form recovers x0, and the systematic is the
+    # power law's miss; data exactly on x0 + a sqrt(I): b = 1/2 is chosen with chi^2 ~ 0
+    y = 0.11 / (1 + 300 * _I_SERIES)
+    e = analysis.limit_estimate(_I_SERIES, y, _SIGMA, exponents=(1.0,))
+    assert e.model_alternative == pytest.approx(0.11, rel=1e-9)
+    assert e.model_systematic == pytest.approx(abs(e.x0 - 0.11), rel=1e-9)
+    y2 = 3.26 - 3.9 * np.sqrt(_I_SERIES)
+    e2 = analysis.limit_estimate(_I_SERIES, y2, _SIGMA)
+    assert e2.exponent == 0.5 and e2.chi2 < 1e-12 and e2.x0 == pytest.approx(3.26, abs=1e-9)
+    assert e2.candidates[1.0]["chi2"] > 1.0
+    with pytest.raises(ValueError, match="needs >= 4"):
+        analysis.limit_estimate(_I_SERIES[:3], y2[:3], _SIGMA[:3])

@@ -108,7 +108,7 @@ def test_entropy_gap_sign_decides_the_sentence(folders):
 
 def test_table2_order_follows_the_distances(folders):
     (_, yes), (_, no) = _contrast(folders, order=(True, False))
-    assert "| Table 2 order | I > II > III | I > II > III | reproduced:" in yes
+    assert "| Table 2 order | I > II > III | I > II > III | reproduced, each step at z ≥ 2:" in yes
     assert "| Table 2 order | I > II > III | II > I > III | NOT reproduced:" in no
 
 
@@ -126,15 +126,16 @@ def test_trend_toward_the_limit_follows_the_series(folders):
 
 def test_friction_crossing_follows_the_sweep(folders):
     (_, cross), (_, none) = _contrast(folders, crossing=(True, False))
-    assert "Model II above the DEM at μ = 0.3, 0.5, 0.7, 0.9; below at 0.1" in cross
-    assert "Model II above the DEM at μ = 0.1, 0.3, 0.5, 0.7, 0.9; below at none" in none
+    assert "Model II above the DEM (z ≥ 2) at μ = 0.3, 0.5, 0.7, 0.9; below at 0.1" in cross
+    assert "Model II above the DEM (z ≥ 2) at μ = 0.1, 0.3, 0.5, 0.7, 0.9; below at none" in none
 
 
 def test_bounds_and_identities_are_computed(folders):
     s, text = _report(folders, "a", _record())
     assert s["journal_seed_spread_p5"] == 0.2
-    assert "above the paper's bound (2.2× it)" in text  # P5: 0.2 against 9 %
-    assert "below the paper's bound (0.8× it)" in text  # H_l: 0.4 % against 0.5 %
+    assert "above the paper's bound 9 % (2.2× it, z = +" in text  # P5: 0.2 against 9 %
+    # H_l: 0.4 % against 0.5 %, s.e. of a std of 50 seeds 0.4/√98 % -> z = -2.5
+    assert "below the paper's bound 0.5 % (0.8× it, z = -2.5)" in text
     assert "= 2n̄/(n̄ − 2) of the reported n̄" in text
     a = _record()
     a["pooled"]["mean_valence"] += 1e-3
@@ -253,13 +254,14 @@ def test_crossing_indentation_lammps_and_lowest_rows(folders):
                    "deficit_large_deg": 183.0, "deficit_large_deg_sem": 0.1}
     s, text = _report(folders, "a", a)
     assert s["friction_crossing"]["paper_statement_holds"]
-    assert "the paper's statement holds: Model II above the DEM at μ = 0.3" in text
+    assert ("the paper's statement holds: Model II above the DEM (z ≥ 2, pooled within-μ "
+            "s.e.) at μ = 0.3") in text
     assert "| 0.0002 | 0.0004 ± 1e-06 | 2.00× the paper's target" in text
     # LAMMPS at I = 1e-3: halfway in log I between 5e-4 and 2e-3 -> 0.265
     assert s["q_over_p_lammps"]["lammps"] == pytest.approx(0.265)
-    assert "0.284 ± 0.003 against 0.265 ± 0.004" in text and "3.8 s.e. apart" in text
+    assert "0.284 ± 0.003 against 0.265 ± 0.004" in text and "(z = +3.8)" in text
     # the lowest-I table: n̄ moved toward the paper, Model II's distance did not move
-    assert "| n̄ | 3.23 | 3.110 ± 0.002 | 3.225 ± 0.002 | +0.115 (+40.7 s.e.) | yes |" in text
+    assert "| n̄ | 3.23 | 3.110 ± 0.002 | 3.225 ± 0.002 | +0.115 (z = +40.7) | yes |" in text
     assert "| Table 2: distance of Model II | 0.077 | 0.1200 ± 0.0020 | 0.1200 ± 0.0020 |" in text
     b = _record(crossing=False)
     s2, text2 = _report(folders, "b", b)
@@ -341,7 +343,8 @@ def test_variant_files_decide_which_candidates_remain(tmp_path, closing):
     assert s["rattler_variants"][0] == {"variant": "iterated, island rule (default)",
                                         "rattler_fraction": 0.145, "sem": 0.003}
     assert s["deficit_variants"][1]["small_deg"] == 143.0
-    assert "| physics | damping_ratio=0.05 |" in text and "excluded: within 1.0 s.e. of 0" in text
+    assert "| physics | damping_ratio=0.05 |" in text
+    assert "excluded: consistent with 0 (z = +1.0)" in text
     assert "excluded: 0.5 points, under a fifth of the 3.5-point gap" in text  # single pass
     assert "Default: `load-bearing, 2π − 2θ` (the measured graph's neighbour sets)" in text
     if closing:

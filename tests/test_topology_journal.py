@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import test_topology_support as sup
-from hypothesis import given
+from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from granjax import topology
@@ -173,8 +173,7 @@ def _lifted_patch_size(faces: topology.Faces, j: topology.Journal) -> tuple[int,
 @given(case=sup.packing_maps(48, iterations=(150,)), laps=st.sampled_from([1, 2]))
 def test_round_trip_random_packings(case, laps):
     faces, seeds = case
-    if faces is None:
-        return
+    assume(faces is not None)  # a graph that is not cellular is no example, not a pass
     simple = all(
         len(set(faces.origin[faces.face_walk(f)].tolist())) == faces.valence[f]
         for f in range(faces.num_faces)
@@ -201,12 +200,11 @@ def test_round_trip_random_packings(case, laps):
         assert j.num_real == laps * faces.num_faces
         if simple:  # the lifted particle graph has no parallel edges
             assert not np.any(j.reason == topology.PARALLEL)
-    if not simple:
-        return
-    dual = topology.dual_faces(faces)
-    jd = topology.dual_journal(faces, num_faces=laps * faces.num_nodes, reading="lifted")
-    assert_same(round_trip(jd), jd)
-    assert _lifted_patch_size(dual, jd) == (jd.num_nodes, jd.num_edges)
+    if simple:  # the dual's lifted journal: only where no face visits a node twice
+        dual = topology.dual_faces(faces)
+        jd = topology.dual_journal(faces, num_faces=laps * faces.num_nodes, reading="lifted")
+        assert_same(round_trip(jd), jd)
+        assert _lifted_patch_size(dual, jd) == (jd.num_nodes, jd.num_edges)
 
 
 @pytest.mark.parametrize(

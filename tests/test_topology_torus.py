@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import test_topology_support as sup
-from hypothesis import given
+from hypothesis import assume, given
 from hypothesis import strategies as st
 from test_topology_journal import planar_map
 
@@ -179,8 +179,7 @@ def _round_trip(faces: topology.Faces, j: topology.Journal):
        terminus=st.sampled_from(topology.TERMINI))
 def test_round_trip_random_periodic_graphs(case, terminus):
     faces, seeds = case
-    if faces is None:
-        return
+    assume(faces is not None)  # a graph that is not cellular is no example, not a pass
     for s in seeds:
         _round_trip(faces, topology.journal(faces, seed=s, terminus=terminus))
     _round_trip(topology.dual_faces(faces), topology.dual_journal(faces, terminus=terminus))

@@ -1,10 +1,11 @@
 """The prose of report.md: every sentence a function of the summary and the typed results
 (:class:`~granjax.reproduce._records.Reproduction`).
 
-Each statement is phrased from the sign and the size of a computed difference and quotes its
-standard error (a difference within :data:`RESOLVED` standard errors is called unresolved);
-the paper's values come from :mod:`granjax.paper`. Nothing here names a machine, a person or
-the history of a build: the command, the scale and the costs only.
+Each verdict is a record of :func:`granjax.reproduce._verdicts.verdict` kept in the summary's
+``verdicts`` (looked up here by its statistic's name) and phrased with its z: above or below
+only at |z| >= :data:`RESOLVED`, otherwise "consistent with"; identities are labelled as
+identities. The paper's values come from :mod:`granjax.paper`. Nothing here names a machine,
+a person or the history of a build: the command, the scale and the costs only.
 """
 
 from __future__ import annotations
@@ -12,9 +13,9 @@ from __future__ import annotations
 import math
 
 from granjax import paper
+from granjax.reproduce._verdicts import RESOLVED, find, phrase, resolved, ztext
 
-#: Differences smaller than this many standard errors are reported as unresolved.
-RESOLVED = 2.0
+__all__ = ["RESOLVED"]
 
 #: The estimators, named once for the report.
 ESTIMATORS = (
@@ -24,8 +25,10 @@ ESTIMATORS = (
     "assemblies, the peak and critical strains are found per assembly and averaged. Standard "
     "errors: std/√B for means over assemblies, the delete-a-group jackknife over assemblies "
     "(≤ 20 groups; `granjax.analysis.jackknife_sem`) for every other statistic, the I → 0 "
-    "limits included; *limit* = x0 of x0 + a·I^b fitted over the I series (below), shown with "
-    "its range over the fit ranges and the lowest I measured directly.")
+    "limits' inputs included; *limit* = x0 of x0 + a·I^b with b fixed by a model comparison "
+    "(below), ± its statistical and exponent error, with the model-form systematic beside it. "
+    "Verdicts: above or below only at |z| ≥ 2 combined s.e. (z quoted), otherwise "
+    "consistent with; identities are labelled as such.")
 
 
 def fmt(x, d: int = 3) -> str:
@@ -50,35 +53,28 @@ def pm(m, s, digits: int = 3, pct: bool = False) -> str:
     return f"{k * m:.{digits}f} ± {k * s:.{digits}f}{unit}"
 
 
-def _sig(d: float, se) -> float | None:
-    return abs(d) / se if _ok(se) and se > 0 else None
+def versus(s: dict, name: str, digits: int = 3, pct: bool = False,
+           what: str = "the paper's") -> str:
+    """The phrase of the verdict record ``name`` of the summary: "0.119 below the paper's 3.23
+    (z = −107)", or "consistent with the paper's 3.23 (z = +1.2)"."""
+    rec = find(s, name)
+    if rec is None:
+        return f"{what} value: no verdict for {name} in this analysis"
+    return phrase(rec, digits, pct, what)
 
 
-def versus(ours, sem, ref, digits: int = 3, pct: bool = False, what: str = "the paper's") -> str:
-    """"0.119 below the paper's 3.23 (107 s.e.)", or "within 1.2 s.e. of …"."""
-    if not _ok(ours) or ref is None:
-        return f"{what} {ref}: no value here"
-    k = 100.0 if pct else 1.0
-    unit = " points" if pct else ""
-    d = ours - ref
-    z = _sig(d, sem)
-    r = f"{k * ref:g}{' %' if pct else ''}"
-    if z is not None and z < RESOLVED:
-        return f"within {z:.1f} s.e. of {what} {r}"
-    side = "above" if d > 0 else "below"
-    tail = f" ({z:.0f} s.e.)" if z is not None else ""
-    return f"{k * abs(d):.{digits}f}{unit} {side} {what} {r}{tail}"
-
-
-def valence_identity(nb, lb) -> str:
-    """Whether the reported l̄ equals 2 n̄ / (n̄ − 2) of the reported n̄."""
-    if not (_ok(nb) and _ok(lb)) or nb <= 2:
+def valence_identity(s: dict) -> str:
+    """The reported l̄ against 2 n̄ / (n̄ − 2) of the reported n̄: an identity of the pooled
+    sums (Euler's relation on each torus graph), labelled as one."""
+    rec = find(s, "mean_valence")
+    if rec is None or rec["value"] is None:
         return "l̄ = 2n̄/(n̄ − 2): not checkable here"
-    pred = paper.mean_valence_of(nb)
-    d = lb - pred
-    if abs(d) <= 1e-9 * abs(pred):
-        return f"= 2n̄/(n̄ − 2) of the reported n̄ ({pred:.4f}; pooled sums)"
-    return f"2n̄/(n̄ − 2) of the reported n̄ is {pred:.4f} ({d:+.2g}: not one pooled sum)"
+    d = rec["value"] - rec["reference"]
+    if abs(d) <= 1e-9 * abs(rec["reference"]):
+        return (f"= 2n̄/(n̄ − 2) of the reported n̄ ({rec['reference']:.4f}): an identity of "
+                "the pooled sums (Euler's relation), not a test")
+    return (f"2n̄/(n̄ − 2) of the reported n̄ is {rec['reference']:.4f} ({d:+.2g}: not one "
+            "pooled sum; an identity on each graph)")
 
 
 def peak_note(s: dict) -> str:
@@ -92,17 +88,12 @@ def peak_note(s: dict) -> str:
             f"{100 * w1[1]:.1f} % strain and within 2 % over {100 * w2[0]:.1f}–"
             f"{100 * w2[1]:.1f} %")
     inside = w2[0] <= paper.PEAK_STRAIN <= w2[1]
-    txt += (f", which {'holds' if inside else 'does not hold'} the paper's "
+    txt += (f", an interval that {'contains' if inside else 'does not contain'} the paper's "
             f"{100 * paper.PEAK_STRAIN:.0f} %")
+    rec = find(s, "peak_strain")
+    if rec is not None:
+        txt += f"; the mean is {phrase(rec, 1, True)}"
     return txt
-
-
-def _range_side(x, lo, hi) -> str:
-    if x < lo:
-        return "below"
-    if x > hi:
-        return "above"
-    return "within"
 
 
 def critical_note(s: dict, r) -> str:
@@ -117,92 +108,110 @@ def critical_note(s: dict, r) -> str:
     if f3.critical_strain_settled is not None:
         txt += f"; {f3.critical_strain_settled} of {f3.assemblies} assemblies settle"
     c = s.get("critical_strain")
-    if _ok(c):
-        txt += f"; {_range_side(c, lo, hi)} the paper's {rng}"
+    rec = find(s, "critical_strain")
+    if _ok(c) and rec is not None:
+        txt += f"; {phrase(rec, 1, True)}"
     mc = f3.critical_strain_mean_curve
     if mc is None and not _ok(c):  # older analyses: the mean-curve rule's strain only
         mc = f3.critical_strain
     if _ok(mc):
+        where = "inside" if lo <= mc <= hi else "outside"
         txt += (f"; the mean-curve rule (q/p within ±10 %, solid fraction within ±0.002 of the "
-                f"16–25 % means): {100 * mc:.1f} %, {_range_side(mc, lo, hi)} it")
+                f"16–25 % means): {100 * mc:.1f} % ({where} the paper's {rng}; one curve, no "
+                "s.e.)")
     return txt
 
 
 def entropy_gap_note(s: dict) -> str:
-    """The gap Model I − measured H_l, phrased by its sign, beside the paper's."""
-    g = (s["model1_entropy"] - s["journal_entropy"]) if _ok(s.get("journal_entropy")) else None
-    if g is None:
+    """The gap Model I − measured H_l (its s.e. the measured H_l's statistical and systematic
+    errors), phrased by its verdict, beside the paper's."""
+    rec = find(s, "entropy_gap")
+    if rec is None or rec["value"] is None:
         return ""
+    g = rec["value"]
     pg = paper.entropy_gap()
-    z = _sig(g, s.get("journal_entropy_sem"))
-    if z is not None and z < RESOLVED:
-        what = "the journals are as disordered as Model I (gap unresolved)"
+    if not resolved(rec):
+        what = "the journals are as disordered as Model I within the errors (gap unresolved)"
+        same = False
     elif g > 0:
-        what = "the journals are more ordered than Model I"
+        what, same = "the journals are more ordered than Model I", pg > 0
     else:
-        what = "the journals are less ordered than Model I"
-    same = (g > 0) == (pg > 0) and not (z is not None and z < RESOLVED)
-    return (f"gap predicted − measured {g:+.3f}{f' ({z:.0f} s.e.)' if z is not None else ''}: "
-            f"{what}, {'as' if same else 'unlike'} in the paper ({pg:+.3f})")
+        what, same = "the journals are less ordered than Model I", pg < 0
+    errs = ("H_l's statistical and systematic errors" if s.get("journal_entropy_systematic")
+            else "H_l's statistical error only")
+    return (f"gap predicted − measured {g:+.3f} ({ztext(rec)}, {errs}): {what}, "
+            f"{'as' if same else 'unlike'} in the paper ({pg:+.3f})")
 
 
-def constraint_note(value, sem, target) -> str:
-    """A journal mean against its constraint at the reported n̄."""
-    if not _ok(value) or target is None:
+def constraint_note(s: dict, name: str) -> str:
+    """A journal mean against Eq. (avgli) or (avgMi) at the reported n̄: on a complete torus
+    journal both hold by Euler's relation for any order of faces, so the row is labelled an
+    identity (it checks the journal's bookkeeping, not the paper)."""
+    rec = find(s, name)
+    if rec is None or rec["value"] is None:
         return "not in this analysis"
-    return f"constraint at the reported n̄: {target:.4f}; " + versus(
-        value, sem, target, 4, what="it:").replace("it: ", "")
+    return (f"Eq. at the reported n̄: {rec['reference']:.4f}; "
+            + phrase(rec, 4, what="it:").replace("it: ", ""))
 
 
-def below_bound(x, bound: float, what: str) -> str:
-    """Whether a measured spread stays below the paper's bound."""
-    if not _ok(x):
+def below_bound(s: dict, name: str, what: str) -> str:
+    """A measured seed spread against the paper's bound, with the s.e. of a standard
+    deviation (:func:`granjax.reproduce._verdicts.std_se`)."""
+    rec = find(s, name)
+    if rec is None or rec["value"] is None:
         return f"{what}: not in this analysis"
-    return (f"{what}; {'below' if x < bound else 'above'} the paper's bound "
-            f"({x / bound:.1f}× it)")
+    x, b = rec["value"], rec["reference"]
+    se = f" ± {100 * rec['se']:.2f}" if rec["se"] is not None else ""
+    word = {"above the bound": "above", "below the bound": "below",
+            "consistent with the bound": "consistent with"}.get(rec["words"], rec["words"])
+    return (f"{what} {100 * x:.2f}{se} % (s.e. of a standard deviation, std/√(2(n − 1))); "
+            f"{word} the paper's bound {100 * b:g} % ({x / b:.1f}× it, {ztext(rec)})")
 
 
-def friction_cells(f9) -> tuple[str, str]:
-    """(granjax cell, note) of the n̄(μ) row: slopes, monotonicity and where Model II lies
-    above the DEM."""
+def friction_cells(f9, s: dict) -> tuple[str, str]:
+    """(granjax cell, note) of the n̄(μ) row: slopes, monotonicity and, per μ, Model II − DEM
+    by its verdict (the pooled within-μ s.e.)."""
+    from granjax.reproduce._verdicts import pooled_sweep_se
+
     if not f9:
         return "—", "no sweep"
-    mu, dem, sem, m2 = f9.friction, f9.dem, f9.dem_sem, f9.model2
     above, below, tie = [], [], []
-    for m, d, se, p in zip(mu, dem, sem, m2, strict=True):
-        z = _sig(p - d, se)
-        (tie if z is not None and z < RESOLVED else above if p > d else below).append(m)
-    falls = all(b < a for a, b in zip(dem, dem[1:], strict=False))
+    for m in f9.friction:
+        rec = find(s, f"friction_sweep.mu={m:g}")
+        w = rec["words"] if rec else "no value"
+        (above if w == "above" else below if w == "below" else tie).append(m)
+    falls = all(b < a for a, b in zip(f9.dem, f9.dem[1:], strict=False))
     cell = (f"DEM slope {f9.dem_slope:.3f}, Model II {f9.model2_slope:.3f} per unit μ; "
             f"DEM {'falls' if falls else 'does not fall'} monotonically")
+    se, dof = pooled_sweep_se(f9.dem_sem, f9.assemblies_per_friction)
 
     def lst(x):
         return ", ".join(f"{v:g}" for v in x) if x else "none"
 
     note = (f"I = {f9.inertial_number:.2g}, {f9.assemblies_per_friction} assemblies per "
-            f"μ; Model II above the DEM at μ = {lst(above)}; below at {lst(below)}; within "
-            f"{RESOLVED:.0f} s.e. at {lst(tie)}")
+            f"μ; s.e. per μ pooled over the levels ({fmt(se, 4)}, {dof} dof; each level's own "
+            f"has {f9.assemblies_per_friction - 1}); Model II above the DEM (z ≥ 2) at μ = "
+            f"{lst(above)}; below at {lst(below)}; consistent at {lst(tie)}")
     return cell, note
 
 
 def order_cells(s: dict) -> tuple[str, str]:
-    """(granjax cell, note) of the Table 2 order row, each step with its s.e."""
+    """(granjax cell, note) of the Table 2 order row, each step by its verdict."""
     d = s["distances"]
-    se = s.get("distances_sem") or {}
     if any(not _ok(d.get(k)) for k in ("model1", "model2", "model3")):
         return "—", "a distance is missing"
     order = sorted(d, key=d.get, reverse=True)
     names = {"model1": "I", "model2": "II", "model3": "III"}
-    steps = []
-    for a, b in (("model1", "model2"), ("model2", "model3")):
-        diff = d[a] - d[b]
-        comb = math.hypot(se.get(a) or 0.0, se.get(b) or 0.0)
-        z = diff / comb if comb > 0 else None
-        steps.append(f"{names[a]} − {names[b]} = {diff:+.4f}"
-                     + (f" ({z:+.0f} s.e.)" if z is not None else ""))
-    ok = d["model1"] > d["model2"] > d["model3"]
-    return (" > ".join(names[k] for k in order),
-            ("reproduced" if ok else "NOT reproduced") + ": " + "; ".join(steps))
+    steps, ok = [], True
+    for label, a, b in (("I_minus_II", "model1", "model2"), ("II_minus_III", "model2", "model3")):
+        rec = find(s, f"table2_order.{label}")
+        ok = ok and rec is not None and rec["words"] == "above"
+        steps.append(f"{names[a]} − {names[b]} = {d[a] - d[b]:+.4f}"
+                     + (f" ({ztext(rec)})" if rec else ""))
+    strict = d["model1"] > d["model2"] > d["model3"]
+    head = ("reproduced, each step at z ≥ 2" if ok else
+            "in the paper's order, a step unresolved" if strict else "NOT reproduced")
+    return " > ".join(names[k] for k in order), head + ": " + "; ".join(steps)
 
 
 def build_lines(s: dict, r, rec: dict) -> list[str]:
@@ -225,12 +234,42 @@ def build_lines(s: dict, r, rec: dict) -> list[str]:
     return lines
 
 
-def _gap_sentence(name: str, label: str, s: dict, r, low: dict | None, ref: float,
-                  pct: bool = False) -> str:
-    """How the gap to the paper moves from the main run to the lowest I and the limit, and
-    whether the limit closes it."""
-    from granjax.reproduce._report import limit_record
+def limit_phrase(s: dict, name: str, pct: bool = False) -> str:
+    """"x0 ± se (exponent b; model-form systematic …)" of a statistic's I → 0 limit."""
+    lim = (s.get("limit") or {}).get(name)
+    if not lim:
+        return "no I → 0 limit in this analysis"
+    k = 100.0 if pct else 1.0
+    d = 1 if pct else 3
+    unit = " %" if pct else ""
+    return (f"{k * lim['x0']:.{d}f} ± {k * lim['se']:.{d}f}{unit} (b = {lim['exponent']:g}, "
+            f"{lim['dof']} dof; model-form systematic {k * lim['model_systematic']:.{d}f})")
 
+
+def limit_verdict(s: dict, name: str, pct: bool = False) -> str:
+    """Whether the inertial number can account for the gap to the paper: the one rule of both
+    reports, the verdict of the limit (total error: statistical, exponent and model form)
+    against the paper's value."""
+    rec = find(s, f"limit.{name}")
+    if rec is None or rec["value"] is None:
+        return ""
+    k = 100.0 if pct else 1.0
+    d = 1 if pct else 3
+    unit = " points" if pct else ""
+    gap = rec["value"] - rec["reference"]
+    txt = (f"The I → 0 limit is {limit_phrase(s, name, pct)}, {k * gap:+.{d}f}{unit} from the "
+           f"paper ({ztext(rec)} with every error in quadrature): ")
+    if rec["z"] is None:
+        return txt + "no error, no verdict."
+    if resolved(rec):
+        return txt + (f"the inertial number cannot account for all of the gap "
+                      f"({k * abs(gap):.{d}f}{unit} remain at I → 0).")
+    return txt + "consistent with the paper, so the inertial number can account for the gap."
+
+
+def _gap_sentence(name: str, label: str, s: dict, low: dict | None, pct: bool = False) -> str:
+    """How the gap to the paper moves from the main run to the lowest I, and whether the
+    limit closes it (:func:`limit_verdict`)."""
     k = 100.0 if pct else 1.0
     d = 1 if pct else 3
     unit = " points" if pct else ""
@@ -238,53 +277,40 @@ def _gap_sentence(name: str, label: str, s: dict, r, low: dict | None, ref: floa
     if not _ok(ours):
         return f"{label}: no value in this analysis."
     inertial = s["scale"]["inertial_number"]
+    ref = find(s, name)["reference"]
     txt = (f"{label} {pm(ours, se, d, pct)} at I = {inertial:.2g} is "
-           f"{versus(ours, se, ref, d, pct)}.")
+           f"{versus(s, name, d, pct)}.")
     if low and _ok(low.get(name)) and low["inertial_number"] < inertial:
         g_main, g_low = ours - ref, low[name] - ref
         move = "narrows" if abs(g_low) < abs(g_main) else "widens"
         txt += (f" At the lowest I measured ({low['inertial_number']:.2g}) it is "
                 f"{pm(low[name], low.get(name + '_sem'), d, pct)}: the gap {move} from "
                 f"{k * g_main:+.{d}f} to {k * g_low:+.{d}f}{unit}.")
-    x0 = s.get(name + "_limit")
-    rec = limit_record(r, name)
-    sp = (rec.spread if rec else None) or {}
-    if _ok(x0):
-        err = math.hypot(s.get(name + "_limit_sem") or 0.0, 0.5 * (sp.get("spread") or 0.0))
-        gap = x0 - ref
-        txt += (f" The I → 0 fit gives {k * x0:.{d}f}"
-                + (f" ({k * sp['lo']:.{d}f}–{k * sp['hi']:.{d}f} over the fit ranges)"
-                   if sp.get("x0") else "") + f", {k * gap:+.{d}f}{unit} from the paper: ")
-        if err > 0 and abs(gap) <= RESOLVED * err:
-            txt += ("within the extrapolation's uncertainty, so the inertial number can "
-                    "account for the gap.")
-        else:
-            txt += ("outside the extrapolation's uncertainty, so the inertial number does "
-                    f"not account for all of it ({k * abs(gap):.{d}f}{unit} remain).")
-    return txt
+    lv = limit_verdict(s, name, pct)
+    return txt + (" " + lv if lv else "")
 
 
 def differences(s: dict, r, low: dict | None) -> list[str]:
     """The "where we differ" list."""
     out = [
-        "- **n̄**: " + _gap_sentence("mean_coordination", "n̄", s, r, low,
-                                    paper.MEAN_COORDINATION),
+        "- **n̄**: " + _gap_sentence("mean_coordination", "n̄", s, low),
         "- **Rattler fraction**: " + _gap_sentence("rattler_fraction", "the rattler fraction",
-                                                   s, r, low, paper.RATTLER_FRACTION, True),
+                                                   s, low, True),
     ]
     h, hs = s.get("journal_entropy"), s.get("journal_entropy_sem")
     if _ok(h):
-        txt = (f"- **H_l**: {pm(h, hs)} is {versus(h, hs, paper.JOURNAL_ENTROPY)}; "
-               f"{_notes_gap(s)}")
+        txt = (f"- **H_l**: {pm(h, hs)} (statistical) is {versus(s, 'journal_entropy')}; "
+               f"{entropy_systematic_note(s)} {_notes_gap(s)}")
         if low and _ok(low.get("journal_entropy")):
             txt += (f" At the lowest I ({low['inertial_number']:.2g}): "
                     f"{pm(low['journal_entropy'], low.get('journal_entropy_sem'))}, "
-                    f"{versus(low['journal_entropy'], low.get('journal_entropy_sem'), paper.JOURNAL_ENTROPY)}.")  # noqa: E501
-        out.append(txt)
+                    f"{versus(s, 'lowest_inertial.journal_entropy')}.")
+        lv = limit_verdict(s, "journal_entropy")
+        out.append(txt + (" " + lv if lv else ""))
     d, ds = s["distances"], s.get("distances_sem") or {}
     cells = order_cells(s)
     txt = ("- **Table 2**: " + "; ".join(
-        f"Model {n} {pm(d[k], ds.get(k), 4)}, {versus(d[k], ds.get(k), paper.DISTANCES[k], 4)}"
+        f"Model {n} {pm(d[k], ds.get(k), 4)}, {versus(s, 'distances.' + k, 4)}"
         for k, n in (("model1", "I"), ("model2", "II"), ("model3", "III")))
         + f"; order {cells[0]} ({cells[1]}). Model II has no n̄ input (its own n̄ is "
         f"{s['model2_mean_coordination']:.2f}); Models I and III are solved at the reported "
@@ -306,9 +332,9 @@ def differences(s: dict, r, low: dict | None) -> list[str]:
                  f"from {first:.1f}° at n = {ns[0]} to {last:.1f}° at n = {ns[-1]}.")
     out.append(
         f"- **Deficit angles**: {pm(s['deficit_small_deg'], s['deficit_small_deg_sem'], 1)}° "
-        f"(small), {versus(s['deficit_small_deg'], s['deficit_small_deg_sem'], paper.DEFICIT_SMALL_DEG, 1)}, "  # noqa: E501
+        f"(small), {versus(s, 'deficit_small_deg', 1)}, "  # noqa: E501
         f"and {pm(s['deficit_large_deg'], s['deficit_large_deg_sem'], 1)}° (large), "
-        f"{versus(s['deficit_large_deg'], s['deficit_large_deg_sem'], paper.DEFICIT_LARGE_DEG, 1)}; "  # noqa: E501
+        f"{versus(s, 'deficit_large_deg', 1)}; "  # noqa: E501
         "over every load-bearing particle, n = 2 included as 2π − 2θ (this project's "
         f"convention; the paper does not state one); over n ≥ 3 only: {df.small_n_ge_3:.1f}° "
         f"and {df.large_n_ge_3:.1f}°." + trend
@@ -322,7 +348,7 @@ def differences(s: dict, r, low: dict | None) -> list[str]:
                f"{critical_note(s, r)}.")
     f9 = r.sweep
     if f9:
-        cell, note = friction_cells(f9)
+        cell, note = friction_cells(f9, s)
         out.append(f"- **n̄(μ)**: {cell}; {note}. The paper: Model II above the DEM except at "
                    f"μ ≈ {paper.MODEL2_CROSSING_FRICTION}. The sweep carries its own I "
                    f"({f9.inertial_number:.2g}); Model II has none.")
@@ -333,6 +359,18 @@ def differences(s: dict, r, low: dict | None) -> list[str]:
 
 def _notes_gap(s: dict) -> str:
     return entropy_gap_note(s) + "."
+
+
+def entropy_systematic_note(s: dict) -> str:
+    """H_l's systematic error (the terminus rule, the forced entries) where the summary has
+    it, or the statement that it is not in this analysis."""
+    h = s.get("journal_entropy_systematic")
+    if not h:
+        return ("its systematic error (terminus rule, forced entries) is not in this "
+                "analysis;")
+    return (f"systematic ± {h['total']:.3f} (terminus rule last-new − run-end "
+            f"{h['terminus']:+.3f}, forced entries out − in {h['forced']:+.3f}, on "
+            f"{h['graphs']} graphs of {h['source']});")
 
 
 def scale_notes(s: dict, r, rec: dict, low: dict | None) -> list[str]:
@@ -381,60 +419,61 @@ def scale_notes(s: dict, r, rec: dict, low: dict | None) -> list[str]:
 
 
 def limit_notes(s: dict, r, recs: dict) -> list[str]:
-    """The I series table: per statistic the fit, its range over fit ranges and the data
-    (``recs``: the :class:`~granjax.reproduce._records.LimitStatistic` per statistic)."""
+    """The I series table: per statistic the runs' values with their own s.e., the limit of
+    :func:`granjax.analysis.limit_estimate` (the exponent's model comparison, its profile,
+    the second functional form) and its verdict (``recs``: the
+    :class:`~granjax.reproduce._records.LimitStatistic` per statistic)."""
+    from granjax.analysis import LIMIT_EXPONENT_RANGE, LIMIT_EXPONENTS
+
     lim = r.limit
     if not lim:
         return ["No inertial-number series in this plan."]
     inertial = lim.inertial_number
+    few = [f"{i:.2g}" for i, b in zip(inertial, lim.assemblies, strict=True) if b < 3]
     ln = [f"Runs at {len(inertial)} inertial numbers "
           f"({', '.join(f'{i:.2g}' for i in inertial)}; span {lim.span_decades:.1f} decades; "
-          f"assemblies {', '.join(str(b) for b in lim.assemblies)}), each statistic fitted "
-          "by least squares of x(I) = x0 + a·I^b weighted by 1/s.e.², b in [0.1, 3]; x0 ± its "
-          "jackknife s.e. over the assemblies of every run; *over fit ranges*: x0 refitted on "
-          "every range of ≥ 3 contiguous runs.", "",
-          "| statistic (estimator) | x0 (I → 0) | x0 over fit ranges | a | b | rms residual | "
-          "data (I: value ± s.e.) |", "|---|---|---|---|---|---|---|"]
+          f"assemblies {', '.join(str(b) for b in lim.assemblies)}). Each statistic is fitted "
+          "by x(I) = x0 + a·I^b with two free parameters (x0, a): b is fixed by a model "
+          "comparison of b = " + " and b = ".join(f"{b:g}" for b in LIMIT_EXPONENTS)
+          + " (the smaller χ², each with the same two parameters, so also the smaller AIC), "
+          "leaving runs − 2 degrees of freedom; a free b with three parameters would leave "
+          "one or none. Each run enters with its own jackknife s.e. (weights 1/s.e.²; the "
+          "covariance then equals the jackknife variance of x0), scaled by √(χ²/dof) where "
+          "that exceeds 1. The exponent's uncertainty: the largest shift of x0 as b runs over "
+          f"χ²(b) ≤ χ²_min + 1 within [{LIMIT_EXPONENT_RANGE[0]:g}, "
+          f"{LIMIT_EXPONENT_RANGE[1]:g}], added in quadrature. The model-form systematic: x0 "
+          "of a second form x0/(1 + c·I^b) at the same b, the difference reported beside it "
+          "and added in quadrature for the verdict."]
+    if few:
+        ln[-1] += (f" The runs at I = {', '.join(few)} have fewer than 3 assemblies: no "
+                   "jackknife s.e. (it needs 3 groups), so every fit that uses them is "
+                   "unweighted and its s.e. comes from the fit's residuals (runs − 2 dof), "
+                   "not from the assemblies.")
+    ln += ["", "| statistic (estimator) | x0 (I → 0) ± s.e. | b (χ² of b = "
+           + ", ".join(f"{b:g}" for b in LIMIT_EXPONENTS) + ") | b interval | dof | "
+           "statistical / exponent / model-form | verdict against the paper | "
+           "data (I: value ± s.e.) |", "|---|---|---|---|---|---|---|---|"]
     for name in ("mean_coordination", "rattler_fraction", "journal_entropy"):
         e = recs.get(name)
+        est = (s.get("limit") or {}).get(name)
         if not e:
             ln.append(f"| {name} | — (not in this analysis with the main run's estimator) "
-                      "| | | | | |")
+                      "| | | | | | |")
             continue
         data = ", ".join(f"{i:.2g}: {fmt(m, 4)} ± {fmt(sd, 4)}" for i, m, sd in zip(
             inertial, e.mean or [], e.sem or [], strict=False))
-        fitd = e.fit
-        sp = e.spread
-        sp_txt = (f"{sp['lo']:.4f}–{sp['hi']:.4f} ({len(sp['x0'])} ranges)"
-                  if sp and sp.get("x0") else "—")
-        if fitd:
-            ln.append(f"| {name} ({e.estimator}) | {pm(fitd['x0'], fitd['x0_sem'], 4)} | "
-                      f"{sp_txt} | {fitd['a']:.3g} | {fitd['b']:.2f} | {fitd['residual']:.2g} "
-                      f"| {data} |")
-        else:
-            ln.append(f"| {name} ({e.estimator}) | — ({e.error}) | {sp_txt} | | | | "
-                      f"{data} |")
-    refs = {"mean_coordination": paper.MEAN_COORDINATION,
-            "rattler_fraction": paper.RATTLER_FRACTION, "journal_entropy": paper.JOURNAL_ENTROPY}
-    cross = []
-    for name, ref in refs.items():
-        fitd = recs[name].fit if recs.get(name) else None
-        if not fitd or fitd["a"] == 0:
+        if not est:
+            ln.append(f"| {name} ({e.estimator}) | — | | | | | | {data} |")
             continue
-        ratio = (ref - fitd["x0"]) / fitd["a"]
-        if ratio > 0:
-            cross.append(f"{name} reaches the paper's {ref} at I ≈ "
-                         f"{ratio ** (1 / fitd['b']):.2g}")
-    if cross:
-        ln += ["", "Read the other way, the fitted curves reach the paper's values at a finite "
-               "inertial number: " + "; ".join(cross) + "."]
-    for name in refs:
-        fitd = recs[name].fit if recs.get(name) else None
-        if fitd and (fitd["b"] < 0.1 + 1e-3 or fitd["b"] > 3.0 - 1e-3):
-            ln += ["", f"The fit of {name} put b at the edge of its range ({fitd['b']:.2f}): "
-                   "the data do not constrain the power law, and its x0 is not a measurement."]
-    lo = min(inertial)
-    if lo > 5e-4:
-        ln += ["", f"The smallest I of the series is {lo:.2g}: x0 depends on the assumed form "
-               "x0 + a·I^b, as its range over the fit ranges shows."]
+        rec = find(s, f"limit.{name}")
+        chis = ", ".join(f"{v['chi2']:.2g}" for v in est["candidates"].values())
+        bi = est["exponent_interval"]
+        edge = (" (reaches the range's edge: b unconstrained there)"
+                if bi[0] <= LIMIT_EXPONENT_RANGE[0] + 1e-9
+                or bi[1] >= LIMIT_EXPONENT_RANGE[1] - 1e-9 else "")
+        ln.append(f"| {name} ({e.estimator}) | {pm(est['x0'], est['se'], 4)} | "
+                  f"{est['exponent']:g} ({chis}) | {bi[0]:.2f}–{bi[1]:.2f}{edge} | "
+                  f"{est['dof']} | {est['stat_se']:.4f} / {est['exponent_se']:.4f} / "
+                  f"{est['model_systematic']:.4f} | {phrase(rec, 4) if rec else '—'} | "
+                  f"{data} |")
     return ln

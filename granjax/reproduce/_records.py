@@ -403,13 +403,17 @@ class QuasistaticLimit(Result):
 @dataclasses.dataclass(frozen=True)
 class Attached:
     """The committed files beside an analysis that the report reads as they are (their
-    formats are their writers'): the LAMMPS q/p comparison and the rattler-census,
-    deficit-angle and physics variant tables (None where absent)."""
+    formats are their writers'): the LAMMPS q/p comparison, the rattler-census,
+    deficit-angle and physics variant tables, the journal systematics
+    (``experiments/journal_systematics.py``) and the seed study's mean P_{l,ΔM} of
+    ``figures/fig4_journal.csv`` ({"l,ΔM": mean}) (None where absent)."""
 
     lammps: dict | None = None
     rattler_variants: dict | None = None
     deficit_variants: dict | None = None
     physics_variants: dict | None = None
+    journal_systematics: dict | None = None
+    seed_means: dict | None = None
 
 
 #: (field of :class:`Reproduction`, its key in ``DIR/analysis.json``, its result type).

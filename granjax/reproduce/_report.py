@@ -14,8 +14,8 @@ import dataclasses
 import os
 from pathlib import Path
 
-from granjax import paper
-from granjax.reproduce import _notes, _variants
+from granjax import analysis, paper
+from granjax.reproduce import _notes, _variants, _verdicts
 from granjax.reproduce._notes import fmt, pm
 from granjax.reproduce._records import (
     LIMIT_ESTIMATORS,
@@ -37,7 +37,8 @@ SUMMARY_KEYS = (
     "deficit_small_deg", "deficit_large_deg", "compaction_indentation", "compaction_packings",
     "q_over_p_lammps",
     "friction_crossing", "rattler_variants", "physics_variants", "deficit_variants",
-    "wall_seconds", "version",
+    "wall_seconds", "version", "limit", "journal_entropy_systematic",
+    "seed_spread_random_floor", "verdicts",
 )
 #: DEM statistics, each with a ``<key>_sem`` beside it.
 SEM_KEYS = (
@@ -119,11 +120,16 @@ def build_summary(r: Reproduction) -> dict:
     s["distances"], s["distances_sem"] = t2.distances, t2.distances_sem
     s["model3_reading"] = t2.model3_reading
     s["scale"] = r.scale
+    s["limit"] = {}
     for name in LIMIT_ESTIMATORS:
+        est = limit_estimate(r, name)
         rec = limit_record(r, name)
-        fit, spread = (rec.fit, rec.spread) if rec else (None, None)
-        s[name + "_limit"] = fit["x0"] if fit else None
-        s[name + "_limit_sem"] = fit["x0_sem"] if fit else None
+        spread = rec.spread if rec else None
+        if est is not None:
+            s["limit"][name] = est.to_dict()
+        s[name + "_limit"] = est.x0 if est else None
+        s[name + "_limit_sem"] = est.se if est else None
+        # the older refits over every range of >= 3 runs (zero-dof fits), kept for the key
         s[name + "_limit_spread"] = spread["spread"] if spread else None
     low = lowest(r)
     s["lowest_inertial"] = None if low is None else {
@@ -143,24 +149,31 @@ def build_summary(r: Reproduction) -> dict:
                                 "sliding_fraction", "force_tail_exponent", "q_over_p_history",
                                 "contacts", "graphs")}
     s.update(_variants.summary_extras(r))
+    s["journal_entropy_systematic"] = _variants.entropy_systematic(r)
+    s["seed_spread_random_floor"] = _variants.seed_spread_floor(s, r)
     s["wall_seconds"] = r.wall_seconds
     s["version"] = r.version or __version__
-    return json_ready(s)
+    s = json_ready(s)
+    s["verdicts"] = json_ready(_verdicts.summary_verdicts(s, r, low)
+                               + _variants.table_verdicts(s, r))
+    return s
+
+
+def limit_estimate(r: Reproduction, name: str) -> analysis.LimitEstimate | None:
+    """:func:`granjax.analysis.limit_estimate` of statistic ``name`` over the I series (its
+    runs' values and jackknife s.e. as analysis.json keeps them); None without a record or
+    with fewer than 4 runs."""
+    rec = limit_record(r, name)
+    if rec is None or len(rec.mean or []) < 4:
+        return None
+    return analysis.limit_estimate(r.limit.inertial_number, rec.mean, rec.sem)
 
 
 def _limit_cell(s: dict, r: Reproduction, name: str, pct: bool = False) -> str:
-    x0 = s.get(name + "_limit")
-    if x0 is None:
+    if not (s.get("limit") or {}).get(name):
         return "limit I → 0: not in this analysis"
-    rec = limit_record(r, name)
-    k = 100.0 if pct else 1.0
     d = 1 if pct else 3
-    unit = " %" if pct else ""
-    spread = (rec.spread if rec else None) or {}
-    txt = f"limit I → 0: {pm(x0, s.get(name + '_limit_sem'), d, pct)}"
-    if spread.get("x0"):
-        txt += (f", {k * spread['lo']:.{d}f}–{k * spread['hi']:.{d}f}{unit} over "
-                f"{len(spread['x0'])} fit ranges")
+    txt = f"limit I → 0: {_notes.limit_phrase(s, name, pct)}"
     low = lowest(r) or {}
     if low.get(name) is not None:
         txt += (f"; lowest measured I = {low['inertial_number']:.2g}: "
@@ -177,13 +190,14 @@ def _table(s: dict, r: Reproduction) -> list[str]:
     rows = [
         ("load-bearing n̄", fmt(paper.MEAN_COORDINATION, 2),
          pm(nb, s["mean_coordination_sem"]),
-         f"{It}; {_notes.versus(nb, s['mean_coordination_sem'], paper.MEAN_COORDINATION)}; "
+         f"{It}; {_notes.versus(s, 'mean_coordination')}; "
          f"{_limit_cell(s, r, 'mean_coordination')}"),
         ("mean valence l̄", fmt(paper.MEAN_VALENCE, 2), pm(lb, s["mean_valence_sem"]),
-         f"{It}; {_notes.valence_identity(nb, lb)}"),
+         f"{It}; {_notes.valence_identity(s)}"),
         ("rattler fraction", f"≈ {100 * paper.RATTLER_FRACTION:.0f} %",
          pm(s["rattler_fraction"], s["rattler_fraction_sem"], 1, True),
-         f"{It}; {_limit_cell(s, r, 'rattler_fraction', pct=True)}"),
+         f"{It}; {_notes.versus(s, 'rattler_fraction', 1, True)}; "
+         f"{_limit_cell(s, r, 'rattler_fraction', pct=True)}"),
         ("peak strain", f"{100 * paper.PEAK_STRAIN:.0f} %",
          pm(s["peak_strain"], s["peak_strain_sem"], 1, True), f"{It}; {_notes.peak_note(s)}"),
         ("critical strain", "–".join(f"{100 * x:.0f}" for x in paper.CRITICAL_STRAIN) + " %",
@@ -195,35 +209,34 @@ def _table(s: dict, r: Reproduction) -> list[str]:
         ("porosity at the critical state", "—", pm(s["porosity_critical"],
                                                    s["porosity_critical_sem"], 4), It),
         ("H_l measured (journals pooled)", fmt(paper.JOURNAL_ENTROPY),
-         pm(s["journal_entropy"], s["journal_entropy_sem"]),
-         f"{It}; {f4.journals} journals; {_limit_cell(s, r, 'journal_entropy')}"),
+         pm(s["journal_entropy"], s["journal_entropy_sem"]) + " (statistical)",
+         f"{It}; {f4.journals} journals; {_notes.versus(s, 'journal_entropy')}; "
+         f"{_notes.entropy_systematic_note(s)} {_limit_cell(s, r, 'journal_entropy')}"),
         ("H_l predicted (Model I at the reported n̄)",
          f"{fmt(paper.MODEL1_ENTROPY)} (at n̄ {paper.MEAN_COORDINATION})",
          pm(s["model1_entropy"], None), _notes.entropy_gap_note(s)),
-        ("journal ⟨l⟩ against Eq. (avgli) 2n̄/(n̄ − 2)", "—",
+        ("journal ⟨l⟩ against Eq. (avgli) 2n̄/(n̄ − 2) (an identity)", "—",
          pm(s["journal_mean_l"], s.get("journal_mean_l_sem")),
-         _notes.constraint_note(s["journal_mean_l"], s.get("journal_mean_l_sem"),
-                                paper.mean_valence_of(nb) if nb else None)),
-        ("journal ⟨ΔM⟩ against Eq. (avgMi) n̄/(n̄ − 2)", "—",
+         _notes.constraint_note(s, "journal_mean_l")),
+        ("journal ⟨ΔM⟩ against Eq. (avgMi) n̄/(n̄ − 2) (an identity)", "—",
          pm(s["journal_mean_dm"], s.get("journal_mean_dm_sem")),
-         _notes.constraint_note(s["journal_mean_dm"], s.get("journal_mean_dm_sem"),
-                                paper.mean_delta_m_of(nb) if nb else None)),
+         _notes.constraint_note(s, "journal_mean_dm")),
         (f"seed spread of H_l ({seed['seeds']} seeds, one graph)",
          f"< {100 * paper.SEED_SPREAD_ENTROPY:.1f} %",
          pm(s["journal_entropy_seed_spread"], None, 2, True),
-         _notes.below_bound(s["journal_entropy_seed_spread"], paper.SEED_SPREAD_ENTROPY,
+         _notes.below_bound(s, "journal_entropy_seed_spread",
                             "relative std of H_l over the seeds")),
         (f"seed spread of P_5,ΔM ({seed['seeds']} seeds, one graph)",
          f"< {100 * paper.SEED_SPREAD_P5:.0f} %", pm(s["journal_seed_spread_p5"], None, 1, True),
-         _notes.below_bound(s["journal_seed_spread_p5"], paper.SEED_SPREAD_P5,
-                            "largest relative std over ΔM = 1 … 4")),
+         _notes.below_bound(s, "journal_seed_spread_p5", "largest relative std over ΔM = 1 … 4")
+         + "; " + _variants.floor_sentence(s)),
         (f"Model II n̄ at μ = {paper.FRICTION}", fmt(paper.MODEL2_MEAN_COORDINATION, 2),
          pm(s["model2_mean_coordination"], None), "the model alone (no DEM input)"),
         ("n̄(μ)", f"falls with μ; Model II above the DEM except at μ ≈ "
-         f"{paper.MODEL2_CROSSING_FRICTION}", *_notes.friction_cells(r.sweep)),
+         f"{paper.MODEL2_CROSSING_FRICTION}", *_notes.friction_cells(r.sweep, s)),
         ("the μ ≈ 0.1 crossing", f"Model II below or at the DEM only near μ ≈ "
          f"{paper.MODEL2_CROSSING_FRICTION}", "—", _variants.crossing_sentence(s)),
-        _variants.indentation_row(s),
+        *_variants.indentation_rows(s),
         ("deficit angle, small particles", f"{paper.DEFICIT_SMALL_DEG:.0f}°",
          pm(s["deficit_small_deg"], s["deficit_small_deg_sem"], 1) + "°",
          f"{It}; n ≥ 3 only: {r.deficits.small_n_ge_3:.1f}°"),
@@ -246,6 +259,7 @@ def _table(s: dict, r: Reproduction) -> list[str]:
         if low.get("distances"):
             note += (f"; at the lowest I = {low['inertial_number']:.2g}: "
                      f"{pm(low['distances'][k], (low.get('distances_sem') or {}).get(k), 4)}")
+        note += f"; {_notes.versus(s, 'distances.' + k, 4)}"
         rows.append((f"Table 2: distance of {name}", f"{paper.DISTANCES[k]}",
                      pm(s["distances"][k], s["distances_sem"][k], 4), note))
     rows.append(("Table 2 order", "I > II > III", *_notes.order_cells(s)))

@@ -22,11 +22,15 @@ import numpy as np
 from granjax import paper
 from granjax.reproduce._notes import RESOLVED, _ok, fmt, pm
 from granjax.reproduce._records import Attached
+from granjax.reproduce._verdicts import find, phrase, resolved, verdict, ztext
 
 #: The committed LAMMPS q/p comparison (a ``results/reproduce`` file, read from ``DIR`` first).
 LAMMPS_FILE = "lammps_q_over_p.json"
 #: The variant files of a reproduce folder.
 VARIANT_FILES = ("rattler_variants", "deficit_variants", "physics_variants")
+#: The journal systematics of ``experiments/journal_systematics.py`` (read from ``DIR`` first,
+#: then ``sections_root/journal_systematics/summary.json``).
+JOURNAL_SYSTEMATICS = "journal_systematics"
 
 
 def compaction_numbers(out: str | os.PathLike, main_run: str | os.PathLike | None = None
@@ -69,28 +73,46 @@ def attach(out: str | os.PathLike, sections_root: str | os.PathLike = "results"
         f = out / f"{name}.json"
         if f.exists():
             found[name] = json.loads(f.read_text())
+    for f in (out / f"{JOURNAL_SYSTEMATICS}.json",
+              Path(sections_root) / JOURNAL_SYSTEMATICS / "summary.json"):
+        if f.exists():
+            found["journal_systematics"] = json.loads(f.read_text())
+            break
+    csv = out / "figures" / "fig4_journal.csv"
+    if csv.exists():
+        rows = [line.split(",") for line in csv.read_text().splitlines()]
+        head = rows[0]
+        if "seed_mean" in head:
+            il, im, isd = head.index("l"), head.index("delta_m"), head.index("seed_mean")
+            found["seed_means"] = {f"{r[il]},{r[im]}": float(r[isd]) for r in rows[1:]
+                                   if len(r) == len(head) and r[isd]}
     return Attached(**found)
 
 
 # -- summary.json ------------------------------------------------------------------------------
 
 def friction_crossing(f9) -> dict | None:
-    """Where Model II lies against the DEM over the sweep: μ values above, below and within
-    :data:`RESOLVED` s.e., and whether the paper's statement (above at every μ except near
-    its lowest, ≈ 0.1) holds."""
+    """Where Model II lies against the DEM over the sweep, each μ by its verdict
+    (:func:`granjax.reproduce._verdicts.sweep_verdicts`, the pooled within-μ s.e.): μ values
+    above, below and consistent, and whether the paper's statement (above at every μ except
+    near its lowest, ≈ 0.1) holds, does not hold (a μ away from 0.1 resolved below, or μ ≈
+    0.1 resolved above) or is unresolved at these errors (``paper_statement``)."""
+    from granjax.reproduce._verdicts import sweep_verdicts
+
     if not f9:
         return None
     above, below, tie = [], [], []
-    for m, d, se, p in zip(f9.friction, f9.dem, f9.dem_sem, f9.model2,
-                           strict=True):
-        z = abs(p - d) / se if _ok(se) and se > 0 else None
-        (tie if z is not None and z < RESOLVED else above if p > d else below).append(m)
+    for m, rec in zip(f9.friction, sweep_verdicts(f9), strict=True):
+        w = rec["words"]
+        (above if w == "above" else below if w == "below" else tie).append(m)
     near = [m for m in f9.friction
             if abs(m - paper.MODEL2_CROSSING_FRICTION) <= 0.05 + 1e-12]
-    holds = bool(near) and all(m in above for m in f9.friction if m not in near) and all(
-        m not in above for m in near)
+    far = [m for m in f9.friction if m not in near]
+    holds = bool(near) and all(m in above for m in far) and all(m not in above for m in near)
+    fails = any(m in below for m in far) or any(m in above for m in near)
     return {"above": above, "below": below, "within": tie, "near_paper_crossing": near,
-            "paper_statement_holds": holds}
+            "paper_statement_holds": holds,
+            "paper_statement": "holds" if holds else "does not hold" if fails else "unresolved"}
 
 
 def lammps_comparison(lm: dict | None) -> dict | None:
@@ -145,37 +167,45 @@ def summary_extras(r) -> dict:
 
 # -- report rows and sections --------------------------------------------------------------------
 
-def indentation_row(s: dict) -> tuple[str, str, str, str]:
-    """The compaction row: the packings' mean indentation against the paper's target."""
+def indentation_rows(s: dict) -> list[tuple[str, str, str, str]]:
+    """The compaction rows: the packings' mean indentation against the paper's target, read
+    two ways (the whole overlap of a contact, and each disk's share of it, half the overlap):
+    the paper's "contact indentation" does not say which."""
     x, se = s.get("compaction_indentation"), s.get("compaction_indentation_sem")
     target = paper.COMPACTION_INDENTATION
     name = "compaction: mean contact indentation / mean radius"
     if not _ok(x):
-        return (name, f"{target:g}", "—", "no compaction markers in this analysis (not run "
-                "here, or the main run is an existing folder)")
-    cell = f"{x:.3g}" + (f" ± {se:.1g}" if _ok(se) else "")
-    return (name, f"{target:g}", cell,
-            f"{x / target:.2f}× the paper's target (the geometric measure, over the "
-            f"{s.get('compaction_packings') or ''} packings); `granjax shear --indentation "
-            f"{target:g}` compacts to the pressure that reaches it")
+        return [(name, f"{target:g}", "—", "no compaction markers in this analysis (not run "
+                 "here, or the main run is an existing folder)")]
+    out = []
+    for key, label, k in (("whole_overlap", "read as the whole overlap", 1.0),
+                          ("per_disk", "read as each disk's share (half the overlap)", 0.5)):
+        rec = find(s, f"compaction_indentation.{key}")
+        cell = f"{k * x:.3g}" + (f" ± {k * se:.1g}" if _ok(se) else "")
+        out.append((f"{name}, {label}", f"{target:g}", cell,
+                    f"{k * x / target:.2f}× the paper's target, "
+                    + (phrase(rec, 6) if rec else "no verdict")
+                    + f" (over the {s.get('compaction_packings') or ''} packings); one reading "
+                    "of the paper's words each, neither a finding alone"))
+    return out
 
 
 def lammps_row(s: dict) -> tuple[str, str, str, str]:
     """The q/p row against LAMMPS at equal I."""
     c = s.get("q_over_p_lammps")
     name = "critical-state q/p, granjax against LAMMPS at equal I"
-    if not c:
+    rec = find(s, "q_over_p_lammps")
+    if not c or rec is None:
         return (name, "—", "—", f"no `{LAMMPS_FILE}`: not compared")
-    z = abs(c["difference"]) / c["difference_sem"] if c["difference_sem"] > 0 else None
-    verdict = (f"within {z:.1f} s.e." if z is not None and z < RESOLVED else
-               f"{z:.1f} s.e. apart" if z is not None else "no s.e.")
     return (name, "—",
             f"{pm(c['granjax'], c['granjax_sem'])} against {pm(c['lammps'], c['lammps_sem'])}",
             f"I = {c['inertial_number']:.2g} (LAMMPS {c['lammps_how']} from its runs at I = "
             + ", ".join(f"{i:.2g}" for i in c["lammps_inertial_numbers"])
-            + f"); difference {c['difference']:+.3f} ± {c['difference_sem']:.3f}, {verdict}; "
-            "the two codes differ in damping, boundary contacts and strain schedule; "
-            f"source: {c['source']}")
+            + f"); difference {c['difference']:+.3f} ± {c['difference_sem']:.3f}: granjax "
+            + phrase(rec, 3, what="LAMMPS's")
+            + "; granjax's q/p here is that of the comparison's own run (source below), not "
+            "this report's main run; the two codes differ in damping, boundary contacts and "
+            f"strain schedule; source: {c['source']}")
 
 
 def crossing_sentence(s: dict) -> str:
@@ -187,21 +217,95 @@ def crossing_sentence(s: dict) -> str:
     def lst(x):
         return ", ".join(f"{v:g}" for v in x) if x else "none"
 
-    head = ("the paper's statement holds" if c["paper_statement_holds"] else
-            "the paper's statement does not hold")
-    return (f"{head}: Model II above the DEM at μ = {lst(c['above'])}; below at "
-            f"{lst(c['below'])}; within {RESOLVED:.0f} s.e. at {lst(c['within'])}")
+    state = c.get("paper_statement") or ("holds" if c["paper_statement_holds"] else
+                                         "does not hold")
+    head = {"holds": "the paper's statement holds",
+            "does not hold": "the paper's statement does not hold",
+            "unresolved": "the paper's statement is neither confirmed nor contradicted at "
+                          "these errors"}[state]
+    return (f"{head}: Model II above the DEM (z ≥ {RESOLVED:g}, pooled within-μ s.e.) at μ = "
+            f"{lst(c['above'])}; below at {lst(c['below'])}; consistent at {lst(c['within'])}")
 
 
-def lowest_table(s: dict, r) -> list[str]:
-    """Table 2 and the deficits at the main run and at the lowest-I run, side by side, with
-    the change from one to the other in s.e. (the rows that move are the ones set by I)."""
+# -- H_l's systematic, the seed-spread floor -------------------------------------------------
+
+def entropy_systematic(r) -> dict | None:
+    """H_l's systematic error from the journal systematics file (``journal_systematics``):
+    the shift of pooled H_l under the other terminus rule (last-new − run-end) and with the
+    closing rule's forced entries left out (out − in), on the same graphs, and their
+    quadrature sum ``total``; None where the file is absent."""
+    js = r.attached.journal_systematics
+    if not js:
+        return None
+    t, f = js["terminus_shift"], js["forced_shift"]
+    return {"terminus": t, "forced": f, "total": math.hypot(t, f), "graphs": js["graphs"],
+            "source": js["source"], "forced_fraction": js.get("forced_fraction")}
+
+
+def seed_spread_floor(s: dict, r) -> dict | None:
+    """The seed spread of P_5,ΔM that a journal re-drawing each five-sided face's ΔM at random
+    for every seed would give: per ΔM, √((1 − q)/(n₅ q)) (binomial), with q the seed study's
+    mean P_5,ΔM over its P_5 and n₅ = P_5 × L five-sided faces, L ≈ V (n̄/2 − 1) real faces
+    of a torus graph of V = disks × (1 − rattler fraction) load-bearing particles (the main
+    run's n̄ and rattler fraction: an estimate for the one graph of the study). None without
+    the seed means (``figures/fig4_journal.csv``)."""
+    sm = r.attached.seed_means
+    spread = (r.journals.seed_study or {}).get("l5_relative_std_of_probabilities") or []
+    nb, rf = s.get("mean_coordination"), s.get("rattler_fraction")
+    if not sm or not (_ok(nb) and _ok(rf)):
+        return None
+    p = [sm.get(f"5,{m}") for m in range(1, 5)]
+    if any(x is None or x <= 0 for x in p):
+        return None
+    p5 = sum(p)
+    faces = r.scale.disks * (1 - rf) * (nb / 2 - 1)
+    floor = [math.sqrt((1 - x / p5) / (faces * x)) for x in p]
+    k = max(range(len(spread)), key=lambda j: spread[j] or 0.0) if spread else None
+    return {"per_delta_m": floor, "faces": faces, "five_sided_faces": faces * p5,
+            "measured": spread or None, "largest_at_delta_m": None if k is None else k + 1,
+            "floor_at_largest": None if k is None else floor[k]}
+
+
+def floor_sentence(s: dict) -> str:
+    """The measured P_5,ΔM seed spread beside the random-redraw floor."""
+    f = s.get("seed_spread_random_floor")
+    if not f or f.get("floor_at_largest") is None:
+        return "the random-redraw floor is not in this analysis"
+    m = max(x for x in f["measured"] if x is not None)
+    return (f"a journal that re-draws each five-sided face's ΔM at random for every seed "
+            f"would spread by √((1 − q)/(n₅ q)) = {100 * f['floor_at_largest']:.1f} % at ΔM = "
+            f"{f['largest_at_delta_m']} (n₅ ≈ {f['five_sided_faces']:.0f}; "
+            + ", ".join(f"{100 * x:.1f}" for x in f["per_delta_m"])
+            + f" % for ΔM = 1 … 4): ours, {100 * m:.1f} %, is {m / f['floor_at_largest']:.2f}× "
+            "that floor, so our spiral's ΔM is effectively re-drawn by each seed; the paper's "
+            f"< {100 * paper.SEED_SPREAD_P5:.0f} % needs most faces to keep their ΔM across "
+            "seeds (an experiment on one graph decides it: not run here)")
+
+
+# -- verdicts of the tables below -------------------------------------------------------------
+
+def table_verdicts(s: dict, r) -> list[dict]:
+    """The verdicts of :func:`lowest_table` (``lowest_change.<row>``: lowest-I − main run
+    against 0) and of :func:`variants_section` (``variant.<name>``: Δrattlers against 0)."""
+    out = []
+    for name, _ref, m, ms, lo, ls, _d in _lowest_rows(s, r):
+        if _ok(m) and _ok(lo):
+            comb = math.hypot(ms or 0.0, ls or 0.0) or None
+            out.append(verdict(f"lowest_change.{name}", lo - m, comb, 0.0))
+    rows, _pv = _variant_rows(r)
+    for kind, name, _f, _fs, d, ds, _dn, _dns in rows:
+        if kind in ("census", "physics") and _ok(d):
+            out.append(verdict(f"variant.{name}", d, ds if _ok(ds) and ds > 0 else None, 0.0))
+    return out
+
+
+def _lowest_rows(s: dict, r) -> list[tuple]:
+    """(name, paper, main, main s.e., lowest, lowest s.e., digits) of :func:`lowest_table`;
+    empty when the lowest-I run was not analysed for them."""
     low = s.get("lowest_inertial") or {}
     lowa = r.lowest.to_json() if r.lowest else {}
     if not low or not low.get("distances"):
-        return ["Table 2 and the deficits at the lowest I: the lowest-I run of the series is "
-                "the main run or was not analysed for them."]
-    sc = s["scale"]
+        return []
     rows = [("n̄", paper.MEAN_COORDINATION, s["mean_coordination"],
              s.get("mean_coordination_sem"), low.get("mean_coordination"),
              lowa.get("mean_coordination_sem"), 3)]
@@ -215,24 +319,36 @@ def lowest_table(s: dict, r) -> list[str]:
     rows.append(("deficit, large (°)", paper.DEFICIT_LARGE_DEG, s["deficit_large_deg"],
                  s.get("deficit_large_deg_sem"), low.get("deficit_large_deg"),
                  lowa.get("deficit_large_deg_sem"), 1))
+    return rows
+
+
+def lowest_table(s: dict, r) -> list[str]:
+    """Table 2 and the deficits at the main run and at the lowest-I run, side by side, with
+    the change from one to the other by its verdict (the rows that move are the ones set by
+    I)."""
+    rows = _lowest_rows(s, r)
+    low = s.get("lowest_inertial") or {}
+    if not rows:
+        return ["Table 2 and the deficits at the lowest I: the lowest-I run of the series is "
+                "the main run or was not analysed for them."]
+    sc = s["scale"]
     out = [f"| quantity | paper | main run (I = {sc['inertial_number']:.2g}) | lowest I "
            f"({low['inertial_number']:.2g}) | change | toward the paper? |",
            "|---|---|---|---|---|---|"]
     for name, ref, m, ms, lo, ls, d in rows:
-        if not (_ok(m) and _ok(lo)):
+        rec = find(s, f"lowest_change.{name}")
+        if not (_ok(m) and _ok(lo)) or rec is None:
             out.append(f"| {name} | {ref:g} | {pm(m, ms, d)} | {pm(lo, ls, d)} | — | — |")
             continue
-        comb = math.hypot(ms or 0.0, ls or 0.0)
-        z = (lo - m) / comb if comb > 0 else None
-        moved = z is not None and abs(z) >= RESOLVED
         toward = abs(lo - ref) < abs(m - ref)
         out.append(f"| {name} | {ref:g} | {pm(m, ms, d)} | {pm(lo, ls, d)} | "
-                   f"{lo - m:+.{d}f}" + (f" ({z:+.1f} s.e.)" if z is not None else "")
-                   + f" | {('yes' if toward else 'no') if moved else 'unresolved'} |")
+                   f"{lo - m:+.{d}f} ({ztext(rec)}) | "
+                   f"{('yes' if toward else 'no') if resolved(rec) else 'unresolved'} |")
     order = " > ".join({"model1": "I", "model2": "II", "model3": "III"}[k] for k in sorted(
         low["distances"], key=low["distances"].get, reverse=True))
-    out += ["", f"Table 2's order at the lowest I: {order}. A row whose change is resolved and "
-            "toward the paper is one the inertial number explains at least in part."]
+    out += ["", f"Table 2's order at the lowest I: {order}. A row whose change is resolved "
+            f"(|z| ≥ {RESOLVED:g}) and toward the paper is one the inertial number explains at "
+            "least in part."]
     return out
 
 
@@ -292,38 +408,38 @@ def variants_section(s: dict, r) -> list[str]:
     excluded, remain = [], []
     for kind, name, f, fs, d, ds, dn, dns in rows:
         if kind.startswith("physics (superseded"):
-            verdict = ("excluded: a time-step effect, gone at the smaller step of "
+            word = ("excluded: a time-step effect, gone at the smaller step of "
                        f"`{kind[len('physics (superseded: '):-1]}`")
             excluded.append(name)
             kind = "physics"
         elif kind != "census" and kind != "physics":
-            verdict = "the census the report uses" if kind.endswith("(reference)") else (
+            word = "the census the report uses" if kind.endswith("(reference)") else (
                 "a part of it, not a candidate")
         elif d is None or not _ok(d):
-            verdict = "—"
+            word = "—"
         else:
-            z = abs(d) / ds if _ok(ds) and ds > 0 else None
+            rec = find(s, f"variant.{name}")
             small = gap is not None and abs(d) < 0.2 * abs(gap)
             closes = gap is not None and d * gap < 0 and abs(d) >= 0.5 * abs(gap)
-            if z is not None and z < RESOLVED:
-                verdict = f"excluded: within {z:.1f} s.e. of 0"
+            if rec is not None and rec["z"] is not None and not resolved(rec):
+                word = f"excluded: consistent with 0 ({ztext(rec)})"
                 excluded.append(name)
             elif small:
-                verdict = (f"excluded: {100 * abs(d):.1f} points, under a fifth of the "
+                word = (f"excluded: {100 * abs(d):.1f} points, under a fifth of the "
                            f"{100 * abs(gap):.1f}-point gap")
                 excluded.append(name)
             elif closes:
-                verdict = "remains: closes at least half the gap"
+                word = "remains: closes at least half the gap"
                 remain.append(name)
             elif gap is not None and d * gap > 0:
-                verdict = "excluded: resolved, but it widens the gap"
+                word = "excluded: resolved, but it widens the gap"
                 excluded.append(name)
             else:
-                verdict = "remains: resolved, part of the gap"
+                word = "remains: resolved, part of the gap"
                 remain.append(name)
         out.append(f"| {kind} | {name} | {pm(f, fs, 1, True)} | "
                    f"{pm(d, ds, 1, True) if _ok(d) else '—'} | "
-                   f"{pm(dn, dns, 3) if _ok(dn) else '—'} | {verdict} |")
+                   f"{pm(dn, dns, 3) if _ok(dn) else '—'} | {word} |")
     out += ["", "Excluded: " + (", ".join(f"`{x}`" for x in excluded) or "none") + ". "
             "Remaining: " + (", ".join(f"`{x}`" for x in remain) or "none") + ". "
             "Nothing here is tuned to the paper: the report keeps its census and its physics; a "
