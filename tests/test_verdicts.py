@@ -57,3 +57,30 @@ def test_std_se_is_the_spread_of_a_sample_standard_deviation():
     stds = rng.standard_normal((4000, 50)).std(axis=1, ddof=1)
     assert stds.std() == pytest.approx(std_se(1.0, 50), rel=0.05)
     assert std_se(1.0, 1) is None
+
+
+def _journal_systematics():
+    import importlib
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).parents[1]
+    sys.path.insert(0, str(root / "experiments"))
+    try:
+        return importlib.import_module("journal_systematics")
+    finally:
+        sys.path.remove(str(root / "experiments"))
+
+
+def test_seed_persistence_tells_kept_from_redrawn():
+    # faces that keep their ΔM in every journal: kept = 1; ΔM re-drawn uniformly from 1..4 per
+    # journal: kept = 1/4 = sum q^2, to the binomial s.e. of 200 faces x 30 pairs (~0.7 %)
+    js = _journal_systematics()
+    rng = np.random.default_rng(3)
+    fixed = {f: (5, int(rng.integers(1, 5))) for f in range(200)}
+    same = js.persistence([fixed] * 31, 5)
+    assert same["kept"] == 1.0 and same["random_redraw"] == pytest.approx(0.25, abs=0.05)
+    drawn = [{f: (5, int(rng.integers(1, 5))) for f in range(200)} for _ in range(31)]
+    rnd = js.persistence(drawn, 5)
+    assert rnd["kept"] == pytest.approx(0.25, abs=4 * np.sqrt(0.25 * 0.75 / 6000))
+    assert rnd["random_redraw"] == pytest.approx(0.25, abs=0.01)

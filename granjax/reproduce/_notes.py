@@ -369,8 +369,8 @@ def entropy_systematic_note(s: dict) -> str:
         return ("its systematic error (terminus rule, forced entries) is not in this "
                 "analysis;")
     return (f"systematic ± {h['total']:.3f} (terminus rule last-new − run-end "
-            f"{h['terminus']:+.3f}, forced entries out − in {h['forced']:+.3f}, on "
-            f"{h['graphs']} graphs of {h['source']});")
+            f"{h['terminus']:+.3f}, forced entries out − in {h['forced']:+.3f}, measured on "
+            f"{h['source']}; in quadrature with the statistical error in H_l's verdicts);")
 
 
 def scale_notes(s: dict, r, rec: dict, low: dict | None) -> list[str]:

@@ -38,7 +38,7 @@ SUMMARY_KEYS = (
     "q_over_p_lammps",
     "friction_crossing", "rattler_variants", "physics_variants", "deficit_variants",
     "wall_seconds", "version", "limit", "journal_entropy_systematic",
-    "seed_spread_random_floor", "verdicts",
+    "seed_spread_random_floor", "seed_delta_m_persistence", "verdicts",
 )
 #: DEM statistics, each with a ``<key>_sem`` beside it.
 SEM_KEYS = (
@@ -49,7 +49,8 @@ SEM_KEYS = (
 )
 #: Sections another study may leave for the report: (folder under results/, heading).
 SECTIONS = (("speed_accuracy", "Speed and accuracy"), ("sensitivity", "Sensitivities"),
-            ("stability", "Solver stability"))
+            ("stability", "Solver stability"),
+            ("journal_systematics", "Journal systematics and seed dependence"))
 
 
 def limit_record(r: Reproduction, name: str) -> LimitStatistic | None:
@@ -151,6 +152,7 @@ def build_summary(r: Reproduction) -> dict:
     s.update(_variants.summary_extras(r))
     s["journal_entropy_systematic"] = _variants.entropy_systematic(r)
     s["seed_spread_random_floor"] = _variants.seed_spread_floor(s, r)
+    s["seed_delta_m_persistence"] = _variants.seed_persistence(r)
     s["wall_seconds"] = r.wall_seconds
     s["version"] = r.version or __version__
     s = json_ready(s)

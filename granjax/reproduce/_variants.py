@@ -242,6 +242,25 @@ def entropy_systematic(r) -> dict | None:
             "source": js["source"], "forced_fraction": js.get("forced_fraction")}
 
 
+def seed_persistence(r) -> dict | None:
+    """``seed_delta_m_persistence`` from the journal systematics file: the fraction of
+    five-sided faces that keep their ΔM between two seeds of one graph, its s.e. over the seed
+    pairs, and the fraction random re-drawing predicts; None where the file is absent."""
+    js = r.attached.journal_systematics
+    if not js:
+        return None
+    sd = js["seed_study"]
+    p = sd["persistence_l5"]
+    return {"kept": p["kept"], "kept_sem": p["kept_sem"], "random_redraw": p["random_redraw"],
+            "pairs": p["pairs"], "all_faces_kept": sd["persistence_all"]["kept"],
+            "all_faces_random_redraw": sd["persistence_all"]["random_redraw"],
+            "restricted_default_face": sd["restricted"]["default_face"]["largest"],
+            "restricted_default_face_seeds": sd["restricted"]["default_face"]["seeds"],
+            "restricted_one_ring": sd["restricted"]["one_ring"]["largest"],
+            "restricted_two_rings": sd["restricted"]["two_rings"]["largest"],
+            "source": f"one graph of {js['source']}"}
+
+
 def seed_spread_floor(s: dict, r) -> dict | None:
     """The seed spread of P_5,ΔM that a journal re-drawing each five-sided face's ΔM at random
     for every seed would give: per ΔM, √((1 − q)/(n₅ q)) (binomial), with q the seed study's
@@ -277,9 +296,32 @@ def floor_sentence(s: dict) -> str:
             f"{f['largest_at_delta_m']} (n₅ ≈ {f['five_sided_faces']:.0f}; "
             + ", ".join(f"{100 * x:.1f}" for x in f["per_delta_m"])
             + f" % for ΔM = 1 … 4): ours, {100 * m:.1f} %, is {m / f['floor_at_largest']:.2f}× "
-            "that floor, so our spiral's ΔM is effectively re-drawn by each seed; the paper's "
-            f"< {100 * paper.SEED_SPREAD_P5:.0f} % needs most faces to keep their ΔM across "
-            "seeds (an experiment on one graph decides it: not run here)")
+            f"that floor; the paper's < {100 * paper.SEED_SPREAD_P5:.0f} % needs most faces to "
+            "keep their ΔM across seeds. " + persistence_sentence(s))
+
+
+def persistence_sentence(s: dict) -> str:
+    """What the seed experiment on one committed graph says about the two readings."""
+    p = s.get("seed_delta_m_persistence")
+    if not p:
+        return "Whether faces keep their ΔM across seeds is not measured in this analysis."
+    rec = find(s, "seed_delta_m_persistence")
+    more = rec is not None and resolved(rec) and rec["z"] > 0
+    how = ("slightly more often than random re-drawing would" if more else
+           "no more often than random re-drawing would")
+    txt = (f"Measured on {p['source']}: {100 * p['kept']:.1f} ± {100 * p['kept_sem']:.1f} % "
+           f"of the five-sided faces keep their ΔM between two seeds, against "
+           f"{100 * p['random_redraw']:.1f} % by random re-drawing ({ztext(rec)}): they keep it "
+           f"{how}, far from most faces, so our spiral is at the random-redraw floor and the "
+           "paper's < 9 % fits a reading in which most faces keep their ΔM (local seeds, or "
+           "another normalisation), not ours.")
+    dr = find(s, "seed_spread_p5_default_face_seeds")
+    if dr and dr["value"] is not None:
+        txt += (f" Seeds restricted to the default face's {p['restricted_default_face_seeds']} "
+                f"vertices: {100 * dr['value']:.1f} %, {phrase(dr, 1, True)}; within one and "
+                f"two rings of it: {100 * p['restricted_one_ring']:.1f} % and "
+                f"{100 * p['restricted_two_rings']:.1f} %.")
+    return txt
 
 
 # -- verdicts of the tables below -------------------------------------------------------------

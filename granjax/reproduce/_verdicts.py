@@ -106,7 +106,9 @@ def phrase(rec: dict, digits: int = 3, pct: bool = False, what: str = "the paper
     w = rec["words"]
     if w == "identity":
         return f"equal to {r} by an identity ({ztext(rec)}; bookkeeping, not a test)"
-    if w in ("consistent with", "consistent with the bound", "within"):
+    if rec["kind"] == "upper_bound":
+        what, w = f"{what} bound", w.replace(" the bound", "")
+    if w in ("consistent with", "within"):
         return f"{w} {what} {r} ({ztext(rec)})"
     d = rec["value"] - (ref if rec["kind"] != "range" else
                         (ref[1] if rec["value"] > ref[1] else ref[0]))
@@ -168,14 +170,22 @@ def summary_verdicts(s: dict, r, low: dict | None) -> list[dict]:
     refs = {"mean_coordination": paper.MEAN_COORDINATION,
             "rattler_fraction": paper.RATTLER_FRACTION,
             "journal_entropy": paper.JOURNAL_ENTROPY}
+    hsys = s.get("journal_entropy_systematic")
+    hsys = hsys["total"] if hsys and _ok(hsys.get("total")) else None
+
+    def full(name, se):  # H_l: its systematic (terminus rule, forced entries) in quadrature
+        if name != "journal_entropy" or hsys is None or not _ok(se):
+            return se
+        return math.hypot(se, hsys)
+
     for name, ref in refs.items():
-        out.append(verdict(name, s.get(name), s.get(name + "_sem"), ref))
+        out.append(verdict(name, s.get(name), full(name, s.get(name + "_sem")), ref))
         if low and _ok(low.get(name)):
-            out.append(verdict(f"lowest_inertial.{name}", low[name], low.get(name + "_sem"),
-                               ref))
+            out.append(verdict(f"lowest_inertial.{name}", low[name],
+                               full(name, low.get(name + "_sem")), ref))
         lim = (s.get("limit") or {}).get(name)
         if lim:
-            out.append(verdict(f"limit.{name}", lim["x0"], lim["total_se"], ref))
+            out.append(verdict(f"limit.{name}", lim["x0"], full(name, lim["total_se"]), ref))
     nb = s.get("mean_coordination")
     if _ok(nb) and nb > 2:
         out.append(verdict("mean_valence", s.get("mean_valence"), s.get("mean_valence_sem"),
@@ -188,9 +198,7 @@ def summary_verdicts(s: dict, r, low: dict | None) -> list[dict]:
                            kind="identity"))
     h = s.get("journal_entropy")
     if _ok(h) and _ok(s.get("model1_entropy")):
-        hsys = s.get("journal_entropy_systematic")
-        se = math.hypot(s.get("journal_entropy_sem") or 0.0,
-                        hsys["total"] if hsys and _ok(hsys.get("total")) else 0.0) or None
+        se = math.hypot(s.get("journal_entropy_sem") or 0.0, hsys or 0.0) or None
         out.append(verdict("entropy_gap", s["model1_entropy"] - h, se, 0.0))
     d, ds = s.get("distances") or {}, s.get("distances_sem") or {}
     for k in ("model1", "model2", "model3"):
@@ -216,6 +224,14 @@ def summary_verdicts(s: dict, r, low: dict | None) -> list[dict]:
     if c:
         out.append(verdict("q_over_p_lammps", c["granjax"], c["granjax_sem"], c["lammps"],
                            c["lammps_sem"]))
+    p = s.get("seed_delta_m_persistence")
+    if p:
+        out.append(verdict("seed_delta_m_persistence", p["kept"], p["kept_sem"],
+                           p["random_redraw"]))
+        x = p.get("restricted_default_face")
+        out.append(verdict("seed_spread_p5_default_face_seeds", x,
+                           std_se(x, p.get("restricted_default_face_seeds") or 0),
+                           paper.SEED_SPREAD_P5, kind="upper_bound"))
     x, xs = s.get("compaction_indentation"), s.get("compaction_indentation_sem")
     if _ok(x):
         out.append(verdict("compaction_indentation.whole_overlap", x, xs,
