@@ -68,9 +68,9 @@ SETTINGS = {
     s.name: s for s in [
         # the increment series at the default dt (the I -> 0 fit; 1e-7 is the reference)
         Setting(1e-4), Setting(4e-5), Setting(2e-5), Setting(1e-5),
-        # the time step at the quick scale's increment
+        # the time step at increment 1e-5
         Setting(1e-5, dt_ratio=0.05), Setting(1e-5, dt_ratio=0.2), Setting(1e-5, dt_ratio=0.4),
-        # dtype and batch size at the quick scale's increment
+        # dtype and batch size at increment 1e-5
         Setting(1e-5, dtype="float32"), Setting(1e-5, assemblies=4),
         Setting(1e-5, assemblies=2),
         # finer increments
@@ -359,16 +359,39 @@ def limit_fits(rows: list[dict], stats_by: dict) -> dict:
     return out
 
 
-QUICK_NOTE = ("SCALES['quick'] (granjax.scales): 8 assemblies, increment 1e-5, dt 0.1 t_c, "
-              "float64")
+#: The coarse setting the dt, dtype and batch-size findings are measured at (I = 9.2e-3).
+BASE_SETTING = Setting(1e-5)
 
 
-def _is_quick(r: dict) -> bool:
+def _scale_of(r: dict) -> str | None:
+    """The name of today's scale (:data:`granjax.scales.SCALES`) whose main run uses this row's
+    increment, dt and dtype, or None."""
     from granjax.scales import SCALES
 
-    q = SCALES["quick"]
-    return (r["increment"] == q.increment and r["dt_ratio"] == q.dt_ratio
-            and r["dtype"] == q.dtype and r["assemblies"] == q.assemblies)
+    for name, q in SCALES.items():
+        if (r["increment"] == q.increment and r["dt_ratio"] == q.dt_ratio
+                and r["dtype"] == q.dtype):
+            return name
+    return None
+
+
+def scale_numbers(rows: list[dict]) -> list[dict]:
+    """For each of today's scales: its main run's I (:meth:`granjax.dem.Scene.inertial_number`
+    of its increment and dt) and the rows of this study at that I (dt not biased), cheapest
+    first: what the study measured of the scale's accuracy."""
+    from granjax.dem import Scene
+    from granjax.scales import SCALES
+
+    out = []
+    for name, q in SCALES.items():
+        i = Scene(increment=q.increment, dt_ratio=q.dt_ratio).inertial_number()
+        same = sorted([r for r in rows if "error" not in r and r["dt_ratio"] not in
+                       BIASED_DT_RATIOS and abs(r["inertial_number"] / i - 1) < 1e-3],
+                      key=lambda r: r["wall_seconds"])
+        out.append({"scale": name, "assemblies": q.assemblies, "increment": q.increment,
+                    "dt_ratio": q.dt_ratio, "dtype": q.dtype, "inertial_number": i,
+                    "rows": same})
+    return out
 
 
 def plot_chart(rows: list[dict], path: Path) -> None:
@@ -424,10 +447,10 @@ def plot_chart(rows: list[dict], path: Path) -> None:
                 [max(abs(r[m]), floor) for r in front], "k-", lw=0.8, alpha=0.6,
                 label="Pareto front (n̄)")
         ax.axhline(floor, color="0.5", ls=":", lw=1, label="reference s.e. (noise floor)")
-        quick = [r for r in ok if _is_quick(r)]
-        for r in quick:
-            ax.plot([r["wall_seconds"]], [max(abs(r[m]), 1e-5)], "o", ms=16, mfc="none",
-                    mec="r", mew=1.5, label="quick scale")
+        for r in ok:
+            if _scale_of(r):
+                ax.plot([r["wall_seconds"]], [max(abs(r[m]), 1e-5)], "o", ms=16, mfc="none",
+                        mec="r", mew=1.5, label=f"{_scale_of(r)} scale's setting")
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("wall seconds of the shear stage (8 x 676 unless marked; 2 CPU cores)",
@@ -493,7 +516,7 @@ def write_section(rows: list[dict], fits: dict, path: Path, comparisons: dict | 
     ok = [r for r in rows if "error" not in r]
     by = {r["setting"]: r for r in ok}
     ref = by[REFERENCE_SETTING.name]
-    quick = next((r for r in ok if _is_quick(r)), None)
+    base = by.get(BASE_SETTING.name)
     loads = [r["load_average"] for r in ok if np.isfinite(r["load_average"])]
     lines = [
         "## Speed against accuracy",
@@ -546,7 +569,7 @@ def write_section(rows: list[dict], fits: dict, path: Path, comparisons: dict | 
     for r in sorted(ok, key=lambda r: r["wall_seconds"]):
         lines.append(
             f"| {r['setting']}{' (reference)' if r is ref else ''}"
-            f"{' (quick scale)' if r is quick else ''} | {r['increment']:g} | "
+            f"{f' ({_scale_of(r)} scale)' if _scale_of(r) else ''} | {r['increment']:g} | "
             f"{r['dt_ratio']:g} | {r['inertial_number']:.2g} | {r['dtype']} | "
             f"{r['assemblies']} | {r['wall_seconds']:.0f} | {_fmt(r['load_average'], 2)} | "
             f"{r['error_nbar']:+.3f} ± {r['error_nbar_sem']:.3f} | "
@@ -561,12 +584,17 @@ def write_section(rows: list[dict], fits: dict, path: Path, comparisons: dict | 
     lines += ["", "Pareto: not dominated in (wall seconds, |Δn̄|) among the settings at a "
               f"resolved time step (dt not in {list(BIASED_DT_RATIOS)}, see below); n̄ is the "
               "statistic the paper is about.", ""]
-    lines += _findings(by, ref, quick, comparisons or {}, stability)
+    lines += _findings(by, ref, base, comparisons or {}, stability)
+    lines += _scales_findings(rows, ref)
     lines += ["", "### The quasi-static limit I → 0", "",
-              "`granjax.analysis.quasistatic_limit` (x0 + a I^b, weighted least squares, "
-              "bootstrap over assemblies; the reproduction's implementation):", "",
-              "| fit | runs | n̄ at I → 0 | rattlers at I → 0 | q/p at I → 0 |",
-              "|---|---|---|---|---|"]
+              "x0 + a I^b with b free (three parameters, weighted least squares, its s.e. as "
+              "stored by the analyze phase), and beside it x0 of "
+              "`granjax.analysis.limit_estimate` (the reports' estimator: b fixed by a model "
+              "comparison, its profile and the model-form systematic in the s.e.) from the "
+              "same runs' values and s.e.:", "",
+              "| fit | runs | n̄ at I → 0 | rattlers at I → 0 | q/p at I → 0 | n̄, reports' "
+              "estimator |",
+              "|---|---|---|---|---|---|"]
 
     def cell(f, m):
         return f"{f[m]['x0']:.3f} ± {f[m]['x0_sem']:.3f} (b = {f[m]['b']:.2f})"
@@ -575,7 +603,7 @@ def write_section(rows: list[dict], fits: dict, path: Path, comparisons: dict | 
         inert = f["mean_coordination"]["inertial_number"]
         lines.append(f"| {k} | {len(f['settings'])} (I {min(inert):.1e}–{max(inert):.1e}) | "
                      f"{cell(f, 'mean_coordination')} | {cell(f, 'rattler_fraction')} | "
-                     f"{cell(f, 'q_over_p')} |")
+                     f"{cell(f, 'q_over_p')} | {_estimate_cell(f['mean_coordination'])} |")
     lines += ["", "![I -> 0](limit.png)", ""]
     series = fits.get("increment series (dt 0.1)")
     other = fits.get("dt <= 0.2, I <= 1e-2")
@@ -612,11 +640,23 @@ def write_section(rows: list[dict], fits: dict, path: Path, comparisons: dict | 
             + f" The paper's n̄ = {paper.MEAN_COORDINATION} (at its unstated I) is "
             f"{paper.MEAN_COORDINATION - ref_nbar(fits, series):+.2f}"
             f" from the reference (I = {lo_i:.1e}). The reproduction's own I → 0 series "
-            "(`granjax.scales`, `granjax reproduce`) uses the same fit.",
+            "(`granjax.scales`, `granjax reproduce`) uses the reports' estimator (last column).",
             ""]
     text = "\n".join(lines) + "\n"
     io.atomic_write_text(path, text)
     return text
+
+
+def _estimate_cell(fit: dict) -> str:
+    """x0 ± total s.e. (b, dof) of :func:`granjax.analysis.limit_estimate` from a stored fit's
+    runs."""
+    from granjax import analysis
+
+    try:
+        e = analysis.limit_estimate(fit["inertial_number"], fit["mean"], fit["sem"])
+    except ValueError as err:
+        return f"— ({err})"
+    return f"{e.x0:.3f} ± {e.total_se:.3f} (b = {e.exponent:g}, {e.dof} dof)"
 
 
 def ref_nbar(fits: dict, series: dict) -> float:
@@ -683,7 +723,9 @@ def _same_within(a: dict, b: dict, key: str, sem: str) -> bool:
 def _findings(by: dict, ref: dict, quick: dict | None, comparisons: dict,
               stability: dict | None = None) -> list[str]:
     """The bullet points under the table, each sentence from the stored rows and
-    comparisons (``stability``: results/stability/summary.json's ``dem_time_step``)."""
+    comparisons (``quick``: the row of :data:`BASE_SETTING`, increment 1e-5, where the dt,
+    dtype and batch-size findings are measured; ``stability``: results/stability/
+    summary.json's ``dem_time_step``)."""
     out = ["### What the chart says", ""]
     paper = by.get(PAPER_SETTING.name)
     biased = max(BIASED_DT_RATIOS)
@@ -740,7 +782,7 @@ def _findings(by: dict, ref: dict, quick: dict | None, comparisons: dict,
                 "I → 0 fits (`BIASED_DT_RATIOS`).") if bias else
                f": no time-step error resolved{stab}."))
         if bias and c and quick and abs(c["error_nbar"]) < abs(quick["error_nbar"]):
-            out[-1] += (f" At the quick scale's increment, dt {c['dt_ratio']:g} looks better "
+            out[-1] += (f" At increment {c['increment']:g}, dt {c['dt_ratio']:g} looks better "
                         f"than dt 0.1 (Δn̄ = {_row(c)} at I = {c['inertial_number']:.2g} against "
                         f"{_row(quick)} at I = {quick['inertial_number']:.2g}) only because the "
                         "dt bias "
@@ -766,7 +808,8 @@ def _findings(by: dict, ref: dict, quick: dict | None, comparisons: dict,
     if f32 and quick:
         eps32 = float(np.finfo(np.float32).eps)
         out.append(
-            f"- **float32** at the quick scale gives Δn̄ = {f32['error_nbar']:+.3f} against "
+            f"- **float32** at increment {f32['increment']:g} gives Δn̄ = "
+            f"{f32['error_nbar']:+.3f} against "
             f"{quick['error_nbar']:+.3f} in float64 (paired float32 − float64: "
             f"{_same_i3(comparisons, f32['setting'], quick['setting'], ' ')}) and "
             f"cost {f32['wall_seconds']:.0f} s against {quick['wall_seconds']:.0f} s."
@@ -802,30 +845,35 @@ def _findings(by: dict, ref: dict, quick: dict | None, comparisons: dict,
             f"s for {quick['assemblies']}"
             + ("; compilation and the per-chunk host work do not shrink with B)." if sub
                else ")."))
-    if quick:
-        resolved = _resolved(quick["error_nbar"], quick["error_nbar_sem"])
-        same_i = [r for r in by.values() if paper and r["dt_ratio"] not in BIASED_DT_RATIOS
-                  and abs(r["inertial_number"] / paper["inertial_number"] - 1) < 1e-3]
-        cheapest = min(same_i, key=lambda r: r["wall_seconds"]) if same_i else None
-        out.append(
-            f"- **The quick scale** (`SCALES['quick']`: {quick['assemblies']} assemblies, "
-            f"increment {quick['increment']:g}, dt {quick['dt_ratio']:g}, {quick['dtype']}; "
-            f"ringed) costs {quick['wall_seconds']:.0f} s of shearing here and is off by "
-            f"Δn̄ = {_row(quick)}, Δrattlers = {_row(quick, 'error_rattler')}, Δq/p = "
-            f"{_row(quick, 'error_q_over_p', 4)} at I = {quick['inertial_number']:.1e}. "
-            + ("It is not a quasi-static measurement (its n̄ error is beyond 2 s.e.): the "
-               "errors are set by I, which only more steps (a smaller increment at a resolved "
-               "dt) lower. " if resolved else "Its n̄ error is within 2 s.e. of zero. ")
-            + "It is "
-            + ("on the front. " if quick.get("pareto") else "not on the front. ")
-            + f"Its standard error (±{quick['error_nbar_sem']:.3f} in n̄, with the "
-            "reference's) is what its batch size buys."
-            + (f" The paper's increment (I = {paper['inertial_number']:.1e}) is Δn̄ = "
-               f"{_row(paper)}, Δrattlers = {_row(paper, 'error_rattler')} from the reference "
-               f"at I = {ref['inertial_number']:.1e}" if paper else "")
-            + (f"; the cheapest setting at the paper increment's I is `{cheapest['setting']}` "
-               f"({cheapest['wall_seconds']:.0f} s)." if cheapest else "."
-               if paper else ""))
+    return out
+
+
+def _scales_findings(rows: list[dict], ref: dict) -> list[str]:
+    """One bullet per scale of today's plan (:func:`scale_numbers`): what this study measured
+    at its main run's I, or that it measured nothing there."""
+    out = []
+    for sc in scale_numbers(rows):
+        head = (f"- **The {sc['scale']} scale** (`SCALES['{sc['scale']}']`: "
+                f"{sc['assemblies']} assemblies, increment {sc['increment']:g}, dt "
+                f"{sc['dt_ratio']:g} t_c, {sc['dtype']}): its main run is at I = "
+                f"{sc['inertial_number']:.2g}. ")
+        same = [r for r in sc["rows"] if r is not ref and r["setting"] != ref["setting"]]
+        if abs(sc["inertial_number"] / ref["inertial_number"] - 1) < 1e-3:
+            out.append(head + "That is the reference's I: this study measures no I error for "
+                       "it (its errors are the reference's noise floor, n̄ ± "
+                       f"{ref['error_nbar_sem']:.4f}); what is left is the I → 0 "
+                       "extrapolation below and the reproduction's own I series.")
+        elif same:
+            r = same[0]
+            resolved = _resolved(r["error_nbar"], r["error_nbar_sem"])
+            out.append(head + f"This study's `{r['setting']}` is at that I: Δn̄ = {_row(r)}, "
+                       f"Δrattlers = {_row(r, 'error_rattler')}, Δq/p = "
+                       f"{_row(r, 'error_q_over_p', 4)} from the reference (I = "
+                       f"{ref['inertial_number']:.2g}) — "
+                       + ("an n̄ error beyond 2 s.e.: not a quasi-static measurement"
+                          if resolved else "an n̄ error within 2 s.e. of zero") + ".")
+        else:
+            out.append(head + "No setting of this study is at that I.")
     return out
 
 
