@@ -479,6 +479,12 @@ def variants_section(s: dict, r) -> list[str]:
             else:
                 word = "remains: resolved, part of the gap"
                 remain.append(name)
+        vi = next((v.get("inertial_number") for v in (pv or {}).get("variants", [])
+                   if v["variant"] == name), None)
+        pi = (pv or {}).get("inertial_number")
+        if _ok(vi) and _ok(pi) and abs(vi / pi - 1) > 0.01:
+            name = (f"{name} (ran at I = {vi:.2g}, not the baseline's {pi:.2g}: part of its Δ "
+                    "is the I shift)")
         out.append(f"| {kind} | {name} | {pm(f, fs, 1, True)} | "
                    f"{pm(d, ds, 1, True) if _ok(d) else '—'} | "
                    f"{pm(dn, dns, 3) if _ok(dn) else '—'} | {word} |")
