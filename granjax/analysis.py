@@ -4,9 +4,12 @@ One implementation shared by ``granjax reproduce``, the speed-accuracy study and
 validation: a run folder written by :func:`granjax.dem.shear` (``history.csv`` and
 ``snapshots/``, the formats of :mod:`granjax.runs`) becomes a :class:`RunStatistics` with every
 critical-state statistic per assembly and as mean ± standard error over assemblies; several
-runs at different inertial numbers give :func:`quasistatic_limit`, the least-squares fit of
-x(I) = x0 + a I^b with its jackknife uncertainty over assemblies, and :func:`limit_spread`,
-the spread of x0 over the fit ranges.
+runs at different inertial numbers give :func:`limit_estimate`, the reports' I -> 0 limit
+(x(I) = x0 + a I^b with two free parameters: b fixed by a model comparison and profiled for
+its uncertainty, each run weighted by its own jackknife s.e., a second functional form for
+the model-form systematic); :func:`quasistatic_limit` (b free, three parameters) and
+:func:`limit_spread` (its refits over every range of runs, zero degrees of freedom for three
+runs) are kept for the stored fits of older analyses.
 
 Definitions (the paper's window is 16-25 % strain):
 

@@ -408,3 +408,40 @@ def test_report_only_rebuilds_the_committed_summary_and_report(tmp_path, folder)
     same = [(x, y) for x, y in zip(text.splitlines(), committed, strict=True)
             if not (x.startswith("![") and "results/" in x)]
     assert all(x == y for x, y in same) and len(same) > 200
+
+
+def test_limit_verdict_is_one_rule_and_follows_the_series(folders):
+    # a rattler series that falls to the paper's 11 % at I -> 0 against one flat at 14.5 %:
+    # the one rule (the limit's verdict, every error in quadrature) decides the sentence
+    near = _record()
+    near["limit"]["rattler_fraction"]["mean"] = [0.11 + 11.5 * i for i in
+                                                 near["limit"]["inertial_number"]]
+    far = _record()
+    far["limit"]["rattler_fraction"]["mean"] = [0.145 + 11.5 * i for i in
+                                                far["limit"]["inertial_number"]]
+    s_near, t_near = _report(folders, "a", near)
+    s_far, t_far = _report(folders, "b", far)
+    from granjax.reproduce._verdicts import find
+
+    v_near, v_far = find(s_near, "limit.rattler_fraction"), find(s_far, "limit.rattler_fraction")
+    assert v_near["words"] == "consistent with" and abs(v_near["z"]) < 2
+    assert v_far["words"] == "above" and v_far["z"] >= 2
+    assert "so the inertial number can account for the gap" in t_near
+    assert "the inertial number cannot account for all of the gap" in t_far
+    lim = s_far["limit"]["rattler_fraction"]
+    assert lim["dof"] == 3 and lim["exponent"] == 1.0 and lim["weighted"]
+    assert s_far["rattler_fraction_limit"] == lim["x0"]
+    for v in s_far["verdicts"]:  # the contract's keys, every record
+        assert {"statistic", "value", "se", "reference", "z", "words"} <= set(v)
+
+
+def test_runs_without_a_standard_error_are_named_and_not_weighted(folders):
+    a = _record()
+    a["limit"]["assemblies"] = [8, 2, 2, 2, 2]
+    for name in ("mean_coordination", "rattler_fraction", "journal_entropy"):
+        a["limit"][name]["sem"] = [0.002, None, None, None, None]
+    s, text = _report(folders, "a", a)
+    assert not s["limit"]["mean_coordination"]["weighted"]
+    assert s["limit"]["mean_coordination"]["runs_without_se"] == 4
+    assert "have fewer than 3 assemblies: no jackknife s.e." in text
+    assert "weighted by 1/s.e.²" not in text
