@@ -84,3 +84,25 @@ def test_seed_persistence_tells_kept_from_redrawn():
     rnd = js.persistence(drawn, 5)
     assert rnd["kept"] == pytest.approx(0.25, abs=4 * np.sqrt(0.25 * 0.75 / 6000))
     assert rnd["random_redraw"] == pytest.approx(0.25, abs=0.01)
+
+
+def test_p5_spread_of_random_redraws_is_the_binomial_floor():
+    # 400 synthetic journals of one graph: 60 five-sided faces whose ΔM is re-drawn uniformly
+    # from 1..4 per journal, 100 other faces fixed. The relative std of P_5,ΔM over the journals
+    # is then sqrt((1 - q)/(n5 q)) = sqrt(3/60) = 0.224 for every ΔM; measured from 400 draws
+    # to a relative s.e. of 1/sqrt(2 * 399) = 3.5 %, so 12 % is more than 3 s.e.
+    from types import SimpleNamespace
+
+    js = _journal_systematics()
+    rng = np.random.default_rng(4)
+    journals = []
+    for _ in range(400):
+        l5 = np.stack([np.full(60, 5), rng.integers(1, 5, 60)], 1)
+        other = np.stack([np.full(100, 4), np.full(100, 2)], 1)
+        entries = np.concatenate([[[6, 6]], l5, other])
+        journals.append(SimpleNamespace(entries=entries, pseudo=np.zeros(len(entries), bool),
+                                        forced=np.zeros(len(entries), bool)))
+    rel, floor, n5 = js.p5_spread(journals)
+    assert n5 == 60
+    np.testing.assert_allclose(floor, np.sqrt(3 / 60), rtol=0.05)  # q from the draws
+    np.testing.assert_allclose(rel, np.sqrt(3 / 60), rtol=0.12)
