@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from granjax import io, topology
+from granjax.reproduce._verdicts import verdict, ztext
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_GRAPHS = sorted((ROOT / "tests" / "data" / "critical676").glob("*.npz"))
@@ -183,9 +184,10 @@ def write_section(doc: dict, path: Path) -> str:
     big = max(sd["p5_relative_std"])
     k = sd["p5_relative_std"].index(big)
     rs = sd["restricted"]
-    near = "random re-drawing" if abs(p5["kept"] - p5["random_redraw"]) < 2 * p5["kept_sem"] \
-        else ("more persistence than random re-drawing" if p5["kept"] > p5["random_redraw"]
-              else "less persistence than random re-drawing")
+    v = verdict("seed_delta_m_persistence", p5["kept"], p5["kept_sem"], p5["random_redraw"])
+    near = {"above": "more often than random re-drawing", "below": "less often than random "
+            "re-drawing"}.get(v["words"], "as often as random re-drawing, within the errors")
+    near += f", {ztext(v)}"
     lines = [
         f"On {doc['source']}, every journal complete (torus reading):", "",
         f"- H_l with the terminus rule run-end (the reports' rule) {h['run-end']['forced_in']:.4f}"
@@ -197,7 +199,7 @@ def write_section(doc: dict, path: Path) -> str:
         f"- On `{sd['graph']}`, {sd['seeds']} seeds: {100 * p5['kept']:.1f} ± "
         f"{100 * p5['kept_sem']:.1f} % of the five-sided faces keep their ΔM between the "
         f"default seed and another, against {100 * p5['random_redraw']:.1f} % if each seed "
-        f"re-drew ΔM from the graph's own distribution ({near}); every face: "
+        f"re-drew ΔM from the graph's own distribution (kept {near}); every face: "
         f"{100 * sd['persistence_all']['kept']:.1f} % against "
         f"{100 * sd['persistence_all']['random_redraw']:.1f} %.",
         f"- The largest relative std of P_5,ΔM over the seeds is {100 * big:.1f} % (ΔM = "
