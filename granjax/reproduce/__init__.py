@@ -83,6 +83,9 @@ from granjax.reproduce._results import models_at as models_at
 from granjax.reproduce._results import pooled_coordination as pooled_coordination
 from granjax.reproduce._variants import attach as attach
 from granjax.reproduce._variants import compaction_numbers as compaction_numbers
+from granjax.reproduce._verdicts import RESOLVED as RESOLVED
+from granjax.reproduce._verdicts import std_se as std_se
+from granjax.reproduce._verdicts import verdict as verdict
 from granjax.runs import read_run_info as read_run_info
 
 
