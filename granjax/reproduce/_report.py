@@ -50,7 +50,8 @@ SEM_KEYS = (
 #: Sections another study may leave for the report: (folder under results/, heading).
 SECTIONS = (("speed_accuracy", "Speed and accuracy"), ("sensitivity", "Sensitivities"),
             ("stability", "Solver stability"),
-            ("journal_systematics", "Journal systematics and seed dependence"))
+            ("journal_systematics", "Journal systematics and seed dependence"),
+            ("near_contact_census", "The near-contact census against n̄"))
 
 
 def limit_record(r: Reproduction, name: str) -> LimitStatistic | None:
