@@ -25,6 +25,7 @@ def test_committed_census_is_reproduced_and_near_pairs_only_add(tmp_path):
     doc = nc.run(nc.DEFAULT_GRAPHS, tmp_path)
     committed = json.loads((ROOT / "results" / "near_contact_census" / "summary.json")
                            .read_text())
+    committed.pop("format_version", None)  # the writer stamps the file, not the dict
     assert doc == committed
     for r in doc["graphs"]:  # more contacts: never more rattlers, never a lower n̄
         assert r["near"]["rattler_fraction"] <= r["default"]["rattler_fraction"]
