@@ -680,6 +680,16 @@ class LimitEstimate:
     def _w(self):
         return 1.0 / self.sem**2 if self.weighted else np.ones_like(self.mean)
 
+    @property
+    def b(self) -> float:
+        """The exponent of the chosen form (:attr:`exponent`)."""
+        return self.exponent
+
+    @property
+    def x0_sem(self) -> float:
+        """The error a verdict uses (:attr:`total_se`), under :class:`LimitFit`'s name."""
+        return self.total_se
+
     def to_dict(self) -> dict:
         """JSON-ready dict of every field."""
         out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}

@@ -511,7 +511,8 @@ def plot_limit_fits(fits: Sequence[tuple], paper: Sequence[float | None] = ()):
         if fit is not None:
             grid = np.geomspace(min(inertial) / 30, max(inertial), 100)
             ax.plot(grid, fit(grid), "-", color="tab:blue",
-                    label=f"x0 + a I^b: x0 = {fit.x0:.3f} ± {fit.x0_sem:.3f}")
+                    label=f"x0 + a I^b (b = {fit.b:.2g}): x0 = {fit.x0:.3f} ± "
+                    f"{fit.x0_sem:.3f}")
             ax.axhline(fit.x0, color="tab:blue", lw=0.6, ls=":")
         if ref is not None:
             ax.axhline(ref, color="tab:red", ls="--", lw=1, label=f"paper {ref}")

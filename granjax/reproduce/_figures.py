@@ -169,15 +169,21 @@ def draw_fabric(f: rec.Fabric, out: Path) -> None:
 
 def draw_quasistatic_limit(q: rec.QuasistaticLimit, out: Path) -> None:
     """The quasi-static limit (``quasistatic_limit.png`` and ``.csv``,
-    ``quasistatic_limit.json``): each statistic against I with its fit."""
+    ``quasistatic_limit.json``): each statistic against I with the reports' limit
+    (:func:`granjax.analysis.limit_estimate` of the runs' values and s.e.; its total error)."""
+    from granjax import analysis
+
     refs = (paper.MEAN_COORDINATION, paper.RATTLER_FRACTION, paper.JOURNAL_ENTROPY)
     panels, rows = [], []
     for name in rec.LIMIT_ESTIMATORS:
         st = q.statistic(name)
-        panels.append((name.replace("_", " "), st.limit_fit, np.asarray(q.inertial_number),
-                       st.mean, st.sem))
+        est = (analysis.limit_estimate(q.inertial_number, st.mean, st.sem)
+               if len(st.mean or []) >= 4 else None)
+        sem = [np.nan if s is None else s for s in st.sem]
+        panels.append((name.replace("_", " "), est, np.asarray(q.inertial_number),
+                       st.mean, sem))
         rows += [[name, i, b, m, s] for i, b, m, s in zip(
-            q.inertial_number, q.assemblies, st.mean, st.sem, strict=True)]
+            q.inertial_number, q.assemblies, st.mean, sem, strict=True)]
     if q.runs:
         plotting.save_png(plotting.plot_limit_fits(panels, paper=refs),
                           out / "quasistatic_limit.png", dpi=110)
