@@ -176,7 +176,8 @@ def _write_summary_and_report(out: Path, r: Reproduction, sections_root) -> tupl
 
 def render_report(out: str | os.PathLike, *, sections_root: str | os.PathLike = "results"
                   ) -> str:
-    """Write ``out/summary.json`` and ``out/report.md`` again from the results stored in
+    """Write ``out/summary.json``, ``out/report.md`` and the quasi-static limit figure
+    (``figures/quasistatic_limit.*``) again from the results stored in
     ``out/analysis.json`` and ``out/plan.json`` (nothing simulated or analysed): e.g. after
     the report's writer changed, or with the study sections of ``sections_root``. An
     analysis without the compaction's numbers gets them from the compaction markers (kept
@@ -192,6 +193,10 @@ def render_report(out: str | os.PathLike, *, sections_root: str | os.PathLike = 
 
     out = Path(out)
     r = _read(out, sections_root)
+    if r.limit and r.limit.inertial_number:  # the one figure analysis.json alone can draw
+        from granjax.reproduce._figures import draw_quasistatic_limit
+
+        draw_quasistatic_limit(r.limit, out / "figures")
     if not r.compaction:
         comp = compaction_numbers(out, r.plan.get("main_run"))
         if comp:
