@@ -23,11 +23,11 @@ from granjax.dem import (
     Snapshots,
     StrainPath,
     compact,
+    neighbors,
     run,
     stage_from_json,
 )
 from granjax.dem import checkpoint as checkpoints
-from granjax.dem import neighbors
 from granjax.dem.scene import Scene
 
 pytestmark = pytest.mark.filterwarnings("ignore::FutureWarning")  # jax-md, all-pairs path
@@ -125,9 +125,10 @@ def test_simple_shear_tilt_is_the_strain_and_contacts_the_nearest_images(packed)
         valid = pairs[0] < n
         dist = np.hypot(branch[:, 0], branch[:, 1])
         near = valid & (dist < r[np.minimum(pairs[0], n - 1)] + r[np.minimum(pairs[1], n - 1)])
-        engine = {(int(a), int(b)) for a, b in zip(pairs[0][near], pairs[1][near])}
+        engine = {(int(a), int(b)) for a, b in zip(pairs[0][near], pairs[1][near], strict=True)}
         assert engine == touching, k
-        loaded = {(int(a), int(b)) for a, b, f in zip(pairs[0], pairs[1], fn[0]) if f > 0}
+        loaded = {(int(a), int(b)) for a, b, f in zip(pairs[0], pairs[1], fn[0], strict=True)
+                  if f > 0}
         assert loaded and loaded <= touching
     assert max(flips) >= 2
 

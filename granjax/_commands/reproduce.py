@@ -145,6 +145,7 @@ def _run(args, writes: bool, quiet: bool) -> int:
 
         write_run_config(args, args.out, "reproduce", update=() if args.resume else None)
     import jax
+
     from granjax import compile_cache
 
     compile_cache.configure()  # the persistent compilation cache, unless turned off

@@ -3,7 +3,8 @@ shear it, biaxially or in simple shear, monotonically or in cycles, at each asse
 
 Writes ``DIR/snapshots/*.npz`` (one per assembly and snapshot strain, the snapshot format of
 DESIGN.md), ``DIR/history.csv``, ``DIR/checkpoint.npz``, ``DIR/compaction.json``,
-``DIR/run.json`` and, with ``--trajectory``, ``DIR/trajectory/a*.gsd``. Arguments are checked before JAX starts; JAX is imported inside ``run``.
+``DIR/run.json`` and, with ``--trajectory``, ``DIR/trajectory/a*.gsd``. Arguments are
+checked before JAX starts; JAX is imported inside ``run``.
 """
 
 from __future__ import annotations

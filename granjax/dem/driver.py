@@ -17,9 +17,7 @@ notebooks and the tests that use the same configuration compile once.
 from __future__ import annotations
 
 import bisect
-import dataclasses
 import functools
-import json
 import warnings
 from collections.abc import Sequence
 from typing import NamedTuple
@@ -29,7 +27,6 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-from granjax import runs
 from granjax.dem import cell, integrator, neighbors
 from granjax.dem.contact import ContactLaw
 from granjax.dem.integrator import DEMState, Params

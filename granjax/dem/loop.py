@@ -28,7 +28,7 @@ import numpy as np
 from granjax import __version__, distributed, runs
 from granjax.dem import driver
 from granjax.dem.compaction import Assemblies
-from granjax.dem.integrator import DEMState, Params
+from granjax.dem.integrator import Params
 from granjax.dem.scene import Scene
 from granjax.dem.stages import Stage, StrainPath, stage_from_json
 
