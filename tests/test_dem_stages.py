@@ -70,7 +70,8 @@ def test_paper_path_unchanged_since_3b71376(tmp_path):
     assert names == sorted(p.name for p in (out / runs.SNAPSHOTS).iterdir())
     for name in names:
         with np.load(DATA / runs.SNAPSHOTS / name) as a, np.load(out / runs.SNAPSHOTS / name) as b:
-            assert a.files == b.files
+            # the snapshot format added its format_version since; every older key is kept
+            assert set(b.files) - set(a.files) == {"format_version"}
             for key in a.files:
                 if key == "meta":
                     ma, mb = json.loads(str(a[key])), json.loads(str(b[key]))

@@ -70,7 +70,8 @@ def _fake_run(folder, assemblies=3, disks=80):
             strain.size)
         por = 0.188 - 0.03 * np.exp(-strain / 0.04) + 0.0003 * rng.standard_normal(strain.size)
         for s, q, ph in zip(strain, qp, por, strict=True):
-            rows.append([a, s, 2.4e-4, 1.6e-4, 2e-4, q, ph, 3.5, scene.inertial_number()])
+            rows.append([a, s, 2.4e-4, 1.6e-4, 2e-4, q, ph, 3.5, scene.inertial_number(),
+                         0.0, s, 0.0, s])  # s12, shear_strain, tau_over_p, path_strain
     folder.mkdir(parents=True)
     runs.write_history(folder / runs.HISTORY, np.array(rows))
     io.atomic_write_json(folder / runs.RUN_RECORD, {"scene": json.loads(scene.to_json())})
