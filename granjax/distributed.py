@@ -2,7 +2,7 @@
 
 Every process runs the same program on the same inputs (the same command line, the same
 seeds); the batch of assemblies is sharded over the devices of all of them (each process
-contributes its first ``devices`` local devices, :func:`granjax.dem.driver.default_devices`),
+contributes its first ``devices`` local devices, :func:`granjax.dem.engine.default_devices`),
 and after each chunk the state is gathered to every process for the host loop. Process 0
 alone writes the run folder (:func:`is_writer`) and holds its lock
 (:class:`granjax.runs.RunLock`); the others write nothing. A resumed run reads its checkpoint

@@ -57,8 +57,7 @@ def from_snapshots(scene, paths: Sequence, *, friction=None, check: float | str 
     """
     import jax.numpy as jnp
 
-    from granjax.dem import cell, driver
-    from granjax.dem.compaction import Assemblies
+    from granjax.dem import cell, engine
 
     if not paths:
         raise ValueError("from_snapshots: no snapshot files")
@@ -81,17 +80,16 @@ def from_snapshots(scene, paths: Sequence, *, friction=None, check: float | str 
             metas.append(meta)
     b = len(pos)
     mu = np.asarray([m["friction"] for m in metas], np.float64) if friction is None else (
-        driver.per_assembly("friction", friction, scene.friction, b))
+        engine.per_assembly("friction", friction, scene.friction, b))
     kn = np.asarray([m.get("normal_stiffness", scene.normal_stiffness) for m in metas])
     ratio = np.asarray([m.get("tangential_stiffness", kn[k] * scene.stiffness_ratio) / kn[k]
                         for k, m in enumerate(metas)])
     seeds = tuple(int(m.get("seed", k)) for k, m in enumerate(metas))
-    params = driver.make_params(scene, friction=mu, normal_stiffness=kn,
-                                stiffness_ratio=ratio, stage="shear", seeds=seeds)
-    eng = driver.engine_for(scene, "biaxial")
-    position = np.stack(pos)
-    state = driver.init_batch(eng, position, np.zeros_like(position),
-                              np.zeros(position.shape[:2]), np.stack(boxes), params)
+    from granjax.dem.assemblies import assemble
+
+    packed = assemble(scene, np.stack(pos), np.stack(boxes), seeds=seeds, friction=mu,
+                      normal_stiffness=kn, stiffness_ratio=ratio)
+    state = packed.state
     if check == "auto":
         check = scene.pressure_tolerance if scene.dtype == "float64" else 1e-2
     if check is not None:
@@ -102,5 +100,5 @@ def from_snapshots(scene, paths: Sequence, *, friction=None, check: float | str 
             a = int(np.argmax(err))
             raise ValueError(f"from_snapshots: assembly {a}: rebuilt p differs from the "
                              f"snapshot's by {err[a]:.2e} (> {check})")
-    state = state.set(step=jnp.zeros_like(state.step))
-    return Assemblies(scene, seeds, state, mu, kn, ratio, np.full(b, -1, np.int64))
+    return packed.__class__(scene, seeds, state.set(step=jnp.zeros_like(state.step)), mu, kn,
+                            ratio, np.full(b, -1, np.int64))

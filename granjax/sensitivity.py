@@ -25,7 +25,7 @@ What makes the derivative exact and what limits it:
 
 Errors are loud: a non-finite state, an overlap beyond the limit or a neighbor-list overflow
 during a tangent run raises :class:`granjax.dem.DEMError` (the tangent run does not
-reallocate lists; the finite-difference runs go through :func:`granjax.dem.driver.advance`,
+reallocate lists; the finite-difference runs go through :func:`granjax.dem.loop.advance`,
 which does, without changing the dynamics).
 """
 
@@ -137,7 +137,7 @@ def run(eng, state, params, horizons: Sequence[int], *, tangent: bool = False,
     """Advance a batch from ``state`` and record :func:`outputs` at ``horizons`` (steps).
 
     Args:
-      eng: the engine (``granjax.dem.driver.engine_for(scene, "biaxial")``).
+      eng: the engine (``granjax.dem.engine.engine_for(scene, "biaxial")``).
       state, params: a batched shear-stage state and its params.
       horizons: steps at which to record.
       tangent: also carry the tangent along μ (every assembly's own μ).
@@ -146,7 +146,7 @@ def run(eng, state, params, horizons: Sequence[int], *, tangent: bool = False,
     Raises:
       DEMError: a loud failure (for tangent runs also a neighbor-list overflow).
     """
-    from granjax.dem import driver
+    from granjax.dem import engine, loop
 
     hs = np.array(sorted({int(h) for h in horizons}))
     values = {q: [] for q in QUANTITIES}
@@ -162,7 +162,7 @@ def run(eng, state, params, horizons: Sequence[int], *, tangent: bool = False,
                 for q in QUANTITIES:
                     values[q].append(np.asarray(out[q], np.float64))
 
-        driver.run_until(eng, state, params, int(hs[-1]), stage=stage, events=hs,
+        loop.run_until(eng, state, params, int(hs[-1]), stage=stage, events=hs,
                          on_chunk=on_chunk)
     else:
         chunk = _tangent_chunk(eng)
@@ -170,7 +170,7 @@ def run(eng, state, params, horizons: Sequence[int], *, tangent: bool = False,
         for n, record in _pieces(hs, eng.chunk_length):
             state, dstate, out, dout = chunk(state, dstate, params, dparams,
                                              jnp.asarray(n, jnp.int32))
-            driver.raise_errors(state, stage)
+            engine.raise_errors(state, stage)
             if record:
                 for q in QUANTITIES:
                     values[q].append(np.asarray(out[q], np.float64))

@@ -61,7 +61,7 @@ def test_flags_override_the_file_before_or_after_it(tmp_path):
                               "--friction", "0.9"])
     assert args.seed == 0  # given before --config, equal to the default: still the flag's
     assert args.friction == [0.9] and args.assemblies == 3 and args.dtype == "float32"
-    assert args.dt_ratio == 0.05 and args.increment == 1.0 and type(args.increment) is float
+    assert args.dt_ratio == 0.05 and args.increment == [1.0] and type(args.increment[0]) is float
     assert args.disks == 676  # not in the file: the default
     assert _parser(shear_cmd).parse_args(["--out", "x"]).assemblies == 8  # nothing left over
 

@@ -84,7 +84,8 @@ def test_files_follow_the_snapshot_format(sheared, packed):
     assert files == sorted(biaxial.snapshot_name(a, s) for a in range(3)
                            for s in SCENE.snapshot_strains)
     with np.load(out / "snapshots" / biaxial.snapshot_name(1, 0.002)) as z:
-        assert set(z.files) == set(io.SNAPSHOT_KEYS) | {"velocities"}  # the DEM adds them
+        # the DEM adds the velocities, the format its version
+        assert set(z.files) == set(io.SNAPSHOT_KEYS) | {"velocities", "format_version"}
         meta = json.loads(str(z["meta"]))
         x, r, c, k = z["positions"], z["radii"], z["contacts"], z["shifts"]
         h, fn, ft = z["box"], z["normal_force"], z["tangential_force"]
@@ -367,12 +368,12 @@ def test_a_failure_leaves_what_was_written_valid(packed, tmp_path):
     names assembly, step and quantity, and the files written before (snapshot at 0, history,
     checkpoint) are complete, with no temporary files left."""
     scene = dataclasses.replace(SCENE, increment=2e-3, strain=0.5, snapshot_strains=(0.0,))
-    with pytest.raises(DEMError, match=r"shear: assembly \d, step \d+: overlap") as e:
+    with pytest.raises(DEMError, match=r"biaxial: assembly \d, step \d+: overlap") as e:
         shear(scene, packed, out=tmp_path, progress=False)
     assert e.value.quantity == "overlap" and e.value.step > 0
     for a in range(3):
         with np.load(tmp_path / "snapshots" / biaxial.snapshot_name(a, 0.0)) as z:
-            assert set(z.files) == set(io.SNAPSHOT_KEYS) | {"velocities"}  # the DEM adds them
+            assert set(z.files) == set(io.SNAPSHOT_KEYS) | {"velocities", "format_version"}
     with np.load(tmp_path / "checkpoint.npz") as z:
         assert "state.position" in z.files
     assert read_history(tmp_path / "history.csv").shape[1] == len(HISTORY_COLUMNS)

@@ -241,14 +241,15 @@ def test_an_inertial_number_series_is_one_batch(packed):
 def test_resumed_simple_shear_is_bit_identical(packed, tmp_path):
     """A simple-shear run stopped after 150 steps and resumed from its checkpoint (read
     without an engine) writes the snapshots of the uninterrupted run, bit for bit."""
-    from granjax.dem import Checkpoints
+    from granjax import trajectory
+    from granjax.dem import Checkpoints, Trajectory
 
     asm = packed.select([0, 2])
     stage = SimpleShear(strain=0.03, increment=1e-4)
 
     def recs():
         h, s = History(every_steps=50), Snapshots((0.0, 0.02, 0.03))
-        return [h, s, Checkpoints(600, history=h, snapshots=s)]
+        return [h, s, Trajectory(0.005), Checkpoints(600, history=h, snapshots=s)]
 
     whole = run(stage, asm, recs(), out=tmp_path / "whole")
     run(stage, asm, recs(), out=tmp_path / "cut", stop_after_steps=150)
@@ -265,6 +266,23 @@ def test_resumed_simple_shear_is_bit_identical(packed, tmp_path):
     a = runs.read_history(tmp_path / "whole" / runs.HISTORY)
     b = runs.read_history(tmp_path / "cut" / runs.HISTORY)
     assert np.array_equal(a, b)
+    # the trajectory: a frame every 0.005 (7 per assembly), the resumed file cut at the
+    # checkpoint and continued, frame for frame the uninterrupted one's; its frame at 0.02
+    # is the snapshot at 0.02 (the same state, the same format)
+    for k in range(2):
+        name = trajectory.FOLDER + "/" + trajectory.trajectory_name(k)
+        assert trajectory.frame_count(tmp_path / "whole" / name) == 7
+        assert trajectory.frame_count(tmp_path / "cut" / name) == 7
+        for i in range(7):
+            fa = trajectory.frame_snapshot(tmp_path / "whole" / name, i)
+            fb = trajectory.frame_snapshot(tmp_path / "cut" / name, i)
+            for key in fa:
+                assert np.array_equal(fa[key], fb[key]), (k, i, key)
+        frame = trajectory.frame_snapshot(tmp_path / "whole" / name, 4)
+        with np.load(tmp_path / "whole" / runs.SNAPSHOTS / runs.snapshot_name(k, 0.02)) as z:
+            for key in ("box", "positions", "radii", "contacts", "shifts", "normal_force",
+                        "tangential_force", "velocities"):
+                assert np.array_equal(frame[key], z[key]), key
 
 
 def test_a_callback_stops_the_run(packed):
@@ -298,3 +316,18 @@ def test_stages_round_trip_through_json():
                   StrainPath((Segment(10, (1e-4, 0, 2e-4), (False, True)),
                               Segment(5, (0, 0, -2e-4))))):
         assert stage_from_json(stage.to_json()) == stage
+
+
+def test_importing_the_engine_leaves_the_compile_cache_alone():
+    """Only the commands (or an explicit granjax.compile_cache.configure()) turn JAX's
+    persistent compilation cache on; importing granjax.dem does not."""
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_")}
+    code = ("import jax, granjax.dem.driver, granjax.dem.loop; "
+            "print(repr(jax.config.jax_compilation_cache_dir))")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip() == "None"

@@ -188,8 +188,9 @@ def _validate(args) -> int:
             flag = next((f for f in ("fractions", "diameters", "size_spread", "disks")
                          if f"Scene: {f} " in str(e)), "diameters")
             return _fail("--" + flag.replace("_", "-"), str(e).removeprefix("Scene: "))
-    if any(not x > 0 for x in args.increment):
-        return _fail("--increment", f"{args.increment} must all be > 0")
+    bad = [x for x in args.increment if not x > 0]
+    if bad:
+        return _fail("--increment", f"{bad[0]} must be > 0")
     if args.cycles is not None or args.amplitude is not None:
         if args.cycles is None or args.amplitude is None:
             return _fail("--cycles", "--cycles and --amplitude go together")
@@ -200,7 +201,7 @@ def _validate(args) -> int:
         if args.strain is not None:
             return _fail("--strain", "is not used with --cycles (the run ends after its cycles)")
         if max(args.increment) > args.amplitude:
-            return _fail("--increment", f"{args.increment} is larger than --amplitude "
+            return _fail("--increment", f"{max(args.increment)} is larger than --amplitude "
                          f"{args.amplitude}")
         reach = 4 * args.cycles * args.amplitude
     else:
@@ -209,7 +210,8 @@ def _validate(args) -> int:
         if not 0 < strain < top:
             return _fail("--strain", f"{strain} must be in (0, {top})")
         if max(args.increment) > strain:
-            return _fail("--increment", f"{args.increment} is larger than --strain {strain}")
+            return _fail("--increment", f"{max(args.increment)} is larger than --strain "
+                         f"{strain}")
         reach = strain
     if args.constant_volume and args.protocol != "simple-shear":
         return _fail("--constant-volume", "applies to --protocol simple-shear")
@@ -221,9 +223,13 @@ def _validate(args) -> int:
         values = getattr(args, name)
         for v in (values if isinstance(values, list) else [values]):
             if not v > 0:
-                return _fail("--" + name.replace("_", "-"), f"{values} must all be > 0")
-    if any(v < 0 for v in args.tangential_damping):
-        return _fail("--tangential-damping", f"{args.tangential_damping} must all be >= 0")
+                return _fail("--" + name.replace("_", "-"), f"{v} must be > 0")
+    bad = [v for v in args.tangential_damping if v < 0]
+    if bad:
+        return _fail("--tangential-damping", f"{bad[0]} must be >= 0")
+    if args.indentation is not None and len(set(args.pressure)) > 1:
+        return _fail("--indentation", "sets one pressure for the batch (allowed: one "
+                     "--pressure value with it)")
     if args.trajectory is not None and not 0 < args.trajectory <= reach:
         return _fail("--trajectory", f"{args.trajectory} must be in (0, {reach}]")
     if args.initial is not None:
@@ -243,8 +249,9 @@ def _validate(args) -> int:
     if args.dt_ratio > STABILITY_LIMIT:
         return _fail("--dt-ratio", f"{args.dt_ratio} is above the stability limit "
                      f"{STABILITY_LIMIT:.4f}")
-    if any(z < 0 for z in args.damping):
-        return _fail("--damping", f"{args.damping} must all be >= 0")
+    bad = [z for z in args.damping if z < 0]
+    if bad:
+        return _fail("--damping", f"{bad[0]} must be >= 0")
     if args.indentation is not None and not 0 < args.indentation < 0.05:
         return _fail("--indentation", f"{args.indentation} must be in (0, 0.05)")
     if args.indentation is not None and args.resume:

@@ -24,7 +24,12 @@ Public API (shared by the CLI, the notebooks, the experiments and the benchmarks
 Modules: :mod:`~granjax.dem.contact` (contact law), :mod:`~granjax.dem.cell` (cell, stress,
 servos), :mod:`~granjax.dem.neighbors` (jax-md space and lists), :mod:`~granjax.dem.integrator`
 (velocity Verlet with rotation), :mod:`~granjax.dem.compaction`, :mod:`~granjax.dem.biaxial`
-(protocol and host loop), :mod:`~granjax.dem.driver` (batch driver, checkpoints).
+(the standard recorders around :func:`run`), :mod:`~granjax.dem.stages`,
+:mod:`~granjax.dem.loop` (the one loop), :mod:`~granjax.dem.recorders`,
+:mod:`~granjax.dem.engine` (parameters, the compiled engine, errors),
+:mod:`~granjax.dem.lists` (the lists' host lifecycle), :mod:`~granjax.dem.checkpoint`,
+:mod:`~granjax.dem.assemblies` (batches, and batches at given packings);
+:mod:`~granjax.dem.driver` keeps the earlier names.
 """
 
 import importlib
@@ -33,14 +38,14 @@ import importlib
 # argument checks) work without starting JAX.
 _EXPORTS = {
     "HISTORY_COLUMNS": "biaxial", "ShearResult": "biaxial", "read_history": "biaxial",
-    "shear": "biaxial", "Assemblies": "compaction", "compact": "compaction",
+    "shear": "biaxial", "Assemblies": "assemblies", "compact": "compaction",
     "random_mixture": "compaction", "ContactLaw": "contact", "pair_force": "contact",
-    "DEMError": "driver", "DEMState": "integrator", "Params": "integrator", "Scene": "scene",
+    "DEMError": "engine", "DEMState": "integrator", "Params": "integrator", "Scene": "scene",
     "TimeStepBiasWarning": "scene", "COMPACTION_PROTOCOLS": "scene",
-    "Engine": "driver", "engine_for": "driver", "make_params": "driver",
-    "init_batch": "driver", "reallocate": "driver", "advance": "driver",
-    "run_until": "driver", "ChunkSummary": "driver", "write_checkpoint": "driver",
-    "read_checkpoint": "driver", "per_assembly": "driver",
+    "Engine": "engine", "engine_for": "engine", "make_params": "engine",
+    "init_batch": "engine", "reallocate": "lists", "advance": "loop",
+    "run_until": "loop", "ChunkSummary": "engine", "write_checkpoint": "driver",
+    "read_checkpoint": "driver", "per_assembly": "engine",
     "pressure_for_indentation": "compaction",
     "assemblies_from_lammps": "lammps",
     "run": "loop", "Run": "loop", "RunResult": "loop", "prepare": "loop",
@@ -51,7 +56,8 @@ _EXPORTS = {
     "Recorder": "recorders", "History": "recorders", "Snapshots": "recorders",
     "Checkpoints": "recorders", "Progress": "recorders", "Trajectory": "recorders",
     "Callback": "recorders", "snapshot": "recorders",
-    "Checkpoint": "checkpoint",
+    "Checkpoint": "checkpoint", "assemble": "assemblies", "from_files": "assemblies",
+    "from_snapshots": "assemblies", "from_lammps_data": "assemblies",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -1,4 +1,5 @@
-"""A batch from given packings: the recipe written once.
+"""A batch of assemblies (:class:`Assemblies`), and a batch from given packings: the recipe
+written once.
 
 :func:`assemble` turns host arrays (fractional positions, cells, velocities, spins, per-assembly
 values) into :class:`~granjax.dem.Assemblies`: the per-assembly parameters
@@ -19,11 +20,120 @@ import json
 from collections.abc import Sequence
 from pathlib import Path
 
+import jax
 import numpy as np
 
-from granjax.dem import driver
-from granjax.dem.compaction import Assemblies
+from granjax.dem import engine, neighbors
+from granjax.dem.integrator import DEMState
 from granjax.dem.scene import Scene
+
+
+@dataclasses.dataclass(frozen=True)
+class Assemblies:
+    """A batch of assemblies on the host side of the API.
+
+    Attributes:
+      scene: the scene.
+      seeds: (B,) the random seeds of the mixtures.
+      state: batched :class:`granjax.dem.integrator.DEMState` (leading assembly axis).
+      friction, normal_stiffness, stiffness_ratio: (B,) shear-stage mu, kn, kt/kn.
+      compaction_steps: (B,) steps each assembly took to compact (-1 if unknown).
+      pressure: (B,) target mean stress p0 / kn of each assembly (None: the scene's).
+      damping, tangential_damping: (B,) normal damping ratio and the tangential one as a
+        fraction of it (None: the scene's).
+    """
+
+    scene: Scene
+    seeds: tuple[int, ...]
+    state: DEMState
+    friction: np.ndarray
+    normal_stiffness: np.ndarray
+    stiffness_ratio: np.ndarray
+    compaction_steps: np.ndarray
+    pressure: np.ndarray | None = None
+    damping: np.ndarray | None = None
+    tangential_damping: np.ndarray | None = None
+
+    def __post_init__(self):
+        b = len(self.seeds)
+        for name, default in (("pressure", self.scene.pressure),
+                              ("damping", self.scene.damping_ratio),
+                              ("tangential_damping", self.scene.tangential_damping)):
+            v = engine.per_assembly(name, getattr(self, name), default, b)
+            low_ok = v > 0 if name == "pressure" else v >= 0
+            if not np.all(np.isfinite(v) & low_ok):
+                raise ValueError(f"Assemblies: {name} = {v.tolist()} is out of range (allowed: "
+                                 f"{'> 0' if name == 'pressure' else '>= 0'})")
+            object.__setattr__(self, name, v)
+
+    def loading(self) -> dict:
+        """The per-assembly keyword arguments of :func:`granjax.dem.make_params` (B,) each:
+        friction, normal_stiffness, stiffness_ratio, seeds, pressure, damping,
+        tangential_damping."""
+        return {"friction": self.friction, "normal_stiffness": self.normal_stiffness,
+                "stiffness_ratio": self.stiffness_ratio, "seeds": self.seeds,
+                "pressure": self.pressure, "damping": self.damping,
+                "tangential_damping": self.tangential_damping}
+
+    @property
+    def size(self) -> int:
+        return len(self.seeds)
+
+    def radii(self) -> np.ndarray:
+        """(B, N) float64 radii of each assembly (:meth:`Scene.batch_radii` of the seeds)."""
+        return self.scene.batch_radii(self.seeds)
+
+    def select(self, assemblies: Sequence[int]) -> Assemblies:
+        """The sub-batch of the given assembly indices (in that order)."""
+        idx = np.asarray(list(assemblies), dtype=np.int64)
+        state = jax.tree_util.tree_map(lambda x: x[idx], self.state)
+        return Assemblies(self.scene, tuple(self.seeds[k] for k in idx), state,
+                          self.friction[idx], self.normal_stiffness[idx],
+                          self.stiffness_ratio[idx], self.compaction_steps[idx],
+                          self.pressure[idx], self.damping[idx], self.tangential_damping[idx])
+
+    def with_friction(self, friction) -> Assemblies:
+        """The same packings with new shear-stage friction coefficients (a friction sweep)."""
+        mu = engine.per_assembly("friction", friction, self.scene.friction, self.size)
+        if np.any(mu < 0):
+            raise ValueError(f"friction must be >= 0, got {mu.tolist()}")
+        return dataclasses.replace(self, friction=mu)
+
+    def summary(self) -> list[dict]:
+        """Per assembly: p / p0, packing fraction, contacts per disk, the mean normal force
+        over kn and the mean geometric overlap of the touching pairs (the paper's "contact
+        indentation"), each over the mean radius, and the compaction steps."""
+        stresses, boxes, forces, positions, pairs = jax.device_get(
+            (self.state.stress, self.state.box, self.state.normal_force, self.state.position,
+             self.state.neighbors.idx))
+        radii = self.radii()
+        out = []
+        for a in range(self.size):
+            radius = radii[a]
+            stress, box, fn = stresses[a], boxes[a], forces[a]
+            branch, _ = neighbors.host_branches(np.asarray(positions[a], np.float64),
+                                                np.asarray(box, np.float64), pairs[a])
+            n = radius.size
+            valid = (pairs[a][0] < n) & (pairs[a][1] < n)
+            ii, jj = np.minimum(pairs[a][0], n - 1), np.minimum(pairs[a][1], n - 1)
+            overlap = radius[ii] + radius[jj] - np.sqrt(np.sum(branch**2, axis=1))
+            overlap = overlap[valid & (overlap > 0)]
+            kn = float(self.normal_stiffness[a])
+            p0 = float(self.pressure[a]) * kn
+            touching = fn > 0
+            out.append({
+                "assembly": a,
+                "seed": int(self.seeds[a]),
+                "pressure_over_target": float(0.5 * np.trace(stress) / p0),
+                "packing_fraction": float(np.pi * np.sum(radius**2) / np.prod(box)),
+                "contacts_per_disk": float(2 * touching.sum() / radius.size),
+                "mean_overlap_over_mean_radius": float(
+                    fn[touching].mean() / kn / radius.mean()) if touching.any() else 0.0,
+                "mean_indentation_over_mean_radius": float(
+                    overlap.mean() / radius.mean()) if overlap.size else 0.0,
+                "steps": int(self.compaction_steps[a]),
+            })
+        return out
 
 
 def scene_for_radii(radius, base: Scene | None = None) -> Scene:
@@ -75,7 +185,7 @@ def assemble(scene: Scene, position, box, *, seeds: Sequence[int] | None = None,
     seeds = tuple(range(b)) if seeds is None else tuple(int(s) for s in seeds)
     if len(seeds) != b:
         raise ValueError(f"assemble: {len(seeds)} seeds for {b} assemblies")
-    values = {name: driver.per_assembly(name, v, getattr(scene, attr), b)
+    values = {name: engine.per_assembly(name, v, getattr(scene, attr), b)
               for name, v, attr in (("friction", friction, "friction"),
                                     ("normal_stiffness", normal_stiffness, "normal_stiffness"),
                                     ("stiffness_ratio", stiffness_ratio, "stiffness_ratio"))}
@@ -84,16 +194,16 @@ def assemble(scene: Scene, position, box, *, seeds: Sequence[int] | None = None,
     loading = Assemblies(scene, seeds, None, values["friction"], values["normal_stiffness"],
                          values["stiffness_ratio"], steps, pressure, damping,
                          tangential_damping)
-    params = driver.make_params(scene, **loading.loading(), stage="shear")
+    params = engine.make_params(scene, **loading.loading(), stage="shear")
     tilted = tilt is not None and np.any(np.asarray(tilt) != 0)
-    eng = driver.engine_for(scene, "simple_shear" if tilted else "biaxial")
+    eng = engine.engine_for(scene, "simple_shear" if tilted else "biaxial")
     velocity = np.zeros_like(position) if velocity is None else np.asarray(velocity)
     spin = np.zeros(position.shape[:2]) if spin is None else np.asarray(spin)
     kw = {}
     if tilted:
         t = np.asarray(tilt, np.float64)
         kw = {"tilt": t, "tilt_ratio": float(np.max(np.abs(t) / box[:, 1]))}
-    state = driver.init_batch(eng, position - np.floor(position), velocity, spin, box, params,
+    state = engine.init_batch(eng, position - np.floor(position), velocity, spin, box, params,
                               **kw)
     return dataclasses.replace(loading, state=state)
 

@@ -41,8 +41,8 @@ from typing import NamedTuple
 import numpy as np
 
 from granjax import runs
-from granjax.dem import driver, loop, recorders
-from granjax.dem.compaction import Assemblies
+from granjax.dem import lists, loop, recorders
+from granjax.dem.assemblies import Assemblies
 from granjax.dem.recorders import SNAPSHOT_FIELDS, host_state
 from granjax.dem.scene import Scene
 from granjax.dem.stages import Biaxial, Stage
@@ -73,12 +73,12 @@ class ShearResult(NamedTuple):
     stage: Stage | None = None
 
 
-def stage_lists(eng: driver.Engine, state, params, strain: float):
+def stage_lists(eng, state, params, strain: float):
     """``state`` with neighbor lists sized once for a biaxial stage to ``strain``
     (:meth:`granjax.dem.Biaxial.list_sizing`: cells for the narrowest cell it reaches, pair
     slots and buffers for the present pairs)."""
     sizing = Biaxial(strain=strain).list_sizing(np.asarray(state.box, np.float64), None)
-    return driver.reallocate(eng, state, radius=params.radius, **sizing)
+    return lists.reallocate(eng, state, radius=params.radius, **sizing)
 
 
 def shear(scene: Scene, state: Assemblies | None, *, strain: float | None = None,

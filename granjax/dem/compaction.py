@@ -22,8 +22,8 @@ from collections.abc import Sequence
 import jax
 import numpy as np
 
-from granjax.dem import cell, driver, neighbors
-from granjax.dem.integrator import DEMState
+from granjax.dem import cell, engine, loop
+from granjax.dem.assemblies import Assemblies
 from granjax.dem.scene import Scene
 
 #: The densest packing fraction a compaction is sized for (cells and pair buffers of its
@@ -40,114 +40,6 @@ PRELOAD_TOLERANCE = (10.0, 100.0)
 #: compacted bidisperse packings of the default scene hold 2.6 at skin 0.2 d_small (a scene
 #: that holds more regrows its lists once).
 DENSE_PAIRS_PER_DISK = 2.6
-
-
-@dataclasses.dataclass(frozen=True)
-class Assemblies:
-    """A batch of assemblies on the host side of the API.
-
-    Attributes:
-      scene: the scene.
-      seeds: (B,) the random seeds of the mixtures.
-      state: batched :class:`granjax.dem.integrator.DEMState` (leading assembly axis).
-      friction, normal_stiffness, stiffness_ratio: (B,) shear-stage mu, kn, kt/kn.
-      compaction_steps: (B,) steps each assembly took to compact (-1 if unknown).
-      pressure: (B,) target mean stress p0 / kn of each assembly (None: the scene's).
-      damping, tangential_damping: (B,) normal damping ratio and the tangential one as a
-        fraction of it (None: the scene's).
-    """
-
-    scene: Scene
-    seeds: tuple[int, ...]
-    state: DEMState
-    friction: np.ndarray
-    normal_stiffness: np.ndarray
-    stiffness_ratio: np.ndarray
-    compaction_steps: np.ndarray
-    pressure: np.ndarray | None = None
-    damping: np.ndarray | None = None
-    tangential_damping: np.ndarray | None = None
-
-    def __post_init__(self):
-        b = len(self.seeds)
-        for name, default in (("pressure", self.scene.pressure),
-                              ("damping", self.scene.damping_ratio),
-                              ("tangential_damping", self.scene.tangential_damping)):
-            v = driver.per_assembly(name, getattr(self, name), default, b)
-            low_ok = v > 0 if name == "pressure" else v >= 0
-            if not np.all(np.isfinite(v) & low_ok):
-                raise ValueError(f"Assemblies: {name} = {v.tolist()} is out of range (allowed: "
-                                 f"{'> 0' if name == 'pressure' else '>= 0'})")
-            object.__setattr__(self, name, v)
-
-    def loading(self) -> dict:
-        """The per-assembly keyword arguments of :func:`granjax.dem.make_params` (B,) each:
-        friction, normal_stiffness, stiffness_ratio, seeds, pressure, damping,
-        tangential_damping."""
-        return {"friction": self.friction, "normal_stiffness": self.normal_stiffness,
-                "stiffness_ratio": self.stiffness_ratio, "seeds": self.seeds,
-                "pressure": self.pressure, "damping": self.damping,
-                "tangential_damping": self.tangential_damping}
-
-    @property
-    def size(self) -> int:
-        return len(self.seeds)
-
-    def radii(self) -> np.ndarray:
-        """(B, N) float64 radii of each assembly (:meth:`Scene.batch_radii` of the seeds)."""
-        return self.scene.batch_radii(self.seeds)
-
-    def select(self, assemblies: Sequence[int]) -> Assemblies:
-        """The sub-batch of the given assembly indices (in that order)."""
-        idx = np.asarray(list(assemblies), dtype=np.int64)
-        state = jax.tree_util.tree_map(lambda x: x[idx], self.state)
-        return Assemblies(self.scene, tuple(self.seeds[k] for k in idx), state,
-                          self.friction[idx], self.normal_stiffness[idx],
-                          self.stiffness_ratio[idx], self.compaction_steps[idx],
-                          self.pressure[idx], self.damping[idx], self.tangential_damping[idx])
-
-    def with_friction(self, friction) -> Assemblies:
-        """The same packings with new shear-stage friction coefficients (a friction sweep)."""
-        mu = driver.per_assembly("friction", friction, self.scene.friction, self.size)
-        if np.any(mu < 0):
-            raise ValueError(f"friction must be >= 0, got {mu.tolist()}")
-        return dataclasses.replace(self, friction=mu)
-
-    def summary(self) -> list[dict]:
-        """Per assembly: p / p0, packing fraction, contacts per disk, the mean normal force
-        over kn and the mean geometric overlap of the touching pairs (the paper's "contact
-        indentation"), each over the mean radius, and the compaction steps."""
-        stresses, boxes, forces, positions, pairs = jax.device_get(
-            (self.state.stress, self.state.box, self.state.normal_force, self.state.position,
-             self.state.neighbors.idx))
-        radii = self.radii()
-        out = []
-        for a in range(self.size):
-            radius = radii[a]
-            stress, box, fn = stresses[a], boxes[a], forces[a]
-            branch, _ = neighbors.host_branches(np.asarray(positions[a], np.float64),
-                                                np.asarray(box, np.float64), pairs[a])
-            n = radius.size
-            valid = (pairs[a][0] < n) & (pairs[a][1] < n)
-            ii, jj = np.minimum(pairs[a][0], n - 1), np.minimum(pairs[a][1], n - 1)
-            overlap = radius[ii] + radius[jj] - np.sqrt(np.sum(branch**2, axis=1))
-            overlap = overlap[valid & (overlap > 0)]
-            kn = float(self.normal_stiffness[a])
-            p0 = float(self.pressure[a]) * kn
-            touching = fn > 0
-            out.append({
-                "assembly": a,
-                "seed": int(self.seeds[a]),
-                "pressure_over_target": float(0.5 * np.trace(stress) / p0),
-                "packing_fraction": float(np.pi * np.sum(radius**2) / np.prod(box)),
-                "contacts_per_disk": float(2 * touching.sum() / radius.size),
-                "mean_overlap_over_mean_radius": float(
-                    fn[touching].mean() / kn / radius.mean()) if touching.any() else 0.0,
-                "mean_indentation_over_mean_radius": float(
-                    overlap.mean() / radius.mean()) if overlap.size else 0.0,
-                "steps": int(self.compaction_steps[a]),
-            })
-        return out
 
 
 def random_mixture(scene: Scene, seed: int, max_tries: int = 100_000):
@@ -199,7 +91,7 @@ def compact(scene: Scene, seeds: Sequence[int], *, friction=None, normal_stiffne
       progress: show a tqdm bar.
       chunk_length: steps per compiled chunk.
       devices: shard the batch over the first ``devices`` JAX devices (None: all that JAX
-        sees; see :func:`granjax.dem.driver.default_devices`). The result does not depend on
+        sees; see :func:`granjax.dem.engine.default_devices`). The result does not depend on
         it.
       pressure, damping, tangential_damping: optional per-assembly (B,) p0 / kn and damping
         ratios (default: the scene's); each assembly is compacted to its own p0 with its own
@@ -216,27 +108,27 @@ def compact(scene: Scene, seeds: Sequence[int], *, friction=None, normal_stiffne
     b = len(seeds)
     if b < 1:
         raise ValueError("compact: seeds must hold at least one seed")
-    mu = driver.per_assembly("friction", friction, scene.friction, b)
-    kn = driver.per_assembly("normal_stiffness", normal_stiffness, scene.normal_stiffness, b)
-    ratio = driver.per_assembly("stiffness_ratio", stiffness_ratio, scene.stiffness_ratio, b)
+    mu = engine.per_assembly("friction", friction, scene.friction, b)
+    kn = engine.per_assembly("normal_stiffness", normal_stiffness, scene.normal_stiffness, b)
+    ratio = engine.per_assembly("stiffness_ratio", stiffness_ratio, scene.stiffness_ratio, b)
     if np.any(mu < 0):
         raise ValueError(f"compact: friction must be >= 0, got {mu.tolist()}")
     if np.any(kn <= 0) or np.any(ratio <= 0):
         raise ValueError("compact: normal_stiffness and stiffness_ratio must be > 0")
     loading = Assemblies(scene, seeds, None, mu, kn, ratio, np.full(b, -1), pressure, damping,
                          tangential_damping)
-    params = driver.make_params(scene, **dict(loading.loading(), friction=mu),
+    params = engine.make_params(scene, **dict(loading.loading(), friction=mu),
                                 stage="compaction")
     mixtures = [random_mixture(scene, s) for s in seeds]
     position = np.stack([m[0] for m in mixtures])
     box = np.stack([[m[1], m[1]] for m in mixtures])
-    eng = driver.engine_for(scene, "isotropic", compaction=True, chunk_length=chunk_length,
+    eng = engine.engine_for(scene, "isotropic", compaction=True, chunk_length=chunk_length,
                             devices=devices, frictionless=scene.compaction_friction == 0)
     # the lists sized once for the stage's densest state (cells, pair buffers)
     area = np.pi * min(np.sum(r**2) for r in scene.batch_radii(seeds))  # the smallest cell
     min_side = float(np.sqrt(area / DENSEST_PACKING))
     density = float(np.max(box[:, 0] * box[:, 1])) / min_side**2
-    state = driver.init_batch(eng, position, np.zeros_like(position),
+    state = engine.init_batch(eng, position, np.zeros_like(position),
                               np.zeros(position.shape[:2]), box, params, min_side=min_side,
                               density=density, pairs_per_disk=DENSE_PAIRS_PER_DISK)
     bar = progress_bar(progress, total=None, desc="compaction")
@@ -256,11 +148,11 @@ def compact(scene: Scene, seeds: Sequence[int], *, friction=None, normal_stiffne
                 pressure_tolerance=host.pressure_tolerance * PRELOAD_TOLERANCE[0],
                 kinetic_tolerance=host.kinetic_tolerance * PRELOAD_TOLERANCE[1],
                 drag=np.ones_like(host.drag))
-            state, steps = driver.run_until(eng, state, preload, scene.compaction_max_steps,
+            state, steps = loop.run_until(eng, state, preload, scene.compaction_max_steps,
                                             stage="compaction", on_chunk=on_chunk,
                                             progress=bar)
             state = state.set(done=np.zeros(b, bool))
-        state, steps = driver.run_until(eng, state, params, scene.compaction_max_steps,
+        state, steps = loop.run_until(eng, state, params, scene.compaction_max_steps,
                                         stage="compaction", start=steps, on_chunk=on_chunk,
                                         progress=bar)
     finally:
@@ -271,7 +163,7 @@ def compact(scene: Scene, seeds: Sequence[int], *, friction=None, normal_stiffne
         a = int(np.nonzero(~done)[0][0])
         p = float(cell.mean_stress(np.asarray(state.stress[a])) / params.pressure_target[a])
         ke = float(state.kinetic[a]) / scene.n_disks
-        raise driver.DEMError(
+        raise engine.DEMError(
             f"compaction: assembly {a}, step {steps}: not converged after "
             f"{scene.compaction_max_steps} steps (p / p0 = {p:.6g}, kinetic energy "
             f"per disk = {ke:.3g})", assembly=a, step=steps, quantity="pressure", value=p)
@@ -331,7 +223,7 @@ def pressure_for_indentation(scene: Scene, seeds: Sequence[int], indentation: fl
         if abs(measured / indentation - 1) <= tolerance:
             return scene, packed
         scene = dataclasses.replace(scene, pressure=scene.pressure * indentation / measured)
-    raise driver.DEMError(
+    raise engine.DEMError(
         f"compaction: mean indentation {measured:.4g} of the mean radius after "
         f"{max_iterations} compactions, target {indentation:.4g} (tolerance {tolerance:.0%})",
         quantity="indentation", value=measured)

@@ -12,10 +12,12 @@ One step, for each assembly (positions fractional s, peculiar velocities v = H d
 
 1. half kick: :math:`v \\leftarrow v + \\tfrac{dt}{2} F / m`,
    :math:`\\omega \\leftarrow \\omega + \\tfrac{dt}{2} \\tau / I`, :math:`I = m r^2 / 2`;
-2. the cell: :math:`L_{n+1}` from the cell control (:mod:`granjax.dem.cell`),
-   :math:`\\dot L = (L_{n+1} - L_n) / dt`;
-3. drift: :math:`s \\leftarrow s + v\\,dt / L_{n+1}` (the affine part of the motion is the
-   cell's: fractional coordinates are carried with the cell, as LAMMPS's ``remap x``);
+2. the cell: :math:`L_{n+1}` (and in a tilted stage the tilt :math:`t_{n+1}`) from the cell
+   control (:mod:`granjax.dem.cell`), :math:`\\dot L = (L_{n+1} - L_n) / dt`;
+3. drift: :math:`s \\leftarrow s + H_{n+1}^{-1} v\\,dt` (the affine part of the motion is the
+   cell's: fractional coordinates are carried with the cell, as LAMMPS's ``remap x``); a
+   tilted cell that flips to its equivalent lattice (:math:`t \\to t - k L_x`) maps
+   :math:`s_x \\to s_x + k s_y` and rebuilds the lists;
 4. rebuild the neighbor list where needed (:func:`granjax.dem.neighbors.needs_rebuild`);
 5. contact forces at the new positions with the half-step velocities
    (:mod:`granjax.dem.contact`), the tangential springs advanced by :math:`v_t\\,dt`;

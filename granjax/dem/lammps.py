@@ -53,7 +53,6 @@ quantities on a granjax state, so that the two codes can be compared contact by 
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -91,19 +90,9 @@ def scene_for(state: LammpsState, base: Scene | None = None) -> Scene:
     if state.radius is None:
         raise ValueError("scene_for: the state has no radii (a dump without a 'radius' or "
                          "'diameter' column)")
-    sizes, counts = np.unique(2 * np.asarray(state.radius, np.float64), return_counts=True)
-    n = int(counts.sum())
-    if sizes.size > 2 or base.polydisperse:
-        return dataclasses.replace(base, diameters=tuple(sizes.tolist()),
-                                   fractions=tuple((counts / n).tolist()), disks=n,
-                                   size_distribution="discrete", size_spread=0.0)
-    d_small, d_large = float(sizes[0]), float(sizes[-1])
-    n_small = int(counts[0])
-    if sizes.size == 1:
-        return dataclasses.replace(base, n_small=n_small, n_large=0, d_small=d_small,
-                                   d_large=max(d_small, base.d_large))
-    return dataclasses.replace(base, n_small=n_small, n_large=n - n_small,
-                               d_small=d_small, d_large=d_large)
+    from granjax.dem.assemblies import scene_for_radii
+
+    return scene_for_radii(state.radius, base)
 
 
 def _scene_sizes(scene: Scene) -> np.ndarray:
@@ -185,24 +174,24 @@ def assemblies_from_lammps(scene: Scene, state: LammpsState, *, seed: int = -1,
     """
     import jax.numpy as jnp
 
-    from granjax.dem import driver
-    from granjax.dem.compaction import Assemblies
+    from granjax.dem import engine
+    from granjax.dem.assemblies import Assemblies
 
     radius = scene.radii()
     if radius.shape != state.radius.shape or not np.array_equal(radius, state.radius):
         raise ValueError("assemblies_from_lammps: the scene's disks (counts, diameters) differ "
                          "from the dump's; use scene_for(state, scene)")
-    mu = driver.per_assembly("friction", friction, scene.friction, 1)
+    mu = engine.per_assembly("friction", friction, scene.friction, 1)
     kn = np.array([scene.normal_stiffness])
     ratio = np.array([scene.stiffness_ratio])
-    params = driver.make_params(scene, friction=mu, normal_stiffness=kn, stiffness_ratio=ratio,
+    params = engine.make_params(scene, friction=mu, normal_stiffness=kn, stiffness_ratio=ratio,
                                 stage="shear")
-    eng = driver.engine_for(scene, control)
+    eng = engine.engine_for(scene, control)
     dtype = params.dt.dtype
     if neighbors is None:
         # allocated in the state's box: the list's static shape then does not depend on
         # force_box (jax-md's list is static metadata of the compiled chunk)
-        neighbors = driver.init_batch(eng, state.position[None], state.velocity[None],
+        neighbors = engine.init_batch(eng, state.position[None], state.velocity[None],
                                       state.spin[None], state.box[None], params).neighbors
     at = state.box if force_box is None else force_box
     st = eng.init(

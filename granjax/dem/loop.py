@@ -1,5 +1,6 @@
 """One loop for every loading stage: :func:`run` takes a stage, the assemblies and a list of
-recorders.
+recorders; :func:`run_until` is the host loop beneath it (and beneath the compaction), and
+:func:`advance` one checked chunk.
 
 The recipe of a stage is written here once: the per-assembly parameters
 (:func:`granjax.dem.make_params` with the assemblies' values and the stage's), the memoised
@@ -16,6 +17,7 @@ and the assemblies' values are in it).
 
 from __future__ import annotations
 
+import bisect
 import contextlib
 import dataclasses
 from collections.abc import Sequence
@@ -26,9 +28,19 @@ import jax
 import numpy as np
 
 from granjax import __version__, distributed, runs
-from granjax.dem import driver
-from granjax.dem.compaction import Assemblies
-from granjax.dem.integrator import Params
+from granjax.dem import integrator, lists, neighbors
+from granjax.dem.assemblies import Assemblies
+from granjax.dem.engine import (
+    DEMError,
+    Engine,
+    engine_for,
+    make_params,
+    place,
+    raise_errors,
+    run_chunk,
+    summary_of,
+)
+from granjax.dem.integrator import DEMState, Params
 from granjax.dem.scene import Scene
 from granjax.dem.stages import Stage, StrainPath, stage_from_json
 
@@ -82,6 +94,115 @@ class RunResult(NamedTuple):
     recorders: tuple
 
 
+def _checked(eng: Engine, state: DEMState, new: DEMState, params: Params, n_steps: int,
+             stage: str, max_reallocations: int, growth_factor: float, radius=None):
+    """``new`` (the chunk run from ``state``) once its error bits are read: an overflow is
+    fixed by regrowing the lists from ``state`` (pairs filtered by ``radius``, default
+    ``params.radius``) and running the chunk again; any other error raises. Returns (new,
+    its summary)."""
+    radius = params.radius if radius is None else radius
+    growth = 1.0
+    for attempt in range(max_reallocations + 1):
+        summary = summary_of(new)
+        err = summary.error
+        overflow = (err & integrator.NEIGHBOR_OVERFLOW) != 0
+        if not overflow.any():
+            if err.any():
+                raise_errors(new, stage)
+            return new, summary
+        other = (err & ~integrator.NEIGHBOR_OVERFLOW) != 0
+        if other.any():
+            bits = jax.numpy.asarray(err & ~integrator.NEIGHBOR_OVERFLOW)
+            raise_errors(new.set(error=bits), stage)
+        if attempt == max_reallocations:
+            break
+        code = int(np.bitwise_or.reduce(neighbors.overflow_code(new.neighbors)))
+        growth *= growth_factor
+        state = lists.regrow(eng, state, code, attempt, growth, radius)
+        new = run_chunk(eng, state, params, n_steps)
+    a = int(np.nonzero(overflow)[0][0])
+    step = int(np.asarray(new.error_step)[a])
+    code = int(neighbors.overflow_code(new.neighbors)[a])
+    raise DEMError(
+        f"{stage}: assembly {a}, step {step}: neighbor-list overflow (jax-md code {code}) "
+        f"not fixed by {max_reallocations} reallocations", assembly=a, step=step,
+        quantity="neighbor list", value=code)
+
+
+def advance(eng: Engine, state: DEMState, params: Params, n_steps: int, *, stage: str,
+            max_reallocations: int = 6, growth_factor: float = 1.5) -> DEMState:
+    """Advance the batch by ``n_steps`` (<= the chunk length), fixing overflows on the host.
+
+    An overflowed list is regrown from the chunk's start and the chunk run again: the
+    capacities up the ladder of :func:`granjax.dem.neighbors.rung` (x ``growth_factor``
+    per try on what the state needs now), the cells for a 10 % smaller side per try after
+    CELL_SIZE_TOO_SMALL, else the same cells. Each new shape compiles the chunk once per
+    process.
+
+    Raises:
+      DEMError: on any error bit, or an overflow that remains after ``max_reallocations``.
+    """
+    new = run_chunk(eng, state, params, n_steps)
+    return _checked(eng, state, new, params, n_steps, stage, max_reallocations,
+                    growth_factor)[0]
+
+
+def run_until(eng: Engine, state: DEMState, params: Params, stop: int, *, stage: str,
+              start: int = 0, events: Sequence[int] = (), on_chunk=None, progress=None,
+              max_reallocations: int = 6, growth_factor: float = 1.5) -> tuple[DEMState, int]:
+    """The host loop shared by every stage: advance the batch from loop step ``start`` to
+    ``stop`` in compiled chunks that end at every step of ``events`` (and at least every
+    ``eng.chunk_length`` steps), keeping the engine busy.
+
+    After each chunk the host reads one :class:`ChunkSummary` (fixing overflows as
+    :func:`advance`), dispatches the next chunk (JAX's asynchronous dispatch: it runs while
+    the host works), then calls ``on_chunk(k, state, summary)`` with the loop step ``k``
+    reached; a true return value stops the loop there (the chunk in flight is dropped).
+
+    Args:
+      eng, state, params: the engine and the batch.
+      stop: the loop step to reach; start: the loop step of ``state``.
+      stage: the name used in errors.
+      events: loop steps at which a chunk must end (records, snapshots).
+      on_chunk: ``(k, state, summary) -> bool | None``, host work between chunks.
+      progress: a tqdm-like bar (``update(n)``), or None.
+      max_reallocations, growth_factor: as :func:`advance`.
+
+    Returns:
+      (the state at the last step reached, that loop step).
+
+    Raises:
+      DEMError: as :func:`advance`.
+    """
+    marks = sorted({int(e) for e in events if start < int(e) < stop})
+
+    def next_end(k):
+        end = min(stop, k + eng.chunk_length)
+        i = bisect.bisect_right(marks, k)
+        return min(end, marks[i]) if i < len(marks) else end
+
+    k = int(start)
+    if k >= stop:
+        return state, k
+    radius = params.radius  # as given: host-readable on every process (reallocations)
+    params = place(eng, params, state.position.shape[0])  # once, not every chunk
+    end = next_end(k)
+    pending = run_chunk(eng, state, params, end - k)
+    while True:
+        new, summary = _checked(eng, state, pending, params, end - k, stage,
+                                max_reallocations, growth_factor, radius)
+        n_done, k, state = end - k, end, new
+        if k < stop:  # the next chunk runs while the host writes this one's outputs
+            end = next_end(k)
+            pending = run_chunk(eng, state, params, end - k)
+        if progress is not None:
+            progress.update(n_done)
+        if on_chunk is not None and on_chunk(k, state, summary):
+            return state, k
+        if k >= stop:
+            return state, k
+
+
 def inertial_numbers(scene: Scene, increments, normal_stiffness, pressure) -> np.ndarray:
     """(B,) I = (increment / dt) d_mean sqrt(rho / p0), p0 = pressure kn (DESIGN.md), with
     |increment| the stage's strain per step."""
@@ -124,9 +245,9 @@ def prepare(stage: Stage, asm: Assemblies, *, chunk_length: int = 256,
     if np.any(final < 1):
         raise ValueError(f"{stage.name}: the strain is below one increment for assemblies "
                          f"{np.nonzero(final < 1)[0].tolist()} (allowed: >= one step)")
-    params = driver.make_params(scene, **asm.loading(), stage="shear", final_step=final,
+    params = make_params(scene, **asm.loading(), stage="shear", final_step=final,
                                 **kwargs)
-    eng = driver.engine_for(scene, stage.control, force_rebuild=force_rebuild,
+    eng = engine_for(scene, stage.control, force_rebuild=force_rebuild,
                             chunk_length=chunk_length, devices=devices, layout=layout,
                             frictionless=not stage.frictional(asm.friction))
     st = asm.state
@@ -134,7 +255,7 @@ def prepare(stage: Stage, asm: Assemblies, *, chunk_length: int = 256,
     st = st.set(box0=st.box, step=zeros, done=np.zeros(b, bool), tilt0=st.tilt,
                 flips=zeros)
     sizing = stage.list_sizing(np.asarray(st.box, np.float64), inc)
-    st = driver.reallocate(eng, st, radius=params.radius, **sizing)
+    st = lists.reallocate(eng, st, radius=params.radius, **sizing)
     return eng, params, st, inc, final
 
 
@@ -238,7 +359,7 @@ def _run(stage, asm, recorders, *, out, resume, chunk_length, devices, layout, f
     history = None
     if resume:
         stage, asm, params, st, k0, history, inc, final, path = _resumed(stage, out)
-        eng = driver.engine_for(asm.scene, stage.control, force_rebuild=force_rebuild,
+        eng = engine_for(asm.scene, stage.control, force_rebuild=force_rebuild,
                                 chunk_length=chunk_length, devices=devices, layout=layout,
                                 frictionless=not stage.frictional(asm.friction))
         if int(np.max(final)) < k0:
@@ -264,7 +385,7 @@ def _run(stage, asm, recorders, *, out, resume, chunk_length, devices, layout, f
         events.update(int(e) for e in getattr(r, "events", lambda run: ())(record))
     segments = stage.ends()[:-1] if isinstance(stage, StrainPath) else []
     events.update(segments)
-    summary = driver.summary_of(st)
+    summary = summary_of(st)
     opened = []
     k, completed, halted = k0, False, [False]
 
@@ -283,7 +404,7 @@ def _run(stage, asm, recorders, *, out, resume, chunk_length, devices, layout, f
             if isinstance(stage, StrainPath):
                 seg = int(np.searchsorted(stage.ends(), k, side="right"))
                 params = _with_segment(params, stage, seg, asm.size)
-            st, reached = driver.run_until(eng, st, params, end, stage=stage.name, start=k,
+            st, reached = run_until(eng, st, params, end, stage=stage.name, start=k,
                                            events=sorted(events), on_chunk=on_chunk)
             k = reached
             if halted[0]:  # a recorder stopped the run
@@ -294,6 +415,8 @@ def _run(stage, asm, recorders, *, out, resume, chunk_length, devices, layout, f
             if hasattr(r, "close"):
                 # the state only after a clean end (a checkpoint of it is then written)
                 r.close(record, k, st if completed else None)
+    # the final state free to go on (each assembly was frozen at its own final step)
+    st = st.set(done=jax.numpy.zeros_like(st.done))
     return RunResult(dataclasses.replace(asm, state=st), k, record, recorders)
 
 
@@ -307,4 +430,4 @@ def _with_segment(params: Params, stage: StrainPath, seg: int, b: int) -> Params
         rates=jax.numpy.asarray(np.asarray(kw["rates"]).astype(dtype)))
 
 
-__all__ = ["Run", "RunResult", "inertial_numbers", "prepare", "run"]
+__all__ = ["Run", "RunResult", "advance", "inertial_numbers", "prepare", "run", "run_until"]

@@ -11,7 +11,7 @@ A run folder (written by :func:`granjax.dem.shear`, joined from parts by :func:`
 - :data:`SNAPSHOTS` (``snapshots/``): one ``.npz`` per assembly and strain
   (:func:`granjax.io.write_snapshot`), named by :func:`snapshot_name`.
 - :data:`CHECKPOINT` (``checkpoint.npz``): the state of a run
-  (:func:`granjax.dem.driver.write_checkpoint`); :func:`checkpoint_info` reads its JSON record
+  (:func:`granjax.dem.checkpoint.write`); :func:`checkpoint_info` reads its JSON record
   without JAX.
 - :data:`LOCK` (``run.lock``): held (``flock``) by the one process writing the folder
   (:class:`RunLock`), naming its pid and host; left behind when the run ends or dies, where
