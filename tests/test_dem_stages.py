@@ -206,6 +206,19 @@ def test_zero_rate_strain_path_is_nve_and_conserves_momentum(packed):
     assert np.max(np.abs(e / e[0] - 1)) < 1e-2
 
 
+def test_stress_controlled_strain_path_reaches_its_target_from_both_sides(packed):
+    """A strain path of zero rates with both sides stress-controlled brings sigma_xx and
+    sigma_yy to each assembly's p0, from 4 p0 (expanding) and from p0 / 4 (compressing):
+    within 2 % after 2,500 steps (the servo's error at rest is below 0.1 %). The gain scales
+    with p0 (engine.SERVO_PRESSURE): at a fixed relative gain the low-p0 servo oscillates
+    with period two and stalls at 0.75 p0."""
+    asm = dataclasses.replace(packed.select([0, 0]), pressure=np.array([5e-5, 8e-4]))
+    res = run(StrainPath((Segment(steps=2500, stress=(True, True)),)), asm)
+    stress = np.asarray(res.assemblies.state.stress, np.float64)
+    for a, p0 in enumerate((5e-5, 8e-4)):
+        np.testing.assert_allclose(np.diag(stress[a]) / p0, 1, atol=0.02)
+
+
 def test_isotropic_stage_follows_its_strain_exactly(packed):
     """Isotropic compression at 1e-4 per step to 1 %: both sides are L0 (1 - e)^n at the
     end (no servo), and the history's strain is 1 - (1 - e)^n."""

@@ -31,6 +31,11 @@ from granjax.dem.integrator import DEMState, Params
 from granjax.dem.scene import ACCURACY_LIMIT, Scene, TimeStepBiasWarning
 
 
+#: The mean stress (units of kn) at which ``Scene.servo_gain`` is the shear stage's gain; at
+#: another target p0 the gain is ``servo_gain * p0 / SERVO_PRESSURE`` (:func:`make_params`).
+SERVO_PRESSURE = 2e-4
+
+
 class DEMError(RuntimeError):
     """A run stopped loudly: ``assembly``, ``step`` and ``quantity`` say where and what."""
 
@@ -284,13 +289,20 @@ def make_params(scene: Scene, *, friction, normal_stiffness, stiffness_ratio,
     mass = scene.density * np.pi * radius**2
     t_c = np.array([scene.time_unit(k) for k in kn])
     dt_ratio, drag, free_rate = scene.dt_ratio, 0.0, 0.0
+    p0 = per_assembly("pressure", pressure, scene.pressure, b)
     if stage == "compaction":
         mu = np.full(b, scene.compaction_friction)
         gain, rate = scene.compaction_gain, scene.compaction_max_rate
         dt_ratio = scene.compaction_time_step()
         drag, free_rate = scene.compaction_drag, scene.compaction_free_rate
     elif stage == "shear":
-        mu, gain, rate = friction, scene.servo_gain, scene.servo_max_rate
+        # the gain per unit relative error, in proportion to p0: the stress a strain of the
+        # cell makes is the contacts' (~ kn), not p0's, so a fixed relative gain would be
+        # SERVO_PRESSURE / p0 times faster at a lower p0 and turn the filtered servo into a
+        # period-2 oscillation (seen at p0 = 5e-5 kn with both sides servoed); the gain is
+        # the scene's at the paper's p0 (a factor of exactly 1 there)
+        mu, rate = friction, scene.servo_max_rate
+        gain = scene.servo_gain * (p0 / SERVO_PRESSURE)
     else:
         raise ValueError(f"make_params: stage = {stage!r} is not 'compaction' or 'shear'")
 
@@ -302,7 +314,6 @@ def make_params(scene: Scene, *, friction, normal_stiffness, stiffness_ratio,
 
     zeta = per_assembly("damping", damping, scene.damping_ratio, b)
     zeta_t = per_assembly("tangential_damping", tangential_damping, scene.tangential_damping, b)
-    p0 = per_assembly("pressure", pressure, scene.pressure, b)
     inc = per_assembly("increment", increment, scene.increment, b)
     law = ContactLaw(
         friction=arr(mu), normal_stiffness=arr(kn), tangential_stiffness=arr(kn * ratio),
