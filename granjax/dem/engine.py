@@ -30,7 +30,6 @@ from granjax.dem.contact import ContactLaw
 from granjax.dem.integrator import DEMState, Params
 from granjax.dem.scene import ACCURACY_LIMIT, Scene, TimeStepBiasWarning
 
-
 #: The mean stress (units of kn) at which ``Scene.servo_gain`` is the shear stage's gain; at
 #: another target p0 the gain is ``servo_gain * p0 / SERVO_PRESSURE`` (:func:`make_params`).
 SERVO_PRESSURE = 2e-4
