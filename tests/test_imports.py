@@ -97,8 +97,8 @@ def test_the_graph_sees_imports_of_every_kind():
     assert "granjax.io._files" in graph["granjax.io._snapshot"]  # from granjax.io._files import
     assert "granjax.io" in graph["granjax.lammps"]  # from granjax import io
     assert "granjax.io._runs" in graph["granjax.runs"]
-    # a lazy import inside a function is an edge (granjax.dem.lammps imports the driver there)
-    assert "granjax.dem.driver" in graph["granjax.dem.lammps"]
+    # a lazy import inside a function is an edge (granjax.dem.lammps imports the engine there)
+    assert "granjax.dem.engine" in graph["granjax.dem.lammps"]
 
 
 def test_find_cycle_finds_one_and_only_one():
