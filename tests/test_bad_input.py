@@ -10,8 +10,8 @@ and must raise ValueError with that message, compiling nothing. The API's own un
 stay beside their modules (tests/test_dem_sizes.py, test_entropy_models.py,
 test_topology_graph.py, ...); here are the rows they lack.
 
-README.md's "Bad input" table is rendered from :data:`TABLE` (``python
-tests/test_bad_input.py`` prints it; a test keeps the two equal).
+The documentation's bad-input page (docs/reference/bad-input.md) holds a table rendered from
+:data:`TABLE` (``python tests/test_bad_input.py`` prints it; a test keeps the two equal).
 
 Placeholders in an ARGV: OUT (a folder that does not exist), MISSING (nor does this),
 EMPTY (an empty folder), OTHER (a folder of something else), FILE (a plain file), USED
@@ -36,8 +36,9 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-README_BEGIN = "<!-- bad-input table: rendered from tests/test_bad_input.py -->"
-README_END = "<!-- end of the bad-input table -->"
+TABLE_PAGE = ROOT / "docs" / "reference" / "bad-input.md"
+TABLE_BEGIN = "<!-- bad-input table: rendered from tests/test_bad_input.py -->"
+TABLE_END = "<!-- end of the bad-input table -->"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -388,7 +389,7 @@ def test_shear_and_reproduce_refuse_before_jax_starts(tmp_path):
         assert re.search(_message(row, places), line), (row.what, line)
 
 
-# --- README.md ----------------------------------------------------------------------------
+# --- docs/reference/bad-input.md ----------------------------------------------------------------------------
 
 
 def _plain(message: str) -> str:
@@ -398,21 +399,21 @@ def _plain(message: str) -> str:
 
 
 def readme_table() -> str:
-    """The Markdown table of :data:`TABLE` that README.md holds between its markers."""
-    lines = [README_BEGIN, "", "| bad input | command or call | message (excerpt) |",
+    """The Markdown table of :data:`TABLE` that the bad-input page holds between its markers."""
+    lines = [TABLE_BEGIN, "", "| bad input | command or call | message (excerpt) |",
              "|---|---|---|"]
     for row in TABLE:
         call = row.argv if row.call is not None else f"granjax {row.argv}"
         lines.append(f"| {row.what} | `{call}` | `{_plain(row.message)}` |")
-    return "\n".join([*lines, "", README_END])
+    return "\n".join([*lines, "", TABLE_END])
 
 
-def test_the_readme_table_is_this_table():
-    text = (ROOT / "README.md").read_text()
-    begin, end = text.index(README_BEGIN), text.index(README_END) + len(README_END)
+def test_the_docs_table_is_this_table():
+    text = TABLE_PAGE.read_text()
+    begin, end = text.index(TABLE_BEGIN), text.index(TABLE_END) + len(TABLE_END)
     assert text[begin:end] == readme_table(), "run: python tests/test_bad_input.py"
 
 
-if __name__ == "__main__":  # print the README's table
+if __name__ == "__main__":  # print the bad-input page's table
     os.chdir(ROOT)
     print(readme_table())
