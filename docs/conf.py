@@ -44,7 +44,6 @@ source_suffix = {".rst": "restructuredtext", ".md": "myst-nb", ".ipynb": "myst-n
 exclude_patterns = ["_build", "jupyter_execute", "**.ipynb_checkpoints"]
 html_theme = "furo"
 html_title = f"granjax {release}"
-templates_path = ["_templates"]
 
 # Strictness: nitpicky checks every cross-reference. Names outside granjax (numpy, jax, the
 # standard library) would need intersphinx, which needs the network at build time; they are
@@ -59,7 +58,7 @@ nitpick_ignore_regex = [
 ]
 
 # autodoc / autosummary: the API pages are generated from the docstrings (Google style).
-autosummary_generate = True
+autosummary_generate = False
 autosummary_imported_members = True
 autodoc_default_options = {"members": True, "undoc-members": False, "show-inheritance": False}
 autodoc_member_order = "bysource"

@@ -318,11 +318,8 @@ def write_section(doc: dict, path: Path) -> str:
         "![calibration](calibration.png)",
         "",
     ]
-    secs = d["seconds"]
-    lines += [f"Cost (shared 2-core machine, load {d['load_average_start']:.0f}–"
-              f"{d['load_average_end']:.0f}): " + "; ".join(
-                  f"{k} start: jvp {v['tangent']:.0f} s, two FD runs {v['fd']:.0f} s"
-                  for k, v in secs.items()) + ".", ""]
+    # the cost of the runs (wall seconds and the machine's load) is in summary.json and
+    # BENCHMARKS.md, not in the section
     text = "\n".join(lines) + "\n"
     io.atomic_write_text(path, text)
     return text

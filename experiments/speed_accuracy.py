@@ -517,7 +517,6 @@ def write_section(rows: list[dict], fits: dict, path: Path, comparisons: dict | 
     by = {r["setting"]: r for r in ok}
     ref = by[REFERENCE_SETTING.name]
     base = by.get(BASE_SETTING.name)
-    loads = [r["load_average"] for r in ok if np.isfinite(r["load_average"])]
     lines = [
         "## Speed against accuracy",
         "",
@@ -554,24 +553,23 @@ def write_section(rows: list[dict], fits: dict, path: Path, comparisons: dict | 
         "",
         "Cost is the wall time of the shear stage on two CPU cores (2 host devices, the "
         "default engine; compile included; packings reused), the runs one after the other "
-        "(load average during the runs "
-        + (f"{min(loads):.1f}–{max(loads):.1f}" if loads else "not recorded")
-        + "; the load of a 2-device run itself is about 2). The table's `particle_steps` "
+        "(the machine's load during the runs is in table.csv and BENCHMARKS.md). The table's "
+        "`particle_steps` "
         "(assemblies × disks × steps) is the machine-independent cost. The cost of a run is "
         "set by its number of steps (strain / increment) and batch size; dt does not enter it.",
         "",
         "![speed against accuracy](speed_accuracy.png)",
         "",
-        "| setting | increment | dt/t_c | I | dtype | B | wall s | load | Δn̄ | Δrattlers | "
+        "| setting | increment | dt/t_c | I | dtype | B | wall s | Δn̄ | Δrattlers | "
         "Δq/p | KL(P_n) | Pareto |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in sorted(ok, key=lambda r: r["wall_seconds"]):
         lines.append(
             f"| {r['setting']}{' (reference)' if r is ref else ''}"
             f"{f' ({_scale_of(r)} scale)' if _scale_of(r) else ''} | {r['increment']:g} | "
             f"{r['dt_ratio']:g} | {r['inertial_number']:.2g} | {r['dtype']} | "
-            f"{r['assemblies']} | {r['wall_seconds']:.0f} | {_fmt(r['load_average'], 2)} | "
+            f"{r['assemblies']} | {r['wall_seconds']:.0f} | "
             f"{r['error_nbar']:+.3f} ± {r['error_nbar_sem']:.3f} | "
             f"{r['error_rattler']:+.3f} ± {r['error_rattler_sem']:.3f} | "
             f"{r['error_q_over_p']:+.4f} ± {r['error_q_over_p_sem']:.4f} | "

@@ -82,7 +82,7 @@ def to_toml(fields: Mapping[str, Any], header: str = "") -> str:
     Args:
       fields: key -> str, bool, int, float, path, or list / tuple of those; keys of letters,
         digits, ``-`` and ``_``.
-      header: comment lines put first (each prefixed with ``# ``).
+      header: comment lines put first (each prefixed with "# ").
 
     Returns:
       The TOML text, one ``key = value`` line per field.

@@ -39,6 +39,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+#: The outputs differentiated (per assembly; see the module docstring).
 QUANTITIES = ("q_over_p", "q", "solid_fraction")
 
 

@@ -389,7 +389,7 @@ def test_shear_and_reproduce_refuse_before_jax_starts(tmp_path):
         assert re.search(_message(row, places), line), (row.what, line)
 
 
-# --- docs/reference/bad-input.md ----------------------------------------------------------------------------
+# --- docs/reference/bad-input.md ---------------------------------------------------------
 
 
 def _plain(message: str) -> str:

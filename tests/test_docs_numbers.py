@@ -1,6 +1,7 @@
-"""Every number README.md and BENCHMARKS.md quote from a committed file carries the file and
-the key it comes from, ``3.257 ± 0.063 [`results/reproduce/summary.json`
-`limit/mean_coordination/x0` `limit/mean_coordination/se`]``, and equals that file's value
+"""Every number README.md, BENCHMARKS.md and the documentation's pages (docs/) quote from a
+committed file carries the file and the key it comes from, ``3.257 ± 0.063
+[`results/reproduce/summary.json` `limit/mean_coordination/x0`
+`limit/mean_coordination/se`]``, and equals that file's value
 rounded to the digits quoted (a trailing " %" quotes 100 × the value)."""
 
 from __future__ import annotations
@@ -54,7 +55,9 @@ def mismatches(text: str, root: Path = ROOT) -> tuple[int, list[str]]:
     return n, bad
 
 
-@pytest.mark.parametrize(("doc", "least"), [("README.md", 8), ("BENCHMARKS.md", 6)])
+@pytest.mark.parametrize(("doc", "least"), [
+    ("README.md", 0), ("BENCHMARKS.md", 6), ("docs/guide/topology.md", 8),
+    ("docs/guide/entropy.md", 2)])
 def test_quoted_numbers_match_their_files(doc, least):
     n, bad = mismatches((ROOT / doc).read_text())
     assert n >= least, f"{doc}: {n} keyed quotes, expected at least {least}"

@@ -47,6 +47,10 @@ def test_notebook_runs(path, monkeypatch):
     t0 = time.monotonic()
     client.execute()  # raises CellExecutionError on any failing cell
     wall = time.monotonic() - t0
+    # the executed copy, for the documentation build to render without running it again
+    # (docs/_ext/granjax_docs.py takes it where its code is the committed code; not committed)
+    (ROOT / ".nbexec").mkdir(exist_ok=True)
+    nbformat.write(nb, ROOT / ".nbexec" / path.name)
     images = sum("image/png" in o.get("data", {}) for c in nb.cells if c.cell_type == "code"
                  for o in c.outputs)
     assert images >= 1, f"{path.name}: no inline figure"

@@ -33,6 +33,12 @@ def test_ci_runs_the_readme_test_command():
     assert tail in (ROOT / ".ci" / "run").read_text()
 
 
+def test_ci_builds_the_readme_docs_command():
+    docs_cmd = next(c for c in _readme_commands() if "sphinx" in c)
+    assert 'pip install ".[docs]"' in docs_cmd and "-W" in docs_cmd
+    assert docs_cmd.strip() in (ROOT / ".ci" / "run").read_text()
+
+
 def test_cli_help_lists_subcommands(capsys):
     with pytest.raises(SystemExit) as exc:
         cli.main(["--help"])
@@ -100,9 +106,10 @@ def _tracked(*patterns):
 
 
 def _documents():
-    """(name, text) of the top-level Markdown files and the notebooks' Markdown cells."""
+    """(name, text) of the top-level Markdown files, the documentation's pages and the
+    notebooks' Markdown cells."""
     for name in _tracked("*.md"):
-        if "/" not in name:
+        if "/" not in name or name.startswith("docs/"):
             yield name, (ROOT / name).read_text(encoding="utf-8")
     for name in _tracked("notebooks/*.ipynb"):
         cells = json.loads((ROOT / name).read_text(encoding="utf-8"))["cells"]

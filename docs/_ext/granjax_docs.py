@@ -84,22 +84,89 @@ def _write(path: Path, text: str) -> None:
         path.write_text(text, encoding="utf-8")
 
 
+def _directive(module: str, name: str) -> list[str]:
+    obj = getattr(importlib.import_module(module), name)
+    full = f"{module}.{name}"
+    if inspect.isclass(obj):
+        kind = "autoexception" if issubclass(obj, BaseException) else "autoclass"
+        return [f".. {kind}:: {full}", "   :members:", ""]
+    if inspect.isfunction(obj) or inspect.isbuiltin(obj) or callable(obj) and hasattr(
+            obj, "__wrapped__"):
+        return [f".. autofunction:: {full}", ""]
+    doc = _data_doc(module, name)
+    if not doc:
+        LOG.warning(f"{full}: a public constant without a #: comment", type="granjax",
+                    subtype="docstring")
+    plain_text_math(None, "data", full, obj, None, doc)
+    return [f".. py:data:: {name}", f"   :module: {module}", "",
+            *[f"   {line}" if line.strip() else "" for line in doc], ""]
+
+
+def _data_doc(module: str, name: str) -> list[str]:
+    """The ``#:`` comment of constant ``name`` of ``module``, read where it is assigned: the
+    module itself, or the private module it is re-exported from."""
+    from sphinx.pycode import ModuleAnalyzer
+
+    mod = importlib.import_module(module)
+    candidates = [module]
+    exports = getattr(mod, "_EXPORTS", None)
+    if exports and name in exports:
+        candidates.append(f"{module}.{exports[name]}")
+    source = inspect.getsource(mod)
+    candidates += re.findall(rf"^from (granjax[\w.]*) import [^\n]*\b{name}\b", source, re.M)
+    candidates.append("granjax.io._runs")  # the run folder's names, re-exported elsewhere
+    for cand in candidates:
+        try:
+            analyzer = ModuleAnalyzer.for_module(cand)
+            docs = analyzer.find_attr_docs()
+        except Exception:  # noqa: BLE001 -- a module without source: look further
+            continue
+        if ("", name) in docs:
+            return list(docs[("", name)])
+        group = _group_comment(analyzer.code, name)
+        if group:
+            return group
+    return []
+
+
+def _group_comment(code: str, name: str) -> list[str]:
+    """The ``#:`` comment above a group of constants (``#: File names ...`` then one
+    assignment a line), for a constant of the group that has none of its own."""
+    lines = code.splitlines()
+    at = next((i for i, line in enumerate(lines) if re.match(rf"{name}\s*(:[^=]*)?=", line)),
+              None)
+    if at is None:
+        return []
+    i = at - 1
+    while i >= 0 and re.match(r"[A-Z][A-Z0-9_]*\s*(:[^=]*)?=", lines[i]):
+        i -= 1
+    doc = []
+    while i >= 0 and lines[i].startswith("#:"):
+        doc.insert(0, lines[i][2:].strip())
+        i -= 1
+    return doc + [""] if doc else []
+
+
 def write_api() -> None:
+    """One page per public module: its docstring, a summary table, then every public name
+    (one page per module, not per name: the site stays quick to build)."""
     index = ["API reference", "=============", "",
-             "Generated from the docstrings (autodoc, autosummary): every public name of each "
-             "module below, with its shapes and units as its docstring gives them. Arrays "
-             "carry a leading batch axis ``B`` (assemblies) where a batch is meant; ``N`` is "
-             "the disks, ``M`` the contacts; units are the reduced units of "
+             "Generated from the docstrings (autodoc): every public name of each module "
+             "below, with its shapes and units as its docstring gives them. Arrays carry a "
+             "leading batch axis ``B`` (assemblies) where a batch is meant; ``N`` is the "
+             "disks, ``M`` the contacts; units are the reduced units of "
              ":doc:`/reference/units`.", "", ".. toctree::", "   :maxdepth: 1", ""]
     for module, what in API_MODULES.items():
         short = module.split(".", 1)[1]
         index.append(f"   {short}")
-        names = public_names(module)
+        names = sorted(public_names(module), key=str.lower)
         title = f"``{module}``: {what}"
         lines = [title, "=" * len(title), "", f".. automodule:: {module}", "   :no-members:",
                  "", f".. currentmodule:: {module}", "", ".. autosummary::",
-                 "   :toctree: _autosummary", "   :nosignatures:", ""]
-        lines += [f"   {n}" for n in sorted(names, key=str.lower)]
+                 "   :nosignatures:", ""]
+        lines += [f"   {n}" for n in names] + [""]
+        for n in names:
+            lines += _directive(module, n)
         _write(GEN / "api" / f"{short}.rst", "\n".join(lines) + "\n")
     _write(GEN / "api" / "index.rst", "\n".join(index) + "\n")
 
@@ -349,9 +416,10 @@ def write_formats() -> None:
          "before the field existed are version 0 and still read; "
          "`python experiments/stamp_format_version.py DIR` adds it to JSON records.", "",
          "## The snapshot (`.npz`)", "",
-         "One `.npz` per assembly and strain (`snapshots/a{assembly:03d}_strain{strain:.5f}.npz` in a run "
-         "folder), written atomically by {func}`granjax.io.write_snapshot`, read and checked "
-         "by {func}`granjax.topology.read_snapshot`. This is the seam between simulation and "
+         "One `.npz` per assembly and strain "
+         "(`snapshots/a{assembly:03d}_strain{strain:.5f}.npz` in a run folder), written "
+         "atomically by {func}`granjax.io.write_snapshot`, read and checked by "
+         "{func}`granjax.topology.read_snapshot`. This is the seam between simulation and "
          "analysis: anything that writes these keys (granjax, a LAMMPS dump converted by "
          "{func}`granjax.lammps.from_lammps`, a hand-built lattice) can be analysed. Units are "
          "the reduced units of {doc}`units`.", ""]
@@ -438,11 +506,8 @@ def generate(app) -> None:
 
 
 def check_docstring(app, what, name, obj, options, lines) -> None:
-    """A public function, class or method without a docstring is a warning (``-W``: an
-    error)."""
-    if not name.startswith("granjax") or name.rsplit(".", 1)[-1].startswith("__"):
-        return
-    if what in ("module", "attribute", "data", "property"):
+    """A public function or class without a docstring is a warning (``-W``: an error)."""
+    if not name.startswith("granjax") or what not in ("function", "class", "exception"):
         return
     if not any(line.strip() for line in lines):
         LOG.warning(f"{name}: a public {what} without a docstring", type="granjax",
@@ -468,10 +533,17 @@ def resolve_internal(app, env, node, contnode):
     the public package (``granjax.dem.X``), or, for a module, the public package's page."""
     if node.get("refdomain") != "py":
         return None
-    target = node.get("reftarget", "")
-    if not target.startswith("granjax."):
-        return None
+    target = node.get("reftarget", "").lstrip("~.")
     domain = env.get_domain("py")
+    if "." not in target or not target.startswith("granjax."):
+        # a short name: the one public name of that name, if there is exactly one
+        short = target.rsplit(".", 1)[-1]
+        found = [m + "." + short for m in API_MODULES if m + "." + short in domain.objects]
+        if target.startswith("granjax.") or len(found) != 1 or (
+                "." in target and not found[0].endswith(target)):
+            return None
+        return domain.resolve_xref(env, node.get("refdoc"), app.builder, "obj", found[0],
+                                   node, contnode)
     parts = target.split(".")
     for cut in range(len(parts) - 1, 1, -1):
         package = ".".join(parts[:cut])

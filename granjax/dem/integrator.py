@@ -199,7 +199,7 @@ def pair_geometry(position, box, idx) -> Geometry:
     ``raw_transform``) rather than periodic_general's ``displacement_fn``: the latter's
     ``transform`` has a custom JVP that treats fractional tangents as Cartesian (meant for
     ``shift_fn(R, force)``), which makes gradients through fractional positions wrong
-    (measured here: 0.4 % error in d(stress)/d(mu) over 3 steps). For the diagonal cell the
+    (a 0.4 % error in d(stress)/d(mu) over 3 steps). For the diagonal cell the
     minimum image is the same.
     """
     i, j = idx[0], idx[1]

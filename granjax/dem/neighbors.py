@@ -70,8 +70,8 @@ def cell_metric(ra, rb, box=None, **unused):
     The metric jax-md's cell list is given: from a displacement it would form the distances
     of its candidates (N x 9 cells x capacity, about 10^5 per rebuild at 676 disks) as a
     matrix product and a reduction over a trailing axis of 2, which XLA's CPU backend hands
-    to a library kernel that costs about 6 ms per rebuild, against 0.5 ms for this
-    elementwise form (measured). With a tilt the component-wise image is the nearest one
+    to a library kernel, slower than this elementwise form (BENCHMARKS.md).
+    With a tilt the component-wise image is the nearest one
     for every pair within the list radius while ``|t| <= Lx / 2`` and
     ``Lx / (1 + |t| / Ly) > 2 (cutoff + skin)`` (the cell-too-small check), which the
     simple-shear cell keeps by flipping to the equivalent lattice (jax-md #200 is the

@@ -8,6 +8,7 @@ import numpy as np
 from granjax.entropy._packing import PackingPrior
 from granjax.entropy._solver import Solution, float_dtype, is_concrete, solve_exponential_family
 
+#: Model III's readings of the prior (``reading=``): q_n on every (n, ΔM) cell, or q_n / (n − 1).
 READINGS = ("cell", "spread")
 
 

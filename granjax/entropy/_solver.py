@@ -47,6 +47,8 @@ from jax import lax
 
 Array = jax.Array
 
+#: The solver's methods (``method=``): damped Newton (the default), undamped Newton, gradient
+#: descent.
 METHODS = ("newton", "newton-undamped", "gradient")
 _MAX_HALVINGS = 60  # backtracking: step 2**-60 is below any float64 resolution of f
 

@@ -48,6 +48,7 @@ far end of the run (a pseudo-face, sharing t -> t+1, likewise ends at t+1)."""
 LAST_NEW = "last-new"
 """Terminus rule: the last new node (the node just before t+k on the new perimeter), or t itself
 when ΔM = 1."""
+#: The terminus rules (``terminus=`` of the journal functions): :data:`RUN_END`, :data:`LAST_NEW`.
 TERMINI = (RUN_END, LAST_NEW)
 
 _CELL = 1 << 20  # cell offsets (ox, oy) are coded as ox * _CELL + oy; |oy| stays far below this

@@ -35,6 +35,8 @@ from granjax.topology._journal import (
     lifted_journal,
 )
 
+#: The journal's readings (``reading=``): every face of the torus once, or a patch lifted to
+#: the plane.
 READINGS = ("torus", "lifted")
 """The readings of the paper's journal: ``"torus"`` (every face of the periodic map once, the
 default) and ``"lifted"`` (a patch on the periodic map lifted to the plane)."""
