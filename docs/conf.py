@@ -51,10 +51,11 @@ html_title = f"granjax {release}"
 nitpicky = True
 nitpick_ignore_regex = [
     (r"py:.*", r"(numpy|np|jax|jnp|jaxlib|jax_md|optax|equinox|eqx|matplotlib|gsd|tqdm"
-               r"|collections|typing|pathlib|os|argparse|dataclasses|types|io|json)(\..*)?"),
+               r"|collections|typing|pathlib|os|argparse|dataclasses|types|io|json|tomllib"
+               r"|subprocess)(\..*)?"),
     (r"py:.*", r"(Path|Any|Callable|Sequence|Mapping|Iterable|Iterator|NamedTuple|ArrayLike"
                r"|Array|ndarray|PRNGKey|PathLike|TextIO|Literal|Self|optional|callable"
-               r"|array_like|array|float|int|str|bool|tuple|list|dict|None|NoneType|object)"),
+               r"|array_like|array|float|int|str|bool|tuple|list|dict|None|NoneType|object|Figure)"),
 ]
 
 # autodoc / autosummary: the API pages are generated from the docstrings (Google style).

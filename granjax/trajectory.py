@@ -11,36 +11,36 @@ exactly (float64 and int64), beside the float32 view that other tools read.
 The layout of one frame (``H = [[Lx, t], [0, Ly]]`` the granjax cell matrix, columns the cell
 vectors; ``x`` the granjax positions; ``s = H^-1 x`` their fractional coordinates):
 
-=============================== ============ =================================================
-chunk                           shape, dtype meaning
-=============================== ============ =================================================
-``configuration/step``          (1,) uint64  the snapshot's step
-``configuration/dimensions``    (1,) uint8   2
-``configuration/box``           (6,) float32 [Lx, Ly, 1, xy = t / Ly, 0, 0]
-``particles/N``                 (1,) uint32  N
-``particles/position``          (N, 3) f32   x - H (1/2, 1/2) wrapped into the centred box
-                                             [-L/2, L/2) (GSD's convention), z = 0
-``particles/image``             (N, 3) int32 the wraps: floor(s), z = 0
-``particles/diameter``          (N,) f32     2 r
-``particles/velocity``          (N, 3) f32   velocities, z = 0 (when given)
-``particles/typeid``            (N,) uint32  types T1, T2, ... by radius
-                                             (:func:`granjax.io.particle_types`)
-``log/particles/spin``          (N,) f64     angular velocity about z, rad per time unit
-                                             (when given; OVITO shows it as the property
-                                             ``spin``). ``particles/angmom`` is not used: it is
-                                             the quaternion-conjugate momentum, not ω.
-``log/granjax/box``             (2, 2) f64   H, exact
-``log/granjax/positions``       (N, 2) f64   x, exact
-``log/granjax/radii``           (N,) f64     r, exact
-``log/granjax/velocities``      (N, 2) f64   exact (when given)
-``log/granjax/contacts``        (C, 2) int64 the snapshot's contacts i < j
-``log/granjax/shifts``          (C, 2) int64 image offsets (branch i->j = x[j] + H shift - x[i])
-``log/granjax/normal_force``    (C,) f64     >= 0
-``log/granjax/tangential_force`` (C,) f64    signed, along t = (-n_y, n_x)
-``log/granjax/stress``          (2, 2) f64   σ (when given, or the meta's ``stress``)
-``log/granjax/strain``          (1,) f64     the strain (when given, or the meta's ``strain``)
-``log/granjax/meta``            (B,) uint8   the snapshot's JSON metadata, UTF-8 bytes
-=============================== ============ =================================================
+================================== ============ =================================================
+chunk                              shape, dtype meaning
+================================== ============ =================================================
+``configuration/step``             (1,) uint64  the snapshot's step
+``configuration/dimensions``       (1,) uint8   2
+``configuration/box``              (6,) float32 [Lx, Ly, 1, xy = t / Ly, 0, 0]
+``particles/N``                    (1,) uint32  N
+``particles/position``             (N, 3) f32   x - H (1/2, 1/2) wrapped into the centred box
+                                                [-L/2, L/2) (GSD's convention), z = 0
+``particles/image``                (N, 3) int32 the wraps: floor(s), z = 0
+``particles/diameter``             (N,) f32     2 r
+``particles/velocity``             (N, 3) f32   velocities, z = 0 (when given)
+``particles/typeid``               (N,) uint32  types T1, T2, ... by radius
+                                                (:func:`granjax.io.particle_types`)
+``log/particles/spin``             (N,) f64     angular velocity about z, rad per time unit
+                                                (when given; OVITO shows it as the property
+                                                ``spin``). ``particles/angmom`` is not used: it is
+                                                the quaternion-conjugate momentum, not ω.
+``log/granjax/box``                (2, 2) f64   H, exact
+``log/granjax/positions``          (N, 2) f64   x, exact
+``log/granjax/radii``              (N,) f64     r, exact
+``log/granjax/velocities``         (N, 2) f64   exact (when given)
+``log/granjax/contacts``           (C, 2) int64 the snapshot's contacts i < j
+``log/granjax/shifts``             (C, 2) int64 image offsets (branch i->j = x[j] + H shift - x[i])
+``log/granjax/normal_force``       (C,) f64     >= 0
+``log/granjax/tangential_force``   (C,) f64     signed, along t = (-n_y, n_x)
+``log/granjax/stress``             (2, 2) f64   σ (when given, or the meta's ``stress``)
+``log/granjax/strain``             (1,) f64     the strain (when given, or the meta's ``strain``)
+``log/granjax/meta``               (B,) uint8   the snapshot's JSON metadata, UTF-8 bytes
+================================== ============ =================================================
 
 Only the exact ``log/granjax/*`` chunks are read back: :func:`frame_snapshot` gives the dict
 that ``numpy.load`` gives for the ``.npz`` that :func:`granjax.io.write_snapshot` writes from

@@ -35,6 +35,7 @@ GEN = DOCS / "generated"
 #: The public modules of the API reference, in the order of the reference's contents.
 API_MODULES = {
     "granjax.dem": "the DEM: scenes, stages, the loop, recorders, assemblies",
+    "granjax.dem.assemblies": "a batch from given packings",
     "granjax.topology": "contact-network topology on host arrays",
     "granjax.entropy": "the entropy models and their solver",
     "granjax.io": "the data layer: snapshots, atomic writes, exports",
@@ -164,7 +165,9 @@ def write_api() -> None:
         lines = [title, "=" * len(title), "", f".. automodule:: {module}", "   :no-members:",
                  "", f".. currentmodule:: {module}", "", ".. autosummary::",
                  "   :nosignatures:", ""]
-        lines += [f"   {n}" for n in names] + [""]
+        mod = importlib.import_module(module)
+        lines += [f"   {n}" for n in names if inspect.isclass(getattr(mod, n))
+                  or callable(getattr(mod, n))] + [""]
         for n in names:
             lines += _directive(module, n)
         _write(GEN / "api" / f"{short}.rst", "\n".join(lines) + "\n")
@@ -422,7 +425,7 @@ def write_formats() -> None:
          "{func}`granjax.topology.read_snapshot`. This is the seam between simulation and "
          "analysis: anything that writes these keys (granjax, a LAMMPS dump converted by "
          "{func}`granjax.lammps.from_lammps`, a hand-built lattice) can be analysed. Units are "
-         "the reduced units of {doc}`units`.", ""]
+         "the reduced units of {doc}`/reference/units`.", ""]
     t = []
     for f in io.SNAPSHOT_FIELDS:
         shape = "(" + ", ".join(str(s) for s in f.shape) + ("," if len(f.shape) == 1 else "") \
@@ -527,7 +530,49 @@ def plain_text_math(app, what, name, obj, options, lines) -> None:
             lines[i] = _BAR.sub(lambda m: m.group(1) or "\\|", line)
 
 
+def _exists(target: str) -> bool:
+    """Whether ``target`` names an object of an imported granjax module (full or short)."""
+    import sys
+
+    parts = target.split(".")
+    mods = [m for n, m in list(sys.modules.items()) if n.startswith("granjax") and m]
+    if target.startswith("granjax."):
+        for cut in range(len(parts), 1, -1):
+            mod = sys.modules.get(".".join(parts[:cut]))
+            if mod is None:
+                continue
+            obj = mod
+            for part in parts[cut:]:
+                obj = getattr(obj, part, None)
+                if obj is None:
+                    break
+            return obj is not None
+        return False
+    for mod in mods:
+        obj = mod
+        for part in parts:
+            obj = getattr(obj, part, None)
+            if obj is None:
+                break
+        if obj is not None:
+            return True
+    return False
+
+
 def resolve_internal(app, env, node, contnode):
+    """Resolve a reference the public API cannot: see :func:`_resolve`; a name of an internal
+    module that the reference does not document (``granjax.dem.neighbors.stage_spec``) is
+    shown as plain text; a name that exists nowhere stays a warning (a stale docstring)."""
+    found = _resolve(app, env, node, contnode)
+    if found is not None:
+        return found
+    target = node.get("reftarget", "").lstrip("~.")
+    if node.get("refdomain") == "py" and _exists(target):
+        return contnode
+    return None
+
+
+def _resolve(app, env, node, contnode):
     """A reference to a name of an internal module (``granjax.dem.checkpoint.write``,
     ``granjax.dem.stages``) resolves to where the public API documents it: the same name in
     the public package (``granjax.dem.X``), or, for a module, the public package's page."""
@@ -560,8 +605,51 @@ def resolve_internal(app, env, node, contnode):
     return None
 
 
+def no_inline_type(app, what, name, obj, options, lines) -> None:
+    """Napoleon reads a property's first line ``Text: more`` as ``type: description`` (and
+    writes ``:type: Text``); these docstrings are prose: put the text back where it was."""
+    if what not in ("property", "attribute"):
+        return
+    for i, line in enumerate(lines):
+        if line.startswith(":type: ") and " " in line[7:].strip():
+            text = line[7:].strip()
+            del lines[i]
+            if i > 0 and not lines[i - 1].strip():
+                del lines[i - 1]
+            first = next((k for k, x in enumerate(lines) if x.strip()), 0)
+            lines[first:first + 1] = [f"{text}: {lines[first]}" if lines else text]
+            return
+
+
+def cli_parser():
+    """``granjax``'s parser for sphinx-argparse, its help texts escaped for reStructuredText
+    (``trajectory/*.gsd`` is text, not emphasis)."""
+    import argparse
+
+    from granjax.cli import _build_parser
+
+    parser = _build_parser()
+
+    def escape(p):
+        if p.description:
+            p.description = p.description.replace("*", "\\*")
+        for action in p._actions:
+            if action.help:
+                action.help = action.help.replace("*", "\\*")
+            if isinstance(action, argparse._SubParsersAction):
+                for sub in action.choices.values():
+                    escape(sub)
+                for choice in action._choices_actions:
+                    if choice.help:
+                        choice.help = choice.help.replace("*", "\\*")
+
+    escape(parser)
+    return parser
+
+
 def setup(app):
     app.connect("config-inited", lambda app, config: generate(app))
+    app.connect("autodoc-process-docstring", no_inline_type, priority=600)
     app.connect("autodoc-process-docstring", plain_text_math)
     app.connect("autodoc-process-docstring", check_docstring)
     app.connect("missing-reference", resolve_internal)

@@ -191,7 +191,7 @@ def run(stage: Stage | None, assemblies: Assemblies | None,
         :class:`~granjax.dem.SimpleShear`, :class:`~granjax.dem.Isotropic`,
         :class:`~granjax.dem.StrainPath`); None with ``resume`` (the checkpoint's).
       assemblies: the batch (:class:`Assemblies`, e.g. from :func:`granjax.dem.compact` or
-        :func:`granjax.dem.assemblies_from_snapshots`); None with ``resume``.
+        :func:`granjax.dem.assemblies.from_snapshots`); None with ``resume``.
       recorders: :mod:`granjax.dem.recorders` objects (or any with their methods), called
         in this order after every chunk.
       out: the run folder the recorders write (None: nothing is written).

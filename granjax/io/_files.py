@@ -16,7 +16,7 @@ import numpy as np
 
 #: The ``format_version`` that :func:`atomic_write_json` writes at the top of every JSON record
 #: (run.json, compaction.json, merged.json, analysis.json, summary.json, plan.json, wall.json,
-#: figures/*.json, the experiments' summaries). Version 0: files written before the key
+#: ``figures/*.json``, the experiments' summaries). Version 0: files written before the key
 #: existed, otherwise the same; readers take both.
 JSON_FORMAT_VERSION = 1
 
