@@ -75,11 +75,12 @@ napoleon_custom_sections = [("Attributes", "params_style")]
 myst_enable_extensions = ["colon_fence", "dollarmath", "deflist", "substitution"]
 myst_substitutions = {"release": release}
 myst_heading_anchors = 3
-# Notebooks: stored without outputs (tests/test_notebooks.py); executed here, once, each
-# build ("auto": a notebook whose outputs a test run already saved is not run again; see the
-# contributing page).
-nb_execution_mode = os.environ.get("GRANJAX_DOCS_EXECUTE", "auto")
+# Notebooks: stored without outputs (tests/test_notebooks.py); executed here ("cache": again
+# only when a notebook changes), except those a test run already executed with today's code,
+# which are rendered as they are (see the contributing page).
+nb_execution_mode = os.environ.get("GRANJAX_DOCS_EXECUTE", "cache")
 nb_execution_timeout = 900
 nb_execution_raise_on_error = True
 nb_execution_show_tb = True
 nb_merge_streams = True
+smartquotes = False  # "--resume" in the CLI reference stays two hyphens

@@ -22,7 +22,6 @@ import inspect
 import json
 import math
 import re
-import shutil
 from pathlib import Path
 
 from sphinx.util import logging
@@ -237,9 +236,9 @@ def write_paper() -> None:
          "```", "",
          "All of it at once:", "",
          "```sh",
-         "granjax reproduce                   # quick scale: 8 assemblies at I = 9.2e-5",
-         "granjax reproduce --scale paper     # 168 assemblies at the paper's I, the friction "
-         "sweep, an I series",
+         "granjax reproduce                   # the quick scale (the default)",
+         "granjax reproduce --scale paper     # the paper's scale, the friction sweep, an I "
+         "series",
          "```", "",
          "Each figure alone, from a `granjax shear` run folder `RUN` (one script per figure in "
          "`experiments/`, each `--run RUN --out results`). The runs behind the numbers: ",
@@ -492,10 +491,10 @@ def write_notebooks() -> None:
             except (OSError, ValueError, KeyError):
                 pass
         LOG.info(f"granjax_docs: {src.name} from {use.relative_to(ROOT)}")
-        data = use.read_bytes()
-        dst = out / src.name
-        if not dst.exists() or dst.read_bytes() != data:
-            shutil.copyfile(use, dst)
+        doc = _load(use)
+        if use is not src:  # already executed: myst-nb renders its outputs, runs nothing
+            doc.setdefault("metadata", {}).setdefault("mystnb", {})["execution_mode"] = "off"
+        _write(out / src.name, json.dumps(doc, indent=1, ensure_ascii=False) + "\n")
 
 
 def generate(app) -> None:
