@@ -12,7 +12,7 @@ One owner for what granjax reads from and writes for LAMMPS:
   ``ITEM: ENTRIES`` header (``dump_modify colname`` gives the names; for a header that names
   the computes, ``c_pf[1]``, map them with :func:`compute_columns`);
 - :func:`from_lammps`: dumps of disks and pair forces as
-  snapshots of the DESIGN.md format;
+  snapshots of the snapshot format (:data:`granjax.io.SNAPSHOT_FIELDS`);
 - :func:`format_dump` / :func:`write_dump`: text dumps, every float with 17 significant digits;
 - :func:`format_snapshot_dumps` / :func:`write_snapshot_dumps`: a granjax snapshot as a
   per-atom dump and a contact ``dump local`` (what OVITO opens; :func:`from_lammps` reads it
@@ -313,7 +313,7 @@ def from_lammps(
     order: str = "id",
     meta: Mapping[str, Any] | None = None,
 ) -> list[dict[str, Any]]:
-    """Converts LAMMPS dumps of a 2D disk simulation into snapshots (DESIGN.md format).
+    """Converts LAMMPS dumps of a 2D disk simulation into snapshots (the snapshot format).
 
     Inputs, for every dumped timestep (matched by timestep), plain text or gzipped (``.gz``):
 

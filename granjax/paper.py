@@ -1,9 +1,10 @@
 """The numbers of the reproduced paper, in one place.
 
 Kuhn, *Dense granular flow at the critical state: maximum entropy and topological disorder*
-(``shared/paper/kuhn-critical-state-maxent.tex``). Every writer that quotes the paper (the
-reproduction's report and figures, the studies, ``experiments/``) reads the value here; the
-comment beside each names the section or equation it is read from.
+(Donald P. Shiley School of Engineering, University of Portland; arXiv:1812.10322). Every
+writer that quotes the paper (the reproduction's report and figures, the studies,
+``experiments/``) reads the value here; the comment beside each names the section or
+equation it is read from.
 
 The scene itself (468 disks of d = 1 and 208 of d = 1.5, μ = 0.5, kt = kn, p = 2e-4 kn,
 increment 1e-6) is :class:`granjax.dem.Scene`'s defaults; the constants below that repeat it

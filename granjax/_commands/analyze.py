@@ -12,7 +12,7 @@ from typing import Any
 
 HELP = "topology of snapshots: load-bearing graph, voids, valences, journals -> analysis.json"
 DESCRIPTION = (
-    "Analyse snapshots (.npz, the DESIGN.md format; or every frame of .gsd trajectories, "
+    "Analyse snapshots (.npz, the snapshot format; or every frame of .gsd trajectories, "
     "given as files or as a folder holding trajectory/*.gsd): load-bearing graph, rattlers, "
     "voids on "
     "the torus, coordination and valence histograms, and the (l, ΔM) journal of each graph; "

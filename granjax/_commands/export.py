@@ -9,7 +9,7 @@ from pathlib import Path
 
 HELP = "snapshots or a run folder as LAMMPS dumps (atoms + contacts) or extended XYZ"
 DESCRIPTION = (
-    "Write every snapshot (.npz, the DESIGN.md format) of the run folders (their snapshots/) "
+    "Write every snapshot (.npz, the snapshot format) of the run folders (their snapshots/) "
     "or files given for other tools. --format lammps: OUT/NAME.dump, a per-atom dump (id type "
     "radius x y vx vy fx fy, the snapshot's cell as the box, tilted if sheared) and "
     "OUT/NAME.contacts.dump, a dump local of the contacts (patom1 patom2, the normal part fx fy "

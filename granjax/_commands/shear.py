@@ -2,7 +2,7 @@
 shear it, biaxially or in simple shear, monotonically or in cycles, at each assembly's p.
 
 Writes ``DIR/snapshots/*.npz`` (one per assembly and snapshot strain, the snapshot format of
-DESIGN.md), ``DIR/history.csv``, ``DIR/checkpoint.npz``, ``DIR/compaction.json``,
+:mod:`granjax.io`), ``DIR/history.csv``, ``DIR/checkpoint.npz``, ``DIR/compaction.json``,
 ``DIR/run.json`` and, with ``--trajectory``, ``DIR/trajectory/a*.gsd``. Arguments are
 checked before JAX starts; JAX is imported inside ``run``.
 """

@@ -110,7 +110,7 @@ CONTACT_RULES = ("force", "overlap")
 def load_bearing_graph(snapshot: Snapshot, force_tol: float = 0.0, *, contacts: str = "force",
                        gap: float = 0.0, min_contacts: int = 2, iterate: bool = True,
                        largest_component: bool = True) -> ContactGraph:
-    """Extracts the load-bearing graph (DESIGN.md "Topology").
+    """Extracts the load-bearing graph (the docs' design page, "Topology").
 
     The default census:
 

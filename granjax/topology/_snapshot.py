@@ -1,4 +1,4 @@
-"""Reading and validating snapshots (the format of ``shared/DESIGN.md``, see :mod:`granjax.io`)."""
+"""Reading and validating snapshots (the snapshot format of :mod:`granjax.io`)."""
 
 from __future__ import annotations
 
