@@ -63,6 +63,7 @@ from typing import Any
 import numpy as np
 
 from granjax import io
+from granjax.io import SNAPSHOT_FORMAT_VERSION
 
 #: The prefix of granjax's exact record in a frame's log chunks.
 LOG = "granjax/"
@@ -502,6 +503,8 @@ def _convert(path: Path, index: int, frame) -> tuple[int, float | None, dict, An
     raw = log[LOG + "meta"]
     text = raw if isinstance(raw, str) else np.asarray(raw, np.uint8).tobytes().decode("utf-8")
     snap["meta"] = np.asarray(text)
+    # the snapshot format's version, as granjax.io.write_snapshot stores it
+    snap["format_version"] = np.asarray(SNAPSHOT_FORMAT_VERSION, np.int64)
     strain = float(log[LOG + "strain"][0]) if LOG + "strain" in log else None
     spins = np.array(log[SPIN], np.float64).reshape(-1) if SPIN in log else None
     stress = exact("stress", np.float64, (2, 2)) if LOG + "stress" in log else None

@@ -100,6 +100,8 @@ def test_real_snapshot_round_trip(tmp_path, source):
     path = tmp_path / "a000.gsd"
     with trajectory.TrajectoryWriter(path) as w:
         w.append(snap)  # meta a 0-d str array, as loaded
+    # the stored file predates the format's version key, which today's snapshots carry
+    snap.setdefault("format_version", np.asarray(io.SNAPSHOT_FORMAT_VERSION, np.int64))
     _assert_identical(trajectory.frame_snapshot(path, 0), snap)
     # the same snapshot goes through write_snapshot to the same .npz contents
     _assert_identical(trajectory.frame_snapshot(path, 0), _npz(tmp_path, _load(source)))
