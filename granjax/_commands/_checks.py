@@ -37,7 +37,10 @@ def check_finite(command: str, args: argparse.Namespace) -> int:
     bad = non_finite(args)
     if bad is None:
         return 0
-    return fail(command, bad[0], f"{bad[1]} is not a finite number")
+    flag, value = bad
+    if isinstance(value, (list, tuple)) and len(value) == 1:
+        value = value[0]  # a per-assembly flag given one value: name that value
+    return fail(command, flag, f"{value} is not a finite number")
 
 
 def check_snapshots(command: str, snapshots, strain: float) -> int:
