@@ -5,6 +5,8 @@ Usage::
     python benchmarks/dem.py --quick --json              # a few minutes
     python benchmarks/dem.py --lmp /path/to/venv/bin/lmp  # with the LAMMPS peer
     python benchmarks/dem.py --scaling --plot scaling.png # cost against size and batch
+    python benchmarks/dem.py --quick --baseline OLD_TREE --dtypes float64 --batches 8 \
+        --steps 8192 --repeats 9 --json                   # this tree against another, paired
 
 The batch is sharded over every JAX device, as in ``granjax shear`` (on CPU the script,
 like the CLI, makes one host device per core before JAX starts, unless ``XLA_FLAGS``
@@ -47,7 +49,20 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+
+
+def _tree_from_argv(argv) -> Path:
+    """The source tree granjax is imported from: ``--tree PATH`` (default: this one)."""
+    for k, a in enumerate(argv):
+        if a == "--tree" and k + 1 < len(argv):
+            return Path(argv[k + 1]).resolve()
+        if a.startswith("--tree="):
+            return Path(a.split("=", 1)[1]).resolve()
+    return ROOT
+
+
+TREE = _tree_from_argv(sys.argv)
+sys.path.insert(0, str(TREE))
 
 from granjax import lammps  # noqa: E402  (numpy only: JAX is configured in main)
 
@@ -87,6 +102,16 @@ def _parse(argv=None):
                    "checkpoints) on the same batches, beside the engine")
     p.add_argument("--json-out", type=Path, default=None,
                    help="write the rows so far to this JSON file after each configuration")
+    p.add_argument("--tree", type=Path, default=None,
+                   help="import granjax from this source tree (default: this script's)")
+    p.add_argument("--baseline", type=Path, default=None,
+                   help="another source tree (e.g. a worktree of an older commit): the engine "
+                   "measurement (every --dtypes x --batches) in two worker processes, one "
+                   "importing granjax from --tree (default this one), one from BASELINE, on "
+                   "the packing each compacts (checked identical), timed alternately "
+                   "--repeats times (order swapped each repeat); medians and the ratios "
+                   "now / baseline (the ratio of medians and the median of the paired ratios)")
+    p.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     return p.parse_args(argv)
 
 
@@ -133,8 +158,10 @@ def _state_bytes(state) -> int:
     return int(sum(x.nbytes for x in jax.tree_util.tree_leaves(state)))
 
 
-def bench_granjax(scene, packed, batch: int, dtype: str, steps: int, devices=None,
-                  layout="auto", state=None) -> dict:
+def _engine_state(scene, packed, batch: int, dtype: str, steps: int, devices=None,
+                  layout="auto", state=None):
+    """(scene, engine, params, state after one compiled chunk, first chunk's seconds with
+    compilation, rebuilds before it): the setting of :func:`bench_granjax`."""
     import dataclasses
 
     import jax
@@ -159,12 +186,31 @@ def bench_granjax(scene, packed, batch: int, dtype: str, steps: int, devices=Non
     t0 = time.perf_counter()
     state = driver.advance(eng, state, params, eng.chunk_length, stage="bench")
     jax.block_until_ready(state.position)
-    compile_s = time.perf_counter() - t0
-    rebuilds1 = np.asarray(state.rebuilds).copy()
+    return sc, eng, params, state, time.perf_counter() - t0, rebuilds0
+
+
+def _timed(eng, state, params, steps: int):
+    """(final state, wall seconds) of ``steps`` steps of the host loop from ``state``."""
+    import jax
+
+    from granjax.dem import driver
+
     t0 = time.perf_counter()
     state, _ = driver.run_until(eng, state, params, steps, stage="bench")
     jax.block_until_ready(state.position)
-    wall = time.perf_counter() - t0
+    return state, time.perf_counter() - t0
+
+
+def bench_granjax(scene, packed, batch: int, dtype: str, steps: int, devices=None,
+                  layout="auto", state=None) -> dict:
+    import jax
+
+    from granjax.dem import driver
+
+    sc, eng, params, state, compile_s, rebuilds0 = _engine_state(
+        scene, packed, batch, dtype, steps, devices, layout, state)
+    rebuilds1 = np.asarray(state.rebuilds).copy()
+    state, wall = _timed(eng, state, params, steps)
     # the same first chunk again, compiled: its time, to separate compilation from it
     t1 = time.perf_counter()
     jax.block_until_ready(driver.advance(eng, state, params, eng.chunk_length,
@@ -385,24 +431,196 @@ def bench_lammps(args, scene, packed, steps: int) -> list[dict]:
     return out
 
 
-def main(argv=None) -> int:
-    args = _parse(argv)
-    from granjax.cli import use_host_devices
-
-    use_host_devices()  # as granjax shear: one CPU device per core, before JAX starts
-    import jax
-
-    jax.config.update("jax_enable_x64", True)
+def _scene(args):
     from granjax.dem import Scene
 
-    batches = args.batches or [1, 8, 32, 64]
-    steps = args.steps or (1000 if args.quick else 10000)
     scene = Scene(increment=args.increment, dt_ratio=args.dt_ratio).with_disks(args.disks)
     if args.quick:  # a faster (looser) compaction to the same p
         import dataclasses
 
         scene = dataclasses.replace(scene, compaction_gain=3e-4, compaction_max_rate=1e-4,
                                     pressure_tolerance=1e-2, kinetic_tolerance=1e-9)
+    return scene
+
+
+def _worker(args) -> int:
+    """--baseline's worker: set up every setting, print one JSON "ready" line, then time
+    ``run K`` (setting K, from the same state after its compiled first chunk) per stdin line
+    until ``quit``, one JSON line each."""
+    import hashlib
+
+    from granjax.cli import use_host_devices
+
+    use_host_devices()
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    import granjax
+
+    scene = _scene(args)
+    packed, compaction_s = _packing(scene, args.seed)
+    configs = [(d, b) for d in args.dtypes for b in (args.batches or [8])]
+    steps = args.steps or (1000 if args.quick else 10000)
+    prepared = [_engine_state(scene, packed, b, d, steps, args.devices, args.layout)
+                for d, b in configs]
+    pos = np.ascontiguousarray(np.asarray(packed.state.position, np.float64))
+    print(json.dumps({"ready": True, "granjax": granjax.__file__,
+                      "packing_sha256": hashlib.sha256(pos.tobytes()).hexdigest(),
+                      "compaction_s": compaction_s, "configs": configs,
+                      "pair_slots": [int(p[3].history.shape[-1]) for p in prepared],
+                      "first_chunk_s_with_compile": [p[4] for p in prepared],
+                      "devices": len(jax.devices())}), flush=True)
+    for line in sys.stdin:
+        cmd = line.split()
+        if not cmd or cmd[0] == "quit":
+            break
+        if cmd[0] == "save":  # the packing, for the parent's LAMMPS runs
+            np.savez(cmd[1], position=np.asarray(packed.state.position, np.float64),
+                     box=np.asarray(packed.state.box, np.float64))
+            print(json.dumps({"saved": cmd[1]}), flush=True)
+            continue
+        k = int(cmd[1])
+        sc, eng, params, state, _, _ = prepared[k]
+        d, b = configs[k]
+        cpu0 = time.process_time()
+        end, wall = _timed(eng, state, params, steps)
+        cpu = time.process_time() - cpu0
+        print(json.dumps({"k": k, "dtype": d, "batch": b, "wall_s": wall, "steps": steps,
+                          "particle_steps_per_s": b * sc.n_disks * steps / wall,
+                          "cpu_s": cpu, "particle_steps_per_cpu_s": b * sc.n_disks * steps / cpu,
+                          "rebuilds_per_assembly": float(np.mean(
+                              np.asarray(end.rebuilds) - np.asarray(state.rebuilds))),
+                          "load_average": os.getloadavg()}), flush=True)
+    return 0
+
+
+def _compare(args) -> int:
+    """--baseline: the paired measurement of two source trees (see --baseline's help)."""
+    import subprocess
+
+    trees = {"now": (args.tree or ROOT).resolve(), "baseline": args.baseline.resolve()}
+    fwd = ["--disks", str(args.disks), "--increment", str(args.increment),
+           "--dt-ratio", str(args.dt_ratio), "--seed", str(args.seed),
+           "--layout", args.layout, "--dtypes", *args.dtypes,
+           "--batches", *[str(b) for b in (args.batches or [8])]]
+    if args.steps:
+        fwd += ["--steps", str(args.steps)]
+    if args.quick:
+        fwd.append("--quick")
+    if args.devices:
+        fwd += ["--devices", str(args.devices)]
+    workers, ready = {}, {}
+    env = dict(os.environ)
+    env.pop("PYTHONPATH", None)
+    for name, tree in trees.items():  # one after the other: their set-up does not overlap
+        w = subprocess.Popen([sys.executable, str(Path(__file__).resolve()), "--worker",
+                              "--tree", str(tree), *fwd], stdin=subprocess.PIPE,
+                             stdout=subprocess.PIPE, text=True, env=env)
+        workers[name] = w
+        ready[name] = json.loads(w.stdout.readline())
+        print(f"{name}: {ready[name]['granjax']} ready (pair slots "
+              f"{ready[name]['pair_slots']})", file=sys.stderr)
+    same = ready["now"]["packing_sha256"] == ready["baseline"]["packing_sha256"]
+    configs = ready["now"]["configs"]
+    times = {name: [[] for _ in configs] for name in trees}
+    cpu_rates = {name: [[] for _ in configs] for name in trees}
+    loads, lammps_runs = [], []
+    tmp = Path(tempfile.mkdtemp(prefix="dem_bench_"))
+    if args.lmp:
+        import types
+
+        workers["now"].stdin.write(f"save {tmp / 'packing.npz'}\n")
+        workers["now"].stdin.flush()
+        workers["now"].stdout.readline()
+        with np.load(tmp / "packing.npz") as z:
+            packed = types.SimpleNamespace(state=types.SimpleNamespace(
+                position=z["position"], box=z["box"]))
+        scene = _scene(args)
+    for r in range(args.repeats):
+        if args.lmp:  # the yardstick, once per repeat, before the pair
+            lammps_runs.append(bench_lammps(args, scene, packed, args.steps or 1000))
+            for row in lammps_runs[-1]:
+                print(f"repeat {r} LAMMPS {row['mode']}: {row['particle_steps_per_s']:.3e} "
+                      "particle-steps/s", file=sys.stderr)
+        order = ("now", "baseline") if r % 2 == 0 else ("baseline", "now")
+        for k in range(len(configs)):
+            for name in order:
+                w = workers[name]
+                w.stdin.write(f"run {k}\n")
+                w.stdin.flush()
+                row = json.loads(w.stdout.readline())
+                times[name][k].append(row["particle_steps_per_s"])
+                cpu_rates[name][k].append(row["particle_steps_per_cpu_s"])
+                loads.append(row["load_average"][0])
+                print(f"repeat {r} {name:8s} {row['dtype']} batch {row['batch']}: "
+                      f"{row['particle_steps_per_s']:.3e} particle-steps/s, "
+                      f"{row['particle_steps_per_cpu_s']:.3e} per CPU s "
+                      f"(load {row['load_average'][0]:.2f})", file=sys.stderr)
+    for w in workers.values():
+        w.stdin.write("quit\n")
+        w.stdin.flush()
+        w.wait()
+    rows = []
+    for k, (dtype, batch) in enumerate(configs):
+        now, base = times["now"][k], times["baseline"][k]
+        rows.append({"dtype": dtype, "batch": batch, "now_median": statistics.median(now),
+                     "baseline_median": statistics.median(base),
+                     "ratio_of_medians": statistics.median(now) / statistics.median(base),
+                     "median_paired_ratio": statistics.median(
+                         a / b for a, b in zip(now, base, strict=True)),
+                     "paired_ratios": [a / b for a, b in zip(now, base, strict=True)],
+                     "now": now, "baseline": base,
+                     "cpu_now_median": statistics.median(cpu_rates["now"][k]),
+                     "cpu_baseline_median": statistics.median(cpu_rates["baseline"][k]),
+                     "cpu_median_paired_ratio": statistics.median(
+                         a / b for a, b in zip(cpu_rates["now"][k], cpu_rates["baseline"][k],
+                                               strict=True)),
+                     "cpu_now": cpu_rates["now"][k], "cpu_baseline": cpu_rates["baseline"][k]})
+        print(f"{dtype} batch {batch}: now {rows[-1]['now_median']:.3e}, baseline "
+              f"{rows[-1]['baseline_median']:.3e} particle-steps/s; now / baseline "
+              f"{rows[-1]['ratio_of_medians']:.3f} (paired {rows[-1]['median_paired_ratio']:.3f}); "
+              f"per CPU second: paired {rows[-1]['cpu_median_paired_ratio']:.3f}",
+              file=sys.stderr)
+    lammps_rows = _medians(lammps_runs) if lammps_runs else []
+    for row in rows:
+        if lammps_rows:
+            best = max(x["particle_steps_per_s"] for x in lammps_rows)
+            row["now_over_lammps_best"] = row["now_median"] / best
+            row["baseline_over_lammps_best"] = row["baseline_median"] / best
+    for name, v in ready.items():  # the commit measured, not the machine's path
+        v.pop("granjax")
+        try:
+            v["commit"] = subprocess.run(["git", "-C", str(trees[name]), "rev-parse", "--short",
+                                          "HEAD"], capture_output=True, text=True,
+                                         check=True).stdout.strip()
+        except (OSError, subprocess.CalledProcessError):
+            v["commit"] = None
+    result = {"compare": rows, "lammps": lammps_rows, "ready": ready, "same_packing": same,
+              "repeats": args.repeats, "steps": args.steps or 1000,
+              "load_average_during": [min(loads), max(loads)] if loads else None,
+              "load_average_end": os.getloadavg()}
+    print(json.dumps(result) if args.json else json.dumps(result, indent=2))
+    return 0
+
+
+def main(argv=None) -> int:
+    args = _parse(argv)
+    if args.worker:
+        return _worker(args)
+    if args.baseline is not None:
+        if args.repeats < 1:
+            raise SystemExit(f"--repeats {args.repeats} is out of range (allowed: >= 1)")
+        return _compare(args)
+    from granjax.cli import use_host_devices
+
+    use_host_devices()  # as granjax shear: one CPU device per core, before JAX starts
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+
+    batches = args.batches or [1, 8, 32, 64]
+    steps = args.steps or (1000 if args.quick else 10000)
+    scene = _scene(args)
     packed, compaction_s = _packing(scene, args.seed)
     distinct = None
     if args.distinct:
