@@ -211,7 +211,9 @@ def main(argv=None) -> int:
         print(f"{k:28s} {v['visits']:4d} visits {v['returns']:4d} returns "
               f"{v['distinct']:3d} modules", file=sys.stderr)
     if args.json:
-        print(json.dumps(result))
+        # the toolkit's JSON format version first (granjax.io.JSON_FORMAT_VERSION), written
+        # as a literal since the script also counts trees from before that constant
+        print(json.dumps({"format_version": 1, **result}))
     return 0
 
 

@@ -63,7 +63,7 @@ def main(argv=None) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    from granjax import dem
+    from granjax import dem, io
     from granjax.analysis import mean_sem, run_statistics
     from granjax.dem import Biaxial, Scene, recorders
 
@@ -119,11 +119,12 @@ def main(argv=None) -> int:
             f"{s} {row[s]['batch'][0]:.4f} ± {row[s]['batch'][1]:.4f} vs "
             f"{row[s]['single'][0]:.4f} ± {row[s]['single'][1]:.4f} "
             f"(max |Δ| {row[s]['max_abs_difference']:.1e})" for s in STATS))
+    if args.analyse_only and args.results.exists():  # the walls of the run that made them
+        walls = json.loads(args.results.read_text()).get("walls", {})
     doc = {"disks": args.disks, "increments": incs, "per_value": per, "strain": args.strain,
-           "window": list(args.window), "rows": rows, "walls": walls,
-           "load_average_end": os.getloadavg()}
+           "window": list(args.window), "rows": rows, "walls": walls}
     args.results.parent.mkdir(parents=True, exist_ok=True)
-    args.results.write_text(json.dumps(doc, indent=1) + "\n")
+    io.atomic_write_json(args.results, doc, indent=1)
     print(json.dumps(walls))
     return 0
 

@@ -48,7 +48,6 @@ Both are reported, and 2 delta measured. Means +- standard errors over the assem
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
@@ -131,7 +130,7 @@ def main(argv=None) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    from granjax import dem
+    from granjax import dem, io
     from granjax.analysis import mean_sem
     from granjax.dem import Biaxial, Scene, SimpleShear, recorders
 
@@ -177,7 +176,7 @@ def main(argv=None) -> int:
     doc["biaxial_sin_phi_minus_simple_shear_tau_over_p"] = list(
         mean_sem(per["biaxial"]["sin_phi"] - per["simple_shear"]["tau_over_p"]))
     args.results.parent.mkdir(parents=True, exist_ok=True)
-    args.results.write_text(json.dumps(doc, indent=1) + "\n")
+    io.atomic_write_json(args.results, doc, indent=1)
     for k in KEYS:
         bx, ss = doc["biaxial"][k], doc["simple_shear"][k]
         print(f"{k:24s} biaxial {bx[0]:.4f} ± {bx[1]:.4f}   simple shear {ss[0]:.4f} ± "

@@ -59,7 +59,8 @@ def mean_sem(values) -> tuple[float, float]:
 
 @dataclasses.dataclass(frozen=True)
 class Curves:
-    """History curves of a run on the strain grid common to its assemblies.
+    """History curves of a run on the strain grid common to its assemblies (where they were
+    sampled at different strains, the union of them, each curve interpolated onto it).
 
     Attributes:
       strain: (S,) engineering strain.
@@ -98,24 +99,57 @@ def read_curves(history) -> Curves:
                          f" or (R, {len(runs.PAPER_HISTORY_COLUMNS)}) (their first ones)")
     columns = names[hist.shape[1]]
     col = {c: runs.column(c, columns) for c in columns}
+    ids, rows_by = _rows_by_assembly(hist, col)
+    grids = [s for s, _ in rows_by]
+    if all(g.shape == grids[0].shape and np.array_equal(g, grids[0]) for g in grids):
+        grid = grids[0]
+        qp = [rows[:, col["q_over_p"]] for _, rows in rows_by]
+        por = [rows[:, col["porosity"]] for _, rows in rows_by]
+    else:
+        # assemblies sampled at their own strains (a batch with an increment per assembly):
+        # the union of their strains over the range all of them cover, each assembly's
+        # curve interpolated linearly onto it
+        lo = max(float(g[0]) for g in grids)
+        hi = min(float(g[-1]) for g in grids)
+        grid = np.unique(np.concatenate(grids))
+        grid = grid[(grid >= lo) & (grid <= hi)]
+        qp = [np.interp(grid, s, rows[:, col["q_over_p"]]) for s, rows in rows_by]
+        por = [np.interp(grid, s, rows[:, col["porosity"]]) for s, rows in rows_by]
+    inertial = [rows[0, col["inertial_number"]] for _, rows in rows_by]
+    return Curves(grid, ids, np.array(qp), np.array(por), np.array(inertial))
+
+
+def _rows_by_assembly(hist: np.ndarray, col: dict):
+    """(assembly ids, [(strains rounded to 1e-9, rows sorted by strain)] per assembly), the
+    last row kept where a resumed run repeated a strain."""
     ids = np.unique(hist[:, col["assembly"]]).astype(int)
-    grid = None
     rows_by = []
     for a in ids:
         rows = hist[hist[:, col["assembly"]] == a]
         s = np.round(rows[:, col["strain"]], 9)
         _, last = np.unique(s[::-1], return_index=True)
         rows = rows[::-1][last]
-        s = np.round(rows[:, col["strain"]], 9)
-        grid = s if grid is None else np.intersect1d(grid, s)
-        rows_by.append((s, rows))
-    qp, por, inertial = [], [], []
-    for s, rows in rows_by:
-        pick = np.searchsorted(s, grid)
-        qp.append(rows[pick, col["q_over_p"]])
-        por.append(rows[pick, col["porosity"]])
-        inertial.append(rows[0, col["inertial_number"]])
-    return Curves(grid, ids, np.array(qp), np.array(por), np.array(inertial))
+        rows_by.append((np.round(rows[:, col["strain"]], 9), rows))
+    return ids, rows_by
+
+
+def window_means(history, window: tuple[float, float] = WINDOW) -> tuple[np.ndarray, ...]:
+    """(q/p, porosity) (B,) each: the mean of each assembly's own history rows with strain
+    in ``window`` (NaN where it has none), whatever strains the other assemblies were sampled
+    at. ``history`` as :func:`read_curves` takes it."""
+    hist = runs.read_history(history) if isinstance(history, (str, Path)) else np.asarray(
+        history, dtype=float)
+    columns = (runs.HISTORY_COLUMNS if hist.shape[1] == len(runs.HISTORY_COLUMNS)
+               else runs.PAPER_HISTORY_COLUMNS)
+    col = {c: runs.column(c, columns) for c in columns}
+    _, rows_by = _rows_by_assembly(hist, col)
+    out = np.full((2, len(rows_by)), np.nan)
+    for k, (s, rows) in enumerate(rows_by):
+        win = (s >= window[0] - 1e-9) & (s <= window[1] + 1e-9)
+        if win.any():
+            out[0, k] = rows[win, col["q_over_p"]].mean()
+            out[1, k] = rows[win, col["porosity"]].mean()
+    return out[0], out[1]
 
 
 def running_mean(y: np.ndarray, points: int = 11) -> np.ndarray:
@@ -384,11 +418,10 @@ def run_statistics(run, window: tuple[float, float] = WINDOW, points: int = 11,
     """
     from granjax import topology
 
-    cur = read_curves(Path(run) / runs.HISTORY)
+    hist = runs.read_history(Path(run) / runs.HISTORY)
+    cur = read_curves(hist)
     b = cur.assemblies.size
-    win = (cur.strain >= window[0] - 1e-9) & (cur.strain <= window[1] + 1e-9)
-    qp = cur.q_over_p[:, win].mean(1) if win.any() else np.full(b, np.nan)
-    por = cur.porosity[:, win].mean(1) if win.any() else np.full(b, np.nan)
+    qp, por = window_means(hist, window)
     peak = peak_strains(cur.strain, cur.q_over_p, points)
     crit = critical_strains(cur.strain, cur.q_over_p, cur.porosity)
     plateau = peak_plateau(cur.strain, cur.q_over_p, points)

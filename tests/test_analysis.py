@@ -49,6 +49,33 @@ def test_read_curves_keeps_last_duplicate_row():
     np.testing.assert_array_equal(cur.q_over_p[0], [0.1, 0.25, 0.3])
 
 
+
+def test_assemblies_sampled_at_their_own_strains():
+    """A batch with an increment per assembly writes each assembly's rows at its own strains
+    (every 1e-3 of strain rounded to its whole steps): the window means are each assembly's
+    own, as in a run of that assembly alone, and the curves are on the union of the strains."""
+    fine = np.round(np.arange(0, 0.25 + 1e-12, 1e-3), 9)
+    coarse = np.round(np.arange(0, 0.25 + 1e-12, 1.008e-3), 9)  # 63 steps of 1.6e-5
+    qp = lambda s: 0.3 + 0.1 * np.sin(40 * s)  # noqa: E731
+    a = _history(qp(fine), 0.18 + 0 * fine, fine, assemblies=1)
+    b = _history(qp(coarse), 0.19 + 0 * coarse, coarse, assemblies=1)
+    b[:, HISTORY_COLUMNS.index("assembly")] = 1
+    both = np.vstack([a, b])
+    qp_w, por_w = analysis.window_means(both, (0.16, 0.25))
+    alone = [analysis.window_means(h, (0.16, 0.25)) for h in (a, b)]
+    # the same rows averaged in the same order: equal to the last bit
+    np.testing.assert_array_equal(qp_w, [alone[0][0][0], alone[1][0][0]])
+    np.testing.assert_array_equal(por_w, [alone[0][1][0], alone[1][1][0]])
+    # a mean of ~90 equal values: within a few ulps of the value
+    np.testing.assert_allclose(por_w, [0.18, 0.19], rtol=1e-14)
+    cur = analysis.read_curves(both)
+    # the union grid over the range both cover (coarse ends at 248 x 1.008e-3 = 0.249984)
+    assert cur.strain[0] == 0.0 and cur.strain[-1] == coarse[-1]
+    assert np.all(np.isin(fine[fine <= coarse[-1]], cur.strain))
+    assert np.all(np.isin(coarse, cur.strain))
+    # linear interpolation of a smooth curve sampled every 1e-3: |error| <= h^2/8 max|q''|
+    # = (1.008e-3)^2 / 8 x 0.1 x 40^2 = 2.0e-5
+    np.testing.assert_allclose(cur.q_over_p, qp(cur.strain)[None].repeat(2, 0), atol=2.1e-5)
 def test_quasistatic_limit_recovers_a_known_law():
     rng = np.random.default_rng(1)
     inertial = np.array([1e-3, 2e-3, 4e-3, 1e-2, 2e-2])
