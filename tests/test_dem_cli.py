@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from granjax import io
+from granjax import io, runs
 from granjax._commands import shear as shear_cmd
 from granjax.dem import HISTORY_COLUMNS, read_history
 
@@ -21,8 +21,8 @@ def test_help_documents_the_defaults(capsys):
                  "--snapshots", "--seed", "--out", "--dt-ratio", "--damping", "--dtype",
                  "--resume", "--quiet"):
         assert flag in text
-    for default in ("default: 8", "default: [0.5]", "default: 676", "default: 1e-06",
-                    "default: 0.25", "default: 0.1", "default: 0.37", "default: float64"):
+    for default in ("default: 8", "default: [0.5]", "default: 676", "default: [1e-06]",
+                    "default 0.25", "default: 0.1", "0.37 when neither", "default: float64"):
         assert default in text, default
 
 
@@ -45,7 +45,8 @@ def test_cli_writes_the_contracted_files(full_run):
                      "a000_strain0.00400.npz", "a001_strain0.00000.npz",
                      "a001_strain0.00200.npz", "a001_strain0.00400.npz"]
     with np.load(full_run / "snapshots" / "a001_strain0.00400.npz") as z:
-        assert set(z.files) == set(io.SNAPSHOT_KEYS) | {"velocities"}  # the DEM adds them
+        # the DEM adds the velocities; format_version is the format's scalar key
+        assert set(z.files) == set(io.SNAPSHOT_KEYS) | {"velocities", "format_version"}
         meta = json.loads(str(z["meta"]))
     assert meta["friction"] == 0.6 and meta["seed"] == 5 and meta["step"] == 40
     assert meta["strain"] == pytest.approx(0.004)
@@ -56,7 +57,7 @@ def test_cli_writes_the_contracted_files(full_run):
     hist = read_history(full_run / "history.csv")
     assert set(hist[:, 0].astype(int)) == {0, 1}
     assert (full_run / "checkpoint.npz").exists()
-    compaction = json.loads((full_run / "compaction.json").read_text())
+    compaction = runs.compaction_packings(json.loads((full_run / "compaction.json").read_text()))
     assert all(abs(c["pressure_over_target"] - 1) < 1e-3 for c in compaction)
 
 

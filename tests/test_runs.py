@@ -182,7 +182,10 @@ def test_append_writes_only_its_lines(tmp_path, monkeypatch):
 
 
 def test_column_names():
-    assert runs.column("assembly") == 0 and runs.column("inertial_number") == C - 1
+    assert runs.column("assembly") == 0 and runs.column("path_strain") == C - 1
+    # the paper's nine columns first, in their order; the stages' four after them
+    assert HISTORY_COLUMNS[:9] == runs.PAPER_HISTORY_COLUMNS
+    assert runs.column("inertial_number") == 8
     assert HISTORY_COLUMNS[runs.column("q_over_p")] == "q_over_p"
     with pytest.raises(ValueError, match="allowed: assembly, strain"):
         runs.column("pressure")

@@ -57,6 +57,7 @@ PER_ASSEMBLY = ("friction", "increment", "pressure", "damping", "tangential_damp
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from granjax.config import add_config_argument
+    from granjax.dem.scene import LAWS
 
     add_config_argument(parser)  # --config FILE; run() writes DIR/run.toml
     parser.add_argument("--assemblies", type=int, default=8, help="assemblies in the batch")
@@ -122,10 +123,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dt-ratio", type=float, default=0.1, metavar="R",
                         help="time step dt = R sqrt(m_min / kn) (LAMMPS peer: 0.05; 0.1 gives "
                         "I = 9e-4 at increment 1e-6)")
-    parser.add_argument("--damping", type=float, nargs="+", default=[0.37], metavar="Z",
+    parser.add_argument("--damping", type=float, nargs="+", default=None, metavar="Z",
                         help="normal contact damping ratio, cycled over the assemblies "
-                        "(tangential: Z times --tangential-damping); the LAMMPS peer's "
-                        "gamma_n = 1 is 0.31-0.47 depending on the pair")
+                        "(tangential: Z times --tangential-damping); 0.37 when neither it "
+                        "nor --restitution is given (the LAMMPS peer's gamma_n = 1 is "
+                        "0.31-0.47 depending on the pair)")
+    parser.add_argument("--restitution", type=float, nargs="+", default=None, metavar="E",
+                        help="damping by the coefficient of restitution e in (0, 1] of a "
+                        "head-on collision, cycled over the assemblies: the normal damping "
+                        "ratio that gives e under --law (exclusive with --damping)")
+    parser.add_argument("--law", choices=LAWS, default="linear",
+                        help="normal contact law: linear (fn = kn delta) or hertz (fn = (4/3) "
+                        "E* sqrt(R*) delta^(3/2), with --modulus and --poisson-ratio); the "
+                        "tangential spring is kt = --stiffness-ratio x kn in both")
+    parser.add_argument("--modulus", type=float, default=None, metavar="E",
+                        help="Hertz law: Young's modulus E of the disks in kn / d_small "
+                        "(force per length^2, kn and the small diameter being the units); "
+                        "required with --law hertz")
+    parser.add_argument("--poisson-ratio", type=float, default=0.3, metavar="NU",
+                        help="Hertz law: Poisson's ratio nu in (-1, 0.5); E* = E / (2 (1 - "
+                        "nu^2))")
     parser.add_argument("--dtype", choices=("float64", "float32"), default="float64",
                         help="floating-point type of the simulation")
     parser.add_argument("--resume", action="store_true",
@@ -249,9 +266,24 @@ def _validate(args) -> int:
     if args.dt_ratio > STABILITY_LIMIT:
         return _fail("--dt-ratio", f"{args.dt_ratio} is above the stability limit "
                      f"{STABILITY_LIMIT:.4f}")
-    bad = [z for z in args.damping if z < 0]
+    bad = [z for z in (args.damping or []) if not z >= 0]
     if bad:
         return _fail("--damping", f"{bad[0]} must be >= 0")
+    if args.restitution is not None:
+        if args.damping is not None:
+            return _fail("--restitution", "and --damping exclude each other (allowed: one "
+                         "way of giving the damping)")
+        bad = [e for e in args.restitution if not 0 < e <= 1]
+        if bad:
+            return _fail("--restitution", f"{bad[0]} must be in (0, 1]")
+    if args.law == "hertz":
+        if args.modulus is None or not 0 < args.modulus < float("inf"):
+            return _fail("--modulus", f"{args.modulus} must be > 0 (in kn / d_small) for "
+                         "--law hertz")
+    elif args.modulus is not None:
+        return _fail("--modulus", "applies to --law hertz")
+    if not -1 < args.poisson_ratio < 0.5:
+        return _fail("--poisson-ratio", f"{args.poisson_ratio} must be in (-1, 0.5)")
     if args.indentation is not None and not 0 < args.indentation < 0.05:
         return _fail("--indentation", f"{args.indentation} must be in (0, 0.05)")
     if args.indentation is not None and args.resume:
@@ -321,6 +353,18 @@ def _per_assembly(args) -> dict:
         values = getattr(args, name)
         out[name] = [values[k % len(values)] for k in range(b)]
     return out
+
+
+def _damping(args) -> list[float]:
+    """The normal damping ratios of the assemblies: --damping's, or those that give
+    --restitution's e under --law (:func:`granjax.dem.contact.damping_for_restitution`), or
+    the scene's 0.37."""
+    if args.restitution is not None:
+        from granjax.dem.contact import damping_for_restitution
+
+        e = [args.restitution[k % len(args.restitution)] for k in range(args.assemblies)]
+        return [float(z) for z in damping_for_restitution(e, args.law)]
+    return [0.37] if args.damping is None else list(args.damping)
 
 
 def _increments(args):
@@ -408,13 +452,16 @@ def _run(args, writes: bool, quiet: bool) -> int:
             "fractions": None if args.fractions is None else tuple(args.fractions),
             "size_spread": args.size_spread}
         try:
+            args.damping = _damping(args)
             scene = Scene(friction=args.friction[0], increment=args.increment[0],
                           strain=reach, snapshot_strains=snaps, dt_ratio=args.dt_ratio,
                           damping_ratio=args.damping[0], dtype=args.dtype,
                           pressure=args.pressure[0], normal_stiffness=args.normal_stiffness[0],
                           stiffness_ratio=args.stiffness_ratio[0],
                           tangential_damping=args.tangential_damping[0], density=args.density,
-                          inertia_factor=args.inertia_factor, **sizes).with_disks(args.disks)
+                          inertia_factor=args.inertia_factor, law=args.law,
+                          modulus=args.modulus, poisson_ratio=args.poisson_ratio,
+                          **sizes).with_disks(args.disks)
             scene = scene.with_compaction(args.compaction)
         except ValueError as e:
             return _fail("arguments", str(e))

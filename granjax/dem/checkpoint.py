@@ -101,7 +101,10 @@ def read(path, arrays: dict | None = None) -> Checkpoint:
     data = runs.load_checkpoint(path) if arrays is None else arrays
     info = json.loads(str(data["info"]))
     spec = neighbors.NeighborSpec(**json.loads(str(data["nbrs.spec"])))
-    law = ContactLaw(**{f: jnp.asarray(data[f"law.{f}"]) for f in ContactLaw._fields})
+    # a checkpoint from before the Hertz law holds no law.hertz: the linear law's 0
+    law = ContactLaw(**{f: jnp.asarray(data[f"law.{f}"]) if f"law.{f}" in data
+                        else jnp.zeros_like(jnp.asarray(data["law.friction"]))
+                        for f in ContactLaw._fields})
     params = Params(law=law, **{f: jnp.asarray(data[f"params.{f}"]) if f"params.{f}" in data
                                 else jnp.asarray(_PARAM_DEFAULTS[f](data["params.dt"]))
                                 for f in Params._fields if f != "law"})

@@ -1,4 +1,6 @@
-"""Contact law of one pair: linear spring-dashpot normal force, Cundall-Strack tangential spring.
+"""Contact law of one pair: a linear (Hooke) or Hertz spring-dashpot normal force, the
+Cundall-Strack tangential spring, and damping given as a ratio or as a coefficient of
+restitution (:func:`damping_for_restitution`).
 
 Conventions (DESIGN.md, Snapshot format): for a pair i < j the branch vector l runs from the
 centre of i to the (image of the) centre of j, n = l / |l|, t = (-n_y, n_x); the force on j
@@ -10,6 +12,19 @@ Normal law (same kn for every pair, whatever the radii):
            \\delta = r_i + r_j - |\\ell|, \\quad c_n = 2 \\zeta_n \\sqrt{m_{eff} k_n}
 
 The clamp at zero is LAMMPS's ``limit_damping``: damping never makes a contact attractive.
+
+Hertz normal law (:data:`LAWS` ``"hertz"``; LAMMPS ``pair granular hertz/material``, whose
+contact of two disks is that of two spheres of their radii):
+
+.. math::  f_n = \\max(0,\\; K \\delta^{3/2} - c_n(\\delta) \\dot\\ell_n), \\quad
+           K = \\tfrac43 E^* \\sqrt{R^*}, \\quad
+           c_n(\\delta) = 2 \\zeta_n \\sqrt{m_{eff}\\, k(\\delta)}, \\quad
+           k(\\delta) = \\tfrac{d f_n}{d\\delta} = \\tfrac32 K \\delta^{1/2}
+
+with R* = r_i r_j / (r_i + r_j) and E* = E / (2 (1 - nu^2)) (two disks of one material). The
+dashpot on the tangent stiffness makes the coefficient of restitution independent of the
+impact speed (Tsuji's scaling), so one damping ratio gives one e for every collision, as in the
+linear law.
 
 Tangential law (Cundall & Strack 1979) with history :math:`\\xi` (a signed length along t,
 which in 2D is the spring kept in the tangent plane as the contact rotates):
@@ -27,9 +42,14 @@ reset to zero when the contact opens.
 
 from __future__ import annotations
 
+import functools
+import math
 from typing import NamedTuple
 
 import jax.numpy as jnp
+import numpy as np
+
+from granjax.dem.scene import LAWS as LAWS  # the normal laws a scene may choose
 
 
 class ContactLaw(NamedTuple):
@@ -41,6 +61,8 @@ class ContactLaw(NamedTuple):
       tangential_stiffness: kt, force per length.
       normal_damping: zeta_n, dimensionless damping ratio.
       tangential_damping: zeta_t, dimensionless (c_t = 2 zeta_t sqrt(m_eff kt)).
+      hertz: the Hertz law's (4/3) E*, force per length^2 (K = hertz sqrt(R*)); unused by
+        the linear law (0 there).
     """
 
     friction: jnp.ndarray
@@ -48,6 +70,7 @@ class ContactLaw(NamedTuple):
     tangential_stiffness: jnp.ndarray
     normal_damping: jnp.ndarray
     tangential_damping: jnp.ndarray
+    hertz: jnp.ndarray | float = 0.0
 
 
 class ContactResult(NamedTuple):
@@ -132,17 +155,40 @@ class PairLaw(NamedTuple):
     touching: jnp.ndarray
 
 
-def pair_damping(mass_i, mass_j, law: ContactLaw):
+def pair_damping(mass_i, mass_j, law: ContactLaw, hertz_k=None):
     """Dashpot coefficients (c_n, c_t) = 2 zeta sqrt(m_eff k), m_eff = m_i m_j / (m_i + m_j)
-    (constant for a pair: the integrator computes them once per neighbor-list build)."""
+    (constant for a pair: the integrator computes them once per neighbor-list build).
+
+    With ``hertz_k`` (the pairs' K = (4/3) E* sqrt(R*), :func:`hertz_stiffness`) c_n is the
+    Hertz law's coefficient at unit overlap, 2 zeta_n sqrt(m_eff 3/2 K): the dashpot at overlap
+    delta is c_n delta^(1/4)."""
     m_eff = mass_i * mass_j / (mass_i + mass_j)
-    c_n = 2 * law.normal_damping * jnp.sqrt(m_eff * law.normal_stiffness)
+    if hertz_k is None:
+        c_n = 2 * law.normal_damping * jnp.sqrt(m_eff * law.normal_stiffness)
+    else:
+        c_n = 2 * law.normal_damping * jnp.sqrt(m_eff * 1.5 * hertz_k)
     c_t = 2 * law.tangential_damping * jnp.sqrt(m_eff * law.tangential_stiffness)
     return c_n, c_t
 
 
+def hertz_stiffness(radius_i, radius_j, law: ContactLaw):
+    """K = (4/3) E* sqrt(R*) of pairs of radii (r_i, r_j), R* = r_i r_j / (r_i + r_j)."""
+    return law.hertz * jnp.sqrt(radius_i * radius_j / (radius_i + radius_j))
+
+
+def _normal_force(overlap, v_n, law: ContactLaw, c_n, hertz_k, zero):
+    """f_n before the touching mask: linear k_n delta - c_n v_n, or Hertz K delta^(3/2) -
+    c_n delta^(1/4) v_n, clamped at 0."""
+    if hertz_k is None:
+        return jnp.maximum(law.normal_stiffness * overlap - c_n * v_n, zero)
+    delta = jnp.maximum(overlap, zero)
+    root = jnp.sqrt(delta)
+    return jnp.maximum(hertz_k * delta * root - c_n * jnp.sqrt(root) * v_n, zero)
+
+
 def pair_law(branch_x, branch_y, rate_x, rate_y, spin_i, spin_j, radius_i, radius_j, mass_i,
-             mass_j, history, valid, law: ContactLaw, dt, damping=None) -> PairLaw:
+             mass_j, history, valid, law: ContactLaw, dt, damping=None,
+             hertz_k=None) -> PairLaw:
     """The contact law of :func:`pair_force`, elementwise over arrays of pairs.
 
     The same arithmetic, written component by component (x and y separate, no length-2
@@ -158,18 +204,20 @@ def pair_law(branch_x, branch_y, rate_x, rate_y, spin_i, spin_j, radius_i, radiu
         :func:`pair_force`.
       damping: (c_n, c_t) of :func:`pair_damping` if already known (the masses are then
         not used).
+      hertz_k: None for the linear normal law; for the Hertz law the pairs' K
+        (:func:`hertz_stiffness`), with ``damping`` of :func:`pair_damping` given it.
 
     Returns:
       :class:`PairLaw`.
     """
     zero, nx, ny, overlap, touching = _geometry(branch_x, branch_y, radius_i, radius_j, valid)
-    kn, kt = law.normal_stiffness, law.tangential_stiffness
-    c_n, c_t = pair_damping(mass_i, mass_j, law) if damping is None else damping
+    kt = law.tangential_stiffness
+    c_n, c_t = pair_damping(mass_i, mass_j, law, hertz_k) if damping is None else damping
 
     v_n = rate_x * nx + rate_y * ny
     v_t = (rate_y * nx - rate_x * ny) - (radius_i * spin_i + radius_j * spin_j)
 
-    fn = jnp.maximum(kn * overlap - c_n * v_n, zero)
+    fn = _normal_force(overlap, v_n, law, c_n, hertz_k, zero)
     xi_trial = history + v_t * dt
     ft_trial = -kt * xi_trial - c_t * v_t
     cap = law.friction * fn
@@ -192,14 +240,14 @@ def pair_law(branch_x, branch_y, rate_x, rate_y, spin_i, spin_j, radius_i, radiu
 
 
 def normal_law(branch_x, branch_y, rate_x, rate_y, radius_i, radius_j, valid, law: ContactLaw,
-               damping_n) -> PairLaw:
+               damping_n, hertz_k=None) -> PairLaw:
     """The normal part of :func:`pair_law` alone (the whole law at mu = 0, where the
     tangential force is zero): elementwise over arrays of pairs, ``damping_n`` = c_n of
-    :func:`pair_damping`. ``tangential_force`` and ``history`` are returned as zeros."""
+    :func:`pair_damping`, ``hertz_k`` as :func:`pair_law`. ``tangential_force`` and
+    ``history`` are returned as zeros."""
     zero, nx, ny, overlap, touching = _geometry(branch_x, branch_y, radius_i, radius_j, valid)
     v_n = rate_x * nx + rate_y * ny
-    fn = jnp.where(touching, jnp.maximum(law.normal_stiffness * overlap - damping_n * v_n, zero),
-                   zero)
+    fn = jnp.where(touching, _normal_force(overlap, v_n, law, damping_n, hertz_k, zero), zero)
     zeros = jnp.zeros_like(fn)
     return PairLaw(force_x=fn * nx, force_y=fn * ny, normal_force=fn, tangential_force=zeros,
                    history=zeros, overlap=overlap, touching=touching)
@@ -224,3 +272,89 @@ def _geometry(branch_x, branch_y, radius_i, radius_j, valid):
     overlap = radius_i + radius_j - dist
     touching = valid & positive & (overlap > 0)
     return zero, nx, ny, overlap, touching
+
+
+# -- damping by restitution -------------------------------------------------------------------
+
+#: damping ratios of the tabulated head-on collisions (0 .. 50, finer where e changes fast)
+_ZETA_GRID = np.concatenate([np.linspace(0.0, 1.0, 401)[:-1], np.geomspace(1.0, 50.0, 200)])
+
+
+@functools.lru_cache(maxsize=4)
+def _restitution_table(law: str, step: float = 2e-3) -> np.ndarray:
+    """(Z,) the coefficient of restitution of a head-on collision at each damping ratio of
+    :data:`_ZETA_GRID`, for ``law``: the law's equation of the overlap, made dimensionless
+    (m_eff = 1, stiffness 1, impact speed 1; e does not depend on them), integrated by RK4 at
+    ``step`` for all ratios at once until the overlap returns to 0. The force is clamped at 0
+    as in the law, so e is the exit speed at which the clamped force first vanishes."""
+    zeta = _ZETA_GRID
+    if law == "linear":
+        def accel(y, v):
+            return -np.maximum(y + 2 * zeta * v, 0.0)
+    else:
+        c = 2 * zeta * math.sqrt(1.5)
+
+        def accel(y, v):
+            d = np.maximum(y, 0.0)
+            return -np.maximum(d * np.sqrt(d) + c * np.sqrt(np.sqrt(d)) * v, 0.0)
+
+    y = np.zeros_like(zeta)
+    v = np.ones_like(zeta)
+    exit_speed = np.full_like(zeta, np.nan)
+    h = step
+    for _ in range(int(50 / h)):  # contact durations are ~pi (linear) and ~3.2 (Hertz)
+        k1y, k1v = v, accel(y, v)
+        k2y, k2v = v + 0.5 * h * k1v, accel(y + 0.5 * h * k1y, v + 0.5 * h * k1v)
+        k3y, k3v = v + 0.5 * h * k2v, accel(y + 0.5 * h * k2y, v + 0.5 * h * k2v)
+        k4y, k4v = v + h * k3v, accel(y + h * k3y, v + h * k3v)
+        y_new = y + h / 6 * (k1y + 2 * k2y + 2 * k3y + k4y)
+        v_new = v + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+        # once the clamped force vanishes (a separating contact) the speed stays constant
+        ended = np.isnan(exit_speed) & ((y_new <= 0) | ((v_new < 0) & (accel(y_new, v_new) == 0)))
+        exit_speed = np.where(ended, -v_new, exit_speed)
+        y, v = y_new, v_new
+        if not np.isnan(exit_speed).any():
+            break
+    return exit_speed
+
+
+def damping_for_restitution(restitution, law: str = "linear") -> np.ndarray:
+    """The normal damping ratio zeta_n that gives the coefficient of restitution e in a
+    head-on collision under the normal law ``law`` (with its clamp at f_n = 0), elementwise.
+
+    The same for every pair of a scene: e depends on zeta_n alone in both laws (for the
+    linear law the masses and kn scale out; for the Hertz law with its dashpot on the tangent
+    stiffness the impact speed does too). Without the clamp the linear law would give the
+    textbook zeta = -ln e / sqrt(pi^2 + ln^2 e); the clamp ends the contact when the force
+    vanishes, a little before the overlap does, so the e of a given zeta is higher and the
+    zeta of a given e larger. Interpolated in a table of collisions integrated once per law
+    (:func:`_restitution_table`; its error in e is below 2e-7 for the linear law, where it
+    matches the closed form of the clamped oscillator, and below 1e-5 for the Hertz law, the
+    change when its step is halved).
+
+    Args:
+      restitution: e, each in (0, 1] (1: no damping).
+      law: one of :data:`LAWS`.
+
+    Returns:
+      zeta_n, same shape as ``restitution`` (float64).
+
+    Raises:
+      ValueError: a law not in :data:`LAWS`, or an e outside (0, 1] or below the smallest
+        e the table reaches (zeta_n = 50).
+    """
+    if law not in LAWS:
+        raise ValueError(f"damping_for_restitution: law = {law!r} is not one of {LAWS}")
+    e = np.asarray(restitution, np.float64)
+    table = _restitution_table(law)
+    lowest = float(np.nanmin(table))
+    bad = ~(np.isfinite(e) & (e > 0) & (e <= 1))
+    if bad.any():
+        raise ValueError(f"restitution = {e[bad].ravel()[0]} is out of range (allowed: "
+                         "0 < e <= 1)")
+    if (e < lowest).any():
+        raise ValueError(f"restitution = {e[e < lowest].ravel()[0]} is out of range for the "
+                         f"{law} law (allowed: {lowest:.4g} <= e <= 1, damping ratios up to "
+                         f"{_ZETA_GRID[-1]:g})")
+    # e falls monotonically with zeta: interpolate zeta(e) on the reversed table
+    return np.interp(e, table[::-1], _ZETA_GRID[::-1])

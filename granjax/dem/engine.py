@@ -62,6 +62,7 @@ class Engine(NamedTuple):
       frictionless: the normal law alone (every assembly at mu = 0).
       tilted: the cell control may tilt the cell (its arithmetic carries the tilt).
       control: the cell control (:data:`granjax.dem.cell.CELL_CONTROLS`).
+      law: the normal contact law (:data:`granjax.dem.contact.LAWS`).
     """
 
     cutoff: float
@@ -78,6 +79,7 @@ class Engine(NamedTuple):
     frictionless: bool = False
     tilted: bool = False
     control: str = "biaxial"
+    law: str = "linear"
 
     @property
     def sharding(self):
@@ -120,7 +122,7 @@ def default_devices(devices: int | None = None) -> tuple:
 @functools.lru_cache(maxsize=32)
 def engine(cutoff: float, skin: float, control: str, compaction: bool = False,
            force_rebuild: bool = False, chunk_length: int = 256, devices: int | None = None,
-           layout: str = "auto", frictionless: bool = False) -> Engine:
+           layout: str = "auto", frictionless: bool = False, law: str = "linear") -> Engine:
     """The memoised engine of one static configuration.
 
     Args:
@@ -131,6 +133,8 @@ def engine(cutoff: float, skin: float, control: str, compaction: bool = False,
       layout: ``"map"``, ``"vmap"`` or ``"auto"`` (``"map"`` on CPU, ``"vmap"`` elsewhere),
         see :class:`Engine`.
       frictionless: the normal law alone, no rotation (a stage where every mu is 0).
+      law: the normal contact law (:data:`granjax.dem.contact.LAWS`; only its arithmetic is
+        compiled).
     """
     if layout not in LAYOUTS:
         raise ValueError(f"layout = {layout!r} is not one of {LAYOUTS}")
@@ -141,7 +145,7 @@ def engine(cutoff: float, skin: float, control: str, compaction: bool = False,
     displacement_fn, neighbor_fns = neighbors.fns_for(list_radius)
     sim = integrator.make_simulator(
         cutoff, skin, control, force_rebuild=force_rebuild, compaction=compaction,
-        frictionless=frictionless, neighbor_fns=neighbor_fns)
+        frictionless=frictionless, neighbor_fns=neighbor_fns, law=law)
 
     def local(state, params, n_active):
         # the assemblies of one device; n_active <= chunk_length steps each
@@ -175,7 +179,7 @@ def engine(cutoff: float, skin: float, control: str, compaction: bool = False,
 
     return Engine(cutoff, skin, list_radius, displacement_fn, neighbor_fns, sim, chunk,
                   chunk_length, devs, layout, jax.jit(jax.vmap(sim.init)), bool(frictionless),
-                  control in cell.TILTED_CONTROLS, control)
+                  control in cell.TILTED_CONTROLS, control, law)
 
 
 def engine_for(scene: Scene, control: str, compaction: bool = False,
@@ -185,13 +189,13 @@ def engine_for(scene: Scene, control: str, compaction: bool = False,
     """The memoised :func:`engine` of ``scene``'s contact distance and skin.
 
     Args:
-      scene: the scene (its cutoff and skin).
+      scene: the scene (its cutoff, skin and contact law).
       control, compaction, force_rebuild, chunk_length, devices, layout, frictionless: as
         :func:`engine`.
     """
     return engine(float(scene.cutoff), float(scene.skin), control, compaction, force_rebuild,
                   int(chunk_length), None if devices is None else int(devices), layout,
-                  bool(frictionless))
+                  bool(frictionless), scene.law)
 
 
 def dtype_of(scene: Scene):
@@ -230,7 +234,10 @@ def check_time_step(scene: Scene, stiffness_ratio: np.ndarray,
         if dt_ratio > limit:
             raise DEMError(
                 f"assembly {a}, step 0: time step dt = {dt_ratio} t_c is above the "
-                f"stability limit {limit:.4f} t_c (kt/kn = {ratio})",
+                f"stability limit {limit:.4f} t_c (kt/kn = {ratio}"
+                + ("" if scene.law == "linear" else
+                   f"; the {scene.law} law's stiffness at the overlap limit "
+                   f"{scene.peak_normal_stiffness():.4g} kn") + ")",
                 assembly=a, step=0, quantity="dt", value=dt_ratio)
     if scene.dt_ratio > ACCURACY_LIMIT:
         warnings.warn(TimeStepBiasWarning(
@@ -316,7 +323,8 @@ def make_params(scene: Scene, *, friction, normal_stiffness, stiffness_ratio,
     inc = per_assembly("increment", increment, scene.increment, b)
     law = ContactLaw(
         friction=arr(mu), normal_stiffness=arr(kn), tangential_stiffness=arr(kn * ratio),
-        normal_damping=arr(zeta), tangential_damping=arr(zeta * zeta_t))
+        normal_damping=arr(zeta), tangential_damping=arr(zeta * zeta_t),
+        hertz=arr(scene.hertz_prefactor() * kn))
     axes = np.broadcast_to(np.asarray([0.0, 1.0] if servo_axes is None else servo_axes,
                                       np.float64), (b, 2))
     path = np.broadcast_to(np.asarray(np.zeros(3) if rates is None else rates, np.float64),

@@ -44,7 +44,15 @@ from jax import lax
 
 from granjax._jaxmd import dataclasses, partition, space
 from granjax.dem import cell, neighbors
-from granjax.dem.contact import ContactLaw, normal_law, pair_damping, pair_law, unit_normal
+from granjax.dem.contact import (
+    LAWS,
+    ContactLaw,
+    hertz_stiffness,
+    normal_law,
+    pair_damping,
+    pair_law,
+    unit_normal,
+)
 
 # Error bits of DEMState.error.
 NONFINITE = 1
@@ -230,21 +238,25 @@ class PairCache(NamedTuple):
     damping_t: jnp.ndarray
     inv_small: jnp.ndarray
     valid: jnp.ndarray
+    hertz_k: jnp.ndarray | None = None
 
 
-def pair_cache(idx, params: Params) -> PairCache:
-    """:class:`PairCache` of a (2, C) pair list of one assembly."""
+def pair_cache(idx, params: Params, hertz: bool = False) -> PairCache:
+    """:class:`PairCache` of a (2, C) pair list of one assembly (``hertz``, static: with the
+    Hertz law's K = (4/3) E* sqrt(R*) of each slot, and its dashpot at unit overlap)."""
     n = params.radius.shape[0]
     i, j = idx[0], idx[1]
     take = lambda x, k: jnp.take(x, k, axis=0, mode="clip")  # noqa: E731
     radius_i, radius_j = take(params.radius, i), take(params.radius, j)
-    c_n, c_t = pair_damping(take(params.mass, i), take(params.mass, j), params.law)
+    k = hertz_stiffness(radius_i, radius_j, params.law) if hertz else None
+    c_n, c_t = pair_damping(take(params.mass, i), take(params.mass, j), params.law, k)
     return PairCache(radius_i, radius_j, c_n, c_t, 1 / jnp.minimum(radius_i, radius_j),
-                     (i < n) & (j < n))
+                     (i < n) & (j < n), k)
 
 
 def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None,
-            frictionless: bool = False, full_stress: bool = True, tilted: bool = False):
+            frictionless: bool = False, full_stress: bool = True, tilted: bool = False,
+            hertz: bool = False):
     """Contact forces of one assembly at its (predicted) positions and half-step velocities;
     the springs advance by v_t dt (dt = 0: evaluate without advancing).
 
@@ -257,6 +269,7 @@ def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None,
     ``full_stress`` (static): False leaves the (2, 2) stress out (None; one reduction over
     the pairs instead of four, for the steps where only p is read).
     ``tilted`` (static): the cell's tilt enters the branch vectors and the affine velocity.
+    ``hertz`` (static): the Hertz normal law (else the linear one).
 
     Returns:
       (PairLaw of the (C,) slots, (N, 2) force, (N,) torque, (2, 2) stress or None, pressure
@@ -266,7 +279,7 @@ def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None,
     idx = state.neighbors.idx
     i, j = idx[0], idx[1]
     if cache is None:
-        cache = pair_cache(idx, params)
+        cache = pair_cache(idx, params, hertz)
     take = lambda x, k: jnp.take(x, k, axis=0, mode="clip")  # noqa: E731
     vel, box = state.velocity, state.box
     bx, by = _branches(state.position, box, i, j, state.tilt if tilted else None)
@@ -280,11 +293,11 @@ def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None,
     radius_i, radius_j = cache.radius_i, cache.radius_j
     if frictionless:
         res = normal_law(bx, by, rate_x, rate_y, radius_i, radius_j, cache.valid, params.law,
-                         cache.damping_n)
+                         cache.damping_n, cache.hertz_k)
     else:
         res = pair_law(bx, by, rate_x, rate_y, take(state.spin, i), take(state.spin, j),
                        radius_i, radius_j, None, None, state.history, cache.valid, params.law,
-                       dt, damping=(cache.damping_n, cache.damping_t))
+                       dt, damping=(cache.damping_n, cache.damping_t), hertz_k=cache.hertz_k)
     # The rows (fx, fy, ft) of the pairs, built once, scattered to their j ends and to their
     # i ends in two buffers: the force on j is +f, on i -f; the torque on either end is
     # -r ft with that disk's radius, applied after the sum. Pairs in canonical (i, j) order,
@@ -354,7 +367,8 @@ def _finite(state: DEMState):
 
 def make_simulator(scene_cutoff: float, skin: float, control: str, *,
                    force_rebuild: bool = False, compaction: bool = False,
-                   frictionless: bool = False, neighbor_fns=None) -> Simulator:
+                   frictionless: bool = False, neighbor_fns=None,
+                   law: str = "linear") -> Simulator:
     """Build the (init, step) pair.
 
     Args:
@@ -369,13 +383,18 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
         torques and tangential springs stay zero).
       neighbor_fns: the jax-md object of the neighbor lists (default: the shared one of
         :func:`granjax.dem.neighbors.fns_for`; pass the one the lists were allocated with).
+      law: the normal law, one of :data:`granjax.dem.contact.LAWS` (only its arithmetic is
+        compiled).
 
     Returns:
       :class:`Simulator`.
     """
     if control not in cell.CELL_CONTROLS:
         raise ValueError(f"control={control!r} is not one of {cell.CELL_CONTROLS}")
+    if law not in LAWS:
+        raise ValueError(f"law={law!r} is not one of {LAWS}")
     tilted = control in cell.TILTED_CONTROLS
+    hertz = law == "hertz"
     # the strain path's servo reads sigma_xx and sigma_yy every step
     axial = control == "path"
     list_radius = scene_cutoff + skin
@@ -454,7 +473,7 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
         dt = params.dt
         res, force, torque, stress, pressure, max_overlap = _forces(
             state, params, dt if advance else jnp.zeros_like(dt), cache, frictionless,
-            full_stress=axial or not lean, tilted=tilted)
+            full_stress=axial or not lean, tilted=tilted, hertz=hertz)
         if advance:
             velocity = state.velocity + 0.5 * dt * force / params.mass[:, None]
             if compaction:
@@ -540,12 +559,12 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
 
             def rebuilt(c):
                 nb = _rebuild_fields(c[0], pred.position, pred.box, params.radius, pred.tilt)
-                return nb, pair_cache(nb[0].idx, params)
+                return nb, pair_cache(nb[0].idx, params, hertz)
 
             nb, cache = lax.cond(need, rebuilt, lambda c: c, (_fields(pred), cache))
             return k + 1, _correct(_with_fields(pred, nb), params, cache=cache, lean=True), cache
 
-        start = (jnp.zeros((), jnp.int32), state, pair_cache(state.neighbors.idx, params))
+        start = (jnp.zeros((), jnp.int32), state, pair_cache(state.neighbors.idx, params, hertz))
         k, end, _ = lax.while_loop(going, body, start)
         # an assembly frozen from the start keeps its stress exactly
         stress = jnp.where(k > 0, contact_stress(end, tilted), end.stress)

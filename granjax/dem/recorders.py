@@ -230,6 +230,11 @@ def snapshot(run, host: dict, a: int) -> dict:
         "mean_overlap_over_mean_radius": float(fn.mean() / kn / radius.mean()) if fn.size else 0.0,
         "dtype": scene.dtype, "n_disks": n, "version": run.version,
     }
+    if scene.law != "linear":  # the law and the geometric overlap (fn / kn is no overlap)
+        over = (radius[ii] + radius[jj] - dist)[touching]
+        meta.update(law=scene.law, modulus=scene.modulus, poisson_ratio=scene.poisson_ratio,
+                    mean_overlap_over_mean_radius=float(over.mean() / radius.mean())
+                    if over.size else 0.0)
     if run.stage.name != "biaxial" or run.stage.cyclic:
         meta["stage"] = run.stage.name
         meta["path_strain"] = float(run.stage.path_at(np.array([step]), inc)[0])

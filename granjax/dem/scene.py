@@ -24,6 +24,8 @@ STABILITY_LIMIT: float = 2.0 / math.sqrt(12.0)
 #: stable).
 #: Above it the DEM warns (:class:`TimeStepBiasWarning`); it does not refuse.
 ACCURACY_LIMIT: float = 0.2
+#: The normal contact laws a scene may choose (:attr:`Scene.law`; :mod:`granjax.dem.contact`).
+LAWS: tuple[str, ...] = ("linear", "hertz")
 
 
 class TimeStepBiasWarning(UserWarning):
@@ -121,6 +123,13 @@ class Scene:
         ``fix deform ... remap x``, whose dashpots and springs see peculiar velocities only
         (for cross-checks with the peer).
       dtype: "float64" (default) or "float32".
+      law: the normal contact law, "linear" (default: f_n = kn delta) or "hertz" (f_n =
+        (4/3) E* sqrt(R*) delta^(3/2), :mod:`granjax.dem.contact`); the tangential spring is
+        Cundall-Strack's kt = stiffness_ratio kn in both, and kn stays the unit of stress
+        and of the time unit t_c.
+      modulus: the Hertz law's Young's modulus E of the disks, in kn / d_small (force per
+        length^2; None for the linear law, > 0 for the Hertz law).
+      poisson_ratio: the Hertz law's nu, in (-1, 0.5): E* = E / (2 (1 - nu^2)).
     """
 
     n_small: int = 468
@@ -163,6 +172,9 @@ class Scene:
     overlap_limit: float = 0.05
     affine_contact_velocity: bool = True
     dtype: str = "float64"
+    law: str = "linear"
+    modulus: float | None = None
+    poisson_ratio: float = 0.3
 
     def __post_init__(self):
         snaps = tuple(float(s) for s in self.snapshot_strains)
@@ -203,6 +215,16 @@ class Scene:
                self.compaction_free_rate, ">= 0")
         _check(self.compaction_preload >= 1, "compaction_preload", self.compaction_preload,
                ">= 1")
+        _check(self.law in LAWS, "law", self.law, " or ".join(map(repr, LAWS)))
+        if self.law == "hertz":
+            _check(self.modulus is not None and math.isfinite(self.modulus)
+                   and self.modulus > 0, "modulus", self.modulus,
+                   "> 0 (in kn / d_small) for the Hertz law")
+        else:
+            _check(self.modulus is None, "modulus", self.modulus,
+                   "None for the linear law (its stiffness is normal_stiffness)")
+        _check(math.isfinite(self.poisson_ratio) and -1 < self.poisson_ratio < 0.5,
+               "poisson_ratio", self.poisson_ratio, "-1 < nu < 0.5")
 
     def _check_bidisperse(self) -> None:
         _check(self.fractions is None, "fractions", self.fractions,
@@ -280,8 +302,14 @@ class Scene:
         return dataclasses.replace(self, **COMPACTION_PROTOCOLS[protocol])
 
     def compaction_time_step(self) -> float:
-        """The compaction stage's time step in t_c."""
-        return self.dt_ratio if self.compaction_dt_ratio is None else self.compaction_dt_ratio
+        """The compaction stage's time step in t_c: ``compaction_dt_ratio`` (None:
+        ``dt_ratio``), at most 0.9 times :meth:`stability_limit` (a cap that only a stiffer
+        law than the linear one reaches: the Hertz law's at its overlap limit; the fast
+        protocol's 0.2 t_c is far below the linear law's 0.577)."""
+        dt = self.dt_ratio if self.compaction_dt_ratio is None else self.compaction_dt_ratio
+        if self.law == "linear":
+            return dt
+        return min(dt, 0.9 * self.stability_limit())
 
     # -- derived quantities -------------------------------------------------------------------
     @property
@@ -417,9 +445,35 @@ class Scene:
         return self.increment / self.dt(kn) * self.mean_diameter * math.sqrt(self.density / p)
 
     def stability_limit(self, stiffness_ratio: float | None = None) -> float:
-        """Largest safe dt_ratio: :data:`STABILITY_LIMIT` / sqrt(max(1, kt/kn))."""
+        """Largest safe dt_ratio: :data:`STABILITY_LIMIT` / sqrt(max(k_n / kn, kt/kn)), with
+        k_n = kn for the linear law and, for the Hertz law, its tangent stiffness
+        d f_n / d delta = 2 E* sqrt(R* delta) at the largest overlap a run can reach (the
+        run stops loudly beyond :attr:`overlap_limit` of the smaller radius) on the stiffest
+        pair (R* of the two largest disks): :meth:`peak_normal_stiffness`."""
         ratio = self.stiffness_ratio if stiffness_ratio is None else stiffness_ratio
-        return STABILITY_LIMIT / math.sqrt(max(1.0, ratio))
+        return STABILITY_LIMIT / math.sqrt(max(self.peak_normal_stiffness(), ratio))
+
+    def peak_normal_stiffness(self) -> float:
+        """The normal law's largest tangent stiffness d f_n / d delta, in kn: 1 for the linear
+        law; for the Hertz law 2 E* sqrt(R* delta_max) of the two largest disks (R* = r1 r2 /
+        (r1 + r2)) at delta_max = :attr:`overlap_limit` times the smaller of them."""
+        if self.law != "hertz":
+            return 1.0
+        if self.polydisperse and self.size_distribution != "discrete":
+            r1 = r2 = 0.5 * self.diameters[1]
+        else:
+            r = self.radii()
+            r1, r2 = float(r[-1]), float(r[-2]) if r.size > 1 else float(r[-1])
+        e_star = self.modulus / (2 * (1 - self.poisson_ratio**2)) / self.d_small
+        r_star = r1 * r2 / (r1 + r2)
+        return 2 * e_star * math.sqrt(r_star * self.overlap_limit * min(r1, r2))
+
+    def hertz_prefactor(self) -> float:
+        """The Hertz law's (4/3) E*, in kn per length (0 for the linear law): ``ContactLaw.
+        hertz`` of an assembly of normal stiffness 1."""
+        if self.law != "hertz":
+            return 0.0
+        return 4.0 / 3.0 * self.modulus / (2 * (1 - self.poisson_ratio**2)) / self.d_small
 
     def to_json(self) -> str:
         """The scene as JSON: the fields of its form (the bidisperse form's JSON holds no
@@ -432,6 +486,9 @@ class Scene:
             for k in _DISTRIBUTION_FIELDS:
                 if d[k] == getattr(Scene, k):
                     del d[k]
+        if self.law == Scene.law:  # the linear law's JSON reads as before the laws existed
+            for k in _LAW_FIELDS:
+                del d[k]
         return json.dumps(d, sort_keys=True)
 
     @classmethod
@@ -458,6 +515,7 @@ COMPACTION_PROTOCOLS = {
 #: The size distributions of the size distribution form (``Scene.size_distribution``).
 SIZE_DISTRIBUTIONS = ("discrete", "uniform", "lognormal")
 _BIDISPERSE_FIELDS = ("n_small", "n_large", "d_small", "d_large")
+_LAW_FIELDS = ("law", "modulus", "poisson_ratio")
 _DISTRIBUTION_FIELDS = ("diameters", "fractions", "disks", "size_distribution", "size_spread",
                         "size_seed")
 
