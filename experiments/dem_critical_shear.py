@@ -296,7 +296,7 @@ def main(argv=None) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    from granjax import dem
+    from granjax import dem, io
     from granjax.analysis import mean_sem
     from granjax.dem import Scene, SimpleShear, recorders
 
@@ -357,7 +357,7 @@ def main(argv=None) -> int:
         doc["granjax_minus_lammps"][k] = list(mean_sem(x - y))
     doc["per_assembly"] = {"granjax": g, "lammps": lm}
     args.results.parent.mkdir(parents=True, exist_ok=True)
-    args.results.write_text(json.dumps(doc, indent=1) + "\n")
+    io.atomic_write_json(args.results, doc, indent=1)
     print(f"{'':28s} {'granjax':>20s} {'LAMMPS':>20s} {'granjax - LAMMPS':>20s}")
     for k in KEYS:
         gx, ly, d = doc["granjax"][k], doc["lammps"][k], doc["granjax_minus_lammps"][k]
