@@ -136,3 +136,21 @@ def test_a_checkpoint_from_before_the_pressure_field_resumes(packed, reference, 
     shear(SCENE, None, out=out, resume=True, progress=False)
     with np.load(out / runs.SNAPSHOTS / runs.snapshot_name(1, 0.01)) as z:
         np.testing.assert_allclose(z["positions"], reference["positions"], rtol=0, atol=1e-9)
+
+
+def test_a_checkpoint_from_before_the_contact_laws_resumes(packed, reference, tmp_path):
+    """A checkpoint written before ContactLaw.hertz existed (no ``law.hertz`` array) is of the
+    linear law, which does not read the field: it reads back with hertz = 0 and the resumed
+    run lands on the uninterrupted run's snapshot bit for bit."""
+    from granjax.dem import checkpoint
+
+    out = tmp_path / "old"
+    shear(SCENE, packed, out=out, progress=False, stop_after_steps=30)
+    arrays = runs.load_checkpoint(out / runs.CHECKPOINT)
+    assert "law.hertz" in arrays
+    old = {k: v for k, v in arrays.items() if k not in ("law.hertz", "checksum")}
+    runs.save_checkpoint(out / runs.CHECKPOINT, old)
+    law = checkpoint.read(out / runs.CHECKPOINT).params.law
+    np.testing.assert_array_equal(np.asarray(law.hertz), np.zeros(2))
+    shear(SCENE, None, out=out, resume=True, progress=False)
+    _finished_equals(out, reference)
