@@ -344,3 +344,32 @@ def test_importing_the_engine_leaves_the_compile_cache_alone():
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
                          check=True)
     assert out.stdout.strip() == "None"
+
+
+def test_shear_drag_damps_a_free_disk_as_exp_minus_gamma_t():
+    """``Scene.shear_drag`` gamma: a disk with no contact keeps v0 exp(-gamma t) and
+    omega0 exp(-gamma t) (the factor exp(-gamma dt) per step), to round-off; without it
+    (the default) it keeps v0 and omega0 exactly."""
+    from granjax.dem import assemble
+
+    stage = StrainPath((Segment(steps=400, rates=(0.0, 0.0, 0.0)),))
+    v0, w0 = np.array([3e-3, -1e-3]), 2e-3
+    for gamma in (0.0, 0.05):
+        scene = Scene(n_small=2, n_large=0, d_large=1.0, shear_drag=gamma)
+        asm = assemble(scene, np.array([[[0.25, 0.25], [0.75, 0.75]]]), np.array([[20.0, 20.0]]),
+                       velocity=np.array([[v0, -v0]]), spin=np.array([[w0, -w0]]))
+        res = run(stage, asm)
+        t = 400 * scene.dt()
+        vel = np.asarray(res.assemblies.state.velocity[0])
+        spin = np.asarray(res.assemblies.state.spin[0])
+        want = np.exp(-gamma * t / scene.time_unit())
+        np.testing.assert_allclose(vel, [v0 * want, -v0 * want], rtol=1e-12)
+        np.testing.assert_allclose(spin, [w0 * want, -w0 * want], rtol=1e-12)
+        if gamma == 0:
+            assert np.array_equal(vel, [v0, -v0]) and np.array_equal(spin, [w0, -w0])
+
+
+@pytest.mark.parametrize("value", [-0.1, float("nan"), float("inf")])
+def test_shear_drag_out_of_range_names_the_parameter(value):
+    with pytest.raises(ValueError, match="shear_drag"):
+        Scene(shear_drag=value)

@@ -302,6 +302,7 @@ def make_params(scene: Scene, *, friction, normal_stiffness, stiffness_ratio,
         # the scene's at the paper's p0 (a factor of exactly 1 there)
         mu, rate = friction, scene.servo_max_rate
         gain = scene.servo_gain * (p0 / SERVO_PRESSURE)
+        drag = scene.shear_drag  # 0 by default: exp(0) = 1 exactly, no drag
     else:
         raise ValueError(f"make_params: stage = {stage!r} is not 'compaction' or 'shear'")
 

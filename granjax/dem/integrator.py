@@ -29,8 +29,10 @@ no-op, so the state at the failure stays available for the report.
 Damping: contact (dashpot) damping only, normal ratio 0.37 and tangential half of it by
 default, as the LAMMPS peer (Scene docs). Quasi-static flow is set by the inertial number
 I = (increment / dt) d_mean sqrt(rho / p), reported in the history; with the default dt
-(0.1 t_c) and the paper's increment I = 9e-4. No global (non-contact) damping: it would
-drag the peculiar velocities of rattlers and bias the flow.
+(0.1 t_c) and the paper's increment I = 9e-4. No global (non-contact) damping by default:
+it drags the peculiar velocities of rattlers; ``Scene.shear_drag`` > 0 adds a
+mass-proportional one (force -gamma m v on the peculiar velocity, torque -gamma I omega)
+for the studies that test it.
 """
 
 from __future__ import annotations
@@ -77,10 +79,11 @@ class Params(NamedTuple):
       pressure_tolerance, kinetic_tolerance: compaction stopping test (kinetic energy per
         disk in kn d_small^2).
       length_unit: d_small (for the kinetic tolerance).
-      drag: velocity factor per step exp(-gamma dt) of a viscous drag on every disk, applied
-        by compaction kernels only (1: none).
-      spin_drag: the same for the spins, applied by frictional compaction kernels only (1:
-        none): nothing else slows a spinning rattler, whose energy counts in the rest test.
+      drag: velocity factor per step exp(-gamma dt) of a viscous drag on every disk's
+        peculiar velocity (1: none): compaction's ``Scene.compaction_drag``, the shear
+        stage's ``Scene.shear_drag`` (0 by default: a factor of exactly 1).
+      spin_drag: the same for the spins (frictional kernels; 1: none): nothing else slows a
+        spinning rattler, whose energy counts in compaction's rest test.
       free_rate: cap on |dL/L| per step of the isotropic servo while p < p0 / 2 (compaction:
         the sparse mixture is compressed fast until a load-bearing network forms).
       half_period: int, steps between strain reversals of a cyclic stage (0: monotonic).
@@ -457,11 +460,12 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
             full_stress=axial or not lean, tilted=tilted)
         if advance:
             velocity = state.velocity + 0.5 * dt * force / params.mass[:, None]
-            if compaction:
-                velocity = velocity * params.drag
+            # the viscous drag (compaction's, or the shear stage's Scene.shear_drag): a
+            # factor of exactly 1 without one, so the arithmetic is unchanged bit for bit
+            velocity = velocity * params.drag
             spin = state.spin if frictionless else (
                 state.spin + 0.5 * dt * torque / params.inertia)
-            if compaction and not frictionless:
+            if not frictionless:
                 spin = spin * params.spin_drag
             step = state.step + 1
         else:

@@ -75,6 +75,11 @@ class Scene:
         0.47 (large-large).
       tangential_damping: tangential damping ratio as a fraction of zeta_n (0.5 = the peer's
         gamma_t = gamma_n / 2).
+      shear_drag: rate gamma (per t_c) of a global, mass-proportional viscous drag in the
+        shear stage: force -gamma m v on every disk's peculiar (non-affine) velocity and
+        torque -gamma I omega on its spin, applied as the factor exp(-gamma dt) per step
+        (Cundall & Strack's global damping; 0, the default and the LAMMPS peer's: contact
+        dashpots only, so a rattler with no contact is never damped).
       density: mass per area of the disks (1.0).
       inertia_factor: rotational inertia of each disk in units of the solid disk's m r^2 / 2
         (1.0; the paper and the peer model solid disks).
@@ -138,6 +143,7 @@ class Scene:
     stiffness_ratio: float = 1.0
     damping_ratio: float = 0.37
     tangential_damping: float = 0.5
+    shear_drag: float = 0.0
     density: float = 1.0
     inertia_factor: float = 1.0
     pressure: float = 2e-4
@@ -189,6 +195,8 @@ class Scene:
         _check(self.damping_ratio >= 0, "damping_ratio", self.damping_ratio, ">= 0")
         _check(self.inertia_factor > 0, "inertia_factor", self.inertia_factor, "> 0")
         _check(self.tangential_damping >= 0, "tangential_damping", self.tangential_damping, ">= 0")
+        _check(math.isfinite(self.shear_drag) and self.shear_drag >= 0, "shear_drag",
+               self.shear_drag, "finite and >= 0 (per t_c)")
         _check(0.05 <= self.initial_packing_fraction <= 0.52, "initial_packing_fraction",
                self.initial_packing_fraction,
                "0.05 .. 0.52 (random sequential addition jams near 0.55)")
@@ -425,6 +433,8 @@ class Scene:
         """The scene as JSON: the fields of its form (the bidisperse form's JSON holds no
         size distribution field, so that it reads as before they existed)."""
         d = dataclasses.asdict(self)
+        if self.shear_drag == 0:  # the default: the JSON reads as before the field existed
+            del d["shear_drag"]
         if self.polydisperse:
             for k in _BIDISPERSE_FIELDS:
                 del d[k]
