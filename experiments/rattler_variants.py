@@ -338,6 +338,134 @@ def summarize(out: Path, args, b: int) -> dict:
     return doc
 
 
+# -- the written results -------------------------------------------------------------------------
+
+LABELS = {"rattler_fraction": "Δ rattlers (points)", "mean_coordination": "Δ n̄",
+          "porosity": "Δ porosity", "q_over_p": "Δ q/p"}
+
+
+def lowest_run(root: Path) -> dict | None:
+    """The paper-scale reproduction's lowest-I run (rattlers, n̄ and their s.e.) from
+    ``results/reproduce/analysis.json``'s I series (None if absent)."""
+    path = root / "results" / "reproduce" / "analysis.json"
+    if not path.exists():
+        return None
+    lim = json.loads(path.read_text())["limit"]
+    k = int(np.argmin(lim["inertial_number"]))
+    out = {"source": "results/reproduce/analysis.json", "run": lim["runs"][k],
+           "inertial_number": lim["inertial_number"][k]}
+    for stat in ("rattler_fraction", "mean_coordination"):
+        out[stat], out[stat + "_sem"] = lim[stat]["mean"][k], lim[stat]["sem"][k]
+    return out
+
+
+def project(doc: dict, low: dict) -> None:
+    """Each variant's paired shift carried to the lowest-I run (its value + Δ, s.e. in
+    quadrature), with the verdicts against the paper's rattlers and n̄ (added in place)."""
+    from granjax.reproduce._verdicts import verdict
+
+    doc["lowest_inertial"] = low
+    for rec in doc["variants"]:
+        rec["projected"] = {}
+        for stat in ("rattler_fraction", "mean_coordination"):
+            v = low[stat] + rec["d_" + stat]
+            se = float(np.hypot(low[stat + "_sem"], rec["d_" + stat + "_sem"]))
+            rec["projected"][stat], rec["projected"][stat + "_sem"] = v, se
+            rec["verdicts"]["projected_" + stat] = verdict(
+                f"rattler_variants.{rec['variant']}.projected_{stat}", v, se,
+                doc["paper"][stat])
+        r, n = (rec["verdicts"]["projected_" + k]["words"]
+                for k in ("rattler_fraction", "mean_coordination"))
+        rec["closes_gap"] = r in ("consistent with", "below") and n == "consistent with"
+
+
+def _pm(m, s, k=1.0, d=3):
+    if m is None or not np.isfinite(m):
+        return "—"
+    if s is None or not np.isfinite(s) or s == 0:
+        return f"{k * m:+.{d}f} (≡ 0)" if m == 0 else f"{k * m:+.{d}f}"
+    return f"{k * m:+.{d}f} ± {k * s:.{d}f}"
+
+
+def _words(v) -> str:
+    from granjax.reproduce._verdicts import ztext
+
+    if v["words"] in ("no standard error", "no value"):
+        return "≡ 0" if v["value"] == 0 else v["words"]
+    return f"{v['words']} ({ztext(v)})"
+
+
+def section(doc: dict) -> str:
+    """The table and the verdict sentences (the reports' section, README's body)."""
+    b = doc["baseline"]
+    lines = [
+        f"Paired variants at one inertial number, I = {doc['inertial_number']:.2g} (increment "
+        f"{doc['increment']:g}, dt {doc['dt_ratio']:g} t_c, {doc['assemblies']} assemblies "
+        "on the baseline's seeds; statistics over the window 0.16–0.25 as the reports). Each "
+        "Δ is variant − baseline per assembly, then mean ± s.e. over the assemblies; each "
+        "verdict is the reports' rule (above / below only at |z| ≥ 2, otherwise consistent "
+        "with). Baseline at this I: rattlers "
+        f"{100 * b['rattler_fraction']:.2f} ± {100 * b['rattler_fraction_sem']:.2f} %, n̄ "
+        f"{b['mean_coordination']:.3f} ± {b['mean_coordination_sem']:.3f}, porosity "
+        f"{b['porosity']:.4f} ± {b['porosity_sem']:.4f}, q/p {b['q_over_p']:.3f} ± "
+        f"{b['q_over_p_sem']:.3f}.", "",
+        "| variant | I | " + " | ".join(LABELS.values()) + " | rattlers at the lowest I, "
+        "projected | n̄ at the lowest I, projected |",
+        "|---|---|" + "---|" * (len(LABELS) + 2)]
+    for rec in doc["variants"]:
+        if rec["variant"] == "baseline":
+            continue
+        cells = [_pm(rec["d_" + k], rec["d_" + k + "_sem"], 100.0 if k == "rattler_fraction"
+                     else 1.0, 2 if k == "rattler_fraction" else 3 if k != "porosity" else 4)
+                 for k in LABELS]
+        pr = rec.get("projected") or {}
+        proj = ([f"{100 * pr['rattler_fraction']:.1f} ± {100 * pr['rattler_fraction_sem']:.1f} %",
+                 f"{pr['mean_coordination']:.3f} ± {pr['mean_coordination_sem']:.3f}"]
+                if pr else ["—", "—"])
+        lines.append(f"| {rec['variant']} | {rec['inertial_number']:.2g} | "
+                     + " | ".join(cells) + " | " + " | ".join(proj) + " |")
+    low = doc.get("lowest_inertial")
+    lines += ["", "Verdicts (Δ against 0, by the reports' rule):", ""]
+    for rec in doc["variants"]:
+        if rec["variant"] == "baseline":
+            continue
+        v = rec["verdicts"]
+        parts = [f"{LABELS[k].replace(' (points)', '')} {_words(v[k])}" for k in LABELS]
+        lines.append(f"- **{rec['variant']}**: " + "; ".join(parts) + ".")
+    if low:
+        gap = low["rattler_fraction"] - doc["paper"]["rattler_fraction"]
+        closing = [r["variant"] for r in doc["variants"] if r.get("closes_gap")
+                   and r["variant"] != "baseline"]
+        lines += ["", f"Carried to the lowest-I run ({low['run']}, I = "
+                  f"{low['inertial_number']:.2g}: rattlers {100 * low['rattler_fraction']:.1f} ± "
+                  f"{100 * low['rattler_fraction_sem']:.1f} %, n̄ {low['mean_coordination']:.3f} ± "
+                  f"{low['mean_coordination_sem']:.3f}; the gap {100 * gap:.1f} points to the "
+                  f"paper's ≈ {100 * doc['paper']['rattler_fraction']:.0f} %), assuming each "
+                  "shift does not depend on I: a variant closes the gap when its projected "
+                  "rattlers are consistent with (or below) the paper's and its projected n̄ is "
+                  f"consistent with the paper's {doc['paper']['mean_coordination']}."]
+        if closing:
+            lines.append("Closes the gap without moving n̄ off the paper: "
+                         + ", ".join(closing) + ".")
+        else:
+            lines.append("No variant closes the gap without moving n̄ off the paper.")
+    return "\n".join(lines) + "\n"
+
+
+def write_results(doc: dict, results: Path, command: str) -> None:
+    """``results/summary.json``, ``section.md`` (the reports') and ``README.md``."""
+    from granjax import io
+
+    results.mkdir(parents=True, exist_ok=True)
+    io.atomic_write_json(results / "summary.json", doc, indent=1)
+    text = section(doc)
+    io.atomic_write_text(results / "section.md", text)
+    io.atomic_write_text(results / "README.md", "\n".join([
+        "# The rattler gap: protocol variants at one inertial number", "",
+        "Made by (the run folders are not committed; `summary.json` is what they gave):", "",
+        "```", command, "```", "", text]))
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("out", type=Path)
@@ -350,6 +478,8 @@ def main(argv=None) -> int:
                    help=f"run only these ('batch' = the baseline's batch and 'settled'; "
                         f"{', '.join(SCENE_VARIANTS)}, {', '.join(INDENTATION)})")
     p.add_argument("--summarize", action="store_true", help="only write summary.json")
+    p.add_argument("--results", type=Path, default=None,
+                   help="also write summary.json, section.md and README.md here")
     p.add_argument("--quiet", action="store_true")
     args = p.parse_args(argv)
     if args.assemblies < 2:
@@ -366,6 +496,10 @@ def main(argv=None) -> int:
         todo = args.only or ([BATCH] + list(SCENE_VARIANTS) + list(INDENTATION))
         for name in todo:
             print(f"rattler_variants: {name}", flush=True)
+            if (args.out / name / "run.lock").exists() and not (args.out / name / DONE).exists():
+                print(f"rattler_variants: {name} is running in another process; skipped",
+                      flush=True)  # several processes may share OUT (a stale lock: rerun)
+                continue
             if name == BATCH:
                 run_batch(args.out, base, pk, seeds, args)
             elif name in SCENE_VARIANTS:
@@ -376,6 +510,15 @@ def main(argv=None) -> int:
                 p.error(f"--only {name!r}: not a variant group")
     if (args.out / BATCH / DONE).exists():
         doc = summarize(args.out, args, args.assemblies)
+        low = lowest_run(Path(__file__).resolve().parents[1])
+        if low:
+            project(doc, low)
+        if args.results:
+            cmd = (f"python experiments/rattler_variants.py runs/rattler_variants --assemblies "
+                   f"{args.assemblies} --increment {args.increment:g} --dt-ratio "
+                   f"{args.dt_ratio:g} --settle-steps {args.settle_steps} --results "
+                   "results/rattler_variants")
+            write_results(doc, args.results, cmd)
         for rec in doc["variants"]:
             print(rec["variant"], *(f"{k} {rec['d_' + k]:+.4f}±{rec['d_' + k + '_sem']:.4f}"
                                     for k in STATS))
