@@ -356,6 +356,14 @@ def lowest_run(root: Path) -> dict | None:
            "inertial_number": lim["inertial_number"][k]}
     for stat in ("rattler_fraction", "mean_coordination"):
         out[stat], out[stat + "_sem"] = lim[stat]["mean"][k], lim[stat]["sem"][k]
+    census = root / "results" / "reproduce" / "rattler_variants.json"
+    if census.exists():  # the near-contact census's shift measured on that run's graphs
+        c = json.loads(census.read_text())
+        v = next((v for v in c["variants"] if v["variant"].endswith(f"gap of {GAP:g} d")), None)
+        if v and c.get("run") == out["run"]:
+            out["census"] = {"source": "results/reproduce/rattler_variants.json",
+                             "d_rattler_fraction": v["d_rattler_fraction"],
+                             "d_rattler_fraction_sem": v["d_rattler_fraction_sem"]}
     return out
 
 
@@ -365,6 +373,9 @@ def project(doc: dict, low: dict) -> None:
     from granjax.reproduce._verdicts import verdict
 
     doc["lowest_inertial"] = low
+    cen = low.pop("census", None)
+    if cen:
+        doc["census_lowest_inertial"] = cen
     for rec in doc["variants"]:
         rec["projected"] = {}
         for stat in ("rattler_fraction", "mean_coordination"):
@@ -409,8 +420,8 @@ def section(doc: dict) -> str:
         f"{b['mean_coordination']:.3f} ± {b['mean_coordination_sem']:.3f}, porosity "
         f"{b['porosity']:.4f} ± {b['porosity_sem']:.4f}, q/p {b['q_over_p']:.3f} ± "
         f"{b['q_over_p_sem']:.3f}.", "",
-        "| variant | I | " + " | ".join(LABELS.values()) + " | rattlers at the lowest I, "
-        "projected | n̄ at the lowest I, projected |",
+        "| variant | I | " + " | ".join(LABELS.values()) + " | rattlers, n̄ at this I | "
+        "rattlers, n̄ at the lowest I, projected |",
         "|---|---|" + "---|" * (len(LABELS) + 2)]
     for rec in doc["variants"]:
         if rec["variant"] == "baseline":
@@ -419,9 +430,12 @@ def section(doc: dict) -> str:
                      else 1.0, 2 if k == "rattler_fraction" else 3 if k != "porosity" else 4)
                  for k in LABELS]
         pr = rec.get("projected") or {}
-        proj = ([f"{100 * pr['rattler_fraction']:.1f} ± {100 * pr['rattler_fraction_sem']:.1f} %",
-                 f"{pr['mean_coordination']:.3f} ± {pr['mean_coordination_sem']:.3f}"]
-                if pr else ["—", "—"])
+        own = (f"{100 * rec['rattler_fraction']:.1f} ± {100 * rec['rattler_fraction_sem']:.1f} %,"
+               f" {rec['mean_coordination']:.3f} ± {rec['mean_coordination_sem']:.3f}")
+        proj = ([f"{100 * pr['rattler_fraction']:.1f} ± {100 * pr['rattler_fraction_sem']:.1f} %,"
+                 f" {pr['mean_coordination']:.3f} ± {pr['mean_coordination_sem']:.3f}"]
+                if pr else ["—"])
+        proj = [own] + proj
         lines.append(f"| {rec['variant']} | {rec['inertial_number']:.2g} | "
                      + " | ".join(cells) + " | " + " | ".join(proj) + " |")
     low = doc.get("lowest_inertial")
@@ -432,6 +446,17 @@ def section(doc: dict) -> str:
         v = rec["verdicts"]
         parts = [f"{LABELS[k].replace(' (points)', '')} {_words(v[k])}" for k in LABELS]
         lines.append(f"- **{rec['variant']}**: " + "; ".join(parts) + ".")
+    var = [r for r in doc["variants"] if r["variant"] != "baseline"]
+    lower = [r for r in var if r["verdicts"]["rattler_fraction"]["words"] == "below"]
+    other = [r["variant"] for r in var if r not in lower]
+    lines += ["", "Rattlers not lowered (Δ consistent with 0, or above it: away from the "
+              "paper): " + (", ".join(other) or "none") + ". Rattlers lowered: "
+              + ("; ".join(f"{r['variant']} ({100 * r['d_rattler_fraction']:+.1f} points, with "
+                           f"Δ n̄ {r['d_mean_coordination']:+.3f}: "
+                           f"{r['verdicts']['mean_coordination']['words']} 0; at this I "
+                           f"rattlers {_words(r['verdicts']['paper_rattler_fraction'])} the "
+                           f"paper's, n̄ {_words(r['verdicts']['paper_mean_coordination'])} "
+                           "the paper's)" for r in lower) or "none") + "."]
     if low:
         gap = low["rattler_fraction"] - doc["paper"]["rattler_fraction"]
         closing = [r["variant"] for r in doc["variants"] if r.get("closes_gap")
@@ -444,6 +469,15 @@ def section(doc: dict) -> str:
                   "shift does not depend on I: a variant closes the gap when its projected "
                   "rattlers are consistent with (or below) the paper's and its projected n̄ is "
                   f"consistent with the paper's {doc['paper']['mean_coordination']}."]
+        cen = doc.get("census_lowest_inertial")
+        here = next((r for r in var if r["variant"] == "census gap 0.001 d"), None)
+        if cen and here:
+            lines.append(
+                f"The projection is a guide, not a measurement: the census's shift, measured "
+                f"on the lowest-I run's own graphs, is {100 * cen['d_rattler_fraction']:+.1f} ± "
+                f"{100 * cen['d_rattler_fraction_sem']:.1f} points ({cen['source']}), against "
+                f"{100 * here['d_rattler_fraction']:+.1f} here; a shift that comes from the "
+                "flow's transient openings (the census, the settled recount) shrinks as I falls.")
         if closing:
             lines.append("Closes the gap without moving n̄ off the paper: "
                          + ", ".join(closing) + ".")

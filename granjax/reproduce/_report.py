@@ -50,7 +50,8 @@ SEM_KEYS = (
 SECTIONS = (("speed_accuracy", "Speed and accuracy"), ("sensitivity", "Sensitivities"),
             ("stability", "Solver stability"),
             ("journal_systematics", "Journal systematics and seed dependence"),
-            ("near_contact_census", "The near-contact census against n̄"))
+            ("near_contact_census", "The near-contact census against n̄"),
+            ("rattler_variants", "The rattler gap: protocol variants at one I"))
 
 
 def lowest(r: Reproduction) -> dict | None:
