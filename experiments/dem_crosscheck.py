@@ -42,6 +42,14 @@ Run (about 1.5 minutes per case on two loaded cores; the three cases of the test
     PYTHONPATH=. python $S $A --write-data --friction 0.5 --increment 1e-6 --reuse
     PYTHONPATH=. python $S $A --write-data --friction 0.5 --increment 1e-5 --reuse --stress-only
 
+The Hertz law (``--law hertz``: LAMMPS ``pair_style granular hertz/material E e nu tangential
+linear_history kt 0 mu damping tsuji limit_damping``, ``tests/data/lammps_xcheck/
+xcheck_hertz.in``; granjax's Hertz law with zeta_n = alpha(e) / (2 sqrt 1.5) and no tangential
+dashpot; results/dem_crosscheck/README.md, "Hertz law"):
+
+    PYTHONPATH=. python $S $A --law hertz --modulus 200 --poisson-ratio 0.3 --restitution 0.3 \
+        --write-data --friction 0 --increment 1e-5
+
 Prints the stress difference against step beside the round-off references (LAMMPS 1 vs 2
 ranks, granjax vs granjax with positions moved by 1 ulp, and with the cell's origin moved by a
 quarter cell), the per-disk and per-contact differences at every ``--dump-every`` steps, and on
@@ -74,15 +82,35 @@ DATA = ROOT / "tests" / "data" / "lammps_xcheck"
 PEER = Path(os.environ.get("GRANJAX_PEER", ROOT.parent / "shared" / "peers" / "lammps"))
 
 
-def crosscheck_scene(start: glmp.LammpsState, increment: float, friction: float = 0.5) -> Scene:
-    """The scene of the cross-check: the dump's disks, the peer's dt and skin, matched law."""
+def crosscheck_scene(start: glmp.LammpsState, increment: float, friction: float = 0.5,
+                     hertz: dict | None = None) -> Scene:
+    """The scene of the cross-check: the dump's disks, the peer's dt and skin, matched law.
+
+    ``hertz``: None for the linear law (gran/hooke/history), else {"modulus": E, "poisson_ratio":
+    nu, "restitution": e} for LAMMPS's ``hertz/material E e nu ... damping tsuji`` with the
+    tangential ``linear_history kt 0 mu``: granjax's Hertz law with zeta_n = alpha(e) / (2
+    sqrt(1.5)) (:func:`granjax.dem.lammps.tsuji_damping_ratio`) and no tangential dashpot."""
+    law = {} if hertz is None else {
+        "law": "hertz", "modulus": hertz["modulus"], "poisson_ratio": hertz["poisson_ratio"],
+        "damping_ratio": glmp.tsuji_damping_ratio(hertz["restitution"]),
+        "tangential_damping": 0.0}
     base = Scene(dt_ratio=0.05, increment=increment, servo_gain=0.0, friction=friction,
-                 affine_contact_velocity=False, dtype="float64")
+                 affine_contact_velocity=False, dtype="float64", **law)
     return glmp.scene_for(start, base)
 
 
-def run_parameters(scene: Scene, box0, steps: int) -> dict:
-    """Every number the LAMMPS input needs, as 17-digit strings, and the granjax boxes."""
+def hertz_of(params: dict) -> dict | None:
+    """The ``hertz`` argument of :func:`crosscheck_scene` from the LAMMPS variables (None for
+    the linear law)."""
+    if "modulus" not in params:
+        return None
+    return {"modulus": params["modulus"], "poisson_ratio": params["nu"],
+            "restitution": params["restitution"]}
+
+
+def run_parameters(scene: Scene, box0, steps: int, restitution: float | None = None) -> dict:
+    """Every number the LAMMPS input needs, as 17-digit strings, and the granjax boxes
+    (``restitution``: the e of LAMMPS's tsuji damping, for the Hertz law)."""
     lx0, ly0 = float(box0[0]), float(box0[1])
     inc = scene.increment
     lx1 = lx0 * (1.0 - 1 * inc)
@@ -96,6 +124,10 @@ def run_parameters(scene: Scene, box0, steps: int) -> dict:
     }
     for (a, b), (gn, gt) in damping.items():
         v[f"gn{a}{b}"], v[f"gt{a}{b}"] = gn, gt
+    if scene.law == "hertz":  # E in force / length^2 (the Scene's is in kn / d_small)
+        v["modulus"] = scene.modulus * scene.normal_stiffness / scene.d_small
+        v["nu"] = scene.poisson_ratio
+        v["restitution"] = restitution
     return v
 
 
@@ -145,7 +177,8 @@ def run_lammps_crosscheck(venv: Path, work: Path, start: glmp.LammpsState, param
     out.mkdir(parents=True, exist_ok=True)
     lammps.write_state_data_file(out / "start.data", start, density=params["rho"],
                          title="granjax cross-check start (from start.dump)")
-    shutil.copy(DATA / "xcheck.in", out / "xcheck.in")
+    shutil.copy(DATA / ("xcheck_hertz.in" if "modulus" in params else "xcheck.in"),
+                out / "xcheck.in")
     wall = run_lammps(venv, out, ["-in", "xcheck.in", "-var", "data", "start.data",
                                   "-var", "dump_every", str(dump_every), *lammps_vars(params)],
                       ranks=ranks, log="xcheck.log")
@@ -264,7 +297,16 @@ def granjax_pair_local(scene: Scene, state: dict, params: dict, prm, k: int) -> 
         np.asarray(prm.radius[0]), np.asarray(prm.mass[0]), pairs[valid],
         state["history"][valid], normal_stiffness=params["kn"],
         tangential_stiffness=params["kt"], friction=params["mu"],
-        damping=glmp.matched_damping(scene))
+        damping=glmp.matched_damping(scene), hertz=hertz_pair_law(scene, params))
+
+
+def hertz_pair_law(scene: Scene, params: dict):
+    """The ``hertz`` argument of :func:`granjax.dem.lammps.pair_local_forces`: ((4/3) E*,
+    alpha) for the Hertz law, None for the linear one."""
+    if scene.law != "hertz":
+        return None
+    return (scene.hertz_prefactor() * scene.normal_stiffness,
+            glmp.tsuji_alpha(params["restitution"]))
 
 
 def interior_pairs(atoms_dump: Path, ids: np.ndarray, step: int):
@@ -422,9 +464,19 @@ def main(argv=None) -> int:
                     help="with --write-data: the stress file only (no dumps)")
     ap.add_argument("--compare-only", action="store_true",
                     help="no LAMMPS: compare granjax with the files in --data")
+    ap.add_argument("--law", choices=("linear", "hertz"), default="linear",
+                    help="linear: gran/hooke/history; hertz: pair_style granular hertz/material "
+                         "... damping tsuji, tangential linear_history without dashpot")
+    ap.add_argument("--modulus", type=float, default=200.0,
+                    help="Hertz: Young's modulus E in kn / d_small")
+    ap.add_argument("--poisson-ratio", type=float, default=0.3, help="Hertz: nu")
+    ap.add_argument("--restitution", type=float, default=0.3,
+                    help="Hertz: LAMMPS tsuji's e (granjax's zeta_n = alpha(e) / (2 sqrt 1.5))")
     a = ap.parse_args(argv)
 
-    case = case_name(a.friction, a.increment)
+    hertz = ({"modulus": a.modulus, "poisson_ratio": a.poisson_ratio,
+              "restitution": a.restitution} if a.law == "hertz" else None)
+    case = case_name(a.friction, a.increment, hertz)
     if a.compare_only:
         start = glmp.read_state(a.data / "start.dump.gz")
         lmp_dir = a.data / case
@@ -432,12 +484,14 @@ def main(argv=None) -> int:
         a.steps = int(params["nsteps"])
         dump_steps = [0, a.steps]
         mpi_dir = None
+        hertz = hertz_of(params)
     else:
         start_path = prepare_start(a.lammps, a.work, a.seed, reuse=a.reuse)
         start = glmp.read_state(start_path)
-    scene = crosscheck_scene(start, a.increment, a.friction)
+    scene = crosscheck_scene(start, a.increment, a.friction, hertz)
     if not a.compare_only:
-        params = run_parameters(scene, start.box, a.steps)
+        params = run_parameters(scene, start.box, a.steps,
+                                None if hertz is None else hertz["restitution"])
         lmp_dir = run_lammps_crosscheck(a.lammps, a.work, start, params, a.dump_every, 1)
         mpi_dir = (run_lammps_crosscheck(a.lammps, a.work, start, params, a.dump_every, 2)
                    if a.mpi else None)
@@ -538,7 +592,8 @@ def main(argv=None) -> int:
                   f"{u['sticking_median_relative_b_minus_a'] or float('nan'):+.2e}")
 
     projection = None
-    if a.predict_projection and not a.compare_only and scene.friction > 0:
+    if (a.predict_projection and not a.compare_only and scene.friction > 0
+            and scene.law == "linear"):
         projection = projection_prediction(scene, start, params, a.predict_projection, lmp_dir)
         print(f"spring projection, step {projection['step']}: {projection['contacts']} sticking "
               f"contacts, correlation of predicted and observed deficit "
@@ -560,8 +615,10 @@ def main(argv=None) -> int:
     return 0
 
 
-def case_name(friction: float, increment: float) -> str:
-    return f"mu{friction:g}_inc{increment:g}"
+def case_name(friction: float, increment: float, hertz: dict | None = None) -> str:
+    law = "" if hertz is None else (f"hertz_E{hertz['modulus']:g}_nu{hertz['poisson_ratio']:g}"
+                                    f"_e{hertz['restitution']:g}_")
+    return f"{law}mu{friction:g}_inc{increment:g}"
 
 
 def _gz(path: Path, text: str) -> None:

@@ -69,8 +69,14 @@ def _case(name):
 
 
 def _scene(start, v):
+    """The case's scene: the linear law, or (``modulus`` among the variables) LAMMPS's
+    ``hertz/material E e nu ... damping tsuji`` with ``linear_history kt 0 mu``: granjax's Hertz
+    law with zeta_n = alpha(e) / (2 sqrt(1.5)) and no tangential dashpot."""
+    law = {} if "modulus" not in v else {
+        "law": "hertz", "modulus": v["modulus"], "poisson_ratio": v["nu"],
+        "damping_ratio": glmp.tsuji_damping_ratio(v["restitution"]), "tangential_damping": 0.0}
     base = Scene(dt_ratio=0.05, increment=v["inc"], servo_gain=0.0, friction=v["mu"],
-                 affine_contact_velocity=False)
+                 affine_contact_velocity=False, **law)
     return glmp.scene_for(start, base)
 
 
@@ -124,7 +130,9 @@ def _compare_last_step(start, scene, v, final, prm, name, steps):
         final["position"], final["box"], out_box, final["velocity"], final["spin"],
         np.asarray(prm.radius[0]), np.asarray(prm.mass[0]), pairs[valid],
         final["history"][valid], normal_stiffness=v["kn"], tangential_stiffness=v["kt"],
-        friction=v["mu"], damping=glmp.matched_damping(scene))
+        friction=v["mu"], damping=glmp.matched_damping(scene),
+        hertz=None if scene.law != "hertz" else (scene.hertz_prefactor() * v["kn"],
+                                                 glmp.tsuji_alpha(v["restitution"])))
     theirs = glmp.read_pair_local(DATA / name / "pairs.dump.gz", start.ids, steps,
                                   columns=glmp.PEER_PAIR_COLUMNS)
     # pair/local mixes two boxes for pairs with a periodic image (ghost atoms are not remapped
@@ -200,6 +208,34 @@ def test_frictional_shear_agrees_with_lammps_to_round_off(start):
     for key in ("force", "torque", "contact_normal", "contact_shear"):
         assert d[key] < 2e-7, d  # measured 8.6e-9, 6.7e-9, 1.6e-8, 9.1e-9
     assert np.any(final["history"] != 0)  # the springs were loaded
+
+
+def test_hertz_frictionless_shear_agrees_with_lammps_to_round_off(start):
+    """The Hertz law (E = 200 kn / d_small, nu = 0.3, LAMMPS tsuji damping of e = 0.3: zeta_n =
+    0.2310) against LAMMPS's ``pair_style granular hertz/material ... damping tsuji
+    limit_damping`` (``xcheck_hertz.in``), frictionless, inc 1e-5, 2000 steps. Measured by the
+    script (max over every 10th step): stress 7.6e-10 p0 (round-off references: LAMMPS 1 vs 2
+    ranks 1.3e-10, granjax +1 ulp 1.1e-10, +origin shift 2.7e-10); at step 2000 position
+    6.8e-11 d, disk force 7.2e-8 <fn> (LAMMPS 2 ranks 6.8e-8), contact fn 6.8e-8 (granjax
+    +shift 1.2e-7), the same 1130 contacts."""
+    name = "hertz_E200_nu0.3_e0.3_mu0_inc1e-05"
+    v = _case(name)
+    assert v["mu"] == 0 and v["modulus"] == 200.0
+    err, d, _ = _shear_against_lammps(start, name, 2000)
+    assert err.max() < 1e-8, err  # about ten times the measured maxima
+    assert d["position"] < 1e-9, d
+    assert d["force"] < 1e-6 and d["contact_normal"] < 1e-6, d
+    assert d["contact_shear"] == 0 and d["torque"] == 0  # mu = 0
+
+
+def test_tsuji_damping_ratio():
+    """LAMMPS's alpha(e) polynomial and the ratio that makes granjax's Hertz dashpot its own:
+    alpha sqrt(m K delta^(1/2)) = 2 zeta sqrt(m 3/2 K) delta^(1/4)."""
+    assert glmp.tsuji_alpha(1.0) == pytest.approx(1.2728 - 4.2783 + 11.087 - 22.348 + 27.467
+                                                  - 18.022 + 4.8218, abs=1e-12)
+    np.testing.assert_allclose(glmp.tsuji_alpha(0.3), 0.5659483322, rtol=1e-10)
+    zeta = glmp.tsuji_damping_ratio(0.3)
+    np.testing.assert_allclose(2 * zeta * np.sqrt(1.5), glmp.tsuji_alpha(0.3), rtol=1e-15)
 
 
 def test_spring_rotation_difference(start):

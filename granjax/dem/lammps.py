@@ -3,7 +3,8 @@
 The files (dumps, ``dump local``, data files, :class:`~granjax.lammps.LammpsState` in granjax's
 particle order) are read and written by :mod:`granjax.lammps`; this module holds the parts that
 need the engine: :func:`scene_for`, :func:`matched_damping`, :func:`assemblies_from_lammps` and
-:func:`pair_local_forces`.
+:func:`pair_local_forces`; for the Hertz law :func:`tsuji_alpha` and
+:func:`tsuji_damping_ratio` (``pair_style granular ... damping tsuji``).
 
 The LAMMPS peer (``shared/peers/lammps``) runs the same scene with ``pair_style
 gran/hooke/history`` in units ``lj``, ``dimension 2``, ``atom_style sphere``, ``fix nve/sphere
@@ -141,6 +142,27 @@ def matched_damping(scene: Scene) -> dict[tuple[int, int], tuple[float, float]]:
     return out
 
 
+def tsuji_alpha(restitution: float) -> float:
+    """LAMMPS's ``damping tsuji`` coefficient alpha(e) of ``pair_style granular`` (the sixth-order
+    polynomial of the restitution coefficient e given to the normal model, in the order and with
+    the powers of ``GranSubModDampingTsuji::init``): the dashpot is alpha sqrt(m_eff F_e / delta)
+    with F_e the elastic normal force."""
+    t = float(restitution)
+    sq, t4 = t * t, (t * t) * (t * t)  # MathSpecial square, powint(t, 4)
+    damp = 1.2728 - 4.2783 * t + 11.087 * sq
+    damp += -22.348 * (t * t * t) + 27.467 * t4
+    damp += -18.022 * (t * t4) + 4.8218 * (sq * t4)
+    return damp
+
+
+def tsuji_damping_ratio(restitution: float) -> float:
+    """granjax's Hertz damping ratio zeta_n that is LAMMPS's ``hertz/material E e nu ... damping
+    tsuji`` dashpot: LAMMPS damps with alpha sqrt(m_eff K delta^(1/2)) (F_e / delta = K
+    delta^(1/2)), granjax with 2 zeta_n sqrt(m_eff 3/2 K) delta^(1/4) (:mod:`granjax.dem.contact`),
+    so zeta_n = alpha / (2 sqrt(3/2)), alpha = :func:`tsuji_alpha` (e)."""
+    return tsuji_alpha(restitution) / (2.0 * math.sqrt(1.5))
+
+
 def assemblies_from_lammps(scene: Scene, state: LammpsState, *, seed: int = -1,
                            friction=None, control: str = "biaxial", force_box=None,
                            neighbors=None):
@@ -205,7 +227,7 @@ def assemblies_from_lammps(scene: Scene, state: LammpsState, *, seed: int = -1,
 
 def pair_local_forces(position, box_force, box_output, velocity, spin, radius, mass, pairs,
                       history, *, normal_stiffness: float, tangential_stiffness: float,
-                      friction: float, damping: dict) -> PairLocal:
+                      friction: float, damping: dict, hertz=None) -> PairLocal:
     """What ``compute pair/local`` (gran/hooke/history ``single()``) reports, from a granjax state.
 
     LAMMPS evaluates at output time, with the positions of the step remapped into the next
@@ -228,6 +250,11 @@ def pair_local_forces(position, box_force, box_output, velocity, spin, radius, m
       normal_stiffness, tangential_stiffness, friction: kn, kt, mu.
       damping: {(type_i, type_j): (gamma_n, gamma_t)}, type k the k-th smallest radius
         (:func:`matched_damping`).
+      hertz: None (gran/hooke/history), or (prefactor, alpha) for ``pair_style granular
+        hertz/material ... damping tsuji limit_damping`` (its ``single()``): f_n = max(0,
+        K delta^(3/2) - alpha sqrt(m_eff K delta^(1/2)) v_n), K = prefactor sqrt(R*),
+        prefactor = (4/3) E*; ``normal_stiffness`` and the gamma_n of ``damping`` are then
+        not used (gamma_t still is: 0 for the tangential ``linear_history kt 0 mu``).
 
     Returns:
       :class:`PairLocal` of the pairs that overlap at output.
@@ -260,7 +287,14 @@ def pair_local_forces(position, box_force, box_output, velocity, spin, radius, m
     rot = radius[i] * spin[i] + radius[j] * spin[j]
     t = np.stack([-n[:, 1], n[:, 0]], axis=1)
     v_t = rel - v_n[:, None] * n - rot[:, None] * t
-    fn = np.maximum(normal_stiffness * (radius[i] + radius[j] - dist) - m_eff * gn * v_n, 0.0)
+    delta = radius[i] + radius[j] - dist
+    if hertz is None:
+        fn = np.maximum(normal_stiffness * delta - m_eff * gn * v_n, 0.0)
+    else:
+        prefactor, alpha = hertz
+        k = prefactor * np.sqrt(radius[i] * radius[j] / (radius[i] + radius[j]))
+        elastic = k * np.sqrt(delta) * delta
+        fn = np.maximum(elastic - alpha * np.sqrt(m_eff * elastic / delta) * v_n, 0.0)
     fs = -(tangential_stiffness * spring + (m_eff * gt)[:, None] * v_t)
     mag = np.linalg.norm(fs, axis=1)
     cap = friction * fn
