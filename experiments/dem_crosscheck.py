@@ -191,6 +191,20 @@ def run_lammps_crosscheck(venv: Path, work: Path, start: glmp.LammpsState, param
 _LISTS: dict = {}
 
 
+def perturbed(start, perturb: str | None):
+    """(start, offset): the state with its fractional positions moved by one ulp
+    (``"ulp"``) or by a quarter cell (``"shift"``, offset 0.25, to be shifted back), or as
+    it is (None)."""
+    offset = 0.0
+    if perturb == "ulp":
+        pos = np.nextafter(start.position, start.position + 1.0)
+        start = start._replace(position=pos - np.floor(pos))
+    elif perturb == "shift":
+        offset = 0.25
+        pos = start.position + offset
+        start = start._replace(position=pos - np.floor(pos))
+    return start, offset
+
 def run_granjax(scene: Scene, start: glmp.LammpsState, params: dict, steps: int, record: int,
                 keep_steps=(), perturb: str | None = None):
     """granjax from ``start``: stress every ``record`` steps, states at ``keep_steps``.
@@ -202,14 +216,7 @@ def run_granjax(scene: Scene, start: glmp.LammpsState, params: dict, steps: int,
 
     Returns (steps (R,), stress (R, 2, 2), box (R, 2), {step: host state dict}, params).
     """
-    offset = 0.0
-    if perturb == "ulp":
-        pos = np.nextafter(start.position, start.position + 1.0)
-        start = start._replace(position=pos - np.floor(pos))
-    elif perturb == "shift":
-        offset = 0.25
-        pos = start.position + offset
-        start = start._replace(position=pos - np.floor(pos))
+    start, offset = perturbed(start, perturb)
     asm = glmp.assemblies_from_lammps(scene, start, friction=scene.friction,
                                       force_box=(params["lx1"], params["ly1"]),
                                       neighbors=_LISTS.get("start"))

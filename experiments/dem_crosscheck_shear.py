@@ -177,14 +177,7 @@ def run_granjax(scene: Scene, start: glmp.LammpsState, params: dict, steps: int,
     which two codes differ); the kept states are shifted back.
 
     Returns (steps (R,), stress (R, 2, 2), box (R, 2), tilt (R,), {step: state dict})."""
-    offset = 0.0
-    if perturb == "ulp":
-        pos = np.nextafter(start.position, start.position + 1.0)
-        start = start._replace(position=pos - np.floor(pos))
-    elif perturb == "shift":
-        offset = 0.25
-        pos = start.position + offset
-        start = start._replace(position=pos - np.floor(pos))
+    start, offset = xc.perturbed(start, perturb)
     asm = shear_assemblies(scene, start, params)
     stage = SimpleShear(strain=steps * scene.increment, increment=scene.increment,
                         constant_volume=not params["servo"])
