@@ -154,3 +154,19 @@ def test_a_checkpoint_from_before_the_contact_laws_resumes(packed, reference, tm
     np.testing.assert_array_equal(np.asarray(law.hertz), np.zeros(2))
     shear(SCENE, None, out=out, resume=True, progress=False)
     _finished_equals(out, reference)
+
+
+def test_a_run_started_under_another_scene_than_its_packings_resumes(packed, tmp_path):
+    """granjax reproduce initialises every run's folder from the packings of one compaction,
+    each run under its own scene (another increment, damping, snapshots): the folder's
+    checkpoint records the run's scene, not the packings', so the run resumes, with the
+    run's damping for every assembly."""
+    other = dataclasses.replace(SCENE, increment=2e-4, damping_ratio=0.2,
+                                snapshot_strains=(0.0, 0.01))
+    out = tmp_path / "other"
+    shear(other, packed, out=out, progress=False, stop_after_steps=0)
+    info = runs.checkpoint_info(out)
+    assert Scene.from_json(info["scene"]) == other
+    res = shear(other, None, out=out, resume=True, progress=False)
+    np.testing.assert_array_equal(res.assemblies.damping, [0.2, 0.2])
+    assert res.assemblies.scene == other

@@ -99,6 +99,28 @@ class Assemblies:
             raise ValueError(f"friction must be >= 0, got {mu.tolist()}")
         return dataclasses.replace(self, friction=mu)
 
+    def with_scene(self, scene: Scene) -> Assemblies:
+        """The same packings run under ``scene`` (another increment, time step, damping,
+        law ...; the disks must be the same). The per-assembly pressure, damping and
+        tangential damping that are the old scene's for every assembly become the new
+        scene's; values given per assembly are kept, as are friction, kn and kt/kn.
+
+        Raises:
+          ValueError: ``scene`` has other disks (sizes or number) than the packings.
+        """
+        if scene == self.scene:
+            return self
+        if not np.array_equal(scene.batch_radii(self.seeds), self.radii()):
+            raise ValueError("Assemblies.with_scene: the scene's disks differ from the "
+                             "packings' (allowed: a scene of the same sizes and number)")
+        changed = {}
+        for name, field in (("pressure", "pressure"), ("damping", "damping_ratio"),
+                            ("tangential_damping", "tangential_damping")):
+            v = getattr(self, name)
+            if np.all(v == getattr(self.scene, field)):
+                changed[name] = np.full(self.size, float(getattr(scene, field)))
+        return dataclasses.replace(self, scene=scene, **changed)
+
     def summary(self) -> list[dict]:
         """Per assembly: p / p0, packing fraction, contacts per disk, the mean normal force
         over kn and the mean geometric overlap of the touching pairs (the paper's "contact

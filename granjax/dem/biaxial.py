@@ -131,6 +131,8 @@ def shear(scene: Scene, state: Assemblies | None, *, strain: float | None = None
         stage = Biaxial(strain=strain, increment=scene.increment)
     if resume:
         _check_resumed_scene(scene, out)
+    elif state is not None:  # the run's scene is ``scene`` (the packings' may be another)
+        state = state.with_scene(scene)
     history = recorders.History(every_strain=record_strain)
     snapshot_rec = recorders.Snapshots(snaps)
     recs = [history, snapshot_rec]
