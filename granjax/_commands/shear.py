@@ -391,10 +391,11 @@ def _resumed_stage(args):
     """The checkpoint's stage, with a new final ``--strain`` where one is given."""
     import dataclasses
 
-    from granjax import runs
+    from granjax import distributed, runs
     from granjax.dem.stages import Biaxial, stage_from_json
 
-    info = runs.checkpoint_info(args.out)
+    # the writer's checkpoint (the other processes of a run may have no folder)
+    info = distributed.from_writer(lambda: runs.checkpoint_info(args.out))
     if "stage" not in info:  # a checkpoint from before stages: the paper's biaxial run
         saved = Biaxial(strain=args.strain or DEFAULT_STRAIN)
     else:

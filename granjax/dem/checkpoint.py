@@ -131,11 +131,20 @@ def read_run(out) -> tuple[Path, Checkpoint, np.ndarray]:
     Raises:
       granjax.runs.CheckpointError: no readable checkpoint.
     """
+    path, arrays, history = read_run_arrays(out)
+    return path, read(path, arrays), history
+
+
+def read_run_arrays(out) -> tuple[Path, dict, np.ndarray]:
+    """:func:`read_run` before the arrays become a :class:`Checkpoint`: (its path, the
+    checkpoint's host arrays, (R, C) history rows), plain data that one process can read and
+    send to the others (a Checkpoint holds the neighbor lists' functions, which do not
+    pickle)."""
     out = Path(out)
     path, arrays = runs.load_latest_checkpoint(out)
-    c = read(path, arrays)
-    if "history" in c.extra:  # a checkpoint that carried the rows itself
-        history = np.asarray(c.extra["history"])
+    if "extra.history" in arrays:  # a checkpoint that carried the rows itself
+        history = np.asarray(arrays["extra.history"])
     else:  # history.csv holds them: the first history_rows (forced to disk before)
-        history = runs.read_history(out / runs.HISTORY)[:int(c.info["history_rows"])]
-    return path, c, history
+        info = json.loads(str(arrays["info"]))
+        history = runs.read_history(out / runs.HISTORY)[:int(info["history_rows"])]
+    return path, dict(arrays), history

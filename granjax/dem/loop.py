@@ -267,9 +267,11 @@ def _resumed(stage, out: Path):
     def read():
         if not ((out / runs.CHECKPOINT).exists() or (out / runs.CHECKPOINT_PREVIOUS).exists()):
             raise ValueError(f"run: resume=True but {out / runs.CHECKPOINT} does not exist")
-        return checkpoint.read_run(out)
+        return checkpoint.read_run_arrays(out)
 
-    path, ckpt, history = distributed.from_writer(read)
+    # the writer reads the folder, every process builds the checkpoint from its arrays
+    path, arrays, history = distributed.from_writer(read)
+    ckpt = checkpoint.read(path, arrays)
     info = ckpt.info
     saved_stage = stage_from_json(info["stage"]) if "stage" in info else None
     if stage is None:
