@@ -64,6 +64,7 @@ import numpy as np
 
 from granjax import io
 from granjax.io import SNAPSHOT_FORMAT_VERSION
+from granjax.io._snapshot import snapshot_arrays
 
 #: The prefix of granjax's exact record in a frame's log chunks.
 LOG = "granjax/"
@@ -109,42 +110,15 @@ def trajectory_name(assembly: int) -> str:
 def _normalise(snapshot: Mapping[str, Any]) -> dict[str, np.ndarray]:
     """The snapshot as :func:`granjax.io.write_snapshot` stores it (float64, int64, ``meta`` a
     0-d str array), checked as it checks."""
-    def pairs(key):
-        a = np.asarray(snapshot[key], dtype=np.int64)
-        if a.size % 2:
-            raise ValueError(f"TrajectoryWriter.append: {key} has shape {a.shape}, "
+    for key in ("contacts", "shifts"):  # pairs, before they are reshaped to (C, 2)
+        shape = np.shape(snapshot[key])
+        if int(np.prod(shape)) % 2:
+            raise ValueError(f"TrajectoryWriter.append: {key} has shape {shape}, "
                              "expected (C, 2)")
-        return a.reshape(-1, 2)
-
-    arrays = {
-        "box": np.asarray(snapshot["box"], dtype=np.float64),
-        "positions": np.asarray(snapshot["positions"], dtype=np.float64),
-        "radii": np.asarray(snapshot["radii"], dtype=np.float64),
-        "contacts": pairs("contacts"),
-        "shifts": pairs("shifts"),
-        "normal_force": np.asarray(snapshot["normal_force"], dtype=np.float64).reshape(-1),
-        "tangential_force": np.asarray(snapshot["tangential_force"],
-                                       dtype=np.float64).reshape(-1),
-    }
-    n = arrays["positions"].shape[0] if arrays["positions"].ndim else -1
-    m = arrays["contacts"].shape[0]
-    checks = {
-        "box": arrays["box"].shape == (2, 2),
-        "positions": arrays["positions"].shape == (n, 2),
-        "radii": arrays["radii"].shape == (n,),
-        "shifts": arrays["shifts"].shape == (m, 2),
-        "normal_force": arrays["normal_force"].shape == (m,),
-        "tangential_force": arrays["tangential_force"].shape == (m,),
-    }
-    if snapshot.get("velocities") is not None:
-        arrays["velocities"] = np.asarray(snapshot["velocities"], dtype=np.float64)
-        checks["velocities"] = arrays["velocities"].shape == (n, 2)
-    for key, ok in checks.items():
-        if not ok:
-            raise ValueError(
-                f"TrajectoryWriter.append: {key} has shape {arrays[key].shape}, which does not "
-                f"match N={n} particles and M={m} contacts"
-            )
+    arrays = snapshot_arrays(
+        snapshot["box"], snapshot["positions"], snapshot["radii"], snapshot["contacts"],
+        snapshot["shifts"], snapshot["normal_force"], snapshot["tangential_force"],
+        snapshot.get("velocities"), caller="TrajectoryWriter.append")
     meta = snapshot.get("meta", {})
     if isinstance(meta, np.ndarray):
         meta = meta.item()

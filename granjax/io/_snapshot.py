@@ -154,6 +154,24 @@ def write_snapshot(
     Raises:
       ValueError: if a shape does not match the format (checked before anything is written).
     """
+    arrays = snapshot_arrays(box, positions, radii, contacts, shifts, normal_force,
+                             tangential_force, velocities)
+    meta_str = meta if isinstance(meta, str) else json.dumps(dict(meta))
+    arrays["meta"] = np.asarray(meta_str)
+    arrays["format_version"] = np.asarray(SNAPSHOT_FORMAT_VERSION, np.int64)
+    return atomic_savez(path, arrays)
+
+
+def snapshot_arrays(box: Any, positions: Any, radii: Any, contacts: Any, shifts: Any,
+                    normal_force: Any, tangential_force: Any, velocities: Any = None, *,
+                    caller: str = "write_snapshot") -> dict[str, np.ndarray]:
+    """The arrays of a snapshot as the format stores them (float64, int64, contacts and
+    shifts (M, 2)), their shapes checked against one another (arguments as
+    :func:`write_snapshot`; ``velocities`` None: left out).
+
+    Raises:
+      ValueError: a shape that does not match N particles and M contacts, naming ``caller``.
+    """
     arrays = {
         "box": np.asarray(box, dtype=np.float64),
         "positions": np.asarray(positions, dtype=np.float64),
@@ -163,7 +181,7 @@ def write_snapshot(
         "normal_force": np.asarray(normal_force, dtype=np.float64).reshape(-1),
         "tangential_force": np.asarray(tangential_force, dtype=np.float64).reshape(-1),
     }
-    n = arrays["positions"].shape[0]
+    n = arrays["positions"].shape[0] if arrays["positions"].ndim else -1
     m = arrays["contacts"].shape[0]
     checks = {
         "box": arrays["box"].shape == (2, 2),
@@ -179,13 +197,10 @@ def write_snapshot(
     for key, ok in checks.items():
         if not ok:
             raise ValueError(
-                f"write_snapshot: {key} has shape {arrays[key].shape}, which does not match "
+                f"{caller}: {key} has shape {arrays[key].shape}, which does not match "
                 f"N={n} particles and M={m} contacts"
             )
-    meta_str = meta if isinstance(meta, str) else json.dumps(dict(meta))
-    arrays["meta"] = np.asarray(meta_str)
-    arrays["format_version"] = np.asarray(SNAPSHOT_FORMAT_VERSION, np.int64)
-    return atomic_savez(path, arrays)
+    return arrays
 
 
 # --- reading a snapshot's parts ---------------------------------------------------------------
