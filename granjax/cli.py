@@ -35,6 +35,7 @@ _COMMANDS: dict[str, str] = {
     "models": "granjax._commands.models",
     "shear": "granjax._commands.shear",
     "analyze": "granjax._commands.analyze",
+    "sensitivity": "granjax._commands.sensitivity",
     "reproduce": "granjax._commands.reproduce",
     "export": "granjax._commands.export",
     "validate": "granjax._commands.validate",

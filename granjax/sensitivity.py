@@ -38,6 +38,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax import lax
 
 #: The outputs differentiated (per assembly; see the module docstring).
 QUANTITIES = ("q_over_p", "q", "solid_fraction")
@@ -236,3 +237,663 @@ def meaningful_horizon(horizons, rel_errors: dict, tolerance: float = 0.01) -> i
     bad = np.nonzero(~ok)[0]
     k = hs.size if bad.size == 0 else int(bad[0])
     return int(hs[k - 1]) if k > 0 else 0
+
+
+# ---------------------------------------------------------------------------------------------
+# Any parameter, any output: forward and reverse mode over chunks with fixed lists
+# ---------------------------------------------------------------------------------------------
+
+#: Scalar parameters (one value per assembly), named as ``granjax shear``'s flags without
+#: dashes, plus ``kn`` and ``kt_ratio``; each the Params leaves it moves (see :func:`params_at`).
+PARAMETERS = {
+    "friction": "the Coulomb friction coefficient mu",
+    "kn": "the contact stiffness kn at a fixed time step, target pressure and strain rate "
+          "(kn / p varies; the Hertz law's stiffness scales with it)",
+    "kt_ratio": "kt / kn (kn fixed)",
+    "damping": "the normal damping ratio (the tangential one keeps its fraction of it)",
+    "tangential-damping": "the tangential damping ratio as a fraction of the normal one",
+    "pressure": "the target mean stress p0 / kn, the servo gain in proportion to it (as "
+                "granjax shear sets it)",
+    "increment": "the strain per step",
+}
+#: Per-disk inputs: the initial state's positions and velocities, and the radii.
+FIELDS = {
+    "position": "(N, 2) Cartesian displacement of the initial positions (length)",
+    "velocity": "(N, 2) initial peculiar velocities (length / time)",
+    "radius": "(N,) radii (length); masses in proportion to r^2, inertias to r^4",
+}
+#: The named outputs, each a smooth function of one assembly's state (history.csv's
+#: columns where they share a name): stresses (force / length), ratios, porosity.
+OUTPUTS = ("s11", "s22", "s12", "p", "q_over_p", "tau_over_p", "porosity", "solid_fraction",
+           "shear_strain", "q", "kinetic")
+#: Outputs that are not differentiated, and why.
+REFUSED = {
+    "contacts_per_disk": "piecewise constant (a count: its derivative is zero wherever it "
+                         "exists); use the critical-state estimator (critical_state)",
+    "contacts": "piecewise constant (a count); use the critical-state estimator",
+    "rattler_fraction": "piecewise constant (a count); use the critical-state estimator",
+    "assembly": "not a function of the state (the assembly's index)",
+    "strain": "not a function of the state (the stage's strain counts steps)",
+    "path_strain": "not a function of the state (counts steps)",
+    "inertial_number": "a constant of the run (set by the increment, dt and p0, not the state)",
+}
+MODES = ("forward", "reverse")
+
+
+def _canonical_parameter(name: str) -> str:
+    n = str(name).replace("_", "-")
+    return "kt_ratio" if n == "kt-ratio" else n
+
+
+def check_names(wrt: Sequence[str], outputs, mode: str = "forward") -> tuple:
+    """(wrt, outputs) checked and in canonical form (``tangential_damping`` ->
+    ``tangential-damping``); an output may be a name of :data:`OUTPUTS` or a ``(name,
+    function)`` pair, the function ``(state, params) -> scalar`` of one assembly.
+
+    Raises:
+      ValueError: an unknown parameter or output, a refused output (the reason), a mode
+        other than :data:`MODES`, nothing to differentiate.
+    """
+    if mode not in MODES:
+        raise ValueError(f"mode = {mode!r} is not one of {MODES}")
+    names = tuple(_canonical_parameter(w) for w in wrt)
+    if not names:
+        raise ValueError("wrt: no parameter given (allowed: "
+                         f"{', '.join(list(PARAMETERS) + list(FIELDS))})")
+    for w in names:
+        if w not in PARAMETERS and w not in FIELDS:
+            raise ValueError(f"wrt: {w!r} is not a parameter (allowed: "
+                             f"{', '.join(list(PARAMETERS) + list(FIELDS))})")
+    if len(set(names)) != len(names):
+        raise ValueError(f"wrt: {list(names)} names a parameter twice")
+    outs = []
+    for o in outputs:
+        if isinstance(o, tuple):
+            if len(o) != 2 or not callable(o[1]):
+                raise ValueError(f"output {o!r}: a (name, function) pair expected")
+            outs.append((str(o[0]), o[1]))
+            continue
+        if o in REFUSED:
+            raise ValueError(f"output {o!r} is refused: {REFUSED[o]}")
+        if o not in OUTPUTS:
+            raise ValueError(f"output {o!r} is not an output (allowed: {', '.join(OUTPUTS)}, "
+                             "or a (name, function) pair)")
+        outs.append(o)
+    if not outs:
+        raise ValueError(f"outputs: none given (allowed: {', '.join(OUTPUTS)})")
+    return names, tuple(outs)
+
+
+def named_outputs(state, params, tilted: bool = False) -> dict:
+    """{name: scalar} of :data:`OUTPUTS` for one assembly's state (its stress is that of its
+    last step); ``tilted``: the cell's shear strain from its tilt (else from its sides)."""
+    s = state.stress
+    s11, s22, s12 = s[0, 0], s[1, 1], 0.5 * (s[0, 1] + s[1, 0])
+    total = s11 + s22
+    if tilted:
+        shear = (state.tilt + state.flips * state.box0[0] - state.tilt0) / state.box0[1]
+    else:
+        shear = state.box[1] / state.box0[1] - state.box[0] / state.box0[0]
+    return {"s11": s11, "s22": s22, "s12": s12, "p": 0.5 * total,
+            "q_over_p": (s11 - s22) / total, "tau_over_p": 2 * s12 / total,
+            "porosity": state.porosity, "solid_fraction": 1.0 - state.porosity,
+            "shear_strain": shear, "q": 0.5 * (s11 - s22) / params.pressure_target,
+            "kinetic": state.kinetic}
+
+
+def base_inputs(state, params, wrt: Sequence[str]) -> dict:
+    """{name: (B,) or (B, N, ...)} the values of the inputs ``wrt`` in a batch: the
+    parameters read back from ``params`` (``pressure`` as p0 / kn), ``position`` zero (a
+    displacement), ``velocity`` the state's, ``radius`` the params'."""
+    law = params.law
+    zn = law.normal_damping
+    safe = jnp.where(zn != 0, zn, 1)
+    values = {
+        "friction": law.friction, "kn": law.normal_stiffness,
+        "kt_ratio": law.tangential_stiffness / law.normal_stiffness,
+        "damping": zn, "tangential-damping": jnp.where(zn != 0, law.tangential_damping / safe, 0),
+        "pressure": params.pressure_target / law.normal_stiffness,
+        "increment": params.increment,
+    }
+    out = {}
+    for w in wrt:
+        if w in values:
+            out[w] = jnp.asarray(values[w])
+        elif w == "position":
+            out[w] = jnp.zeros_like(state.velocity)
+        elif w == "velocity":
+            out[w] = jnp.asarray(state.velocity)
+        else:
+            out[w] = jnp.asarray(params.radius)
+    return out
+
+
+def _ratio(x, x0):
+    """x / x0 (1 where x0 = 0: a field that is zero stays zero)."""
+    return jnp.where(x0 != 0, x / jnp.where(x0 != 0, x0, 1), jnp.ones_like(x))
+
+
+def params_at(params, x: dict, x0: dict):
+    """One assembly's (or a batch's) :class:`~granjax.dem.integrator.Params` at the inputs
+    ``x`` (those of :func:`base_inputs`; ``x0`` their base values): each derived leaf scaled
+    by its input's ratio to the base, so that at ``x = x0`` the params are the same bits.
+
+    - ``friction``, ``damping``, ``increment``: the leaf itself (the tangential damping in
+      proportion to the normal one);
+    - ``kn``: normal, tangential and Hertz stiffnesses scaled together; ``kt_ratio``: the
+      tangential one;
+    - ``tangential-damping``: the tangential damping ratio;
+    - ``pressure``: the target and the servo gain scaled together;
+    - ``radius``: the radii, masses (r^2) and inertias (r^4).
+    """
+    law = params.law
+    changes = {}
+    if "friction" in x:
+        changes["friction"] = x["friction"]
+    kn = _ratio(x["kn"], x0["kn"]) if "kn" in x else None
+    kt = _ratio(x["kt_ratio"], x0["kt_ratio"]) if "kt_ratio" in x else None
+    if kn is not None:
+        changes.update(normal_stiffness=law.normal_stiffness * kn, hertz=law.hertz * kn)
+    if kn is not None or kt is not None:
+        f = (1 if kn is None else kn) * (1 if kt is None else kt)
+        changes["tangential_stiffness"] = law.tangential_stiffness * f
+    zn, zt = law.normal_damping, law.tangential_damping
+    if "damping" in x:
+        zt = zt * _ratio(x["damping"], x0["damping"])
+        zn = x["damping"]
+    if "tangential-damping" in x:
+        f0 = x0["tangential-damping"]
+        zt = jnp.where(f0 != 0, zt * _ratio(x["tangential-damping"], f0),
+                       zn * x["tangential-damping"])
+    if "damping" in x or "tangential-damping" in x:
+        changes.update(normal_damping=zn, tangential_damping=zt)
+    new = {"law": law._replace(**changes)} if changes else {}
+    if "pressure" in x:
+        f = _ratio(x["pressure"], x0["pressure"])
+        new.update(pressure_target=params.pressure_target * f, gain=params.gain * f)
+    if "increment" in x:
+        new["increment"] = x["increment"]
+    if "radius" in x:
+        f = x["radius"] / x0["radius"]
+        new.update(radius=x["radius"], mass=params.mass * f**2, inertia=params.inertia * f**4)
+    return params._replace(**new)
+
+
+def state_at(state, x: dict):
+    """One assembly's state with the inputs ``position`` (a Cartesian displacement, mapped
+    to fractional coordinates by the cell) and ``velocity`` of ``x`` (the forces are not
+    re-evaluated here: :func:`_start` does it)."""
+    from granjax.dem import neighbors
+
+    if "position" in x:
+        u = x["position"]
+        box = state.box
+        sy = u[:, 1] / box[1]
+        sx = (u[:, 0] - state.tilt * sy) / box[0]
+        state = state.set(position=neighbors.wrap(state.position + jnp.stack([sx, sy], -1)))
+    if "velocity" in x:
+        state = state.set(velocity=x["velocity"])
+    return state
+
+
+def _float_fields(state) -> tuple:
+    """The names of the floating fields of a DEMState (the neighbor list apart): what a
+    tangent or cotangent carries."""
+    return tuple(f for f in state.__dataclass_fields__ if f != "neighbors"
+                 and jnp.issubdtype(jnp.asarray(getattr(state, f)).dtype, jnp.inexact))
+
+
+def _split(state, fields):
+    return {f: getattr(state, f) for f in fields}
+
+
+def _output_fn(outputs, tilted):
+    """(state, params) -> (K,) the outputs of one assembly, in order."""
+    def f(state, params):
+        named = named_outputs(state, params, tilted)
+        return jnp.stack([named[o] if isinstance(o, str) else jnp.asarray(o[1](state, params),
+                                                                          state.stress.dtype)
+                          for o in outputs])
+    return f
+
+
+class _Kernels(NamedTuple):
+    start: object      # primal start (x, state0, x0, p0) -> (state, y)
+    chunk: object      # primal chunk (x, state, x0, p0) -> (state, y)
+    relist: object     # (x, state, x0, p0) -> state
+    jvp_start: object  # (x, dx, state0, x0, p0) -> (state, dD, y, dy)
+    jvp_chunk: object  # (x, dx, state, dD, x0, p0) -> (state, dD, y, dy)
+    carry: object      # (old_idx, new_idx, dD) -> dD (the springs' tangents re-aligned)
+    vjp_chunk: object  # (x, state, new_idx, cD, cy, x0, p0) -> (cx, cD)
+    vjp_start: object  # (x, state0, cD, x0, p0) -> cx
+
+
+@functools.lru_cache(maxsize=16)
+def _kernels(eng, n: int, outputs: tuple, fields: tuple) -> _Kernels:
+    """The compiled pieces of :func:`derivatives` for chunks of ``n`` steps (each mapped
+    over the batch's assemblies, one after the other: the CPU layout); the forward ones
+    push a leading axis of tangents (vmapped, the primal computed once)."""
+    from granjax.dem import neighbors
+
+    sim = eng.simulator
+    out_fn = _output_fn(outputs, eng.tilted)
+
+    def one_start(x, s0, x0, p0):
+        params = params_at(p0, x, x0)
+        st = sim.evaluate(state_at(s0, x), params)
+        return st, out_fn(st, params)
+
+    def one_chunk(x, s, x0, p0):
+        params = params_at(p0, x, x0)
+        st = sim.fixed(s, params, n)
+        return st, out_fn(st, params)
+
+    def batched(f):
+        return jax.jit(lambda *a: lax.map(lambda b: f(*b), a))
+
+    def one_relist(x, s, x0, p0):
+        return sim.relist(s, params_at(p0, x, x0))
+
+    def one_jvp_start(x, dx, s0, x0, p0):
+        def f(x):
+            st, y = one_start(x, s0, x0, p0)
+            return (_split(st, fields), y), st
+
+        def push(d):
+            _, tangent, _ = jax.jvp(f, (x,), (d,), has_aux=True)
+            return tangent
+
+        (_, y), st = f(x)
+        dD, dy = jax.vmap(push)(dx)
+        return st, dD, y, dy
+
+    def one_jvp_chunk(x, dx, s, dD, x0, p0):
+        def f(x, D):
+            st, y = one_chunk(x, s.set(**D), x0, p0)
+            return (_split(st, fields), y), st
+
+        def push(d, e):
+            _, tangent, _ = jax.jvp(f, (x, _split(s, fields)), (d, e), has_aux=True)
+            return tangent
+
+        (_, y), st = f(x, _split(s, fields))
+        dD1, dy = jax.vmap(push)(dx, dD)
+        return st, dD1, y, dy
+
+    def one_carry(old_idx, new_idx, dD):
+        m = old_idx.shape  # (2, C)
+        del m
+        n_disks = dD["position"].shape[-2]
+        hist = jax.vmap(lambda h: neighbors.carry_history(old_idx, h, new_idx, n_disks))(
+            dD["history"])
+        return {**dD, "history": hist}
+
+    def one_vjp_chunk(x, s, new_idx, cD, cy, x0, p0):
+        n_disks = s.position.shape[0]
+
+        def f(x, D):
+            st, y = one_chunk(x, s.set(**D), x0, p0)
+            D1 = _split(st, fields)
+            D1["history"] = neighbors.carry_history(st.neighbors.idx, D1["history"], new_idx,
+                                                    n_disks)
+            return D1, y
+
+        _, pull = jax.vjp(f, x, _split(s, fields))
+        return pull((cD, cy))
+
+    def one_vjp_start(x, s0, cD, x0, p0):
+        def f(x):
+            st, _ = one_start(x, s0, x0, p0)
+            return _split(st, fields)
+
+        _, pull = jax.vjp(f, x)
+        return pull(cD)[0]
+
+    return _Kernels(batched(one_start), batched(one_chunk), batched(one_relist),
+                    batched(one_jvp_start), batched(one_jvp_chunk), batched(one_carry),
+                    batched(one_vjp_chunk), batched(one_vjp_start))
+
+
+class Sensitivity(NamedTuple):
+    """The derivative of one output with respect to one input, per assembly.
+
+    Attributes:
+      output, wrt: the names.
+      mode: ``"forward"`` or ``"reverse"``.
+      horizons: (H,) steps at which it was taken.
+      value: (H, B) the output.
+      derivative: (H, B) d(output)/d(input) of each assembly's own input (a parameter), or
+        for a per-disk input (:data:`FIELDS`) the directional derivative along
+        ``direction``; ``gradient`` holds the whole map.
+      gradient: for a per-disk input in reverse mode, (H, B, N, ...) d(output)/d(input);
+        else None.
+      direction: for a per-disk input, (B, N, ...) the unit direction of ``derivative``
+        and of the finite difference (normal random, unit norm per assembly); else None.
+      finite_difference: (H, B) the central difference (y(x + h) − y(x − h)) / 2h (one-sided
+        (y(x + h) − y(x)) / h at an input that must stay >= 0 and is 0), or None.
+      relative_error: (H,) :func:`rel_error` of derivative against finite_difference, the
+        denominator floored at the difference's rounding level, or None.
+      horizon: (B,) int, per assembly the largest horizon up to which (it and every shorter
+        one) |derivative − finite_difference| <= tolerance · max(|finite_difference|,
+        rounding level); 0 where the first fails; or None.
+      step: (B,) the finite difference's h in the input's units, or None.
+    """
+
+    output: str
+    wrt: str
+    mode: str
+    horizons: np.ndarray
+    value: np.ndarray
+    derivative: np.ndarray
+    gradient: np.ndarray | None = None
+    direction: np.ndarray | None = None
+    finite_difference: np.ndarray | None = None
+    relative_error: np.ndarray | None = None
+    horizon: np.ndarray | None = None
+    step: np.ndarray | None = None
+
+
+#: Inputs that must stay >= 0 (a central difference at 0 becomes one-sided).
+_NONNEGATIVE = ("friction", "damping", "tangential-damping")
+
+
+def _check_horizons(horizons) -> np.ndarray:
+    hs = np.array(sorted({int(h) for h in np.atleast_1d(horizons)}))
+    if hs.size == 0 or hs[0] < 1:
+        raise ValueError(f"steps: horizons must be positive integers, got "
+                         f"{np.atleast_1d(horizons).tolist()}")
+    return hs
+
+
+def _primal(eng, state, params, x, x0, horizons, chunk, outputs, fields, stage):
+    """(H, B, K) outputs of runs from ``state`` at the inputs ``x``."""
+    from granjax.dem import engine
+
+    k0 = _kernels(eng, 0, outputs, fields)
+    st, _ = k0.start(x, state, x0, params)
+    pieces = list(_pieces(horizons, chunk))
+    values = []
+    for p, (n, record) in enumerate(pieces):
+        st, y = _kernels(eng, n, outputs, fields).chunk(x, st, x0, params)
+        engine.raise_errors(st, stage)
+        if record:
+            values.append(np.asarray(y, np.float64))
+        if p + 1 < len(pieces):
+            st = k0.relist(x, st, x0, params)
+    return np.stack(values)
+
+
+def _forward(eng, state, params, x0, dx, horizons, chunk, outputs, fields, stage):
+    """(values (H, B, K), tangents (H, B, P, K)) along the P directions ``dx`` ({name:
+    (B, P, ...)})."""
+    from granjax.dem import engine
+
+    k0 = _kernels(eng, 0, outputs, fields)
+    st, dd, _, _ = k0.jvp_start(x0, dx, state, x0, params)
+    pieces = list(_pieces(horizons, chunk))
+    values, tangents = [], []
+    for p, (n, record) in enumerate(pieces):
+        st, dd, y, dy = _kernels(eng, n, outputs, fields).jvp_chunk(x0, dx, st, dd, x0, params)
+        engine.raise_errors(st, stage)
+        if record:
+            values.append(np.asarray(y, np.float64))
+            tangents.append(np.asarray(dy, np.float64))
+        if p + 1 < len(pieces):
+            new = k0.relist(x0, st, x0, params)
+            dd = k0.carry(st.neighbors.idx, new.neighbors.idx, dd)
+            st = new
+    return np.stack(values), np.stack(tangents)
+
+
+def _reverse(eng, state, params, x0, horizons, chunk, outputs, fields, stage):
+    """(values (H, B, K), {name: (H, K, B, ...)} gradients): one backward sweep per horizon
+    and output, through the chunks' states kept at their starts (memory: one state per
+    chunk, and one chunk's steps of one assembly inside its vjp)."""
+    from granjax.dem import engine
+
+    k0 = _kernels(eng, 0, outputs, fields)
+    st, _ = k0.start(x0, state, x0, params)
+    pieces = list(_pieces(horizons, chunk))
+    starts, ends, values, records = [], [], [], []
+    for p, (n, record) in enumerate(pieces):
+        starts.append(st)
+        end, y = _kernels(eng, n, outputs, fields).chunk(x0, st, x0, params)
+        engine.raise_errors(end, stage)
+        if record:
+            values.append(np.asarray(y, np.float64))
+            records.append(p)
+        st = k0.relist(x0, end, x0, params) if p + 1 < len(pieces) else end
+        ends.append(st.neighbors.idx)
+    b, k = values[0].shape
+    dtype = params.dt.dtype
+    zero_d = jax.tree_util.tree_map(jnp.zeros_like, _split(starts[0], fields))
+    grads = {w: [] for w in x0}
+    for top in records:
+        per_output = {w: [] for w in x0}
+        for q in range(k):
+            cy_top = jnp.zeros((b, k), dtype).at[:, q].set(1)
+            cd, total = zero_d, jax.tree_util.tree_map(jnp.zeros_like, x0)
+            for p in range(top, -1, -1):
+                kern = _kernels(eng, pieces[p][0], outputs, fields)
+                cy = cy_top if p == top else jnp.zeros_like(cy_top)
+                cx, cd = kern.vjp_chunk(x0, starts[p], ends[p], cd, cy, x0, params)
+                total = jax.tree_util.tree_map(jnp.add, total, cx)
+            cx = k0.vjp_start(x0, state, cd, x0, params)
+            total = jax.tree_util.tree_map(jnp.add, total, cx)
+            for w in x0:
+                per_output[w].append(np.asarray(total[w], np.float64))
+        for w in x0:
+            grads[w].append(np.stack(per_output[w]))
+    return np.stack(values), {w: np.stack(v) for w, v in grads.items()}
+
+
+def _directions(x0: dict, wrt, seed: int) -> dict:
+    """{name: (B, N, ...)} a unit random direction per assembly for each per-disk input."""
+    rng = np.random.default_rng(seed)
+    out = {}
+    for w in wrt:
+        if w in FIELDS:
+            shape = np.shape(x0[w])
+            u = rng.standard_normal(shape)
+            norm = np.sqrt(np.sum(u.reshape(shape[0], -1) ** 2, axis=1))
+            out[w] = u / norm.reshape((-1,) + (1,) * (len(shape) - 1))
+    return out
+
+
+def _fd_steps(x0: dict, params, wrt, step: float) -> dict:
+    """{name: (B,)} h of each input: ``step`` relative to |x0| for a parameter (``step``
+    itself where x0 = 0), ``step`` d_small (or d_small / t_c for velocities) for a per-disk
+    input."""
+    out = {}
+    length = np.asarray(params.length_unit, np.float64)
+    for w in wrt:
+        if w in FIELDS:
+            scale = length / np.asarray(params.time_unit, np.float64) if w == "velocity" \
+                else length
+            out[w] = step * scale
+        else:
+            v = np.abs(np.asarray(x0[w], np.float64))
+            out[w] = step * np.where(v > 0, v, 1.0)
+    return out
+
+
+def derivatives_of(eng, state, params, wrt: Sequence[str], outputs=("q_over_p",),
+                   horizons: Sequence[int] = (100,), *, mode: str = "forward",
+                   chunk: int = 100, check: bool = True, step: float = 1e-6,
+                   tolerance: float = 0.01, seed: int = 0,
+                   stage: str = "sensitivity") -> dict:
+    """Derivatives of outputs after ``horizons`` steps of a batch with respect to inputs.
+
+    The run from ``state`` (its forces first re-evaluated at the inputs,
+    :meth:`Simulator.evaluate`) goes in chunks of at most ``chunk`` steps; inside a chunk
+    the neighbor lists are held fixed (:meth:`Simulator.fixed`: a step that would need a
+    rebuild stops the run loudly, as an overflow does), between chunks they are rebuilt and
+    the springs (and their tangents or cotangents) carried over.
+
+    - forward (``jax.jvp``): one pass carries a tangent for every scalar parameter and a
+      random direction of every per-disk input together (memory independent of the
+      horizon, time about (1 + 0.6 P) plain runs for P tangents);
+    - reverse (``jax.vjp``): the chunks' starting states are kept (memory grows with the
+      number of chunks, not of steps); one backward sweep per output and horizon gives the
+      derivative with respect to every input at once (the whole (N, 2) map of a per-disk
+      input), each chunk's steps recomputed inside its vjp (``jax.checkpoint`` by chunk).
+
+    Args:
+      eng: the engine of the stage (:func:`granjax.dem.engine.engine_for`; frictional where
+        ``friction`` is differentiated).
+      state, params: the batch at the start (leading assembly axis), its params.
+      wrt: names of :data:`PARAMETERS` and :data:`FIELDS`.
+      outputs: names of :data:`OUTPUTS` or (name, function(state, params) -> scalar) pairs.
+      horizons: steps from the start at which to take the derivatives.
+      mode: ``"forward"`` or ``"reverse"``.
+      chunk: the most steps between list rebuilds (shorter if a disk moves half the skin in
+        fewer; in reverse mode also the steps whose residuals one vjp holds).
+      check: also the central finite differences (two plain runs per input) and the
+        relative error and horizon of each derivative.
+      step: the finite difference's relative h (:func:`_fd_steps`).
+      tolerance: the relative error up to which a horizon counts as meaningful.
+      seed: the seed of the per-disk inputs' directions.
+      stage: the name in error messages.
+
+    Returns:
+      {(output name, input name): :class:`Sensitivity`}.
+
+    Raises:
+      ValueError: a bad name, horizon, chunk or step (before any run).
+      DEMError: a loud failure of a run (naming the assembly and the step).
+    """
+    wrt, outputs = check_names(wrt, outputs, mode)
+    hs = _check_horizons(horizons)
+    if int(chunk) < 1:
+        raise ValueError(f"chunk = {chunk} must be >= 1")
+    if not step > 0:
+        raise ValueError(f"step = {step} must be > 0 (the finite difference's relative h)")
+    fields = _float_fields(state)
+    x0 = base_inputs(state, params, wrt)
+    dirs = _directions(x0, wrt, seed)
+    names = [o if isinstance(o, str) else o[0] for o in outputs]
+    b = np.shape(params.dt)[0]
+    grads = None
+    if mode == "forward":
+        p = len(wrt)
+        dx = {}
+        for k, w in enumerate(wrt):
+            shape = np.shape(x0[w])
+            d = np.zeros((b, p) + shape[1:])
+            d[:, k] = dirs[w] if w in FIELDS else 1.0
+            dx[w] = jnp.asarray(d, x0[w].dtype)
+        values, tangents = _forward(eng, state, params, x0, dx, hs, int(chunk), outputs,
+                                    fields, stage)
+        deriv = {w: tangents[:, :, k, :] for k, w in enumerate(wrt)}  # (H, B, K)
+    else:
+        values, grads = _reverse(eng, state, params, x0, hs, int(chunk), outputs, fields,
+                                 stage)
+        deriv = {}
+        for w in wrt:
+            g = grads[w]  # (H, K, B, ...)
+            if w in FIELDS:
+                u = dirs[w][None, None]
+                d = np.sum((g * u).reshape(g.shape[:3] + (-1,)), axis=-1)
+            else:
+                d = g
+            deriv[w] = np.moveaxis(d, 1, 2)  # (H, B, K)
+    fd = rel = horizon = hsteps = None
+    result = {}
+    if check:
+        hsteps = _fd_steps(x0, params, wrt, step)
+        eps = float(jnp.finfo(params.dt.dtype).eps)
+    for w in wrt:
+        if check:
+            h = hsteps[w]
+            hb = jnp.asarray(h.reshape((-1,) + (1,) * (np.ndim(x0[w]) - 1)), x0[w].dtype)
+            e = jnp.asarray(dirs[w], x0[w].dtype) if w in FIELDS else 1.0
+            plus = {**x0, w: x0[w] + hb * e}
+            one_sided = (np.asarray(x0[w]) == 0) if w in _NONNEGATIVE else np.zeros(b, bool)
+            minus = {**x0, w: jnp.where(jnp.asarray(one_sided).reshape(np.shape(hb)), x0[w],
+                                        x0[w] - hb * e)}
+            yp = _primal(eng, state, params, plus, x0, hs, int(chunk), outputs, fields, stage)
+            ym = _primal(eng, state, params, minus, x0, hs, int(chunk), outputs, fields,
+                         stage)
+            width = np.where(one_sided, 1.0, 2.0) * h  # (B,)
+            fd = (yp - ym) / width[None, :, None]
+        for k, name in enumerate(names):
+            kw = {}
+            if check:
+                f, ad, dq = values[:, :, k], deriv[w][:, :, k], fd[:, :, k]
+                floor = eps * np.max(np.abs(f) / h[None, :], axis=-1)
+                rel = rel_error(ad, dq, floor)
+                per = np.abs(ad - dq) <= tolerance * np.maximum(np.abs(dq), floor[:, None])
+                ok = np.cumprod(per, axis=0).astype(bool)  # (H, B)
+                count = ok.sum(axis=0)
+                horizon = np.where(count > 0, hs[np.maximum(count - 1, 0)], 0)
+                kw = {"finite_difference": dq, "relative_error": rel, "horizon": horizon,
+                      "step": h}
+            grad = None
+            if grads is not None and w in FIELDS:
+                grad = grads[w][:, k]
+            result[(name, w)] = Sensitivity(
+                name, w, mode, hs, values[:, :, k], deriv[w][:, :, k], grad,
+                dirs.get(w), **kw)
+    return result
+
+
+def default_horizons(steps: int, chunk: int) -> np.ndarray:
+    """The horizons checked up to ``steps``: ``chunk`` times 1, 3, 10, 30, ... below
+    ``steps``, and ``steps`` (so that every piece but the last is one chunk long)."""
+    steps, chunk = int(steps), int(chunk)
+    if steps < 1:
+        raise ValueError(f"steps = {steps} must be >= 1")
+    if chunk < 1:
+        raise ValueError(f"chunk = {chunk} must be >= 1")
+    hs, k = [], 0
+    while True:
+        m = (1, 3)[k % 2] * 10 ** (k // 2)
+        if m * chunk >= steps:
+            break
+        hs.append(m * chunk)
+        k += 1
+    return np.array(hs + [steps])
+
+
+def derivatives(stage, assemblies, wrt: Sequence[str], outputs=("q_over_p",),
+                steps: int = 1000, *, horizons: Sequence[int] | None = None,
+                mode: str = "forward", chunk: int = 100, check: bool = True,
+                step: float = 1e-6, tolerance: float = 0.01, seed: int = 0) -> dict:
+    """Derivatives of a stage's outputs with respect to parameters or initial fields, after
+    ``steps`` steps from the assemblies' states (:func:`derivatives_of` on the stage's
+    recipe, :func:`granjax.dem.loop.prepare`).
+
+    Args:
+      stage: a :class:`granjax.dem.stages.Stage` (its strain is not used: the run is
+        ``steps`` long), or a Scene (its biaxial stage).
+      assemblies: :class:`granjax.dem.Assemblies` (a compaction's or packings' result).
+      wrt, outputs, mode, chunk, check, step, tolerance, seed: as :func:`derivatives_of`.
+      steps: the horizon (steps); ``horizons``: those checked (default
+        :func:`default_horizons`, which ends at ``steps``).
+
+    Returns:
+      {(output name, input name): :class:`Sensitivity`}, on the first JAX device.
+    """
+    import dataclasses as _dc
+
+    from granjax.dem import engine as _engine
+    from granjax.dem import loop, stages
+    from granjax.dem.scene import Scene
+
+    wrt, outputs = check_names(wrt, outputs, mode)
+    hs = default_horizons(steps, chunk) if horizons is None else _check_horizons(horizons)
+    if isinstance(stage, Scene):
+        stage = stages.Biaxial()
+    if hasattr(stage, "strain") and getattr(stage, "cycles", None) is None:
+        stage = _dc.replace(stage, strain=0.5)  # any reach: the run stops at the horizon
+    asm = assemblies
+    eng, params, state, _, _ = loop.prepare(stage, asm, chunk_length=int(chunk), devices=1)
+    if eng.frictionless and "friction" in wrt:
+        # the frictional kernel (the lists are the same jax-md object's: one list radius)
+        eng = _engine.engine_for(asm.scene, stage.control, chunk_length=int(chunk), devices=1)
+    params = params._replace(final_step=jnp.full_like(params.final_step, -1))
+    device = jax.devices()[0]
+    state, params = jax.device_put((state, params), device)
+    return derivatives_of(eng, state, params, wrt, outputs, hs, mode=mode, chunk=chunk,
+                          check=check, step=step, tolerance=tolerance, seed=seed,
+                          stage=f"sensitivity ({stage.name})")

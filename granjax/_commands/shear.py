@@ -166,16 +166,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_process_arguments(parser)  # --coordinator, --num-processes, --process-id
 
 
-def _fail(name: str, message: str) -> int:
-    return fail("shear", name, message)
+def _fail(name: str, message: str, command: str = "shear") -> int:
+    return fail(command, name, message)
 
 
-def _validate(args) -> int:
-    """Exit status 2 with a message naming the argument; 0 if all is well (no JAX here)."""
+_fail_as = _fail
+
+
+def _validate(args, command: str = "shear") -> int:
+    """Exit status 2 with a message naming the argument; 0 if all is well (no JAX here).
+    ``command``: the command the messages name (another command's flags shared with
+    ``granjax shear``, the others at their defaults)."""
+    import functools
+
     from granjax import runs
     from granjax.dem.scene import STABILITY_LIMIT
 
-    status = check_finite("shear", args)
+    _fail = functools.partial(_fail_as, command=command)
+    status = check_finite(command, args)
     if status:
         return status
     if args.assemblies < 1:
@@ -232,7 +240,7 @@ def _validate(args) -> int:
         reach = strain
     if args.constant_volume and args.protocol != "simple-shear":
         return _fail("--constant-volume", "applies to --protocol simple-shear")
-    status = check_snapshots("shear", args.snapshots, reach)
+    status = check_snapshots(command, args.snapshots, reach)
     if status:
         return status
     for name in ("pressure", "normal_stiffness", "stiffness_ratio", "density",
@@ -290,7 +298,7 @@ def _validate(args) -> int:
         return _fail("--indentation", "applies to a new run, not to --resume")
     if args.devices is not None and args.devices < 1:
         return _fail("--devices", f"{args.devices} must be >= 1")
-    status = check_processes("shear", args)
+    status = check_processes(command, args)
     if status:
         return status
     if args.resume and args.cluster.process_id == 0 and not any(
@@ -405,6 +413,48 @@ def _resumed_stage(args):
     return saved
 
 
+def new_scene(args, snapshots, reach: float):
+    """The Scene of a new run from the flags shared by the commands that compact or read
+    packings (``granjax shear``, ``granjax sensitivity``). Sets ``args.damping`` (the damping
+    ratios of --damping or --restitution). Raises ValueError (a defective combination)."""
+    from granjax.dem.scene import Scene
+
+    sizes = {} if args.diameters is None else {
+        "diameters": tuple(args.diameters), "size_distribution": args.size_distribution,
+        "fractions": None if args.fractions is None else tuple(args.fractions),
+        "size_spread": args.size_spread}
+    args.damping = _damping(args)
+    scene = Scene(friction=args.friction[0], increment=args.increment[0],
+                  strain=reach, snapshot_strains=snapshots, dt_ratio=args.dt_ratio,
+                  damping_ratio=args.damping[0], dtype=args.dtype,
+                  pressure=args.pressure[0], normal_stiffness=args.normal_stiffness[0],
+                  stiffness_ratio=args.stiffness_ratio[0],
+                  tangential_damping=args.tangential_damping[0], density=args.density,
+                  inertia_factor=args.inertia_factor, law=args.law,
+                  modulus=args.modulus, poisson_ratio=args.poisson_ratio,
+                  **sizes).with_disks(args.disks)
+    return scene.with_compaction(args.compaction)
+
+
+def new_packings(args, scene, quiet: bool):
+    """(scene, Assemblies) of a new run: --initial's files, or the compaction of --assemblies
+    mixtures (seeds from --seed; --indentation's pressure). Raises ValueError (the files)."""
+    from granjax.dem import compact, pressure_for_indentation
+
+    seeds = [args.seed + k for k in range(args.assemblies)]
+    values = _per_assembly(args)
+    if args.initial is not None:
+        from granjax.dem.assemblies import from_files
+
+        packed = from_files(args.initial, base=scene, **values)
+        return packed.scene, packed
+    if args.indentation is None:
+        return scene, compact(scene, seeds, progress=not quiet, devices=args.devices, **values)
+    return pressure_for_indentation(scene, seeds, args.indentation,
+                                    friction=values["friction"], progress=not quiet,
+                                    devices=args.devices)
+
+
 def _run(args, writes: bool, quiet: bool) -> int:
     import dataclasses
 
@@ -448,29 +498,15 @@ def _run(args, writes: bool, quiet: bool) -> int:
         snaps = Scene().snapshot_strains if args.snapshots is None else tuple(args.snapshots)
         if args.snapshots is None:
             snaps = tuple(s for s in snaps if s <= reach + 1e-12)
-        sizes = {} if args.diameters is None else {
-            "diameters": tuple(args.diameters), "size_distribution": args.size_distribution,
-            "fractions": None if args.fractions is None else tuple(args.fractions),
-            "size_spread": args.size_spread}
         try:
-            args.damping = _damping(args)
-            scene = Scene(friction=args.friction[0], increment=args.increment[0],
-                          strain=reach, snapshot_strains=snaps, dt_ratio=args.dt_ratio,
-                          damping_ratio=args.damping[0], dtype=args.dtype,
-                          pressure=args.pressure[0], normal_stiffness=args.normal_stiffness[0],
-                          stiffness_ratio=args.stiffness_ratio[0],
-                          tangential_damping=args.tangential_damping[0], density=args.density,
-                          inertia_factor=args.inertia_factor, law=args.law,
-                          modulus=args.modulus, poisson_ratio=args.poisson_ratio,
-                          **sizes).with_disks(args.disks)
-            scene = scene.with_compaction(args.compaction)
+            scene = new_scene(args, snaps, reach)
         except ValueError as e:
             return _fail("arguments", str(e))
 
     if scene.dtype == "float64":
         jax.config.update("jax_enable_x64", True)
     from granjax import io
-    from granjax.dem import DEMError, compact, pressure_for_indentation, shear
+    from granjax.dem import DEMError, shear
     from granjax.runs import HISTORY_COLUMNS
 
     if args.devices is not None and args.devices > len(jax.local_devices()):
@@ -487,24 +523,13 @@ def _run(args, writes: bool, quiet: bool) -> int:
                            stage=_resumed_stage(args), trajectory=args.trajectory)
             wall["shear"] = time.perf_counter() - t0
         else:
-            seeds = [args.seed + k for k in range(args.assemblies)]
-            values = _per_assembly(args)
             t0 = time.perf_counter()
-            if args.initial is not None:
-                from granjax.dem.assemblies import from_files
-
-                try:
-                    packed = from_files(args.initial, base=scene, **values)
-                except ValueError as e:
-                    return _fail("--initial", str(e))
-                scene = packed.scene
-            elif args.indentation is None:
-                packed = compact(scene, seeds, progress=not quiet, devices=args.devices,
-                                 **values)
-            else:
-                scene, packed = pressure_for_indentation(
-                    scene, seeds, args.indentation, friction=values["friction"],
-                    progress=not quiet, devices=args.devices)
+            try:
+                scene, packed = new_packings(args, scene, quiet)
+            except ValueError as e:
+                if args.initial is None:
+                    raise
+                return _fail("--initial", str(e))
             wall["compaction"] = time.perf_counter() - t0
             if writes:
                 with runs.stop_when_full(args.out, runs.COMPACTION):

@@ -61,12 +61,17 @@ NONFINITE = 1
 OVERLAP = 2
 NEIGHBOR_OVERFLOW = 4
 CELL_TOO_SMALL = 8
+#: Set by :meth:`Simulator.fixed` only: a disk moved far enough that the list, held fixed
+#: through a differentiated chunk, may miss a contact (shorten the chunk).
+STALE_LIST = 16
 
 ERROR_NAMES = {
     NONFINITE: "non-finite state",
     OVERLAP: "overlap beyond the limit",
     NEIGHBOR_OVERFLOW: "neighbor-list overflow",
     CELL_TOO_SMALL: "cell side below twice the neighbor-list radius (minimum image invalid)",
+    STALE_LIST: "neighbor list stale inside a differentiated chunk (a disk moved more than "
+                "half the skin; use shorter chunks)",
 }
 
 
@@ -191,11 +196,20 @@ class Simulator(NamedTuple):
     assembly; ``tilt`` for a tilted cell control),
     ``step(state, params) -> state`` (a batch, leading assembly axis; frozen assemblies
     kept) and ``run(state, params, n_steps) -> state`` (one assembly, up to ``n_steps``
-    steps, stopping after an error or ``done``)."""
+    steps, stopping after an error or ``done``); for derivatives, ``fixed(state, params,
+    n_steps) -> state`` (one assembly, exactly ``n_steps`` (static) steps with its neighbor
+    list held fixed, a ``lax.scan``: reverse-differentiable; a step that would need a rebuild
+    sets :data:`STALE_LIST`), ``relist(state, params) -> state`` (one assembly's list rebuilt,
+    its springs carried over: a map linear in the history) and ``evaluate(state, params) ->
+    state`` (one assembly's forces, stress and counts at its positions and velocities, the
+    springs not advanced: a state made consistent with other positions or parameters)."""
 
     init: Callable
     step: Callable
     run: Callable
+    fixed: Callable | None = None
+    relist: Callable | None = None
+    evaluate: Callable | None = None
 
 
 class Geometry(NamedTuple):
@@ -596,7 +610,35 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
         return lax.cond(jnp.all(active), advance,
                         lambda s: _tree_where_batch(active, advance(s), s), state)
 
-    return Simulator(init, step, run)
+    def fixed(state: DEMState, params: Params, n_steps: int) -> DEMState:
+        """Exactly ``n_steps`` (a Python int) steps of one assembly with its list held fixed:
+        the arithmetic of :func:`run`'s steps between rebuilds (the pair constants once, the
+        stress, porosity and contact count at the end); a step whose list would need a
+        rebuild sets :data:`STALE_LIST` (its forces are still exact if no pair outside the
+        list touches; the run is to be refused). No freeze: the caller raises on errors."""
+        cache = pair_cache(state.neighbors.idx, params, hertz)
+
+        def body(s, _):
+            pred, need = _predict(s, params)
+            new = _correct(pred, params, cache=cache, lean=True)
+            first = (new.error == 0) & need
+            new = new.set(error=new.error | jnp.where(need, STALE_LIST, 0).astype(jnp.int32),
+                          error_step=jnp.where(first, new.step, new.error_step))
+            return new, None
+
+        end, _ = lax.scan(body, state, None, length=int(n_steps))
+        return _counts(end.set(stress=contact_stress(end, tilted)), params)
+
+    def relist(state: DEMState, params: Params) -> DEMState:
+        """One assembly's list rebuilt at its present positions (springs carried over)."""
+        nb = _rebuild_fields(_fields(state), state.position, state.box, params.radius,
+                             state.tilt)
+        return _with_fields(state, nb)
+
+    def evaluate(state: DEMState, params: Params) -> DEMState:
+        return _correct(state, params, advance=False)
+
+    return Simulator(init, step, run, fixed, relist, evaluate)
 
 
 def _tree_where_batch(pred, new, old):
