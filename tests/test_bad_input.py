@@ -4,9 +4,10 @@ A command-line row runs ``granjax.cli.main(ARGV)`` in this process and must exit
 non-zero status (2), print a message naming the argument or the file and what is allowed,
 compile nothing (no ``/jax/core/compile/*`` event of :mod:`jax.monitoring`), reach no
 simulation, analysis or export (those entry points raise here), and leave every folder as it
-was (``--out`` absent). A ``granjax shear`` / ``granjax reproduce`` row is also answered
-before JAX is imported (one subprocess runs them all). An API row calls the public function
-and must raise ValueError with that message, compiling nothing. The API's own unit cases
+was (``--out`` absent). A ``granjax shear`` / ``reproduce`` / ``sensitivity`` row is also
+answered before JAX is imported (one subprocess runs them all). An API row calls the public
+function and must raise ValueError with that message, compiling nothing. The API's own unit
+cases
 stay beside their modules (tests/test_dem_sizes.py, test_entropy_models.py,
 test_topology_graph.py, ...); here are the rows they lack.
 
@@ -199,6 +200,20 @@ TABLE: tuple[Bad, ...] = (
         "--seeds -1: expected >= 0"),
     Bad("negative worker count", "analyze GOOD.npz --out OUT --jobs -1",
         "--jobs -1: expected >= 0, 0 for one per core"),
+    # granjax sensitivity
+    Bad("an unknown parameter", "sensitivity --out OUT --wrt mu",
+        "--wrt: 'mu' is not a parameter"),
+    Bad("an unknown output", "sensitivity --out OUT --wrt friction --output stress",
+        "--output: output 'stress' is not an output"),
+    Bad("a piecewise-constant output", "sensitivity --out OUT --wrt friction --output "
+        "contacts_per_disk", "--output: output 'contacts_per_disk' is refused: piecewise "
+        "constant"),
+    Bad("no steps", "sensitivity --out OUT --wrt friction --steps 0",
+        "--steps: 0 must be >= 1"),
+    Bad("a finite-difference step of 0", "sensitivity --out OUT --wrt friction --step 0",
+        "--step: 0.0 must be > 0"),
+    Bad("a scene flag out of range", "sensitivity --out OUT --wrt kn --disks 1",
+        "granjax sensitivity: error: --disks: 1 must be >= 2"),
     # granjax export
     Bad("export of a folder that does not exist", "export MISSING --format lammps --out OUT",
         "MISSING: no such file or folder"),
@@ -388,9 +403,9 @@ def test_a_bad_api_input_is_refused_before_any_compile(row, tmp_path, compiles):
 
 
 def test_shear_and_reproduce_refuse_before_jax_starts(tmp_path):
-    """The shear and reproduce rows in one fresh interpreter: each exits 2 with its message,
+    """The shear, reproduce and sensitivity rows in one fresh interpreter: each exits 2 with its message,
     and JAX is never imported."""
-    rows = [row for row in CLI if row.argv.split()[0] in ("shear", "reproduce")
+    rows = [row for row in CLI if row.argv.split()[0] in ("shear", "reproduce", "sensitivity")
             and "--config" not in row.argv  # argparse ends the interpreter for these
             and not row.message.startswith("argument ")]
     places = _places(tmp_path)

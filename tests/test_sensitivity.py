@@ -60,3 +60,151 @@ def test_rel_error_and_meaningful_horizon():
     assert sensitivity.meaningful_horizon([10], {"a": [1.0]}) == 0
     with pytest.raises(ValueError, match="positive"):
         list(sensitivity._pieces([0, 5], 8))
+
+
+# --- any parameter, any output: forward and reverse mode ------------------------------------
+
+INPUTS = tuple(sensitivity.PARAMETERS) + ("position", "velocity")
+OUTS = ("q_over_p", "solid_fraction", "s11")
+HORIZONS = (10, 30)  # pieces of one chunk length (10): one compile of each kernel
+
+
+@pytest.fixture(scope="module")
+def prepared(packed):
+    """The biaxial stage's engine, state and params (as granjax.sensitivity.derivatives and
+    the command prepare them: the command's test below reuses the compiled kernels)."""
+    from granjax.dem import Biaxial, loop
+
+    eng, params, state, _, _ = loop.prepare(Biaxial(increment=1e-5, strain=0.5), packed,
+                                            chunk_length=10, devices=1)
+    import jax
+
+    params = params._replace(final_step=jnp.full_like(params.final_step, -1))
+    return (eng,) + tuple(jax.device_put((state, params), jax.devices()[0]))
+
+
+@pytest.fixture(scope="module")
+def forward(packed):
+    from granjax.dem import Biaxial
+
+    return sensitivity.derivatives(Biaxial(increment=1e-5, strain=0.25), packed, INPUTS + ("radius",),
+                                   OUTS, horizons=HORIZONS, chunk=10)
+
+
+@pytest.fixture(scope="module")
+def reverse(prepared):
+    return sensitivity.derivatives_of(*prepared, INPUTS + ("radius",), OUTS, HORIZONS,
+                                      chunk=10, mode="reverse", check=False)
+
+
+def test_forward_matches_central_differences_for_every_parameter(forward):
+    eps = float(jnp.finfo(jnp.float64).eps)
+    for out in OUTS:
+        for w in INPUTS:
+            s = forward[(out, w)]
+            ad, fd, f, h = s.derivative, s.finite_difference, s.value, s.step
+            if w in sensitivity.FIELDS:
+                # a random displacement of every disk opens or closes some near-contact
+                # within ±h (1e-6 d_small) by 30 steps: a closing contact's dashpot force
+                # jumps, the difference sees the jump, the tangent the branch (the
+                # difference 3e-3 apart at 30 steps, h = 1e-6; 7e-5 at h = 1e-9): the first
+                # horizon only
+                ad, fd, f = ad[:1], fd[:1], f[:1]
+            assert np.all(np.isfinite(ad)), (out, w)
+            assert np.max(np.abs(fd)) > 0, (out, w)  # every input moves every output
+            # the rounding of the two runs (~100 ulp of f after 30 steps, over 2h; for the
+            # per-disk inputs also the rounding of x + h u, eps |s| / (h / L) ~ 1e-9 of it),
+            # truncation h^2 f''' / 6 (negligible at h = 1e-6 of the input) and no contact
+            # event within ±h at these horizons (rel. errors 1e-8 .. 1e-4 measured)
+            bound = 100 * eps * np.abs(f) / h[None, :] + 1e-3 * np.abs(fd)
+            assert np.all(np.abs(ad - fd) <= bound), (out, w, ad, fd)
+            if w in sensitivity.PARAMETERS:
+                assert np.all(s.horizon == HORIZONS[-1]), (out, w, s.relative_error)
+
+
+def test_reverse_is_the_transpose_of_forward(forward, reverse):
+    # <v, J u> = <J^T v, u>: forward pushes u (1 for a parameter, a random unit field for
+    # a per-disk input), reverse pulls v = 1 on each output; the same sums in another
+    # order, so they agree to round-off (a few hundred ulp over 30 steps)
+    for key, f in forward.items():
+        r = reverse[key]
+        np.testing.assert_allclose(r.value, f.value, rtol=0, atol=0)
+        scale = np.max(np.abs(f.derivative))
+        assert np.max(np.abs(r.derivative - f.derivative)) <= 1e-12 * scale, key
+        if f.wrt in sensitivity.FIELDS:
+            g = r.gradient  # (H, B, N, ...) the whole map
+            inner = np.sum((g * f.direction[None]).reshape(g.shape[:2] + (-1,)), axis=-1)
+            np.testing.assert_allclose(inner, r.derivative, rtol=1e-13)
+
+
+def test_one_batch_and_single_assemblies_give_the_same_derivative(prepared, forward):
+    import jax
+
+    eng, state, params = prepared
+    for a in range(state.position.shape[0]):
+        take = lambda x: x[a:a + 1]  # noqa: E731
+        one = sensitivity.derivatives_of(eng, jax.tree_util.tree_map(take, state),
+                                         jax.tree_util.tree_map(take, params),
+                                         ("friction", "kn"), OUTS, HORIZONS, chunk=10,
+                                         check=False)
+        for key, s in one.items():
+            # the same arithmetic per assembly (the batch runs them one after the other);
+            # XLA may fuse a batch of one otherwise: round-off
+            np.testing.assert_allclose(s.derivative[:, 0], forward[key].derivative[:, a],
+                                       rtol=1e-12)
+
+
+def test_a_stale_list_inside_a_chunk_stops_the_run(prepared):
+    from granjax.dem import DEMError
+
+    eng, state, params = prepared
+    # every disk drifts 0.2 d_small in 10 steps (dt = 0.1 t_c): past half the skin (0.1)
+    fast = state.set(velocity=state.velocity + 0.2)
+    with pytest.raises(DEMError, match="assembly 0, step [0-9]+: neighbor list stale"):
+        sensitivity.derivatives_of(eng, fast, params, INPUTS + ("radius",), OUTS, HORIZONS,
+                                   chunk=10, check=False)
+
+
+@pytest.mark.parametrize("wrt, outputs, mode, message", [
+    (("mu",), ("q_over_p",), "forward", "'mu' is not a parameter"),
+    (("friction",), ("q_over_p_ratio",), "forward", "is not an output"),
+    (("friction",), ("contacts_per_disk",), "reverse", "piecewise constant"),
+    (("friction",), ("q_over_p",), "backward", "is not one of"),
+    ((), ("q_over_p",), "forward", "no parameter"),
+])
+def test_bad_names_are_refused(wrt, outputs, mode, message):
+    with pytest.raises(ValueError, match=message):
+        sensitivity.check_names(wrt, outputs, mode)
+
+
+def test_default_horizons():
+    assert sensitivity.default_horizons(2000, 100).tolist() == [100, 300, 1000, 2000]
+    assert sensitivity.default_horizons(50, 100).tolist() == [50]
+    with pytest.raises(ValueError, match="steps = 0"):
+        sensitivity.default_horizons(0, 10)
+
+
+def test_the_command_writes_every_key(tmp_path):
+    import json
+
+    from granjax import cli
+
+    out = tmp_path / "sens"
+    wrt = [w for w in INPUTS + ("radius",)]
+    status = cli.main(["sensitivity", "--initial", *map(str, sorted(DATA.glob("*.npz"))),
+                       "--assemblies", "2", "--increment", "1e-5", "--wrt", *wrt,
+                       "--output", *OUTS, "--steps", "30", "--chunk", "10", "--quiet",
+                       "--out", str(out), "--no-compile-cache"])
+    assert status == 0
+    report = json.loads((out / "sensitivity.json").read_text())
+    assert report["horizons"] == list(HORIZONS)
+    for output in OUTS:
+        for w in wrt:
+            entry = report["derivatives"][output][w]
+            assert {"value", "derivative", "finite_difference", "relative_error",
+                    "horizon"} <= set(entry)
+            assert len(entry["derivative"]) == 2
+            if w in sensitivity.PARAMETERS:
+                # as the API's test above: no event within ±h at 30 steps
+                assert entry["relative_error"] < 1e-3, (output, w)
+                assert entry["horizon"] == 30

@@ -64,7 +64,7 @@ class _Only:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from granjax import sensitivity
+    from granjax import _sensitivity_names as sensitivity
 
     _shear.add_arguments(_Only(parser, SHEAR_FLAGS))
     names = list(sensitivity.PARAMETERS) + list(sensitivity.FIELDS)
@@ -90,7 +90,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _validate(args) -> int:
-    from granjax import sensitivity
+    from granjax import _sensitivity_names as sensitivity
 
     # one process (granjax shear's process flags are not this command's)
     args.coordinator, args.num_processes, args.process_id = None, None, None
