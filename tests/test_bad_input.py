@@ -7,8 +7,7 @@ simulation, analysis or export (those entry points raise here), and leave every 
 was (``--out`` absent). A ``granjax shear`` / ``reproduce`` / ``sensitivity`` row is also
 answered before JAX is imported (one subprocess runs them all). An API row calls the public
 function and must raise ValueError with that message, compiling nothing. The API's own unit
-cases
-stay beside their modules (tests/test_dem_sizes.py, test_entropy_models.py,
+cases stay beside their modules (tests/test_dem_sizes.py, test_entropy_models.py,
 test_topology_graph.py, ...); here are the rows they lack.
 
 The documentation's bad-input page (docs/reference/bad-input.md) holds a table rendered from
@@ -403,8 +402,8 @@ def test_a_bad_api_input_is_refused_before_any_compile(row, tmp_path, compiles):
 
 
 def test_shear_and_reproduce_refuse_before_jax_starts(tmp_path):
-    """The shear, reproduce and sensitivity rows in one fresh interpreter: each exits 2 with its message,
-    and JAX is never imported."""
+    """The shear, reproduce and sensitivity rows in one fresh interpreter: each exits 2 with
+    its message, and JAX is never imported."""
     rows = [row for row in CLI if row.argv.split()[0] in ("shear", "reproduce", "sensitivity")
             and "--config" not in row.argv  # argparse ends the interpreter for these
             and not row.message.startswith("argument ")]

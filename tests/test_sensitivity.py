@@ -87,8 +87,8 @@ def prepared(packed):
 def forward(packed):
     from granjax.dem import Biaxial
 
-    return sensitivity.derivatives(Biaxial(increment=1e-5, strain=0.25), packed, INPUTS + ("radius",),
-                                   OUTS, horizons=HORIZONS, chunk=10)
+    return sensitivity.derivatives(Biaxial(increment=1e-5, strain=0.25), packed,
+                                   INPUTS + ("radius",), OUTS, horizons=HORIZONS, chunk=10)
 
 
 @pytest.fixture(scope="module")
@@ -142,7 +142,9 @@ def test_one_batch_and_single_assemblies_give_the_same_derivative(prepared, forw
 
     eng, state, params = prepared
     for a in range(state.position.shape[0]):
-        take = lambda x: x[a:a + 1]  # noqa: E731
+        def take(x, a=a):
+            return x[a:a + 1]
+
         one = sensitivity.derivatives_of(eng, jax.tree_util.tree_map(take, state),
                                          jax.tree_util.tree_map(take, params),
                                          ("friction", "kn"), OUTS, HORIZONS, chunk=10,
