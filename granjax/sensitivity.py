@@ -1,32 +1,47 @@
-"""Short-horizon derivatives through the DEM: forward mode (``jax.jvp``) of the shear stage
-with respect to the friction coefficient μ, and the central finite differences that check it.
+"""Derivatives through the DEM: any parameter, any smooth output, forward and reverse mode,
+checked against central finite differences.
 
-The engine's step is a pure function of (state, params), so the derivative of any output
-after k steps is one ``jax.jvp`` of k steps, carried chunk by chunk with the state's tangent
-(forward mode: no stored trajectory, memory independent of k). Outputs (per assembly):
+:func:`derivatives` (a stage and its assemblies) and :func:`derivatives_of` (an engine, a
+batched state and its params) differentiate outputs after k steps with respect to
 
-- ``q_over_p``: (σ11 − σ22) / (σ11 + σ22);
-- ``q``: the deviatoric stress (σ11 − σ22) / 2 over the target mean stress p0;
-- ``solid_fraction``: 1 − porosity (moves through the stress servo on the cell height).
+- the scalar parameters of :data:`PARAMETERS` (one value per assembly: friction, kn,
+  kt_ratio, damping, tangential-damping, pressure, increment; :func:`params_at` says which
+  leaves of the engine's Params each one moves), and
+- the per-disk inputs of :data:`FIELDS` (initial positions, velocities, radii);
 
-The contact count is piecewise constant: its derivative is zero and not computed.
+the outputs are the named ones of :data:`OUTPUTS` (history.csv's smooth columns, the
+kinetic energy, q / p0) or any function of one assembly's state that JAX can trace. Counts
+(contacts, rattlers) are piecewise constant and refused (:data:`REFUSED`).
+
+How: the run goes in chunks; inside a chunk the neighbor lists are fixed
+(:meth:`granjax.dem.integrator.Simulator.fixed`, a ``lax.scan``: reverse-differentiable; a
+step that would need a rebuild stops the run loudly), between chunks they are rebuilt and
+the springs' values, tangents and cotangents carried over (a linear re-alignment). Forward
+mode (``jax.jvp``) pushes every tangent in one pass, memory independent of k; reverse mode
+(``jax.vjp``) keeps the state at each chunk's start and recomputes one chunk's steps inside
+its vjp (a checkpoint per chunk: memory grows with the number of chunks, k / chunk, not with
+k), one backward sweep per output giving the derivative with respect to every input.
 
 What makes the derivative exact and what limits it:
 
 - ``integrator.pair_geometry`` builds branch vectors from jax-md's raw primitives, not from
   ``periodic_general``'s displacement, whose custom JVP treats fractional tangents as
   Cartesian (0.4 % error in d(stress)/dμ over 3 steps when it was used).
-- The dynamics are piecewise smooth: a contact that opens or closes, or starts or stops
-  sliding, is a kink in the flow map; the jvp differentiates the branch the run is on, a
-  finite difference of width 2h averages over every event within ±h. Both are the same
-  derivative until events accumulate; the tangent also grows with the largest Lyapunov
-  exponent of the granular flow, so over long horizons it measures chaos, not a usable
-  sensitivity. :func:`compare` measures where the two part.
+- The dynamics are piecewise smooth: a contact that opens or closes (its dashpot force
+  jumps at closing), or starts or stops sliding, is a kink or a jump in the flow map; the
+  tangent differentiates the branch the run is on, a finite difference of width 2h averages
+  over every event within ±h. Both are the same derivative until events accumulate; the
+  tangent also grows with the largest Lyapunov exponent of the granular flow, so over long
+  horizons it measures chaos, not a usable sensitivity. Each :class:`Sensitivity` carries
+  the horizon up to which the two agree.
 
-Errors are loud: a non-finite state, an overlap beyond the limit or a neighbor-list overflow
-during a tangent run raises :class:`granjax.dem.DEMError` (the tangent run does not
-reallocate lists; the finite-difference runs go through :func:`granjax.dem.loop.advance`,
-which does, without changing the dynamics).
+The first interface, forward mode along μ for three outputs (:func:`run`, :func:`compare`,
+:func:`meaningful_horizon`), is kept; it runs the engine's own chunks (lists rebuilt inside
+them where needed).
+
+Errors are loud: a non-finite state, an overlap beyond the limit, a neighbor-list overflow
+or a stale list during a differentiated run raises :class:`granjax.dem.DEMError` naming the
+assembly and the step.
 """
 
 from __future__ import annotations
@@ -49,6 +64,16 @@ from granjax._sensitivity_names import (  # noqa: F401 (the public names, JAX-fr
     check_names,
     default_horizons,
 )
+
+__all__ = [
+    # any parameter, any output
+    "derivatives", "derivatives_of", "Sensitivity", "PARAMETERS", "FIELDS", "OUTPUTS",
+    "REFUSED", "MODES", "check_names", "default_horizons", "named_outputs", "base_inputs",
+    "params_at", "state_at",
+    # forward mode along mu against finite differences (the first interface)
+    "QUANTITIES", "Trajectory", "Comparison", "outputs", "friction_tangent_params", "run",
+    "with_friction", "rel_error", "rounding_floor", "compare", "meaningful_horizon",
+]
 
 #: The outputs of :func:`run` and :func:`compare` (per assembly; see the module docstring).
 QUANTITIES = ("q_over_p", "q", "solid_fraction")
@@ -386,6 +411,17 @@ def _output_fn(outputs, tilted):
     return f
 
 
+def _push_all(push, *tangents):
+    """``push`` over the leading axis of the tangents: vmapped (the primal once, each
+    operation batched over the tangents), or for one tangent called on it alone (a batch of
+    one would make XLA's gathers and scatters the slower batched ones)."""
+    p = jax.tree_util.tree_leaves(tangents)[0].shape[0]
+    if p == 1:
+        out = push(*jax.tree_util.tree_map(lambda t: t[0], tangents))
+        return jax.tree_util.tree_map(lambda t: t[None], out)
+    return jax.vmap(push)(*tangents)
+
+
 class _Kernels(NamedTuple):
     start: object      # primal start (x, state0, x0, p0) -> (state, y)
     chunk: object      # primal chunk (x, state, x0, p0) -> (state, y)
@@ -395,6 +431,7 @@ class _Kernels(NamedTuple):
     carry: object      # (old_idx, new_idx, dD) -> dD (the springs' tangents re-aligned)
     vjp_chunk: object  # (x, state, new_idx, cD, cy, x0, p0) -> (cx, cD)
     vjp_start: object  # (x, state0, cD, x0, p0) -> cx
+    stale: object      # (state) -> (B,) bool: half the lists' skin used (rebuild them)
 
 
 @functools.lru_cache(maxsize=16)
@@ -433,7 +470,7 @@ def _kernels(eng, n: int, outputs: tuple, fields: tuple) -> _Kernels:
             return tangent
 
         (_, y), st = f(x)
-        dD, dy = jax.vmap(push)(dx)
+        dD, dy = _push_all(push, dx)
         return st, dD, y, dy
 
     def one_jvp_chunk(x, dx, s, dD, x0, p0):
@@ -446,7 +483,7 @@ def _kernels(eng, n: int, outputs: tuple, fields: tuple) -> _Kernels:
             return tangent
 
         (_, y), st = f(x, _split(s, fields))
-        dD1, dy = jax.vmap(push)(dx, dD)
+        dD1, dy = _push_all(push, dx, dD)
         return st, dD1, y, dy
 
     def one_carry(old_idx, new_idx, dD):
@@ -478,9 +515,16 @@ def _kernels(eng, n: int, outputs: tuple, fields: tuple) -> _Kernels:
         _, pull = jax.vjp(f, x)
         return pull(cD)[0]
 
+    def one_stale(s):
+        # the rebuild test with half the skin: a chunk starts with at least half of it left
+        return neighbors.needs_rebuild(
+            s.position, s.box, s.neighbors.reference_position, s.reference_box, eng.cutoff,
+            0.5 * eng.skin, s.tilt if eng.tilted else None,
+            s.reference_tilt if eng.tilted else None)
+
     return _Kernels(batched(one_start), batched(one_chunk), batched(one_relist),
                     batched(one_jvp_start), batched(one_jvp_chunk), batched(one_carry),
-                    batched(one_vjp_chunk), batched(one_vjp_start))
+                    batched(one_vjp_chunk), batched(one_vjp_start), batched(one_stale))
 
 
 class Sensitivity(NamedTuple):
@@ -506,6 +550,9 @@ class Sensitivity(NamedTuple):
         one) |derivative − finite_difference| <= tolerance · max(|finite_difference|,
         rounding level); 0 where the first fails; or None.
       step: (B,) the finite difference's h in the input's units, or None.
+      tangent_norm: forward mode: (H, B) the RMS over the disks of the positions' tangent
+        (Cartesian, length per unit input), whose growth with strain measures the flow's
+        largest Lyapunov exponent; reverse mode: None.
     """
 
     output: str
@@ -520,6 +567,7 @@ class Sensitivity(NamedTuple):
     relative_error: np.ndarray | None = None
     horizon: np.ndarray | None = None
     step: np.ndarray | None = None
+    tangent_norm: np.ndarray | None = None
 
 
 #: Inputs that must stay >= 0 (a central difference at 0 becomes one-sided).
@@ -532,6 +580,12 @@ def _check_horizons(horizons) -> np.ndarray:
         raise ValueError(f"steps: horizons must be positive integers, got "
                          f"{np.atleast_1d(horizons).tolist()}")
     return hs
+
+
+def _stale(kernels, state) -> bool:
+    """Whether any assembly's lists have used half their skin (rebuilt before the next
+    chunk: a chunk then fails only if its disks use the other half within it)."""
+    return bool(np.any(np.asarray(kernels.stale(state))))
 
 
 def _primal(eng, state, params, x, x0, horizons, chunk, outputs, fields, stage):
@@ -547,31 +601,36 @@ def _primal(eng, state, params, x, x0, horizons, chunk, outputs, fields, stage):
         engine.raise_errors(st, stage)
         if record:
             values.append(np.asarray(y, np.float64))
-        if p + 1 < len(pieces):
+        if p + 1 < len(pieces) and _stale(k0, st):
             st = k0.relist(x, st, x0, params)
     return np.stack(values)
 
 
 def _forward(eng, state, params, x0, dx, horizons, chunk, outputs, fields, stage):
-    """(values (H, B, K), tangents (H, B, P, K)) along the P directions ``dx`` ({name:
-    (B, P, ...)})."""
+    """(values (H, B, K), tangents (H, B, P, K), position tangents' RMS (H, B, P)) along the P
+    directions ``dx`` ({name: (B, P, ...)})."""
     from granjax.dem import engine
 
     k0 = _kernels(eng, 0, outputs, fields)
     st, dd, _, _ = k0.jvp_start(x0, dx, state, x0, params)
     pieces = list(_pieces(horizons, chunk))
-    values, tangents = [], []
+    values, tangents, norms = [], [], []
     for p, (n, record) in enumerate(pieces):
         st, dd, y, dy = _kernels(eng, n, outputs, fields).jvp_chunk(x0, dx, st, dd, x0, params)
         engine.raise_errors(st, stage)
         if record:
             values.append(np.asarray(y, np.float64))
             tangents.append(np.asarray(dy, np.float64))
-        if p + 1 < len(pieces):
+            # the positions' tangent, Cartesian (the cell's sides; the tilt left out), RMS
+            # over the disks: (B, P)
+            u = np.asarray(dd["position"], np.float64) * np.asarray(st.box, np.float64)[
+                :, None, None, :]
+            norms.append(np.sqrt(np.mean(np.sum(u**2, axis=-1), axis=-1)))
+        if p + 1 < len(pieces) and _stale(k0, st):
             new = k0.relist(x0, st, x0, params)
             dd = k0.carry(st.neighbors.idx, new.neighbors.idx, dd)
             st = new
-    return np.stack(values), np.stack(tangents)
+    return np.stack(values), np.stack(tangents), np.stack(norms)
 
 
 def _reverse(eng, state, params, x0, horizons, chunk, outputs, fields, stage):
@@ -591,7 +650,8 @@ def _reverse(eng, state, params, x0, horizons, chunk, outputs, fields, stage):
         if record:
             values.append(np.asarray(y, np.float64))
             records.append(p)
-        st = k0.relist(x0, end, x0, params) if p + 1 < len(pieces) else end
+        st = k0.relist(x0, end, x0, params) if p + 1 < len(pieces) and _stale(k0, end) \
+            else end
         ends.append(st.neighbors.idx)
     b, k = values[0].shape
     dtype = params.dt.dtype
@@ -711,13 +771,14 @@ def derivatives_of(eng, state, params, wrt: Sequence[str], outputs=("q_over_p",)
             d = np.zeros((b, p) + shape[1:])
             d[:, k] = dirs[w] if w in FIELDS else 1.0
             dx[w] = jnp.asarray(d, x0[w].dtype)
-        values, tangents = _forward(eng, state, params, x0, dx, hs, int(chunk), outputs,
-                                    fields, stage)
+        values, tangents, norms = _forward(eng, state, params, x0, dx, hs, int(chunk),
+                                           outputs, fields, stage)
         deriv = {w: tangents[:, :, k, :] for k, w in enumerate(wrt)}  # (H, B, K)
+        growth = {w: norms[:, :, k] for k, w in enumerate(wrt)}  # (H, B)
     else:
         values, grads = _reverse(eng, state, params, x0, hs, int(chunk), outputs, fields,
                                  stage)
-        deriv = {}
+        deriv, growth = {}, {}
         for w in wrt:
             g = grads[w]  # (H, K, B, ...)
             if w in FIELDS:
@@ -762,7 +823,7 @@ def derivatives_of(eng, state, params, wrt: Sequence[str], outputs=("q_over_p",)
                 grad = grads[w][:, k]
             result[(name, w)] = Sensitivity(
                 name, w, mode, hs, values[:, :, k], deriv[w][:, :, k], grad,
-                dirs.get(w), **kw)
+                dirs.get(w), tangent_norm=growth.get(w), **kw)
     return result
 
 
