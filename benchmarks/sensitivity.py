@@ -7,9 +7,11 @@ Usage::
         [--chunk 100] [--repeats 3] [--json OUT.json]
 
 One compaction of ``--batch`` mixtures (``granjax shear``'s, written to a scratch folder),
-then for each horizon in ``--steps`` one fresh process per mode, each timing its mode
-``--repeats`` times after one untimed run of two chunks (the compiles), the median reported,
-with the process's peak resident memory (``ru_maxrss``):
+then for each horizon in ``--steps``: the wall times in one process (every mode compiled by an
+untimed run of two chunks, then ``--repeats`` rounds timing each mode once, the order rotated;
+each mode's ratio to the plain run of its round, the median over the rounds), and the peak
+resident memory (``ru_maxrss``) of one fresh process per mode (its mode compiled and run
+once at the horizon):
 
 - ``plain``: the shear stage as ``granjax shear`` runs it (the engine's chunks, lists rebuilt
   where needed);
@@ -45,24 +47,24 @@ def _child(args) -> dict:
     import time
 
     import jax
+    import numpy as np
 
     jax.config.update("jax_enable_x64", True)
     import jax.numpy as jnp
 
-    from granjax import packings, runs, sensitivity
+    from granjax import packings, sensitivity
     from granjax.dem import Biaxial, Scene, loop
 
     scene = Scene(increment=1e-6).with_disks(args.disks)
     files = [p for _, p in packings.strain_zero_files(Path(args.packings))]
     asm = packings.from_snapshots(scene, files)
-    del runs
     stage = Biaxial(increment=1e-6, strain=0.5)
     eng, params, state, _, _ = loop.prepare(stage, asm, chunk_length=args.chunk, devices=1)
     params = params._replace(final_step=jnp.full_like(params.final_step, -1))
     state, params = jax.device_put((state, params), jax.devices()[0])
     mode, steps, chunk = args.mode, args.steps, args.chunk
 
-    def once(n):
+    def once(mode, n):
         if mode == "plain":
             s = state
             for _ in range(n // chunk):
@@ -80,15 +82,24 @@ def _child(args) -> dict:
                                    mode="reverse" if mode == "vjp" else "forward",
                                    chunk=chunk, check=False)
 
-    once(2 * chunk)  # the compiles (a chunk, the rebuild between two)
-    walls = []
-    for _ in range(args.repeats):
-        t0 = time.perf_counter()
-        once(steps)
-        walls.append(time.perf_counter() - t0)
-    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-    return {"mode": mode, "steps": steps, "wall": statistics.median(walls), "walls": walls,
-            "peak_rss_bytes": rss}
+    modes = MODES if mode == "all" else (mode,)
+    for m in modes:
+        once(m, 2 * chunk)  # the compiles (a chunk, the rebuild between two)
+    if mode != "all":  # the memory of one mode
+        once(mode, steps)
+        rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+        return {"mode": mode, "steps": steps, "peak_rss_bytes": rss}
+    walls = {m: [] for m in modes}
+    for r in range(args.repeats):
+        for m in modes[r % len(modes):] + modes[:r % len(modes)]:
+            t0 = time.perf_counter()
+            once(m, steps)
+            walls[m].append(time.perf_counter() - t0)
+    ratios = {m: statistics.median(np.asarray(walls[m]) / np.asarray(walls["plain"]))
+              for m in modes}
+    return {"steps": steps, "walls": walls, "wall": {m: statistics.median(walls[m])
+                                                     for m in modes},
+            "wall_ratio": ratios}
 
 
 def main(argv=None) -> int:
@@ -98,7 +109,6 @@ def main(argv=None) -> int:
     p.add_argument("--steps", type=int, nargs="+", default=[1000, 2000])
     p.add_argument("--chunk", type=int, default=100)
     p.add_argument("--repeats", type=int, default=3)
-    p.add_argument("--modes", nargs="+", default=list(MODES), choices=MODES)
     p.add_argument("--json", type=Path, default=None)
     p.add_argument("--packings", type=str, default=None, help=argparse.SUPPRESS)
     p.add_argument("--mode", type=str, default=None, help=argparse.SUPPRESS)
@@ -116,27 +126,26 @@ def main(argv=None) -> int:
                         "--assemblies", str(args.batch), "--strain", "1e-5", "--snapshots",
                         "0", "--devices", "1", "--quiet", "--no-compile-cache", "--out", tmp],
                        check=True, cwd=ROOT, env=env)
+        def child(mode, steps):
+            out = subprocess.run(
+                [sys.executable, str(Path(__file__).resolve()), "--mode", mode,
+                 "--packings", tmp, "--steps", str(steps), "--chunk", str(args.chunk),
+                 "--disks", str(args.disks), "--repeats", str(args.repeats)],
+                check=True, capture_output=True, text=True, cwd=ROOT, env=env)
+            return json.loads(out.stdout.strip().splitlines()[-1])
+
         for steps in args.steps:
-            for mode in args.modes:
-                out = subprocess.run(
-                    [sys.executable, str(Path(__file__).resolve()), "--mode", mode,
-                     "--packings", tmp, "--steps", str(steps), "--chunk", str(args.chunk),
-                     "--disks", str(args.disks), "--repeats", str(args.repeats)],
-                    check=True, capture_output=True, text=True, cwd=ROOT, env=env)
-                row = json.loads(out.stdout.strip().splitlines()[-1])
+            timing = child("all", steps)
+            memory = {m: child(m, steps)["peak_rss_bytes"] for m in MODES}
+            for m in MODES:
+                row = {"mode": m, "steps": steps, "wall": timing["wall"][m],
+                       "walls": timing["walls"][m], "wall_ratio": timing["wall_ratio"][m],
+                       "peak_rss_bytes": memory[m],
+                       "memory_ratio": memory[m] / memory["plain"]}
                 results.append(row)
-                print(f"{steps:6d} steps  {mode:6s} wall {row['wall']:8.2f} s  peak RSS "
-                      f"{row['peak_rss_bytes'] / 2**20:8.0f} MiB", flush=True)
-    for steps in args.steps:
-        base = next((r for r in results if r["steps"] == steps and r["mode"] == "plain"), None)
-        if base is None:
-            continue
-        for r in results:
-            if r["steps"] == steps:
-                r["wall_ratio"] = r["wall"] / base["wall"]
-                r["memory_ratio"] = r["peak_rss_bytes"] / base["peak_rss_bytes"]
-                print(f"{steps:6d} steps  {r['mode']:6s} x{r['wall_ratio']:.2f} wall, "
-                      f"x{r['memory_ratio']:.2f} memory")
+                print(f"{steps:6d} steps  {m:6s} wall {row['wall']:8.2f} s (x"
+                      f"{row['wall_ratio']:.2f})  peak RSS {memory[m] / 2**20:6.0f} MiB (x"
+                      f"{row['memory_ratio']:.2f})", flush=True)
     if args.json is not None:
         sys.path.insert(0, str(ROOT))
         from granjax import io

@@ -104,3 +104,49 @@ def default_horizons(steps: int, chunk: int) -> np.ndarray:
         hs.append(m * chunk)
         k += 1
     return np.array(hs + [steps])
+
+
+#: The critical-state statistics (window means per assembly,
+#: :func:`granjax.analysis.run_statistics`): n̄ and the rattler fraction from the window's
+#: snapshots, q/p, τ/p... from the history.
+CRITICAL_STATISTICS = ("mean_coordination", "rattler_fraction", "q_over_p", "porosity",
+                       "solid_fraction")
+#: The parameters the critical-state estimator varies (per-assembly values of a batch).
+CRITICAL_PARAMETERS = ("friction", "kt_ratio", "damping", "tangential-damping", "pressure",
+                       "increment")
+#: The relative steps h tried by default.
+CRITICAL_STEPS = (0.05, 0.1, 0.2)
+
+
+def check_critical(wrt: Sequence[str], statistics: Sequence[str], steps: Sequence[float]):
+    """(wrt, statistics, steps) checked for :func:`critical_state` (canonical names).
+
+    Raises:
+      ValueError: an unknown or unsupported parameter (``kn``: its time step is the
+        scene's, one for the batch; under the linear law the critical state depends on kn
+        only through kn / p0, which ``pressure`` varies), an unknown statistic, a step
+        outside (0, 1).
+    """
+    names = tuple(_canonical_parameter(w) for w in wrt)
+    if not names:
+        raise ValueError(f"wrt: no parameter given (allowed: {', '.join(CRITICAL_PARAMETERS)})")
+    for w in names:
+        if w == "kn":
+            raise ValueError("wrt: 'kn' is not varied at the critical state (its time step is "
+                             "the scene's, one for a batch; under the linear law the critical "
+                             "state depends on kn only through kn / p0: use 'pressure')")
+        if w not in CRITICAL_PARAMETERS:
+            raise ValueError(f"wrt: {w!r} is not a critical-state parameter (allowed: "
+                             f"{', '.join(CRITICAL_PARAMETERS)})")
+    if len(set(names)) != len(names):
+        raise ValueError(f"wrt: {list(names)} names a parameter twice")
+    for s in statistics:
+        if s not in CRITICAL_STATISTICS:
+            raise ValueError(f"statistic {s!r} is not a critical-state statistic (allowed: "
+                             f"{', '.join(CRITICAL_STATISTICS)})")
+    if not statistics:
+        raise ValueError("statistics: none given")
+    hs = tuple(float(h) for h in steps)
+    if not hs or any(not 0 < h < 1 for h in hs):
+        raise ValueError(f"step = {list(hs)} must be in (0, 1) (a relative h)")
+    return names, tuple(statistics), hs

@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Sequence
+from pathlib import Path
 from typing import NamedTuple
 
 import jax
@@ -56,11 +57,15 @@ import numpy as np
 from jax import lax
 
 from granjax._sensitivity_names import (  # noqa: F401 (the public names, JAX-free there)
+    CRITICAL_PARAMETERS,
+    CRITICAL_STATISTICS,
+    CRITICAL_STEPS,
     FIELDS,
     MODES,
     OUTPUTS,
     PARAMETERS,
     REFUSED,
+    check_critical,
     check_names,
     default_horizons,
 )
@@ -70,6 +75,9 @@ __all__ = [
     "derivatives", "derivatives_of", "Sensitivity", "PARAMETERS", "FIELDS", "OUTPUTS",
     "REFUSED", "MODES", "check_names", "default_horizons", "named_outputs", "base_inputs",
     "params_at", "state_at",
+    # critical-state derivatives
+    "critical_state", "chosen_step", "paired_batch", "CriticalDerivative",
+    "CRITICAL_STATISTICS", "CRITICAL_PARAMETERS", "CRITICAL_STEPS", "check_critical",
     # forward mode along mu against finite differences (the first interface)
     "QUANTITIES", "Trajectory", "Comparison", "outputs", "friction_tangent_params", "run",
     "with_friction", "rel_error", "rounding_floor", "compare", "meaningful_horizon",
@@ -411,15 +419,22 @@ def _output_fn(outputs, tilted):
     return f
 
 
-def _push_all(push, *tangents):
-    """``push`` over the leading axis of the tangents: vmapped (the primal once, each
-    operation batched over the tangents), or for one tangent called on it alone (a batch of
-    one would make XLA's gathers and scatters the slower batched ones)."""
+def _push_all(f, primals, tangents):
+    """The outputs of ``f`` (``(out, aux)``) at ``primals`` and their tangents along each
+    of the leading axis of ``tangents``: one ``jax.jvp`` per tangent, one after the other
+    (``lax.map``; the primal recomputed with each, and once alone for the outputs). Slower
+    ways, measured at 676 disks and 7 tangents (BENCHMARKS.md): vmapping the jvp (XLA's
+    batched gathers and scatters) and ``jax.linearize`` once with its linear map applied per
+    tangent. Returns (out, tangents of out, aux)."""
+    def one(t):
+        return jax.jvp(f, primals, t, has_aux=True)
+
     p = jax.tree_util.tree_leaves(tangents)[0].shape[0]
     if p == 1:
-        out = push(*jax.tree_util.tree_map(lambda t: t[0], tangents))
-        return jax.tree_util.tree_map(lambda t: t[None], out)
-    return jax.vmap(push)(*tangents)
+        out, tangent, aux = one(jax.tree_util.tree_map(lambda t: t[0], tangents))
+        return out, jax.tree_util.tree_map(lambda t: t[None], tangent), aux
+    out, aux = f(*primals)
+    return out, lax.map(lambda t: one(t)[1], tangents), aux
 
 
 class _Kernels(NamedTuple):
@@ -465,12 +480,7 @@ def _kernels(eng, n: int, outputs: tuple, fields: tuple) -> _Kernels:
             st, y = one_start(x, s0, x0, p0)
             return (_split(st, fields), y), st
 
-        def push(d):
-            _, tangent, _ = jax.jvp(f, (x,), (d,), has_aux=True)
-            return tangent
-
-        (_, y), st = f(x)
-        dD, dy = _push_all(push, dx)
+        (_, y), (dD, dy), st = _push_all(f, (x,), (dx,))
         return st, dD, y, dy
 
     def one_jvp_chunk(x, dx, s, dD, x0, p0):
@@ -478,12 +488,7 @@ def _kernels(eng, n: int, outputs: tuple, fields: tuple) -> _Kernels:
             st, y = one_chunk(x, s.set(**D), x0, p0)
             return (_split(st, fields), y), st
 
-        def push(d, e):
-            _, tangent, _ = jax.jvp(f, (x, _split(s, fields)), (d, e), has_aux=True)
-            return tangent
-
-        (_, y), st = f(x, _split(s, fields))
-        dD1, dy = _push_all(push, dx, dD)
+        (_, y), (dD1, dy), st = _push_all(f, (x, _split(s, fields)), (dx, dD))
         return st, dD1, y, dy
 
     def one_carry(old_idx, new_idx, dD):
@@ -719,9 +724,8 @@ def derivatives_of(eng, state, params, wrt: Sequence[str], outputs=("q_over_p",)
     rebuild stops the run loudly, as an overflow does), between chunks they are rebuilt and
     the springs (and their tangents or cotangents) carried over.
 
-    - forward (``jax.jvp``): one pass carries a tangent for every scalar parameter and a
-      random direction of every per-disk input together (memory independent of the
-      horizon, time about (1 + 0.6 P) plain runs for P tangents);
+    - forward (``jax.jvp``): one tangent run per input (a parameter, or a random direction
+      of a per-disk input), memory independent of the horizon, each a run and its tangent;
     - reverse (``jax.vjp``): the chunks' starting states are kept (memory grows with the
       number of chunks, not of steps); one backward sweep per output and horizon gives the
       derivative with respect to every input at once (the whole (N, 2) map of a per-disk
@@ -764,17 +768,17 @@ def derivatives_of(eng, state, params, wrt: Sequence[str], outputs=("q_over_p",)
     b = np.shape(params.dt)[0]
     grads = None
     if mode == "forward":
-        p = len(wrt)
-        dx = {}
-        for k, w in enumerate(wrt):
-            shape = np.shape(x0[w])
-            d = np.zeros((b, p) + shape[1:])
-            d[:, k] = dirs[w] if w in FIELDS else 1.0
-            dx[w] = jnp.asarray(d, x0[w].dtype)
-        values, tangents, norms = _forward(eng, state, params, x0, dx, hs, int(chunk),
-                                           outputs, fields, stage)
-        deriv = {w: tangents[:, :, k, :] for k, w in enumerate(wrt)}  # (H, B, K)
-        growth = {w: norms[:, :, k] for k, w in enumerate(wrt)}  # (H, B)
+        # one tangent run per input (the kernels compiled once: the tangents' structure is
+        # the same for every input); see _push_all for the ways of pushing several at once
+        deriv, growth = {}, {}
+        for w in wrt:
+            dx = {v: jnp.zeros((b, 1) + np.shape(x0[v])[1:], x0[v].dtype) for v in wrt}
+            dx[w] = jnp.asarray(dirs[w][:, None] if w in FIELDS else np.ones((b, 1)),
+                                x0[w].dtype)
+            values, tangents, norms = _forward(eng, state, params, x0, dx, hs, int(chunk),
+                                               outputs, fields, stage)
+            deriv[w] = tangents[:, :, 0, :]  # (H, B, K)
+            growth[w] = norms[:, :, 0]  # (H, B)
     else:
         values, grads = _reverse(eng, state, params, x0, hs, int(chunk), outputs, fields,
                                  stage)
@@ -869,3 +873,161 @@ def derivatives(stage, assemblies, wrt: Sequence[str], outputs=("q_over_p",),
     return derivatives_of(eng, state, params, wrt, outputs, hs, mode=mode, chunk=chunk,
                           check=check, step=step, tolerance=tolerance, seed=seed,
                           stage=f"sensitivity ({stage.name})")
+
+
+# ---------------------------------------------------------------------------------------------
+# Beyond the horizon: critical-state derivatives by common-random-number differences
+# ---------------------------------------------------------------------------------------------
+
+class CriticalDerivative(NamedTuple):
+    """A critical-state statistic's derivative with respect to one parameter, from paired
+    runs of the same packings at θ(1 + h) and θ(1 − h).
+
+    Attributes:
+      statistic, wrt: the names; step: the relative h.
+      value: the statistic's mean over the packings (the mean of the two runs of each).
+      derivative: the mean over the packings of (S(θ(1 + h)) − S(θ(1 − h))) / (2 h θ).
+      se: its standard error over the packings (the jackknife of the mean: std / sqrt(B)).
+      per_packing: (B,) each packing's difference quotient; plus, minus: (B,) the statistic.
+    """
+
+    statistic: str
+    wrt: str
+    step: float
+    value: float
+    derivative: float
+    se: float
+    per_packing: np.ndarray
+    plus: np.ndarray
+    minus: np.ndarray
+
+
+def _base_values(asm, stage) -> dict:
+    """{parameter: (B,)} the packings' values of the critical-state parameters."""
+    return {"friction": np.asarray(asm.friction, np.float64),
+            "kt_ratio": np.asarray(asm.stiffness_ratio, np.float64),
+            "damping": np.asarray(asm.damping, np.float64),
+            "tangential-damping": np.asarray(asm.tangential_damping, np.float64),
+            "pressure": np.asarray(asm.pressure, np.float64),
+            "increment": np.asarray(stage.increments(asm.scene, asm.size), np.float64)}
+
+
+def paired_batch(stage, assemblies, wrt: Sequence[str], steps: Sequence[float]):
+    """The batch of :func:`critical_state`: every packing once per (parameter, h, sign),
+    in that order (parameter outermost, then h, then + and −, then the packings), with its
+    parameter at θ (1 ± h) and the others at their values. Returns (stage, Assemblies,
+    [(parameter, h, plus indices (B,), minus indices (B,))])."""
+    import dataclasses as _dc
+
+    b = assemblies.size
+    base = _base_values(assemblies, stage)
+    order, layout = [], []
+    values = {k: [] for k in base}
+    for w in wrt:
+        for h in steps:
+            idx = []
+            for sign in (1.0, -1.0):
+                idx.append(np.arange(len(order), len(order) + b))
+                order.extend(range(b))
+                for k, v in base.items():
+                    values[k].append(v * (1 + sign * h) if k == w else v)
+            layout.append((w, h, idx[0], idx[1]))
+    big = assemblies.select(order)
+    cat = {k: np.concatenate(v) for k, v in values.items()}
+    big = _dc.replace(big, friction=cat["friction"], stiffness_ratio=cat["kt_ratio"],
+                      damping=cat["damping"], tangential_damping=cat["tangential-damping"],
+                      pressure=cat["pressure"])
+    inc = cat["increment"]
+    stage = _dc.replace(stage, increment=float(inc[0]) if np.all(inc == inc[0])
+                        else tuple(inc.tolist()))
+    return stage, big, layout
+
+
+def _critical_values(stats, name: str) -> np.ndarray:
+    return {"mean_coordination": stats.mean_coordination,
+            "rattler_fraction": stats.rattler_fraction, "q_over_p": stats.q_over_p,
+            "porosity": stats.porosity, "solid_fraction": 1.0 - stats.porosity}[name]
+
+
+def critical_state(stage, assemblies, wrt: Sequence[str],
+                   statistics: Sequence[str] = CRITICAL_STATISTICS,
+                   steps: Sequence[float] = CRITICAL_STEPS, *, out,
+                   window: tuple[float, float] | None = None, snapshots: int = 5,
+                   progress: bool = True, devices: int | None = None) -> dict:
+    """Derivatives of critical-state statistics with respect to parameters, where the
+    tangent of the chaotic flow is useless: common-random-number central differences.
+
+    Every packing runs at θ(1 + h) and θ(1 − h) for each parameter and relative step h, all
+    in one batch (:func:`paired_batch`); each statistic is its window mean per assembly
+    (:func:`granjax.analysis.run_statistics`: n̄ and rattlers from the window's snapshots);
+    each packing's difference quotient shares the packing (the common random numbers, which
+    cancel the packing-to-packing spread), and their mean over the packings is the
+    derivative, its jackknife standard error the spread of the quotients over sqrt(B).
+
+    Choosing h: the quotient's bias grows as h² (the statistic's curvature), its standard
+    error as 1/h (the runs decorrelate within a few hundred steps, so the difference keeps
+    the statistic's own noise); :func:`chosen_step` takes the largest h whose estimate
+    agrees with the smallest h's within two combined standard errors.
+
+    Args:
+      stage: the loading stage (its strain the run's end; a Biaxial or SimpleShear).
+      assemblies: the packings (B), their parameters the base values θ.
+      wrt: names of :data:`CRITICAL_PARAMETERS`.
+      statistics: names of :data:`CRITICAL_STATISTICS`.
+      steps: the relative steps h.
+      out: the run folder (snapshots, history, checkpoint: the run resumes there).
+      window: the critical-state window (strain; default ``granjax.runs.WINDOW`` scaled to
+        the stage's strain: its last 36 %).
+      snapshots: the window's snapshots per assembly (evenly spaced, both ends included),
+        whose topology gives n̄ and the rattler fraction.
+      progress, devices: as :func:`granjax.dem.shear`.
+
+    Returns:
+      {(statistic, parameter, h): :class:`CriticalDerivative`}.
+    """
+    import dataclasses as _dc
+
+    from granjax import analysis
+    from granjax.dem import shear
+
+    wrt, statistics, hs = check_critical(wrt, statistics, steps)
+    end = float(stage.strain)
+    if window is None:
+        window = (0.64 * end, end)
+    lo, hi = float(window[0]), float(window[1])
+    if not 0 <= lo < hi <= end + 1e-12:
+        raise ValueError(f"window = {window} must lie in [0, the stage's strain {end}]")
+    paired_stage, big, layout = paired_batch(stage, assemblies, wrt, hs)
+    if int(snapshots) < 1:
+        raise ValueError(f"snapshots = {snapshots} must be >= 1")
+    strains = tuple(float(s) for s in np.round(np.linspace(lo, hi, int(snapshots)), 12))
+    scene = _dc.replace(big.scene, snapshot_strains=strains)
+    shear(scene, big.with_scene(scene), out=out, stage=paired_stage, progress=progress,
+          devices=devices, resume=(Path(out) / "checkpoint.npz").exists())
+    stats = analysis.run_statistics(out, (lo, hi))
+    base = _base_values(assemblies, stage)
+    result = {}
+    for w, h, plus, minus in layout:
+        theta = base[w]
+        for name in statistics:
+            v = np.asarray(_critical_values(stats, name), np.float64)
+            sp, sm = v[plus], v[minus]
+            q = (sp - sm) / (2 * h * theta)
+            se = float(np.std(q, ddof=1) / np.sqrt(q.size)) if q.size > 1 else float("nan")
+            result[(name, w, h)] = CriticalDerivative(
+                name, w, h, float(np.mean(0.5 * (sp + sm))), float(np.mean(q)), se, q, sp, sm)
+    return result
+
+
+def chosen_step(estimates: Sequence[CriticalDerivative]) -> CriticalDerivative:
+    """The estimate of the largest h up to which (it and every smaller h) the estimates agree
+    with the smallest h's within two combined standard errors: its bias is then below the
+    noise, and a larger h has the smaller error."""
+    ordered = sorted(estimates, key=lambda e: e.step)
+    small = ordered[0]
+    pick = small
+    for e in ordered[1:]:
+        if not abs(e.derivative - small.derivative) <= 2 * np.hypot(e.se, small.se):
+            break
+        pick = e
+    return pick

@@ -211,6 +211,13 @@ TABLE: tuple[Bad, ...] = (
         "--steps: 0 must be >= 1"),
     Bad("a finite-difference step of 0", "sensitivity --out OUT --wrt friction --step 0",
         "--step: 0.0 must be > 0"),
+    Bad("kn at the critical state", "sensitivity --out OUT --critical-state --wrt kn",
+        "--wrt: 'kn' is not varied at the critical state"),
+    Bad("a window without --critical-state", "sensitivity --out OUT --wrt kn --window 0 1",
+        "--window: applies to --critical-state"),
+    Bad("a relative step of 1 at the critical state",
+        "sensitivity --out OUT --critical-state --wrt friction --step 1",
+        r"--step: step = \[1.0\] must be in \(0, 1\)"),
     Bad("a scene flag out of range", "sensitivity --out OUT --wrt kn --disks 1",
         "granjax sensitivity: error: --disks: 1 must be >= 2"),
     # granjax export

@@ -128,7 +128,8 @@ def test_reverse_is_the_transpose_of_forward(forward, reverse):
     # order, so they agree to round-off (a few hundred ulp over 30 steps)
     for key, f in forward.items():
         r = reverse[key]
-        np.testing.assert_allclose(r.value, f.value, rtol=0, atol=0)
+        # the same primal (linearized in forward mode: XLA may fuse it otherwise, round-off)
+        np.testing.assert_allclose(r.value, f.value, rtol=1e-13)
         scale = np.max(np.abs(f.derivative))
         assert np.max(np.abs(r.derivative - f.derivative)) <= 1e-12 * scale, key
         if f.wrt in sensitivity.FIELDS:
@@ -198,6 +199,9 @@ def test_the_command_writes_every_key(tmp_path):
                        "--output", *OUTS, "--steps", "30", "--chunk", "10", "--quiet",
                        "--out", str(out), "--no-compile-cache"])
     assert status == 0
+    from granjax.io._validate import validate_file
+
+    assert validate_file(out / "sensitivity.json") == []  # its schema
     report = json.loads((out / "sensitivity.json").read_text())
     assert report["horizons"] == list(HORIZONS)
     for output in OUTS:
@@ -210,3 +214,40 @@ def test_the_command_writes_every_key(tmp_path):
                 # as the API's test above: no event within ±h at 30 steps
                 assert entry["relative_error"] < 1e-3, (output, w)
                 assert entry["horizon"] == 30
+
+
+# --- critical-state derivatives: common-random-number differences ---------------------------
+
+
+def test_critical_state_differences_pair_the_packings(packed, tmp_path):
+    from granjax import analysis, runs
+    from granjax.dem import Biaxial
+
+    stage = Biaxial(increment=1e-5, strain=0.004)
+    out = tmp_path / "crit"
+    d = sensitivity.critical_state(stage, packed, ["friction"], ["q_over_p", "porosity"],
+                                   [0.1], out=out, snapshots=2, progress=False)
+    # the batch: each packing at mu (1 + h), then each at mu (1 - h)
+    info = runs.checkpoint_info(out)
+    mu = np.asarray(packed.friction)
+    np.testing.assert_array_equal(info["friction"], np.concatenate([mu * 1.1, mu * 0.9]))
+    assert info["seeds"] == list(packed.seeds) * 2
+    stats = analysis.run_statistics(out, (0.64 * 0.004, 0.004))
+    for name, v in (("q_over_p", stats.q_over_p), ("porosity", stats.porosity)):
+        e = d[(name, "friction", 0.1)]
+        np.testing.assert_array_equal(e.plus, v[:2])
+        np.testing.assert_array_equal(e.minus, v[2:])
+        np.testing.assert_allclose(e.per_packing, (v[:2] - v[2:]) / (0.2 * mu), rtol=1e-15)
+        assert e.derivative == pytest.approx(np.mean(e.per_packing), rel=1e-15)
+        assert e.se == pytest.approx(np.std(e.per_packing, ddof=1) / np.sqrt(2), rel=1e-15)
+    with pytest.raises(ValueError, match="'kn' is not varied"):
+        sensitivity.check_critical(["kn"], ["porosity"], [0.1])
+
+
+def test_chosen_step_stops_at_the_first_disagreement():
+    def est(h, d, se):
+        return sensitivity.CriticalDerivative("s", "friction", h, 0.0, d, se, None, None, None)
+
+    tries = [est(0.05, 1.0, 0.1), est(0.1, 1.1, 0.05), est(0.2, 3.0, 0.01),
+             est(0.4, 1.0, 0.01)]
+    assert sensitivity.chosen_step(tries).step == 0.1  # 0.2 disagrees: 0.4 is not reached

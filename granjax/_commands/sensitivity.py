@@ -39,6 +39,7 @@ SHEAR_FLAGS = frozenset({
     "pressure", "normal-stiffness", "stiffness-ratio", "tangential-damping", "density",
     "inertia-factor", "initial", "seed", "out", "dt-ratio", "damping", "restitution", "law",
     "modulus", "poisson-ratio", "dtype", "devices", "compaction", "no-compile-cache", "quiet",
+    "strain",
 })
 #: The file written into --out.
 RESULT = "sensitivity.json"
@@ -80,12 +81,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--chunk", type=int, default=100, metavar="N",
                         help="steps between neighbor-list rebuilds (the lists are fixed "
                         "inside a differentiated chunk)")
-    parser.add_argument("--step", type=float, default=1e-6, metavar="H",
+    parser.add_argument("--step", type=float, nargs="+", default=None, metavar="H",
                         help="the finite difference's h, relative to each parameter (in "
-                        "d_small for positions and radii)")
+                        "d_small for positions and radii; default 1e-6); with "
+                        "--critical-state the relative steps tried (default "
+                        f"{' '.join(map(str, sensitivity.CRITICAL_STEPS))})")
     parser.add_argument("--tolerance", type=float, default=0.01, metavar="TOL",
                         help="the relative error up to which a horizon counts as meaningful")
-    parser.set_defaults(strain=None, cycles=None, amplitude=None, snapshots=None,
+    parser.add_argument("--critical-state", action="store_true",
+                        help="critical-state derivatives instead: each packing sheared to "
+                        "--strain at theta (1 +- h) for each h, all in one batch, the "
+                        "statistics' window means differenced pair by pair (with a standard "
+                        "error); outputs: "
+                        f"{', '.join(sensitivity.CRITICAL_STATISTICS)}")
+    parser.add_argument("--window", type=float, nargs=2, default=None, metavar=("FROM", "TO"),
+                        help="with --critical-state: the critical-state strain window "
+                        "(default the last 36 %% of --strain)")
+    parser.set_defaults(cycles=None, amplitude=None, snapshots=None,
                         trajectory=None, resume=False, indentation=None)
 
 
@@ -101,8 +113,27 @@ def _validate(args) -> int:
         return fail("sensitivity", "--steps", f"{args.steps} must be >= 1")
     if args.chunk < 1:
         return fail("sensitivity", "--chunk", f"{args.chunk} must be >= 1")
-    if not args.step > 0:
-        return fail("sensitivity", "--step", f"{args.step} must be > 0 (the finite "
+    if args.critical_state:
+        strain = _shear.DEFAULT_STRAIN if args.strain is None else args.strain
+        if args.window is not None and not 0 <= args.window[0] < args.window[1] <= strain:
+            return fail("sensitivity", "--window", f"{args.window} must lie in [0, --strain "
+                        f"{strain}] and increase")
+        try:
+            sensitivity.check_critical(args.wrt, args.output,
+                                       args.step or sensitivity.CRITICAL_STEPS)
+        except ValueError as e:
+            text = str(e)
+            flag = ("--wrt" if text.startswith("wrt") else "--step" if text.startswith("step")
+                    else "--output")
+            return fail("sensitivity", flag, text.removeprefix("wrt: "))
+        return 0
+    if args.window is not None:
+        return fail("sensitivity", "--window", "applies to --critical-state")
+    if args.step is not None and len(args.step) != 1:
+        return fail("sensitivity", "--step", f"{args.step}: one value (several only with "
+                    "--critical-state)")
+    if args.step is not None and not args.step[0] > 0:
+        return fail("sensitivity", "--step", f"{args.step[0]} must be > 0 (the finite "
                     "difference's relative h)")
     if not args.tolerance > 0:
         return fail("sensitivity", "--tolerance", f"{args.tolerance} must be > 0")
@@ -186,10 +217,12 @@ def run(args) -> int:
         if not quiet:
             print(f"granjax sensitivity: {args.mode} mode, {len(args.wrt)} inputs, "
                   f"{args.steps} steps ...", file=sys.stderr)
+        if args.critical_state:
+            return _critical(args, scene, packed, wall, t0, quiet)
         result = sensitivity.derivatives(
             _shear._stage(args), packed, args.wrt, args.output, args.steps, mode=args.mode,
-            chunk=min(args.chunk, args.steps), step=args.step, tolerance=args.tolerance,
-            seed=args.seed)
+            chunk=min(args.chunk, args.steps), step=1e-6 if args.step is None else args.step[0],
+            tolerance=args.tolerance, seed=args.seed)
         wall["derivatives"] = time.perf_counter() - t0
     except DEMError as e:
         print(f"granjax sensitivity: failed: {e}", file=sys.stderr)
@@ -220,6 +253,61 @@ def run(args) -> int:
                 f"{int(np.min(s.horizon))}")
             print(f"  d {output} / d {wrt}: {np.mean(s.derivative[-1]):+.6g} (mean over "
                   f"{b}){err}", file=sys.stderr)
+        print(f"granjax sensitivity: wrote {args.out / RESULT}", file=sys.stderr)
+    return 0
+
+
+def _critical(args, scene, packed, wall, t0, quiet) -> int:
+    """--critical-state: the paired runs in DIR/runs, sensitivity.json with ``se``."""
+    import json
+    import time
+
+    import numpy as np
+
+    from granjax import io, sensitivity
+
+    stage = _shear._stage(args)
+    result = sensitivity.critical_state(
+        stage, packed, args.wrt, args.output, args.step or sensitivity.CRITICAL_STEPS,
+        out=args.out / "runs", window=None if args.window is None else tuple(args.window),
+        progress=not quiet, devices=args.devices)
+    wall["derivatives"] = time.perf_counter() - t0
+    inc = np.asarray(stage.increments(packed.scene, packed.size), np.float64)
+    horizon = np.rint(stage.strain / inc).astype(int)
+    table: dict = {}
+    for name in dict.fromkeys(k[0] for k in result):
+        for w in dict.fromkeys(k[1] for k in result):
+            tries = [v for k, v in result.items() if k[0] == name and k[1] == w]
+            pick = sensitivity.chosen_step(tries)
+            table.setdefault(name, {})[w] = {
+                "value": pick.value, "derivative": pick.derivative, "se": pick.se,
+                "finite_difference": pick.derivative,
+                "relative_error": abs(pick.se / pick.derivative) if pick.derivative else None,
+                "horizon": int(horizon[0]) if np.all(horizon == horizon[0])
+                else horizon.tolist(),
+                "step": pick.step,
+                "steps": [{"step": t.step, "derivative": t.derivative, "se": t.se,
+                           "per_packing": t.per_packing.tolist()} for t in tries]}
+    lo, hi = (0.64 * stage.strain, stage.strain) if args.window is None else args.window
+    report = {
+        "scene": json.loads(scene.to_json()), "protocol": args.protocol,
+        "mode": "critical-state", "strain": stage.strain, "window": [lo, hi],
+        "steps": int(np.max(horizon)), "chunk": int(args.chunk),
+        "horizons": [int(np.max(horizon))], "tolerance": args.tolerance,
+        "assemblies": packed.size, "seeds": list(packed.seeds), "derivatives": table,
+        "statistics": "window means per assembly (granjax.analysis.run_statistics); the "
+                      "derivative: the mean over the packings of (S(theta (1 + h)) - "
+                      "S(theta (1 - h))) / (2 h theta), se its standard error over them, "
+                      "relative_error se / |derivative|, h: the largest tried that agrees "
+                      "with the smallest within two standard errors",
+        "wall_seconds": wall,
+    }
+    io.atomic_write_json(args.out / RESULT, report)
+    if not quiet:
+        for name, row in table.items():
+            for w, e in row.items():
+                print(f"  d {name} / d {w}: {e['derivative']:+.4g} ± {e['se']:.2g} "
+                      f"(h = {e['step']:g})", file=sys.stderr)
         print(f"granjax sensitivity: wrote {args.out / RESULT}", file=sys.stderr)
     return 0
 

@@ -35,6 +35,7 @@ SCHEMAS: dict[str, str] = {
     "analysis.json": "analysis.schema.json",
     "run.json": "run.schema.json",
     "run.toml": "run-toml.schema.json",
+    "sensitivity.json": "sensitivity.schema.json",
 }
 RECORD_SCHEMA = "record.schema.json"
 ANALYZE_SCHEMA = "analyze.schema.json"
