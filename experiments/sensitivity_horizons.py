@@ -7,7 +7,8 @@ and of the solid fraction of the paper's scene (``--assemblies`` packings of 676
 compacted afresh, biaxial, increment 1e-6, dt 0.1 t_c, float64) at the horizons 10, 30,
 100, ... ``--max-horizon`` steps, each against its central difference (h = 1e-6 of the
 parameter). Reported per parameter: the horizon (steps and strain) up to which derivative
-and difference agree within 1 % in every assembly, and the growth rate of the tangent (the
+and difference agree within 1 % (or the difference's rounding level) in every assembly, and
+the growth rate of the tangent (the
 RMS over the disks of the positions' tangent) per unit strain, the slope of its logarithm
 over the last horizons, which tends to the flow's largest Lyapunov exponent whatever the
 parameter.
@@ -111,7 +112,8 @@ def section(doc: dict) -> str:
         f"from the compacted state, increment {inc:g}, central differences of h = "
         f"{doc['step']:g} of each parameter; a horizon is the longest of "
         f"{', '.join(map(str, doc['horizons']))} steps up to which every assembly's "
-        f"derivative agrees with its difference within {doc['tolerance']:.0%}. Tangent "
+        f"derivative agrees with its difference within {doc['tolerance']:.0%} (or within the "
+        "difference's rounding level, below which it cannot contradict the derivative). Tangent "
         "growth: the slope of ln(RMS of the positions' tangent) against strain over the last "
         "three horizons (mean ± s.e. over the packings); it ranges "
         f"{min(rates):.0f}–{max(rates):.0f} per unit strain over the parameters.\n\n")

@@ -11,7 +11,8 @@ Subpackages (imported on demand, so that ``import granjax`` does not start JAX):
 - :mod:`granjax.analysis` -- run-level critical-state statistics and the I -> 0 limit (numpy).
 - :mod:`granjax.scales` -- the scales of a study (quick, paper).
 - :mod:`granjax.packings` -- compacted packings rebuilt from a run's strain-0 snapshots.
-- :mod:`granjax.sensitivity` -- forward-mode derivatives through the DEM and their check.
+- :mod:`granjax.sensitivity` -- derivatives through the DEM (any parameter or initial field,
+  forward or reverse mode, checked against finite differences; critical-state derivatives).
 - :mod:`granjax.trajectory` -- snapshots as frames of GSD trajectories (OVITO, HOOMD's ``gsd``;
   the ``trajectory`` extra), read back exactly.
 """

@@ -552,8 +552,8 @@ class Sensitivity(NamedTuple):
       relative_error: (H,) :func:`rel_error` of derivative against finite_difference, the
         denominator floored at the difference's rounding level, or None.
       horizon: (B,) int, per assembly the largest horizon up to which (it and every shorter
-        one) |derivative − finite_difference| <= tolerance · max(|finite_difference|,
-        rounding level); 0 where the first fails; or None.
+        one) |derivative − finite_difference| <= max(tolerance · |finite_difference|, the
+        difference's rounding level eps · max|f| / h); 0 where the first fails; or None.
       step: (B,) the finite difference's h in the input's units, or None.
       tangent_norm: forward mode: (H, B) the RMS over the disks of the positions' tangent
         (Cartesian, length per unit input), whose growth with strain measures the flow's
@@ -816,7 +816,9 @@ def derivatives_of(eng, state, params, wrt: Sequence[str], outputs=("q_over_p",)
                 f, ad, dq = values[:, :, k], deriv[w][:, :, k], fd[:, :, k]
                 floor = eps * np.max(np.abs(f) / h[None, :], axis=-1)
                 rel = rel_error(ad, dq, floor)
-                per = np.abs(ad - dq) <= tolerance * np.maximum(np.abs(dq), floor[:, None])
+                # agreement: within the tolerance, or within the difference's own rounding
+                # level (below it the difference cannot contradict the derivative)
+                per = np.abs(ad - dq) <= np.maximum(tolerance * np.abs(dq), floor[:, None])
                 ok = np.cumprod(per, axis=0).astype(bool)  # (H, B)
                 count = ok.sum(axis=0)
                 horizon = np.where(count > 0, hs[np.maximum(count - 1, 0)], 0)

@@ -27,7 +27,9 @@ DESCRIPTION = (
     "beside its central finite difference at the horizons chunk x 1, 3, 10, ... and --steps. "
     "Writes DIR/sensitivity.json: per output and parameter the value, derivative, "
     "finite_difference (per assembly, at --steps), relative_error and horizon (the longest "
-    "horizon up to which derivative and difference agree within --tolerance)."
+    "horizon up to which derivative and difference agree within --tolerance, or within the "
+    "difference's rounding level). --critical-state instead differences window means of "
+    "paired runs to --strain at theta (1 +- h), with standard errors."
 )
 
 HOST_DEVICES = True
