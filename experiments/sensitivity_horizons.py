@@ -13,7 +13,7 @@ RMS over the disks of the positions' tangent) per unit strain, the slope of its 
 over the last horizons, which tends to the flow's largest Lyapunov exponent whatever the
 parameter.
 
-Writes ``results/sensitivity/horizons.json``, ``horizons.md`` and ``horizons.png``.
+Writes ``results/sensitivity/horizons.json``, ``horizons.md`` and ``figures/horizons.png``.
 
 Run:  python experiments/sensitivity_horizons.py [--assemblies 4] [--max-horizon 10000]
 """
@@ -91,7 +91,9 @@ def main(argv=None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     io.atomic_write_json(args.out / "horizons.json", doc)
     (args.out / "horizons.md").write_text(section(doc), encoding="utf-8")
-    figure(doc, args.out / "horizons.png")
+    (args.out / "figures").mkdir(exist_ok=True)
+    figure(doc, args.out / "figures" / "horizons.png")  # not beside section.md: the report
+    # appends every figure there
     print(section(doc))
     return 0
 
