@@ -41,6 +41,7 @@ REFUSED = {
     "path_strain": "not a function of the state (counts steps)",
     "inertial_number": "a constant of the run (set by the increment, dt and p0, not the state)",
 }
+#: The modes of differentiation: forward (``jax.jvp``) and reverse (``jax.vjp``).
 MODES = ("forward", "reverse")
 
 

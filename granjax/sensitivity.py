@@ -384,7 +384,7 @@ def params_at(params, x: dict, x0: dict):
 def state_at(state, x: dict):
     """One assembly's state with the inputs ``position`` (a Cartesian displacement, mapped
     to fractional coordinates by the cell) and ``velocity`` of ``x`` (the forces are not
-    re-evaluated here: :func:`_start` does it)."""
+    re-evaluated here: the runs of :func:`derivatives_of` evaluate them at their start)."""
     from granjax.dem import neighbors
 
     if "position" in x:

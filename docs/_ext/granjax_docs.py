@@ -113,7 +113,10 @@ def _data_doc(module: str, name: str) -> list[str]:
     if exports and name in exports:
         candidates.append(f"{module}.{exports[name]}")
     source = inspect.getsource(mod)
-    candidates += re.findall(rf"^from (granjax[\w.]*) import [^\n]*\b{name}\b", source, re.M)
+    candidates += re.findall(rf"^from (granjax[\w.]*) import [^\n(]*\b{name}\b", source, re.M)
+    candidates += [m.group(1) for m in re.finditer(  # a parenthesised import
+        r"^from (granjax[\w.]*) import \((.*?)^\)", source, re.M | re.S)
+        if re.search(rf"\b{name}\b", m.group(2))]
     candidates.append("granjax.io._runs")  # the run folder's names, re-exported elsewhere
     for cand in candidates:
         try:
