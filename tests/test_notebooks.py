@@ -22,7 +22,7 @@ NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
 def test_the_notebooks_exist():
     assert [p.name for p in NOTEBOOKS] == [
         "01_quickstart.ipynb", "02_friction_sweep.ipynb", "03_models_and_gradients.ipynb",
-        "04_polydisperse.ipynb", "05_your_own_study.ipynb"]
+        "04_polydisperse.ipynb", "05_your_own_study.ipynb", "06_sensitivity_study.ipynb"]
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
