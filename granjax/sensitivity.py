@@ -419,24 +419,6 @@ def _output_fn(outputs, tilted):
     return f
 
 
-def _push_all(f, primals, tangents):
-    """The outputs of ``f`` (``(out, aux)``) at ``primals`` and their tangents along each
-    of the leading axis of ``tangents``: one ``jax.jvp`` per tangent, one after the other
-    (``lax.map``; the primal recomputed with each, and once alone for the outputs). Slower
-    ways, measured at 676 disks and 7 tangents (BENCHMARKS.md): vmapping the jvp (XLA's
-    batched gathers and scatters) and ``jax.linearize`` once with its linear map applied per
-    tangent. Returns (out, tangents of out, aux)."""
-    def one(t):
-        return jax.jvp(f, primals, t, has_aux=True)
-
-    p = jax.tree_util.tree_leaves(tangents)[0].shape[0]
-    if p == 1:
-        out, tangent, aux = one(jax.tree_util.tree_map(lambda t: t[0], tangents))
-        return out, jax.tree_util.tree_map(lambda t: t[None], tangent), aux
-    out, aux = f(*primals)
-    return out, lax.map(lambda t: one(t)[1], tangents), aux
-
-
 class _Kernels(NamedTuple):
     start: object      # primal start (x, state0, x0, p0) -> (state, y)
     chunk: object      # primal chunk (x, state, x0, p0) -> (state, y)
@@ -453,7 +435,8 @@ class _Kernels(NamedTuple):
 def _kernels(eng, n: int, outputs: tuple, fields: tuple) -> _Kernels:
     """The compiled pieces of :func:`derivatives` for chunks of ``n`` steps (each mapped
     over the batch's assemblies, one after the other: the CPU layout); the forward ones
-    push a leading axis of tangents (vmapped, the primal computed once)."""
+    push one tangent (``jax.jvp``: several at once, vmapped or through ``jax.linearize``,
+    were slower than one run per tangent, results/sensitivity/README.md)."""
     from granjax.dem import neighbors
 
     sim = eng.simulator
@@ -480,7 +463,7 @@ def _kernels(eng, n: int, outputs: tuple, fields: tuple) -> _Kernels:
             st, y = one_start(x, s0, x0, p0)
             return (_split(st, fields), y), st
 
-        (_, y), (dD, dy), st = _push_all(f, (x,), (dx,))
+        (_, y), (dD, dy), st = jax.jvp(f, (x,), (dx,), has_aux=True)
         return st, dD, y, dy
 
     def one_jvp_chunk(x, dx, s, dD, x0, p0):
@@ -488,16 +471,13 @@ def _kernels(eng, n: int, outputs: tuple, fields: tuple) -> _Kernels:
             st, y = one_chunk(x, s.set(**D), x0, p0)
             return (_split(st, fields), y), st
 
-        (_, y), (dD1, dy), st = _push_all(f, (x, _split(s, fields)), (dx, dD))
+        (_, y), (dD1, dy), st = jax.jvp(f, (x, _split(s, fields)), (dx, dD), has_aux=True)
         return st, dD1, y, dy
 
     def one_carry(old_idx, new_idx, dD):
-        m = old_idx.shape  # (2, C)
-        del m
         n_disks = dD["position"].shape[-2]
-        hist = jax.vmap(lambda h: neighbors.carry_history(old_idx, h, new_idx, n_disks))(
-            dD["history"])
-        return {**dD, "history": hist}
+        return {**dD, "history": neighbors.carry_history(old_idx, dD["history"], new_idx,
+                                                         n_disks)}
 
     def one_vjp_chunk(x, s, new_idx, cD, cy, x0, p0):
         n_disks = s.position.shape[0]
@@ -612,8 +592,8 @@ def _primal(eng, state, params, x, x0, horizons, chunk, outputs, fields, stage):
 
 
 def _forward(eng, state, params, x0, dx, horizons, chunk, outputs, fields, stage):
-    """(values (H, B, K), tangents (H, B, P, K), position tangents' RMS (H, B, P)) along the P
-    directions ``dx`` ({name: (B, P, ...)})."""
+    """(values (H, B, K), tangents (H, B, K), the positions' tangent's RMS (H, B)) along the
+    direction ``dx`` ({name: (B, ...)})."""
     from granjax.dem import engine
 
     k0 = _kernels(eng, 0, outputs, fields)
@@ -627,9 +607,9 @@ def _forward(eng, state, params, x0, dx, horizons, chunk, outputs, fields, stage
             values.append(np.asarray(y, np.float64))
             tangents.append(np.asarray(dy, np.float64))
             # the positions' tangent, Cartesian (the cell's sides; the tilt left out), RMS
-            # over the disks: (B, P)
+            # over the disks: (B,)
             u = np.asarray(dd["position"], np.float64) * np.asarray(st.box, np.float64)[
-                :, None, None, :]
+                :, None, :]
             norms.append(np.sqrt(np.mean(np.sum(u**2, axis=-1), axis=-1)))
         if p + 1 < len(pieces) and _stale(k0, st):
             new = k0.relist(x0, st, x0, params)
@@ -769,16 +749,13 @@ def derivatives_of(eng, state, params, wrt: Sequence[str], outputs=("q_over_p",)
     grads = None
     if mode == "forward":
         # one tangent run per input (the kernels compiled once: the tangents' structure is
-        # the same for every input); see _push_all for the ways of pushing several at once
+        # the same for every input)
         deriv, growth = {}, {}
         for w in wrt:
-            dx = {v: jnp.zeros((b, 1) + np.shape(x0[v])[1:], x0[v].dtype) for v in wrt}
-            dx[w] = jnp.asarray(dirs[w][:, None] if w in FIELDS else np.ones((b, 1)),
-                                x0[w].dtype)
-            values, tangents, norms = _forward(eng, state, params, x0, dx, hs, int(chunk),
-                                               outputs, fields, stage)
-            deriv[w] = tangents[:, :, 0, :]  # (H, B, K)
-            growth[w] = norms[:, :, 0]  # (H, B)
+            dx = {v: jnp.zeros_like(x0[v]) for v in wrt}
+            dx[w] = jnp.asarray(dirs[w] if w in FIELDS else np.ones(b), x0[w].dtype)
+            values, deriv[w], growth[w] = _forward(eng, state, params, x0, dx, hs,
+                                                   int(chunk), outputs, fields, stage)
     else:
         values, grads = _reverse(eng, state, params, x0, hs, int(chunk), outputs, fields,
                                  stage)

@@ -139,15 +139,12 @@ def _validate(args) -> int:
                     "difference's relative h)")
     if not args.tolerance > 0:
         return fail("sensitivity", "--tolerance", f"{args.tolerance} must be > 0")
-    for name in args.wrt:
-        try:
-            sensitivity.check_names([name], ["q_over_p"], args.mode)
-        except ValueError as e:
-            return fail("sensitivity", "--wrt", str(e).removeprefix("wrt: "))
     try:
         sensitivity.check_names(args.wrt, args.output, args.mode)
     except ValueError as e:
-        return fail("sensitivity", "--wrt" if str(e).startswith("wrt") else "--output", str(e))
+        text = str(e)
+        return fail("sensitivity", "--wrt" if text.startswith("wrt") else "--output",
+                    text.removeprefix("wrt: "))
     return 0
 
 
