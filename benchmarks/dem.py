@@ -23,15 +23,18 @@ What is measured (both sides the shear stage only, the same packing, increment a
   through ``gran/hooke/history`` with the peer's settings (``../shared/peers/lammps``:
   kt = kn, gamma_n = 1, gamma_t = 0.5, ``limit_damping``, ``fix deform/pressure`` with the
   x strain rate and the y servo) for the same steps; particle-steps/s = disks x steps /
-  LAMMPS "Loop time". Serial (1 rank) and ``mpirun -np 2``. Contact history starts empty
-  (a data file stores none), which changes the first steps only.
+  LAMMPS "Loop time". Serial (1 rank), ``mpirun -np 2``, and k serial runs at once
+  (``--lammps-concurrent``, default one per core: the peer's best on k independent
+  assemblies, their rates summed); every ratio is against the fastest of them. Contact
+  history starts empty (a data file stores none), which changes the first steps only.
 
 The last line of ``--json`` output is one JSON object: {"granjax": [...], "lammps": [...],
 "ratio_batch8_float64", "ratio_batch8_float32"} (granjax's best at batch >= 8 in that dtype
-over LAMMPS's best; null without LAMMPS), plus "ratios" (every batch and dtype over LAMMPS's
-best), "memory" (bytes of state per assembly, the compiled chunk's peak per assembly, the
-largest batch that fits 24 GiB) and, with ``--scaling``, "scaling" (time per step against
-disks and batch). The machine is shared: run it on an idle machine.
+over LAMMPS's best, the fastest of its configurations; null without LAMMPS), plus "ratios"
+(every batch and dtype over LAMMPS's best), "memory" (bytes of state per assembly, the
+compiled chunk's peak per assembly, the largest batch that fits 24 GiB) and, with
+``--scaling``, "scaling" (time per step against disks and batch). The machine is shared: run
+it on an idle machine.
 """
 
 from __future__ import annotations
@@ -86,6 +89,10 @@ def _parse(argv=None):
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--lmp", type=str, default=None, help="LAMMPS binary (peer's wheel)")
     p.add_argument("--mpirun", type=str, default=None, help="mpirun for the 2-rank run")
+    p.add_argument("--lammps-concurrent", type=int, default=None,
+                   help="also k serial LAMMPS runs at once (their rates summed: what a user "
+                   "with k independent assemblies and k cores runs; default: the CPU count, "
+                   "0 leaves it out)")
     p.add_argument("--devices", type=int, default=None,
                    help="shard over the first N JAX devices (default: all)")
     p.add_argument("--layout", default="auto", choices=("auto", "map", "vmap"),
@@ -428,7 +435,29 @@ def bench_lammps(args, scene, packed, steps: int) -> list[dict]:
             loop = run.loop_times()[0]
             out.append({"mode": mode, "ranks": ranks, "wall_s": loop,
                         "particle_steps_per_s": scene.n_disks * steps / loop})
+        k = getattr(args, "lammps_concurrent", None)
+        k = (os.cpu_count() or 1) if k is None else k
+        if k >= 2:
+            out.append(_lammps_concurrent(args, scene, tmp, steps, k))
     return out
+
+
+def _lammps_concurrent(args, scene, tmp: Path, steps: int, k: int) -> dict:
+    """k serial LAMMPS runs of the same input started at once (one per core): the rates of
+    the k runs summed (each its own Loop time), the peer's throughput on k independent
+    assemblies."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    def one(c):
+        return lammps.run_lammps(["-in", str(tmp / "bench.in")], lmp=args.lmp, cwd=tmp,
+                                 log=str(tmp / f"serial_{c}.log")).loop_times()[0]
+
+    with ThreadPoolExecutor(max_workers=k) as pool:
+        loops = list(pool.map(one, range(k)))
+    rates = [scene.n_disks * steps / t for t in loops]
+    return {"mode": f"serial_x{k}", "ranks": 1, "concurrent": k, "wall_s": max(loops),
+            "wall_s_each": loops, "particle_steps_per_s": float(sum(rates)),
+            "particle_steps_per_s_each": rates}
 
 
 def _scene(args):
@@ -647,6 +676,11 @@ def main(argv=None) -> int:
     ratios = [{"batch": r["batch"], "dtype": r["dtype"], "kind": r["kind"],
                "ratio": None if best_lammps is None else r["particle_steps_per_s"] / best_lammps}
               for r in rows]
+    if best_lammps is not None:
+        best_mode = max(lammps, key=lambda r: r["particle_steps_per_s"])["mode"]
+        for r in ratios:
+            print(f"granjax batch {r['batch']:3d} {r['dtype']} ({r['kind']}): "
+                  f"{r['ratio']:.2f}x LAMMPS's best ({best_mode})", file=sys.stderr)
     mem = [memory(scene, packed, dtype, args.memory_budget_gib, layout=args.layout)
            for dtype in args.dtypes]
     result = {"granjax": rows, "lammps": lammps,

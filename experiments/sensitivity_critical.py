@@ -2,7 +2,7 @@
 exact dn̄/dμ and the slope of the committed friction sweep.
 
 ``--assemblies`` packings of the paper's scene (676 disks, compacted afresh) sheared
-biaxially to ``--strain`` at μ (1 ± h) for each h of ``--steps`` (all in one batch,
+biaxially to ``--strain`` at μ and at μ (1 ± h) for each h of ``--steps`` (all in one batch,
 :func:`granjax.sensitivity.critical_state`); n̄ and the rattler fraction from five snapshots
 of the window (the last 36 % of the strain), q/p and the porosity from the history. Beside
 them: Model II's dn̄/dμ at μ (``jax.grad`` through :func:`granjax.entropy.packing_prior`)
@@ -89,7 +89,8 @@ def main(argv=None) -> int:
     for name in STATISTICS:
         tries = [d[(name, "friction", h)] for h in sorted(args.steps)]
         pick = sensitivity.chosen_step(tries)
-        rows.append({"statistic": name, "value": pick.value, "derivative": pick.derivative,
+        rows.append({"statistic": name, "value": pick.value, "value_se": pick.value_se,
+                     "curvature": pick.curvature, "derivative": pick.derivative,
                      "se": pick.se, "step": pick.step,
                      "tries": [{"step": t.step, "derivative": t.derivative, "se": t.se,
                                 "per_packing": t.per_packing.tolist()} for t in tries]})
@@ -99,7 +100,7 @@ def main(argv=None) -> int:
                      "window": [0.64 * args.strain, args.strain], "dtype": "float64"},
            "rows": rows, "model2_dnbar_dmu": model2_slope(args.friction, scene),
            "sweep": sweep_slope(args.friction),
-           "particle_steps": int(2 * len(args.steps) * args.assemblies * scene.n_disks
+           "particle_steps": int((2 * len(args.steps) + 1) * args.assemblies * scene.n_disks
                                  * round(args.strain / args.increment)),
            "wall_seconds": {"compaction": t_compact, "runs_and_analysis": t_runs}}
     args.out.mkdir(parents=True, exist_ok=True)
@@ -111,18 +112,19 @@ def main(argv=None) -> int:
 
 def section(doc: dict) -> str:
     s = doc["scene"]
-    lines = ["| statistic | value | d/dμ (chosen h) | ± s.e. | h | every h: d/dμ ± s.e. |",
-             "|---|---|---|---|---|---|"]
+    lines = ["| statistic | value at μ | d/dμ (chosen h) | ± s.e. | h | d²/dμ² (h) | "
+             "every h: d/dμ ± s.e. |", "|---|---|---|---|---|---|---|"]
     for r in doc["rows"]:
         tries = "; ".join(f"{t['step']:g}: {t['derivative']:+.3g} ± {t['se']:.2g}"
                           for t in r["tries"])
-        lines.append(f"| {r['statistic']} | {r['value']:.4g} | {r['derivative']:+.4g} | "
-                     f"{r['se']:.2g} | {r['step']:g} | {tries} |")
+        lines.append(f"| {r['statistic']} | {r['value']:.4g} ± {r['value_se']:.2g} | "
+                     f"{r['derivative']:+.4g} | {r['se']:.2g} | {r['step']:g} | "
+                     f"{r['curvature']:+.3g} | {tries} |")
     head = (f"{s['assemblies']} packings of {s['disks']} disks, biaxial at increment "
             f"{s['increment']:g} (I = {s['inertial_number']:.2g}) to strain {s['strain']:g}, "
             f"window [{s['window'][0]:.3g}, {s['window'][1]:.3g}], μ = {s['friction']:g} "
-            f"(1 ± h), all in one batch of "
-            f"{2 * len(doc['rows'][0]['tries']) * s['assemblies']} assemblies.\n\n")
+            f"(1 ± h) and at μ itself (the value column), all in one batch of "
+            f"{(2 * len(doc['rows'][0]['tries']) + 1) * s['assemblies']} assemblies.\n\n")
     nb = next(r for r in doc["rows"] if r["statistic"] == "mean_coordination")
     tail = (f"\n\nn̄: the estimator's dn̄/dμ = {nb['derivative']:+.3f} ± {nb['se']:.3f}; "
             f"Model II's exact dn̄/dμ = {doc['model2_dnbar_dmu']:+.3f}")

@@ -45,10 +45,11 @@ def main(argv=None) -> int:
     crit = json.loads(args.critical.read_text())
     sc = crit["scene"]
     row = next(r for r in crit["rows"] if r["statistic"] == "mean_coordination")
-    # n̄(μ0): the mean over the packings of the paired runs at μ0 (1 ± h), the chosen h
+    # n̄(μ0): the mean over the packings of the runs at μ0 (the estimator's centre runs)
     mu0, nbar0, slope, slope_se = sc["friction"], row["value"], row["derivative"], row["se"]
     mu1 = mu0 + (args.target - nbar0) / slope
     mu1_se = abs(args.target - nbar0) / slope**2 * slope_se
+    curvature = row.get("curvature")
     scene = Scene(increment=sc["increment"], friction=mu0)
     b = sc["assemblies"]
     t0 = time.perf_counter()
@@ -62,7 +63,7 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     shear(scene, big.with_scene(scene), out=args.run,
           stage=Biaxial(increment=sc["increment"], strain=sc["strain"]), progress=False,
-          resume=(args.run / "checkpoint.npz").exists())
+          resume=(resumed := (args.run / "checkpoint.npz").exists()))
     stats = analysis.run_statistics(args.run, (lo, hi))
     t_run = time.perf_counter() - t0
     n0, n1 = stats.mean_coordination[:b], stats.mean_coordination[b:]
@@ -75,14 +76,38 @@ def main(argv=None) -> int:
            "nbar_at_mu1_se": float(np.std(n1, ddof=1) / np.sqrt(b)),
            "change": float(np.mean(diff)), "change_se": float(np.std(diff, ddof=1) / np.sqrt(b)),
            "predicted_change": float(args.target - nbar0),
+           # the second-order term the curvature adds to the change at μ1, and the step that
+           # solves n̄(μ0) + S' Δ + S'' Δ² / 2 = n̄* (taken here only as a prediction)
+           "curvature": curvature,
+           "predicted_change_second_order": None if curvature is None else float(
+               args.target - nbar0 + 0.5 * curvature * (mu1 - mu0)**2),
+           "mu1_second_order": None if curvature is None else _second_order(
+               mu0, args.target - nbar0, slope, curvature),
            "scene": sc, "particle_steps": int(2 * b * scene.n_disks
                                                * round(sc["strain"] / sc["increment"])),
            "wall_seconds": {"compaction": t_compact, "runs_and_analysis": t_run}}
+    previous = args.out / "inverse.json"
+    if resumed and previous.exists():  # a resumed run's wall time is not the run's: keep the
+        old = json.loads(previous.read_text())  # first run's where it ran the same μ1
+        if old.get("mu1") == mu1 and not old.get("resumed"):
+            doc["wall_seconds"] = old["wall_seconds"]
+        else:
+            doc["resumed"] = True
     args.out.mkdir(parents=True, exist_ok=True)
     io.atomic_write_json(args.out / "inverse.json", doc)
     (args.out / "inverse.md").write_text(section(doc), encoding="utf-8")
     print(section(doc))
     return 0
+
+
+def _second_order(mu0: float, change: float, slope: float, curvature: float) -> float | None:
+    """The root nearest μ0 of S' Δ + S'' Δ² / 2 = change (None where there is none)."""
+    a, b, c = 0.5 * curvature, slope, -change
+    disc = b * b - 4 * a * c
+    if a == 0 or disc < 0:
+        return None if a != 0 else mu0 + change / slope
+    roots = [(-b + sgn * np.sqrt(disc)) / (2 * a) for sgn in (1.0, -1.0)]
+    return float(mu0 + min(roots, key=abs))
 
 
 def section(d: dict) -> str:
@@ -96,8 +121,21 @@ def section(d: dict) -> str:
         f"n̄(μ0) = {d['nbar_at_mu0']:.4f} ± {d['nbar_at_mu0_se']:.4f}, n̄(μ1) = "
         f"{d['nbar_at_mu1']:.4f} ± {d['nbar_at_mu1_se']:.4f} ({z:+.1f} s.e. from the target); "
         f"the paired change {d['change']:+.4f} ± {d['change_se']:.4f} against the predicted "
-        f"{d['predicted_change']:+.4f} ({zc:+.1f} s.e.). Cost: {d['particle_steps']:.2e} "
-        f"particle-steps, {d['wall_seconds']['runs_and_analysis']:.0f} s with the analysis.\n")
+        f"{d['predicted_change']:+.4f} ({zc:+.1f} s.e.)" + _second(d) + f". Cost: "
+        f"{d['particle_steps']:.2e} particle-steps, "
+        f"{d['wall_seconds']['runs_and_analysis']:.0f} s with the analysis"
+        + (" (of a resumed run: the part it ran)" if d.get("resumed") else "") + ".\n")
+
+
+def _second(d: dict) -> str:
+    if d.get("curvature") is None:
+        return ""
+    z2 = (d["change"] - d["predicted_change_second_order"]) / d["change_se"]
+    out = (f"; with the curvature d²n̄/dμ² = {d['curvature']:+.2f} (critical.json) the "
+           f"predicted change is {d['predicted_change_second_order']:+.4f} ({z2:+.1f} s.e.)")
+    if d.get("mu1_second_order") is not None:
+        out += f", and the second-order step would go to μ1 = {d['mu1_second_order']:.4f} (not run)"
+    return out
 
 
 if __name__ == "__main__":

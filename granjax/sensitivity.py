@@ -20,7 +20,9 @@ the springs' values, tangents and cotangents carried over (a linear re-alignment
 mode (``jax.jvp``) pushes every tangent in one pass, memory independent of k; reverse mode
 (``jax.vjp``) keeps the state at each chunk's start and recomputes one chunk's steps inside
 its vjp (a checkpoint per chunk: memory grows with the number of chunks, k / chunk, not with
-k), one backward sweep per output giving the derivative with respect to every input.
+k; inside the chunk each step is checkpointed too, so the vjp holds one state per step of
+one chunk of one assembly and recomputes each step's pair arithmetic), one backward sweep
+per output giving the derivative with respect to every input.
 
 What makes the derivative exact and what limits it:
 
@@ -434,7 +436,8 @@ class _Kernels(NamedTuple):
 @functools.lru_cache(maxsize=16)
 def _kernels(eng, n: int, outputs: tuple, fields: tuple) -> _Kernels:
     """The compiled pieces of :func:`derivatives` for chunks of ``n`` steps (each mapped
-    over the batch's assemblies, one after the other: the CPU layout); the forward ones
+    over the batch's assemblies, one after the other: the CPU layout; the reverse chunk
+    vmapped, a reverse pass being many more, smaller operations); the forward ones
     push one tangent (``jax.jvp``: several at once, vmapped or through ``jax.linearize``,
     were slower than one run per tangent, results/sensitivity/README.md)."""
     from granjax.dem import neighbors
@@ -447,9 +450,9 @@ def _kernels(eng, n: int, outputs: tuple, fields: tuple) -> _Kernels:
         st = sim.evaluate(state_at(s0, x), params)
         return st, out_fn(st, params)
 
-    def one_chunk(x, s, x0, p0):
+    def one_chunk(x, s, x0, p0, remat=False):
         params = params_at(p0, x, x0)
-        st = sim.fixed(s, params, n)
+        st = sim.fixed(s, params, n, remat)
         return st, out_fn(st, params)
 
     def batched(f):
@@ -483,7 +486,7 @@ def _kernels(eng, n: int, outputs: tuple, fields: tuple) -> _Kernels:
         n_disks = s.position.shape[0]
 
         def f(x, D):
-            st, y = one_chunk(x, s.set(**D), x0, p0)
+            st, y = one_chunk(x, s.set(**D), x0, p0, remat=True)
             D1 = _split(st, fields)
             D1["history"] = neighbors.carry_history(st.neighbors.idx, D1["history"], new_idx,
                                                     n_disks)
@@ -507,9 +510,13 @@ def _kernels(eng, n: int, outputs: tuple, fields: tuple) -> _Kernels:
             0.5 * eng.skin, s.tilt if eng.tilted else None,
             s.reference_tilt if eng.tilted else None)
 
+    # the reverse chunk vmapped over the batch (its many small operations then each cover
+    # every assembly), its steps checkpointed; the forward pieces are faster mapped, as the
+    # engine's steps are (results/sensitivity/README.md)
     return _Kernels(batched(one_start), batched(one_chunk), batched(one_relist),
                     batched(one_jvp_start), batched(one_jvp_chunk), batched(one_carry),
-                    batched(one_vjp_chunk), batched(one_vjp_start), batched(one_stale))
+                    jax.jit(jax.vmap(one_vjp_chunk)), batched(one_vjp_start),
+                    batched(one_stale))
 
 
 class Sensitivity(NamedTuple):
@@ -709,7 +716,8 @@ def derivatives_of(eng, state, params, wrt: Sequence[str], outputs=("q_over_p",)
     - reverse (``jax.vjp``): the chunks' starting states are kept (memory grows with the
       number of chunks, not of steps); one backward sweep per output and horizon gives the
       derivative with respect to every input at once (the whole (N, 2) map of a per-disk
-      input), each chunk's steps recomputed inside its vjp (``jax.checkpoint`` by chunk).
+      input), each chunk's steps recomputed inside its vjp (``jax.checkpoint`` by chunk,
+      and by step inside it).
 
     Args:
       eng: the engine of the stage (:func:`granjax.dem.engine.engine_for`; frictional where
@@ -860,14 +868,19 @@ def derivatives(stage, assemblies, wrt: Sequence[str], outputs=("q_over_p",),
 
 class CriticalDerivative(NamedTuple):
     """A critical-state statistic's derivative with respect to one parameter, from paired
-    runs of the same packings at θ(1 + h) and θ(1 − h).
+    runs of the same packings at θ(1 + h) and θ(1 − h), and at θ itself.
 
     Attributes:
       statistic, wrt: the names; step: the relative h.
-      value: the statistic's mean over the packings (the mean of the two runs of each).
+      value: the statistic's mean over the packings at θ (the centre runs; without them the
+        mean of the two runs of each, which the curvature lifts by S'' (hθ)² / 2).
       derivative: the mean over the packings of (S(θ(1 + h)) − S(θ(1 − h))) / (2 h θ).
       se: its standard error over the packings (the jackknife of the mean: std / sqrt(B)).
       per_packing: (B,) each packing's difference quotient; plus, minus: (B,) the statistic.
+      centre: (B,) the statistic at θ, or None.
+      value_se: the standard error of ``value`` over the packings (NaN for one packing).
+      curvature: the mean over the packings of (S(θ(1 + h)) − 2 S(θ) + S(θ(1 − h))) / (hθ)²,
+        or None without the centre runs.
     """
 
     statistic: str
@@ -879,6 +892,9 @@ class CriticalDerivative(NamedTuple):
     per_packing: np.ndarray
     plus: np.ndarray
     minus: np.ndarray
+    centre: np.ndarray | None = None
+    value_se: float = float("nan")
+    curvature: float | None = None
 
 
 def _base_values(asm, stage) -> dict:
@@ -891,17 +907,25 @@ def _base_values(asm, stage) -> dict:
             "increment": np.asarray(stage.increments(asm.scene, asm.size), np.float64)}
 
 
-def paired_batch(stage, assemblies, wrt: Sequence[str], steps: Sequence[float]):
-    """The batch of :func:`critical_state`: every packing once per (parameter, h, sign),
-    in that order (parameter outermost, then h, then + and −, then the packings), with its
+def paired_batch(stage, assemblies, wrt: Sequence[str], steps: Sequence[float], *,
+                 centre: bool = True):
+    """The batch of :func:`critical_state`: with ``centre``, first every packing at θ (all
+    parameters at their values), then every packing once per (parameter, h, sign), in that
+    order (parameter outermost, then h, then + and −, then the packings), with its
     parameter at θ (1 ± h) and the others at their values. Returns (stage, Assemblies,
-    [(parameter, h, plus indices (B,), minus indices (B,))])."""
+    [(parameter, h, plus indices (B,), minus indices (B,))], centre indices (B,) or None)."""
     import dataclasses as _dc
 
     b = assemblies.size
     base = _base_values(assemblies, stage)
     order, layout = [], []
     values = {k: [] for k in base}
+    middle = None
+    if centre:
+        middle = np.arange(b)
+        order.extend(range(b))
+        for k, v in base.items():
+            values[k].append(v)
     for w in wrt:
         for h in steps:
             idx = []
@@ -919,7 +943,7 @@ def paired_batch(stage, assemblies, wrt: Sequence[str], steps: Sequence[float]):
     inc = cat["increment"]
     stage = _dc.replace(stage, increment=float(inc[0]) if np.all(inc == inc[0])
                         else tuple(inc.tolist()))
-    return stage, big, layout
+    return stage, big, layout, middle
 
 
 def _critical_values(stats, name: str) -> np.ndarray:
@@ -928,16 +952,23 @@ def _critical_values(stats, name: str) -> np.ndarray:
             "porosity": stats.porosity, "solid_fraction": 1.0 - stats.porosity}[name]
 
 
+def _se(x: np.ndarray) -> float:
+    """The standard error of the mean over the packings (NaN for one)."""
+    return float(np.std(x, ddof=1) / np.sqrt(x.size)) if x.size > 1 else float("nan")
+
+
 def critical_state(stage, assemblies, wrt: Sequence[str],
                    statistics: Sequence[str] = CRITICAL_STATISTICS,
                    steps: Sequence[float] = CRITICAL_STEPS, *, out,
                    window: tuple[float, float] | None = None, snapshots: int = 5,
-                   progress: bool = True, devices: int | None = None) -> dict:
+                   progress: bool = True, devices: int | None = None,
+                   centre: bool = True) -> dict:
     """Derivatives of critical-state statistics with respect to parameters, where the
     tangent of the chaotic flow is useless: common-random-number central differences.
 
-    Every packing runs at θ(1 + h) and θ(1 − h) for each parameter and relative step h, all
-    in one batch (:func:`paired_batch`); each statistic is its window mean per assembly
+    Every packing runs at θ(1 + h) and θ(1 − h) for each parameter and relative step h, and
+    once at θ (``centre``: the value at θ, unbiased by the curvature, and the curvature
+    itself), all in one batch (:func:`paired_batch`); each statistic is its window mean per assembly
     (:func:`granjax.analysis.run_statistics`: n̄ and rattlers from the window's snapshots);
     each packing's difference quotient shares the packing (the common random numbers, which
     cancel the packing-to-packing spread), and their mean over the packings is the
@@ -960,6 +991,7 @@ def critical_state(stage, assemblies, wrt: Sequence[str],
       snapshots: the window's snapshots per assembly (evenly spaced, both ends included),
         whose topology gives n̄ and the rattler fraction.
       progress, devices: as :func:`granjax.dem.shear`.
+      centre: run every packing at θ too (one more run per packing).
 
     Returns:
       {(statistic, parameter, h): :class:`CriticalDerivative`}.
@@ -976,7 +1008,8 @@ def critical_state(stage, assemblies, wrt: Sequence[str],
     lo, hi = float(window[0]), float(window[1])
     if not 0 <= lo < hi <= end + 1e-12:
         raise ValueError(f"window = {window} must lie in [0, the stage's strain {end}]")
-    paired_stage, big, layout = paired_batch(stage, assemblies, wrt, hs)
+    paired_stage, big, layout, middle = paired_batch(stage, assemblies, wrt, hs,
+                                                     centre=centre)
     if int(snapshots) < 1:
         raise ValueError(f"snapshots = {snapshots} must be >= 1")
     strains = tuple(float(s) for s in np.round(np.linspace(lo, hi, int(snapshots)), 12))
@@ -992,9 +1025,13 @@ def critical_state(stage, assemblies, wrt: Sequence[str],
             v = np.asarray(_critical_values(stats, name), np.float64)
             sp, sm = v[plus], v[minus]
             q = (sp - sm) / (2 * h * theta)
-            se = float(np.std(q, ddof=1) / np.sqrt(q.size)) if q.size > 1 else float("nan")
+            se = _se(q)
+            sc = None if middle is None else v[middle]
+            mid = 0.5 * (sp + sm) if sc is None else sc
+            curv = None if sc is None else float(np.mean((sp - 2 * sc + sm) / (h * theta)**2))
             result[(name, w, h)] = CriticalDerivative(
-                name, w, h, float(np.mean(0.5 * (sp + sm))), float(np.mean(q)), se, q, sp, sm)
+                name, w, h, float(np.mean(mid)), float(np.mean(q)), se, q, sp, sm, sc,
+                _se(mid), curv)
     return result
 
 

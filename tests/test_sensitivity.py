@@ -227,19 +227,25 @@ def test_critical_state_differences_pair_the_packings(packed, tmp_path):
     out = tmp_path / "crit"
     d = sensitivity.critical_state(stage, packed, ["friction"], ["q_over_p", "porosity"],
                                    [0.1], out=out, snapshots=2, progress=False)
-    # the batch: each packing at mu (1 + h), then each at mu (1 - h)
+    # the batch: each packing at mu, then each at mu (1 + h), then each at mu (1 - h)
     info = runs.checkpoint_info(out)
     mu = np.asarray(packed.friction)
-    np.testing.assert_array_equal(info["friction"], np.concatenate([mu * 1.1, mu * 0.9]))
-    assert info["seeds"] == list(packed.seeds) * 2
+    np.testing.assert_array_equal(info["friction"], np.concatenate([mu, mu * 1.1, mu * 0.9]))
+    assert info["seeds"] == list(packed.seeds) * 3
     stats = analysis.run_statistics(out, (0.64 * 0.004, 0.004))
     for name, v in (("q_over_p", stats.q_over_p), ("porosity", stats.porosity)):
         e = d[(name, "friction", 0.1)]
-        np.testing.assert_array_equal(e.plus, v[:2])
-        np.testing.assert_array_equal(e.minus, v[2:])
-        np.testing.assert_allclose(e.per_packing, (v[:2] - v[2:]) / (0.2 * mu), rtol=1e-15)
+        np.testing.assert_array_equal(e.centre, v[:2])
+        np.testing.assert_array_equal(e.plus, v[2:4])
+        np.testing.assert_array_equal(e.minus, v[4:])
+        # quotients of the same numbers: agreement to a few ulps of the divided difference
+        np.testing.assert_allclose(e.per_packing, (v[2:4] - v[4:]) / (0.2 * mu), rtol=1e-15)
         assert e.derivative == pytest.approx(np.mean(e.per_packing), rel=1e-15)
         assert e.se == pytest.approx(np.std(e.per_packing, ddof=1) / np.sqrt(2), rel=1e-15)
+        assert e.value == pytest.approx(np.mean(v[:2]), rel=1e-15)
+        assert e.value_se == pytest.approx(np.std(v[:2], ddof=1) / np.sqrt(2), rel=1e-15)
+        curv = np.mean((v[2:4] - 2 * v[:2] + v[4:]) / (0.1 * mu)**2)
+        assert e.curvature == pytest.approx(curv, rel=1e-12)
     with pytest.raises(ValueError, match="'kn' is not varied"):
         sensitivity.check_critical(["kn"], ["porosity"], [0.1])
 

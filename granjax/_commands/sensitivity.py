@@ -279,7 +279,8 @@ def _critical(args, scene, packed, wall, t0, quiet) -> int:
             tries = [v for k, v in result.items() if k[0] == name and k[1] == w]
             pick = sensitivity.chosen_step(tries)
             table.setdefault(name, {})[w] = {
-                "value": pick.value, "derivative": pick.derivative, "se": pick.se,
+                "value": pick.value, "value_se": pick.value_se, "curvature": pick.curvature,
+                "derivative": pick.derivative, "se": pick.se,
                 "finite_difference": pick.derivative,
                 "relative_error": abs(pick.se / pick.derivative) if pick.derivative else None,
                 "horizon": int(horizon[0]) if np.all(horizon == horizon[0])
@@ -295,7 +296,10 @@ def _critical(args, scene, packed, wall, t0, quiet) -> int:
         "horizons": [int(np.max(horizon))], "tolerance": args.tolerance,
         "assemblies": packed.size, "seeds": list(packed.seeds), "derivatives": table,
         "statistics": "window means per assembly (granjax.analysis.run_statistics); the "
-                      "derivative: the mean over the packings of (S(theta (1 + h)) - "
+                      "value: their mean over the packings at theta (value_se its standard "
+                      "error), curvature: the mean of (S(theta (1 + h)) - 2 S(theta) + "
+                      "S(theta (1 - h))) / (h theta)^2; the derivative: the mean over the "
+                      "packings of (S(theta (1 + h)) - "
                       "S(theta (1 - h))) / (2 h theta), se its standard error over them, "
                       "relative_error se / |derivative|, h: the largest tried that agrees "
                       "with the smallest within two standard errors",

@@ -196,13 +196,15 @@ class Simulator(NamedTuple):
     assembly; ``tilt`` for a tilted cell control),
     ``step(state, params) -> state`` (a batch, leading assembly axis; frozen assemblies
     kept) and ``run(state, params, n_steps) -> state`` (one assembly, up to ``n_steps``
-    steps, stopping after an error or ``done``); for derivatives, ``fixed(state, params,
-    n_steps) -> state`` (one assembly, exactly ``n_steps`` (static) steps with its neighbor
-    list held fixed, a ``lax.scan``: reverse-differentiable; a step that would need a rebuild
-    sets :data:`STALE_LIST`), ``relist(state, params) -> state`` (one assembly's list rebuilt,
-    its springs carried over: a map linear in the history) and ``evaluate(state, params) ->
-    state`` (one assembly's forces, stress and counts at its positions and velocities, the
-    springs not advanced: a state made consistent with other positions or parameters)."""
+    steps, stopping after an error or ``done``); for derivatives,
+    ``fixed(state, params, n_steps, remat=False) -> state`` (one assembly, exactly
+    ``n_steps`` (static) steps with its neighbor list held fixed, a ``lax.scan``:
+    reverse-differentiable, each step checkpointed with ``remat``; a step that would need a
+    rebuild sets :data:`STALE_LIST`), ``relist(state, params) -> state`` (one assembly's
+    list rebuilt, its springs carried over: a map linear in the history) and
+    ``evaluate(state, params) -> state`` (one assembly's forces, stress and counts at its
+    positions and velocities, the springs not advanced: a state made consistent with other
+    positions or parameters)."""
 
     init: Callable
     step: Callable
@@ -337,6 +339,23 @@ def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None,
     return res, force, torque, stress, pressure, jnp.max(ratio)
 
 
+@jax.custom_jvp
+def _per_mass(f, m):
+    """(N, 2) f / (N,) m per disk: ``f / m[:, None]``, with a tangent rule whose transpose
+    adds the two columns of the mass's cotangent where the broadcast's own transpose reduces
+    over an axis of 2 (a slow library reduction on XLA's CPU, results/sensitivity/README.md);
+    the values are the broadcast's, bit for bit."""
+    return f / m[:, None]
+
+
+@_per_mass.defjvp
+def _per_mass_jvp(primals, tangents):
+    f, m = primals
+    df, dm = tangents
+    q = f / m[:, None]
+    return q, (df - q * jnp.stack([dm, dm], axis=-1)) / jnp.stack([m, m], axis=-1)
+
+
 def _moment(fx, fy, bx, by):
     """sum_c f (x) l over the pair slots, (2, 2) (zeros off contact add nothing; the four
     components in one reduction)."""
@@ -444,7 +463,7 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
 
     def _predict(state: DEMState, params: Params):
         dt = params.dt
-        velocity = state.velocity + 0.5 * dt * state.force / params.mass[:, None]
+        velocity = state.velocity + _per_mass(0.5 * dt * state.force, params.mass)
         spin = state.spin if frictionless else (
             state.spin + 0.5 * dt * state.torque / params.inertia)
         max_rate = params.max_rate
@@ -492,7 +511,7 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
             state, params, dt if advance else jnp.zeros_like(dt), cache, frictionless,
             full_stress=axial or not lean, tilted=tilted, hertz=hertz)
         if advance:
-            velocity = state.velocity + 0.5 * dt * force / params.mass[:, None]
+            velocity = state.velocity + _per_mass(0.5 * dt * force, params.mass)
             # the viscous drag (compaction's, or the shear stage's Scene.shear_drag): a
             # factor of exactly 1 without one, so the arithmetic is unchanged bit for bit
             velocity = velocity * params.drag
@@ -610,12 +629,18 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
         return lax.cond(jnp.all(active), advance,
                         lambda s: _tree_where_batch(active, advance(s), s), state)
 
-    def fixed(state: DEMState, params: Params, n_steps: int) -> DEMState:
+    def fixed(state: DEMState, params: Params, n_steps: int,
+              remat: bool = False) -> DEMState:
         """Exactly ``n_steps`` (a Python int) steps of one assembly with its list held fixed:
         the arithmetic of :func:`run`'s steps between rebuilds (the pair constants once, the
         stress, porosity and contact count at the end); a step whose list would need a
         rebuild sets :data:`STALE_LIST` (its forces are still exact if no pair outside the
-        list touches; the run is to be refused). No freeze: the caller raises on errors."""
+        list touches; the run is to be refused). No freeze: the caller raises on errors.
+
+        ``remat`` (static): each step under ``jax.checkpoint``, so that a reverse pass keeps
+        only the state entering each step and recomputes the step's pair arithmetic from
+        it (the same values; faster than keeping the intermediates of every step, whose
+        stacking and copying cost more than the recomputation)."""
         cache = pair_cache(state.neighbors.idx, params, hertz)
 
         def body(s, _):
@@ -626,6 +651,8 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
                           error_step=jnp.where(first, new.step, new.error_step))
             return new, None
 
+        if remat:
+            body = jax.checkpoint(body)
         end, _ = lax.scan(body, state, None, length=int(n_steps))
         return _counts(end.set(stress=contact_stress(end, tilted)), params)
 
