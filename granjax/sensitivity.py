@@ -20,9 +20,10 @@ the springs' values, tangents and cotangents carried over (a linear re-alignment
 mode (``jax.jvp``) pushes every tangent in one pass, memory independent of k; reverse mode
 (``jax.vjp``) keeps the state at each chunk's start and recomputes one chunk's steps inside
 its vjp (a checkpoint per chunk: memory grows with the number of chunks, k / chunk, not with
-k; inside the chunk each step is checkpointed too, so the vjp holds one state per step of
-one chunk of one assembly and recomputes each step's pair arithmetic), one backward sweep
-per output giving the derivative with respect to every input.
+k; inside the chunk each step is checkpointed too, so the vjp, vmapped over the batch,
+holds one state per step of one chunk of every assembly and recomputes each step's pair
+arithmetic), one backward sweep per output giving the derivative with respect to every
+input.
 
 What makes the derivative exact and what limits it:
 
