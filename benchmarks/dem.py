@@ -179,11 +179,15 @@ def _engine_state(scene, packed, batch: int, dtype: str, steps: int, devices=Non
     params = driver.make_params(sc, friction=np.full(batch, sc.friction),
                                 normal_stiffness=np.ones(batch),
                                 stiffness_ratio=np.ones(batch), stage="shear")
-    eng = driver.engine_for(sc, "biaxial", devices=devices, layout=layout)
+    from granjax.dem.integrator import with_rolling
+
+    rolling = sc.rolling_friction > 0  # the scene's mu_r for every assembly
+    eng = driver.engine_for(sc, "biaxial", devices=devices, layout=layout, rolling=rolling)
     if state is None:
         state = _replicate(packed, batch, dtype)
     elif state.position.dtype != np.dtype(dtype):
         state = _cast(state, dtype)
+    state = with_rolling(state, rolling)
     state = state.set(box0=state.box)
     # the lists as the shear stage sizes them (granjax.dem.shear does the same)
     from granjax.dem.biaxial import stage_lists

@@ -1,19 +1,22 @@
-"""What each contact law costs per step: the shear engine under every normal law of
-:data:`granjax.dem.LAWS`, on the same packing, timed alternately in one process.
+"""What each contact law and part costs per step: the shear engine under every normal law of
+:data:`granjax.dem.LAWS`, each without and with the rolling-resistance part (mu_r =
+``--rolling-friction``), on the same packing, timed alternately in one process.
 
 Usage::
 
     python benchmarks/laws.py [--disks 676] [--batch 8] [--steps 8192] [--repeats 5] \\
-        [--modulus 200] [--lmp LAMMPS_VENV/bin/lmp [--mpirun MPIRUN]] [--json]
+        [--modulus 200] [--rolling-friction 0.1] [--lmp LAMMPS_VENV/bin/lmp
+        [--mpirun MPIRUN]] [--json]
 
 One packing is compacted under the linear law (frictionless, as every compaction) and
 replicated over the batch; each law's engine shears it (biaxial, friction 0.5, the lists
 sized as the shear stage sizes them) from its own first compiled chunk. Each repeat times
 every law once, the order rotated, after LAMMPS's shear of the same packing (the yardstick,
 ``benchmarks/dem.py``'s ``bench_lammps``) when ``--lmp`` is given. Reported: the median
-particle-steps/s of each law, its ratio to the linear law's (the median of the paired
-ratios), and LAMMPS's median rates. The Hertz law is run at ``--modulus`` (kn / d_small) and
-its scene's time step (the default 0.1 t_c is below its bound at 200).
+particle-steps/s of each law ("+rolling": with the part), its ratio to the linear law's
+(the median of the paired ratios), and LAMMPS's median rates. The Hertz law is run at
+``--modulus`` (kn / d_small) and its scene's time step (the default 0.1 t_c is below its
+bound at 200).
 """
 
 from __future__ import annotations
@@ -47,6 +50,7 @@ def main(argv=None) -> int:
     p.add_argument("--increment", type=float, default=1e-6)
     p.add_argument("--dt-ratio", type=float, default=0.1)
     p.add_argument("--modulus", type=float, default=200.0)
+    p.add_argument("--rolling-friction", type=float, default=0.1)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--lmp", type=str, default=None)
     p.add_argument("--mpirun", type=str, default=None)
@@ -66,14 +70,17 @@ def main(argv=None) -> int:
     bench = _dem_benchmark()
     base = Scene(increment=args.increment, dt_ratio=args.dt_ratio).with_disks(args.disks)
     packed, compaction_s = bench._packing(base, args.seed)
-    scenes = {law: dataclasses.replace(base, law=law,
-                                       modulus=args.modulus if law == "hertz" else None)
-              for law in LAWS}
+    scenes = {}
+    for law in LAWS:
+        sc = dataclasses.replace(base, law=law, modulus=args.modulus if law == "hertz" else None)
+        scenes[law] = sc
+        scenes[f"{law}+rolling"] = dataclasses.replace(sc,
+                                                       rolling_friction=args.rolling_friction)
     prepared = {law: bench._engine_state(sc, packed, args.batch, "float64", args.steps)
                 for law, sc in scenes.items()}
-    rates = {law: [] for law in LAWS}
+    rates = {law: [] for law in scenes}
     lammps = []
-    order = list(LAWS)
+    order = list(scenes)
     for r in range(args.repeats):
         if args.lmp:
             lammps.append(bench.bench_lammps(args, base, packed, args.steps))
@@ -81,7 +88,7 @@ def main(argv=None) -> int:
             sc, eng, params, state, _, _ = prepared[law]
             _, wall = bench._timed(eng, state, params, args.steps)
             rates[law].append(args.batch * sc.n_disks * args.steps / wall)
-            print(f"repeat {r} {law:7s} {rates[law][-1]:.3e} particle-steps/s",
+            print(f"repeat {r} {law:15s} {rates[law][-1]:.3e} particle-steps/s",
                   file=sys.stderr)
     rows = [{"law": law, "median_particle_steps_per_s": statistics.median(v),
              "over_linear_paired_median": statistics.median(
@@ -89,11 +96,12 @@ def main(argv=None) -> int:
              "repeats": v, "first_chunk_s_with_compile": prepared[law][4]}
             for law, v in rates.items()]
     out = {"format_version": 1, "disks": args.disks, "batch": args.batch, "steps": args.steps,
-           "dtype": "float64", "modulus": args.modulus, "compaction_s": compaction_s,
+           "dtype": "float64", "modulus": args.modulus,
+           "rolling_friction": args.rolling_friction, "compaction_s": compaction_s,
            "laws": rows, "lammps": bench._medians(lammps) if lammps else [],
            "lammps_note": None if args.lmp else "no --lmp given: LAMMPS not measured"}
     for row in rows:
-        print(f"{row['law']:7s} {row['median_particle_steps_per_s']:.3e} particle-steps/s, "
+        print(f"{row['law']:15s} {row['median_particle_steps_per_s']:.3e} particle-steps/s, "
               f"{row['over_linear_paired_median']:.3f} of the linear law's", file=sys.stderr)
     for row in out["lammps"]:
         print(f"LAMMPS {row['mode']}: {row['particle_steps_per_s']:.3e} particle-steps/s",

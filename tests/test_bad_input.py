@@ -131,6 +131,8 @@ TABLE: tuple[Bad, ...] = (
         r"--poisson-ratio: 0.5 must be in \(-1, 0.5\)"),
     Bad("a restitution above 1", f"{_SHEAR} --restitution 0.8 1.2",
         r"--restitution: 1.2 must be in \(0, 1\]"),
+    Bad("a negative rolling friction", f"{_SHEAR} --rolling-friction 0.1 -0.2",
+        "--rolling-friction: -0.2 must be >= 0"),
     Bad("a restitution of 0", f"{_SHEAR} --restitution 0", r"--restitution: 0.0 must be in"),
     Bad("restitution and damping together", f"{_SHEAR} --restitution 0.8 --damping 0.3",
         "--restitution: and --damping exclude each other"),

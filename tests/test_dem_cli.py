@@ -26,8 +26,9 @@ def test_help_documents_the_defaults(capsys):
         assert default in text, default
 
 
+# a rolling part on the second assembly: its snapshots add the per-contact rolling moment
 ARGS = ["--assemblies", "2", "--friction", "0.3", "0.6", "--disks", "20", "--increment",
-        "1e-4", "--seed", "4", "--quiet"]
+        "1e-4", "--seed", "4", "--rolling-friction", "0", "0.2", "--quiet"]
 
 
 @pytest.fixture(scope="module")
@@ -45,10 +46,16 @@ def test_cli_writes_the_contracted_files(full_run):
                      "a000_strain0.00400.npz", "a001_strain0.00000.npz",
                      "a001_strain0.00200.npz", "a001_strain0.00400.npz"]
     with np.load(full_run / "snapshots" / "a001_strain0.00400.npz") as z:
-        # the DEM adds the velocities; format_version is the format's scalar key
-        assert set(z.files) == set(io.SNAPSHOT_KEYS) | {"velocities", "format_version"}
+        # the DEM adds the velocities (and, with a rolling part, the rolling moments);
+        # format_version is the format's scalar key
+        assert set(z.files) == set(io.SNAPSHOT_KEYS) | {"velocities", "format_version",
+                                                        "rolling_moment"}
+        assert z["rolling_moment"].shape == z["normal_force"].shape
         meta = json.loads(str(z["meta"]))
+    with np.load(full_run / "snapshots" / "a000_strain0.00400.npz") as z:
+        assert np.all(z["rolling_moment"] == 0)  # mu_r = 0 in the same batch
     assert meta["friction"] == 0.6 and meta["seed"] == 5 and meta["step"] == 40
+    assert meta["rolling_friction"] == 0.2
     assert meta["strain"] == pytest.approx(0.004)
     assert meta["pressure_target"] == pytest.approx(2e-4)
     assert np.shape(meta["stress"]) == (2, 2)

@@ -52,7 +52,7 @@ PROTOCOLS = ("biaxial", "simple-shear")
 DEFAULT_STRAIN = 0.25
 #: The per-assembly flags (cycled over the assemblies) and the Scene field of their first.
 PER_ASSEMBLY = ("friction", "increment", "pressure", "damping", "tangential_damping",
-                "normal_stiffness", "stiffness_ratio")
+                "normal_stiffness", "stiffness_ratio", "rolling_friction")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -63,6 +63,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--assemblies", type=int, default=8, help="assemblies in the batch")
     parser.add_argument("--friction", type=float, nargs="+", default=[0.5], metavar="MU",
                         help="friction coefficient(s), cycled over the assemblies")
+    parser.add_argument("--rolling-friction", type=float, nargs="+", default=[0.0],
+                        metavar="MU_R",
+                        help="rolling-resistance coefficient(s) mu_r >= 0 (dimensionless: the "
+                        "rolling moment is capped at mu_r R* f_n, R* = r_i r_j / (r_i + r_j); "
+                        "a spring-slider as LAMMPS's rolling sds, k_r = kn), cycled over the "
+                        "assemblies; 0 everywhere compiles no rolling part")
     parser.add_argument("--disks", type=int, default=676,
                         help="disks per assembly (small:large = 468:208 kept, or the number "
                         "fractions of --diameters)")
@@ -190,6 +196,9 @@ def _validate(args, command: str = "shear") -> int:
         return _fail("--assemblies", f"{args.assemblies} must be >= 1")
     if any(mu < 0 for mu in args.friction):
         return _fail("--friction", f"{args.friction} must all be >= 0")
+    bad = [m for m in getattr(args, "rolling_friction", [0.0]) if not 0 <= m < float("inf")]
+    if bad:
+        return _fail("--rolling-friction", f"{bad[0]} must be >= 0 (0: no rolling part)")
     if args.disks < 2:
         return _fail("--disks", f"{args.disks} must be >= 2")
     if args.seed < 0:
@@ -358,7 +367,9 @@ def _per_assembly(args) -> dict:
     for name in PER_ASSEMBLY:
         if name == "increment":
             continue  # the stage's
-        values = getattr(args, name)
+        values = getattr(args, name, None)
+        if values is None:  # a command without the flag (granjax sensitivity: no rolling)
+            continue
         out[name] = [values[k % len(values)] for k in range(b)]
     return out
 
@@ -432,6 +443,7 @@ def new_scene(args, snapshots, reach: float):
                   tangential_damping=args.tangential_damping[0], density=args.density,
                   inertia_factor=args.inertia_factor, law=args.law,
                   modulus=args.modulus, poisson_ratio=args.poisson_ratio,
+                  rolling_friction=getattr(args, "rolling_friction", [0.0])[0],
                   **sizes).with_disks(args.disks)
     return scene.with_compaction(args.compaction)
 
@@ -452,7 +464,8 @@ def new_packings(args, scene, quiet: bool):
         return scene, compact(scene, seeds, progress=not quiet, devices=args.devices, **values)
     return pressure_for_indentation(scene, seeds, args.indentation,
                                     friction=values["friction"], progress=not quiet,
-                                    devices=args.devices)
+                                    devices=args.devices,
+                                    rolling_friction=values.get("rolling_friction"))
 
 
 def _run(args, writes: bool, quiet: bool) -> int:

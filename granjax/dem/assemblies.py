@@ -41,6 +41,8 @@ class Assemblies:
       pressure: (B,) target mean stress p0 / kn of each assembly (None: the scene's).
       damping, tangential_damping: (B,) normal damping ratio and the tangential one as a
         fraction of it (None: the scene's).
+      rolling_friction: (B,) shear-stage rolling-resistance coefficient mu_r (None: the
+        scene's; a rolling part is compiled where any is > 0).
     """
 
     scene: Scene
@@ -53,12 +55,14 @@ class Assemblies:
     pressure: np.ndarray | None = None
     damping: np.ndarray | None = None
     tangential_damping: np.ndarray | None = None
+    rolling_friction: np.ndarray | None = None
 
     def __post_init__(self):
         b = len(self.seeds)
         for name, default in (("pressure", self.scene.pressure),
                               ("damping", self.scene.damping_ratio),
-                              ("tangential_damping", self.scene.tangential_damping)):
+                              ("tangential_damping", self.scene.tangential_damping),
+                              ("rolling_friction", self.scene.rolling_friction)):
             v = engine.per_assembly(name, getattr(self, name), default, b)
             low_ok = v > 0 if name == "pressure" else v >= 0
             if not np.all(np.isfinite(v) & low_ok):
@@ -69,11 +73,17 @@ class Assemblies:
     def loading(self) -> dict:
         """The per-assembly keyword arguments of :func:`granjax.dem.make_params` (B,) each:
         friction, normal_stiffness, stiffness_ratio, seeds, pressure, damping,
-        tangential_damping."""
+        tangential_damping, rolling_friction."""
         return {"friction": self.friction, "normal_stiffness": self.normal_stiffness,
                 "stiffness_ratio": self.stiffness_ratio, "seeds": self.seeds,
                 "pressure": self.pressure, "damping": self.damping,
-                "tangential_damping": self.tangential_damping}
+                "tangential_damping": self.tangential_damping,
+                "rolling_friction": self.rolling_friction}
+
+    @property
+    def rolling(self) -> bool:
+        """Whether the shear stage compiles a rolling part (some mu_r > 0)."""
+        return bool(np.any(self.rolling_friction > 0))
 
     @property
     def size(self) -> int:
@@ -90,7 +100,8 @@ class Assemblies:
         return Assemblies(self.scene, tuple(self.seeds[k] for k in idx), state,
                           self.friction[idx], self.normal_stiffness[idx],
                           self.stiffness_ratio[idx], self.compaction_steps[idx],
-                          self.pressure[idx], self.damping[idx], self.tangential_damping[idx])
+                          self.pressure[idx], self.damping[idx], self.tangential_damping[idx],
+                          self.rolling_friction[idx])
 
     def with_friction(self, friction) -> Assemblies:
         """The same packings with new shear-stage friction coefficients (a friction sweep)."""
@@ -101,9 +112,10 @@ class Assemblies:
 
     def with_scene(self, scene: Scene) -> Assemblies:
         """The same packings run under ``scene`` (another increment, time step, damping,
-        law ...; the disks must be the same). The per-assembly pressure, damping and
-        tangential damping that are the old scene's for every assembly become the new
-        scene's; values given per assembly are kept, as are friction, kn and kt/kn.
+        law ...; the disks must be the same). The per-assembly pressure, damping,
+        tangential damping and rolling friction that are the old scene's for every assembly
+        become the new scene's; values given per assembly are kept, as are friction, kn and
+        kt/kn.
 
         Raises:
           ValueError: ``scene`` has other disks (sizes or number) than the packings.
@@ -115,7 +127,8 @@ class Assemblies:
                              "packings' (allowed: a scene of the same sizes and number)")
         changed = {}
         for name, field in (("pressure", "pressure"), ("damping", "damping_ratio"),
-                            ("tangential_damping", "tangential_damping")):
+                            ("tangential_damping", "tangential_damping"),
+                            ("rolling_friction", "rolling_friction")):
             v = getattr(self, name)
             if np.all(v == getattr(self.scene, field)):
                 changed[name] = np.full(self.size, float(getattr(scene, field)))
@@ -182,7 +195,7 @@ def scene_for_radii(radius, base: Scene | None = None) -> Scene:
 def assemble(scene: Scene, position, box, *, seeds: Sequence[int] | None = None,
              velocity=None, spin=None, tilt=None, friction=None, normal_stiffness=None,
              stiffness_ratio=None, pressure=None, damping=None, tangential_damping=None,
-             compaction_steps=None) -> Assemblies:
+             compaction_steps=None, rolling_friction=None) -> Assemblies:
     """A batch at given packings.
 
     Args:
@@ -191,8 +204,8 @@ def assemble(scene: Scene, position, box, *, seeds: Sequence[int] | None = None,
       seeds: (B,) the assemblies' seeds (default 0 .. B-1).
       velocity: (B, N, 2) peculiar velocities (default 0); spin: (B, N) (default 0).
       tilt: (B,) cell tilts t of H = [[Lx, t], [0, Ly]] (default: untilted cells).
-      friction, normal_stiffness, stiffness_ratio, pressure, damping, tangential_damping:
-        per-assembly values (one, or (B,); default the scene's).
+      friction, normal_stiffness, stiffness_ratio, pressure, damping, tangential_damping,
+        rolling_friction: per-assembly values (one, or (B,); default the scene's).
       compaction_steps: (B,) recorded as such (default -1: unknown).
 
     Returns:
@@ -215,10 +228,11 @@ def assemble(scene: Scene, position, box, *, seeds: Sequence[int] | None = None,
         compaction_steps, np.int64)
     loading = Assemblies(scene, seeds, None, values["friction"], values["normal_stiffness"],
                          values["stiffness_ratio"], steps, pressure, damping,
-                         tangential_damping)
+                         tangential_damping, rolling_friction)
     params = engine.make_params(scene, **loading.loading(), stage="shear")
     tilted = tilt is not None and np.any(np.asarray(tilt) != 0)
-    eng = engine.engine_for(scene, "simple_shear" if tilted else "biaxial")
+    eng = engine.engine_for(scene, "simple_shear" if tilted else "biaxial",
+                            rolling=loading.rolling)
     velocity = np.zeros_like(position) if velocity is None else np.asarray(velocity)
     spin = np.zeros(position.shape[:2]) if spin is None else np.asarray(spin)
     kw = {}

@@ -58,7 +58,8 @@ class Checkpoint(NamedTuple):
 
 def arrays_of(state: DEMState, params: Params) -> dict[str, np.ndarray]:
     """Everything the next step depends on, as host arrays (names -> arrays)."""
-    out = {f"state.{f}": np.asarray(getattr(state, f)) for f in _STATE_FIELDS}
+    out = {f"state.{f}": np.asarray(getattr(state, f)) for f in _STATE_FIELDS
+           if getattr(state, f) is not None}  # a law's absent parts (no rolling) hold None
     out["nbrs.idx"] = np.asarray(state.neighbors.idx)
     out["nbrs.reference_position"] = np.asarray(state.neighbors.reference_position)
     out["nbrs.error"] = np.asarray(state.neighbors.error.code)

@@ -78,7 +78,7 @@ def random_mixture(scene: Scene, seed: int, max_tries: int = 100_000):
 def compact(scene: Scene, seeds: Sequence[int], *, friction=None, normal_stiffness=None,
             stiffness_ratio=None, progress: bool = True, chunk_length: int = 256,
             devices: int | None = None, pressure=None, damping=None,
-            tangential_damping=None) -> Assemblies:
+            tangential_damping=None, rolling_friction=None) -> Assemblies:
     """Compact random sparse mixtures isotropically to the target mean stress.
 
     Args:
@@ -96,6 +96,8 @@ def compact(scene: Scene, seeds: Sequence[int], *, friction=None, normal_stiffne
       pressure, damping, tangential_damping: optional per-assembly (B,) p0 / kn and damping
         ratios (default: the scene's); each assembly is compacted to its own p0 with its own
         damping, and keeps them for the stages after.
+      rolling_friction: optional per-assembly (B,) mu_r of the stages after (default: the
+        scene's; compaction runs without a rolling part).
 
     Returns:
       :class:`Assemblies` (batched state at p = p0, at rest).
@@ -116,7 +118,7 @@ def compact(scene: Scene, seeds: Sequence[int], *, friction=None, normal_stiffne
     if np.any(kn <= 0) or np.any(ratio <= 0):
         raise ValueError("compact: normal_stiffness and stiffness_ratio must be > 0")
     loading = Assemblies(scene, seeds, None, mu, kn, ratio, np.full(b, -1), pressure, damping,
-                         tangential_damping)
+                         tangential_damping, rolling_friction)
     params = engine.make_params(scene, **dict(loading.loading(), friction=mu),
                                 stage="compaction")
     mixtures = [random_mixture(scene, s) for s in seeds]

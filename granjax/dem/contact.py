@@ -38,6 +38,20 @@ latter contains :math:`\\dot H k` (k the image shift), the affine velocity of th
 the spring is rescaled so that the capped force is reproduced:
 :math:`\\xi = -(f_t^{cap} + c_t v_t) / k_t` (as LAMMPS ``gran/hooke/history``). The history is
 reset to zero when the contact opens.
+
+Rolling resistance (optional; LAMMPS ``pair granular ... rolling sds``): a spring-slider on the
+relative rolling, with history :math:`\\xi_r` (a length) and a cap on the rolling "force":
+
+.. math::  \\dot\\xi_r = v_r = R^* (\\omega_i - \\omega_j), \\quad
+           f_r = -k_r \\xi_r - c_r v_r, \\quad |f_r| \\le \\mu_r f_n, \\quad
+           M = R^* f_r
+
+with R* = r_i r_j / (r_i + r_j) and c_r = 2 zeta_r sqrt(m_eff k_r). M is the rolling moment on
+i (counter-clockwise positive); j receives -M (a couple: no force, angular momentum
+conserved). The moment is capped at mu_r R* f_n; on slip the spring is rescaled as the
+tangential one, and reset when the contact opens. The pair's rolling velocity is LAMMPS's
+(Wang et al. 2015): zero for a pair turning as one rigid body, 2 R* omega for two disks
+counter-rotating without slip.
 """
 
 from __future__ import annotations
@@ -63,6 +77,10 @@ class ContactLaw(NamedTuple):
       tangential_damping: zeta_t, dimensionless (c_t = 2 zeta_t sqrt(m_eff kt)).
       hertz: the Hertz law's (4/3) E*, force per length^2 (K = hertz sqrt(R*)); unused by
         the linear law (0 there).
+      rolling_friction: mu_r, dimensionless: the rolling moment's cap mu_r R* f_n (0: none;
+        used only where the rolling part is compiled).
+      rolling_stiffness: k_r, force per length (the rolling spring; > 0 where compiled).
+      rolling_damping: zeta_r, dimensionless (c_r = 2 zeta_r sqrt(m_eff k_r)).
     """
 
     friction: jnp.ndarray
@@ -71,6 +89,9 @@ class ContactLaw(NamedTuple):
     normal_damping: jnp.ndarray
     tangential_damping: jnp.ndarray
     hertz: jnp.ndarray | float = 0.0
+    rolling_friction: jnp.ndarray | float = 0.0
+    rolling_stiffness: jnp.ndarray | float = 0.0
+    rolling_damping: jnp.ndarray | float = 0.0
 
 
 class ContactResult(NamedTuple):
@@ -144,6 +165,9 @@ class PairLaw(NamedTuple):
     Attributes:
       force_x, force_y: force on j from i (zero when not touching).
       normal_force, tangential_force, history, overlap, touching: as :class:`ContactResult`.
+      rolling_moment: M, the rolling moment on i (force x length; j receives -M), zero when
+        not touching; None without a rolling part.
+      rolling_history: the updated rolling spring xi_r (length); None without one.
     """
 
     force_x: jnp.ndarray
@@ -153,6 +177,20 @@ class PairLaw(NamedTuple):
     history: jnp.ndarray
     overlap: jnp.ndarray
     touching: jnp.ndarray
+    rolling_moment: jnp.ndarray | None = None
+    rolling_history: jnp.ndarray | None = None
+
+
+class RollingPair(NamedTuple):
+    """What the rolling part needs of each pair besides the law: the spins, R* =
+    r_i r_j / (r_i + r_j), the dashpot c_r (:func:`rolling_damping`) and the spring xi_r of
+    the previous step, each of the pairs' shape."""
+
+    spin_i: jnp.ndarray
+    spin_j: jnp.ndarray
+    reduced_radius: jnp.ndarray
+    damping: jnp.ndarray
+    history: jnp.ndarray
 
 
 def pair_damping(mass_i, mass_j, law: ContactLaw, hertz_k=None):
@@ -169,6 +207,33 @@ def pair_damping(mass_i, mass_j, law: ContactLaw, hertz_k=None):
         c_n = 2 * law.normal_damping * jnp.sqrt(m_eff * 1.5 * hertz_k)
     c_t = 2 * law.tangential_damping * jnp.sqrt(m_eff * law.tangential_stiffness)
     return c_n, c_t
+
+
+def rolling_damping(mass_i, mass_j, law: ContactLaw):
+    """The rolling dashpot c_r = 2 zeta_r sqrt(m_eff k_r) of pairs of masses (m_i, m_j)."""
+    m_eff = mass_i * mass_j / (mass_i + mass_j)
+    return 2 * law.rolling_damping * jnp.sqrt(m_eff * law.rolling_stiffness)
+
+
+def reduced_radius(radius_i, radius_j):
+    """R* = r_i r_j / (r_i + r_j), elementwise."""
+    return radius_i * radius_j / (radius_i + radius_j)
+
+
+def rolling_part(fn, touching, rolling: RollingPair, law: ContactLaw, dt):
+    """(M, xi_r): the rolling moment on i and the new rolling spring of pairs of normal force
+    ``fn`` (>= 0), elementwise (zeros where not ``touching``)."""
+    zero = jnp.zeros((), jnp.result_type(fn))
+    kr, c_r = law.rolling_stiffness, rolling.damping
+    v_r = rolling.reduced_radius * (rolling.spin_i - rolling.spin_j)
+    xi_trial = rolling.history + v_r * dt
+    fr_trial = -kr * xi_trial - c_r * v_r
+    cap = law.rolling_friction * fn
+    slip = jnp.abs(fr_trial) > cap
+    fr = jnp.where(slip, cap * jnp.sign(fr_trial), fr_trial)
+    xi = jnp.where(slip, -(fr + c_r * v_r) / kr, xi_trial)
+    return (jnp.where(touching, rolling.reduced_radius * fr, zero),
+            jnp.where(touching, xi, zero))
 
 
 def hertz_stiffness(radius_i, radius_j, law: ContactLaw):
@@ -188,7 +253,7 @@ def _normal_force(overlap, v_n, law: ContactLaw, c_n, hertz_k, zero):
 
 def pair_law(branch_x, branch_y, rate_x, rate_y, spin_i, spin_j, radius_i, radius_j, mass_i,
              mass_j, history, valid, law: ContactLaw, dt, damping=None,
-             hertz_k=None) -> PairLaw:
+             hertz_k=None, rolling: RollingPair | None = None) -> PairLaw:
     """The contact law of :func:`pair_force`, elementwise over arrays of pairs.
 
     The same arithmetic, written component by component (x and y separate, no length-2
@@ -206,6 +271,8 @@ def pair_law(branch_x, branch_y, rate_x, rate_y, spin_i, spin_j, radius_i, radiu
         not used).
       hertz_k: None for the linear normal law; for the Hertz law the pairs' K
         (:func:`hertz_stiffness`), with ``damping`` of :func:`pair_damping` given it.
+      rolling: None (no rolling part), or the pairs' :class:`RollingPair` (the rolling
+        resistance of the module docstring, capped by mu_r times this step's f_n).
 
     Returns:
       :class:`PairLaw`.
@@ -228,6 +295,9 @@ def pair_law(branch_x, branch_y, rate_x, rate_y, spin_i, spin_j, radius_i, radiu
     fn = jnp.where(touching, fn, zero)
     ft = jnp.where(touching, ft, zero)
     xi = jnp.where(touching, xi, zero)
+    moment = rolled = None
+    if rolling is not None:
+        moment, rolled = rolling_part(fn, touching, rolling, law, dt)
     return PairLaw(
         force_x=fn * nx - ft * ny,
         force_y=fn * ny + ft * nx,
@@ -236,6 +306,8 @@ def pair_law(branch_x, branch_y, rate_x, rate_y, spin_i, spin_j, radius_i, radiu
         history=xi,
         overlap=overlap,
         touching=touching,
+        rolling_moment=moment,
+        rolling_history=rolled,
     )
 
 

@@ -63,6 +63,7 @@ class Engine(NamedTuple):
       tilted: the cell control may tilt the cell (its arithmetic carries the tilt).
       control: the cell control (:data:`granjax.dem.cell.CELL_CONTROLS`).
       law: the normal contact law (:data:`granjax.dem.contact.LAWS`).
+      rolling: with the rolling-resistance part (some assembly's mu_r > 0).
     """
 
     cutoff: float
@@ -80,6 +81,7 @@ class Engine(NamedTuple):
     tilted: bool = False
     control: str = "biaxial"
     law: str = "linear"
+    rolling: bool = False
 
     @property
     def sharding(self):
@@ -122,7 +124,8 @@ def default_devices(devices: int | None = None) -> tuple:
 @functools.lru_cache(maxsize=32)
 def engine(cutoff: float, skin: float, control: str, compaction: bool = False,
            force_rebuild: bool = False, chunk_length: int = 256, devices: int | None = None,
-           layout: str = "auto", frictionless: bool = False, law: str = "linear") -> Engine:
+           layout: str = "auto", frictionless: bool = False, law: str = "linear",
+           rolling: bool = False) -> Engine:
     """The memoised engine of one static configuration.
 
     Args:
@@ -135,6 +138,8 @@ def engine(cutoff: float, skin: float, control: str, compaction: bool = False,
       frictionless: the normal law alone, no rotation (a stage where every mu is 0).
       law: the normal contact law (:data:`granjax.dem.contact.LAWS`; only its arithmetic is
         compiled).
+      rolling: with the rolling-resistance part (compiled only then; not with
+        ``frictionless``).
     """
     if layout not in LAYOUTS:
         raise ValueError(f"layout = {layout!r} is not one of {LAYOUTS}")
@@ -145,7 +150,7 @@ def engine(cutoff: float, skin: float, control: str, compaction: bool = False,
     displacement_fn, neighbor_fns = neighbors.fns_for(list_radius)
     sim = integrator.make_simulator(
         cutoff, skin, control, force_rebuild=force_rebuild, compaction=compaction,
-        frictionless=frictionless, neighbor_fns=neighbor_fns, law=law)
+        frictionless=frictionless, neighbor_fns=neighbor_fns, law=law, rolling=rolling)
 
     def local(state, params, n_active):
         # the assemblies of one device; n_active <= chunk_length steps each
@@ -179,23 +184,24 @@ def engine(cutoff: float, skin: float, control: str, compaction: bool = False,
 
     return Engine(cutoff, skin, list_radius, displacement_fn, neighbor_fns, sim, chunk,
                   chunk_length, devs, layout, jax.jit(jax.vmap(sim.init)), bool(frictionless),
-                  control in cell.TILTED_CONTROLS, control, law)
+                  control in cell.TILTED_CONTROLS, control, law, bool(rolling))
 
 
 def engine_for(scene: Scene, control: str, compaction: bool = False,
                force_rebuild: bool = False, chunk_length: int = 256,
                devices: int | None = None, layout: str = "auto",
-               frictionless: bool = False) -> Engine:
+               frictionless: bool = False, rolling: bool = False) -> Engine:
     """The memoised :func:`engine` of ``scene``'s contact distance and skin.
 
     Args:
       scene: the scene (its cutoff, skin and contact law).
-      control, compaction, force_rebuild, chunk_length, devices, layout, frictionless: as
-        :func:`engine`.
+      control, compaction, force_rebuild, chunk_length, devices, layout, frictionless,
+        rolling: as :func:`engine` (``rolling`` wins over ``frictionless``: the disks of a
+        rolling part turn).
     """
     return engine(float(scene.cutoff), float(scene.skin), control, compaction, force_rebuild,
                   int(chunk_length), None if devices is None else int(devices), layout,
-                  bool(frictionless), scene.law)
+                  bool(frictionless) and not rolling, scene.law, bool(rolling))
 
 
 def dtype_of(scene: Scene):
@@ -223,21 +229,26 @@ def per_assembly(name: str, value, default: float, b: int) -> np.ndarray:
 
 
 def check_time_step(scene: Scene, stiffness_ratio: np.ndarray,
-                    dt_ratio: float | None = None) -> None:
+                    dt_ratio: float | None = None, rolling=None) -> None:
     """Loud failure for a time step above the stability limit (per assembly, step 0), and a
     :class:`~granjax.dem.scene.TimeStepBiasWarning` for one above
     :data:`~granjax.dem.scene.ACCURACY_LIMIT` (stable, but its statistics measurably biased).
+    ``rolling``: (B,) bool, the assemblies with a rolling part (None: none).
     """
     dt_ratio = scene.dt_ratio if dt_ratio is None else float(dt_ratio)
-    for a, ratio in enumerate(np.asarray(stiffness_ratio)):
-        limit = scene.stability_limit(float(ratio))
+    ratios = np.asarray(stiffness_ratio)
+    rolls = np.zeros(ratios.shape, bool) if rolling is None else np.asarray(rolling, bool)
+    for a, ratio in enumerate(ratios):
+        limit = scene.stability_limit(float(ratio), bool(rolls[a]))
         if dt_ratio > limit:
             raise DEMError(
                 f"assembly {a}, step 0: time step dt = {dt_ratio} t_c is above the "
                 f"stability limit {limit:.4f} t_c (kt/kn = {ratio}"
                 + ("" if scene.law == "linear" else
                    f"; the {scene.law} law's stiffness at the overlap limit "
-                   f"{scene.peak_normal_stiffness():.4g} kn") + ")",
+                   f"{scene.peak_normal_stiffness():.4g} kn")
+                + (f"; rolling k_r/kn = {scene.rolling_stiffness_ratio}" if rolls[a] else "")
+                + ")",
                 assembly=a, step=0, quantity="dt", value=dt_ratio)
     if scene.dt_ratio > ACCURACY_LIMIT:
         warnings.warn(TimeStepBiasWarning(
@@ -250,7 +261,8 @@ def check_time_step(scene: Scene, stiffness_ratio: np.ndarray,
 def make_params(scene: Scene, *, friction, normal_stiffness, stiffness_ratio,
                 stage: str, seeds: Sequence[int] | None = None, pressure=None,
                 increment=None, damping=None, tangential_damping=None, half_period=None,
-                servo_axes=None, rates=None, final_step=None) -> Params:
+                servo_axes=None, rates=None, final_step=None,
+                rolling_friction=None) -> Params:
     """Batched :class:`Params` (leading assembly axis) for a stage ("compaction" or "shear").
 
     The disks' radii, masses and inertias are those of :meth:`Scene.radii` of each
@@ -272,6 +284,9 @@ def make_params(scene: Scene, *, friction, normal_stiffness, stiffness_ratio,
       servo_axes: (B, 2) 1 where a side of a tilted cell is servoed (default: y).
       rates: (B, 3) a strain path's (e_xx, e_yy, g_xy) per step (default 0).
       final_step: (B,) int, the step at which each assembly stops (default -1: never).
+      rolling_friction: (B,) mu_r of each assembly in the shear stage (default the scene's;
+        compaction: 0, no rolling part); the rolling spring k_r = scene.rolling_stiffness_ratio
+        kn, its damping ratio scene.rolling_damping times the normal one.
 
     Raises:
       ValueError: a stage other than the two, ``seeds`` missing for a continuous
@@ -289,14 +304,16 @@ def make_params(scene: Scene, *, friction, normal_stiffness, stiffness_ratio,
     if seeds is not None and len(seeds) != b:
         raise ValueError(f"make_params: seeds = {list(seeds)} is out of range (allowed: one "
                          f"seed per assembly, {b})")
+    mu_r = per_assembly("rolling_friction", rolling_friction, scene.rolling_friction, b)
     check_time_step(scene, ratio, scene.compaction_time_step() if stage == "compaction"
-                    else scene.dt_ratio)
+                    else scene.dt_ratio, rolling=None if stage == "compaction" else mu_r > 0)
     radius = scene.radii() if seeds is None else scene.batch_radii(seeds)
     mass = scene.density * np.pi * radius**2
     t_c = np.array([scene.time_unit(k) for k in kn])
     dt_ratio, drag, free_rate = scene.dt_ratio, 0.0, 0.0
     p0 = per_assembly("pressure", pressure, scene.pressure, b)
     if stage == "compaction":
+        mu_r = np.zeros(b)
         mu = np.full(b, scene.compaction_friction)
         gain, rate = scene.compaction_gain, scene.compaction_max_rate
         dt_ratio = scene.compaction_time_step()
@@ -325,7 +342,9 @@ def make_params(scene: Scene, *, friction, normal_stiffness, stiffness_ratio,
     law = ContactLaw(
         friction=arr(mu), normal_stiffness=arr(kn), tangential_stiffness=arr(kn * ratio),
         normal_damping=arr(zeta), tangential_damping=arr(zeta * zeta_t),
-        hertz=arr(scene.hertz_prefactor() * kn))
+        hertz=arr(scene.hertz_prefactor() * kn), rolling_friction=arr(mu_r),
+        rolling_stiffness=arr(scene.rolling_stiffness_ratio * kn),
+        rolling_damping=arr(zeta * scene.rolling_damping))
     axes = np.broadcast_to(np.asarray([0.0, 1.0] if servo_axes is None else servo_axes,
                                       np.float64), (b, 2))
     path = np.broadcast_to(np.asarray(np.zeros(3) if rates is None else rates, np.float64),

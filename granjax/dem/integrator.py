@@ -49,10 +49,13 @@ from granjax.dem import cell, neighbors
 from granjax.dem.contact import (
     LAWS,
     ContactLaw,
+    RollingPair,
     hertz_stiffness,
     normal_law,
     pair_damping,
     pair_law,
+    reduced_radius,
+    rolling_damping,
     unit_normal,
 )
 
@@ -157,6 +160,10 @@ class DEMState:
       tilt: the cell's tilt t (H = [[Lx, t], [0, Ly]]); tilt0: at the stage start;
       tilt_rate: dt/dt over the last step; flips: whole lattice flips t -> t - Lx (int);
       reference_tilt: t at the last neighbor-list build. All zero in an untilted stage.
+      rolling_history: (C,) rolling springs xi_r aligned with ``neighbors.idx`` (None
+        without a rolling part: the state holds only what its law uses).
+      rolling_moment: (C,) rolling moment M on i of this step (zero off contact; None
+        without a rolling part).
     """
 
     position: jnp.ndarray
@@ -189,6 +196,20 @@ class DEMState:
     tilt_rate: jnp.ndarray
     flips: jnp.ndarray
     reference_tilt: jnp.ndarray
+    rolling_history: jnp.ndarray | None = None
+    rolling_moment: jnp.ndarray | None = None
+
+
+def with_rolling(state: DEMState, rolling: bool) -> DEMState:
+    """``state`` (one assembly or a batch) with the rolling fields a law with (``rolling``)
+    or without a rolling part holds: zeros added where absent (springs at rest), dropped
+    where not used."""
+    if not rolling:
+        return state.set(rolling_history=None, rolling_moment=None)
+    if state.rolling_history is not None:
+        return state
+    zeros = jnp.zeros_like(state.history)
+    return state.set(rolling_history=zeros, rolling_moment=zeros)
 
 
 class Simulator(NamedTuple):
@@ -258,24 +279,32 @@ class PairCache(NamedTuple):
     inv_small: jnp.ndarray
     valid: jnp.ndarray
     hertz_k: jnp.ndarray | None = None
+    reduced_radius: jnp.ndarray | None = None
+    damping_r: jnp.ndarray | None = None
 
 
-def pair_cache(idx, params: Params, hertz: bool = False) -> PairCache:
+def pair_cache(idx, params: Params, hertz: bool = False, rolling: bool = False) -> PairCache:
     """:class:`PairCache` of a (2, C) pair list of one assembly (``hertz``, static: with the
-    Hertz law's K = (4/3) E* sqrt(R*) of each slot, and its dashpot at unit overlap)."""
+    Hertz law's K = (4/3) E* sqrt(R*) of each slot, and its dashpot at unit overlap;
+    ``rolling``, static: with each slot's R* and rolling dashpot c_r)."""
     n = params.radius.shape[0]
     i, j = idx[0], idx[1]
     take = lambda x, k: jnp.take(x, k, axis=0, mode="clip")  # noqa: E731
     radius_i, radius_j = take(params.radius, i), take(params.radius, j)
     k = hertz_stiffness(radius_i, radius_j, params.law) if hertz else None
-    c_n, c_t = pair_damping(take(params.mass, i), take(params.mass, j), params.law, k)
+    mass_i, mass_j = take(params.mass, i), take(params.mass, j)
+    c_n, c_t = pair_damping(mass_i, mass_j, params.law, k)
+    r_star = c_r = None
+    if rolling:
+        r_star = reduced_radius(radius_i, radius_j)
+        c_r = rolling_damping(mass_i, mass_j, params.law)
     return PairCache(radius_i, radius_j, c_n, c_t, 1 / jnp.minimum(radius_i, radius_j),
-                     (i < n) & (j < n), k)
+                     (i < n) & (j < n), k, r_star, c_r)
 
 
 def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None,
             frictionless: bool = False, full_stress: bool = True, tilted: bool = False,
-            hertz: bool = False):
+            hertz: bool = False, rolling: bool = False):
     """Contact forces of one assembly at its (predicted) positions and half-step velocities;
     the springs advance by v_t dt (dt = 0: evaluate without advancing).
 
@@ -289,6 +318,8 @@ def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None,
     the pairs instead of four, for the steps where only p is read).
     ``tilted`` (static): the cell's tilt enters the branch vectors and the affine velocity.
     ``hertz`` (static): the Hertz normal law (else the linear one).
+    ``rolling`` (static): with the rolling part (its springs advance too; its moments
+    add to the torques, +M on i and -M on j).
 
     Returns:
       (PairLaw of the (C,) slots, (N, 2) force, (N,) torque, (2, 2) stress or None, pressure
@@ -298,7 +329,7 @@ def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None,
     idx = state.neighbors.idx
     i, j = idx[0], idx[1]
     if cache is None:
-        cache = pair_cache(idx, params, hertz)
+        cache = pair_cache(idx, params, hertz, rolling)
     take = lambda x, k: jnp.take(x, k, axis=0, mode="clip")  # noqa: E731
     vel, box = state.velocity, state.box
     bx, by = _branches(state.position, box, i, j, state.tilt if tilted else None)
@@ -314,22 +345,34 @@ def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None,
         res = normal_law(bx, by, rate_x, rate_y, radius_i, radius_j, cache.valid, params.law,
                          cache.damping_n, cache.hertz_k)
     else:
-        res = pair_law(bx, by, rate_x, rate_y, take(state.spin, i), take(state.spin, j),
+        spin_i, spin_j = take(state.spin, i), take(state.spin, j)
+        roll = None
+        if rolling:
+            roll = RollingPair(spin_i, spin_j, cache.reduced_radius, cache.damping_r,
+                               state.rolling_history)
+        res = pair_law(bx, by, rate_x, rate_y, spin_i, spin_j,
                        radius_i, radius_j, None, None, state.history, cache.valid, params.law,
-                       dt, damping=(cache.damping_n, cache.damping_t), hertz_k=cache.hertz_k)
+                       dt, damping=(cache.damping_n, cache.damping_t), hertz_k=cache.hertz_k,
+                       rolling=roll)
     # The rows (fx, fy, ft) of the pairs, built once, scattered to their j ends and to their
     # i ends in two buffers: the force on j is +f, on i -f; the torque on either end is
     # -r ft with that disk's radius, applied after the sum. Pairs in canonical (i, j) order,
     # padding to slot n: each particle's sums add its contacts in the same order whatever
     # non-touching pairs the list holds (they add exact zeros). (One row array and two
     # buffers cost less than a negated copy of the rows, measured.)
+    # With a rolling part a fourth column M: +M on i, -M on j.
     fx, fy, ft = res.force_x, res.force_y, res.tangential_force
-    rows = jnp.stack([fx, fy] if frictionless else [fx, fy, ft], axis=-1)
+    columns = [fx, fy] if frictionless else [fx, fy, ft]
+    if rolling:
+        columns.append(res.rolling_moment)
+    rows = jnp.stack(columns, axis=-1)
     empty = jnp.zeros((n + 1, rows.shape[1]), fx.dtype)
     on_j = empty.at[j].add(rows, mode="promise_in_bounds")[:n]
     on_i = empty.at[i].add(rows, mode="promise_in_bounds")[:n]
     force = on_j[:, :2] - on_i[:, :2]
     torque = state.torque if frictionless else -params.radius * (on_j[:, 2] + on_i[:, 2])
+    if rolling:
+        torque = torque + (on_i[:, 3] - on_j[:, 3])
     area = box[0] * box[1]
     stress = _moment(fx, fy, bx, by) / area if full_stress else None
     # p = tr(sigma) / 2 = sum_c fn |l| / (2 A): f . l = fn |l| since t is normal to l
@@ -404,7 +447,7 @@ def _finite(state: DEMState):
 def make_simulator(scene_cutoff: float, skin: float, control: str, *,
                    force_rebuild: bool = False, compaction: bool = False,
                    frictionless: bool = False, neighbor_fns=None,
-                   law: str = "linear") -> Simulator:
+                   law: str = "linear", rolling: bool = False) -> Simulator:
     """Build the (init, step) pair.
 
     Args:
@@ -421,6 +464,9 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
         :func:`granjax.dem.neighbors.fns_for`; pass the one the lists were allocated with).
       law: the normal law, one of :data:`granjax.dem.contact.LAWS` (only its arithmetic is
         compiled).
+      rolling: with the rolling-resistance part (its springs in the state's
+        ``rolling_history``, its moments in ``rolling_moment``); without it neither is
+        compiled nor held. Not with ``frictionless``.
 
     Returns:
       :class:`Simulator`.
@@ -429,6 +475,9 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
         raise ValueError(f"control={control!r} is not one of {cell.CELL_CONTROLS}")
     if law not in LAWS:
         raise ValueError(f"law={law!r} is not one of {LAWS}")
+    if rolling and frictionless:
+        raise ValueError("make_simulator: rolling=True with frictionless=True (allowed: a "
+                         "rolling part only where the disks turn)")
     tilted = control in cell.TILTED_CONTROLS
     hertz = law == "hertz"
     # the strain path's servo reads sigma_xx and sigma_yy every step
@@ -459,6 +508,7 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
             tilt=t, tilt0=t, tilt_rate=zero, flips=jnp.zeros((), jnp.int32),
             reference_tilt=t,
         )
+        state = with_rolling(state, rolling)
         return _correct(state, params, advance=False)
 
     def _predict(state: DEMState, params: Params):
@@ -509,7 +559,7 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
         dt = params.dt
         res, force, torque, stress, pressure, max_overlap = _forces(
             state, params, dt if advance else jnp.zeros_like(dt), cache, frictionless,
-            full_stress=axial or not lean, tilted=tilted, hertz=hertz)
+            full_stress=axial or not lean, tilted=tilted, hertz=hertz, rolling=rolling)
         if advance:
             velocity = state.velocity + _per_mass(0.5 * dt * force, params.mass)
             # the viscous drag (compaction's, or the shear stage's Scene.shear_drag): a
@@ -527,6 +577,9 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
             energy = energy + params.inertia * spin**2
         kinetic = 0.5 * jnp.sum(energy)
         history = state.history if frictionless else res.history
+        if rolling:
+            state = state.set(rolling_history=res.rolling_history,
+                              rolling_moment=res.rolling_moment)
         new = state.set(
             velocity=velocity, spin=spin, force=force, torque=torque, history=history,
             normal_force=res.normal_force, tangential_force=res.tangential_force,
@@ -562,23 +615,26 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
 
     def _rebuild_fields(nb, position, box, radius, tilt):
         """Rebuild one assembly's list and carry its springs over; ``nb`` = (neighbors,
-        history, reference_box, rebuilds, reference_tilt), the only fields a rebuild
-        changes."""
-        nbrs, history, _, rebuilds, _ = nb
+        history, reference_box, rebuilds, reference_tilt, rolling_history), the only fields
+        a rebuild changes."""
+        nbrs, history, _, rebuilds, _, rolled = nb
         n = position.shape[0]
         new = neighbors.rebuild(neighbor_fns, nbrs, position, box, n, radius=radius,
                                 skin=skin, tilt=tilt if tilted else None)
+        if rolling:
+            rolled = neighbors.carry_history(nbrs.idx, rolled, new.idx, n)
         return (new, neighbors.carry_history(nbrs.idx, history, new.idx, n), box,
-                rebuilds + 1, tilt)
+                rebuilds + 1, tilt, rolled)
 
     def _fields(state):
         return (state.neighbors, state.history, state.reference_box, state.rebuilds,
-                state.reference_tilt)
+                state.reference_tilt, state.rolling_history)
 
     def _with_fields(state, nb):
-        nbrs, history, reference_box, rebuilds, reference_tilt = nb
+        nbrs, history, reference_box, rebuilds, reference_tilt, rolled = nb
         return state.set(neighbors=nbrs, history=history, reference_box=reference_box,
-                         rebuilds=rebuilds, reference_tilt=reference_tilt)
+                         rebuilds=rebuilds, reference_tilt=reference_tilt,
+                         rolling_history=rolled)
 
     def run(state: DEMState, params: Params, n_steps) -> DEMState:
         """Up to ``n_steps`` steps of one assembly, stopping after the step that sets an
@@ -596,12 +652,13 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
 
             def rebuilt(c):
                 nb = _rebuild_fields(c[0], pred.position, pred.box, params.radius, pred.tilt)
-                return nb, pair_cache(nb[0].idx, params, hertz)
+                return nb, pair_cache(nb[0].idx, params, hertz, rolling)
 
             nb, cache = lax.cond(need, rebuilt, lambda c: c, (_fields(pred), cache))
             return k + 1, _correct(_with_fields(pred, nb), params, cache=cache, lean=True), cache
 
-        start = (jnp.zeros((), jnp.int32), state, pair_cache(state.neighbors.idx, params, hertz))
+        start = (jnp.zeros((), jnp.int32), state,
+                 pair_cache(state.neighbors.idx, params, hertz, rolling))
         k, end, _ = lax.while_loop(going, body, start)
         # an assembly frozen from the start keeps its stress exactly
         stress = jnp.where(k > 0, contact_stress(end, tilted), end.stress)
@@ -641,7 +698,7 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
         only the state entering each step and recomputes the step's pair arithmetic from
         it (the same values; faster than keeping the intermediates of every step, whose
         stacking and copying cost more than the recomputation)."""
-        cache = pair_cache(state.neighbors.idx, params, hertz)
+        cache = pair_cache(state.neighbors.idx, params, hertz, rolling)
 
         def body(s, _):
             pred, need = _predict(s, params)

@@ -52,12 +52,17 @@ def reallocate(eng: Engine, state: DEMState, growth: float = 1.0,
     nbrs, _ = neighbors.allocate_batch(eng.neighbor_fns, state.position, state.box,
                                        eng.list_radius, spec=spec, radius=radius,
                                        skin=eng.skin, tilts=tilts)
-    (history, fn, ft), rebuilds = _carry_batch(
-        state.neighbors.idx, nbrs.idx, (state.history, state.normal_force,
-                                        state.tangential_force), state.rebuilds,
-        state.position.shape[1])
+    values = (state.history, state.normal_force, state.tangential_force)
+    if state.rolling_history is not None:
+        values += (state.rolling_history, state.rolling_moment)
+    carried, rebuilds = _carry_batch(state.neighbors.idx, nbrs.idx, values, state.rebuilds,
+                                     state.position.shape[1])
+    history, fn, ft = carried[:3]
+    rolled = {} if len(carried) == 3 else {"rolling_history": carried[3],
+                                           "rolling_moment": carried[4]}
     return state.set(neighbors=nbrs, history=history, normal_force=fn, tangential_force=ft,
-                     reference_box=state.box, rebuilds=rebuilds, reference_tilt=state.tilt)
+                     reference_box=state.box, rebuilds=rebuilds, reference_tilt=state.tilt,
+                     **rolled)
 
 
 def spec_of_batch(state: DEMState) -> neighbors.NeighborSpec:

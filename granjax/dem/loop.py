@@ -40,7 +40,7 @@ from granjax.dem.engine import (
     run_chunk,
     summary_of,
 )
-from granjax.dem.integrator import DEMState, Params
+from granjax.dem.integrator import DEMState, Params, with_rolling
 from granjax.dem.scene import Scene
 from granjax.dem.stages import Stage, StrainPath, stage_from_json
 
@@ -223,6 +223,7 @@ def _info(scene, stage, asm) -> dict:
         "pressure": np.asarray(asm.pressure).tolist(),
         "damping": np.asarray(asm.damping).tolist(),
         "tangential_damping": np.asarray(asm.tangential_damping).tolist(),
+        "rolling_friction": np.asarray(asm.rolling_friction).tolist(),
         "version": __version__,
     }
 
@@ -249,8 +250,9 @@ def prepare(stage: Stage, asm: Assemblies, *, chunk_length: int = 256,
                                 **kwargs)
     eng = engine_for(scene, stage.control, force_rebuild=force_rebuild,
                             chunk_length=chunk_length, devices=devices, layout=layout,
-                            frictionless=not stage.frictional(asm.friction))
-    st = asm.state
+                            frictionless=not stage.frictional(asm.friction),
+                            rolling=asm.rolling)
+    st = with_rolling(asm.state, asm.rolling)
     zeros = np.zeros(b, np.int32)
     st = st.set(box0=st.box, step=zeros, done=np.zeros(b, bool), tilt0=st.tilt,
                 flips=zeros)
@@ -283,8 +285,8 @@ def _resumed(stage, out: Path):
         raise ValueError("run: the checkpoint names no stage; give one")
     scene = Scene.from_json(info["scene"])
     b = len(info["seeds"])
-    opt = {k: np.asarray(info[k]) for k in ("pressure", "damping", "tangential_damping")
-           if k in info}
+    opt = {k: np.asarray(info[k]) for k in ("pressure", "damping", "tangential_damping",
+                                            "rolling_friction") if k in info}
     asm = Assemblies(scene, tuple(info["seeds"]), ckpt.state, np.asarray(info["friction"]),
                      np.asarray(info["normal_stiffness"]), np.asarray(info["stiffness_ratio"]),
                      np.asarray(info["compaction_steps"]), **opt)
@@ -363,7 +365,9 @@ def _run(stage, asm, recorders, *, out, resume, chunk_length, devices, layout, f
         stage, asm, params, st, k0, history, inc, final, path = _resumed(stage, out)
         eng = engine_for(asm.scene, stage.control, force_rebuild=force_rebuild,
                                 chunk_length=chunk_length, devices=devices, layout=layout,
-                                frictionless=not stage.frictional(asm.friction))
+                                frictionless=not stage.frictional(asm.friction),
+                                rolling=asm.rolling)
+        st = with_rolling(st, asm.rolling)
         if int(np.max(final)) < k0:
             raise ValueError(f"run: the stage ends at step {int(np.max(final))}, below the "
                              f"checkpoint's {k0}")

@@ -36,7 +36,7 @@ from granjax import io, runs
 
 #: The state fields a snapshot reads (host copies, :func:`host_state`).
 SNAPSHOT_FIELDS = ("position", "velocity", "box", "stress", "step", "porosity",
-                   "normal_force", "tangential_force", "tilt", "spin")
+                   "normal_force", "tangential_force", "tilt", "spin", "rolling_moment")
 
 
 class Recorder:
@@ -57,9 +57,11 @@ class Recorder:
 
 def host_state(state, fields: Sequence[str] = SNAPSHOT_FIELDS) -> dict:
     """Host (numpy) copies of ``fields`` of a batched state and its pair list ``idx``, in
-    one device-to-host transfer."""
+    one device-to-host transfer (a field the state does not hold, as ``rolling_moment``
+    without a rolling part, is left out)."""
     return jax.device_get({"idx": state.neighbors.idx,
-                           **{f: getattr(state, f) for f in fields}})
+                           **{f: getattr(state, f) for f in fields
+                              if getattr(state, f) is not None}})
 
 
 def history_rows(run, summary, assemblies=None) -> np.ndarray:
@@ -230,6 +232,9 @@ def snapshot(run, host: dict, a: int) -> dict:
         "mean_overlap_over_mean_radius": float(fn.mean() / kn / radius.mean()) if fn.size else 0.0,
         "dtype": scene.dtype, "n_disks": n, "version": run.version,
     }
+    if "rolling_moment" in host:
+        meta.update(rolling_friction=float(asm.rolling_friction[a]),
+                    rolling_stiffness=kn * scene.rolling_stiffness_ratio)
     if scene.law != "linear":  # the law and the geometric overlap (fn / kn is no overlap)
         over = (radius[ii] + radius[jj] - dist)[touching]
         meta.update(law=scene.law, modulus=scene.modulus, poisson_ratio=scene.poisson_ratio,
@@ -253,6 +258,8 @@ def snapshot(run, host: dict, a: int) -> dict:
         "tangential_force": np.asarray(host["tangential_force"][a], np.float64)[touching],
         "meta": meta,
         "velocities": np.asarray(host["velocity"][a], np.float64),
+        **({"rolling_moment": np.asarray(host["rolling_moment"][a], np.float64)[touching]}
+           if "rolling_moment" in host else {}),
     }
 
 

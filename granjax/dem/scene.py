@@ -135,6 +135,13 @@ class Scene:
       modulus: the Hertz law's Young's modulus E of the disks, in kn / d_small (force per
         length^2; None for the linear law, > 0 for the Hertz law).
       poisson_ratio: the Hertz law's nu, in (-1, 0.5): E* = E / (2 (1 - nu^2)).
+      rolling_friction: the rolling-resistance coefficient mu_r of the shear stage (>= 0,
+        dimensionless; the rolling moment is capped at mu_r R* f_n, R* = r_i r_j / (r_i +
+        r_j)): every assembly's unless given per assembly. 0 (default): no rolling part
+        (none compiled where every assembly's is 0). Compaction runs without one.
+      rolling_stiffness_ratio: k_r / kn of the rolling spring (> 0; 1.0).
+      rolling_damping: the rolling dashpot's damping ratio as a fraction of zeta_n (>= 0;
+        0.5, as the tangential one): c_r = 2 zeta_r sqrt(m_eff k_r).
     """
 
     n_small: int = 468
@@ -181,6 +188,9 @@ class Scene:
     law: str = "linear"
     modulus: float | None = None
     poisson_ratio: float = 0.3
+    rolling_friction: float = 0.0
+    rolling_stiffness_ratio: float = 1.0
+    rolling_damping: float = 0.5
 
     def __post_init__(self):
         snaps = tuple(float(s) for s in self.snapshot_strains)
@@ -233,6 +243,12 @@ class Scene:
                    "None for the linear law (its stiffness is normal_stiffness)")
         _check(math.isfinite(self.poisson_ratio) and -1 < self.poisson_ratio < 0.5,
                "poisson_ratio", self.poisson_ratio, "-1 < nu < 0.5")
+        _check(math.isfinite(self.rolling_friction) and self.rolling_friction >= 0,
+               "rolling_friction", self.rolling_friction, ">= 0 (0: no rolling part)")
+        _check(math.isfinite(self.rolling_stiffness_ratio) and self.rolling_stiffness_ratio > 0,
+               "rolling_stiffness_ratio", self.rolling_stiffness_ratio, "> 0 (k_r / kn)")
+        _check(math.isfinite(self.rolling_damping) and self.rolling_damping >= 0,
+               "rolling_damping", self.rolling_damping, ">= 0 (a fraction of zeta_n)")
 
     def _check_bidisperse(self) -> None:
         _check(self.fractions is None, "fractions", self.fractions,
@@ -452,13 +468,22 @@ class Scene:
         p = self.pressure * kn
         return self.increment / self.dt(kn) * self.mean_diameter * math.sqrt(self.density / p)
 
-    def stability_limit(self, stiffness_ratio: float | None = None) -> float:
-        """Largest safe dt_ratio: :data:`STABILITY_LIMIT` / sqrt(max(k_n / kn, kt/kn)), with
-        k_n = kn for the linear law and, for the Hertz law, its tangent stiffness
+    def stability_limit(self, stiffness_ratio: float | None = None,
+                        rolling: bool | None = None) -> float:
+        """Largest safe dt_ratio: :data:`STABILITY_LIMIT` / sqrt(max(k_n / kn, k_rot / kn)),
+        with k_n = kn for the linear law and, for the Hertz law, its tangent stiffness
         d f_n / d delta = 2 E* sqrt(R* delta) at the largest overlap a run can reach (the
         run stops loudly beyond :attr:`overlap_limit` of the smaller radius) on the stiffest
-        pair (R* of the two largest disks): :meth:`peak_normal_stiffness`."""
+        pair (R* of the two largest disks): :meth:`peak_normal_stiffness`. k_rot = kt, plus
+        with a rolling part (``rolling``; None: ``rolling_friction > 0``) k_r (R* / r)^2 of
+        the smallest disk touching the largest (a contact's rolling spring turns the disk
+        against a stiffness R*^2 k_r, its tangential spring against r^2 kt)."""
         ratio = self.stiffness_ratio if stiffness_ratio is None else stiffness_ratio
+        if self.rolling_friction > 0 if rolling is None else rolling:
+            r = self.radii() if not (self.polydisperse and self.size_distribution
+                                     != "discrete") else 0.5 * np.asarray(self.diameters)
+            lever = float(r.max() / (r.min() + r.max()))
+            ratio = ratio + self.rolling_stiffness_ratio * lever**2
         return STABILITY_LIMIT / math.sqrt(max(self.peak_normal_stiffness(), ratio))
 
     def peak_normal_stiffness(self) -> float:
@@ -499,6 +524,9 @@ class Scene:
         if self.law == Scene.law:  # the linear law's JSON reads as before the laws existed
             for k in _LAW_FIELDS:
                 del d[k]
+        for k in _ROLLING_FIELDS:  # so does a scene without rolling resistance
+            if d[k] == getattr(Scene, k):
+                del d[k]
         return json.dumps(d, sort_keys=True)
 
     @classmethod
@@ -526,6 +554,7 @@ COMPACTION_PROTOCOLS = {
 SIZE_DISTRIBUTIONS = ("discrete", "uniform", "lognormal")
 _BIDISPERSE_FIELDS = ("n_small", "n_large", "d_small", "d_large")
 _LAW_FIELDS = ("law", "modulus", "poisson_ratio")
+_ROLLING_FIELDS = ("rolling_friction", "rolling_stiffness_ratio", "rolling_damping")
 _DISTRIBUTION_FIELDS = ("diameters", "fractions", "disks", "size_distribution", "size_spread",
                         "size_seed")
 

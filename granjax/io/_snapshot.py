@@ -14,6 +14,7 @@ key                    shape       meaning
 ``shifts``             (M, 2) int  image offset: branch i->j = x[j] + H @ shift - x[i]
 ``normal_force``       (M,)        >= 0 (repulsive positive)
 ``tangential_force``   (M,)        signed, along t = (-n_y, n_x)
+``rolling_moment``     (M,)        optional: rolling moment on i (a law with rolling resistance)
 ``meta``               () str      JSON object: strain, friction, seed, step, stress, version
 ``velocities``         (N, 2)      optional: the disks' velocities
 ``format_version``     () int      :data:`SNAPSHOT_FORMAT_VERSION` (absent in files of version 0)
@@ -77,6 +78,9 @@ SNAPSHOT_FIELDS: tuple[SnapshotField, ...] = (
                   "normal part of the force on j from i along n = branch / |branch|, >= 0"),
     SnapshotField("tangential_force", ("M",), "float64", "force", False,
                   "tangential part along t = (-n_y, n_x), signed (zeros where absent)"),
+    SnapshotField("rolling_moment", ("M",), "float64", "force x length", False,
+                  "rolling moment on i from j, counter-clockwise positive (j receives its "
+                  "negative); written where the contact law has a rolling part"),
     SnapshotField("meta", (), "str", "-", False,
                   "JSON object: strain, friction, seed, step, stress tensor, granjax version"),
     SnapshotField("velocities", ("N", 2), "float64", "length / time", False,
@@ -132,6 +136,7 @@ def write_snapshot(
     tangential_force: Any,
     meta: Mapping[str, Any] | str,
     velocities: Any = None,
+    rolling_moment: Any = None,
 ) -> Path:
     """Write one snapshot (:data:`SNAPSHOT_FIELDS`, with ``format_version`` =
     :data:`SNAPSHOT_FORMAT_VERSION`), atomically.
@@ -147,6 +152,8 @@ def write_snapshot(
       tangential_force: (M,) float, signed.
       meta: JSON-serialisable mapping (or an already encoded JSON string).
       velocities: optional (N, 2) float, the disks' velocities (stored as ``velocities``).
+      rolling_moment: optional (M,) float, the rolling moment on i of each contact (force x
+        length; a law with rolling resistance).
 
     Returns:
       The path written.
@@ -155,7 +162,7 @@ def write_snapshot(
       ValueError: if a shape does not match the format (checked before anything is written).
     """
     arrays = snapshot_arrays(box, positions, radii, contacts, shifts, normal_force,
-                             tangential_force, velocities)
+                             tangential_force, velocities, rolling_moment=rolling_moment)
     meta_str = meta if isinstance(meta, str) else json.dumps(dict(meta))
     arrays["meta"] = np.asarray(meta_str)
     arrays["format_version"] = np.asarray(SNAPSHOT_FORMAT_VERSION, np.int64)
@@ -164,10 +171,11 @@ def write_snapshot(
 
 def snapshot_arrays(box: Any, positions: Any, radii: Any, contacts: Any, shifts: Any,
                     normal_force: Any, tangential_force: Any, velocities: Any = None, *,
-                    caller: str = "write_snapshot") -> dict[str, np.ndarray]:
+                    caller: str = "write_snapshot",
+                    rolling_moment: Any = None) -> dict[str, np.ndarray]:
     """The arrays of a snapshot as the format stores them (float64, int64, contacts and
     shifts (M, 2)), their shapes checked against one another (arguments as
-    :func:`write_snapshot`; ``velocities`` None: left out).
+    :func:`write_snapshot`; ``velocities``, ``rolling_moment`` None: left out).
 
     Raises:
       ValueError: a shape that does not match N particles and M contacts, naming ``caller``.
@@ -194,6 +202,9 @@ def snapshot_arrays(box: Any, positions: Any, radii: Any, contacts: Any, shifts:
     if velocities is not None:
         arrays["velocities"] = np.asarray(velocities, dtype=np.float64)
         checks["velocities"] = arrays["velocities"].shape == (n, 2)
+    if rolling_moment is not None:
+        arrays["rolling_moment"] = np.asarray(rolling_moment, dtype=np.float64).reshape(-1)
+        checks["rolling_moment"] = arrays["rolling_moment"].shape == (m,)
     for key, ok in checks.items():
         if not ok:
             raise ValueError(
