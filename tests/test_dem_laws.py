@@ -158,6 +158,52 @@ def test_hertz_force_overlap_law():
     assert float(lin.normal_force) == pytest.approx(1e-3, rel=1e-10)
 
 
+def test_mindlin_tangential_stiffness():
+    """Mindlin's tangential spring of a static pair at overlap delta: after one step of
+    tangential sliding v_t dt from rest (no dashpot) f_t = -8 G* sqrt(R* delta) v_t dt, so
+    k_t grows as delta^(1/2) and k_t / k_n = 2 (1 - nu) / (2 - nu) at every overlap (k_n the
+    Hertz law's tangent stiffness 2 E* sqrt(R* delta)) (one pair's arithmetic: float64
+    round-off)."""
+    nu = 0.25
+    scene = Scene(law="hertz", modulus=MODULUS, poisson_ratio=nu, tangential_law="mindlin")
+    # mu = 100: no slip (the cap mu f_n is far above the one step's f_t)
+    law = contact.ContactLaw(*(jnp.asarray(x) for x in (100.0, 1.0, 1.0, 0.0, 0.0,
+                                                        scene.hertz_prefactor())),
+                             mindlin=jnp.asarray(scene.mindlin_prefactor()))
+    ri, rj = jnp.asarray(0.5), jnp.asarray(0.75)
+    r_star = 0.5 * 0.75 / 1.25
+    k = contact.hertz_stiffness(ri, rj, law)
+    kt = contact.mindlin_stiffness(ri, rj, law)
+    g_star = MODULUS / (4 * (2 - nu) * (1 + nu))
+    assert float(kt) == pytest.approx(8 * g_star * math.sqrt(r_star), rel=1e-14)
+    damping = contact.pair_damping(jnp.asarray(1.0), jnp.asarray(2.0), law, k, kt)
+    v_t, dt = 1e-3, 0.1
+    for delta in (1e-4, 1e-3, 1e-2):
+        # the branch along x, the relative velocity along t = (0, 1): v_t = rate_y
+        res = contact.pair_law(jnp.asarray(1.25 - delta), jnp.asarray(0.0), jnp.asarray(0.0),
+                               jnp.asarray(v_t), 0.0, 0.0, ri, rj, None, None,
+                               jnp.asarray(0.0), jnp.asarray(True), law, jnp.asarray(dt),
+                               damping=damping, hertz_k=k, mindlin_k=kt)
+        k_t = -float(res.tangential_force) / (v_t * dt)
+        assert k_t == pytest.approx(8 * g_star * math.sqrt(r_star * delta), rel=1e-10)
+        k_n = 1.5 * float(k) * math.sqrt(delta)
+        assert k_t / k_n == pytest.approx(scene.mindlin_ratio(), rel=1e-10)
+    assert scene.mindlin_ratio() == pytest.approx(2 * (1 - nu) / (2 - nu), rel=1e-15)
+
+
+def test_mindlin_time_step_bound():
+    """Mindlin's k_t at the overlap limit enters the bound in place of kt: below the normal
+    stiffness for nu >= 0 (no change), above it for an auxetic nu = -0.5 (k_t / k_n = 1.2):
+    the bound falls by sqrt(1.2)."""
+    hertz = Scene(law="hertz", modulus=MODULUS)
+    assert Scene(law="hertz", modulus=MODULUS, tangential_law="mindlin").stability_limit() == (
+        hertz.stability_limit())
+    auxetic = dict(law="hertz", modulus=MODULUS, poisson_ratio=-0.5)
+    mindlin = Scene(tangential_law="mindlin", **auxetic)
+    assert mindlin.stability_limit() == pytest.approx(
+        Scene(**auxetic).stability_limit() / math.sqrt(1.2), rel=1e-12)
+
+
 def test_hertz_time_step_bound_from_the_largest_overlap():
     """The Hertz law's stability bound uses its tangent stiffness 2 E* sqrt(R* delta) at the
     largest overlap a run reaches (the overlap limit of the two largest disks): a stiff
@@ -180,7 +226,9 @@ def test_hertz_time_step_bound_from_the_largest_overlap():
     ({"law": "hooke"}, "law"), ({"law": "hertz"}, "modulus"),
     ({"law": "hertz", "modulus": -1.0}, "modulus"), ({"modulus": 5.0}, "modulus"),
     ({"law": "hertz", "modulus": 1.0, "poisson_ratio": 0.5}, "poisson_ratio"),
-    ({"poisson_ratio": -1.0}, "poisson_ratio")])
+    ({"poisson_ratio": -1.0}, "poisson_ratio"), ({"tangential_law": "mindlin"},
+                                                  "tangential_law"),
+    ({"tangential_law": "cattaneo"}, "tangential_law")])
 def test_bad_law_fields(kw, name):
     with pytest.raises(ValueError, match=f"Scene: {name} = .* out of range"):
         Scene(**kw)
@@ -196,6 +244,9 @@ def test_linear_scene_json_unchanged_and_hertz_round_trip():
     assert "law" not in Scene().to_json()  # the paper's scene reads as before the laws
     s = Scene(law="hertz", modulus=MODULUS, poisson_ratio=0.2)
     assert Scene.from_json(s.to_json()) == s
+    assert "tangential_law" not in s.to_json()  # the Hertz scene's JSON as before Mindlin
+    m = Scene(law="hertz", modulus=MODULUS, tangential_law="mindlin")
+    assert Scene.from_json(m.to_json()) == m
 
 
 @pytest.mark.parametrize("law", ["linear", "hertz"])
@@ -212,10 +263,11 @@ def test_force_overlap_relation_of_a_compacted_packing(x64, law):
 
     # the Hertz law's bound at the overlap limit is 0.113 t_c at this modulus: the compaction
     # takes 0.9 of it, not its default 0.2
-    kw = {"modulus": MODULUS} if law == "hertz" else {}
+    # the Hertz case shears with Mindlin's tangential law (Hertz-Mindlin)
+    kw = {"modulus": MODULUS, "tangential_law": "mindlin"} if law == "hertz" else {}
     scene = Scene(law=law, increment=1e-5, **kw).with_disks(40)
     asm = dem.compact(scene, [0], progress=False)
-    snaps = recorders.Snapshots((0.0,))
+    snaps = recorders.Snapshots((0.0, 2e-5))
     dem.run(dem.Biaxial(strain=2e-5, increment=1e-5), asm, [snaps, recorders.Progress(False)])
     snap = snaps.taken[(0, 0.0)]
     branch, _, _ = io.snapshot_forces(snap)
@@ -236,3 +288,11 @@ def test_force_overlap_relation_of_a_compacted_packing(x64, law):
     ratio = fn[keep] / (pref[keep] * delta[keep] ** exponent)
     assert np.median(ratio) == pytest.approx(1.0, abs=1e-2)
     assert (snap["meta"]["law"] if law == "hertz" else "linear") == law
+    if law == "hertz":
+        # two steps sheared: Mindlin's springs loaded, within the Coulomb cap
+        end = snaps.taken[(0, 2e-5)]
+        assert end["meta"]["tangential_law"] == "mindlin"
+        ft = np.asarray(end["tangential_force"], np.float64)
+        fn_end = np.asarray(end["normal_force"], np.float64)
+        assert np.all(np.abs(ft) <= 0.5 * fn_end * (1 + 1e-12))
+        assert np.any(ft != 0)

@@ -40,8 +40,8 @@ SHEAR_FLAGS = frozenset({
     "size-distribution", "size-spread", "protocol", "constant-volume", "increment",
     "pressure", "normal-stiffness", "stiffness-ratio", "tangential-damping", "density",
     "inertia-factor", "initial", "seed", "out", "dt-ratio", "damping", "restitution", "law",
-    "modulus", "poisson-ratio", "dtype", "devices", "compaction", "no-compile-cache", "quiet",
-    "strain",
+    "modulus", "poisson-ratio", "tangential-law", "dtype", "devices", "compaction",
+    "no-compile-cache", "quiet", "strain",
 })
 #: The file written into --out.
 RESULT = "sensitivity.json"

@@ -57,7 +57,7 @@ PER_ASSEMBLY = ("friction", "increment", "pressure", "damping", "tangential_damp
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from granjax.config import add_config_argument
-    from granjax.dem.scene import LAWS
+    from granjax.dem.scene import LAWS, TANGENTIAL_LAWS
 
     add_config_argument(parser)  # --config FILE; run() writes DIR/run.toml
     parser.add_argument("--assemblies", type=int, default=8, help="assemblies in the batch")
@@ -142,6 +142,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="normal contact law: linear (fn = kn delta) or hertz (fn = (4/3) "
                         "E* sqrt(R*) delta^(3/2), with --modulus and --poisson-ratio); the "
                         "tangential spring is kt = --stiffness-ratio x kn in both")
+    parser.add_argument("--tangential-law", choices=TANGENTIAL_LAWS, default="linear",
+                        help="tangential contact law: linear (Cundall-Strack, kt = "
+                        "--stiffness-ratio x kn) or mindlin (with --law hertz: kt = 8 G* "
+                        "sqrt(R* delta), G* = E / (4 (2 - nu) (1 + nu)); --stiffness-ratio "
+                        "not used)")
     parser.add_argument("--modulus", type=float, default=None, metavar="E",
                         help="Hertz law: Young's modulus E of the disks in kn / d_small "
                         "(force per length^2, kn and the small diameter being the units); "
@@ -299,6 +304,9 @@ def _validate(args, command: str = "shear") -> int:
                          "--law hertz")
     elif args.modulus is not None:
         return _fail("--modulus", "applies to --law hertz")
+    if getattr(args, "tangential_law", "linear") == "mindlin" and args.law != "hertz":
+        return _fail("--tangential-law", "mindlin needs --law hertz (its stiffness is the "
+                     "Hertz contact's)")
     if not -1 < args.poisson_ratio < 0.5:
         return _fail("--poisson-ratio", f"{args.poisson_ratio} must be in (-1, 0.5)")
     if args.indentation is not None and not 0 < args.indentation < 0.05:
@@ -444,6 +452,7 @@ def new_scene(args, snapshots, reach: float):
                   inertia_factor=args.inertia_factor, law=args.law,
                   modulus=args.modulus, poisson_ratio=args.poisson_ratio,
                   rolling_friction=getattr(args, "rolling_friction", [0.0])[0],
+                  tangential_law=getattr(args, "tangential_law", "linear"),
                   **sizes).with_disks(args.disks)
     return scene.with_compaction(args.compaction)
 

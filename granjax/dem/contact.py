@@ -39,6 +39,18 @@ the spring is rescaled so that the capped force is reproduced:
 :math:`\\xi = -(f_t^{cap} + c_t v_t) / k_t` (as LAMMPS ``gran/hooke/history``). The history is
 reset to zero when the contact opens.
 
+Mindlin's tangential law (:data:`TANGENTIAL_LAWS` ``"mindlin"``, with the Hertz normal law;
+LAMMPS ``tangential mindlin NULL``): the same spring with history, its stiffness that of the
+Hertz contact's tangential compliance,
+
+.. math::  k_t(\\delta) = 8 G^* a, \\quad a = \\sqrt{R^* \\delta}, \\quad
+           G^* = \\frac{E}{4 (2 - \\nu)(1 + \\nu)}, \\quad
+           c_t(\\delta) = 2 \\zeta_t \\sqrt{m_{eff}\\, k_t(\\delta)}
+
+(two disks of one material: G* = G / (2 (2 - nu)), G = E / (2 (1 + nu))), so that k_t / k_n =
+2 (1 - nu) / (2 - nu) at every overlap (k_n = dfn/ddelta = 2 E* a); the Coulomb cap and the
+rescaling on slip are the linear spring's, with k_t(delta) of this step.
+
 Rolling resistance (optional; LAMMPS ``pair granular ... rolling sds``): a spring-slider on the
 relative rolling, with history :math:`\\xi_r` (a length) and a cap on the rolling "force":
 
@@ -81,6 +93,8 @@ class ContactLaw(NamedTuple):
         used only where the rolling part is compiled).
       rolling_stiffness: k_r, force per length (the rolling spring; > 0 where compiled).
       rolling_damping: zeta_r, dimensionless (c_r = 2 zeta_r sqrt(m_eff k_r)).
+      mindlin: Mindlin's 8 G*, force per length^2 (k_t = mindlin sqrt(R* delta)); unused by
+        the linear tangential spring (0 there).
     """
 
     friction: jnp.ndarray
@@ -92,6 +106,7 @@ class ContactLaw(NamedTuple):
     rolling_friction: jnp.ndarray | float = 0.0
     rolling_stiffness: jnp.ndarray | float = 0.0
     rolling_damping: jnp.ndarray | float = 0.0
+    mindlin: jnp.ndarray | float = 0.0
 
 
 class ContactResult(NamedTuple):
@@ -193,20 +208,28 @@ class RollingPair(NamedTuple):
     history: jnp.ndarray
 
 
-def pair_damping(mass_i, mass_j, law: ContactLaw, hertz_k=None):
+def pair_damping(mass_i, mass_j, law: ContactLaw, hertz_k=None, mindlin_k=None):
     """Dashpot coefficients (c_n, c_t) = 2 zeta sqrt(m_eff k), m_eff = m_i m_j / (m_i + m_j)
     (constant for a pair: the integrator computes them once per neighbor-list build).
 
     With ``hertz_k`` (the pairs' K = (4/3) E* sqrt(R*), :func:`hertz_stiffness`) c_n is the
     Hertz law's coefficient at unit overlap, 2 zeta_n sqrt(m_eff 3/2 K): the dashpot at overlap
-    delta is c_n delta^(1/4)."""
+    delta is c_n delta^(1/4). With ``mindlin_k`` (the pairs' 8 G* sqrt(R*),
+    :func:`mindlin_stiffness`) c_t is Mindlin's at unit overlap, likewise c_t delta^(1/4) at
+    delta."""
     m_eff = mass_i * mass_j / (mass_i + mass_j)
     if hertz_k is None:
         c_n = 2 * law.normal_damping * jnp.sqrt(m_eff * law.normal_stiffness)
     else:
         c_n = 2 * law.normal_damping * jnp.sqrt(m_eff * 1.5 * hertz_k)
-    c_t = 2 * law.tangential_damping * jnp.sqrt(m_eff * law.tangential_stiffness)
+    kt = law.tangential_stiffness if mindlin_k is None else mindlin_k
+    c_t = 2 * law.tangential_damping * jnp.sqrt(m_eff * kt)
     return c_n, c_t
+
+
+def mindlin_stiffness(radius_i, radius_j, law: ContactLaw):
+    """Mindlin's 8 G* sqrt(R*) of pairs of radii (r_i, r_j): k_t = this times sqrt(delta)."""
+    return law.mindlin * jnp.sqrt(radius_i * radius_j / (radius_i + radius_j))
 
 
 def rolling_damping(mass_i, mass_j, law: ContactLaw):
@@ -253,7 +276,7 @@ def _normal_force(overlap, v_n, law: ContactLaw, c_n, hertz_k, zero):
 
 def pair_law(branch_x, branch_y, rate_x, rate_y, spin_i, spin_j, radius_i, radius_j, mass_i,
              mass_j, history, valid, law: ContactLaw, dt, damping=None,
-             hertz_k=None, rolling: RollingPair | None = None) -> PairLaw:
+             hertz_k=None, rolling: RollingPair | None = None, mindlin_k=None) -> PairLaw:
     """The contact law of :func:`pair_force`, elementwise over arrays of pairs.
 
     The same arithmetic, written component by component (x and y separate, no length-2
@@ -273,6 +296,9 @@ def pair_law(branch_x, branch_y, rate_x, rate_y, spin_i, spin_j, radius_i, radiu
         (:func:`hertz_stiffness`), with ``damping`` of :func:`pair_damping` given it.
       rolling: None (no rolling part), or the pairs' :class:`RollingPair` (the rolling
         resistance of the module docstring, capped by mu_r times this step's f_n).
+      mindlin_k: None for the linear tangential spring (kt of ``law``); for Mindlin's the
+        pairs' 8 G* sqrt(R*) (:func:`mindlin_stiffness`), with ``damping`` of
+        :func:`pair_damping` given it.
 
     Returns:
       :class:`PairLaw`.
@@ -285,12 +311,20 @@ def pair_law(branch_x, branch_y, rate_x, rate_y, spin_i, spin_j, radius_i, radiu
     v_t = (rate_y * nx - rate_x * ny) - (radius_i * spin_i + radius_j * spin_j)
 
     fn = _normal_force(overlap, v_n, law, c_n, hertz_k, zero)
+    if mindlin_k is not None:  # k_t = 8 G* sqrt(R* delta), its dashpot on it
+        root = jnp.sqrt(jnp.maximum(overlap, zero))
+        kt = mindlin_k * root
+        c_t = c_t * jnp.sqrt(root)
     xi_trial = history + v_t * dt
     ft_trial = -kt * xi_trial - c_t * v_t
     cap = law.friction * fn
     slip = jnp.abs(ft_trial) > cap
     ft = jnp.where(slip, cap * jnp.sign(ft_trial), ft_trial)
-    xi = jnp.where(slip, -(ft + c_t * v_t) / kt, xi_trial)
+    if mindlin_k is None:
+        xi = jnp.where(slip, -(ft + c_t * v_t) / kt, xi_trial)
+    else:  # k_t = 0 at delta = 0 (a pair not touching: masked below)
+        safe = jnp.where(kt > 0, kt, jnp.ones_like(kt))
+        xi = jnp.where(slip, -(ft + c_t * v_t) / safe, xi_trial)
 
     fn = jnp.where(touching, fn, zero)
     ft = jnp.where(touching, ft, zero)

@@ -64,6 +64,7 @@ class Engine(NamedTuple):
       control: the cell control (:data:`granjax.dem.cell.CELL_CONTROLS`).
       law: the normal contact law (:data:`granjax.dem.contact.LAWS`).
       rolling: with the rolling-resistance part (some assembly's mu_r > 0).
+      tangential: the tangential law (:data:`granjax.dem.scene.TANGENTIAL_LAWS`).
     """
 
     cutoff: float
@@ -82,6 +83,7 @@ class Engine(NamedTuple):
     control: str = "biaxial"
     law: str = "linear"
     rolling: bool = False
+    tangential: str = "linear"
 
     @property
     def sharding(self):
@@ -125,7 +127,7 @@ def default_devices(devices: int | None = None) -> tuple:
 def engine(cutoff: float, skin: float, control: str, compaction: bool = False,
            force_rebuild: bool = False, chunk_length: int = 256, devices: int | None = None,
            layout: str = "auto", frictionless: bool = False, law: str = "linear",
-           rolling: bool = False) -> Engine:
+           rolling: bool = False, tangential: str = "linear") -> Engine:
     """The memoised engine of one static configuration.
 
     Args:
@@ -140,6 +142,8 @@ def engine(cutoff: float, skin: float, control: str, compaction: bool = False,
         compiled).
       rolling: with the rolling-resistance part (compiled only then; not with
         ``frictionless``).
+      tangential: the tangential law (:data:`granjax.dem.scene.TANGENTIAL_LAWS`; only its
+        arithmetic is compiled).
     """
     if layout not in LAYOUTS:
         raise ValueError(f"layout = {layout!r} is not one of {LAYOUTS}")
@@ -150,7 +154,8 @@ def engine(cutoff: float, skin: float, control: str, compaction: bool = False,
     displacement_fn, neighbor_fns = neighbors.fns_for(list_radius)
     sim = integrator.make_simulator(
         cutoff, skin, control, force_rebuild=force_rebuild, compaction=compaction,
-        frictionless=frictionless, neighbor_fns=neighbor_fns, law=law, rolling=rolling)
+        frictionless=frictionless, neighbor_fns=neighbor_fns, law=law, rolling=rolling,
+        tangential=tangential)
 
     def local(state, params, n_active):
         # the assemblies of one device; n_active <= chunk_length steps each
@@ -184,7 +189,7 @@ def engine(cutoff: float, skin: float, control: str, compaction: bool = False,
 
     return Engine(cutoff, skin, list_radius, displacement_fn, neighbor_fns, sim, chunk,
                   chunk_length, devs, layout, jax.jit(jax.vmap(sim.init)), bool(frictionless),
-                  control in cell.TILTED_CONTROLS, control, law, bool(rolling))
+                  control in cell.TILTED_CONTROLS, control, law, bool(rolling), tangential)
 
 
 def engine_for(scene: Scene, control: str, compaction: bool = False,
@@ -201,7 +206,8 @@ def engine_for(scene: Scene, control: str, compaction: bool = False,
     """
     return engine(float(scene.cutoff), float(scene.skin), control, compaction, force_rebuild,
                   int(chunk_length), None if devices is None else int(devices), layout,
-                  bool(frictionless) and not rolling, scene.law, bool(rolling))
+                  bool(frictionless) and not rolling, scene.law, bool(rolling),
+                  scene.tangential_law)
 
 
 def dtype_of(scene: Scene):
@@ -342,7 +348,8 @@ def make_params(scene: Scene, *, friction, normal_stiffness, stiffness_ratio,
     law = ContactLaw(
         friction=arr(mu), normal_stiffness=arr(kn), tangential_stiffness=arr(kn * ratio),
         normal_damping=arr(zeta), tangential_damping=arr(zeta * zeta_t),
-        hertz=arr(scene.hertz_prefactor() * kn), rolling_friction=arr(mu_r),
+        hertz=arr(scene.hertz_prefactor() * kn), mindlin=arr(scene.mindlin_prefactor() * kn),
+        rolling_friction=arr(mu_r),
         rolling_stiffness=arr(scene.rolling_stiffness_ratio * kn),
         rolling_damping=arr(zeta * scene.rolling_damping))
     axes = np.broadcast_to(np.asarray([0.0, 1.0] if servo_axes is None else servo_axes,

@@ -51,6 +51,7 @@ from granjax.dem.contact import (
     ContactLaw,
     RollingPair,
     hertz_stiffness,
+    mindlin_stiffness,
     normal_law,
     pair_damping,
     pair_law,
@@ -281,30 +282,34 @@ class PairCache(NamedTuple):
     hertz_k: jnp.ndarray | None = None
     reduced_radius: jnp.ndarray | None = None
     damping_r: jnp.ndarray | None = None
+    mindlin_k: jnp.ndarray | None = None
 
 
-def pair_cache(idx, params: Params, hertz: bool = False, rolling: bool = False) -> PairCache:
+def pair_cache(idx, params: Params, hertz: bool = False, rolling: bool = False,
+               mindlin: bool = False) -> PairCache:
     """:class:`PairCache` of a (2, C) pair list of one assembly (``hertz``, static: with the
     Hertz law's K = (4/3) E* sqrt(R*) of each slot, and its dashpot at unit overlap;
-    ``rolling``, static: with each slot's R* and rolling dashpot c_r)."""
+    ``rolling``, static: with each slot's R* and rolling dashpot c_r; ``mindlin``, static:
+    with Mindlin's 8 G* sqrt(R*) and its dashpot at unit overlap)."""
     n = params.radius.shape[0]
     i, j = idx[0], idx[1]
     take = lambda x, k: jnp.take(x, k, axis=0, mode="clip")  # noqa: E731
     radius_i, radius_j = take(params.radius, i), take(params.radius, j)
     k = hertz_stiffness(radius_i, radius_j, params.law) if hertz else None
     mass_i, mass_j = take(params.mass, i), take(params.mass, j)
-    c_n, c_t = pair_damping(mass_i, mass_j, params.law, k)
+    k_t = mindlin_stiffness(radius_i, radius_j, params.law) if mindlin else None
+    c_n, c_t = pair_damping(mass_i, mass_j, params.law, k, k_t)
     r_star = c_r = None
     if rolling:
         r_star = reduced_radius(radius_i, radius_j)
         c_r = rolling_damping(mass_i, mass_j, params.law)
     return PairCache(radius_i, radius_j, c_n, c_t, 1 / jnp.minimum(radius_i, radius_j),
-                     (i < n) & (j < n), k, r_star, c_r)
+                     (i < n) & (j < n), k, r_star, c_r, k_t)
 
 
 def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None,
             frictionless: bool = False, full_stress: bool = True, tilted: bool = False,
-            hertz: bool = False, rolling: bool = False):
+            hertz: bool = False, rolling: bool = False, mindlin: bool = False):
     """Contact forces of one assembly at its (predicted) positions and half-step velocities;
     the springs advance by v_t dt (dt = 0: evaluate without advancing).
 
@@ -318,6 +323,7 @@ def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None,
     the pairs instead of four, for the steps where only p is read).
     ``tilted`` (static): the cell's tilt enters the branch vectors and the affine velocity.
     ``hertz`` (static): the Hertz normal law (else the linear one).
+    ``mindlin`` (static): Mindlin's tangential law (else the linear spring).
     ``rolling`` (static): with the rolling part (its springs advance too; its moments
     add to the torques, +M on i and -M on j).
 
@@ -329,7 +335,7 @@ def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None,
     idx = state.neighbors.idx
     i, j = idx[0], idx[1]
     if cache is None:
-        cache = pair_cache(idx, params, hertz, rolling)
+        cache = pair_cache(idx, params, hertz, rolling, mindlin)
     take = lambda x, k: jnp.take(x, k, axis=0, mode="clip")  # noqa: E731
     vel, box = state.velocity, state.box
     bx, by = _branches(state.position, box, i, j, state.tilt if tilted else None)
@@ -353,7 +359,7 @@ def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None,
         res = pair_law(bx, by, rate_x, rate_y, spin_i, spin_j,
                        radius_i, radius_j, None, None, state.history, cache.valid, params.law,
                        dt, damping=(cache.damping_n, cache.damping_t), hertz_k=cache.hertz_k,
-                       rolling=roll)
+                       rolling=roll, mindlin_k=cache.mindlin_k)
     # The rows (fx, fy, ft) of the pairs, built once, scattered to their j ends and to their
     # i ends in two buffers: the force on j is +f, on i -f; the torque on either end is
     # -r ft with that disk's radius, applied after the sum. Pairs in canonical (i, j) order,
@@ -447,7 +453,8 @@ def _finite(state: DEMState):
 def make_simulator(scene_cutoff: float, skin: float, control: str, *,
                    force_rebuild: bool = False, compaction: bool = False,
                    frictionless: bool = False, neighbor_fns=None,
-                   law: str = "linear", rolling: bool = False) -> Simulator:
+                   law: str = "linear", rolling: bool = False,
+                   tangential: str = "linear") -> Simulator:
     """Build the (init, step) pair.
 
     Args:
@@ -467,6 +474,8 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
       rolling: with the rolling-resistance part (its springs in the state's
         ``rolling_history``, its moments in ``rolling_moment``); without it neither is
         compiled nor held. Not with ``frictionless``.
+      tangential: the tangential law, "linear" or "mindlin" (with ``law="hertz"``;
+        :data:`granjax.dem.scene.TANGENTIAL_LAWS`).
 
     Returns:
       :class:`Simulator`.
@@ -475,6 +484,10 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
         raise ValueError(f"control={control!r} is not one of {cell.CELL_CONTROLS}")
     if law not in LAWS:
         raise ValueError(f"law={law!r} is not one of {LAWS}")
+    if tangential not in ("linear", "mindlin") or (tangential == "mindlin" and law != "hertz"):
+        raise ValueError(f"make_simulator: tangential={tangential!r} is out of range "
+                         "(allowed: 'linear', or 'mindlin' with law='hertz')")
+    mindlin = tangential == "mindlin"
     if rolling and frictionless:
         raise ValueError("make_simulator: rolling=True with frictionless=True (allowed: a "
                          "rolling part only where the disks turn)")
@@ -559,7 +572,8 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
         dt = params.dt
         res, force, torque, stress, pressure, max_overlap = _forces(
             state, params, dt if advance else jnp.zeros_like(dt), cache, frictionless,
-            full_stress=axial or not lean, tilted=tilted, hertz=hertz, rolling=rolling)
+            full_stress=axial or not lean, tilted=tilted, hertz=hertz, rolling=rolling,
+            mindlin=mindlin)
         if advance:
             velocity = state.velocity + _per_mass(0.5 * dt * force, params.mass)
             # the viscous drag (compaction's, or the shear stage's Scene.shear_drag): a
@@ -652,13 +666,13 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
 
             def rebuilt(c):
                 nb = _rebuild_fields(c[0], pred.position, pred.box, params.radius, pred.tilt)
-                return nb, pair_cache(nb[0].idx, params, hertz, rolling)
+                return nb, pair_cache(nb[0].idx, params, hertz, rolling, mindlin)
 
             nb, cache = lax.cond(need, rebuilt, lambda c: c, (_fields(pred), cache))
             return k + 1, _correct(_with_fields(pred, nb), params, cache=cache, lean=True), cache
 
         start = (jnp.zeros((), jnp.int32), state,
-                 pair_cache(state.neighbors.idx, params, hertz, rolling))
+                 pair_cache(state.neighbors.idx, params, hertz, rolling, mindlin))
         k, end, _ = lax.while_loop(going, body, start)
         # an assembly frozen from the start keeps its stress exactly
         stress = jnp.where(k > 0, contact_stress(end, tilted), end.stress)
@@ -698,7 +712,7 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
         only the state entering each step and recomputes the step's pair arithmetic from
         it (the same values; faster than keeping the intermediates of every step, whose
         stacking and copying cost more than the recomputation)."""
-        cache = pair_cache(state.neighbors.idx, params, hertz, rolling)
+        cache = pair_cache(state.neighbors.idx, params, hertz, rolling, mindlin)
 
         def body(s, _):
             pred, need = _predict(s, params)

@@ -238,6 +238,7 @@ def snapshot(run, host: dict, a: int) -> dict:
     if scene.law != "linear":  # the law and the geometric overlap (fn / kn is no overlap)
         over = (radius[ii] + radius[jj] - dist)[touching]
         meta.update(law=scene.law, modulus=scene.modulus, poisson_ratio=scene.poisson_ratio,
+                    tangential_law=scene.tangential_law,
                     mean_overlap_over_mean_radius=float(over.mean() / radius.mean())
                     if over.size else 0.0)
     if run.stage.name != "biaxial" or run.stage.cyclic:

@@ -26,6 +26,9 @@ STABILITY_LIMIT: float = 2.0 / math.sqrt(12.0)
 ACCURACY_LIMIT: float = 0.2
 #: The normal contact laws a scene may choose (:attr:`Scene.law`; :mod:`granjax.dem.contact`).
 LAWS: tuple[str, ...] = ("linear", "hertz")
+#: The tangential laws (:attr:`Scene.tangential_law`): Cundall-Strack's linear spring, or
+#: Mindlin's (its stiffness from the Hertz contact; with ``law="hertz"`` only).
+TANGENTIAL_LAWS: tuple[str, ...] = ("linear", "mindlin")
 
 
 class TimeStepBiasWarning(UserWarning):
@@ -135,6 +138,9 @@ class Scene:
       modulus: the Hertz law's Young's modulus E of the disks, in kn / d_small (force per
         length^2; None for the linear law, > 0 for the Hertz law).
       poisson_ratio: the Hertz law's nu, in (-1, 0.5): E* = E / (2 (1 - nu^2)).
+      tangential_law: "linear" (default: Cundall-Strack's kt = stiffness_ratio kn) or
+        "mindlin" (with the Hertz law: k_t = 8 G* sqrt(R* delta), G* = E / (4 (2 - nu) (1 +
+        nu)); ``stiffness_ratio`` is then not used).
       rolling_friction: the rolling-resistance coefficient mu_r of the shear stage (>= 0,
         dimensionless; the rolling moment is capped at mu_r R* f_n, R* = r_i r_j / (r_i +
         r_j)): every assembly's unless given per assembly. 0 (default): no rolling part
@@ -188,6 +194,7 @@ class Scene:
     law: str = "linear"
     modulus: float | None = None
     poisson_ratio: float = 0.3
+    tangential_law: str = "linear"
     rolling_friction: float = 0.0
     rolling_stiffness_ratio: float = 1.0
     rolling_damping: float = 0.5
@@ -243,6 +250,11 @@ class Scene:
                    "None for the linear law (its stiffness is normal_stiffness)")
         _check(math.isfinite(self.poisson_ratio) and -1 < self.poisson_ratio < 0.5,
                "poisson_ratio", self.poisson_ratio, "-1 < nu < 0.5")
+        _check(self.tangential_law in TANGENTIAL_LAWS, "tangential_law", self.tangential_law,
+               " or ".join(map(repr, TANGENTIAL_LAWS)))
+        _check(self.tangential_law != "mindlin" or self.law == "hertz", "tangential_law",
+               self.tangential_law, "'mindlin' with law='hertz' only (its stiffness is the "
+               "Hertz contact's)")
         _check(math.isfinite(self.rolling_friction) and self.rolling_friction >= 0,
                "rolling_friction", self.rolling_friction, ">= 0 (0: no rolling part)")
         _check(math.isfinite(self.rolling_stiffness_ratio) and self.rolling_stiffness_ratio > 0,
@@ -474,11 +486,14 @@ class Scene:
         with k_n = kn for the linear law and, for the Hertz law, its tangent stiffness
         d f_n / d delta = 2 E* sqrt(R* delta) at the largest overlap a run can reach (the
         run stops loudly beyond :attr:`overlap_limit` of the smaller radius) on the stiffest
-        pair (R* of the two largest disks): :meth:`peak_normal_stiffness`. k_rot = kt, plus
+        pair (R* of the two largest disks): :meth:`peak_normal_stiffness`. k_rot = kt (for
+        Mindlin's law its k_t at the same overlap, :meth:`mindlin_ratio` of k_n), plus
         with a rolling part (``rolling``; None: ``rolling_friction > 0``) k_r (R* / r)^2 of
         the smallest disk touching the largest (a contact's rolling spring turns the disk
         against a stiffness R*^2 k_r, its tangential spring against r^2 kt)."""
         ratio = self.stiffness_ratio if stiffness_ratio is None else stiffness_ratio
+        if self.tangential_law == "mindlin":  # its stiffness at the overlap limit
+            ratio = self.peak_normal_stiffness() * self.mindlin_ratio()
         if self.rolling_friction > 0 if rolling is None else rolling:
             r = self.radii() if not (self.polydisperse and self.size_distribution
                                      != "discrete") else 0.5 * np.asarray(self.diameters)
@@ -500,6 +515,22 @@ class Scene:
         e_star = self.modulus / (2 * (1 - self.poisson_ratio**2)) / self.d_small
         r_star = r1 * r2 / (r1 + r2)
         return 2 * e_star * math.sqrt(r_star * self.overlap_limit * min(r1, r2))
+
+    def mindlin_ratio(self) -> float:
+        """Mindlin's k_t / k_n = 8 G* a / (2 E* a) = 2 (1 - nu) / (2 - nu), the same at every
+        overlap (0 without Mindlin's law)."""
+        if self.tangential_law != "mindlin":
+            return 0.0
+        nu = self.poisson_ratio
+        return 2 * (1 - nu) / (2 - nu)
+
+    def mindlin_prefactor(self) -> float:
+        """Mindlin's 8 G* = 2 E / ((2 - nu) (1 + nu)), in kn per length (0 without Mindlin's
+        law): ``ContactLaw.mindlin`` of an assembly of normal stiffness 1."""
+        if self.tangential_law != "mindlin":
+            return 0.0
+        nu = self.poisson_ratio
+        return 2 * self.modulus / ((2 - nu) * (1 + nu)) / self.d_small
 
     def hertz_prefactor(self) -> float:
         """The Hertz law's (4/3) E*, in kn per length (0 for the linear law): ``ContactLaw.
@@ -524,7 +555,7 @@ class Scene:
         if self.law == Scene.law:  # the linear law's JSON reads as before the laws existed
             for k in _LAW_FIELDS:
                 del d[k]
-        for k in _ROLLING_FIELDS:  # so does a scene without rolling resistance
+        for k in _ROLLING_FIELDS:  # so does one without Mindlin's law or rolling resistance
             if d[k] == getattr(Scene, k):
                 del d[k]
         return json.dumps(d, sort_keys=True)
@@ -554,7 +585,10 @@ COMPACTION_PROTOCOLS = {
 SIZE_DISTRIBUTIONS = ("discrete", "uniform", "lognormal")
 _BIDISPERSE_FIELDS = ("n_small", "n_large", "d_small", "d_large")
 _LAW_FIELDS = ("law", "modulus", "poisson_ratio")
-_ROLLING_FIELDS = ("rolling_friction", "rolling_stiffness_ratio", "rolling_damping")
+#: fields left out of the JSON at their defaults (a scene without them reads as before they
+#: existed)
+_ROLLING_FIELDS = ("tangential_law", "rolling_friction", "rolling_stiffness_ratio",
+                   "rolling_damping")
 _DISTRIBUTION_FIELDS = ("diameters", "fractions", "disks", "size_distribution", "size_spread",
                         "size_seed")
 
