@@ -89,11 +89,20 @@ def crosscheck_scene(start: glmp.LammpsState, increment: float, friction: float 
     ``hertz``: None for the linear law (gran/hooke/history), else {"modulus": E, "poisson_ratio":
     nu, "restitution": e} for LAMMPS's ``hertz/material E e nu ... damping tsuji`` with the
     tangential ``linear_history kt 0 mu``: granjax's Hertz law with zeta_n = alpha(e) / (2
-    sqrt(1.5)) (:func:`granjax.dem.lammps.tsuji_damping_ratio`) and no tangential dashpot."""
+    sqrt(1.5)) (:func:`granjax.dem.lammps.tsuji_damping_ratio`) and no tangential dashpot;
+    optionally ``"tangential_law": "mindlin"`` (LAMMPS ``tangential mindlin NULL 0 mu``) and
+    ``"rolling_friction"``, ``"rolling_stiffness"`` (``rolling sds k_r 0 mu_r``, no rolling
+    dashpot); the tangential torque with LAMMPS's lever arm to the contact point."""
     law = {} if hertz is None else {
         "law": "hertz", "modulus": hertz["modulus"], "poisson_ratio": hertz["poisson_ratio"],
         "damping_ratio": glmp.tsuji_damping_ratio(hertz["restitution"]),
-        "tangential_damping": 0.0}
+        "tangential_damping": 0.0,
+        # pair_style granular: the tangential torque's lever arm to the contact point
+        "contact_point_torque": True,
+        "tangential_law": hertz.get("tangential_law", "linear"),
+        "rolling_friction": hertz.get("rolling_friction", 0.0),
+        "rolling_stiffness_ratio": hertz.get("rolling_stiffness", 1.0),
+        "rolling_damping": 0.0}
     base = Scene(dt_ratio=0.05, increment=increment, servo_gain=0.0, friction=friction,
                  affine_contact_velocity=False, dtype="float64", **law)
     return glmp.scene_for(start, base)
@@ -104,8 +113,13 @@ def hertz_of(params: dict) -> dict | None:
     the linear law)."""
     if "modulus" not in params:
         return None
-    return {"modulus": params["modulus"], "poisson_ratio": params["nu"],
-            "restitution": params["restitution"]}
+    out = {"modulus": params["modulus"], "poisson_ratio": params["nu"],
+           "restitution": params["restitution"]}
+    if params.get("tangential") == "mindlin":
+        out["tangential_law"] = "mindlin"
+    if "muroll" in params:
+        out["rolling_friction"], out["rolling_stiffness"] = params["muroll"], params["kroll"]
+    return out
 
 
 def run_parameters(scene: Scene, box0, steps: int, restitution: float | None = None) -> dict:
@@ -128,6 +142,15 @@ def run_parameters(scene: Scene, box0, steps: int, restitution: float | None = N
         v["modulus"] = scene.modulus * scene.normal_stiffness / scene.d_small
         v["nu"] = scene.poisson_ratio
         v["restitution"] = restitution
+        v["tangential"] = "linear_history"
+        if scene.tangential_law == "mindlin":  # kt NULL: 8 G* a from E and nu
+            v["tangential"], v["kt"] = "mindlin", "NULL"
+        extra = "damping tsuji limit_damping"
+        if scene.rolling_friction > 0:
+            v["kroll"] = scene.rolling_stiffness_ratio * scene.normal_stiffness
+            v["muroll"] = scene.rolling_friction
+            extra = f"rolling sds {v['kroll']!r} 0.0 {v['muroll']!r} " + extra
+        v["extra"] = extra
     return v
 
 
@@ -223,7 +246,8 @@ def run_granjax(scene: Scene, start: glmp.LammpsState, params: dict, steps: int,
     _LISTS.setdefault("start", asm.state.neighbors)  # one allocation: one compiled chunk
     prm = driver.make_params(scene, friction=asm.friction, normal_stiffness=asm.normal_stiffness,
                              stiffness_ratio=asm.stiffness_ratio, stage="shear")
-    eng = driver.engine_for(scene, "biaxial", chunk_length=record)
+    eng = driver.engine_for(scene, "biaxial", chunk_length=record,
+                            rolling=scene.rolling_friction > 0)
     st = asm.state
     keep = sorted(set(int(k) for k in keep_steps))
     rec_steps, stress, boxes, states = [], [], [], {}
@@ -479,10 +503,17 @@ def main(argv=None) -> int:
     ap.add_argument("--poisson-ratio", type=float, default=0.3, help="Hertz: nu")
     ap.add_argument("--restitution", type=float, default=0.3,
                     help="Hertz: LAMMPS tsuji's e (granjax's zeta_n = alpha(e) / (2 sqrt 1.5))")
+    ap.add_argument("--tangential-law", choices=("linear", "mindlin"), default="linear",
+                    help="Hertz: the tangential law (mindlin: LAMMPS tangential mindlin NULL)")
+    ap.add_argument("--rolling-friction", type=float, default=0.0,
+                    help="Hertz: rolling resistance mu_r (LAMMPS rolling sds k_r 0 mu_r)")
+    ap.add_argument("--rolling-stiffness", type=float, default=1.0, help="k_r / kn")
     a = ap.parse_args(argv)
 
     hertz = ({"modulus": a.modulus, "poisson_ratio": a.poisson_ratio,
-              "restitution": a.restitution} if a.law == "hertz" else None)
+              "restitution": a.restitution, "tangential_law": a.tangential_law,
+              "rolling_friction": a.rolling_friction, "rolling_stiffness": a.rolling_stiffness}
+             if a.law == "hertz" else None)
     case = case_name(a.friction, a.increment, hertz)
     if a.compare_only:
         start = glmp.read_state(a.data / "start.dump.gz")
@@ -559,6 +590,14 @@ def main(argv=None) -> int:
                 states[k], lstates[k]._replace(
                     position=other["position"], velocity=other["velocity"],
                     spin=other["spin"], force=other["force"], torque=other["torque"]), mean_fn)
+        per_step.append(row)
+        if k in mstates:
+            m = mstates[k]
+            mine = {"position": m.position, "velocity": m.velocity, "spin": m.spin,
+                    "force": m.force, "torque": m.torque, "box": states[k]["box"]}
+            row["lammps_np1_np2"] = particle_differences(mine, lstates[k], mean_fn)
+        if scene.tangential_law != "linear" or scene.rolling_friction > 0:
+            continue  # pair_local_forces models the linear tangential spring only
         ref = granjax_pair_local(scene, states[k], params, prm, k)
         lpl = glmp.read_pair_local(pairs_dump, start.ids, k, columns=glmp.PEER_PAIR_COLUMNS)
         inner = interior_pairs(atoms_dump, start.ids, k)
@@ -567,17 +606,19 @@ def main(argv=None) -> int:
         row["contacts_granjax_ulp"] = contact_differences(ref, ulp, mean_fn, inner)
         sh = granjax_pair_local(scene, states_sh[k], params, prm, k)
         row["contacts_granjax_shift"] = contact_differences(ref, sh, mean_fn, inner)
-        if k in mstates:
-            m = mstates[k]
-            mine = {"position": m.position, "velocity": m.velocity, "spin": m.spin,
-                    "force": m.force, "torque": m.torque, "box": states[k]["box"]}
-            row["lammps_np1_np2"] = particle_differences(mine, lstates[k], mean_fn)
-        per_step.append(row)
     print("per contact (interior pairs) and per disk, / mean normal force <fn>; "
           "g = granjax, L = LAMMPS 1 rank, L2 = 2 ranks, g+ = granjax + 1 ulp")
     print("step  contacts g/L  |dfn| g-L  |dfs| g-L  |dfn| g-g+sh  |dfs| g-g+sh  |dF| g-L  "
           "|dF| L-L2  |dF| g-g+sh")
     for r in per_step:
+        if "contacts_granjax_lammps" not in r:  # a law without the per-contact model
+            print(f"{r['step']:5d}  position g-L {fmt(r['granjax_lammps']['position_over_d'])} "
+                  f"(g-g+sh {fmt(r['granjax_shift']['position_over_d'])})  |dF| g-L "
+                  f"{fmt(r['granjax_lammps']['force_over_mean_fn'])} (g-g+sh "
+                  f"{fmt(r['granjax_shift']['force_over_mean_fn'])})  |dT| g-L "
+                  f"{fmt(r['granjax_lammps']['torque_over_mean_fn_r'])} (g-g+sh "
+                  f"{fmt(r['granjax_shift']['torque_over_mean_fn_r'])})")
+            continue
         c, u = r["contacts_granjax_lammps"], r["contacts_granjax_shift"]
         l2 = r.get("lammps_np1_np2", {}).get("force_over_mean_fn", float("nan"))
         print(f"{r['step']:5d}  {c['contacts_a']:5d}/{c['contacts_b']:<5d}  "
@@ -590,6 +631,8 @@ def main(argv=None) -> int:
               "spring on the new tangent, granjax turns it): fraction where LAMMPS's is shorter, "
               "median relative difference; the same for granjax+shift against granjax")
         for r in per_step:
+            if "contacts_granjax_lammps" not in r:
+                continue
             c, u = r["contacts_granjax_lammps"], r["contacts_granjax_shift"]
             if c["sticking_b_shorter_fraction"] is None:
                 continue
@@ -625,6 +668,10 @@ def main(argv=None) -> int:
 def case_name(friction: float, increment: float, hertz: dict | None = None) -> str:
     law = "" if hertz is None else (f"hertz_E{hertz['modulus']:g}_nu{hertz['poisson_ratio']:g}"
                                     f"_e{hertz['restitution']:g}_")
+    if hertz is not None and hertz.get("tangential_law", "linear") == "mindlin":
+        law += "mindlin_"
+    if hertz is not None and hertz.get("rolling_friction", 0.0) > 0:
+        law += f"roll{hertz['rolling_friction']:g}_"
     return f"{law}mu{friction:g}_inc{increment:g}"
 
 

@@ -70,11 +70,17 @@ def _case(name):
 
 def _scene(start, v):
     """The case's scene: the linear law, or (``modulus`` among the variables) LAMMPS's
-    ``hertz/material E e nu ... damping tsuji`` with ``linear_history kt 0 mu``: granjax's Hertz
-    law with zeta_n = alpha(e) / (2 sqrt(1.5)) and no tangential dashpot."""
+    ``hertz/material E e nu ... damping tsuji`` with ``linear_history kt 0 mu`` (or ``mindlin
+    NULL 0 mu``, and ``rolling sds k_r 0 mu_r``): granjax's Hertz law with zeta_n = alpha(e) /
+    (2 sqrt(1.5)), no tangential or rolling dashpot, the tangential torque's lever arm to the
+    contact point (``pair_style granular``'s)."""
     law = {} if "modulus" not in v else {
         "law": "hertz", "modulus": v["modulus"], "poisson_ratio": v["nu"],
-        "damping_ratio": glmp.tsuji_damping_ratio(v["restitution"]), "tangential_damping": 0.0}
+        "damping_ratio": glmp.tsuji_damping_ratio(v["restitution"]), "tangential_damping": 0.0,
+        "contact_point_torque": True,
+        "tangential_law": "mindlin" if v.get("tangential") == "mindlin" else "linear",
+        "rolling_friction": v.get("muroll", 0.0), "rolling_stiffness_ratio": v.get("kroll", 1.0),
+        "rolling_damping": 0.0}
     base = Scene(dt_ratio=0.05, increment=v["inc"], servo_gain=0.0, friction=v["mu"],
                  affine_contact_velocity=False, **law)
     return glmp.scene_for(start, base)
@@ -92,14 +98,16 @@ def _run(start, v, steps):
     _LISTS.setdefault("start", asm.state.neighbors)
     prm = driver.make_params(scene, friction=asm.friction, normal_stiffness=asm.normal_stiffness,
                              stiffness_ratio=asm.stiffness_ratio, stage="shear")
-    eng = driver.engine_for(scene, "biaxial", chunk_length=CHUNK)
+    eng = driver.engine_for(scene, "biaxial", chunk_length=CHUNK,
+                            rolling=scene.rolling_friction > 0)
     st, rec = asm.state, []
     for k in range(CHUNK, steps + 1, CHUNK):
         st = driver.advance(eng, st, prm, CHUNK, stage="crosscheck")
         rec.append((k, np.asarray(st.stress[0])))
     final = {f: np.asarray(getattr(st, f)[0]) for f in
              ("position", "velocity", "spin", "force", "torque", "box", "history",
-              "normal_force")}
+              "normal_force", "rolling_history")
+             if getattr(st, f) is not None}
     final["pairs"] = np.asarray(st.neighbors.idx[0]).T
     return scene, rec, final, prm
 
@@ -226,6 +234,36 @@ def test_hertz_frictionless_shear_agrees_with_lammps_to_round_off(start):
     assert d["position"] < 1e-9, d
     assert d["force"] < 1e-6 and d["contact_normal"] < 1e-6, d
     assert d["contact_shear"] == 0 and d["torque"] == 0  # mu = 0
+
+
+def test_hertz_mindlin_rolling_shear_agrees_with_lammps_to_round_off(start):
+    """Every built-in part at once, with friction: the Hertz law, Mindlin's tangential spring
+    (``tangential mindlin NULL 0 0.5``: kt = 8 G* a) and rolling resistance (``rolling sds 1 0
+    0.1``), against LAMMPS's ``pair_style granular``, inc 1e-6, 2000 steps, LAMMPS's only dump
+    at step 2000 (``compute pair/local`` with a frictional granular style perturbs the run it
+    reports, results/dem_crosscheck/README.md). Measured by the script (max over every 10th
+    step): stress 1.5e-10 p0 (round-off references: LAMMPS 1 vs 2 ranks 3.9e-11, granjax +1
+    ulp 2.6e-11, +origin shift 5.5e-11); at step 2000 position 2.9e-11 d (granjax +shift
+    6.9e-12), disk force 3.4e-9 <fn> (2.1e-9), torque 2.8e-9 <fn> r (1.8e-9).
+    The rolling part moves the end state by far more (s11 at step 2000: 10.02 p0 with it, 9.06
+    without), so the agreement is the law's."""
+    name = "hertz_E200_nu0.3_e0.3_mindlin_roll0.1_mu0.5_inc1e-06"
+    v = _case(name)
+    assert v["tangential"] == "mindlin" and v["muroll"] == 0.1 and v["mu"] == 0.5
+    scene, rec, final, _ = _run(start, v, 2000)
+    assert scene.tangential_law == "mindlin" and scene.rolling_friction == 0.1
+    err = _stress_error(rec, name, scene.pressure)
+    assert err.max() < 2e-9, err  # about ten times the measured maximum
+    lmp = glmp.read_states(DATA / name / "atoms.dump.gz", ids=start.ids)[0]
+    assert lmp.timestep == 2000
+    fn = final["normal_force"]
+    mean_fn = fn[fn > 0].mean()
+    ds = final["position"] - lmp.position
+    ds -= np.round(ds)
+    assert np.abs(ds * final["box"]).max() < 1e-9
+    assert np.abs(final["force"] - lmp.force).max() / mean_fn < 1e-7
+    assert np.abs(final["torque"] - lmp.torque).max() / (0.5 * mean_fn) < 1e-7
+    assert np.any(final["rolling_history"] != 0)  # the rolling springs were loaded
 
 
 def test_tsuji_damping_ratio():

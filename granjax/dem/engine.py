@@ -65,6 +65,7 @@ class Engine(NamedTuple):
       law: the normal contact law (:data:`granjax.dem.contact.LAWS`).
       rolling: with the rolling-resistance part (some assembly's mu_r > 0).
       tangential: the tangential law (:data:`granjax.dem.scene.TANGENTIAL_LAWS`).
+      contact_point: the tangential torque's lever arm r - delta / 2 (else r).
     """
 
     cutoff: float
@@ -84,6 +85,7 @@ class Engine(NamedTuple):
     law: str = "linear"
     rolling: bool = False
     tangential: str = "linear"
+    contact_point: bool = False
 
     @property
     def sharding(self):
@@ -127,7 +129,8 @@ def default_devices(devices: int | None = None) -> tuple:
 def engine(cutoff: float, skin: float, control: str, compaction: bool = False,
            force_rebuild: bool = False, chunk_length: int = 256, devices: int | None = None,
            layout: str = "auto", frictionless: bool = False, law: str = "linear",
-           rolling: bool = False, tangential: str = "linear") -> Engine:
+           rolling: bool = False, tangential: str = "linear",
+           contact_point: bool = False) -> Engine:
     """The memoised engine of one static configuration.
 
     Args:
@@ -144,6 +147,7 @@ def engine(cutoff: float, skin: float, control: str, compaction: bool = False,
         ``frictionless``).
       tangential: the tangential law (:data:`granjax.dem.scene.TANGENTIAL_LAWS`; only its
         arithmetic is compiled).
+      contact_point: the tangential torque's lever arm r - delta / 2 (else r).
     """
     if layout not in LAYOUTS:
         raise ValueError(f"layout = {layout!r} is not one of {LAYOUTS}")
@@ -155,7 +159,7 @@ def engine(cutoff: float, skin: float, control: str, compaction: bool = False,
     sim = integrator.make_simulator(
         cutoff, skin, control, force_rebuild=force_rebuild, compaction=compaction,
         frictionless=frictionless, neighbor_fns=neighbor_fns, law=law, rolling=rolling,
-        tangential=tangential)
+        tangential=tangential, contact_point=contact_point)
 
     def local(state, params, n_active):
         # the assemblies of one device; n_active <= chunk_length steps each
@@ -189,7 +193,8 @@ def engine(cutoff: float, skin: float, control: str, compaction: bool = False,
 
     return Engine(cutoff, skin, list_radius, displacement_fn, neighbor_fns, sim, chunk,
                   chunk_length, devs, layout, jax.jit(jax.vmap(sim.init)), bool(frictionless),
-                  control in cell.TILTED_CONTROLS, control, law, bool(rolling), tangential)
+                  control in cell.TILTED_CONTROLS, control, law, bool(rolling), tangential,
+                  bool(contact_point))
 
 
 def engine_for(scene: Scene, control: str, compaction: bool = False,
@@ -207,7 +212,7 @@ def engine_for(scene: Scene, control: str, compaction: bool = False,
     return engine(float(scene.cutoff), float(scene.skin), control, compaction, force_rebuild,
                   int(chunk_length), None if devices is None else int(devices), layout,
                   bool(frictionless) and not rolling, scene.law, bool(rolling),
-                  scene.tangential_law)
+                  scene.tangential_law, scene.contact_point_torque)
 
 
 def dtype_of(scene: Scene):

@@ -309,7 +309,8 @@ def pair_cache(idx, params: Params, hertz: bool = False, rolling: bool = False,
 
 def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None,
             frictionless: bool = False, full_stress: bool = True, tilted: bool = False,
-            hertz: bool = False, rolling: bool = False, mindlin: bool = False):
+            hertz: bool = False, rolling: bool = False, mindlin: bool = False,
+            contact_point: bool = False):
     """Contact forces of one assembly at its (predicted) positions and half-step velocities;
     the springs advance by v_t dt (dt = 0: evaluate without advancing).
 
@@ -324,6 +325,8 @@ def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None,
     ``tilted`` (static): the cell's tilt enters the branch vectors and the affine velocity.
     ``hertz`` (static): the Hertz normal law (else the linear one).
     ``mindlin`` (static): Mindlin's tangential law (else the linear spring).
+    ``contact_point`` (static): the tangential force's torque about each centre with the
+    lever arm to the contact point, r - delta / 2 (LAMMPS ``pair granular``), not r.
     ``rolling`` (static): with the rolling part (its springs advance too; its moments
     add to the torques, +M on i and -M on j).
 
@@ -366,11 +369,14 @@ def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None,
     # padding to slot n: each particle's sums add its contacts in the same order whatever
     # non-touching pairs the list holds (they add exact zeros). (One row array and two
     # buffers cost less than a negated copy of the rows, measured.)
-    # With a rolling part a fourth column M: +M on i, -M on j.
+    # With a rolling part a column M: +M on i, -M on j; with the contact-point lever arm a
+    # column delta ft / 2, added at both ends (-(r - delta / 2) ft = -r ft + delta ft / 2).
     fx, fy, ft = res.force_x, res.force_y, res.tangential_force
     columns = [fx, fy] if frictionless else [fx, fy, ft]
     if rolling:
         columns.append(res.rolling_moment)
+    if contact_point and not frictionless:
+        columns.append(0.5 * res.overlap * ft)
     rows = jnp.stack(columns, axis=-1)
     empty = jnp.zeros((n + 1, rows.shape[1]), fx.dtype)
     on_j = empty.at[j].add(rows, mode="promise_in_bounds")[:n]
@@ -379,6 +385,8 @@ def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None,
     torque = state.torque if frictionless else -params.radius * (on_j[:, 2] + on_i[:, 2])
     if rolling:
         torque = torque + (on_i[:, 3] - on_j[:, 3])
+    if contact_point and not frictionless:
+        torque = torque + (on_i[:, -1] + on_j[:, -1])
     area = box[0] * box[1]
     stress = _moment(fx, fy, bx, by) / area if full_stress else None
     # p = tr(sigma) / 2 = sum_c fn |l| / (2 A): f . l = fn |l| since t is normal to l
@@ -454,7 +462,7 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
                    force_rebuild: bool = False, compaction: bool = False,
                    frictionless: bool = False, neighbor_fns=None,
                    law: str = "linear", rolling: bool = False,
-                   tangential: str = "linear") -> Simulator:
+                   tangential: str = "linear", contact_point: bool = False) -> Simulator:
     """Build the (init, step) pair.
 
     Args:
@@ -476,6 +484,8 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
         compiled nor held. Not with ``frictionless``.
       tangential: the tangential law, "linear" or "mindlin" (with ``law="hertz"``;
         :data:`granjax.dem.scene.TANGENTIAL_LAWS`).
+      contact_point: the tangential torque's lever arm r - delta / 2 (LAMMPS ``pair
+        granular``; :attr:`granjax.dem.Scene.contact_point_torque`), else r.
 
     Returns:
       :class:`Simulator`.
@@ -573,7 +583,7 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
         res, force, torque, stress, pressure, max_overlap = _forces(
             state, params, dt if advance else jnp.zeros_like(dt), cache, frictionless,
             full_stress=axial or not lean, tilted=tilted, hertz=hertz, rolling=rolling,
-            mindlin=mindlin)
+            mindlin=mindlin, contact_point=contact_point)
         if advance:
             velocity = state.velocity + _per_mass(0.5 * dt * force, params.mass)
             # the viscous drag (compaction's, or the shear stage's Scene.shear_drag): a

@@ -208,7 +208,7 @@ def assemblies_from_lammps(scene: Scene, state: LammpsState, *, seed: int = -1,
     ratio = np.array([scene.stiffness_ratio])
     params = engine.make_params(scene, friction=mu, normal_stiffness=kn, stiffness_ratio=ratio,
                                 stage="shear")
-    eng = engine.engine_for(scene, control)
+    eng = engine.engine_for(scene, control, rolling=scene.rolling_friction > 0)
     dtype = params.dt.dtype
     if neighbors is None:
         # allocated in the state's box: the list's static shape then does not depend on

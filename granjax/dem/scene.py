@@ -141,6 +141,10 @@ class Scene:
       tangential_law: "linear" (default: Cundall-Strack's kt = stiffness_ratio kn) or
         "mindlin" (with the Hertz law: k_t = 8 G* sqrt(R* delta), G* = E / (4 (2 - nu) (1 +
         nu)); ``stiffness_ratio`` is then not used).
+      contact_point_torque: the tangential force turns each disk with the lever arm to the
+        contact point, r - delta / 2, as LAMMPS's ``pair granular`` does (False, default: r,
+        as ``gran/hooke/history`` and the paper). For cross-checks: the two differ by
+        delta / (2 r), ~1e-4 at the paper's p0.
       rolling_friction: the rolling-resistance coefficient mu_r of the shear stage (>= 0,
         dimensionless; the rolling moment is capped at mu_r R* f_n, R* = r_i r_j / (r_i +
         r_j)): every assembly's unless given per assembly. 0 (default): no rolling part
@@ -195,6 +199,7 @@ class Scene:
     modulus: float | None = None
     poisson_ratio: float = 0.3
     tangential_law: str = "linear"
+    contact_point_torque: bool = False
     rolling_friction: float = 0.0
     rolling_stiffness_ratio: float = 1.0
     rolling_damping: float = 0.5
@@ -587,8 +592,8 @@ _BIDISPERSE_FIELDS = ("n_small", "n_large", "d_small", "d_large")
 _LAW_FIELDS = ("law", "modulus", "poisson_ratio")
 #: fields left out of the JSON at their defaults (a scene without them reads as before they
 #: existed)
-_ROLLING_FIELDS = ("tangential_law", "rolling_friction", "rolling_stiffness_ratio",
-                   "rolling_damping")
+_ROLLING_FIELDS = ("tangential_law", "contact_point_torque", "rolling_friction",
+                   "rolling_stiffness_ratio", "rolling_damping")
 _DISTRIBUTION_FIELDS = ("diameters", "fractions", "disks", "size_distribution", "size_spread",
                         "size_seed")
 
