@@ -1,6 +1,7 @@
 """What each contact law and part costs per step: the shear engine under every normal law of
-:data:`granjax.dem.LAWS`, each without and with the rolling-resistance part (mu_r =
-``--rolling-friction``), on the same packing, timed alternately in one process.
+:data:`granjax.dem.LAWS` (the Hertz law with either tangential law), each without and with the
+rolling-resistance part (mu_r = ``--rolling-friction``), on the same packing, timed alternately
+in one process.
 
 Usage::
 
@@ -73,9 +74,13 @@ def main(argv=None) -> int:
     scenes = {}
     for law in LAWS:
         sc = dataclasses.replace(base, law=law, modulus=args.modulus if law == "hertz" else None)
-        scenes[law] = sc
-        scenes[f"{law}+rolling"] = dataclasses.replace(sc,
-                                                       rolling_friction=args.rolling_friction)
+        variants = {law: sc}
+        if law == "hertz":
+            variants[f"{law}+mindlin"] = dataclasses.replace(sc, tangential_law="mindlin")
+        for name, v in variants.items():
+            scenes[name] = v
+            scenes[f"{name}+rolling"] = dataclasses.replace(
+                v, rolling_friction=args.rolling_friction)
     prepared = {law: bench._engine_state(sc, packed, args.batch, "float64", args.steps)
                 for law, sc in scenes.items()}
     rates = {law: [] for law in scenes}

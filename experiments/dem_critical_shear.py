@@ -38,6 +38,14 @@ part after a few thousand steps).
    depend on how each code reports the contact forces (LAMMPS's ``pair/local`` recomputes
    them at output time, granjax stores the forces of the step).
 
+Other contact laws (``--law hertz``, with ``--tangential-law mindlin`` and ``--rolling-friction``):
+LAMMPS's ``pair_style granular hertz/material E e nu tangential linear_history|mindlin ...
+[rolling sds k_r 0 mu_r] damping tsuji limit_damping`` (:data:`GRANULAR_PAIR`), granjax's
+matched scene as in ``experiments/dem_crosscheck.py`` (zeta_n = alpha(e) / (2 sqrt 1.5), no
+tangential or rolling dashpot, the tangential torque's lever arm to the contact point); at one
+state these agree to round-off (results/dem_crosscheck/README.md, "Hertz–Mindlin and rolling
+resistance").
+
 Usage (results/dem_crosscheck/README.md, "Critical state in simple shear"; about 5 min for 8
 assemblies on two loaded cores, LAMMPS serial, one run per assembly, then granjax's batch)::
 
@@ -117,6 +125,13 @@ thermo            10000
 run               ${nsteps}
 """
 
+#: The pair lines of :data:`LAMMPS_INPUT` for ``pair_style granular`` (``--law hertz``).
+GRANULAR_PAIR = """\
+pair_style        granular
+pair_coeff        * * hertz/material ${modulus} ${restitution} ${nu} tangential ${tangential} &
+                  ${kt} 0.0 ${mu} ${extra}
+"""
+
 
 def _parse(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -135,7 +150,41 @@ def _parse(argv=None):
     p.add_argument("--analyse-only", action="store_true")
     p.add_argument("--skip-granjax", action="store_true")
     p.add_argument("--skip-lammps", action="store_true")
+    p.add_argument("--law", choices=("linear", "hertz"), default="linear",
+                   help="linear: gran/hooke/history; hertz: pair_style granular hertz/material")
+    p.add_argument("--modulus", type=float, default=200.0, help="Hertz: E in kn / d_small")
+    p.add_argument("--poisson-ratio", type=float, default=0.3)
+    p.add_argument("--restitution", type=float, default=0.3, help="Hertz: tsuji's e")
+    p.add_argument("--tangential-law", choices=("linear", "mindlin"), default="linear")
+    p.add_argument("--rolling-friction", type=float, default=0.0)
+    p.add_argument("--rolling-stiffness", type=float, default=1.0, help="k_r / kn")
     return p.parse_args(argv)
+
+
+def law_scene(args):
+    """The default Scene at ``--increment`` with the law of the flags, matched to LAMMPS's
+    ``pair_style granular`` (:func:`experiments.dem_crosscheck.crosscheck_scene`'s law)."""
+    from granjax.dem import Scene
+    from granjax.dem import lammps as glmp
+
+    if args.law == "linear":
+        return Scene(increment=args.increment)
+    return Scene(increment=args.increment, law="hertz", modulus=args.modulus,
+                 poisson_ratio=args.poisson_ratio,
+                 damping_ratio=glmp.tsuji_damping_ratio(args.restitution),
+                 tangential_damping=0.0, contact_point_torque=True,
+                 tangential_law=args.tangential_law, rolling_friction=args.rolling_friction,
+                 rolling_stiffness_ratio=args.rolling_stiffness, rolling_damping=0.0)
+
+
+def lammps_input(scene) -> str:
+    """:data:`LAMMPS_INPUT`, with :data:`GRANULAR_PAIR` in place of its pair lines for a law
+    other than the linear one."""
+    if scene.law == "linear":
+        return LAMMPS_INPUT
+    start = LAMMPS_INPUT.index("pair_style")
+    end = LAMMPS_INPUT.index("fix               nve")
+    return LAMMPS_INPUT[:start] + GRANULAR_PAIR + "\n" + LAMMPS_INPUT[end:]
 
 
 def shear_scene(base):
@@ -147,7 +196,8 @@ def shear_scene(base):
                                servo_gain=KS * base.time_unit() * p0)
 
 
-def lammps_params(scene, steps: int, record_steps: int, dump_steps: int) -> dict:
+def lammps_params(scene, steps: int, record_steps: int, dump_steps: int,
+                  restitution: float | None = None) -> dict:
     from granjax.dem import lammps as glmp
 
     dt = scene.dt()
@@ -158,6 +208,17 @@ def lammps_params(scene, steps: int, record_steps: int, dump_steps: int) -> dict
          "record": int(record_steps), "dump_every": int(dump_steps)}
     for (a, b), (gn, gt) in glmp.matched_damping(scene).items():
         v[f"gn{a}{b}"], v[f"gt{a}{b}"] = gn, gt
+    if scene.law == "hertz":  # E in force / length^2 (the Scene's is in kn / d_small)
+        v.update(modulus=scene.modulus * scene.normal_stiffness / scene.d_small,
+                 nu=scene.poisson_ratio, restitution=restitution, tangential="linear_history")
+        if scene.tangential_law == "mindlin":
+            v.update(tangential="mindlin", kt="NULL")
+        extra = "damping tsuji limit_damping"
+        if scene.rolling_friction > 0:
+            v.update(kroll=scene.rolling_stiffness_ratio * scene.normal_stiffness,
+                     muroll=scene.rolling_friction)
+            extra = f"rolling sds {v['kroll']!r} 0.0 {v['muroll']!r} " + extra
+        v["extra"] = extra
     return v
 
 
@@ -183,13 +244,14 @@ def write_packings(asm, work: Path) -> None:
                                      title=f"granjax compacted packing, seed {asm.seeds[a]}")
 
 
-def run_lammps_all(venv: Path, work: Path, b: int, params: dict) -> list[dict]:
+def run_lammps_all(venv: Path, work: Path, b: int, params: dict,
+                   text: str = LAMMPS_INPUT) -> list[dict]:
     from granjax import lammps
 
     out = []
     for a in range(b):
         folder = work / "lammps" / f"a{a}"
-        (folder / "critical_shear.in").write_text(LAMMPS_INPUT)
+        (folder / "critical_shear.in").write_text(text)
         run = lammps.run_lammps(["-in", "critical_shear.in", "-var", "data", "start.data"],
                                 lmp=venv / "bin" / "lmp", cwd=folder, log="lammps.log",
                                 variables=params)
@@ -298,10 +360,10 @@ def main(argv=None) -> int:
     jax.config.update("jax_enable_x64", True)
     from granjax import dem, io
     from granjax.analysis import mean_sem
-    from granjax.dem import Scene, SimpleShear, recorders
+    from granjax.dem import SimpleShear, recorders
 
     b, inc = args.assemblies, args.increment
-    base = Scene(increment=inc)
+    base = law_scene(args)
     scene = shear_scene(base)
     N_DISKS[0] = scene.n_disks
     steps = int(round(args.strain / inc))
@@ -312,7 +374,8 @@ def main(argv=None) -> int:
     disk_area = float(np.sum(np.pi * scene.radii() ** 2))
     walls_path = args.work / "walls.json"
     walls = json.loads(walls_path.read_text()) if walls_path.exists() else {}
-    params = lammps_params(scene, steps, record_steps, dump_steps)
+    params = lammps_params(scene, steps, record_steps, dump_steps,
+                           args.restitution if scene.law == "hertz" else None)
     print(f"{b} assemblies x {scene.n_disks} disks x {steps} steps = "
           f"{b * scene.n_disks * steps:.3g} particle-steps per code; granjax I "
           f"{scene.inertial_number():.3g}", flush=True)
@@ -324,7 +387,8 @@ def main(argv=None) -> int:
         print(f"compaction: {walls['compaction_s']:.1f} s", flush=True)
         write_packings(asm, args.work)
         if not args.skip_lammps:
-            walls["lammps"] = run_lammps_all(args.lammps, args.work, b, params)
+            walls["lammps"] = run_lammps_all(args.lammps, args.work, b, params,
+                                             lammps_input(scene))
         if not args.skip_granjax:
             asm = dataclasses.replace(asm, scene=scene)
             recs = [recorders.History(every_strain=args.record), recorders.Snapshots(snaps),

@@ -17,7 +17,7 @@ run folder ``run/`` (resumed from its checkpoint if interrupted; a finished one 
 again without rerunning).
 
 Run:  python experiments/rolling_friction.py [--seeds 6] [--disks 676] [--increment 2e-6]
-      [--out results] [--quiet]
+      [--dt-ratio 0.2] [--out results] [--quiet]
 """
 
 from __future__ import annotations
@@ -38,7 +38,8 @@ LABELS = {"mean_coordination": "n̄ (load-bearing)", "rattler_fraction": "rattle
           "porosity": "porosity", "q_over_p": "q/p"}
 
 
-def run_batch(folder: Path, seeds: int, disks: int, increment: float, progress: bool):
+def run_batch(folder: Path, seeds: int, disks: int, increment: float, dt_ratio: float,
+              progress: bool):
     """Compact ``seeds`` packings and shear each under every combination, one batch
     (resumed from the folder's checkpoint if there is one). Returns (scene, wall seconds
     of this call's compaction and shear, particle-steps of the shear)."""
@@ -50,7 +51,7 @@ def run_batch(folder: Path, seeds: int, disks: int, increment: float, progress: 
     from granjax import runs
     from granjax.dem import Scene, compact, shear
 
-    scene = Scene(increment=increment).with_disks(disks)
+    scene = Scene(increment=increment, dt_ratio=dt_ratio).with_disks(disks)
     wall = {}
     if (folder / runs.CHECKPOINT).exists():
         scene = Scene.from_json(runs.checkpoint_info(folder)["scene"])
@@ -134,6 +135,9 @@ def main(argv=None) -> dict:
     parser.add_argument("--seeds", type=int, default=6, help="packings per combination")
     parser.add_argument("--disks", type=int, default=676)
     parser.add_argument("--increment", type=float, default=2e-6)
+    parser.add_argument("--dt-ratio", type=float, default=0.2,
+                        help="time step in t_c (0.2 with increment 2e-6: I = 9.2e-4, the "
+                        "inertial number of granjax reproduce's friction sweep)")
     parser.add_argument("--out", type=Path, default=Path("results"))
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
@@ -149,10 +153,12 @@ def main(argv=None) -> dict:
     last = folder / runs.SNAPSHOTS / runs.snapshot_name(b - 1, 0.25)
     wall = {}
     if not last.exists():
-        _, wall = run_batch(folder, args.seeds, args.disks, args.increment, not args.quiet)
+        _, wall = run_batch(folder, args.seeds, args.disks, args.increment, args.dt_ratio,
+                            not args.quiet)
     table = analyse(folder, args.seeds)
     steps = int(round(0.25 / args.increment))
     table.update(packings=args.seeds, assemblies=b, disks=args.disks, increment=args.increment,
+                 dt_ratio=args.dt_ratio,
                  combinations=[list(c) for c in COMBINATIONS],
                  particle_steps=float(b * args.disks * steps),
                  wall_seconds=wall or previous.get("wall_seconds", {}))

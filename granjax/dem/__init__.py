@@ -1,5 +1,6 @@
-"""2D frictional-disk DEM on jax-md: linear or Hertz contacts with Cundall-Strack tangential
-history, a stress-controlled deformable periodic cell, many assemblies per compiled call.
+"""2D frictional-disk DEM on jax-md: linear or Hertz contacts with Cundall-Strack or Mindlin
+tangential history and optional rolling resistance, a stress-controlled deformable periodic
+cell, many assemblies per compiled call.
 
 Public API (shared by the CLI, the notebooks, the experiments and the benchmarks):
 
@@ -15,7 +16,10 @@ Public API (shared by the CLI, the notebooks, the experiments and the benchmarks
   :func:`write_checkpoint` / :func:`read_checkpoint`;
 - :class:`DEMError` -- a loud failure naming the assembly, the step and the quantity;
 - contact laws (:mod:`~granjax.dem.contact`): :data:`LAWS` (``Scene.law``: linear or Hertz),
-  :func:`damping_for_restitution` (the damping ratio of a coefficient of restitution);
+  :data:`TANGENTIAL_LAWS` (``Scene.tangential_law``: linear or Mindlin), rolling resistance
+  (``Scene.rolling_friction``), :func:`damping_for_restitution` (the damping ratio of a
+  coefficient of restitution), :func:`register_law` (a user's own normal or tangential part,
+  a :class:`LawPart` of a function of the :class:`PairState`);
 - stages as values (:mod:`~granjax.dem.stages`): :class:`Compaction`, :class:`Biaxial`,
   :class:`SimpleShear`, :class:`Isotropic`, :class:`StrainPath` (of :class:`Segment`);
   :func:`run` -- one loop for all of them, with recorders beside it
@@ -42,7 +46,8 @@ _EXPORTS = {
     "HISTORY_COLUMNS": "biaxial", "ShearResult": "biaxial", "read_history": "biaxial",
     "shear": "biaxial", "Assemblies": "assemblies", "compact": "compaction",
     "random_mixture": "compaction", "ContactLaw": "contact", "pair_force": "contact",
-    "damping_for_restitution": "contact", "LAWS": "scene",
+    "damping_for_restitution": "contact", "LAWS": "scene", "TANGENTIAL_LAWS": "scene",
+    "register_law": "contact", "LawPart": "contact", "PairState": "contact",
     "DEMError": "engine", "DEMState": "integrator", "Params": "integrator", "Scene": "scene",
     "TimeStepBiasWarning": "scene", "COMPACTION_PROTOCOLS": "scene",
     "Engine": "engine", "engine_for": "engine", "make_params": "engine",

@@ -75,6 +75,7 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
+from granjax.dem import scene as _scene
 from granjax.dem.scene import LAWS as LAWS  # the normal laws a scene may choose
 
 
@@ -208,6 +209,96 @@ class RollingPair(NamedTuple):
     history: jnp.ndarray
 
 
+# -- a user's own law parts -------------------------------------------------------------------
+
+
+class PairState(NamedTuple):
+    """What a user's law part (:class:`LawPart`) sees of each pair, every array of the pairs'
+    shape (one assembly's (C,) slots inside the step; plain scalars when called by hand).
+
+    Attributes:
+      overlap: delta = r_i + r_j - |l| (length; <= 0 for pairs not touching: their forces
+        are masked to zero after the part returns, whatever it computes there).
+      normal_velocity: v_n = dl/dt . n (length per time; < 0 approaching).
+      tangential_velocity: v_t, the contact point's sliding velocity along t (length per
+        time), as the built-in springs advance by.
+      radius_i, radius_j, reduced_radius: r_i, r_j and R* = r_i r_j / (r_i + r_j).
+      damping_n, damping_t: the pair's dashpot coefficients of the linear law, 2 zeta
+        sqrt(m_eff k) with k = kn and kt (force time per length): a part may use them or not.
+      touching: bool, delta > 0 on a valid pair.
+    """
+
+    overlap: jnp.ndarray
+    normal_velocity: jnp.ndarray
+    tangential_velocity: jnp.ndarray
+    radius_i: jnp.ndarray
+    radius_j: jnp.ndarray
+    reduced_radius: jnp.ndarray
+    damping_n: jnp.ndarray
+    damping_t: jnp.ndarray
+    touching: jnp.ndarray
+
+
+class LawPart(NamedTuple):
+    """A normal or tangential law part of a user's own, registered by name
+    (:func:`register_law`) and chosen by a scene like a built-in one (``Scene.law`` for a
+    normal part, ``Scene.tangential_law`` for a tangential one).
+
+    Attributes:
+      name: the name a scene gives (not a built-in one).
+      kind: "normal" or "tangential".
+      force: for a normal part ``force(pair: PairState, law: ContactLaw) -> f_n``, the normal
+        force (>= 0 repulsive; granjax clamps it at 0, as the built-in laws' dashpots are,
+        and zeroes it off contact); for a tangential part ``force(pair, f_n, history, law,
+        dt) -> (f_t, new_history)``, the force along t and the pair's new history (one
+        number per pair, a length for a spring; reset to 0 when the contact opens), with
+        f_n this step's normal force (the Coulomb cap mu f_n, ``law.friction``, is the
+        part's to apply). JAX code on arrays, elementwise: no Python control flow on
+        values, so that the step stays jit-, vmap- and differentiation-compatible.
+      peak_stiffness: ``peak_stiffness(scene) -> float``, the part's largest tangent
+        stiffness d f / d delta (normal) or d f_t / d xi (tangential) over the overlaps a
+        run can reach (up to ``scene.overlap_limit`` of the smaller radius), in kn: the time
+        step's stability bound uses it. Required for a normal part; a tangential part
+        without one is taken as kt = ``scene.stiffness_ratio`` kn.
+    """
+
+    name: str
+    kind: str
+    force: object
+    peak_stiffness: object = None
+
+
+def register_law(part: LawPart) -> LawPart:
+    """Register a user's law part, so that a scene may name it (``Scene(law=part.name)`` or
+    ``Scene(tangential_law=part.name)``). Its parameters are the law's per-assembly fields
+    it reads (kn, kt, mu, the damping ratios, as ``part.force``'s ``law``) and constants of
+    its own (closure constants: compiled into the step).
+
+    Raises:
+      ValueError: a built-in or already registered name, another kind than "normal" or
+        "tangential", or a normal part without ``peak_stiffness``.
+    """
+    if part.kind not in ("normal", "tangential"):
+        raise ValueError(f"register_law: kind = {part.kind!r} is out of range (allowed: "
+                         "'normal' or 'tangential')")
+    taken = set(LAWS) | set(_scene.TANGENTIAL_LAWS) | set(_scene.USER_LAWS)
+    if not isinstance(part.name, str) or not part.name or part.name in taken:
+        raise ValueError(f"register_law: name = {part.name!r} is out of range (allowed: a "
+                         f"new name, not one of {sorted(taken)})")
+    if part.kind == "normal" and part.peak_stiffness is None:
+        raise ValueError("register_law: peak_stiffness = None is out of range for a normal "
+                         "part (allowed: a function of the scene giving its largest "
+                         "stiffness in kn, for the time step's bound)")
+    _scene.USER_LAWS[part.name] = part
+    return part
+
+
+def user_part(name: str, kind: str) -> LawPart | None:
+    """The registered :class:`LawPart` of ``name`` and ``kind`` (None for a built-in law)."""
+    part = _scene.USER_LAWS.get(name)
+    return part if part is not None and part.kind == kind else None
+
+
 def pair_damping(mass_i, mass_j, law: ContactLaw, hertz_k=None, mindlin_k=None):
     """Dashpot coefficients (c_n, c_t) = 2 zeta sqrt(m_eff k), m_eff = m_i m_j / (m_i + m_j)
     (constant for a pair: the integrator computes them once per neighbor-list build).
@@ -276,7 +367,9 @@ def _normal_force(overlap, v_n, law: ContactLaw, c_n, hertz_k, zero):
 
 def pair_law(branch_x, branch_y, rate_x, rate_y, spin_i, spin_j, radius_i, radius_j, mass_i,
              mass_j, history, valid, law: ContactLaw, dt, damping=None,
-             hertz_k=None, rolling: RollingPair | None = None, mindlin_k=None) -> PairLaw:
+             hertz_k=None, rolling: RollingPair | None = None, mindlin_k=None,
+             normal_part: LawPart | None = None,
+             tangential_part: LawPart | None = None) -> PairLaw:
     """The contact law of :func:`pair_force`, elementwise over arrays of pairs.
 
     The same arithmetic, written component by component (x and y separate, no length-2
@@ -299,6 +392,8 @@ def pair_law(branch_x, branch_y, rate_x, rate_y, spin_i, spin_j, radius_i, radiu
       mindlin_k: None for the linear tangential spring (kt of ``law``); for Mindlin's the
         pairs' 8 G* sqrt(R*) (:func:`mindlin_stiffness`), with ``damping`` of
         :func:`pair_damping` given it.
+      normal_part, tangential_part: a user's :class:`LawPart` in place of the built-in
+        normal law or tangential spring (None: the built-in ones).
 
     Returns:
       :class:`PairLaw`.
@@ -310,21 +405,31 @@ def pair_law(branch_x, branch_y, rate_x, rate_y, spin_i, spin_j, radius_i, radiu
     v_n = rate_x * nx + rate_y * ny
     v_t = (rate_y * nx - rate_x * ny) - (radius_i * spin_i + radius_j * spin_j)
 
-    fn = _normal_force(overlap, v_n, law, c_n, hertz_k, zero)
-    if mindlin_k is not None:  # k_t = 8 G* sqrt(R* delta), its dashpot on it
+    user = None
+    if normal_part is not None or tangential_part is not None:
+        user = PairState(overlap, v_n, v_t, radius_i, radius_j,
+                         reduced_radius(radius_i, radius_j), c_n, c_t, touching)
+    if normal_part is None:
+        fn = _normal_force(overlap, v_n, law, c_n, hertz_k, zero)
+    else:
+        fn = jnp.maximum(normal_part.force(user, law), zero)
+    if tangential_part is not None:
+        ft, xi = tangential_part.force(user, jnp.where(touching, fn, zero), history, law, dt)
+    elif mindlin_k is not None:  # k_t = 8 G* sqrt(R* delta), its dashpot on it
         root = jnp.sqrt(jnp.maximum(overlap, zero))
         kt = mindlin_k * root
         c_t = c_t * jnp.sqrt(root)
-    xi_trial = history + v_t * dt
-    ft_trial = -kt * xi_trial - c_t * v_t
-    cap = law.friction * fn
-    slip = jnp.abs(ft_trial) > cap
-    ft = jnp.where(slip, cap * jnp.sign(ft_trial), ft_trial)
-    if mindlin_k is None:
-        xi = jnp.where(slip, -(ft + c_t * v_t) / kt, xi_trial)
-    else:  # k_t = 0 at delta = 0 (a pair not touching: masked below)
-        safe = jnp.where(kt > 0, kt, jnp.ones_like(kt))
-        xi = jnp.where(slip, -(ft + c_t * v_t) / safe, xi_trial)
+    if tangential_part is None:
+        xi_trial = history + v_t * dt
+        ft_trial = -kt * xi_trial - c_t * v_t
+        cap = law.friction * fn
+        slip = jnp.abs(ft_trial) > cap
+        ft = jnp.where(slip, cap * jnp.sign(ft_trial), ft_trial)
+        if mindlin_k is None:
+            xi = jnp.where(slip, -(ft + c_t * v_t) / kt, xi_trial)
+        else:  # k_t = 0 at delta = 0 (a pair not touching: masked below)
+            safe = jnp.where(kt > 0, kt, jnp.ones_like(kt))
+            xi = jnp.where(slip, -(ft + c_t * v_t) / safe, xi_trial)
 
     fn = jnp.where(touching, fn, zero)
     ft = jnp.where(touching, ft, zero)
@@ -346,14 +451,21 @@ def pair_law(branch_x, branch_y, rate_x, rate_y, spin_i, spin_j, radius_i, radiu
 
 
 def normal_law(branch_x, branch_y, rate_x, rate_y, radius_i, radius_j, valid, law: ContactLaw,
-               damping_n, hertz_k=None) -> PairLaw:
+               damping_n, hertz_k=None, normal_part: LawPart | None = None) -> PairLaw:
     """The normal part of :func:`pair_law` alone (the whole law at mu = 0, where the
     tangential force is zero): elementwise over arrays of pairs, ``damping_n`` = c_n of
-    :func:`pair_damping`, ``hertz_k`` as :func:`pair_law`. ``tangential_force`` and
-    ``history`` are returned as zeros."""
+    :func:`pair_damping`, ``hertz_k`` and ``normal_part`` as :func:`pair_law`.
+    ``tangential_force`` and ``history`` are returned as zeros."""
     zero, nx, ny, overlap, touching = _geometry(branch_x, branch_y, radius_i, radius_j, valid)
     v_n = rate_x * nx + rate_y * ny
-    fn = jnp.where(touching, _normal_force(overlap, v_n, law, damping_n, hertz_k, zero), zero)
+    if normal_part is None:
+        raw = _normal_force(overlap, v_n, law, damping_n, hertz_k, zero)
+    else:
+        zeros = jnp.zeros_like(overlap)
+        pair = PairState(overlap, v_n, zeros, radius_i, radius_j,
+                         reduced_radius(radius_i, radius_j), damping_n, zeros, touching)
+        raw = jnp.maximum(normal_part.force(pair, law), zero)
+    fn = jnp.where(touching, raw, zero)
     zeros = jnp.zeros_like(fn)
     return PairLaw(force_x=fn * nx, force_y=fn * ny, normal_force=fn, tangential_force=zeros,
                    history=zeros, overlap=overlap, touching=touching)

@@ -58,6 +58,7 @@ from granjax.dem.contact import (
     reduced_radius,
     rolling_damping,
     unit_normal,
+    user_part,
 )
 
 # Error bits of DEMState.error.
@@ -310,7 +311,7 @@ def pair_cache(idx, params: Params, hertz: bool = False, rolling: bool = False,
 def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None,
             frictionless: bool = False, full_stress: bool = True, tilted: bool = False,
             hertz: bool = False, rolling: bool = False, mindlin: bool = False,
-            contact_point: bool = False):
+            contact_point: bool = False, parts=(None, None)):
     """Contact forces of one assembly at its (predicted) positions and half-step velocities;
     the springs advance by v_t dt (dt = 0: evaluate without advancing).
 
@@ -327,6 +328,8 @@ def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None,
     ``mindlin`` (static): Mindlin's tangential law (else the linear spring).
     ``contact_point`` (static): the tangential force's torque about each centre with the
     lever arm to the contact point, r - delta / 2 (LAMMPS ``pair granular``), not r.
+    ``parts`` (static): a user's normal and tangential :class:`~granjax.dem.contact.LawPart`
+    (None: the built-in ones).
     ``rolling`` (static): with the rolling part (its springs advance too; its moments
     add to the torques, +M on i and -M on j).
 
@@ -352,7 +355,7 @@ def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None,
     radius_i, radius_j = cache.radius_i, cache.radius_j
     if frictionless:
         res = normal_law(bx, by, rate_x, rate_y, radius_i, radius_j, cache.valid, params.law,
-                         cache.damping_n, cache.hertz_k)
+                         cache.damping_n, cache.hertz_k, normal_part=parts[0])
     else:
         spin_i, spin_j = take(state.spin, i), take(state.spin, j)
         roll = None
@@ -362,7 +365,8 @@ def _forces(state: DEMState, params: Params, dt, cache: PairCache | None = None,
         res = pair_law(bx, by, rate_x, rate_y, spin_i, spin_j,
                        radius_i, radius_j, None, None, state.history, cache.valid, params.law,
                        dt, damping=(cache.damping_n, cache.damping_t), hertz_k=cache.hertz_k,
-                       rolling=roll, mindlin_k=cache.mindlin_k)
+                       rolling=roll, mindlin_k=cache.mindlin_k, normal_part=parts[0],
+                       tangential_part=parts[1])
     # The rows (fx, fy, ft) of the pairs, built once, scattered to their j ends and to their
     # i ends in two buffers: the force on j is +f, on i -f; the torque on either end is
     # -r ft with that disk's radius, applied after the sum. Pairs in canonical (i, j) order,
@@ -492,11 +496,14 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
     """
     if control not in cell.CELL_CONTROLS:
         raise ValueError(f"control={control!r} is not one of {cell.CELL_CONTROLS}")
-    if law not in LAWS:
-        raise ValueError(f"law={law!r} is not one of {LAWS}")
-    if tangential not in ("linear", "mindlin") or (tangential == "mindlin" and law != "hertz"):
+    parts = (user_part(law, "normal"), user_part(tangential, "tangential"))
+    if law not in LAWS and parts[0] is None:
+        raise ValueError(f"law={law!r} is not one of {LAWS} or a registered normal part")
+    if parts[1] is None and (tangential not in ("linear", "mindlin")
+                             or (tangential == "mindlin" and law != "hertz")):
         raise ValueError(f"make_simulator: tangential={tangential!r} is out of range "
-                         "(allowed: 'linear', or 'mindlin' with law='hertz')")
+                         "(allowed: 'linear', 'mindlin' with law='hertz', or a registered "
+                         "tangential part)")
     mindlin = tangential == "mindlin"
     if rolling and frictionless:
         raise ValueError("make_simulator: rolling=True with frictionless=True (allowed: a "
@@ -583,7 +590,7 @@ def make_simulator(scene_cutoff: float, skin: float, control: str, *,
         res, force, torque, stress, pressure, max_overlap = _forces(
             state, params, dt if advance else jnp.zeros_like(dt), cache, frictionless,
             full_stress=axial or not lean, tilted=tilted, hertz=hertz, rolling=rolling,
-            mindlin=mindlin, contact_point=contact_point)
+            mindlin=mindlin, contact_point=contact_point, parts=parts)
         if advance:
             velocity = state.velocity + _per_mass(0.5 * dt * force, params.mass)
             # the viscous drag (compaction's, or the shear stage's Scene.shear_drag): a

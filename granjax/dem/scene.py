@@ -29,6 +29,9 @@ LAWS: tuple[str, ...] = ("linear", "hertz")
 #: The tangential laws (:attr:`Scene.tangential_law`): Cundall-Strack's linear spring, or
 #: Mindlin's (its stiffness from the Hertz contact; with ``law="hertz"`` only).
 TANGENTIAL_LAWS: tuple[str, ...] = ("linear", "mindlin")
+#: A user's own law parts by name (:func:`granjax.dem.contact.register_law`): a scene may name
+#: a registered normal part as its ``law`` and a tangential one as its ``tangential_law``.
+USER_LAWS: dict = {}
 
 
 class TimeStepBiasWarning(UserWarning):
@@ -245,7 +248,10 @@ class Scene:
                self.compaction_free_rate, ">= 0")
         _check(self.compaction_preload >= 1, "compaction_preload", self.compaction_preload,
                ">= 1")
-        _check(self.law in LAWS, "law", self.law, " or ".join(map(repr, LAWS)))
+        normal = [k for k, v in USER_LAWS.items() if v.kind == "normal"]
+        _check(self.law in LAWS or self.law in normal, "law", self.law,
+               " or ".join(map(repr, LAWS)) + ", or a normal part registered by "
+               "granjax.dem.contact.register_law" + (f" ({normal})" if normal else ""))
         if self.law == "hertz":
             _check(self.modulus is not None and math.isfinite(self.modulus)
                    and self.modulus > 0, "modulus", self.modulus,
@@ -255,8 +261,12 @@ class Scene:
                    "None for the linear law (its stiffness is normal_stiffness)")
         _check(math.isfinite(self.poisson_ratio) and -1 < self.poisson_ratio < 0.5,
                "poisson_ratio", self.poisson_ratio, "-1 < nu < 0.5")
-        _check(self.tangential_law in TANGENTIAL_LAWS, "tangential_law", self.tangential_law,
-               " or ".join(map(repr, TANGENTIAL_LAWS)))
+        tangential = [k for k, v in USER_LAWS.items() if v.kind == "tangential"]
+        _check(self.tangential_law in TANGENTIAL_LAWS or self.tangential_law in tangential,
+               "tangential_law", self.tangential_law,
+               " or ".join(map(repr, TANGENTIAL_LAWS)) + ", or a tangential part registered "
+               "by granjax.dem.contact.register_law" + (f" ({tangential})" if tangential
+                                                         else ""))
         _check(self.tangential_law != "mindlin" or self.law == "hertz", "tangential_law",
                self.tangential_law, "'mindlin' with law='hertz' only (its stiffness is the "
                "Hertz contact's)")
@@ -350,7 +360,7 @@ class Scene:
         dt = self.dt_ratio if self.compaction_dt_ratio is None else self.compaction_dt_ratio
         if self.law == "linear":
             return dt
-        return min(dt, 0.9 * self.stability_limit())
+        return min(dt, 0.9 * self.stability_limit(rolling=False))
 
     # -- derived quantities -------------------------------------------------------------------
     @property
@@ -499,6 +509,9 @@ class Scene:
         ratio = self.stiffness_ratio if stiffness_ratio is None else stiffness_ratio
         if self.tangential_law == "mindlin":  # its stiffness at the overlap limit
             ratio = self.peak_normal_stiffness() * self.mindlin_ratio()
+        user = USER_LAWS.get(self.tangential_law)
+        if user is not None and user.peak_stiffness is not None:
+            ratio = float(user.peak_stiffness(self))
         if self.rolling_friction > 0 if rolling is None else rolling:
             r = self.radii() if not (self.polydisperse and self.size_distribution
                                      != "discrete") else 0.5 * np.asarray(self.diameters)
@@ -509,7 +522,10 @@ class Scene:
     def peak_normal_stiffness(self) -> float:
         """The normal law's largest tangent stiffness d f_n / d delta, in kn: 1 for the linear
         law; for the Hertz law 2 E* sqrt(R* delta_max) of the two largest disks (R* = r1 r2 /
-        (r1 + r2)) at delta_max = :attr:`overlap_limit` times the smaller of them."""
+        (r1 + r2)) at delta_max = :attr:`overlap_limit` times the smaller of them; for a
+        user's normal part its ``peak_stiffness(scene)``."""
+        if self.law in USER_LAWS:
+            return float(USER_LAWS[self.law].peak_stiffness(self))
         if self.law != "hertz":
             return 1.0
         if self.polydisperse and self.size_distribution != "discrete":
