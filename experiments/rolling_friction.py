@@ -12,7 +12,8 @@ point (μ = 0.5, μ_r = 0) on the same packings (common random numbers: the pack
 scatter cancels).
 
 Writes ``OUT/rolling_friction/``: ``sweep.json`` (the table, the inertial number, the cost),
-``rolling_friction.png`` (the three statistics against the coefficient, both sweeps) and the
+``table.md`` (the table as Markdown, from ``sweep.json``), ``rolling_friction.png`` (the three
+statistics against the coefficient, both sweeps) and the
 run folder ``run/`` (resumed from its checkpoint if interrupted; a finished one is analysed
 again without rerunning).
 
@@ -130,6 +131,25 @@ def figure(table: dict, path: Path) -> None:
     plt.close(fig)
 
 
+def markdown(table: dict) -> str:
+    """The table of ``sweep.json`` as Markdown: one row per (mu, mu_r), each statistic as mean
+    ± s.e. over the packings and its paired difference to (0.5, 0)."""
+    head = "| μ | μ_r | " + " | ".join(f"{LABELS[s]} | Δ {LABELS[s]}" for s in STATISTICS)
+    lines = [head + " |", "|" + "---|" * (2 + 2 * len(STATISTICS))]
+    for r in table["rows"]:
+        cells = [f"{r['friction']:g}", f"{r['rolling_friction']:g}"]
+        for s in STATISTICS:
+            cells.append(f"{r[s]:.4f} ± {r[s + '_sem']:.4f}")
+            cells.append("—" if (r["friction"], r["rolling_friction"]) == (0.5, 0.0)
+                         else f"{r['d_' + s]:+.4f} ± {r['d_' + s + '_sem']:.4f}")
+        lines.append("| " + " | ".join(cells) + " |")
+    return (f"Critical state (strains {table['snapshot_strains'][0]:g}–"
+            f"{table['snapshot_strains'][-1]:g}) at I = {table['inertial_number']:.3g}, "
+            f"{table['packings']} packings per row, one batch of {table['assemblies']} "
+            f"assemblies of {table['disks']} disks; Δ: paired difference to μ = 0.5, "
+            "μ_r = 0 on the same packings.\n\n" + "\n".join(lines) + "\n")
+
+
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seeds", type=int, default=6, help="packings per combination")
@@ -163,6 +183,7 @@ def main(argv=None) -> dict:
                  particle_steps=float(b * args.disks * steps),
                  wall_seconds=wall or previous.get("wall_seconds", {}))
     io.atomic_write_json(done, table)
+    io.atomic_write_text(out / "table.md", markdown(table))
     figure(table, out / "rolling_friction.png")
     if not args.quiet:
         for r in table["rows"]:
