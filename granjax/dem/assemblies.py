@@ -204,8 +204,8 @@ def assemble(scene: Scene, position, box, *, seeds: Sequence[int] | None = None,
       seeds: (B,) the assemblies' seeds (default 0 .. B-1).
       velocity: (B, N, 2) peculiar velocities (default 0); spin: (B, N) (default 0).
       tilt: (B,) cell tilts t of H = [[Lx, t], [0, Ly]] (default: untilted cells).
-      friction, normal_stiffness, stiffness_ratio, pressure, damping, tangential_damping,
-        rolling_friction: per-assembly values (one, or (B,); default the scene's).
+      friction, normal_stiffness, stiffness_ratio, pressure, damping: per-assembly values
+        (one, or (B,); default the scene's), as are tangential_damping and rolling_friction.
       compaction_steps: (B,) recorded as such (default -1: unknown).
 
     Returns:

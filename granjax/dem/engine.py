@@ -205,9 +205,9 @@ def engine_for(scene: Scene, control: str, compaction: bool = False,
 
     Args:
       scene: the scene (its cutoff, skin and contact law).
-      control, compaction, force_rebuild, chunk_length, devices, layout, frictionless,
-        rolling: as :func:`engine` (``rolling`` wins over ``frictionless``: the disks of a
-        rolling part turn).
+      control, compaction, force_rebuild, chunk_length, devices, layout: as :func:`engine`.
+      frictionless, rolling: as :func:`engine` (``rolling`` wins over ``frictionless``: the
+        disks of a rolling part turn).
     """
     return engine(float(scene.cutoff), float(scene.skin), control, compaction, force_rebuild,
                   int(chunk_length), None if devices is None else int(devices), layout,
