@@ -405,6 +405,7 @@ def _float_fields(state) -> tuple:
     """The names of the floating fields of a DEMState (the neighbor list apart): what a
     tangent or cotangent carries."""
     return tuple(f for f in state.__dataclass_fields__ if f != "neighbors"
+                 and getattr(state, f) is not None  # a law's absent parts (no rolling)
                  and jnp.issubdtype(jnp.asarray(getattr(state, f)).dtype, jnp.inexact))
 
 
