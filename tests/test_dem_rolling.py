@@ -187,3 +187,40 @@ def test_scene_json_without_rolling_unchanged_and_with_it_round_trips():
     assert "rolling" not in Scene().to_json()
     s = Scene(rolling_friction=0.2, rolling_damping=0.3)
     assert Scene.from_json(s.to_json()) == s
+
+
+def test_law_constants_per_assembly_in_one_batch(x64):
+    """The Hertz modulus, Poisson's ratio and the rolling stiffness may differ per assembly:
+    each assembly's law constants are its own ((4/3) E* and 8 G* from its E and nu, k_r
+    kn), each time step is checked against its own bound (the stiff one is refused, named),
+    and a bad value is refused by the Scene's check, naming the field."""
+    from granjax.dem.assemblies import Assemblies
+
+    scene = Scene(law="hertz", modulus=200.0, tangential_law="mindlin",
+                  rolling_friction=0.1).with_disks(20)
+    b = 3
+    one = dict(friction=np.full(b, 0.5), normal_stiffness=np.ones(b),
+               stiffness_ratio=np.ones(b), stage="shear")
+    params = driver.make_params(scene, **one, modulus=[200.0, 220.0, 200.0],
+                                poisson_ratio=[0.3, 0.3, 0.1], rolling_stiffness=[1, 1, 2])
+    law = params.law
+    for a, (e, nu) in enumerate([(200.0, 0.3), (220.0, 0.3), (200.0, 0.1)]):
+        own = dataclasses.replace(scene, modulus=e, poisson_ratio=nu)
+        assert float(law.hertz[a]) == pytest.approx(own.hertz_prefactor(), rel=1e-15)
+        assert float(law.mindlin[a]) == pytest.approx(own.mindlin_prefactor(), rel=1e-15)
+    np.testing.assert_array_equal(np.asarray(law.rolling_stiffness), [1.0, 1.0, 2.0])
+    with pytest.raises(DEMError, match="assembly 1, step 0: .*stability limit"):
+        driver.make_params(scene, **one, modulus=[200.0, 2e5, 200.0])
+    with pytest.raises(ValueError, match="Scene: poisson_ratio = 0.5"):
+        driver.make_params(scene, **one, poisson_ratio=[0.3, 0.5, 0.3])
+    with pytest.raises(ValueError, match="modulus: per-assembly values"):
+        driver.make_params(Scene().with_disks(20), **one, modulus=[200.0] * 3)
+    packed = compact(scene, [0], progress=False)
+    asm = dataclasses.replace(packed.select([0, 0]), modulus=np.array([200.0, 220.0]))
+    assert isinstance(asm, Assemblies) and asm.loading()["modulus"].tolist() == [200.0, 220.0]
+    res = shear(dataclasses.replace(scene, strain=0.001, snapshot_strains=(0.001,)), asm,
+                progress=False)
+    m = [res.snapshots[(a, 0.001)]["meta"]["modulus"] for a in range(2)]
+    assert m == [200.0, 220.0]
+    assert not np.array_equal(res.snapshots[(0, 0.001)]["normal_force"],
+                              res.snapshots[(1, 0.001)]["normal_force"])

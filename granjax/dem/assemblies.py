@@ -43,6 +43,10 @@ class Assemblies:
         fraction of it (None: the scene's).
       rolling_friction: (B,) shear-stage rolling-resistance coefficient mu_r (None: the
         scene's; a rolling part is compiled where any is > 0).
+      modulus, poisson_ratio: (B,) the Hertz law's E (kn / d_small) and nu of each assembly
+        (None: the scene's; a scene of the linear law has no modulus).
+      rolling_stiffness: (B,) k_r / kn of each assembly's rolling spring (None: the scene's
+        ``rolling_stiffness_ratio``).
     """
 
     scene: Scene
@@ -56,6 +60,9 @@ class Assemblies:
     damping: np.ndarray | None = None
     tangential_damping: np.ndarray | None = None
     rolling_friction: np.ndarray | None = None
+    modulus: np.ndarray | None = None
+    poisson_ratio: np.ndarray | None = None
+    rolling_stiffness: np.ndarray | None = None
 
     def __post_init__(self):
         b = len(self.seeds)
@@ -69,16 +76,24 @@ class Assemblies:
                 raise ValueError(f"Assemblies: {name} = {v.tolist()} is out of range (allowed: "
                                  f"{'> 0' if name == 'pressure' else '>= 0'})")
             object.__setattr__(self, name, v)
+        for name, field in engine.LAW_CONSTANTS.items():
+            default = getattr(self.scene, field)
+            if default is None and getattr(self, name) is None:
+                continue  # no modulus without the Hertz law
+            own = engine.law_scenes(self.scene, b, **{name: getattr(self, name)})
+            object.__setattr__(self, name, np.array([getattr(sc, field) for sc in own]))
 
     def loading(self) -> dict:
         """The per-assembly keyword arguments of :func:`granjax.dem.make_params` (B,) each:
         friction, normal_stiffness, stiffness_ratio, seeds, pressure, damping,
-        tangential_damping, rolling_friction."""
+        tangential_damping, rolling_friction, modulus, poisson_ratio, rolling_stiffness."""
         return {"friction": self.friction, "normal_stiffness": self.normal_stiffness,
                 "stiffness_ratio": self.stiffness_ratio, "seeds": self.seeds,
                 "pressure": self.pressure, "damping": self.damping,
                 "tangential_damping": self.tangential_damping,
-                "rolling_friction": self.rolling_friction}
+                "rolling_friction": self.rolling_friction, "modulus": self.modulus,
+                "poisson_ratio": self.poisson_ratio,
+                "rolling_stiffness": self.rolling_stiffness}
 
     @property
     def rolling(self) -> bool:
@@ -101,7 +116,9 @@ class Assemblies:
                           self.friction[idx], self.normal_stiffness[idx],
                           self.stiffness_ratio[idx], self.compaction_steps[idx],
                           self.pressure[idx], self.damping[idx], self.tangential_damping[idx],
-                          self.rolling_friction[idx])
+                          self.rolling_friction[idx],
+                          *(None if getattr(self, k) is None else getattr(self, k)[idx]
+                            for k in engine.LAW_CONSTANTS))
 
     def with_friction(self, friction) -> Assemblies:
         """The same packings with new shear-stage friction coefficients (a friction sweep)."""
@@ -128,10 +145,12 @@ class Assemblies:
         changed = {}
         for name, field in (("pressure", "pressure"), ("damping", "damping_ratio"),
                             ("tangential_damping", "tangential_damping"),
-                            ("rolling_friction", "rolling_friction")):
+                            ("rolling_friction", "rolling_friction"),
+                            *engine.LAW_CONSTANTS.items()):
             v = getattr(self, name)
-            if np.all(v == getattr(self.scene, field)):
-                changed[name] = np.full(self.size, float(getattr(scene, field)))
+            if v is None or np.all(v == getattr(self.scene, field)):
+                new = getattr(scene, field)
+                changed[name] = None if new is None else np.full(self.size, float(new))
         return dataclasses.replace(self, scene=scene, **changed)
 
     def summary(self) -> list[dict]:
@@ -195,7 +214,8 @@ def scene_for_radii(radius, base: Scene | None = None) -> Scene:
 def assemble(scene: Scene, position, box, *, seeds: Sequence[int] | None = None,
              velocity=None, spin=None, tilt=None, friction=None, normal_stiffness=None,
              stiffness_ratio=None, pressure=None, damping=None, tangential_damping=None,
-             compaction_steps=None, rolling_friction=None) -> Assemblies:
+             compaction_steps=None, rolling_friction=None, modulus=None, poisson_ratio=None,
+             rolling_stiffness=None) -> Assemblies:
     """A batch at given packings.
 
     Args:
@@ -205,7 +225,8 @@ def assemble(scene: Scene, position, box, *, seeds: Sequence[int] | None = None,
       velocity: (B, N, 2) peculiar velocities (default 0); spin: (B, N) (default 0).
       tilt: (B,) cell tilts t of H = [[Lx, t], [0, Ly]] (default: untilted cells).
       friction, normal_stiffness, stiffness_ratio, pressure, damping: per-assembly values
-        (one, or (B,); default the scene's), as are tangential_damping and rolling_friction.
+        (one, or (B,); default the scene's), as are tangential_damping, rolling_friction,
+        modulus, poisson_ratio and rolling_stiffness.
       compaction_steps: (B,) recorded as such (default -1: unknown).
 
     Returns:
@@ -228,7 +249,8 @@ def assemble(scene: Scene, position, box, *, seeds: Sequence[int] | None = None,
         compaction_steps, np.int64)
     loading = Assemblies(scene, seeds, None, values["friction"], values["normal_stiffness"],
                          values["stiffness_ratio"], steps, pressure, damping,
-                         tangential_damping, rolling_friction)
+                         tangential_damping, rolling_friction, modulus, poisson_ratio,
+                         rolling_stiffness)
     params = engine.make_params(scene, **loading.loading(), stage="shear")
     tilted = tilt is not None and np.any(np.asarray(tilt) != 0)
     eng = engine.engine_for(scene, "simple_shear" if tilted else "biaxial",

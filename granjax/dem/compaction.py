@@ -78,7 +78,8 @@ def random_mixture(scene: Scene, seed: int, max_tries: int = 100_000):
 def compact(scene: Scene, seeds: Sequence[int], *, friction=None, normal_stiffness=None,
             stiffness_ratio=None, progress: bool = True, chunk_length: int = 256,
             devices: int | None = None, pressure=None, damping=None,
-            tangential_damping=None, rolling_friction=None) -> Assemblies:
+            tangential_damping=None, rolling_friction=None, modulus=None, poisson_ratio=None,
+            rolling_stiffness=None) -> Assemblies:
     """Compact random sparse mixtures isotropically to the target mean stress.
 
     Args:
@@ -98,6 +99,9 @@ def compact(scene: Scene, seeds: Sequence[int], *, friction=None, normal_stiffne
         damping, and keeps them for the stages after.
       rolling_friction: optional per-assembly (B,) mu_r of the stages after (default: the
         scene's; compaction runs without a rolling part).
+      modulus, poisson_ratio, rolling_stiffness: optional per-assembly (B,) law constants
+        (:class:`~granjax.dem.Assemblies`); compaction uses each assembly's modulus and
+        Poisson's ratio, at the smallest of their time steps.
 
     Returns:
       :class:`Assemblies` (batched state at p = p0, at rest).
@@ -118,7 +122,8 @@ def compact(scene: Scene, seeds: Sequence[int], *, friction=None, normal_stiffne
     if np.any(kn <= 0) or np.any(ratio <= 0):
         raise ValueError("compact: normal_stiffness and stiffness_ratio must be > 0")
     loading = Assemblies(scene, seeds, None, mu, kn, ratio, np.full(b, -1), pressure, damping,
-                         tangential_damping, rolling_friction)
+                         tangential_damping, rolling_friction, modulus, poisson_ratio,
+                         rolling_stiffness)
     params = engine.make_params(scene, **dict(loading.loading(), friction=mu),
                                 stage="compaction")
     mixtures = [random_mixture(scene, s) for s in seeds]

@@ -15,6 +15,7 @@ notebooks and the tests that use the same configuration compile once.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import warnings
 from collections.abc import Sequence
@@ -240,25 +241,27 @@ def per_assembly(name: str, value, default: float, b: int) -> np.ndarray:
 
 
 def check_time_step(scene: Scene, stiffness_ratio: np.ndarray,
-                    dt_ratio: float | None = None, rolling=None) -> None:
+                    dt_ratio: float | None = None, rolling=None, scenes=None) -> None:
     """Loud failure for a time step above the stability limit (per assembly, step 0), and a
     :class:`~granjax.dem.scene.TimeStepBiasWarning` for one above
     :data:`~granjax.dem.scene.ACCURACY_LIMIT` (stable, but its statistics measurably biased).
-    ``rolling``: (B,) bool, the assemblies with a rolling part (None: none).
+    ``rolling``: (B,) bool, the assemblies with a rolling part (None: none); ``scenes``: each
+    assembly's scene where its law's constants differ (:func:`law_scenes`; None: ``scene``).
     """
     dt_ratio = scene.dt_ratio if dt_ratio is None else float(dt_ratio)
     ratios = np.asarray(stiffness_ratio)
     rolls = np.zeros(ratios.shape, bool) if rolling is None else np.asarray(rolling, bool)
     for a, ratio in enumerate(ratios):
-        limit = scene.stability_limit(float(ratio), bool(rolls[a]))
+        own = scene if scenes is None else scenes[a]
+        limit = own.stability_limit(float(ratio), bool(rolls[a]))
         if dt_ratio > limit:
             raise DEMError(
                 f"assembly {a}, step 0: time step dt = {dt_ratio} t_c is above the "
                 f"stability limit {limit:.4f} t_c (kt/kn = {ratio}"
-                + ("" if scene.law == "linear" else
-                   f"; the {scene.law} law's stiffness at the overlap limit "
-                   f"{scene.peak_normal_stiffness():.4g} kn")
-                + (f"; rolling k_r/kn = {scene.rolling_stiffness_ratio}" if rolls[a] else "")
+                + ("" if own.law == "linear" else
+                   f"; the {own.law} law's stiffness at the overlap limit "
+                   f"{own.peak_normal_stiffness():.4g} kn")
+                + (f"; rolling k_r/kn = {own.rolling_stiffness_ratio}" if rolls[a] else "")
                 + ")",
                 assembly=a, step=0, quantity="dt", value=dt_ratio)
     if scene.dt_ratio > ACCURACY_LIMIT:
@@ -269,11 +272,41 @@ def check_time_step(scene: Scene, stiffness_ratio: np.ndarray,
             f"dt_ratio <= {ACCURACY_LIMIT} for measurements"), stacklevel=3)
 
 
+#: The law constants an assembly may hold apart from its scene's (Scene fields; the
+#: per-assembly keyword of :func:`make_params` and :class:`~granjax.dem.Assemblies` is the
+#: key).
+LAW_CONSTANTS = {"modulus": "modulus", "poisson_ratio": "poisson_ratio",
+                 "rolling_stiffness": "rolling_stiffness_ratio"}
+
+
+def law_scenes(scene: Scene, b: int, **values) -> list[Scene]:
+    """Each of ``b`` assemblies' scene: ``scene`` with its own modulus, Poisson's ratio and
+    rolling stiffness (``values`` of :data:`LAW_CONSTANTS`, one or (B,) each; None: the
+    scene's), checked by the Scene (a bad value is refused naming the field and range)."""
+    own = {}
+    for key, field in LAW_CONSTANTS.items():
+        v = values.get(key)
+        if v is None:
+            continue
+        if getattr(scene, field) is None:
+            raise ValueError(f"{key}: per-assembly values for a scene without one (allowed: "
+                             f"None{' with the linear law' if key != 'rolling_stiffness' else ''}"
+                             ")")
+        arr = per_assembly(key, v, getattr(scene, field), b)
+        if np.any(arr != getattr(scene, field)):  # the scene's own values need no copies
+            own[field] = arr
+    if not own:
+        return [scene] * b
+    return [dataclasses.replace(scene, **{f: float(v[a]) for f, v in own.items()})
+            for a in range(b)]
+
+
 def make_params(scene: Scene, *, friction, normal_stiffness, stiffness_ratio,
                 stage: str, seeds: Sequence[int] | None = None, pressure=None,
                 increment=None, damping=None, tangential_damping=None, half_period=None,
                 servo_axes=None, rates=None, final_step=None,
-                rolling_friction=None) -> Params:
+                rolling_friction=None, modulus=None, poisson_ratio=None,
+                rolling_stiffness=None) -> Params:
     """Batched :class:`Params` (leading assembly axis) for a stage ("compaction" or "shear").
 
     The disks' radii, masses and inertias are those of :meth:`Scene.radii` of each
@@ -298,6 +331,10 @@ def make_params(scene: Scene, *, friction, normal_stiffness, stiffness_ratio,
       rolling_friction: (B,) mu_r of each assembly in the shear stage (default the scene's;
         compaction: 0, no rolling part); the rolling spring k_r = scene.rolling_stiffness_ratio
         kn, its damping ratio scene.rolling_damping times the normal one.
+      modulus, poisson_ratio: (B,) the Hertz law's E (kn / d_small) and nu of each assembly
+        (default the scene's; the Hertz law only); rolling_stiffness: (B,) k_r / kn
+        (default ``scene.rolling_stiffness_ratio``). Each assembly's time step is checked
+        against its own bound.
 
     Raises:
       ValueError: a stage other than the two, ``seeds`` missing for a continuous
@@ -316,8 +353,12 @@ def make_params(scene: Scene, *, friction, normal_stiffness, stiffness_ratio,
         raise ValueError(f"make_params: seeds = {list(seeds)} is out of range (allowed: one "
                          f"seed per assembly, {b})")
     mu_r = per_assembly("rolling_friction", rolling_friction, scene.rolling_friction, b)
-    check_time_step(scene, ratio, scene.compaction_time_step() if stage == "compaction"
-                    else scene.dt_ratio, rolling=None if stage == "compaction" else mu_r > 0)
+    own = law_scenes(scene, b, modulus=modulus, poisson_ratio=poisson_ratio,
+                     rolling_stiffness=rolling_stiffness)
+    # the compaction's step: the smallest of the assemblies' (one step for the batch)
+    compaction_dt = min(sc.compaction_time_step() for sc in own)
+    check_time_step(scene, ratio, compaction_dt if stage == "compaction" else scene.dt_ratio,
+                    rolling=None if stage == "compaction" else mu_r > 0, scenes=own)
     radius = scene.radii() if seeds is None else scene.batch_radii(seeds)
     mass = scene.density * np.pi * radius**2
     t_c = np.array([scene.time_unit(k) for k in kn])
@@ -327,7 +368,7 @@ def make_params(scene: Scene, *, friction, normal_stiffness, stiffness_ratio,
         mu_r = np.zeros(b)
         mu = np.full(b, scene.compaction_friction)
         gain, rate = scene.compaction_gain, scene.compaction_max_rate
-        dt_ratio = scene.compaction_time_step()
+        dt_ratio = compaction_dt
         drag, free_rate = scene.compaction_drag, scene.compaction_free_rate
     elif stage == "shear":
         # the gain per unit relative error, in proportion to p0: the stress a strain of the
@@ -353,9 +394,10 @@ def make_params(scene: Scene, *, friction, normal_stiffness, stiffness_ratio,
     law = ContactLaw(
         friction=arr(mu), normal_stiffness=arr(kn), tangential_stiffness=arr(kn * ratio),
         normal_damping=arr(zeta), tangential_damping=arr(zeta * zeta_t),
-        hertz=arr(scene.hertz_prefactor() * kn), mindlin=arr(scene.mindlin_prefactor() * kn),
+        hertz=arr([sc.hertz_prefactor() for sc in own] * kn),
+        mindlin=arr([sc.mindlin_prefactor() for sc in own] * kn),
         rolling_friction=arr(mu_r),
-        rolling_stiffness=arr(scene.rolling_stiffness_ratio * kn),
+        rolling_stiffness=arr([sc.rolling_stiffness_ratio for sc in own] * kn),
         rolling_damping=arr(zeta * scene.rolling_damping))
     axes = np.broadcast_to(np.asarray([0.0, 1.0] if servo_axes is None else servo_axes,
                                       np.float64), (b, 2))

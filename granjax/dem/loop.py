@@ -224,6 +224,9 @@ def _info(scene, stage, asm) -> dict:
         "damping": np.asarray(asm.damping).tolist(),
         "tangential_damping": np.asarray(asm.tangential_damping).tolist(),
         "rolling_friction": np.asarray(asm.rolling_friction).tolist(),
+        **{k: np.asarray(getattr(asm, k)).tolist() for k in ("modulus", "poisson_ratio",
+                                                             "rolling_stiffness")
+           if getattr(asm, k) is not None},
         "version": __version__,
     }
 
@@ -286,7 +289,8 @@ def _resumed(stage, out: Path):
     scene = Scene.from_json(info["scene"])
     b = len(info["seeds"])
     opt = {k: np.asarray(info[k]) for k in ("pressure", "damping", "tangential_damping",
-                                            "rolling_friction") if k in info}
+                                            "rolling_friction", "modulus", "poisson_ratio",
+                                            "rolling_stiffness") if k in info}
     asm = Assemblies(scene, tuple(info["seeds"]), ckpt.state, np.asarray(info["friction"]),
                      np.asarray(info["normal_stiffness"]), np.asarray(info["stiffness_ratio"]),
                      np.asarray(info["compaction_steps"]), **opt)

@@ -234,10 +234,11 @@ def snapshot(run, host: dict, a: int) -> dict:
     }
     if "rolling_moment" in host:
         meta.update(rolling_friction=float(asm.rolling_friction[a]),
-                    rolling_stiffness=kn * scene.rolling_stiffness_ratio)
+                    rolling_stiffness=kn * float(asm.rolling_stiffness[a]))
     if scene.law != "linear":  # the law and the geometric overlap (fn / kn is no overlap)
         over = (radius[ii] + radius[jj] - dist)[touching]
-        meta.update(law=scene.law, modulus=scene.modulus, poisson_ratio=scene.poisson_ratio,
+        meta.update(law=scene.law, modulus=float(asm.modulus[a]) if asm.modulus is not None
+                    else scene.modulus, poisson_ratio=float(asm.poisson_ratio[a]),
                     tangential_law=scene.tangential_law,
                     mean_overlap_over_mean_radius=float(over.mean() / radius.mean())
                     if over.size else 0.0)
