@@ -12,7 +12,8 @@ point (μ = 0.5, μ_r = 0) on the same packings (common random numbers: the pack
 scatter cancels).
 
 Writes ``OUT/rolling_friction/``: ``sweep.json`` (the table, the inertial number, the cost),
-``table.md`` (the table as Markdown, from ``sweep.json``), ``rolling_friction.png`` (the three
+``table.md`` (the table as Markdown, from ``sweep.json``), ``section.md`` (the reports'
+section: :func:`section`, every sentence from the numbers), ``rolling_friction.png`` (the three
 statistics against the coefficient, both sweeps) and the
 run folder ``run/`` (resumed from its checkpoint if interrupted; a finished one is analysed
 again without rerunning).
@@ -150,6 +151,62 @@ def markdown(table: dict) -> str:
             "μ_r = 0 on the same packings.\n\n" + "\n".join(lines) + "\n")
 
 
+def _z(d: float, se: float) -> str:
+    return f"{abs(d) / se:.0f} s.e." if se > 0 else "exact"
+
+
+def section(table: dict, reference: dict | None = None) -> str:
+    """The reports' section (``granjax reproduce`` includes ``results/rolling_friction/
+    section.md``): the command, the table, the figure, and sentences computed from the table
+    (the largest μ_r against the largest μ, each change with its paired s.e.), and, with
+    ``reference`` (``granjax reproduce``'s ``friction_sweep`` of summary.json), this batch's
+    μ sweep beside that one's n̄."""
+    rows = table["rows"]
+    base = next(r for r in rows if (r["friction"], r["rolling_friction"]) == (0.5, 0.0))
+    roll = max((r for r in rows if r["friction"] == 0.5), key=lambda r: r["rolling_friction"])
+    slide = max((r for r in rows if r["rolling_friction"] == 0.0), key=lambda r: r["friction"])
+
+    def change(r, s):
+        return f"{r['d_' + s]:+.4f} ± {r['d_' + s + '_sem']:.4f}"
+
+    por_r, por_s = roll["d_porosity"], slide["d_porosity"]
+    times = f"{por_r / por_s:.0f} times" if por_s > 0 else "unlike"
+    text = [
+        "```sh", "python experiments/rolling_friction.py   # writes results/rolling_friction/",
+        "```", "",
+        f"One batch of {table['assemblies']} assemblies ({table['disks']} disks): the same "
+        f"{table['packings']} packings under each (μ, μ_r) of the table, at I = "
+        f"{table['inertial_number']:.2g}; critical-state window ε = "
+        f"{table['snapshot_strains'][0]:g}–{table['snapshot_strains'][-1]:g}; Δ is the paired "
+        f"difference to μ = {base['friction']:g}, μ_r = 0 on the same packings.", "",
+        markdown(table).split("\n\n", 1)[1].rstrip(), "",
+        "![rolling friction](rolling_friction.png)", "",
+        f"At μ_r = {roll['rolling_friction']:g} the porosity changes by "
+        f"{change(roll, 'porosity')} ({_z(por_r, roll['d_porosity_sem'])}), at μ = "
+        f"{slide['friction']:g} (μ_r = 0) by {change(slide, 'porosity')}: rolling resistance "
+        f"moves it {times} as much as sliding friction does. n̄ changes by "
+        f"{change(roll, 'mean_coordination')} against {change(slide, 'mean_coordination')}, "
+        f"the rattler fraction by {change(roll, 'rattler_fraction')} against "
+        f"{change(slide, 'rattler_fraction')}, q/p by {change(roll, 'q_over_p')} against "
+        f"{change(slide, 'q_over_p')}.",
+    ]
+    if reference:
+        pairs = []
+        for mu, dem, sem in zip(reference["friction"], reference["dem"], reference["dem_sem"],
+                                strict=True):
+            mine = next((r for r in rows if r["friction"] == mu and r["rolling_friction"] == 0),
+                        None)
+            if mine is None:
+                continue
+            se = (sem**2 + mine["mean_coordination_sem"] ** 2) ** 0.5
+            pairs.append(f"μ = {mu:g}: {mine['mean_coordination']:.3f} here, {dem:.3f} there "
+                         f"({abs(mine['mean_coordination'] - dem) / se:.1f} s.e.)")
+        text += ["", f"Beside `granjax reproduce`'s friction sweep (its own packings, I = "
+                 f"{reference.get('inertial_number', float('nan')):.2g}): " + "; ".join(pairs)
+                 + "."]
+    return "\n".join(text) + "\n"
+
+
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seeds", type=int, default=6, help="packings per combination")
@@ -184,6 +241,9 @@ def main(argv=None) -> dict:
                  wall_seconds=wall or previous.get("wall_seconds", {}))
     io.atomic_write_json(done, table)
     io.atomic_write_text(out / "table.md", markdown(table))
+    ref = Path(__file__).resolve().parents[1] / "results" / "reproduce" / "summary.json"
+    reference = json.loads(ref.read_text()).get("friction_sweep") if ref.exists() else None
+    io.atomic_write_text(out / "section.md", section(table, reference))
     figure(table, out / "rolling_friction.png")
     if not args.quiet:
         for r in table["rows"]:

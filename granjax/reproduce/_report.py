@@ -51,7 +51,8 @@ SECTIONS = (("speed_accuracy", "Speed and accuracy"), ("sensitivity", "Sensitivi
             ("stability", "Solver stability"),
             ("journal_systematics", "Journal systematics and seed dependence"),
             ("near_contact_census", "The near-contact census against n̄"),
-            ("rattler_variants", "The rattler gap: protocol variants at one I"))
+            ("rattler_variants", "The rattler gap: protocol variants at one I"),
+            ("rolling_friction", "Rolling resistance beside sliding friction"))
 
 
 def lowest(r: Reproduction) -> dict | None:
