@@ -37,6 +37,7 @@ chunk                              shape, dtype meaning
 ``log/granjax/shifts``             (C, 2) int64 image offsets (branch i->j = x[j] + H shift - x[i])
 ``log/granjax/normal_force``       (C,) f64     >= 0
 ``log/granjax/tangential_force``   (C,) f64     signed, along t = (-n_y, n_x)
+``log/granjax/rolling_moment``     (C,) f64     rolling moment on i (when the snapshot has one)
 ``log/granjax/stress``             (2, 2) f64   σ (when given, or the meta's ``stress``)
 ``log/granjax/strain``             (1,) f64     the strain (when given, or the meta's ``strain``)
 ``log/granjax/meta``               (B,) uint8   the snapshot's JSON metadata, UTF-8 bytes
@@ -118,7 +119,8 @@ def _normalise(snapshot: Mapping[str, Any]) -> dict[str, np.ndarray]:
     arrays = snapshot_arrays(
         snapshot["box"], snapshot["positions"], snapshot["radii"], snapshot["contacts"],
         snapshot["shifts"], snapshot["normal_force"], snapshot["tangential_force"],
-        snapshot.get("velocities"), caller="TrajectoryWriter.append")
+        snapshot.get("velocities"), caller="TrajectoryWriter.append",
+        rolling_moment=snapshot.get("rolling_moment"))
     meta = snapshot.get("meta", {})
     if isinstance(meta, np.ndarray):
         meta = meta.item()
@@ -256,10 +258,11 @@ class TrajectoryWriter:
         hoomd, _ = _gsd()
         source = dict(snapshot or {})
         source.update(fields)
-        unknown = set(source) - set(io.SNAPSHOT_KEYS) - {"velocities"}
+        unknown = set(source) - set(io.SNAPSHOT_KEYS) - {"velocities", "rolling_moment"}
         if unknown:
             raise ValueError(f"TrajectoryWriter.append: unknown keys {sorted(unknown)} (expected "
-                             f"{list(io.SNAPSHOT_KEYS)} and optionally 'velocities')")
+                             f"{list(io.SNAPSHOT_KEYS)} and optionally 'velocities', "
+                             "'rolling_moment')")
         missing = [k for k in _ARRAY_KEYS if k not in source]
         if missing:
             raise ValueError(f"TrajectoryWriter.append: missing keys {missing}")
@@ -474,6 +477,8 @@ def _convert(path: Path, index: int, frame) -> tuple[int, float | None, dict, An
     }
     if LOG + "velocities" in log:
         snap["velocities"] = exact("velocities", np.float64, (-1, 2))
+    if LOG + "rolling_moment" in log:
+        snap["rolling_moment"] = exact("rolling_moment", np.float64, (-1,))
     raw = log[LOG + "meta"]
     text = raw if isinstance(raw, str) else np.asarray(raw, np.uint8).tobytes().decode("utf-8")
     snap["meta"] = np.asarray(text)

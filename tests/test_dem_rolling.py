@@ -103,7 +103,7 @@ def sweep(packed, tmp_path_factory):
     part (every mu_r 0): (run folder, result, result without)."""
     out = tmp_path_factory.mktemp("rolling")
     rolled = shear(SCENE, dataclasses.replace(packed, rolling_friction=MU_R), out=out,
-                   progress=False)
+                   progress=False, trajectory=0.01)
     plain = shear(SCENE, packed, progress=False)
     return out, rolled, plain
 
@@ -139,6 +139,11 @@ def test_every_rolling_moment_is_within_its_cap(sweep):
     assert np.all(np.abs(moment) <= cap * (1 + 1e-12))
     assert np.sum(np.abs(moment) >= cap * (1 - 1e-9)) >= 1
     assert '"rolling_friction": 0.3' in str(snap["meta"])
+    # the run's trajectory (gsd) carries the moments too, as the snapshot holds them
+    from granjax import trajectory
+
+    frame = trajectory.frame_snapshot(out / trajectory.FOLDER / "a001.gsd", -1)
+    np.testing.assert_array_equal(frame["rolling_moment"], moment)
 
 
 def test_a_rolling_run_resumes_bit_for_bit(packed, sweep, tmp_path):

@@ -93,6 +93,24 @@ def test_frame_is_the_snapshot_exactly(tmp_path, tilt, velocities):
     assert trajectory.frame_count(path) == 3
 
 
+def test_frame_keeps_the_rolling_moment(tmp_path):
+    """A snapshot of a law with rolling resistance (its per-contact ``rolling_moment``) comes
+    back from the trajectory as the .npz holds it."""
+    snaps = []
+    for k in range(2):
+        snap = _synthetic(seed=k, step=10 * k, strain=0.01 * k)
+        snap["rolling_moment"] = np.random.default_rng(k).normal(size=9)
+        snaps.append(snap)
+    path = tmp_path / "a000.gsd"
+    with trajectory.TrajectoryWriter(path) as w:
+        for snap in snaps:
+            w.append(snap)
+    for k, snap in enumerate(snaps):
+        want = _npz(tmp_path, snap, f"s{k}.npz")
+        assert "rolling_moment" in want
+        _assert_identical(trajectory.frame_snapshot(path, k), want)
+
+
 @pytest.mark.parametrize("source", [PACKING, CRITICAL], ids=["packing40", "critical676"])
 def test_real_snapshot_round_trip(tmp_path, source):
     with np.load(source) as z:
