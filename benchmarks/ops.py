@@ -3,7 +3,8 @@
 Usage::
 
     python benchmarks/ops.py [--disks 676] [--batch 8] [--steps 2000] [--dtype float64] \\
-        [--json OUT.json]
+        [--law linear|hertz [--modulus 200] [--tangential-law linear|mindlin]] \\
+        [--rolling-friction MU_R] [--json OUT.json]
 
 The quick benchmark's setting (``benchmarks/dem.py``: one packing compacted to p = 2e-4 kn,
 replicated over the batch, biaxial shear at increment 1e-6, dt = 0.05 sqrt(m_min/kn), the
@@ -25,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import dataclasses
 import glob
 import importlib.util
 import re
@@ -108,6 +110,11 @@ def main(argv=None) -> int:
     p.add_argument("--dtype", default="float64", choices=("float64", "float32"))
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--json", type=Path, default=None)
+    p.add_argument("--law", default="linear", choices=("linear", "hertz"))
+    p.add_argument("--modulus", type=float, default=200.0, help="the Hertz law's E")
+    p.add_argument("--tangential-law", default="linear", choices=("linear", "mindlin"))
+    p.add_argument("--rolling-friction", type=float, default=0.0,
+                   help="> 0: with the rolling part")
     args = p.parse_args(argv)
     if args.steps < 1 or args.batch < 1:
         raise SystemExit("--steps and --batch must be >= 1")
@@ -121,7 +128,10 @@ def main(argv=None) -> int:
 
     bench = _dem_benchmark()
     scene = Scene(increment=1e-6, dt_ratio=0.05).with_disks(args.disks)
-    packed, _ = bench._packing(scene, args.seed)
+    packed, _ = bench._packing(scene, args.seed)  # compacted under the linear law, as laws.py
+    scene = dataclasses.replace(
+        scene, law=args.law, modulus=args.modulus if args.law == "hertz" else None,
+        tangential_law=args.tangential_law, rolling_friction=args.rolling_friction)
     sc, eng, params, state, _, _ = bench._engine_state(scene, packed, args.batch, args.dtype,
                                                         args.steps, devices=1)
     hlo = eng.chunk.lower(state, params, jnp.int32(eng.chunk_length)).compile().as_text()
@@ -148,6 +158,8 @@ def main(argv=None) -> int:
                 "us_each": ns[k] / 1e3 / count[k]} for k in sorted(count, key=count.get,
                                                                      reverse=True)}
     doc = {"disks": args.disks, "batch": args.batch, "steps": args.steps, "dtype": args.dtype,
+           "law": args.law, "tangential_law": args.tangential_law,
+           "rolling_friction": args.rolling_friction,
            "layout": eng.layout if hasattr(eng, "layout") else None,
            "executed_per_assembly_step": total / asm_steps,
            "op_us_per_assembly_step": sum(ns.values()) / 1e3 / asm_steps,
