@@ -163,18 +163,15 @@ def _parse(argv=None):
 
 def law_scene(args):
     """The default Scene at ``--increment`` with the law of the flags, matched to LAMMPS's
-    ``pair_style granular`` (:func:`experiments.dem_crosscheck.crosscheck_scene`'s law)."""
+    ``pair_style granular`` (:func:`granjax.dem.lammps.granular_law`)."""
     from granjax.dem import Scene
     from granjax.dem import lammps as glmp
 
     if args.law == "linear":
         return Scene(increment=args.increment)
-    return Scene(increment=args.increment, law="hertz", modulus=args.modulus,
-                 poisson_ratio=args.poisson_ratio,
-                 damping_ratio=glmp.tsuji_damping_ratio(args.restitution),
-                 tangential_damping=0.0, contact_point_torque=True,
-                 tangential_law=args.tangential_law, rolling_friction=args.rolling_friction,
-                 rolling_stiffness_ratio=args.rolling_stiffness, rolling_damping=0.0)
+    return Scene(increment=args.increment, **glmp.granular_law(
+        args.modulus, args.poisson_ratio, args.restitution, args.tangential_law,
+        args.rolling_friction, args.rolling_stiffness))
 
 
 def lammps_input(scene) -> str:
@@ -208,17 +205,8 @@ def lammps_params(scene, steps: int, record_steps: int, dump_steps: int,
          "record": int(record_steps), "dump_every": int(dump_steps)}
     for (a, b), (gn, gt) in glmp.matched_damping(scene).items():
         v[f"gn{a}{b}"], v[f"gt{a}{b}"] = gn, gt
-    if scene.law == "hertz":  # E in force / length^2 (the Scene's is in kn / d_small)
-        v.update(modulus=scene.modulus * scene.normal_stiffness / scene.d_small,
-                 nu=scene.poisson_ratio, restitution=restitution, tangential="linear_history")
-        if scene.tangential_law == "mindlin":
-            v.update(tangential="mindlin", kt="NULL")
-        extra = "damping tsuji limit_damping"
-        if scene.rolling_friction > 0:
-            v.update(kroll=scene.rolling_stiffness_ratio * scene.normal_stiffness,
-                     muroll=scene.rolling_friction)
-            extra = f"rolling sds {v['kroll']!r} 0.0 {v['muroll']!r} " + extra
-        v["extra"] = extra
+    if scene.law == "hertz":
+        v.update(glmp.granular_variables(scene, restitution))
     return v
 
 

@@ -93,16 +93,10 @@ def crosscheck_scene(start: glmp.LammpsState, increment: float, friction: float 
     optionally ``"tangential_law": "mindlin"`` (LAMMPS ``tangential mindlin NULL 0 mu``) and
     ``"rolling_friction"``, ``"rolling_stiffness"`` (``rolling sds k_r 0 mu_r``, no rolling
     dashpot); the tangential torque with LAMMPS's lever arm to the contact point."""
-    law = {} if hertz is None else {
-        "law": "hertz", "modulus": hertz["modulus"], "poisson_ratio": hertz["poisson_ratio"],
-        "damping_ratio": glmp.tsuji_damping_ratio(hertz["restitution"]),
-        "tangential_damping": 0.0,
-        # pair_style granular: the tangential torque's lever arm to the contact point
-        "contact_point_torque": True,
-        "tangential_law": hertz.get("tangential_law", "linear"),
-        "rolling_friction": hertz.get("rolling_friction", 0.0),
-        "rolling_stiffness_ratio": hertz.get("rolling_stiffness", 1.0),
-        "rolling_damping": 0.0}
+    law = {} if hertz is None else glmp.granular_law(
+        hertz["modulus"], hertz["poisson_ratio"], hertz["restitution"],
+        hertz.get("tangential_law", "linear"), hertz.get("rolling_friction", 0.0),
+        hertz.get("rolling_stiffness", 1.0))
     base = Scene(dt_ratio=0.05, increment=increment, servo_gain=0.0, friction=friction,
                  affine_contact_velocity=False, dtype="float64", **law)
     return glmp.scene_for(start, base)
@@ -138,19 +132,8 @@ def run_parameters(scene: Scene, box0, steps: int, restitution: float | None = N
     }
     for (a, b), (gn, gt) in damping.items():
         v[f"gn{a}{b}"], v[f"gt{a}{b}"] = gn, gt
-    if scene.law == "hertz":  # E in force / length^2 (the Scene's is in kn / d_small)
-        v["modulus"] = scene.modulus * scene.normal_stiffness / scene.d_small
-        v["nu"] = scene.poisson_ratio
-        v["restitution"] = restitution
-        v["tangential"] = "linear_history"
-        if scene.tangential_law == "mindlin":  # kt NULL: 8 G* a from E and nu
-            v["tangential"], v["kt"] = "mindlin", "NULL"
-        extra = "damping tsuji limit_damping"
-        if scene.rolling_friction > 0:
-            v["kroll"] = scene.rolling_stiffness_ratio * scene.normal_stiffness
-            v["muroll"] = scene.rolling_friction
-            extra = f"rolling sds {v['kroll']!r} 0.0 {v['muroll']!r} " + extra
-        v["extra"] = extra
+    if scene.law == "hertz":
+        v.update(glmp.granular_variables(scene, restitution))
     return v
 
 

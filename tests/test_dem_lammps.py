@@ -74,13 +74,10 @@ def _scene(start, v):
     NULL 0 mu``, and ``rolling sds k_r 0 mu_r``): granjax's Hertz law with zeta_n = alpha(e) /
     (2 sqrt(1.5)), no tangential or rolling dashpot, the tangential torque's lever arm to the
     contact point (``pair_style granular``'s)."""
-    law = {} if "modulus" not in v else {
-        "law": "hertz", "modulus": v["modulus"], "poisson_ratio": v["nu"],
-        "damping_ratio": glmp.tsuji_damping_ratio(v["restitution"]), "tangential_damping": 0.0,
-        "contact_point_torque": True,
-        "tangential_law": "mindlin" if v.get("tangential") == "mindlin" else "linear",
-        "rolling_friction": v.get("muroll", 0.0), "rolling_stiffness_ratio": v.get("kroll", 1.0),
-        "rolling_damping": 0.0}
+    law = {} if "modulus" not in v else glmp.granular_law(
+        v["modulus"], v["nu"], v["restitution"],
+        "mindlin" if v.get("tangential") == "mindlin" else "linear", v.get("muroll", 0.0),
+        v.get("kroll", 1.0))
     base = Scene(dt_ratio=0.05, increment=v["inc"], servo_gain=0.0, friction=v["mu"],
                  affine_contact_velocity=False, **law)
     return glmp.scene_for(start, base)

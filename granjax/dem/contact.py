@@ -334,18 +334,27 @@ def reduced_radius(radius_i, radius_j):
     return radius_i * radius_j / (radius_i + radius_j)
 
 
+def spring_slider(history, rate, stiffness, damping, cap, dt, divisor=None):
+    """(f, xi): a spring with history and its dashpot under a Coulomb-type cap, elementwise:
+    the spring advances by ``rate`` dt, f = -k xi - c rate, |f| <= ``cap``; on slip f is the
+    cap and the spring is rescaled to reproduce it, xi = -(f + c rate) / k (``divisor``: the
+    k to divide by where k may vanish; default ``stiffness``). The tangential springs and the
+    rolling part share it."""
+    xi_trial = history + rate * dt
+    f_trial = -stiffness * xi_trial - damping * rate
+    slip = jnp.abs(f_trial) > cap
+    f = jnp.where(slip, cap * jnp.sign(f_trial), f_trial)
+    k = stiffness if divisor is None else divisor
+    return f, jnp.where(slip, -(f + damping * rate) / k, xi_trial)
+
+
 def rolling_part(fn, touching, rolling: RollingPair, law: ContactLaw, dt):
     """(M, xi_r): the rolling moment on i and the new rolling spring of pairs of normal force
     ``fn`` (>= 0), elementwise (zeros where not ``touching``)."""
     zero = jnp.zeros((), jnp.result_type(fn))
-    kr, c_r = law.rolling_stiffness, rolling.damping
     v_r = rolling.reduced_radius * (rolling.spin_i - rolling.spin_j)
-    xi_trial = rolling.history + v_r * dt
-    fr_trial = -kr * xi_trial - c_r * v_r
-    cap = law.rolling_friction * fn
-    slip = jnp.abs(fr_trial) > cap
-    fr = jnp.where(slip, cap * jnp.sign(fr_trial), fr_trial)
-    xi = jnp.where(slip, -(fr + c_r * v_r) / kr, xi_trial)
+    fr, xi = spring_slider(rolling.history, v_r, law.rolling_stiffness, rolling.damping,
+                           law.rolling_friction * fn, dt)
     return (jnp.where(touching, rolling.reduced_radius * fr, zero),
             jnp.where(touching, xi, zero))
 
@@ -420,16 +429,9 @@ def pair_law(branch_x, branch_y, rate_x, rate_y, spin_i, spin_j, radius_i, radiu
         kt = mindlin_k * root
         c_t = c_t * jnp.sqrt(root)
     if tangential_part is None:
-        xi_trial = history + v_t * dt
-        ft_trial = -kt * xi_trial - c_t * v_t
-        cap = law.friction * fn
-        slip = jnp.abs(ft_trial) > cap
-        ft = jnp.where(slip, cap * jnp.sign(ft_trial), ft_trial)
-        if mindlin_k is None:
-            xi = jnp.where(slip, -(ft + c_t * v_t) / kt, xi_trial)
-        else:  # k_t = 0 at delta = 0 (a pair not touching: masked below)
-            safe = jnp.where(kt > 0, kt, jnp.ones_like(kt))
-            xi = jnp.where(slip, -(ft + c_t * v_t) / safe, xi_trial)
+        # Mindlin's k_t = 0 at delta = 0 (a pair not touching: masked below)
+        safe = None if mindlin_k is None else jnp.where(kt > 0, kt, jnp.ones_like(kt))
+        ft, xi = spring_slider(history, v_t, kt, c_t, law.friction * fn, dt, safe)
 
     fn = jnp.where(touching, fn, zero)
     ft = jnp.where(touching, ft, zero)

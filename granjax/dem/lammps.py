@@ -163,6 +163,44 @@ def tsuji_damping_ratio(restitution: float) -> float:
     return tsuji_alpha(restitution) / (2.0 * math.sqrt(1.5))
 
 
+def granular_law(modulus: float, poisson_ratio: float, restitution: float,
+                 tangential_law: str = "linear", rolling_friction: float = 0.0,
+                 rolling_stiffness: float = 1.0) -> dict:
+    """The Scene fields that make granjax's law LAMMPS's ``pair_style granular hertz/material
+    E e nu tangential linear_history|mindlin ... [rolling sds k_r 0 mu_r] damping tsuji
+    limit_damping`` (:func:`granular_variables`): the Hertz law with zeta_n = :func:`
+    tsuji_damping_ratio` (e), no tangential or rolling dashpot (LAMMPS scales the tangential
+    one by the normal one's, a form granjax's c_t does not take), the tangential torque with
+    the lever arm to the contact point (``contact_point_torque``), the tangential law and the
+    rolling part as given (``rolling_stiffness``: k_r / kn)."""
+    return {"law": "hertz", "modulus": modulus, "poisson_ratio": poisson_ratio,
+            "damping_ratio": tsuji_damping_ratio(restitution), "tangential_damping": 0.0,
+            "contact_point_torque": True, "tangential_law": tangential_law,
+            "rolling_friction": rolling_friction, "rolling_stiffness_ratio": rolling_stiffness,
+            "rolling_damping": 0.0}
+
+
+def granular_variables(scene: Scene, restitution: float) -> dict:
+    """The LAMMPS variables of the ``pair_style granular`` line of a :func:`granular_law`
+    scene (``tests/data/lammps_xcheck/xcheck_hertz.in``'s ``modulus restitution nu tangential
+    kt mu extra``, and ``kroll muroll`` with a rolling part): E in force / length^2 (the
+    Scene's is in kn / d_small), ``kt`` NULL for Mindlin (8 G* a from E and nu), ``extra`` the
+    keywords after the tangential model."""
+    v = {"modulus": scene.modulus * scene.normal_stiffness / scene.d_small,
+         "nu": scene.poisson_ratio, "restitution": restitution,
+         "kt": scene.normal_stiffness * scene.stiffness_ratio, "mu": scene.friction,
+         "tangential": "linear_history"}
+    if scene.tangential_law == "mindlin":
+        v.update(tangential="mindlin", kt="NULL")
+    extra = "damping tsuji limit_damping"
+    if scene.rolling_friction > 0:
+        v.update(kroll=scene.rolling_stiffness_ratio * scene.normal_stiffness,
+                 muroll=scene.rolling_friction)
+        extra = f"rolling sds {v['kroll']!r} 0.0 {v['muroll']!r} " + extra
+    v["extra"] = extra
+    return v
+
+
 def assemblies_from_lammps(scene: Scene, state: LammpsState, *, seed: int = -1,
                            friction=None, control: str = "biaxial", force_box=None,
                            neighbors=None):
