@@ -168,8 +168,8 @@ def granular_law(modulus: float, poisson_ratio: float, restitution: float,
                  rolling_stiffness: float = 1.0) -> dict:
     """The Scene fields that make granjax's law LAMMPS's ``pair_style granular hertz/material
     E e nu tangential linear_history|mindlin ... [rolling sds k_r 0 mu_r] damping tsuji
-    limit_damping`` (:func:`granular_variables`): the Hertz law with zeta_n = :func:`
-    tsuji_damping_ratio` (e), no tangential or rolling dashpot (LAMMPS scales the tangential
+    limit_damping`` (:func:`granular_variables`): the Hertz law with zeta_n =
+    :func:`tsuji_damping_ratio` (e), no tangential or rolling dashpot (LAMMPS scales the tangential
     one by the normal one's, a form granjax's c_t does not take), the tangential torque with
     the lever arm to the contact point (``contact_point_torque``), the tangential law and the
     rolling part as given (``rolling_stiffness``: k_r / kn)."""

@@ -576,7 +576,7 @@ class Scene:
         if self.law == Scene.law:  # the linear law's JSON reads as before the laws existed
             for k in _LAW_FIELDS:
                 del d[k]
-        for k in _ROLLING_FIELDS:  # so does one without Mindlin's law or rolling resistance
+        for k in _OMITTED_AT_DEFAULT:  # so does one without Mindlin's law or rolling resistance
             if d[k] == getattr(Scene, k):
                 del d[k]
         return json.dumps(d, sort_keys=True)
@@ -608,7 +608,7 @@ _BIDISPERSE_FIELDS = ("n_small", "n_large", "d_small", "d_large")
 _LAW_FIELDS = ("law", "modulus", "poisson_ratio")
 #: fields left out of the JSON at their defaults (a scene without them reads as before they
 #: existed)
-_ROLLING_FIELDS = ("tangential_law", "contact_point_torque", "rolling_friction",
+_OMITTED_AT_DEFAULT = ("tangential_law", "contact_point_torque", "rolling_friction",
                    "rolling_stiffness_ratio", "rolling_damping")
 _DISTRIBUTION_FIELDS = ("diameters", "fractions", "disks", "size_distribution", "size_spread",
                         "size_seed")
