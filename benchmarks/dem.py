@@ -100,6 +100,10 @@ def _parse(argv=None):
     p.add_argument("--scaling", action="store_true",
                    help="also time 676, 2704, 10816 disks (the packing tiled 1x1, 2x2, 4x4)")
     p.add_argument("--plot", type=Path, default=None, help="log-log PNG of --scaling")
+    p.add_argument("--as-one-system", type=int, nargs="+", default=None, metavar="K",
+                   help="also time K^2 copies as a batch on one device against the packing "
+                        "tiled K x K as one system (the flat disjoint union's proxy), "
+                        "alternately --repeats times")
     p.add_argument("--memory-budget-gib", type=float, default=24.0)
     p.add_argument("--distinct", action="store_true",
                    help="distinct packings (one compaction per seed, at the largest batch) "
@@ -351,6 +355,54 @@ def scaling(scene, packed, steps: int, dtype: str, devices=None, layout="auto") 
         rows.append(r)
         print(f"scaling: {big.n_disks} disks {dtype}: {r['us_per_assembly_step']:.1f} us/step, "
               f"{r['pair_slots']} pair slots", file=sys.stderr)
+    return rows
+
+
+def as_one_system(scene, packed, ks, steps: int, dtypes, repeats: int, layout="auto") -> list[dict]:
+    """The batch as one system, through its proxy: K^2 copies of the packing as a batch on one
+    device (the engine's layout) against the packing tiled K x K as one system of K^2 N disks
+    on one device (every operation of its step covers all the copies at once, as a flat
+    disjoint union of K^2 assemblies would, without the union's per-pair cell gather and
+    per-assembly reductions). Timed alternately ``repeats`` times, the order swapped each
+    repeat; per assembly-step (the tiled system counted as K^2 assemblies)."""
+    import dataclasses
+    import statistics
+
+    import jax
+
+    rows = []
+    for dtype in dtypes:
+        sc = dataclasses.replace(scene, dtype=dtype)
+        for k in ks:
+            big, tiled = _tiled(sc, packed, k)
+            tiled = jax.tree_util.tree_map(
+                lambda x, d=dtype: x.astype(d) if np.issubdtype(x.dtype, np.floating) else x,
+                tiled)
+            walls = {"batch": [], "one_system": []}
+            for r in range(repeats):
+                order = ("batch", "one_system") if r % 2 == 0 else ("one_system", "batch")
+                for which in order:
+                    if which == "batch":
+                        row = bench_granjax(sc, packed, k * k, dtype, steps, devices=1,
+                                            layout=layout)
+                        walls[which].append(row["us_per_assembly_step"])
+                    else:
+                        row = bench_granjax(big, None, 1, dtype, steps, devices=1,
+                                            layout=layout, state=tiled)
+                        walls[which].append(row["us_per_assembly_step"] / (k * k))
+            ratios = [b / o for b, o in zip(walls["batch"], walls["one_system"], strict=True)]
+            rows.append({"dtype": dtype, "copies": k * k, "disks": int(sc.n_disks),
+                         "steps": steps, "repeats": repeats,
+                         "us_per_assembly_step_batch": statistics.median(walls["batch"]),
+                         "us_per_assembly_step_one_system": statistics.median(
+                             walls["one_system"]),
+                         "us_batch_repeats": walls["batch"],
+                         "us_one_system_repeats": walls["one_system"],
+                         "speedup_paired": statistics.median(ratios)})
+            print(f"as one system: {k * k} copies {dtype}: batch "
+                  f"{rows[-1]['us_per_assembly_step_batch']:.1f} us, one system "
+                  f"{rows[-1]['us_per_assembly_step_one_system']:.1f} us per assembly-step "
+                  f"(x{rows[-1]['speedup_paired']:.3f})", file=sys.stderr)
     return rows
 
 
@@ -705,6 +757,9 @@ def main(argv=None) -> int:
         result["scaling"] = size_rows + [r for r in rows if r["disks"] == scene.n_disks]
         if args.plot:
             plot_scaling(result["scaling"], args.plot)
+    if args.as_one_system:
+        result["one_system"] = as_one_system(scene, packed, args.as_one_system, steps,
+                                             args.dtypes, args.repeats, args.layout)
     if args.json:
         print(json.dumps(result))
     else:
