@@ -548,10 +548,10 @@ def main(argv=None) -> int:
         if low:
             project(doc, low)
         if args.results:
-            cmd = (f"python experiments/rattler_variants.py runs/rattler_variants --assemblies "
+            cmd = (f"python experiments/rattler_variants.py {args.out.as_posix()} --assemblies "
                    f"{args.assemblies} --increment {args.increment:g} --dt-ratio "
                    f"{args.dt_ratio:g} --settle-steps {args.settle_steps} --results "
-                   "results/rattler_variants")
+                   f"{args.results.as_posix()}")
             write_results(doc, args.results, cmd)
         for rec in doc["variants"]:
             print(rec["variant"], *(f"{k} {rec['d_' + k]:+.4f}±{rec['d_' + k + '_sem']:.4f}"

@@ -229,8 +229,10 @@ def run(eng, state, params, horizons: Sequence[int], *, tangent: bool = False,
 
 def with_friction(params, friction):
     """``params`` with ``law.friction`` replaced (per assembly, dtype kept)."""
-    mu = jnp.broadcast_to(jnp.asarray(friction, params.law.friction.dtype),
-                          params.law.friction.shape)
+    old = params.law.friction
+    mu = jnp.broadcast_to(jnp.asarray(friction, old.dtype), old.shape)
+    if isinstance(old, jax.Array):  # where the old values were (a new jit signature else)
+        mu = jax.device_put(mu, old.sharding)
     return params._replace(law=params.law._replace(friction=mu))
 
 
@@ -752,7 +754,11 @@ def derivatives_of(eng, state, params, wrt: Sequence[str], outputs=("q_over_p",)
     if not step > 0:
         raise ValueError(f"step = {step} must be > 0 (the finite difference's relative h)")
     fields = _float_fields(state)
-    x0 = base_inputs(state, params, wrt)
+    # every input of the kernels committed to the state's device: an uncommitted array
+    # (one made from host values) where a committed one stood before is a new signature to
+    # jit, and each input's tangent would compile the kernels again
+    device = next(iter(state.position.devices()))
+    x0 = jax.device_put(base_inputs(state, params, wrt), device)
     dirs = _directions(x0, wrt, seed)
     names = [o if isinstance(o, str) else o[0] for o in outputs]
     b = np.shape(params.dt)[0]
@@ -764,6 +770,7 @@ def derivatives_of(eng, state, params, wrt: Sequence[str], outputs=("q_over_p",)
         for w in wrt:
             dx = {v: jnp.zeros_like(x0[v]) for v in wrt}
             dx[w] = jnp.asarray(dirs[w] if w in FIELDS else np.ones(b), x0[w].dtype)
+            dx = jax.device_put(dx, device)
             values, deriv[w], growth[w] = _forward(eng, state, params, x0, dx, hs,
                                                    int(chunk), outputs, fields, stage)
     else:
@@ -792,6 +799,7 @@ def derivatives_of(eng, state, params, wrt: Sequence[str], outputs=("q_over_p",)
             one_sided = (np.asarray(x0[w]) == 0) if w in _NONNEGATIVE else np.zeros(b, bool)
             minus = {**x0, w: jnp.where(jnp.asarray(one_sided).reshape(np.shape(hb)), x0[w],
                                         x0[w] - hb * e)}
+            plus, minus = jax.device_put((plus, minus), device)
             yp = _primal(eng, state, params, plus, x0, hs, int(chunk), outputs, fields, stage)
             ym = _primal(eng, state, params, minus, x0, hs, int(chunk), outputs, fields,
                          stage)

@@ -52,6 +52,8 @@ SECTIONS = (("speed_accuracy", "Speed and accuracy"), ("sensitivity", "Sensitivi
             ("journal_systematics", "Journal systematics and seed dependence"),
             ("near_contact_census", "The near-contact census against n̄"),
             ("rattler_variants", "The rattler gap: protocol variants at one I"),
+            ("rattler_variants_low_inertial",
+             "The rattler gap: global damping and the dashpot where the gap is"),
             ("rolling_friction", "Rolling resistance beside sliding friction"))
 
 
