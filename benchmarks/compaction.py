@@ -35,6 +35,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -141,7 +142,7 @@ def main(argv=None) -> int:
            "single_wall_s": single_wall, "single_steps": single_steps,
            "cost_per_step_s": cost, "cost_per_step_sd": float(np.std(per_step, ddof=1)),
            "batches": rows,
-           "load_average": list(__import__("os").getloadavg())}
+           "load_average": list(os.getloadavg())}
     if args.json is not None:
         io.atomic_write_json(args.json, out)
     if args.plot is not None:

@@ -584,10 +584,30 @@ def _stale(kernels, state) -> bool:
     return bool(np.any(np.asarray(kernels.stale(state))))
 
 
+def _placement(state):
+    """Where a batch's per-assembly inputs belong: the state's device, or its sharding of the
+    assembly axis over several (None: a placement of another kind, left to jit)."""
+    s = state.position.sharding
+    if isinstance(s, jax.sharding.NamedSharding) and len(s.spec) > 0:
+        return jax.sharding.NamedSharding(s.mesh, jax.sharding.PartitionSpec(s.spec[0]))
+    if len(s.device_set) == 1:
+        return next(iter(s.device_set))
+    return None
+
+
+def _placed(state, tree):
+    """``tree`` committed where ``state`` is: an uncommitted array (one made from host values)
+    where a committed one stood before is a new signature to jit, so every input's tangent
+    or finite difference would compile the kernels again."""
+    where = _placement(state)
+    return tree if where is None else jax.device_put(tree, where)
+
+
 def _primal(eng, state, params, x, x0, horizons, chunk, outputs, fields, stage):
     """(H, B, K) outputs of runs from ``state`` at the inputs ``x``."""
     from granjax.dem import engine
 
+    x, x0 = _placed(state, (x, x0))
     k0 = _kernels(eng, 0, outputs, fields)
     st, _ = k0.start(x, state, x0, params)
     pieces = list(_pieces(horizons, chunk))
@@ -607,6 +627,7 @@ def _forward(eng, state, params, x0, dx, horizons, chunk, outputs, fields, stage
     direction ``dx`` ({name: (B, ...)})."""
     from granjax.dem import engine
 
+    x0, dx = _placed(state, (x0, dx))
     k0 = _kernels(eng, 0, outputs, fields)
     st, dd, _, _ = k0.jvp_start(x0, dx, state, x0, params)
     pieces = list(_pieces(horizons, chunk))
@@ -635,6 +656,7 @@ def _reverse(eng, state, params, x0, horizons, chunk, outputs, fields, stage):
     chunk, and one chunk's steps of one assembly inside its vjp)."""
     from granjax.dem import engine
 
+    x0 = _placed(state, x0)
     k0 = _kernels(eng, 0, outputs, fields)
     st, _ = k0.start(x0, state, x0, params)
     pieces = list(_pieces(horizons, chunk))
@@ -702,21 +724,6 @@ def _fd_steps(x0: dict, params, wrt, step: float) -> dict:
     return out
 
 
-def _placement(state):
-    """Where a batch's per-assembly inputs belong: the state's device, or its sharding of the
-    assembly axis over several (None: a placement of another kind, left to jit)."""
-    s = state.position.sharding
-    if isinstance(s, jax.sharding.NamedSharding) and len(s.spec) > 0:
-        return jax.sharding.NamedSharding(s.mesh, jax.sharding.PartitionSpec(s.spec[0]))
-    if len(s.device_set) == 1:
-        return next(iter(s.device_set))
-    return None
-
-
-def _put(tree, where):
-    return tree if where is None else jax.device_put(tree, where)
-
-
 def derivatives_of(eng, state, params, wrt: Sequence[str], outputs=("q_over_p",),
                    horizons: Sequence[int] = (100,), *, mode: str = "forward",
                    chunk: int = 100, check: bool = True, step: float = 1e-6,
@@ -769,11 +776,7 @@ def derivatives_of(eng, state, params, wrt: Sequence[str], outputs=("q_over_p",)
     if not step > 0:
         raise ValueError(f"step = {step} must be > 0 (the finite difference's relative h)")
     fields = _float_fields(state)
-    # every input of the kernels committed where the state is: an uncommitted array (one
-    # made from host values) where a committed one stood before is a new signature to jit,
-    # and each input's tangent would compile the kernels again
-    device = _placement(state)
-    x0 = _put(base_inputs(state, params, wrt), device)
+    x0 = base_inputs(state, params, wrt)
     dirs = _directions(x0, wrt, seed)
     names = [o if isinstance(o, str) else o[0] for o in outputs]
     b = np.shape(params.dt)[0]
@@ -785,7 +788,6 @@ def derivatives_of(eng, state, params, wrt: Sequence[str], outputs=("q_over_p",)
         for w in wrt:
             dx = {v: jnp.zeros_like(x0[v]) for v in wrt}
             dx[w] = jnp.asarray(dirs[w] if w in FIELDS else np.ones(b), x0[w].dtype)
-            dx = _put(dx, device)
             values, deriv[w], growth[w] = _forward(eng, state, params, x0, dx, hs,
                                                    int(chunk), outputs, fields, stage)
     else:
@@ -814,7 +816,6 @@ def derivatives_of(eng, state, params, wrt: Sequence[str], outputs=("q_over_p",)
             one_sided = (np.asarray(x0[w]) == 0) if w in _NONNEGATIVE else np.zeros(b, bool)
             minus = {**x0, w: jnp.where(jnp.asarray(one_sided).reshape(np.shape(hb)), x0[w],
                                         x0[w] - hb * e)}
-            plus, minus = _put((plus, minus), device)
             yp = _primal(eng, state, params, plus, x0, hs, int(chunk), outputs, fields, stage)
             ym = _primal(eng, state, params, minus, x0, hs, int(chunk), outputs, fields,
                          stage)
