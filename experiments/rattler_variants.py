@@ -37,6 +37,7 @@ finished variant is not rerun. ``--only`` runs some of them (two processes may s
 
     python experiments/rattler_variants.py OUT [--assemblies 8] [--increment 4e-6]
         [--dt-ratio 0.2] [--settle-steps 20000] [--only NAME ...] [--summarize]
+    python experiments/rattler_variants.py --reproject --results DIR   # onto a new lowest I
 """
 
 from __future__ import annotations
@@ -500,9 +501,40 @@ def write_results(doc: dict, results: Path, command: str) -> None:
         "```", command, "```", "", text]))
 
 
+def reproject(results: Path) -> int:
+    """The committed variants of ``results`` (its summary.json) carried again to the lowest-I
+    run of ``results/reproduce`` (:func:`project`): summary.json and section.md rewritten, and
+    in README.md the old section replaced (its header, commands and readings kept, this
+    command added)."""
+    doc = json.loads((results / "summary.json").read_text())
+    low = lowest_run(Path(__file__).resolve().parents[1])
+    if low is None:
+        raise SystemExit("rattler_variants: results/reproduce/analysis.json is missing")
+    doc.pop("census_lowest_inertial", None)
+    project(doc, low)
+    from granjax import io
+
+    old = (results / "section.md").read_text()
+    readme = (results / "README.md").read_text()
+    if old not in readme:
+        raise SystemExit(f"rattler_variants: {results / 'README.md'} does not hold its "
+                         "section.md; rewrite it with --summarize --results")
+    text = section(doc)
+    # README: its header, commands and readings kept (this command added), the section replaced
+    start = readme.index("```")
+    end = readme.index("```", start + 3)
+    cmd = f"python experiments/rattler_variants.py --reproject --results {results.as_posix()}"
+    if cmd not in readme[start:end]:
+        readme = readme[:end].rstrip("\n") + "\n" + cmd + "\n" + readme[end:]
+    io.atomic_write_json(results / "summary.json", doc, indent=1)
+    io.atomic_write_text(results / "section.md", text)
+    io.atomic_write_text(results / "README.md", readme.replace(old, text))
+    return 0
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("out", type=Path)
+    p.add_argument("out", type=Path, nargs="?", default=None)
     p.add_argument("--assemblies", type=int, default=8)
     p.add_argument("--increment", type=float, default=4e-6,
                    help="strain per step (default 4e-6: I = 1.8e-3 at dt 0.2 t_c)")
@@ -514,8 +546,17 @@ def main(argv=None) -> int:
     p.add_argument("--summarize", action="store_true", help="only write summary.json")
     p.add_argument("--results", type=Path, default=None,
                    help="also write summary.json, section.md and README.md here")
+    p.add_argument("--reproject", action="store_true",
+                   help="only carry the variants in --results/summary.json to the committed "
+                        "paper-scale report's lowest-I run again (no run folder needed)")
     p.add_argument("--quiet", action="store_true")
     args = p.parse_args(argv)
+    if args.reproject:
+        if args.results is None or not (args.results / "summary.json").exists():
+            p.error("--reproject needs --results DIR holding a summary.json")
+        return reproject(args.results)
+    if args.out is None:
+        p.error("the run folder OUT is required (except with --reproject)")
     if args.assemblies < 2:
         p.error(f"--assemblies = {args.assemblies} must be >= 2 (a standard error)")
 
