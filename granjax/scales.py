@@ -68,15 +68,16 @@ SCALES: dict[str, Scale] = {
     # the main run at I = 9.2e-5, a tenth of the paper's 9.2e-4 (the paper scale's lowest-I
     # run, the same packings), because every critical-state statistic still moves above it
     # (n-bar 3.12 at 9.2e-4, 3.18 at 2.3e-4, 3.21 at 1.2e-4); the sweep at 2.3e-4; the I
-    # series a decade up from the main run (9.2e-5 .. 1.2e-3), 2 assemblies each.
+    # series a decade up from the main run (9.2e-5 .. 1.2e-3), 4 assemblies each (a jackknife
+    # standard error at every point).
     "quick": Scale(
         name="quick", assemblies=8, increment=2e-7, dt_ratio=0.2, sweep_assemblies=2,
         sweep_increment=5e-7, limit_increments=(2e-7, 5e-7, 1e-6, 2.5e-6),
-        limit_assemblies=2),
+        limit_assemblies=4),
     # paper: the paper's 168 assemblies at its I (9.2e-4: increment 2e-6 at dt 0.2 t_c); the
-    # I series goes a decade BELOW it (9.2e-5 .. 1.8e-3), where the statistics still move: an
-    # extrapolation from above the main run's I would rest on the least quasi-static points.
+    # I series goes 1.5 decades BELOW it (2.8e-5 .. 1.8e-3), where the statistics still move:
+    # an extrapolation from above the main run's I would rest on the least quasi-static points.
     "paper": Scale(
         name="paper", assemblies=168, increment=2e-6, dt_ratio=0.2, sweep_assemblies=8,
-        limit_increments=(2e-7, 5e-7, 1e-6, 2e-6, 4e-6), limit_assemblies=8),
+        limit_increments=(6e-8, 2e-7, 5e-7, 1e-6, 2e-6, 4e-6), limit_assemblies=8),
 }

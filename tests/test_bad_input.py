@@ -178,7 +178,7 @@ TABLE: tuple[Bad, ...] = (
         "argument --scale: invalid choice: 'huge'"),
     Bad("--chunk 0", "reproduce --out OUT --chunk 0", "--chunk: 0 must be >= 1"),
     Bad("--chunk below a run's batch", "reproduce --out OUT --chunk 1",
-        r"--chunk: scale.limit_assemblies = 2 must be <= chunk \(1\)"),
+        r"--chunk: scale.limit_assemblies = 4 must be <= chunk \(1\)"),
     Bad("NaN rate", "reproduce --out OUT --rate nan", "--rate: nan is not a finite number"),
     Bad("no process", "reproduce --out OUT --num-processes 0",
         "--num-processes: 0 must be >= 1"),

@@ -37,7 +37,7 @@ def test_paper_plan_cost_chunks_and_reuse():
     assert sorted(set(sweep.friction)) == [0.1, 0.3, 0.5, 0.7, 0.9]
     assert max(sweep.packings) < SCALES["paper"].sweep_assemblies
     limits = [r for r in p.runs if r.name.startswith("limit_")]
-    assert [r.increment for r in limits] == [2e-7, 5e-7, 1e-6, 4e-6]  # the main's 2e-6 not rerun
+    assert [r.increment for r in limits] == [6e-8, 2e-7, 5e-7, 1e-6, 4e-6]  # main's 2e-6 not rerun
     cost = p.cost()
     assert cost["main"] == pytest.approx(168 * 676 * 125_000)
     # compaction of 168 packings in chunks of 32 at the estimate's steps per batch
@@ -196,3 +196,24 @@ def test_stage_merge_joins_the_parts_of_a_run(tmp_path):
     doc = json.loads((dest / runs.MERGED).read_text())
     assert list(doc) == ["format_version", "parts", "assemblies", "packings", "friction",
                          "increment", "inertial_number", "dt", "scene"]
+
+
+def test_an_interrupted_call_keeps_its_wall_time(tmp_path):
+    """A call killed after a finished part leaves its time so far in wall.json; the next
+    call counts it as an interrupted call in the total and the note."""
+    import time
+
+    from granjax.reproduce import _chain, _wall
+
+    _chain.mark_call(tmp_path, time.monotonic() - 100.0)  # killed after a part at 100 s
+    _chain.open_call(tmp_path)  # the next call into the folder
+    total, note, rec = _wall(tmp_path, 50.0)
+    assert rec["interrupted"] == [0] and len(rec["calls"]) == 2
+    assert 100.0 <= rec["calls"][0] < 110.0  # its time to the mark, not lost
+    assert total == pytest.approx(rec["calls"][0] + 50.0)
+    assert note.startswith("2 call(s)") and "interrupted" in note
+    # a call that ran to its report: no open entry, nothing counted twice
+    (tmp_path / "wall.json").unlink()
+    _chain.open_call(tmp_path)
+    total, note, rec = _wall(tmp_path, 50.0)
+    assert rec == {"calls": [50.0], "interrupted": []} and total == 50.0

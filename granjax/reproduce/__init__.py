@@ -144,7 +144,7 @@ def reproduce(scale: str = "quick", out: str | os.PathLike | None = None, *,
     start(p, out, record, resume=resume)
     log(p.estimate(rate))
     t0 = time.monotonic()
-    times = simulate(p, out, progress=progress, log=log, devices=devices)
+    times = simulate(p, out, progress=progress, log=log, devices=devices, t_start=t0)
     if not end_processes():  # several processes: process 0 alone analyses
         return None
     t1 = time.monotonic()
@@ -205,14 +205,19 @@ def render_report(out: str | os.PathLike, *, sections_root: str | os.PathLike = 
     return _write_summary_and_report(out, r, sections_root)[1]
 
 
-def _wall(out: Path, this_call: float) -> tuple[float, str, list]:
-    """Total wall seconds over every call into ``out`` (this one included), its note, and the
-    list of calls to record in ``out/wall.json`` once the report is written."""
-    f = out / "wall.json"
-    calls = json.loads(f.read_text())["calls"] if f.exists() else []
-    calls.append(this_call)
-    note = f"{len(calls)} call(s): " + ", ".join(f"{c:.0f} s" for c in calls)
-    return float(sum(calls)), note, calls
+def _wall(out: Path, this_call: float) -> tuple[float, str, dict]:
+    """Total wall seconds over every call into ``out`` (this one included; an interrupted
+    one counted to its last finished part, :func:`granjax.reproduce._chain.open_call`), its
+    note, and the record to write to ``out/wall.json`` once the report is written."""
+    from granjax.reproduce._chain import wall_record
+
+    doc = wall_record(out)
+    doc.pop("open", None)  # this call's own, superseded by its total
+    calls, cut = doc["calls"] + [this_call], set(doc["interrupted"])
+    note = f"{len(calls)} call(s): " + ", ".join(
+        f"{c:.0f} s" + (" (interrupted; to its last finished part)" if k in cut else "")
+        for k, c in enumerate(calls))
+    return float(sum(calls)), note, {"calls": calls, "interrupted": sorted(cut)}
 
 
 def analyse(p: Plan, out: str | os.PathLike, *, progress: bool = True, log=print,
@@ -264,6 +269,6 @@ def analyse(p: Plan, out: str | os.PathLike, *, progress: bool = True, log=print
         session_seconds or {}, total=this_call))
     io.atomic_write_json(out / "analysis.json", r.to_json())
     _write_summary_and_report(out, _read(out, sections_root), sections_root)
-    io.atomic_write_json(out / "wall.json", {"calls": calls})
+    io.atomic_write_json(out / "wall.json", calls)
     log(f"wrote {out}/report.md and summary.json ({wall:.0f} s in all)")
     return json.loads((out / "summary.json").read_text())

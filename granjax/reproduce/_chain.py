@@ -226,6 +226,37 @@ def _write_json(path: Path, doc) -> None:
         io.atomic_write_json(path, doc)
 
 
+WALL_FILE = "wall.json"
+
+
+def wall_record(out: Path) -> dict:
+    """``out/wall.json``: {"calls": seconds of each finished or interrupted call,
+    "interrupted": indices of the calls that ended before their report, "open": seconds of
+    the call running now (or killed), to its last finished stage part} (empty if absent)."""
+    f = Path(out) / WALL_FILE
+    doc = json.loads(f.read_text()) if f.exists() else {}
+    return {"calls": list(doc.get("calls", [])), "interrupted": list(doc.get("interrupted", [])),
+            **({"open": doc["open"]} if "open" in doc else {})}
+
+
+def open_call(out: Path) -> None:
+    """At a call's start: a call that left an ``open`` entry (killed before its report) joins
+    ``calls`` as interrupted, its time counted to its last finished part (process 0)."""
+    doc = wall_record(out)
+    if "open" in doc:
+        doc["calls"].append(doc.pop("open"))
+        doc["interrupted"].append(len(doc["calls"]) - 1)
+        _write_json(Path(out) / WALL_FILE, doc)
+
+
+def mark_call(out: Path, t_start: float) -> None:
+    """After each finished compaction chunk or run part: this call's seconds so far as
+    ``open`` (what a later call counts if this one is killed; process 0)."""
+    doc = wall_record(out)
+    doc["open"] = time.monotonic() - t_start
+    _write_json(Path(out) / WALL_FILE, doc)
+
+
 def _on_writer(test):
     """``test()`` (a check of the folder) as process 0 finds it, on every process."""
     return distributed.from_writer(test)
@@ -236,7 +267,8 @@ def run_folder(out: str | os.PathLike, run: RunSpec) -> Path:
     return Path(run.external) if run.external else Path(out) / "runs" / run.name
 
 
-def stage_compaction(p: Plan, out: Path, *, progress: bool, log, devices=None) -> None:
+def stage_compaction(p: Plan, out: Path, *, progress: bool, log, devices=None,
+                     mark=lambda: None) -> None:
     """Stage 1 (see the module docstring)."""
     from granjax.dem import compact, shear
 
@@ -271,11 +303,13 @@ def stage_compaction(p: Plan, out: Path, *, progress: bool, log, devices=None) -
         for s in summary:
             s["assembly"] += c0
         _write_json(marker, {"wall_seconds": time.monotonic() - t0, "packings": summary})
+        mark()
         log(f"compaction: packings {c0}-{c1 - 1} in {time.monotonic() - t0:.0f} s "
             f"({max(s['steps'] for s in summary)} steps)")
 
 
-def stage_shear(p: Plan, out: Path, *, progress: bool, log, devices=None) -> None:
+def stage_shear(p: Plan, out: Path, *, progress: bool, log, devices=None,
+                mark=lambda: None) -> None:
     """Stage 2: every unfinished run part to the final strain (resumes its checkpoint)."""
     from granjax.dem import DEMError, shear
 
@@ -300,6 +334,7 @@ def stage_shear(p: Plan, out: Path, *, progress: bool, log, devices=None) -> Non
                 continue
             wall = time.monotonic() - t0
             _write_json(folder / "done.json", {"wall_seconds": wall})
+            mark()
             log(f"shear {run.name} part {k}: {wall:.0f} s")
 
 
@@ -385,14 +420,19 @@ def end_processes() -> bool:
 
 
 def simulate(p: Plan, out: str | os.PathLike, *, progress: bool = True, log=print,
-             devices: int | None = None) -> dict:
+             devices: int | None = None, t_start: float | None = None) -> dict:
     """Stages 1-3; returns wall seconds per stage (0 where skipped as finished).
 
     ``devices``: shard each batch over the first N JAX devices (None: every device JAX sees;
-    the results do not depend on it)."""
+    the results do not depend on it). ``t_start``: the call's start (``time.monotonic()``;
+    None: now), from which each finished part records the call's time in ``out/wall.json``
+    (:func:`mark_call`), so that a killed call's time is not lost."""
     out = Path(out)
+    t_start = time.monotonic() if t_start is None else t_start
     times = {}
-    kw = {"progress": progress, "log": log, "devices": devices}
+    open_call(out)
+    kw = {"progress": progress, "log": log, "devices": devices,
+          "mark": lambda: mark_call(out, t_start)}
     for name, fn in (("compaction", lambda: stage_compaction(p, out, **kw)),
                      ("shear", lambda: stage_shear(p, out, **kw)),
                      ("merge", lambda: stage_merge(p, out, log))):
