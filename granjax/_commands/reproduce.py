@@ -18,7 +18,7 @@ DESCRIPTION = (
     "quasi-static limit, then every figure, Table 2, the deficit angles, DIR/summary.json and "
     "DIR/report.md (the paper's numbers beside ours). Prints the cost estimate first. "
     "--scale quick (default: 8 assemblies at I = 9.2e-5, a tenth of the paper's) takes about "
-    "11 minutes on two CPU cores; --scale paper is the paper's 168 assemblies at its I "
+    "12 minutes on two CPU cores; --scale paper is the paper's 168 assemblies at its I "
     "(9.2e-4) with an I series down to 2.8e-5 (about an hour; resumable chunks). "
     "--resume continues an interrupted call into the same DIR. Several processes "
     "(--num-processes, the same command on each, the same --out): the DEM batches are "
