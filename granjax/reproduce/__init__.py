@@ -34,9 +34,9 @@ from pathlib import Path
 from granjax import distributed
 from granjax.reproduce._chain import COMPACTION_STEPS as COMPACTION_STEPS
 from granjax.reproduce._chain import RATE as RATE
+from granjax.reproduce._chain import WALL_FILE, end_processes, start, wall_record
 from granjax.reproduce._chain import Plan as Plan
 from granjax.reproduce._chain import RunSpec as RunSpec
-from granjax.reproduce._chain import end_processes, start
 from granjax.reproduce._chain import plan as plan
 from granjax.reproduce._chain import run_failed as run_failed
 from granjax.reproduce._chain import run_folder as run_folder
@@ -209,8 +209,6 @@ def _wall(out: Path, this_call: float) -> tuple[float, str, dict]:
     """Total wall seconds over every call into ``out`` (this one included; an interrupted
     one counted to its last finished part, :func:`granjax.reproduce._chain.open_call`), its
     note, and the record to write to ``out/wall.json`` once the report is written."""
-    from granjax.reproduce._chain import wall_record
-
     doc = wall_record(out)
     doc.pop("open", None)  # this call's own, superseded by its total
     calls, cut = doc["calls"] + [this_call], set(doc["interrupted"])
@@ -269,6 +267,6 @@ def analyse(p: Plan, out: str | os.PathLike, *, progress: bool = True, log=print
         session_seconds or {}, total=this_call))
     io.atomic_write_json(out / "analysis.json", r.to_json())
     _write_summary_and_report(out, _read(out, sections_root), sections_root)
-    io.atomic_write_json(out / "wall.json", calls)
+    io.atomic_write_json(out / WALL_FILE, calls)
     log(f"wrote {out}/report.md and summary.json ({wall:.0f} s in all)")
     return json.loads((out / "summary.json").read_text())
